@@ -1,0 +1,1 @@
+"""Vision: feature compression, matching and two-view geometric verification."""
