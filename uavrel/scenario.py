@@ -1,0 +1,254 @@
+"""Scenario files: the typed schema, loading, overrides and one-line validation errors.
+
+A scenario YAML describes one experiment; the defaults below are its documentation.
+Loading never raises a traceback at a user: :class:`ScenarioError` carries one line
+naming the file, the field and what was expected, and the CLI maps it to exit code 2.
+"""
+
+from __future__ import annotations
+
+import difflib
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from uavrel.vision.config import RenderedConfig
+
+
+class ScenarioError(ValueError):
+    """A scenario file or override that cannot be used; the message is one line for the user."""
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class FormationConfig(_Strict):
+    """Initial placement of the UAVs (world frame: x east, y north, z up, ground at z = 0)."""
+
+    kind: Literal["random_box", "grid", "line"] = "random_box"
+    box_m: tuple[float, float] = Field((400.0, 400.0), description="horizontal extent x, y of the box (m)")
+    altitude_m: tuple[float, float] = Field((40.0, 80.0), description="altitude range (m)")
+    min_separation_m: float = Field(20.0, ge=0.0)
+    spacing_m: float = Field(60.0, gt=0.0, description="grid / line spacing (m)")
+    jitter_m: float = Field(8.0, ge=0.0, description="grid / line position jitter (m)")
+    heading_deg: float = Field(0.0, description="mean yaw, counter-clockwise from +x (deg)")
+    heading_spread_deg: float = Field(30.0, ge=0.0, le=180.0, description="yaw uniform in mean ± spread (deg)")
+    tilt_spread_deg: float = Field(2.0, ge=0.0, le=30.0, description="roll and pitch uniform in ± spread (deg)")
+    require_connected: bool = Field(True, description="resample until UAV 1 reaches every UAV over radio")
+    max_attempts: int = Field(200, ge=1)
+
+
+class MotionConfig(_Strict):
+    """Motion between periods (section VI-E: Brownian = zero-mean Gaussian step per period)."""
+
+    model: Literal["static", "brownian"] = "static"
+    sigma_m: float = Field(1.0, ge=0.0, description="std of the per-period position step (m)")
+    yaw_sigma_deg: float = Field(0.0, ge=0.0)
+    period_s: float = Field(0.1, gt=0.0)
+    periods: int = Field(1, ge=1, description="number of estimation periods (only period 0 is estimated so far)")
+
+
+class UwbConfig(_Strict):
+    enabled: bool = True
+    range_m: float = Field(100.0, gt=0.0)
+    sigma_m: float = Field(0.1, gt=0.0)
+
+
+class CameraConfig(_Strict):
+    """Front-mounted pinhole camera (paper VI-A: 960x540 at 10 Hz)."""
+
+    width: int = Field(960, ge=16)
+    height: int = Field(540, ge=16)
+    fx: float = Field(480.0, gt=0.0)
+    fy: float = Field(480.0, gt=0.0)
+    cx: float | None = Field(None, description="default: width / 2")
+    cy: float | None = Field(None, description="default: height / 2")
+    rate_hz: float = Field(10.0, gt=0.0)
+    pitch_down_deg: float = Field(20.0, ge=-90.0, le=90.0)
+    yaw_deg: float = Field(0.0, ge=-180.0, le=180.0)
+    t_m: tuple[float, float, float] = Field((0.1, 0.0, 0.0), description="camera position in the body frame (m)")
+
+
+class DetectionConfig(_Strict):
+    """Object detection of other UAVs (eq. 2)."""
+
+    enabled: bool = True
+    range_m: float = Field(100.0, gt=0.0)
+    sigma_px: float = Field(2.0, gt=0.0)
+    miss_rate: float = Field(0.05, ge=0.0, le=1.0)
+    margin_px: float = Field(5.0, ge=0.0, description="a UAV this close to the image border is not detected")
+    min_depth_m: float = Field(1.0, gt=0.0)
+
+
+class SyntheticConfig(_Strict):
+    """Seeded 3-D landmarks with 256-bit descriptors (the synthetic front end)."""
+
+    density_per_m2: float = Field(0.01, gt=0.0, description="landmarks per square metre of ground")
+    margin_m: float = Field(300.0, ge=0.0, description="landmark field extends this far beyond the formation box")
+    height_m: float = Field(15.0, ge=0.0, description="landmark heights uniform in [0, height_m]")
+    max_depth_m: float = Field(250.0, gt=0.0, description="features farther than this are not extracted")
+    pixel_sigma_px: float = Field(0.5, ge=0.0)
+    bit_flip_prob: float = Field(0.04, ge=0.0, le=0.5)
+    outlier_fraction: float = Field(0.2, ge=0.0, le=1.0, description="extra random features per image, as a fraction")
+
+
+class CommonViewConfig(_Strict):
+    """Common-view relative poses from matched features (eq. 3, 6, 7)."""
+
+    enabled: bool = True
+    front_end: Literal["synthetic", "rendered"] = "synthetic"
+    n_features: int = Field(500, ge=10, description="N_c, features per image")
+    min_matches: int = Field(15, ge=5, description="an edge needs at least this many inliers (paper: 15)")
+    sigma_rot_deg: float = Field(1.0, gt=0.0)
+    sigma_dir_deg: float = Field(2.0, gt=0.0)
+    synthetic: SyntheticConfig = SyntheticConfig()
+    rendered: RenderedConfig = RenderedConfig()
+
+
+class SensorsConfig(_Strict):
+    uwb: UwbConfig = UwbConfig()
+    camera: CameraConfig = CameraConfig()
+    detection: DetectionConfig = DetectionConfig()
+    common_view: CommonViewConfig = CommonViewConfig()
+
+
+class NetworkConfig(_Strict):
+    """Radio link emulation (unit-disk graph, loss, latency, air time) and TDMA."""
+
+    comm_range_m: float = Field(100.0, gt=0.0, description="unit-disk radius; paper: not less than the UWB range")
+    loss: float = Field(0.0, ge=0.0, lt=1.0, description="independent packet loss probability")
+    latency_ms: float = Field(1.0, ge=0.0)
+    bitrate_bps: float = Field(2.0e6, gt=0.0)
+    guard_ms: float = Field(0.2, ge=0.0, description="guard time per TDMA slot")
+
+
+class EstimationConfig(_Strict):
+    scheme: Literal["ripple", "parallel", "sequential", "centralized"] = "ripple"
+    model: Literal["pbm", "nbm"] = "pbm"
+    max_rounds: int = Field(60, ge=1, description="per-node iteration limit")
+    stop_rel_tol: float = Field(1e-3, gt=0.0, description="a node stops when |dF|/F of its local objective falls below this")
+    min_rounds: int = Field(2, ge=1, description="no node stops before this many iterations")
+    prior_sigma_scale: float = Field(10.0, gt=0.0, description="PBM priors on neighbours: this many sensor sigmas")
+    local_lm_iterations: int = Field(10, ge=1)
+    robust: Literal["none", "huber", "cauchy"] = "none"
+
+
+class TimeConfig(_Strict):
+    compute_scale: float = Field(1.0, gt=0.0, description="multiplies measured CPU time (slower onboard computers)")
+
+
+class Scenario(_Strict):
+    """One experiment: swarm, sensors, network, estimation."""
+
+    name: str = "unnamed"
+    description: str = ""
+    seed: int = Field(1, ge=0)
+    n_uavs: int = Field(10, ge=2, le=1000)
+    formation: FormationConfig = FormationConfig()
+    motion: MotionConfig = MotionConfig()
+    sensors: SensorsConfig = SensorsConfig()
+    network: NetworkConfig = NetworkConfig()
+    estimation: EstimationConfig = EstimationConfig()
+    time: TimeConfig = TimeConfig()
+
+    @model_validator(mode="after")
+    def _check(self) -> "Scenario":
+        if self.network.comm_range_m < self.sensors.uwb.range_m:
+            raise ValueError("network.comm_range_m must be >= sensors.uwb.range_m (paper section III-A)")
+        return self
+
+
+def _format_error(source: str, exc: ValidationError, raw: dict) -> str:
+    err = exc.errors()[0]
+    loc = ".".join(str(p) for p in err["loc"])
+    if err["type"] == "extra_forbidden":
+        parent = _model_at(Scenario, [str(p) for p in err["loc"][:-1]])
+        hint = ""
+        if parent is not None:
+            close = difflib.get_close_matches(str(err["loc"][-1]), list(parent.model_fields), n=1)
+            hint = f" (did you mean '{close[0]}'?)" if close else ""
+        return f"{source}: unknown field '{loc}'{hint}"
+    if not loc:
+        return f"{source}: {err['msg'].removeprefix('Value error, ')}"
+    return f"{source}: field '{loc}': {err['msg'].removeprefix('Value error, ')} (got {err.get('input')!r})"
+
+
+def _model_at(model: type[BaseModel], path: list[str]) -> type[BaseModel] | None:
+    for key in path:
+        field = model.model_fields.get(key)
+        if field is None or not isinstance(field.annotation, type) or not issubclass(field.annotation, BaseModel):
+            return None
+        model = field.annotation
+    return model
+
+
+def apply_override(raw: dict, assignment: str) -> None:
+    """Apply one ``a.b.c=value`` override (value parsed as YAML) to a raw scenario dict."""
+    if "=" not in assignment:
+        raise ScenarioError(f"--set {assignment!r}: expected KEY=VALUE, e.g. sensors.uwb.sigma_m=0.2")
+    key, value = assignment.split("=", 1)
+    parts = [p for p in key.strip().split(".") if p]
+    if not parts:
+        raise ScenarioError(f"--set {assignment!r}: empty key")
+    try:
+        parsed = yaml.safe_load(value)
+    except yaml.YAMLError:
+        parsed = value
+    node = raw
+    for p in parts[:-1]:
+        child = node.get(p)
+        if child is None:
+            child = node[p] = {}
+        if not isinstance(child, dict):
+            raise ScenarioError(f"--set {assignment!r}: '{p}' is not a section")
+        node = child
+    node[parts[-1]] = parsed
+
+
+def parse_scenario(raw: Any, source: str = "<scenario>", overrides: list[str] | tuple[str, ...] = ()) -> Scenario:
+    """Validate a raw mapping (plus overrides) into a :class:`Scenario`."""
+    if raw is None:
+        raw = {}
+    if not isinstance(raw, dict):
+        raise ScenarioError(f"{source}: expected a mapping at the top level, got {type(raw).__name__}")
+    raw = _deep_copy(raw)
+    for ov in overrides:
+        apply_override(raw, ov)
+    try:
+        return Scenario.model_validate(raw)
+    except ValidationError as exc:
+        raise ScenarioError(_format_error(source, exc, raw)) from None
+
+
+def load_scenario(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Scenario:
+    """Read, validate and resolve a scenario file."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise ScenarioError(f"{path}: no such file") from None
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read ({exc.strerror})") from None
+    try:
+        raw = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        raise ScenarioError(f"{path}: not valid YAML{where}") from None
+    return parse_scenario(raw, str(path), overrides)
+
+
+def scenario_to_yaml(s: Scenario) -> str:
+    """The resolved scenario (defaults filled in) as YAML."""
+    return yaml.safe_dump(s.model_dump(mode="json"), sort_keys=False)
+
+
+def _deep_copy(d: Any) -> Any:
+    if isinstance(d, dict):
+        return {k: _deep_copy(v) for k, v in d.items()}
+    if isinstance(d, list):
+        return [_deep_copy(v) for v in d]
+    return d
