@@ -46,10 +46,11 @@ def so3_log(R: np.ndarray) -> np.ndarray:
     R = np.asarray(R, dtype=float)
     tr = np.trace(R, axis1=-2, axis2=-1)
     cos = np.clip((tr - 1.0) / 2.0, -1.0, 1.0)
-    theta = np.arccos(cos)
     vee = np.stack(
         [R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], axis=-1
     )
+    # atan2(sin, cos) keeps full precision near 0 and pi, where arccos alone loses ~sqrt(eps).
+    theta = np.arctan2(0.5 * np.linalg.norm(vee, axis=-1), cos)
     sin = np.sin(theta)
     small = theta < 1e-6
     scale = np.where(small, 0.5 + theta**2 / 12.0, theta / (2.0 * np.where(small, 1.0, sin)))
@@ -61,7 +62,10 @@ def so3_log(R: np.ndarray) -> np.ndarray:
         ths = theta[near_pi] if R.ndim == 3 else np.atleast_1d(theta)
         fixed = []
         for Rk, th in zip(Rs, ths):
-            B = (Rk + np.eye(3)) / 2.0
+            # Symmetric part only: (R + R^T)/2 = cos(th) I + (1 - cos(th)) a a^T exactly, whereas
+            # (R + I)/2 keeps an antisymmetric sin(th)/2 term that biased the axis by ~(pi - th).
+            c = np.cos(th)
+            B = ((Rk + Rk.T) / 2.0 - c * np.eye(3)) / (1.0 - c)
             k = int(np.argmax(np.diag(B)))
             axis = B[:, k] / np.sqrt(max(B[k, k], _EPS))
             v = np.array([Rk[2, 1] - Rk[1, 2], Rk[0, 2] - Rk[2, 0], Rk[1, 0] - Rk[0, 1]])

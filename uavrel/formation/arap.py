@@ -1,0 +1,53 @@
+"""ARAP component stitching (Zhang et al. 2010; 2018 paper section III-A/B, eq. 4).
+
+Patches (Definition 2) with MDS + SMACOF local coordinates, stitched by the local-global
+alternation of ``stitch.py`` with unit weights, from an AAAP start.
+
+Guard (ours, not in the reference code): a measured edge that no patch offers as a
+centre-spoke pair (both ends have fewer than 3 neighbours) is added as a 2-node
+component, so the global Laplacian stays connected on a connected graph. Its Procrustes
+rotation only aligns the pair's direction, i.e. it acts as a distance constraint.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from uavrel.formation.patches import Component, build_patches
+from uavrel.formation.rangegraph import RangeGraph
+from uavrel.formation.stitch import StitchConfig, StitchResult, stitch
+
+
+@dataclass(frozen=True)
+class ArapConfig:
+    min_patch_degree: int = 3
+    smacof_iters: int = 50
+    smacof_tol: float = 1e-7
+    stitch: StitchConfig = field(default_factory=StitchConfig)
+
+
+def uncovered_edges(g: RangeGraph, components: list[Component]) -> list[Component]:
+    """2-node components for measured edges no component offers as a pair."""
+    covered: set[tuple[int, int]] = set()
+    for c in components:
+        a, b = c.nodes[c.pairs[:, 0]], c.nodes[c.pairs[:, 1]]
+        covered.update(zip(np.minimum(a, b).tolist(), np.maximum(a, b).tolist()))
+    out = []
+    for (i, j), d in zip(g.edges.tolist(), g.d_m):
+        if (i, j) not in covered:
+            out.append(Component(np.array([i, j]), np.array([[0.0, 0, 0], [d, 0, 0]]),
+                                 np.array([[0, 1]]), 1.0, "edge"))
+    return out
+
+
+def arap_components(g: RangeGraph, cfg: ArapConfig = ArapConfig()) -> list[Component]:
+    patches = build_patches(g, cfg.min_patch_degree, cfg.smacof_iters, cfg.smacof_tol)
+    return patches + uncovered_edges(g, patches)
+
+
+def arap(g: RangeGraph, cfg: ArapConfig = ArapConfig(),
+         init: np.ndarray | None = None) -> StitchResult:
+    """Positions (g.n, 3) of a connected range graph, up to a rigid motion and reflection."""
+    return stitch(g.n, arap_components(g, cfg), cfg.stitch, g, init)

@@ -1,0 +1,78 @@
+"""Random topologies and motions for the 2018 paper's benchmarks (section VII).
+
+Every generator is keyed by numpy SeedSequence entropy (seed, crc32(purpose), *ids), so a
+(seed, setting, run index) reproduces every position and every range, independent of the
+order in which runs are computed or resumed.
+
+Static (VII-B): n nodes uniform in a 300 x 100 x 100 m box. Tracking (VII-C): the paper
+drives 30 UAVs in Unity3D; our stand-in starts them uniformly in a small cube at the
+centre of a 100 m cube, each with a random heading and a speed in [0, 20] m/s, and lets
+the velocity random-walk (white acceleration, sigma_a per axis) with the speed clipped to
+[0, 20] m/s, specular reflection at the walls and a minimum separation, so the network
+spreads out and becomes sparser over the first slots, as in the paper's Fig. 9.
+"""
+
+from __future__ import annotations
+
+import zlib
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def rng_for(seed: int, purpose: str, *ids: int) -> np.random.Generator:
+    """A generator determined only by (seed, purpose, ids)."""
+    entropy = [int(seed), zlib.crc32(purpose.encode()), *[int(i) for i in ids]]
+    return np.random.default_rng(np.random.SeedSequence(entropy))
+
+
+def static_topology(n: int, box_m: tuple[float, float, float], rng: np.random.Generator) -> np.ndarray:
+    """(n, 3) uniform positions in [0, box] (metres)."""
+    return rng.uniform(0.0, 1.0, size=(n, 3)) * np.asarray(box_m, dtype=float)
+
+
+@dataclass(frozen=True)
+class MotionConfig:
+    n: int = 30
+    cube_m: float = 100.0
+    start_cube_m: float = 30.0     # "deployed randomly in a small space"
+    slots: int = 100
+    dt_s: float = 1.0
+    max_speed_mps: float = 20.0
+    sigma_a_mps2: float = 3.0      # white acceleration per axis
+    min_sep_m: float = 2.0
+
+
+def random_motion(cfg: MotionConfig, rng: np.random.Generator) -> np.ndarray:
+    """Ground-truth positions (slots, n, 3) in metres."""
+    lo = (cfg.cube_m - cfg.start_cube_m) / 2
+    p = lo + rng.uniform(0, cfg.start_cube_m, size=(cfg.n, 3))
+    heading = rng.normal(size=(cfg.n, 3))
+    heading /= np.linalg.norm(heading, axis=1, keepdims=True)
+    v = heading * rng.uniform(0, cfg.max_speed_mps, size=(cfg.n, 1))
+    out = np.zeros((cfg.slots, cfg.n, 3))
+    for t in range(cfg.slots):
+        out[t] = p
+        v = v + rng.normal(0.0, cfg.sigma_a_mps2 * cfg.dt_s, size=v.shape)
+        speed = np.linalg.norm(v, axis=1, keepdims=True)
+        v = np.where(speed > cfg.max_speed_mps, v * cfg.max_speed_mps / np.maximum(speed, 1e-12), v)
+        p = p + v * cfg.dt_s
+        low, high = p < 0, p > cfg.cube_m                   # specular reflection at the walls
+        p = np.where(low, -p, np.where(high, 2 * cfg.cube_m - p, p))
+        v = np.where(low | high, -v, v)
+        p = _separate(p, cfg.min_sep_m)
+    return out
+
+
+def _separate(p: np.ndarray, min_sep: float, rounds: int = 3) -> np.ndarray:
+    """Collision avoidance: push pairs closer than ``min_sep`` apart along their line."""
+    for _ in range(rounds):
+        diff = p[:, None, :] - p[None, :, :]
+        dist = np.linalg.norm(diff, axis=2)
+        np.fill_diagonal(dist, np.inf)
+        close = dist < min_sep
+        if not close.any():
+            break
+        push = np.where(close, (min_sep - dist) / 2 / np.maximum(dist, 1e-9), 0.0)
+        p = p + np.sum(push[:, :, None] * diff, axis=1)
+    return p

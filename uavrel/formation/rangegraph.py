@@ -1,0 +1,107 @@
+"""The measured range graph of one time slot: who ranged whom and the measured distances.
+
+Nodes are 0..n-1 (array indices, not UAV ids; the caller keeps the mapping). Edges are
+stored once per unordered pair with i < j, sorted, so every algorithm sees the same order.
+Distances are metres.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import networkx as nx
+import numpy as np
+
+
+@dataclass(frozen=True)
+class RangeGraph:
+    n: int
+    edges: np.ndarray            # (m, 2) int, i < j, lexicographically sorted
+    d_m: np.ndarray              # (m,) measured distance, metres
+
+    @staticmethod
+    def from_pairs(n: int, pairs: list[tuple[int, int, float]]) -> "RangeGraph":
+        """Build from (i, j, d) triples; duplicates of a pair are averaged."""
+        acc: dict[tuple[int, int], list[float]] = {}
+        for i, j, d in pairs:
+            if i == j:
+                continue
+            key = (min(i, j), max(i, j))
+            acc.setdefault(key, []).append(float(d))
+        keys = sorted(acc)
+        edges = np.array(keys, dtype=int).reshape(-1, 2)
+        d = np.array([float(np.mean(acc[k])) for k in keys], dtype=float)
+        return RangeGraph(n, edges, d)
+
+    @property
+    def m(self) -> int:
+        return int(self.edges.shape[0])
+
+    @cached_property
+    def adjacency(self) -> list[set[int]]:
+        adj: list[set[int]] = [set() for _ in range(self.n)]
+        for i, j in self.edges:
+            adj[i].add(int(j))
+            adj[j].add(int(i))
+        return adj
+
+    @cached_property
+    def dist(self) -> dict[tuple[int, int], float]:
+        """Measured distance keyed by (min, max) pair."""
+        return {(int(i), int(j)): float(d) for (i, j), d in zip(self.edges, self.d_m)}
+
+    def d(self, i: int, j: int) -> float | None:
+        return self.dist.get((i, j) if i < j else (j, i))
+
+    @cached_property
+    def nx_graph(self) -> nx.Graph:
+        g = nx.Graph()
+        g.add_nodes_from(range(self.n))
+        g.add_edges_from((int(i), int(j)) for i, j in self.edges)
+        return g
+
+    def degree(self) -> np.ndarray:
+        return np.array([len(a) for a in self.adjacency], dtype=int)
+
+    def largest_component(self) -> np.ndarray:
+        """Sorted node indices of the largest connected component."""
+        if self.n == 0:
+            return np.zeros(0, dtype=int)
+        comp = max(nx.connected_components(self.nx_graph), key=lambda c: (len(c), -min(c)))
+        return np.array(sorted(comp), dtype=int)
+
+    def components(self, min_size: int = 1) -> list[np.ndarray]:
+        out = [np.array(sorted(c), dtype=int) for c in nx.connected_components(self.nx_graph)]
+        return sorted((c for c in out if len(c) >= min_size), key=lambda c: (-len(c), c[0]))
+
+    def induced(self, nodes: np.ndarray) -> "RangeGraph":
+        """Subgraph on ``nodes`` (re-indexed 0..k-1 in the given order)."""
+        nodes = np.asarray(nodes, dtype=int)
+        index = -np.ones(self.n, dtype=int)
+        index[nodes] = np.arange(len(nodes))
+        a, b = index[self.edges[:, 0]], index[self.edges[:, 1]]
+        keep = (a >= 0) & (b >= 0)
+        e = np.stack([a[keep], b[keep]], axis=1)
+        e.sort(axis=1)
+        order = np.lexsort((e[:, 1], e[:, 0])) if len(e) else np.zeros(0, dtype=int)
+        return RangeGraph(len(nodes), e[order].reshape(-1, 2), self.d_m[keep][order])
+
+
+def measure_ranges(positions: np.ndarray, radius_m: float, sigma_m: float,
+                   rng: np.random.Generator, min_range_m: float = 0.1) -> RangeGraph:
+    """Unit-disk range graph: every pair closer than ``radius_m`` (true distance) is measured
+    with additive N(0, sigma_m^2) noise, clipped below at ``min_range_m`` (a range is positive).
+
+    The noise is drawn for every pair i < j in a fixed order, then masked, so the noise of a
+    pair does not depend on which other pairs happen to be in range.
+    """
+    p = np.asarray(positions, dtype=float)
+    n = len(p)
+    iu, ju = np.triu_indices(n, 1)
+    true = np.linalg.norm(p[iu] - p[ju], axis=1)
+    noise = rng.normal(0.0, sigma_m, size=true.shape)
+    keep = true < radius_m
+    edges = np.stack([iu[keep], ju[keep]], axis=1)
+    d = np.maximum(true[keep] + noise[keep], min_range_m)
+    return RangeGraph(n, edges.reshape(-1, 2), d)

@@ -1,0 +1,80 @@
+"""Redundant ratio (2018 paper Definition 9) and LMCC merging (Algorithm 2, eqs. 6-8,
+Theorems 3-4).
+
+r(G) = (m - (3n - 6)) / C(n, 2) = 2 (m - (3n - 6)) / (n (n - 1)): the share of a
+component's possible pairs that are redundant beyond the 3n - 6 independent edges of a
+rigid graph in R^3.
+
+Merging: two components may merge only if they share at least 4 vertices (Theorem 3:
+otherwise the union cannot have a higher ratio; Theorem 4: four shared generic vertices
+keep the union globally rigid) and the union's ratio exceeds both (eq. 6). The union is
+the subgraph induced by the union of the vertex sets (every measured pair inside it is a
+constraint of its local realisation). Greedy order: among the admissible pairs, the one
+whose union has the highest ratio merges first; repeat until no pair is admissible. (The
+printed Algorithm 2 stops as soon as the globally best union fails eq. 6; we keep
+merging the admissible pairs, which is what the text's "merge any two components that
+... satisfy (6)" asks for.) Shared vertices are assumed non-co-planar (generic random
+positions); this is not checked.
+"""
+
+from __future__ import annotations
+
+import heapq
+
+from uavrel.formation.rangegraph import RangeGraph
+
+
+def redundant_ratio(n_vertices: int, m_edges: int) -> float:
+    """Definition 9; 0 for fewer than 2 vertices."""
+    if n_vertices < 2:
+        return 0.0
+    return 2.0 * (m_edges - (3 * n_vertices - 6)) / (n_vertices * (n_vertices - 1))
+
+
+def induced_edge_count(adj: list[set[int]], nodes: frozenset[int]) -> int:
+    return sum(len(adj[v] & nodes) for v in nodes) // 2
+
+
+def component_ratio(adj: list[set[int]], nodes: frozenset[int]) -> float:
+    return redundant_ratio(len(nodes), induced_edge_count(adj, nodes))
+
+
+def merge_components(graph: RangeGraph, components: list[frozenset[int]],
+                     min_shared: int = 4) -> list[frozenset[int]]:
+    """Algorithm 2 (greedy LMCC merging); returns the merged vertex sets, largest first."""
+    adj = graph.adjacency
+    comps: dict[int, frozenset[int]] = dict(enumerate(components))
+    ratio = {c: component_ratio(adj, s) for c, s in comps.items()}
+    members: dict[int, set[int]] = {}
+    for c, s in comps.items():
+        for v in s:
+            members.setdefault(v, set()).add(c)
+    heap: list[tuple[float, int, int]] = []
+    next_id = len(components)
+
+    def push_candidates(c: int) -> None:
+        shared: dict[int, int] = {}
+        for v in comps[c]:
+            for o in members[v]:
+                if o != c:
+                    shared[o] = shared.get(o, 0) + 1
+        for o, cnt in shared.items():
+            if cnt >= min_shared:
+                r_union = component_ratio(adj, comps[c] | comps[o])
+                if r_union > max(ratio[c], ratio[o]):
+                    heapq.heappush(heap, (-r_union, min(c, o), max(c, o)))
+
+    for c in list(comps):
+        push_candidates(c)
+    while heap:
+        _, a, b = heapq.heappop(heap)
+        if a not in comps or b not in comps:
+            continue                                   # stale: one side already merged
+        union = comps.pop(a) | comps.pop(b)
+        for v in union:
+            members[v].discard(a); members[v].discard(b); members[v].add(next_id)
+        comps[next_id] = union
+        ratio[next_id] = component_ratio(adj, union)
+        push_candidates(next_id)
+        next_id += 1
+    return sorted(comps.values(), key=lambda s: (-len(s), sorted(s)))

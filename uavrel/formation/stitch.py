@@ -1,0 +1,155 @@
+"""Weighted component stitching: the local-global alternation shared by ARAP and WCS.
+
+Energy (2018 paper eq. 9; eq. 4 is the unit-weight, patch-only case):
+
+    F(P, {R_k}) = sum_k w_k sum_{(a,b) in pairs_k} || (p_a - p_b) - R_k (q_a - q_b) ||^2,
+
+with R_k in O(3): local frames may be mirrored (BASELINES.md 3.3), so the Procrustes step
+has no determinant fix. Local step: R_k = V U^T from the SVD of
+S_k = sum w (q_a - q_b)(p_a - p_b)^T. Global step: dF/dP = 0 is the weighted Laplacian
+system L P = B(R) (the exact gradient of eq. 9; the paper's eq. 10 writes the same
+equations with the weights folded into a per-node normalisation). L does not change
+between iterations, so it is factored once; the translation gauge is fixed by adding
+11^T/n (zero-centroid solution).
+
+Initialisation (BASELINES.md 3.2): AAAP, the same energy with each R_k replaced by a free
+3x3 matrix A_k, the heaviest (then largest) component pinned to A = I. MDS-MAP is the
+alternative.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from uavrel.formation.mds import mds_map
+from uavrel.formation.patches import Component
+from uavrel.formation.rangegraph import RangeGraph
+
+
+@dataclass(frozen=True)
+class StitchConfig:
+    max_iter: int = 40            # ARAP reference default
+    rel_tol: float = 1e-6         # stop when ||P_new - P_old||_F <= rel_tol * ||P||_F
+    init: str = "aaap"            # "aaap" | "mdsmap"
+
+
+@dataclass(frozen=True)
+class StitchResult:
+    positions: np.ndarray         # (n, 3)
+    rotations: np.ndarray         # (K, 3, 3) component -> global frame
+    iterations: int
+    energy: float
+    term_residual2: np.ndarray    # (T,) squared residual per stitched pair (unweighted)
+
+
+@dataclass(frozen=True)
+class _Terms:
+    a: np.ndarray                 # (T,) global node a
+    b: np.ndarray                 # (T,) global node b
+    k: np.ndarray                 # (T,) component index
+    dq: np.ndarray                # (T, 3) q_a - q_b in the component frame
+    w: np.ndarray                 # (T,) weight
+
+
+def _terms(components: list[Component]) -> _Terms:
+    a, b, k, dq, w = [], [], [], [], []
+    for idx, c in enumerate(components):
+        la, lb = c.pairs[:, 0], c.pairs[:, 1]
+        a.append(c.nodes[la]); b.append(c.nodes[lb])
+        k.append(np.full(len(la), idx)); dq.append(c.coords[la] - c.coords[lb])
+        w.append(np.full(len(la), c.weight))
+    cat = lambda xs, shape: np.concatenate(xs) if xs else np.zeros(shape)
+    return _Terms(cat(a, (0,)).astype(int), cat(b, (0,)).astype(int), cat(k, (0,)).astype(int),
+                  cat(dq, (0, 3)), cat(w, (0,)))
+
+
+def _laplacian(n: int, t: _Terms) -> np.ndarray:
+    L = np.zeros((n, n))
+    np.add.at(L, (t.a, t.b), -t.w)
+    np.add.at(L, (t.b, t.a), -t.w)
+    L[np.diag_indices(n)] = 0.0
+    L[np.diag_indices(n)] = -L.sum(axis=1)
+    return L
+
+
+def _rotations(P: np.ndarray, t: _Terms, K: int) -> np.ndarray:
+    dp = P[t.a] - P[t.b]
+    S = np.zeros((K, 3, 3))
+    np.add.at(S, t.k, t.w[:, None, None] * t.dq[:, :, None] * dp[:, None, :])
+    U, _, Vt = np.linalg.svd(S)
+    return np.transpose(Vt, (0, 2, 1)) @ np.transpose(U, (0, 2, 1))
+
+
+def _global_rhs(n: int, R: np.ndarray, t: _Terms) -> np.ndarray:
+    v = t.w[:, None] * np.einsum("tij,tj->ti", R[t.k], t.dq)
+    B = np.zeros((n, 3))
+    np.add.at(B, t.a, v)
+    np.add.at(B, t.b, -v)
+    return B
+
+
+def _energy(P: np.ndarray, R: np.ndarray, t: _Terms) -> tuple[float, np.ndarray]:
+    r = (P[t.a] - P[t.b]) - np.einsum("tij,tj->ti", R[t.k], t.dq)
+    r2 = np.sum(r * r, axis=1)
+    return float(np.sum(t.w * r2)), r2
+
+
+def aaap(n: int, components: list[Component], t: _Terms) -> np.ndarray:
+    """As-affine-as-possible linear start (BASELINES.md 3.2), anchor = heaviest, largest."""
+    K = len(components)
+    anchor = max(range(K), key=lambda i: (components[i].weight, len(components[i].nodes), -i))
+    free = np.ones(K, dtype=bool); free[anchor] = False
+    col = -np.ones(K, dtype=int); col[free] = n + 3 * np.arange(int(free.sum()))
+    T = len(t.a)
+    rows = np.arange(T)
+    sw = np.sqrt(t.w)
+    # residual per axis c: (p_a - p_b) - a_k . dq  (a_k = row c of A_k); anchor: a_k = e_c fixed
+    r_idx = [rows, rows]; c_idx = [t.a, t.b]; vals = [sw, -sw]
+    fk = free[t.k]
+    for j in range(3):
+        r_idx.append(rows[fk]); c_idx.append(col[t.k[fk]] + j); vals.append(-sw[fk] * t.dq[fk, j])
+    N = n + 3 * int(free.sum())
+    J = sp.csr_matrix((np.concatenate(vals), (np.concatenate(r_idx), np.concatenate(c_idx))),
+                      shape=(T, N))
+    y = np.zeros((T, 3))
+    y[~fk] = sw[~fk, None] * t.dq[~fk]
+    M = (J.T @ J).tolil()
+    M[:n, :n] += np.ones((n, n)) / n
+    M = M.tocsc() + sp.identity(N, format="csc") * 1e-9
+    X = spla.splu(M).solve(np.asarray(J.T @ y))
+    return X[:n]
+
+
+def stitch(n: int, components: list[Component], cfg: StitchConfig = StitchConfig(),
+           graph: RangeGraph | None = None, init: np.ndarray | None = None) -> StitchResult:
+    """Solve eq. 9 by alternating least squares from AAAP, MDS-MAP or a given ``init``."""
+    t = _terms(components)
+    K = len(components)
+    if K == 0 or n == 0:
+        return StitchResult(np.zeros((n, 3)), np.zeros((0, 3, 3)), 0, 0.0, np.zeros(0))
+    if init is not None:
+        P = np.array(init, dtype=float)
+    elif cfg.init == "mdsmap":
+        if graph is None:
+            raise ValueError("init='mdsmap' needs the range graph")
+        P = mds_map(n, graph.edges, graph.d_m)
+    else:
+        P = aaap(n, components, t)
+    L = _laplacian(n, t) + np.ones((n, n)) / n + 1e-9 * np.eye(n)
+    factor = sla.cho_factor(L)
+    it = 0
+    R = _rotations(P, t, K)
+    for it in range(1, cfg.max_iter + 1):
+        Pn = sla.cho_solve(factor, _global_rhs(n, R, t))
+        step = np.linalg.norm(Pn - P)
+        P = Pn
+        R = _rotations(P, t, K)
+        if step <= cfg.rel_tol * max(np.linalg.norm(P - P.mean(axis=0)), 1e-12):
+            break
+    F, r2 = _energy(P, R, t)
+    return StitchResult(P, R, it, F, r2)

@@ -1,0 +1,91 @@
+"""WCS: weighted component stitching (2018 paper section IV, eqs. 9-11).
+
+Pipeline: patches as in ARAP; 2-4-stars (Algorithm 1) merged into LMCCs (Algorithm 2);
+LMCC local coordinates by MDS + SMACOF on all their measured pairs; every LMCC offers all
+its measured pairs with weight f(r) (eq. 11, logarithmic by default); patches keep weight 1;
+the whole set is stitched by the same alternating least squares as ARAP (eq. 9).
+
+The scale alpha of eq. 11 is not given in the paper. Redundant ratios of 2-4-stars are
+small (a 5-vertex 2-4-star is a K5 with r = 0.1), so alpha = 1 would give weights of about
+1.1, i.e. ARAP. The default alpha was chosen on tuning seeds disjoint from the benchmark
+seeds (see the report of issue 4 / tools/bench_formation.py --help).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from uavrel.formation.arap import uncovered_edges
+from uavrel.formation.patches import Component, build_patches, local_coordinates
+from uavrel.formation.rangegraph import RangeGraph
+from uavrel.formation.ratio import component_ratio, merge_components
+from uavrel.formation.stars import detect_stars
+from uavrel.formation.stitch import StitchConfig, StitchResult, stitch
+
+
+def weight(r: float, kind: str = "log", alpha: float = 10.0) -> float:
+    """Eq. 11 weight functions; each is 1 at r = 0 and grows with r."""
+    x = alpha * r
+    if kind == "linear":
+        return 1.0 + x
+    if kind == "log":
+        return 1.0 + math.log1p(max(x, -0.999999))
+    if kind == "cubic":
+        return (1.0 + x) ** 3
+    if kind == "exp":
+        return 1.0 - math.e + math.exp(1.0 + x)
+    raise ValueError(f"unknown weight function {kind!r} (linear, log, cubic, exp)")
+
+
+@dataclass(frozen=True)
+class WcsConfig:
+    weight_fn: str = "log"
+    alpha: float = 10.0
+    min_patch_degree: int = 3
+    smacof_iters: int = 50
+    smacof_tol: float = 1e-7
+    use_patches: bool = True
+    stitch: StitchConfig = field(default_factory=StitchConfig)
+
+
+@dataclass(frozen=True)
+class WcsResult:
+    stitch: StitchResult
+    components: list[Component]
+    n_stars: int
+    n_lmcc: int
+
+    @property
+    def positions(self) -> np.ndarray:
+        return self.stitch.positions
+
+
+def lmcc_components(g: RangeGraph, cfg: WcsConfig = WcsConfig()) -> tuple[list[Component], int]:
+    """LMCCs as weighted components, plus the number of 2-4-stars found."""
+    stars = detect_stars(g)
+    merged = merge_components(g, [s.nodes for s in stars])
+    out = []
+    for nodes in merged:
+        idx = np.array(sorted(nodes), dtype=int)
+        coords, pairs = local_coordinates(g, idx, cfg.smacof_iters, cfg.smacof_tol)
+        r = component_ratio(g.adjacency, nodes)
+        out.append(Component(idx, coords, pairs, weight(r, cfg.weight_fn, cfg.alpha), "lmcc", r))
+    return out, len(stars)
+
+
+def wcs_components(g: RangeGraph, cfg: WcsConfig = WcsConfig()) -> tuple[list[Component], int, int]:
+    lmccs, n_stars = lmcc_components(g, cfg)
+    patches = build_patches(g, cfg.min_patch_degree, cfg.smacof_iters, cfg.smacof_tol) \
+        if cfg.use_patches else []
+    comps = lmccs + patches
+    return comps + uncovered_edges(g, comps), n_stars, len(lmccs)
+
+
+def wcs(g: RangeGraph, cfg: WcsConfig = WcsConfig(), init: np.ndarray | None = None) -> WcsResult:
+    """Positions (g.n, 3) of a connected range graph, up to a rigid motion and reflection."""
+    comps, n_stars, n_lmcc = wcs_components(g, cfg)
+    res = stitch(g.n, comps, cfg.stitch, g, init)
+    return WcsResult(res, comps, n_stars, n_lmcc)

@@ -1,0 +1,113 @@
+"""All sensors of the swarm for one scenario: what each UAV measures in a period.
+
+:class:`SensorSuite` is what both executors use: a UAV agent asks only for its own
+measurements (:meth:`own`); the reference executor and the centralized baseline also ask
+for the whole set (:meth:`all_measurements`). Common-view edges are computed from the
+two feature sets alone, so any node holding both computes the same edge (cached here).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from uavrel.camera import Camera, mounting
+from uavrel.graph.measurements import CommonView, Detection, MeasurementSet, Range
+from uavrel.scenario import Scenario
+from uavrel.sensors.commonview import common_view_edge
+from uavrel.sensors.detection import detections_of
+from uavrel.sensors.frontend import Features, FrontEnd
+from uavrel.sensors.synthetic import SyntheticFrontEnd
+from uavrel.sensors.uwb import ranges_of
+from uavrel.world.truth import World
+
+
+def camera_of(scenario: Scenario) -> Camera:
+    c = scenario.sensors.camera
+    return Camera(
+        c.fx, c.fy, c.cx if c.cx is not None else c.width / 2.0, c.cy if c.cy is not None else c.height / 2.0,
+        c.width, c.height, mounting(c.pitch_down_deg, c.yaw_deg, c.t_m),
+    )
+
+
+@dataclass(frozen=True)
+class OwnMeasurements:
+    """What UAV ``uav`` measures itself: its ranges, its detections and its features."""
+
+    uav: int
+    ranges: list[Range]
+    detections: list[Detection]
+    features: Features | None
+
+
+def make_front_end(scenario: Scenario, camera: Camera, world: World) -> FrontEnd:
+    cv = scenario.sensors.common_view
+    if cv.front_end == "rendered":
+        from uavrel.vision.rendered import RenderedFrontEnd  # heavy; only when asked for
+
+        return RenderedFrontEnd(camera, cv.rendered, scenario.seed)
+    p = world.positions(0)
+    return SyntheticFrontEnd(scenario, camera, (p[:, 0].min(), p[:, 0].max(), p[:, 1].min(), p[:, 1].max()))
+
+
+class SensorSuite:
+    """Seeded sensors over a :class:`World`."""
+
+    def __init__(self, scenario: Scenario, world: World | None = None) -> None:
+        self.scenario = scenario
+        self.world = world or World(scenario)
+        self.camera = camera_of(scenario)
+        self._front_end: FrontEnd | None = None
+        self._cv_cache: dict[tuple[int, int, int], CommonView | None] = {}
+
+    @property
+    def front_end(self) -> FrontEnd:
+        if self._front_end is None:
+            self._front_end = make_front_end(self.scenario, self.camera, self.world)
+        return self._front_end
+
+    def own(self, uav: int, period: int = 0) -> OwnMeasurements:
+        s = self.scenario
+        poses = self.world.poses(period)
+        positions = {i: T.t for i, T in poses.items()}
+        ranges = ranges_of(s.sensors.uwb, s.seed, period, uav, positions)
+        dets = detections_of(s.sensors.detection, self.camera, s.seed, period, uav, poses)
+        feats = self.front_end.features(uav, poses[uav], period) if s.sensors.common_view.enabled else None
+        return OwnMeasurements(uav, ranges, dets, feats)
+
+    def common_view(
+        self, i: int, feat_i: Features | None, j: int, feat_j: Features | None, d_m: float | None, period: int = 0
+    ) -> CommonView | None:
+        """The edge between i and j (canonical order i < j), from their features and range."""
+        if feat_i is None or feat_j is None or d_m is None:
+            return None
+        if i > j:
+            i, j, feat_i, feat_j = j, i, feat_j, feat_i
+        key = (period, i, j)
+        if key not in self._cv_cache:
+            cfg = self.scenario.sensors.common_view
+            self._cv_cache[key] = common_view_edge(
+                i, feat_i, j, feat_j, d_m, self.scenario.sensors.uwb.sigma_m, self.camera, cfg
+            )
+        return self._cv_cache[key]
+
+    def all_measurements(self, period: int = 0) -> tuple[MeasurementSet, dict[int, OwnMeasurements]]:
+        """Every measurement of the period, and each UAV's own share."""
+        own = {i: self.own(i, period) for i in self.world.ids}
+        ms = MeasurementSet()
+        seen: set[tuple[int, int]] = set()
+        for o in own.values():
+            for r in o.ranges:
+                if (r.i, r.j) not in seen:
+                    seen.add((r.i, r.j))
+                    ms.ranges.append(r)
+            ms.detections.extend(o.detections)
+        comm = self.world.comm_neighbours(period)
+        for r in sorted(ms.ranges, key=lambda r: (r.i, r.j)):
+            if r.j in comm[r.i]:
+                e = self.common_view(r.i, own[r.i].features, r.j, own[r.j].features, r.d_m, period)
+                if e is not None:
+                    ms.common_views.append(e)
+        ms.ranges.sort(key=lambda r: (r.i, r.j))
+        return ms, own
