@@ -1,0 +1,134 @@
+"""The radio envelope: one msgpack map per message, validated on decode.
+
+Envelope keys: ``v`` (version), ``type`` ("init" | "state"), ``src``, ``seq``, ``phase``,
+``slot``, ``tv_ns`` (virtual send time), ``tw_ns`` (wall send time), ``body``, and ``tag``
+(HMAC-SHA256 over the rest, when the run has a key). Both executors pass every radio
+message through :func:`encode` and :func:`decode`, so the receiver's copy of a state is
+bit-identical in the in-process executor and in the swarm, and byte counts are real.
+Anything malformed raises :class:`CodecError`; callers count and drop it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+import math
+from dataclasses import dataclass
+
+import msgpack
+import numpy as np
+
+from uavrel.graph.measurements import Detection, Range
+from uavrel.lie import Pose, R_from_quat, quat_from_R
+from uavrel.schemes.messages import InitCmd, Message, StateRefresh
+from uavrel.vision.codec import decode_features, encode_features
+
+VERSION = 1
+
+
+class CodecError(ValueError):
+    """Bytes that are not a valid uavrel radio envelope."""
+
+
+@dataclass(frozen=True)
+class Envelope:
+    msg: Message
+    seq: int
+    phase: int
+    slot: int
+    tv_ns: int
+    tw_ns: int
+
+
+def _pose_out(p: Pose) -> list[float]:
+    return [float(x) for x in p.t] + [float(x) for x in quat_from_R(p.R)]
+
+
+def _pose_in(v: object) -> Pose:
+    if not isinstance(v, list) or len(v) != 7 or not all(isinstance(x, (int, float)) and math.isfinite(x) for x in v):
+        raise CodecError("bad pose")
+    q = np.asarray(v[3:], dtype=float)
+    if not 0.5 < np.linalg.norm(q) < 1.5:
+        raise CodecError("bad quaternion")
+    return Pose(R_from_quat(q), np.asarray(v[:3], dtype=float))
+
+
+def _body(msg: Message) -> dict:
+    if isinstance(msg, StateRefresh):
+        return {"it": msg.iteration, "x": _pose_out(msg.pose)}
+    return {
+        "x": _pose_out(msg.pose), "L": msg.layer,
+        "d": [[r.i, r.j, r.d_m, r.sigma_m] for r in msg.ranges],
+        "u": [[m.i, m.j, m.u_px[0], m.u_px[1], m.sigma_px] for m in msg.detections],
+        "z": encode_features(msg.features) if msg.features is not None else None,
+    }
+
+
+def encode(msg: Message, seq: int, phase: int, slot: int, tv_ns: int, tw_ns: int, key: bytes | None = None) -> bytes:
+    """Message -> envelope bytes."""
+    env = {"v": VERSION, "type": msg.kind, "src": msg.src, "seq": seq, "phase": phase, "slot": slot,
+           "tv_ns": tv_ns, "tw_ns": tw_ns, "body": _body(msg)}
+    if key is not None:
+        env["tag"] = hmac.new(key, msgpack.packb(env, use_bin_type=True), hashlib.sha256).digest()
+    return msgpack.packb(env, use_bin_type=True)
+
+
+def _ints(v: object, n: int) -> bool:
+    return isinstance(v, list) and len(v) == n
+
+
+def _num(x: object) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def _decode_body(kind: str, src: int, b: object) -> Message:
+    if not isinstance(b, dict):
+        raise CodecError("body is not a map")
+    if kind == "state":
+        it = b.get("it")
+        if not isinstance(it, int):
+            raise CodecError("bad iteration")
+        return StateRefresh(src, it, _pose_in(b.get("x")))
+    if kind != "init":
+        raise CodecError(f"unknown type {kind!r}")
+    layer = b.get("L")
+    if not isinstance(layer, int) or layer < 1:
+        raise CodecError("bad layer")
+    ranges, dets = [], []
+    for r in b.get("d") or []:
+        if not (_ints(r, 4) and isinstance(r[0], int) and isinstance(r[1], int) and _num(r[2]) and _num(r[3])):
+            raise CodecError("bad range")
+        ranges.append(Range(r[0], r[1], float(r[2]), float(r[3])))
+    for m in b.get("u") or []:
+        if not (_ints(m, 5) and isinstance(m[0], int) and isinstance(m[1], int) and all(_num(x) for x in m[2:])):
+            raise CodecError("bad detection")
+        dets.append(Detection(m[0], m[1], (float(m[2]), float(m[3])), float(m[4])))
+    z = b.get("z")
+    try:
+        feats = decode_features(z) if z is not None else None
+    except ValueError as exc:
+        raise CodecError(str(exc)) from None
+    return InitCmd(src, _pose_in(b.get("x")), layer, tuple(ranges), tuple(dets), feats)
+
+
+def decode(data: bytes, key: bytes | None = None) -> Envelope:
+    """Envelope bytes -> :class:`Envelope`; raises :class:`CodecError` on anything malformed."""
+    try:
+        env = msgpack.unpackb(data, raw=False, strict_map_key=False)
+    except Exception as exc:  # msgpack raises several exception types on garbage
+        raise CodecError(f"not msgpack: {type(exc).__name__}") from None
+    if not isinstance(env, dict) or env.get("v") != VERSION:
+        raise CodecError("not a uavrel envelope")
+    if key is not None:
+        tag = env.pop("tag", None)
+        want = hmac.new(key, msgpack.packb(env, use_bin_type=True), hashlib.sha256).digest()
+        if not isinstance(tag, bytes) or not hmac.compare_digest(tag, want):
+            raise CodecError("bad authentication tag")
+    for k in ("src", "seq", "phase", "slot", "tv_ns", "tw_ns"):
+        if not isinstance(env.get(k), int) or isinstance(env.get(k), bool):
+            raise CodecError(f"bad {k}")
+    kind = env.get("type")
+    if not isinstance(kind, str):
+        raise CodecError("bad type")
+    msg = _decode_body(kind, env["src"], env.get("body"))
+    return Envelope(msg, env["seq"], env["phase"], env["slot"], env["tv_ns"], env["tw_ns"])

@@ -1,0 +1,46 @@
+"""Receiver-side link emulation (DESIGN.md "Link emulation").
+
+Zenoh delivers every message to every process; the receiver decides what the emulated
+radio would have delivered: drop if the sender is beyond the communication radius (unit
+disk on ground truth at send time), drop with the loss probability (a draw keyed by
+(seed, phase, src, dst), so both executors drop the same packets), and delay by latency
+plus air time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from uavrel.rng import uniform_for
+from uavrel.scenario import NetworkConfig
+
+
+def air_time_ms(n_bytes: int, bitrate_bps: float) -> float:
+    """Time on air of a message (ms)."""
+    return n_bytes * 8.0 / bitrate_bps * 1e3
+
+
+@dataclass(frozen=True)
+class Delivery:
+    delivered: bool
+    cause: str | None          # None | "out_of_range" | "loss"
+    delay_ms: float
+
+
+class LinkModel:
+    """Decides delivery of one radio packet from ``src`` to ``dst``."""
+
+    def __init__(self, cfg: NetworkConfig, seed: int, positions: dict[int, np.ndarray]) -> None:
+        self.cfg = cfg
+        self.seed = seed
+        self.positions = positions
+
+    def deliver(self, src: int, dst: int, phase: int, n_bytes: int) -> Delivery:
+        delay = self.cfg.latency_ms + air_time_ms(n_bytes, self.cfg.bitrate_bps)
+        if np.linalg.norm(self.positions[src] - self.positions[dst]) > self.cfg.comm_range_m:
+            return Delivery(False, "out_of_range", delay)
+        if self.cfg.loss > 0 and uniform_for(self.seed, "loss", phase, src, dst) < self.cfg.loss:
+            return Delivery(False, "loss", delay)
+        return Delivery(True, None, delay)

@@ -1,0 +1,152 @@
+"""Locating Then Informing (section IV-B): how one node places itself from its neighbours.
+
+The order follows DESIGN.md ("LTI order matters"): a common-view edge to an initialised
+neighbour fixes the whole pose (eq. 10, corrected: R_j = R_i R_ij, t_j = t_i + d R_i t_ij);
+otherwise a detection in either direction plus the range fixes the position up to the
+node's yaw, and the yaw comes from a 1-D search over every constraint to initialised
+neighbours (ranges and detections both ways), with roll and pitch level in UAV 1's frame.
+The paper's rule applies: a node initialises only with a range and at least one visual
+link to an initialised neighbour; otherwise it waits (delayed initialisation).
+Trilateration from four or more ranges is a last resort used only when LTI has ended.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from uavrel.camera import Camera
+from uavrel.graph.measurements import CommonView, Detection, Range
+from uavrel.lie import Pose, rot_z, ypr_from_R
+
+_YAW_GRID = np.radians(np.arange(0.0, 360.0, 2.0))
+
+
+@dataclass(frozen=True)
+class InitContext:
+    """What a node knows when it tries to initialise."""
+
+    me: int
+    poses: dict[int, Pose]                  # initialised neighbours heard from
+    ranges: dict[int, Range]                # my ranges, by the other end
+    my_detections: dict[int, Detection]     # what I detected, by target
+    their_detections: dict[int, Detection]  # who detected me, by detector
+    common_views: dict[int, CommonView]     # verified edges with neighbours, by the other end
+    camera: Camera
+
+
+@dataclass(frozen=True)
+class InitResult:
+    pose: Pose
+    method: str      # "common_view" | "seen_by" | "sees" | "trilateration"
+    helper: int      # the neighbour the position came from (or -1)
+
+
+def _from_common_view(ctx: InitContext, j: int, e: CommonView) -> Pose:
+    Tj = ctx.poses[j]
+    if e.i == ctx.me:        # e: R_me^T R_j, t_j - t_me = d R_me t_dir
+        R = Tj.R @ e.R_ij.T
+        return Pose(R, Tj.t - e.d_m * (R @ e.t_dir_ij))
+    R = Tj.R @ e.R_ij        # e.i == j: R_j^T R_me, t_me - t_j = d R_j t_dir
+    return Pose(R, Tj.t + e.d_m * (Tj.R @ e.t_dir_ij))
+
+
+def _camera_ray_point(camera: Camera, T: Pose, u_px: tuple[float, float], d_m: float) -> np.ndarray:
+    """World point on the camera ray of pixel u whose distance from the body centre is d."""
+    ray_c = np.array([(u_px[0] - camera.cx) / camera.fx, (u_px[1] - camera.cy) / camera.fy, 1.0])
+    a = camera.T_bc.R @ (ray_c / np.linalg.norm(ray_c))
+    k = camera.T_bc.t
+    ak = float(a @ k)
+    s = -ak + np.sqrt(max(ak * ak - float(k @ k) + d_m * d_m, 0.0))
+    return T.R @ (s * a + k) + T.t
+
+
+def _cost(ctx: InitContext, R: np.ndarray, t: np.ndarray) -> float:
+    """Whitened squared error of every constraint to initialised neighbours."""
+    c = 0.0
+    me = Pose(R, t)
+    for k, r in ctx.ranges.items():
+        if k in ctx.poses:
+            c += ((np.linalg.norm(t - ctx.poses[k].t) - r.d_m) / r.sigma_m) ** 2
+    for k, det in ctx.my_detections.items():
+        if k in ctx.poses:
+            c += _reproj(ctx.camera, me, ctx.poses[k].t, det)
+    for k, det in ctx.their_detections.items():
+        if k in ctx.poses:
+            c += _reproj(ctx.camera, ctx.poses[k], t, det)
+    return c
+
+
+def _reproj(camera: Camera, T_obs: Pose, p: np.ndarray, det: Detection) -> float:
+    p_c = camera.world_to_camera(T_obs, p)
+    if p_c[2] < 0.5:
+        return 1e6
+    uv = camera.project(p_c)[0]
+    return float(np.sum(((uv - np.asarray(det.u_px)) / det.sigma_px) ** 2))
+
+
+def _best_yaw(ctx: InitContext, position_of_yaw) -> Pose:
+    best: tuple[float, Pose] | None = None
+    for yaw in _YAW_GRID:
+        R = rot_z(yaw)
+        t = position_of_yaw(R)
+        c = _cost(ctx, R, t)
+        if best is None or c < best[0]:
+            best = (c, Pose(R, t))
+    assert best is not None
+    # refine around the grid minimum
+    y0 = ypr_from_R(best[1].R)[0]
+    for yaw in y0 + np.radians(np.linspace(-2.0, 2.0, 41)):
+        R = rot_z(yaw)
+        t = position_of_yaw(R)
+        c = _cost(ctx, R, t)
+        if c < best[0]:
+            best = (c, Pose(R, t))
+    return best[1]
+
+
+def try_initialise(ctx: InitContext, order: list[int]) -> InitResult | None:
+    """Place the node from the initialised neighbours in ``order`` (arrival order), or None (wait)."""
+    for j in order:
+        e = ctx.common_views.get(j)
+        if e is not None and j in ctx.ranges:
+            return InitResult(_from_common_view(ctx, j, e), "common_view", j)
+    for j in order:
+        det, r = ctx.their_detections.get(j), ctx.ranges.get(j)
+        if det is not None and r is not None:
+            t = _camera_ray_point(ctx.camera, ctx.poses[j], det.u_px, r.d_m)
+            return InitResult(_best_yaw(ctx, lambda R, t=t: t), "seen_by", j)
+    for j in order:
+        det, r = ctx.my_detections.get(j), ctx.ranges.get(j)
+        if det is not None and r is not None:
+            tj = ctx.poses[j].t
+
+            def pos(R: np.ndarray, det: Detection = det, r: Range = r, tj: np.ndarray = tj) -> np.ndarray:
+                # t_j = p(R, t_me) solved for t_me: t_me = t_j - (point of the ray in a frame at the origin)
+                return tj - _camera_ray_point(ctx.camera, Pose(R, np.zeros(3)), det.u_px, r.d_m)
+
+            return InitResult(_best_yaw(ctx, pos), "sees", j)
+    return None
+
+
+def trilaterate(ctx: InitContext) -> InitResult | None:
+    """Last resort after LTI: position from >= 4 ranges (Gauss-Newton), yaw from the 1-D search."""
+    anchors = [(ctx.poses[k].t, r.d_m) for k, r in ctx.ranges.items() if k in ctx.poses]
+    if len(anchors) < 4:
+        return None
+    P = np.array([a for a, _ in anchors])
+    d = np.array([b for _, b in anchors])
+    best = None
+    for z_off in (-20.0, 20.0):        # both sides of a flat anchor set (mirror ambiguity)
+        x = P.mean(axis=0) + np.array([0.0, 0.0, z_off])
+        for _ in range(30):
+            diff = x - P
+            n = np.maximum(np.linalg.norm(diff, axis=1), 1e-9)
+            J = diff / n[:, None]
+            x = x - np.linalg.lstsq(J, n - d, rcond=None)[0]
+        res = float(np.sum((np.linalg.norm(x - P, axis=1) - d) ** 2))
+        if best is None or res < best[0]:
+            best = (res, x)
+    assert best is not None
+    return InitResult(_best_yaw(ctx, lambda R, t=best[1]: t), "trilateration", -1)

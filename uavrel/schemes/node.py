@@ -1,0 +1,261 @@
+"""One UAV's estimator as pure step functions, shared by both executors.
+
+A run is a sequence of phases announced by the planner (:mod:`uavrel.schemes.schedule`).
+In every phase each node is called twice:
+
+* :meth:`Node.begin_phase` -- if the node is active it computes (an iteration step) and
+  returns the radio message to transmit in its TDMA slot (Init_cmd or StateRefresh_cmd);
+* :meth:`Node.end_phase` -- it absorbs the messages the link layer delivered to it in
+  this phase (sorted by sender id, so the order never depends on the transport) and
+  returns a :class:`PhaseReport` for the planner.
+
+The in-process executor calls these in a loop; the swarm agent calls the same methods
+between Zenoh messages. Nothing here touches processes, sockets or clocks other than
+the injected CPU clock.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from uavrel.camera import Camera
+from uavrel.clock import CpuClock, cpu_time_s
+from uavrel.graph.localgraph import LocalGraph, Model, build_local_graph, observation_neighbours
+from uavrel.graph.measurements import CommonView, Detection, MeasurementSet, PosePrior, Range
+from uavrel.graph.problem import Problem, compile_problem
+from uavrel.graph.solver import LMParams, solve
+from uavrel.lie import Pose
+from uavrel.schemes.lti import InitContext, try_initialise, trilaterate
+from uavrel.schemes.messages import InitCmd, Message, StateRefresh
+from uavrel.sensors.frontend import Features
+
+#: (i, feat_i, j, feat_j, d_ij) -> the verified common-view edge or None.
+CommonViewFn = Callable[[int, Features | None, int, Features | None, float | None], CommonView | None]
+
+
+@dataclass(frozen=True)
+class Phase:
+    """One phase of the run, as the planner (scheduler) announces it."""
+
+    index: int
+    kind: str                      # "lti" | "iterate"
+    active: tuple[int, ...]
+    slots: dict[int, int] = field(default_factory=dict)
+
+    @property
+    def n_slots(self) -> int:
+        return (max(self.slots.values()) + 1) if self.slots else 0
+
+
+@dataclass(frozen=True)
+class PhaseReport:
+    uav: int
+    phase: int
+    begin_s: float                 # CPU time of the phase's computation (before transmitting)
+    end_s: float                   # CPU time spent absorbing the delivered messages
+    sent_bytes: int                # size of the radio message it sent (0 if none)
+    initialised: bool
+    pending_init: bool             # initialised but Init_cmd not yet sent
+    layer: int | None
+    stopped: bool
+    iteration: int
+    cost: float | None
+
+
+@dataclass(frozen=True)
+class NodeConfig:
+    model: Model = "pbm"
+    root: int = 1
+    max_rounds: int = 60
+    stop_rel_tol: float = 1e-3
+    min_rounds: int = 2
+    prior_sigma_rot_rad: float = 0.17
+    prior_sigma_t_m: float = 1.0
+    lm: LMParams = LMParams()
+    robust: str | None = None
+
+
+class Node:
+    """The estimator state of one UAV."""
+
+    def __init__(self, uav: int, ranges: list[Range], detections: list[Detection], features: Features | None,
+                 camera: Camera, cfg: NodeConfig, cv_fn: CommonViewFn, cpu: CpuClock = cpu_time_s) -> None:
+        self.uav = uav
+        self.cfg = cfg
+        self.camera = camera
+        self.features = features
+        self.cv_fn = cv_fn
+        self.cpu = cpu
+        self.ranges: dict[int, Range] = {(r.j if r.i == uav else r.i): r for r in ranges}
+        self.my_detections: dict[int, Detection] = {d.j: d for d in detections}
+        self.known = MeasurementSet(list(ranges), list(detections), [])
+        self._known_keys: set[tuple] = {("r", r.i, r.j) for r in ranges} | {("d", d.i, d.j) for d in detections}
+        self.is_root = uav == cfg.root
+        self.pose: Pose | None = Pose.identity() if self.is_root else None
+        self.layer: int | None = 1 if self.is_root else None
+        self.init_method: str | None = "root" if self.is_root else None
+        self.init_sent = False
+        self.heard: dict[int, InitCmd] = {}
+        self.heard_order: list[int] = []
+        self.nb_states: dict[int, Pose] = {}
+        self.common_views: dict[int, CommonView] = {}
+        self.iteration = 0
+        self.cost: float | None = None
+        self.stopped = self.is_root       # the root's state is fixed: it never iterates
+        self.graph: LocalGraph | None = None
+        self._compiled = None
+        self._last_compute_s = 0.0
+        self._sent_bytes = 0
+
+    # ------------------------------------------------------------------ LTI
+    @property
+    def initialised(self) -> bool:
+        return self.pose is not None
+
+    def init_message(self) -> InitCmd:
+        assert self.pose is not None and self.layer is not None
+        own_ranges = tuple(sorted(self.ranges.values(), key=lambda r: (r.i, r.j)))
+        own_dets = tuple(self.my_detections[k] for k in sorted(self.my_detections))
+        return InitCmd(self.uav, self.pose, self.layer, own_ranges, own_dets, self.features)
+
+    def _absorb_init(self, msg: InitCmd) -> None:
+        j = msg.src
+        if j in self.heard or j == self.uav:
+            return
+        self.heard[j] = msg
+        self.heard_order.append(j)
+        self.nb_states[j] = msg.pose
+        if not self.is_root and (self.layer is None or msg.layer + 1 < self.layer):
+            self.layer = msg.layer + 1      # hop count: one more than the smallest layer heard
+        for r in msg.ranges:
+            self._add(("r", r.i, r.j), r, self.known.ranges)
+        for d in msg.detections:
+            self._add(("d", d.i, d.j), d, self.known.detections)
+        e = self.cv_fn(self.uav, self.features, j, msg.features, self._range_between(self.uav, j))
+        if e is not None:
+            self.common_views[j] = e
+        if not self.initialised:
+            self._try_init(final=False)
+
+    def _add(self, key: tuple, m, lst: list) -> None:
+        if key not in self._known_keys:
+            self._known_keys.add(key)
+            lst.append(m)
+
+    def _range_between(self, a: int, b: int) -> float | None:
+        lo, hi = min(a, b), max(a, b)
+        for r in self.known.ranges:
+            if r.i == lo and r.j == hi:
+                return r.d_m
+        return None
+
+    def _context(self) -> InitContext:
+        their = {}
+        for j, msg in self.heard.items():
+            for d in msg.detections:
+                if d.j == self.uav:
+                    their[j] = d
+        return InitContext(self.uav, dict(self.nb_states), self.ranges, self.my_detections, their,
+                           self.common_views, self.camera)
+
+    def _try_init(self, final: bool) -> None:
+        ctx = self._context()
+        res = try_initialise(ctx, self.heard_order)
+        if res is None and final:
+            res = trilaterate(ctx)
+        if res is not None:
+            self.pose = res.pose
+            self.init_method = res.method
+
+    # ------------------------------------------------------------ iteration
+    def _finalise_graph(self) -> None:
+        """Build the local graph once LTI has ended (all Init_cmds that will come have come)."""
+        if self.graph is not None:
+            return
+        if not self.initialised:
+            self._try_init(final=True)
+        cands = set(self.heard)
+        # common-view edges among neighbours (PBM): this node holds both feature sets
+        if self.cfg.model == "pbm":
+            nb = sorted(cands)
+            for x, a in enumerate(nb):
+                for b in nb[x + 1:]:
+                    d = self._range_between(a, b)
+                    if d is None:
+                        continue
+                    e = self.cv_fn(a, self.heard[a].features, b, self.heard[b].features, d)
+                    if e is not None:
+                        self._add(("c", e.i, e.j), e, self.known.common_views)
+        for e in self.common_views.values():
+            self._add(("c", e.i, e.j), e, self.known.common_views)
+        neighbours = observation_neighbours(self.uav, self.known, cands)
+        self.graph = build_local_graph(self.uav, self.cfg.model, neighbours, self.known, self.cfg.root)
+        if self.graph.free and self.initialised:
+            self._compiled = compile_problem(Problem(
+                free=self.graph.free, fixed=self.graph.fixed, measurements=self.graph.measurements,
+                camera=self.camera, prior_ids=self.graph.prior_ids, robust=self.cfg.robust,
+            ))
+        else:
+            self.stopped = True
+
+    def iterate(self) -> StateRefresh | None:
+        """One local solve (eq. 11/12/13 are this step under different schedules)."""
+        self._finalise_graph()
+        if self.stopped or self._compiled is None or self.pose is None:
+            return None
+        g = self.graph
+        assert g is not None
+        states = {j: self.nb_states[j] for j in g.neighbours}
+        states[self.uav] = self.pose
+        if self.cfg.root in g.fixed and self.cfg.root not in states:
+            states[self.cfg.root] = Pose.identity()
+        priors = [PosePrior(j, self.nb_states[j], self.cfg.prior_sigma_rot_rad, self.cfg.prior_sigma_t_m)
+                  for j in g.prior_ids]
+        res = solve(self._compiled, states, priors, self.cfg.lm)
+        self.pose = res.states[self.uav]
+        prev, self.cost = self.cost, res.cost
+        self.iteration += 1
+        if prev is not None and self.iteration >= self.cfg.min_rounds:
+            if abs(prev - res.cost) <= self.cfg.stop_rel_tol * max(res.cost, 1e-12):
+                self.stopped = True
+        if self.iteration >= self.cfg.max_rounds:
+            self.stopped = True
+        return StateRefresh(self.uav, self.iteration, self.pose)
+
+    # ---------------------------------------------------------------- phases
+    def begin_phase(self, phase: Phase) -> Message | None:
+        """Compute if active; return the message to transmit in this node's slot."""
+        t0 = self.cpu()
+        msg: Message | None = None
+        if self.uav in phase.active:
+            if phase.kind == "lti":
+                if self.initialised and not self.init_sent:
+                    msg = self.init_message()
+                    self.init_sent = True
+            else:
+                msg = self.iterate()
+        elif phase.kind == "iterate":
+            self._finalise_graph()
+        self._last_compute_s = self.cpu() - t0
+        return msg
+
+    def note_sent(self, n_bytes: int) -> None:
+        """The executor tells the node how many bytes its message took on the wire."""
+        self._sent_bytes = n_bytes
+
+    def end_phase(self, phase: Phase, inbox: list[Message]) -> PhaseReport:
+        """Absorb delivered messages (sorted by sender) and report."""
+        t0 = self.cpu()
+        for msg in sorted(inbox, key=lambda m: m.src):
+            if isinstance(msg, InitCmd):
+                self._absorb_init(msg)
+            elif isinstance(msg, StateRefresh) and msg.src in self.nb_states:
+                self.nb_states[msg.src] = msg.pose
+        end_s = self.cpu() - t0
+        sent, self._sent_bytes = self._sent_bytes, 0
+        begin_s, self._last_compute_s = self._last_compute_s, 0.0
+        return PhaseReport(
+            self.uav, phase.index, begin_s, end_s, sent, self.initialised, self.initialised and not self.init_sent,
+            self.layer, self.stopped, self.iteration, self.cost,
+        )

@@ -1,0 +1,124 @@
+"""The planner: which nodes are active in each phase, their TDMA slots, and the virtual clock.
+
+The scheduler process of the swarm runs exactly this object; the in-process executor
+runs it too, which is what makes the two executors agree.
+
+* LTI phases: every node that is initialised and has not yet sent its Init_cmd transmits;
+  LTI ends when no such node remains.
+* Iteration phases, by scheme (DESIGN.md "TDMA and RIPPLE parity"):
+  sequential -- one node at a time, by id; parallel -- every node;
+  RIPPLE -- phase k activates the layers L <= k with L = k (mod 2): {1}, {2}, {1,3}, ...
+  Stopped nodes are skipped; the run ends when every initialised node has stopped.
+* Virtual time of a phase = the slowest active node's compute + n_slots x slot length
+  (air time of the largest message + latency + guard) + the slowest receiver's processing.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+from uavrel.net.link import air_time_ms
+from uavrel.net.tdma import assign_slots
+from uavrel.scenario import NetworkConfig
+from uavrel.schemes.node import Phase, PhaseReport
+
+
+def ripple_layers(k: int, max_layer: int) -> set[int]:
+    """Active layers of RIPPLE phase k (1-based)."""
+    return {L for L in range(1, min(k, max_layer) + 1) if (k - L) % 2 == 0}
+
+
+class Planner:
+    """Phase sequence, TDMA slots and virtual time for one run."""
+
+    SCHEMES = ("sequential", "parallel", "ripple")
+
+    def __init__(self, scheme: str, ids: list[int], comm: Mapping[int, set[int]], net: NetworkConfig,
+                 compute_scale: float = 1.0, max_rounds: int = 60) -> None:
+        if scheme not in self.SCHEMES:
+            raise ValueError(f"unknown scheme {scheme!r}; expected one of {', '.join(self.SCHEMES)}")
+        self.scheme = scheme
+        self.ids = sorted(ids)
+        self.comm = comm
+        self.net = net
+        self.compute_scale = compute_scale
+        self.max_rounds = max_rounds
+        self.reports: dict[int, PhaseReport] = {}
+        self.phase_index = 0
+        self.iter_phase = 0
+        self.seq_last = 0
+        self.in_lti = True
+        self.virtual_ms = 0.0
+        self.lti_virtual_ms = 0.0
+        self.dead: set[int] = set()
+        self.phases: list[dict] = []
+
+    # --------------------------------------------------------------- status
+    def _alive(self) -> list[int]:
+        return [i for i in self.ids if i not in self.dead]
+
+    def layers(self) -> dict[int, int]:
+        return {i: r.layer for i, r in self.reports.items() if r.layer is not None}
+
+    def running(self) -> list[int]:
+        """Initialised nodes that have not stopped."""
+        return [i for i in self._alive() if i in self.reports and self.reports[i].initialised
+                and not self.reports[i].stopped]
+
+    def drop(self, uav: int) -> None:
+        """A node died: it leaves the schedule; the others go on."""
+        self.dead.add(uav)
+
+    # --------------------------------------------------------------- phases
+    def next_phase(self) -> Phase | None:
+        if self.in_lti:
+            if not self.reports:
+                active = [i for i in self._alive() if i == 1] or []
+            else:
+                active = [i for i in self._alive() if i in self.reports and self.reports[i].pending_init]
+            if active:
+                return self._make("lti", active)
+            self.in_lti = False
+            self.lti_virtual_ms = self.virtual_ms
+        return self._next_iteration()
+
+    def _next_iteration(self) -> Phase | None:
+        limit = 2 * self.max_rounds + max(self.layers().values(), default=1) + 2
+        while True:
+            running = self.running()
+            if not running or self.iter_phase >= limit * (len(self.ids) if self.scheme == "sequential" else 1):
+                return None
+            self.iter_phase += 1
+            if self.scheme == "parallel":
+                active = running
+            elif self.scheme == "sequential":
+                later = [i for i in running if i > self.seq_last]
+                active = [later[0] if later else running[0]]
+                self.seq_last = active[0]
+            else:
+                layers = self.layers()
+                on = ripple_layers(self.iter_phase, max(layers.values(), default=1))
+                active = [i for i in running if layers.get(i) in on]
+            if active:
+                return self._make("iterate", active)
+
+    def _make(self, kind: str, active: list[int]) -> Phase:
+        self.phase_index += 1
+        return Phase(self.phase_index, kind, tuple(active), assign_slots(active, self.comm))
+
+    def on_reports(self, phase: Phase, reports: Mapping[int, PhaseReport]) -> float:
+        """Record the phase's reports; advance and return the phase's virtual duration (ms)."""
+        for i, r in reports.items():
+            self.reports[i] = r
+        act = [reports[i] for i in phase.active if i in reports]
+        compute_ms = max((r.begin_s for r in act), default=0.0) * 1e3 * self.compute_scale
+        recv_ms = max((r.end_s for r in reports.values()), default=0.0) * 1e3 * self.compute_scale
+        max_bytes = max((r.sent_bytes for r in act), default=0)
+        slot_ms = air_time_ms(max_bytes, self.net.bitrate_bps) + self.net.latency_ms + self.net.guard_ms
+        sent = [r for r in act if r.sent_bytes > 0]
+        dur = compute_ms + (phase.n_slots * slot_ms if sent else 0.0) + recv_ms
+        self.virtual_ms += dur
+        self.phases.append({"phase": phase.index, "kind": phase.kind, "active": len(phase.active),
+                            "slots": phase.n_slots, "slot_ms": slot_ms, "duration_ms": dur,
+                            "virtual_ms": self.virtual_ms})
+        return dur
