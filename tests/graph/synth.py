@@ -71,14 +71,16 @@ def perturb(rng: np.random.Generator, poses: dict[int, Pose], ids, rot_rad: floa
     return out
 
 
-def scene(seed: int, n: int = 6, n_cv: int = 5, n_seen: int = 4, noise: bool = True):
-    """(truth, measurements): n UAVs, a few forced detections, ``n_cv`` common-view pairs."""
+def scene(seed: int, n: int = 6, n_cv: int = 5, n_seen: int = 4, noise: bool = True, cv_chain: bool = False):
+    """(truth, measurements): n UAVs, a few forced detections, ``n_cv`` random common-view pairs
+    (plus the chain 1-2, 2-3, ... if ``cv_chain``, which makes every pose observable)."""
     rng = np.random.default_rng(seed)
     truth = random_poses(rng, n)
     for _ in range(n_seen):
         i, j = rng.choice(np.arange(1, n + 1), 2, replace=False)
         point_at(rng, truth, int(i), int(j), rng.uniform(5, 25))
-    pairs = set()
+    pairs = {(i, i + 1) for i in range(1, n)} if cv_chain else set()
+    n_cv += len(pairs)
     while len(pairs) < min(n_cv, n * (n - 1) // 2):
         i, j = rng.choice(np.arange(1, n + 1), 2, replace=False)
         pairs.add((int(i), int(j)))

@@ -27,7 +27,7 @@ from uavrel.graph.measurements import MeasurementSet, PosePrior
 from uavrel.lie import Pose
 
 #: Largest number of degrees of freedom solved with dense linear algebra (see tools/bench_solver.py).
-DENSE_MAX_DOF = 900
+DENSE_MAX_DOF = 300
 
 ROBUST_LOSSES = (None, "huber", "cauchy")
 RELATIVE_POSE_COSTS = ("geodesic", "chordal")
