@@ -1,0 +1,68 @@
+"""What every swarm process does at its edges: signals, parent watch, logging, exit codes."""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import sys
+import threading
+from pathlib import Path
+
+# exit codes shared by the agent, the scheduler and the launcher
+EXIT_OK = 0
+EXIT_NOT_CONVERGED = 1
+EXIT_USAGE = 2
+EXIT_FAILURE = 3
+EXIT_DROPPED = 4
+EXIT_INTERRUPTED = 130
+
+
+class StopFlag:
+    """Set by SIGINT / SIGTERM (or by the code); the main loop checks it between events."""
+
+    def __init__(self) -> None:
+        self.event = threading.Event()
+        self.signal: str | None = None
+
+    def install(self) -> "StopFlag":
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, self._handler)
+        return self
+
+    def _handler(self, signum: int, _frame: object) -> None:
+        self.signal = signal.Signals(signum).name
+        self.event.set()
+
+    def set(self) -> None:
+        self.event.set()
+
+    def __bool__(self) -> bool:
+        return self.event.is_set()
+
+
+class ParentWatch:
+    """True once the process that started us is gone (we were re-parented): no orphans."""
+
+    def __init__(self, enabled: bool = True) -> None:
+        self.ppid = os.getppid()
+        self.enabled = enabled and self.ppid != 1
+
+    def orphaned(self) -> bool:
+        return self.enabled and os.getppid() != self.ppid
+
+
+def setup_logging(level: str, log_file: Path | None = None) -> None:
+    """Process entry points configure logging (library code never does)."""
+    handlers: list[logging.Handler] = [logging.StreamHandler(sys.stderr)]
+    if log_file is not None:
+        Path(log_file).parent.mkdir(parents=True, exist_ok=True)
+        handlers = [logging.FileHandler(log_file)]
+    logging.basicConfig(level=getattr(logging, level.upper(), logging.INFO), handlers=handlers,
+                        format="%(asctime)s %(process)d %(name)s %(levelname)s %(message)s")
+
+
+def pin_blas_threads() -> None:
+    """One BLAS thread per process: 100 UAVs share 2 cores, and results stay bit-stable."""
+    for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(k, "1")

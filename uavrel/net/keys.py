@@ -1,0 +1,116 @@
+"""Key expressions of one run, built in one place (DESIGN.md "Radio plane and control plane").
+
+Every key starts with ``uavrel/<run>/`` so two swarms on one host never see each other's
+traffic. A UAV id gives its radio keys, its control keys and its liveliness token here,
+and its process name and trace file in :mod:`uavrel.trace`, so logs, traces and dumps
+read the same.
+
+::
+
+    uavrel/<run>/radio/<src>/init        Init_cmd             (radio plane)
+    uavrel/<run>/radio/<src>/state       StateRefresh_cmd     (radio plane)
+    uavrel/<run>/ctrl/sched/cmd          phase / grant / close / stop (scheduler -> all)
+    uavrel/<run>/ctrl/sched/register     queryable: register, ready (uav -> scheduler)
+    uavrel/<run>/ctrl/uav/<id>/begun     "computed, will / will not transmit"
+    uavrel/<run>/ctrl/uav/<id>/report    PhaseReport of a phase
+    uavrel/<run>/alive/<id>              liveliness token ("sched" for the scheduler)
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+ROOT = "uavrel"
+RADIO_KINDS = ("init", "state")
+_RUN_RE = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
+
+
+class KeyspaceError(ValueError):
+    """A run id or key that cannot be used in the key space."""
+
+
+def check_run_id(run: str) -> str:
+    """A run id is one key chunk: letters, digits, ``_ . -``; no wildcards or slashes."""
+    if not _RUN_RE.match(run):
+        raise KeyspaceError(f"run id {run!r}: use 1-64 characters from A-Z a-z 0-9 _ . -")
+    return run
+
+
+@dataclass(frozen=True)
+class Keys:
+    """All key expressions of run ``run``."""
+
+    run: str
+
+    def __post_init__(self) -> None:
+        check_run_id(self.run)
+
+    @property
+    def base(self) -> str:
+        return f"{ROOT}/{self.run}"
+
+    # radio plane
+    def radio(self, src: int, kind: str) -> str:
+        if kind not in RADIO_KINDS:
+            raise KeyspaceError(f"unknown radio kind {kind!r}")
+        return f"{self.base}/radio/{int(src)}/{kind}"
+
+    @property
+    def radio_all(self) -> str:
+        return f"{self.base}/radio/**"
+
+    # control plane
+    @property
+    def sched_cmd(self) -> str:
+        return f"{self.base}/ctrl/sched/cmd"
+
+    @property
+    def sched_register(self) -> str:
+        return f"{self.base}/ctrl/sched/register"
+
+    def uav_ctrl(self, uav: int, what: str) -> str:
+        return f"{self.base}/ctrl/uav/{int(uav)}/{what}"
+
+    @property
+    def uav_ctrl_all(self) -> str:
+        return f"{self.base}/ctrl/uav/**"
+
+    # liveliness
+    def alive(self, who: int | str) -> str:
+        return f"{self.base}/alive/{who}"
+
+    @property
+    def alive_all(self) -> str:
+        return f"{self.base}/alive/*"
+
+    @property
+    def everything(self) -> str:
+        return f"{self.base}/**"
+
+    # parsing
+    def parse_radio(self, key: str) -> tuple[int, str] | None:
+        """``(src, kind)`` of a radio key of this run, or None for anything else."""
+        prefix = f"{self.base}/radio/"
+        if not key.startswith(prefix):
+            return None
+        parts = key[len(prefix):].split("/")
+        if len(parts) != 2 or parts[1] not in RADIO_KINDS or not parts[0].isdigit():
+            return None
+        return int(parts[0]), parts[1]
+
+    def parse_uav_ctrl(self, key: str) -> tuple[int, str] | None:
+        """``(uav, what)`` of a UAV control key of this run, or None."""
+        prefix = f"{self.base}/ctrl/uav/"
+        if not key.startswith(prefix):
+            return None
+        parts = key[len(prefix):].split("/")
+        if len(parts) != 2 or not parts[0].isdigit():
+            return None
+        return int(parts[0]), parts[1]
+
+    def parse_alive(self, key: str) -> str | None:
+        prefix = f"{self.base}/alive/"
+        if not key.startswith(prefix) or "/" in key[len(prefix):]:
+            return None
+        return key[len(prefix):]

@@ -1,0 +1,214 @@
+"""The only module that imports zenoh: session config, open with retry, one inbox per process.
+
+Facts behind the choices are in ``../shared/ZENOH.md``: multicast scouting off, shared
+memory off, explicit endpoints (never the default ``tcp/[::]``), the session closed in
+``close()`` / ``with`` (a process with a callback subscriber otherwise hangs at exit), and
+callbacks that do nothing but hand the sample to one bounded queue, so a slow consumer
+never blocks the session's receive path. Each process runs one loop over
+:meth:`Bus.recv`; everything it hears (samples, liveliness changes, queries) arrives
+there in arrival order with the local wall time of arrival.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import queue
+from dataclasses import dataclass, field
+from typing import Any
+
+import zenoh
+
+from uavrel.clock import sleep_s, wall_time_ns
+
+log = logging.getLogger(__name__)
+
+#: Fold Zenoh's thread pools into one (ZENOH.md section 7): fewer threads per UAV process.
+SMALL_RUNTIME = "(rx:(handover:app),acc:(handover:app),tx:(handover:app),net:(handover:app))"
+
+
+class BusError(RuntimeError):
+    """A Zenoh session could not be opened or used; the message is one line."""
+
+
+@dataclass(frozen=True)
+class BusConfig:
+    """How one process joins the run's Zenoh network."""
+
+    mode: str = "client"                       # "client" | "router" | "peer"
+    listen: tuple[str, ...] = ()
+    connect: tuple[str, ...] = ()
+    lease_ms: int | None = None                # link lease: how fast a frozen process is declared dead
+    adminspace: bool = False                   # routers: needed to read back the real listen locator
+    scouting_delay_ms: int = 100               # a router's open waits this long (default 500)
+    connect_timeout_ms: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("client", "router", "peer"):
+            raise BusError(f"zenoh mode {self.mode!r}: expected client, router or peer")
+        for ep in (*self.listen, *self.connect):
+            if not isinstance(ep, str) or "/" not in ep:
+                raise BusError(f"zenoh endpoint {ep!r}: expected e.g. tcp/127.0.0.1:7447")
+
+
+def make_config(cfg: BusConfig) -> zenoh.Config:
+    c = zenoh.Config()
+    c.insert_json5("mode", json.dumps(cfg.mode))
+    c.insert_json5("listen/endpoints", json.dumps(list(cfg.listen)))
+    c.insert_json5("connect/endpoints", json.dumps(list(cfg.connect)))
+    c.insert_json5("scouting/multicast/enabled", "false")
+    c.insert_json5("transport/shared_memory/enabled", "false")
+    c.insert_json5("scouting/delay", str(int(cfg.scouting_delay_ms)))
+    if cfg.lease_ms:
+        c.insert_json5("transport/link/tx/lease", str(int(cfg.lease_ms)))
+    if cfg.adminspace:
+        c.insert_json5("adminspace/enabled", "true")
+    if cfg.connect_timeout_ms is not None:
+        c.insert_json5("connect/timeout_ms", str(int(cfg.connect_timeout_ms)))
+    # reliable delivery of BLOCK puts under CPU contention (ZENOH.md section 8/10)
+    c.insert_json5("transport/link/tx/queue/congestion_control/drop/wait_before_drop", "20000")
+    return c
+
+
+@dataclass
+class Event:
+    """One thing the process heard."""
+
+    kind: str                 # "sample" | "alive" | "query"
+    key: str
+    payload: bytes = b""
+    alive: bool = True        # for "alive": PUT (True) or DELETE (False)
+    rx_wall_ns: int = 0
+    query: Any = field(default=None, repr=False)
+
+
+class Bus:
+    """One Zenoh session and the declarations of one process, feeding one bounded inbox."""
+
+    def __init__(self, session: zenoh.Session, inbox_size: int = 100_000) -> None:
+        self.session = session
+        self.inbox: queue.Queue[Event] = queue.Queue(maxsize=inbox_size)
+        self.overflow = 0
+        self._entities: list[Any] = []
+        self._publishers: dict[str, Any] = {}
+        self._closed = False
+
+    # --------------------------------------------------------------- feeding the inbox
+    def _push(self, ev: Event) -> None:
+        try:
+            self.inbox.put_nowait(ev)
+        except queue.Full:
+            self.overflow += 1
+
+    def _on_sample(self, s: zenoh.Sample) -> None:
+        if s.kind == zenoh.SampleKind.PUT:
+            self._push(Event("sample", str(s.key_expr), s.payload.to_bytes(), rx_wall_ns=wall_time_ns()))
+
+    def _on_alive(self, s: zenoh.Sample) -> None:
+        self._push(Event("alive", str(s.key_expr), alive=s.kind == zenoh.SampleKind.PUT, rx_wall_ns=wall_time_ns()))
+
+    def _on_query(self, q: zenoh.Query) -> None:
+        payload = q.payload.to_bytes() if q.payload is not None else b""
+        self._push(Event("query", str(q.key_expr), payload, rx_wall_ns=wall_time_ns(), query=q))
+
+    # ------------------------------------------------------------------ declarations
+    def subscribe(self, keyexpr: str) -> None:
+        self._entities.append(self.session.declare_subscriber(keyexpr, self._on_sample))
+
+    def subscribe_liveliness(self, keyexpr: str, history: bool = True) -> None:
+        self._entities.append(self.session.liveliness().declare_subscriber(keyexpr, self._on_alive, history=history))
+
+    def declare_queryable(self, keyexpr: str) -> None:
+        self._entities.append(self.session.declare_queryable(keyexpr, self._on_query))
+
+    def declare_token(self, key: str) -> None:
+        self._entities.append(self.session.liveliness().declare_token(key))
+
+    def alive_now(self, keyexpr: str, timeout_s: float = 1.0) -> list[str]:
+        """Keys of the liveliness tokens that exist now."""
+        return [str(r.ok.key_expr) for r in self.session.liveliness().get(keyexpr, timeout=timeout_s) if r.ok]
+
+    # ------------------------------------------------------------------------ output
+    def put(self, key: str, payload: bytes, block: bool = True, express: bool = True) -> None:
+        """Publish ``payload`` on ``key`` (BLOCK: never silently dropped by a full queue)."""
+        pub = self._publishers.get(key)
+        if pub is None:
+            pub = self.session.declare_publisher(
+                key,
+                encoding=zenoh.Encoding.APPLICATION_OCTET_STREAM.with_schema("msgpack"),
+                congestion_control=zenoh.CongestionControl.BLOCK if block else zenoh.CongestionControl.DROP,
+                express=express,
+            )
+            self._publishers[key] = pub
+        pub.put(payload)
+
+    def query(self, key: str, payload: bytes, timeout_s: float = 2.0) -> list[bytes]:
+        """Ask the queryable(s) on ``key``; the replies' payloads (possibly none)."""
+        out = []
+        for r in self.session.get(key, payload=payload, timeout=timeout_s):
+            if r.ok is not None:
+                out.append(r.ok.payload.to_bytes())
+        return out
+
+    @staticmethod
+    def reply(ev: Event, key: str, payload: bytes) -> None:
+        """Answer a query event on the concrete ``key`` and finish it."""
+        with ev.query as q:
+            q.reply(key, payload)
+
+    def recv(self, timeout_s: float | None) -> Event | None:
+        try:
+            return self.inbox.get(timeout=timeout_s) if timeout_s is None or timeout_s > 0 else self.inbox.get_nowait()
+        except queue.Empty:
+            return None
+
+    # ------------------------------------------------------------------------- admin
+    def locators(self, timeout_s: float = 2.0) -> list[str]:
+        """The endpoints this session really listens on (needs ``adminspace``)."""
+        zid = str(self.session.zid())
+        for rep in self.session.get(f"@/{zid}/**", timeout=timeout_s):
+            if rep.ok is not None and str(rep.ok.key_expr).endswith(("/router", "/peer")):
+                return list(json.loads(rep.ok.payload.to_string())["locators"])
+        return []
+
+    def zid(self) -> str:
+        return str(self.session.zid())
+
+    # --------------------------------------------------------------------- lifecycle
+    def close(self) -> None:
+        """Undeclare everything and close the session; idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        for e in reversed(self._entities):
+            try:
+                e.undeclare()
+            except Exception:  # already gone with a dead link; closing must not fail
+                log.debug("undeclare failed", exc_info=True)
+        for p in self._publishers.values():
+            try:
+                p.undeclare()
+            except Exception:
+                log.debug("publisher undeclare failed", exc_info=True)
+        self.session.close()
+
+    def __enter__(self) -> "Bus":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def open_bus(cfg: BusConfig, attempts: int = 50, retry_s: float = 0.1) -> Bus:
+    """Open a session, retrying while the router is not up yet (a client fails at once)."""
+    zenoh.init_log_from_env_or("error")
+    conf = make_config(cfg)
+    last: Exception | None = None
+    for _ in range(max(1, attempts)):
+        try:
+            return Bus(zenoh.open(conf))
+        except Exception as exc:  # zenoh.ZError; the router may not listen yet
+            last = exc
+            sleep_s(retry_s)
+            conf = make_config(cfg)   # a Config is consumed by open
+    raise BusError(f"cannot open zenoh session ({cfg.mode}, connect={list(cfg.connect)}): {last}")
