@@ -102,8 +102,8 @@ class CommonViewConfig(_Strict):
     front_end: Literal["synthetic", "rendered"] = "synthetic"
     n_features: int = Field(500, ge=10, description="N_c, features per image")
     min_matches: int = Field(15, ge=5, description="an edge needs at least this many inliers (paper: 15)")
-    sigma_rot_deg: float = Field(1.0, gt=0.0)
-    sigma_dir_deg: float = Field(2.0, gt=0.0)
+    sigma_rot_deg: float = Field(0.7, gt=0.0, description="relative rotation noise assumed by the factors")
+    sigma_dir_deg: float = Field(1.0, gt=0.0, description="translation direction noise assumed by the factors")
     synthetic: SyntheticConfig = SyntheticConfig()
     rendered: RenderedConfig = RenderedConfig()
 

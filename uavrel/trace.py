@@ -4,8 +4,9 @@ Each line is written with a single ``write`` of a complete line on an unbuffered
 so a process killed with SIGKILL leaves every line it wrote intact (the kernel holds
 them) and at most nothing of the line it was writing. Readers skip a torn last line.
 
-Names come from here: the scheduler traces to ``trace/sched.jsonl``, UAV ``i`` to
-``trace/uav-<i>.jsonl`` (its log goes to ``logs/uav-<i>.log``).
+Names come from here, and match :mod:`uavrel.rundir` (the reference executor): the
+scheduler traces to ``trace/scheduler.jsonl``, UAV 3 to ``trace/uav-003.jsonl`` (its log
+goes to ``logs/uav-003.log``).
 """
 
 from __future__ import annotations
@@ -20,8 +21,8 @@ from uavrel.clock import wall_time_ns
 
 
 def proc_name(who: int | str) -> str:
-    """Process name of a UAV id (``uav-3``) or a service (``sched``)."""
-    return f"uav-{who}" if isinstance(who, int) else str(who)
+    """Process name of a UAV id (``uav-003``) or a service (``scheduler``)."""
+    return f"uav-{who:03d}" if isinstance(who, int) else str(who)
 
 
 def trace_path(run_dir: Path, who: int | str) -> Path:

@@ -21,6 +21,10 @@ from uavrel.graph.measurements import CommonView, Detection, Range
 from uavrel.lie import Pose, rot_z, ypr_from_R
 
 _YAW_GRID = np.radians(np.arange(0.0, 360.0, 2.0))
+#: Yaws within this whitened cost of the best are plausible (chi-square, 3 sigma in 1-D).
+_AMBIGUITY_CHI2 = 9.0
+#: The yaw counts as determined when every plausible yaw lies within this of the best.
+_MAX_YAW_SPREAD_DEG = 20.0
 
 
 @dataclass(frozen=True)
@@ -41,6 +45,7 @@ class InitResult:
     pose: Pose
     method: str      # "common_view" | "seen_by" | "sees" | "trilateration"
     helper: int      # the neighbour the position came from (or -1)
+    yaw_determined: bool
 
 
 def _from_common_view(ctx: InitContext, j: int, e: CommonView) -> Pose:
@@ -86,48 +91,60 @@ def _reproj(camera: Camera, T_obs: Pose, p: np.ndarray, det: Detection) -> float
     return float(np.sum(((uv - np.asarray(det.u_px)) / det.sigma_px) ** 2))
 
 
-def _best_yaw(ctx: InitContext, position_of_yaw) -> Pose:
-    best: tuple[float, Pose] | None = None
+def _best_yaw(ctx: InitContext, position_of_yaw) -> tuple[Pose, bool]:
+    """Yaw by a 1-D search; also whether the constraints pin it down (one clear minimum)."""
+    costs = []
     for yaw in _YAW_GRID:
         R = rot_z(yaw)
-        t = position_of_yaw(R)
-        c = _cost(ctx, R, t)
-        if best is None or c < best[0]:
-            best = (c, Pose(R, t))
-    assert best is not None
-    # refine around the grid minimum
-    y0 = ypr_from_R(best[1].R)[0]
-    for yaw in y0 + np.radians(np.linspace(-2.0, 2.0, 41)):
-        R = rot_z(yaw)
-        t = position_of_yaw(R)
-        c = _cost(ctx, R, t)
+        costs.append(_cost(ctx, R, position_of_yaw(R)))
+    costs = np.array(costs)
+    k = int(np.argmin(costs))
+    near = _YAW_GRID[costs < costs[k] + _AMBIGUITY_CHI2]
+    spread = np.abs(np.angle(np.exp(1j * (near - _YAW_GRID[k]))))
+    determined = bool(np.max(spread) <= np.radians(_MAX_YAW_SPREAD_DEG))
+    best = (costs[k], _YAW_GRID[k])
+    for yaw in _YAW_GRID[k] + np.radians(np.linspace(-2.0, 2.0, 41)):
+        c = _cost(ctx, rot_z(yaw), position_of_yaw(rot_z(yaw)))
         if c < best[0]:
-            best = (c, Pose(R, t))
-    return best[1]
+            best = (c, yaw)
+    R = rot_z(best[1])
+    return Pose(R, position_of_yaw(R)), determined
 
 
-def try_initialise(ctx: InitContext, order: list[int]) -> InitResult | None:
-    """Place the node from the initialised neighbours in ``order`` (arrival order), or None (wait)."""
+def try_initialise(ctx: InitContext, order: list[int], final: bool = False) -> InitResult | None:
+    """Place the node from the initialised neighbours in ``order``, or None (wait).
+
+    Without a common-view edge the yaw must be pinned by the other constraints; a node whose
+    yaw is still ambiguous waits for a more helpful message (delayed initialisation) unless
+    ``final`` (LTI has otherwise ended), when the best guess is taken.
+    """
     for j in order:
         e = ctx.common_views.get(j)
         if e is not None and j in ctx.ranges:
-            return InitResult(_from_common_view(ctx, j, e), "common_view", j)
+            return InitResult(_from_common_view(ctx, j, e), "common_view", j, True)
+    best: InitResult | None = None
     for j in order:
         det, r = ctx.their_detections.get(j), ctx.ranges.get(j)
         if det is not None and r is not None:
             t = _camera_ray_point(ctx.camera, ctx.poses[j], det.u_px, r.d_m)
-            return InitResult(_best_yaw(ctx, lambda R, t=t: t), "seen_by", j)
+            pose, ok = _best_yaw(ctx, lambda R, t=t: t)
+            if ok:
+                return InitResult(pose, "seen_by", j, True)
+            best = best or InitResult(pose, "seen_by", j, False)
     for j in order:
         det, r = ctx.my_detections.get(j), ctx.ranges.get(j)
         if det is not None and r is not None:
             tj = ctx.poses[j].t
 
             def pos(R: np.ndarray, det: Detection = det, r: Range = r, tj: np.ndarray = tj) -> np.ndarray:
-                # t_j = p(R, t_me) solved for t_me: t_me = t_j - (point of the ray in a frame at the origin)
+                # t_j = R b + t_me, with b the point on the camera ray at range d in the body frame
                 return tj - _camera_ray_point(ctx.camera, Pose(R, np.zeros(3)), det.u_px, r.d_m)
 
-            return InitResult(_best_yaw(ctx, pos), "sees", j)
-    return None
+            pose, ok = _best_yaw(ctx, pos)
+            if ok:
+                return InitResult(pose, "sees", j, True)
+            best = best or InitResult(pose, "sees", j, False)
+    return best if final else None
 
 
 def trilaterate(ctx: InitContext) -> InitResult | None:
@@ -149,4 +166,5 @@ def trilaterate(ctx: InitContext) -> InitResult | None:
         if best is None or res < best[0]:
             best = (res, x)
     assert best is not None
-    return InitResult(_best_yaw(ctx, lambda R, t=best[1]: t), "trilateration", -1)
+    pose, ok = _best_yaw(ctx, lambda R, t=best[1]: t)
+    return InitResult(pose, "trilateration", -1, ok)

@@ -39,7 +39,7 @@ class Phase:
     """One phase of the run, as the planner (scheduler) announces it."""
 
     index: int
-    kind: str                      # "lti" | "iterate"
+    kind: str                      # "lti" | "lti_force" | "iterate"
     active: tuple[int, ...]
     slots: dict[int, int] = field(default_factory=dict)
 
@@ -135,8 +135,6 @@ class Node:
         e = self.cv_fn(self.uav, self.features, j, msg.features, self._range_between(self.uav, j))
         if e is not None:
             self.common_views[j] = e
-        if not self.initialised:
-            self._try_init(final=False)
 
     def _add(self, key: tuple, m, lst: list) -> None:
         if key not in self._known_keys:
@@ -160,13 +158,15 @@ class Node:
                            self.common_views, self.camera)
 
     def _try_init(self, final: bool) -> None:
+        if self.initialised or not self.heard:
+            return
         ctx = self._context()
-        res = try_initialise(ctx, self.heard_order)
+        res = try_initialise(ctx, self.heard_order, final=final)
         if res is None and final:
             res = trilaterate(ctx)
         if res is not None:
             self.pose = res.pose
-            self.init_method = res.method
+            self.init_method = res.method if res.yaw_determined else f"{res.method}-yaw-guess"
 
     # ------------------------------------------------------------ iteration
     def _finalise_graph(self) -> None:
@@ -252,6 +252,8 @@ class Node:
                 self._absorb_init(msg)
             elif isinstance(msg, StateRefresh) and msg.src in self.nb_states:
                 self.nb_states[msg.src] = msg.pose
+        if phase.kind in ("lti", "lti_force"):
+            self._try_init(final=phase.kind == "lti_force")
         end_s = self.cpu() - t0
         sent, self._sent_bytes = self._sent_bytes, 0
         begin_s, self._last_compute_s = self._last_compute_s, 0.0

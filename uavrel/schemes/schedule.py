@@ -3,8 +3,9 @@
 The scheduler process of the swarm runs exactly this object; the in-process executor
 runs it too, which is what makes the two executors agree.
 
-* LTI phases: every node that is initialised and has not yet sent its Init_cmd transmits;
-  LTI ends when no such node remains.
+* LTI phases: every node that is initialised and has not yet sent its Init_cmd transmits.
+  When none remains but some node still waits, one "lti_force" phase (no transmission)
+  lets waiting nodes take their best guess; LTI ends when that changes nothing.
 * Iteration phases, by scheme (DESIGN.md "TDMA and RIPPLE parity"):
   sequential -- one node at a time, by id; parallel -- every node;
   RIPPLE -- phase k activates the layers L <= k with L = k (mod 2): {1}, {2}, {1,3}, ...
@@ -48,6 +49,7 @@ class Planner:
         self.iter_phase = 0
         self.seq_last = 0
         self.in_lti = True
+        self._forced = False
         self.virtual_ms = 0.0
         self.lti_virtual_ms = 0.0
         self.dead: set[int] = set()
@@ -77,7 +79,14 @@ class Planner:
             else:
                 active = [i for i in self._alive() if i in self.reports and self.reports[i].pending_init]
             if active:
+                self._forced = False
                 return self._make("lti", active)
+            stuck = [i for i in self._alive() if i in self.reports and not self.reports[i].initialised]
+            if stuck and not self._forced:
+                # Delayed initialisation found no more helpful message: let waiting nodes take
+                # their best guess (yaw-ambiguous placement or trilateration) and go on informing.
+                self._forced = True
+                return self._make("lti_force", [])
             self.in_lti = False
             self.lti_virtual_ms = self.virtual_ms
         return self._next_iteration()

@@ -1,0 +1,66 @@
+"""Table I calibration: mean NBM and PBM local-graph edges per UAV, by type, over seeds.
+
+    python tools/calibrate_edges.py scenarios/paper-20.yaml [--seeds 1 2 3] [--set KEY=VALUE ...]
+
+Prints one row per seed and the mean, beside the paper's Table I NBM figures and the
+calibration band (each within +-25% of about 4 distance, 2.5-3 detection, 2-2.5 common-view).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import networkx as nx  # noqa: E402
+import numpy as np  # noqa: E402
+
+from uavrel.graph.localgraph import build_local_graph, observation_neighbours  # noqa: E402
+from uavrel.scenario import load_scenario  # noqa: E402
+from uavrel.sensors.suite import SensorSuite  # noqa: E402
+
+#: Table I (NBM) targets and the accepted band (+-25% around the paper's ranges).
+BAND = {"distance": (4.0 * 0.75, 4.0 * 1.25), "detection": (2.5 * 0.75, 3.0 * 1.25),
+        "common_view": (2.0 * 0.75, 2.5 * 1.25)}
+
+
+def edge_means(path: str, seed: int, overrides: list[str]) -> dict:
+    s = load_scenario(path, [*overrides, f"seed={seed}"])
+    suite = SensorSuite(s)
+    ms, _ = suite.all_measurements()
+    comm = suite.world.comm_neighbours()
+    out: dict = {}
+    for model in ("nbm", "pbm"):
+        rows = [build_local_graph(i, model, observation_neighbours(i, ms, comm[i]), ms).edge_counts()
+                for i in suite.world.ids]
+        out[model] = {k: float(np.mean([r[k] for r in rows])) for k in BAND}
+    g = nx.Graph([(i, j) for i in comm for j in comm[i]])
+    out["layers"] = max(nx.single_source_shortest_path_length(g, 1).values()) + 1
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("scenario")
+    ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4])
+    ap.add_argument("--set", dest="overrides", action="append", default=[])
+    a = ap.parse_args()
+    res = [edge_means(a.scenario, sd, a.overrides) for sd in a.seeds]
+    print(f"{a.scenario}: mean edges per UAV (NBM | PBM), distance / detection / common-view")
+    for sd, r in zip(a.seeds, res):
+        n, p = r["nbm"], r["pbm"]
+        print(f"  seed {sd:>3}: NBM {n['distance']:5.2f} {n['detection']:5.2f} {n['common_view']:5.2f} | "
+              f"PBM {p['distance']:5.2f} {p['detection']:5.2f} {p['common_view']:5.2f} | layers {r['layers']}")
+    mean = {m: {k: float(np.mean([r[m][k] for r in res])) for k in BAND} for m in ("nbm", "pbm")}
+    ok = all(BAND[k][0] <= mean["nbm"][k] <= BAND[k][1] for k in BAND)
+    n, p = mean["nbm"], mean["pbm"]
+    print(f"  mean    : NBM {n['distance']:5.2f} {n['detection']:5.2f} {n['common_view']:5.2f} | "
+          f"PBM {p['distance']:5.2f} {p['detection']:5.2f} {p['common_view']:5.2f}")
+    print("  paper NBM (Table I): about 4 / 2.5-3 / 2-2.5;  band: "
+          + ", ".join(f"{k} {lo:.2f}-{hi:.2f}" for k, (lo, hi) in BAND.items())
+          + f"  ->  {'within band' if ok else 'OUTSIDE band'}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,146 @@
+"""The ``uavrel`` command line: thin edges over the library.
+
+Each command parses its input, builds typed objects, calls one library function and maps
+known errors to exit codes: 2 for a user's mistake (bad scenario, bad option, unusable
+output folder), 1 for a run that did not converge, 0 otherwise.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from datetime import datetime
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+# Small dense problems are many times slower with multithreaded BLAS (DESIGN.md); pin it
+# before numpy is imported anywhere below.
+for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+
+from uavrel.scenario import ScenarioError, load_scenario, scenario_to_yaml  # noqa: E402
+
+app = typer.Typer(add_completion=False, no_args_is_help=True,
+                  help="Distributed 6-DOF relative state estimation on an emulated UAV swarm.")
+scenario_app = typer.Typer(no_args_is_help=True, help="Validate and inspect scenario files.")
+app.add_typer(scenario_app, name="scenario")
+
+# --- sub-apps (each group lives in its own module) ---
+
+
+class UserError(Exception):
+    """A mistake of the user's, reported in one line with exit code 2."""
+
+
+SetOpt = Annotated[Optional[list[str]], typer.Option("--set", help="override a scenario field: KEY=VALUE (repeatable)")]
+
+
+def _load(path: Path, seed: int | None, overrides: list[str] | None, extra: list[str] = ()):  # noqa: B006
+    ov = list(overrides or []) + list(extra)
+    if seed is not None:
+        ov.append(f"seed={seed}")
+    return load_scenario(path, ov)
+
+
+@scenario_app.command("validate")
+def scenario_validate(file: Path, set_: SetOpt = None) -> None:
+    """Check a scenario file; print one line and exit 2 if it is not valid."""
+    s = _load(file, None, set_)
+    typer.echo(f"{file}: ok ({s.n_uavs} UAVs, scheme {s.estimation.scheme}, model {s.estimation.model})")
+
+
+@scenario_app.command("show")
+def scenario_show(file: Path, set_: SetOpt = None) -> None:
+    """Print the resolved scenario (defaults filled in, overrides applied)."""
+    typer.echo(scenario_to_yaml(_load(file, None, set_)), nl=False)
+
+
+def _new_run_dir(out: Path | None, name: str) -> Path:
+    if out is None:
+        stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+        out = Path("runs") / f"{name}-{stamp}"
+        k = 1
+        while out.exists():
+            k += 1
+            out = Path("runs") / f"{name}-{stamp}-{k}"
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        raise UserError(f"--out {out}: exists and is not empty; choose a new folder (nothing was overwritten)")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"--out {out}: cannot create ({exc.strerror})") from None
+    return out
+
+
+@app.command("sim")
+def sim(
+    scenario: Annotated[Path, typer.Argument(help="scenario YAML file")],
+    scheme: Annotated[Optional[str], typer.Option(help="sequential | parallel | ripple | centralized")] = None,
+    model: Annotated[Optional[str], typer.Option(help="nbm | pbm")] = None,
+    seed: Annotated[Optional[int], typer.Option(help="override the scenario's seed")] = None,
+    set_: SetOpt = None,
+    out: Annotated[Optional[Path], typer.Option(help="run directory (default: runs/<name>-<time>)")] = None,
+    compare: Annotated[bool, typer.Option("--compare", help="run every scheme and model on the same measurements")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress display")] = False,
+) -> None:
+    """Run the in-process reference executor (all nodes in one process, messages in memory)."""
+    from uavrel.cli_output import print_compare, print_summary, progress_display
+    from uavrel.experiment import Config, Experiment, compare_configs
+
+    extra = []
+    if scheme is not None:
+        extra.append(f"estimation.scheme={scheme}")
+    if model is not None:
+        extra.append(f"estimation.model={model}")
+    s = _load(scenario, seed, set_, extra)
+    configs = compare_configs() if compare else [Config(s.estimation.scheme, s.estimation.model)]
+    name = f"{s.name}-compare" if compare else f"{s.name}-{configs[0].name}"
+    run = _new_run_dir(out, name)
+    results: dict[str, dict] = {}
+    with progress_display(enabled=not quiet) as prog:
+        exp = Experiment(s, progress=prog)
+        for cfg in configs:
+            rec, summ = exp.run(cfg)
+            target = run / cfg.name if compare else run
+            exp.write(target, rec, summ)
+            results[cfg.name] = summ
+    if compare:
+        (run / "compare.json").write_text(json.dumps(results, indent=1))
+        print_compare(results)
+    else:
+        print_summary(results[configs[0].name])
+    typer.echo(f"run directory: {run}")
+    if not compare and not results[configs[0].name]["converged"]:
+        typer.echo("did not converge: some nodes hit the round limit (estimation.max_rounds)", err=True)
+        raise typer.Exit(1)
+
+
+def main() -> None:
+    """Console entry point: user mistakes become one line on stderr and exit code 2."""
+    try:
+        app(standalone_mode=False)
+    except (ScenarioError, UserError) as exc:
+        typer.echo(f"error: {exc}", err=True)
+        sys.exit(2)
+    except typer.Exit as exc:
+        sys.exit(exc.exit_code)
+    except typer.Abort:
+        typer.echo("aborted", err=True)
+        sys.exit(130)
+    except KeyboardInterrupt:
+        typer.echo("interrupted", err=True)
+        sys.exit(130)
+    except Exception as exc:  # click usage errors
+        import click
+
+        if isinstance(exc, click.ClickException):
+            exc.show()
+            sys.exit(exc.exit_code)
+        raise
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,80 @@
+"""Terminal output of the CLI: progress display and results tables (rich)."""
+
+from __future__ import annotations
+
+from contextlib import contextmanager
+
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+console = Console(width=None if Console().is_terminal else 200)
+
+
+@contextmanager
+def progress_display(enabled: bool = True):
+    """Yields a callback(name, info) that shows phase, round, running nodes and virtual time."""
+    if not enabled:
+        yield None
+        return
+    with Progress(TextColumn("[bold]{task.fields[name]:<22}"), BarColumn(), TextColumn("{task.description}"),
+                  TimeElapsedColumn(), console=Console(stderr=True), transient=True) as prog:
+        tasks: dict[str, int] = {}
+
+        def cb(name: str, d: dict) -> None:
+            if name not in tasks:
+                tasks[name] = prog.add_task("", total=d["n"], name=name)
+            done = d["n"] - d["running"] if d["kind"] == "iterate" else 0
+            prog.update(tasks[name], completed=done,
+                        description=f"{d['kind']:<8} phase {d['phase']:>4} round {d['round']:>3} "
+                                    f"running {d['running']:>3}/{d['n']} virtual {d['virtual_ms']:9.1f} ms")
+
+        yield cb
+
+
+def _f(x: float, nd: int = 3) -> str:
+    return "-" if x is None or x != x else f"{x:.{nd}f}"
+
+
+def print_summary(s: dict) -> None:
+    t = Table(title=f"{s['scheme']} {s['model'] if s['scheme'] != 'centralized' else ''} — {s['n_uavs']} UAVs, seed {s['seed']}")
+    t.add_column("figure")
+    t.add_column("value", justify="right")
+    rows = [
+        ("converged", str(s["converged"])), ("rounds", str(s["rounds"])),
+        ("translation RMSE (m), determined nodes", _f(s["rmse_t_m"])),
+        ("rotation RMSE eq.15 (deg)", _f(s["rmse_r_deg"])),
+        ("rotation RMSE geodesic (deg)", _f(s["rmse_r_geodesic_deg"])),
+        ("translation RMSE (m), all nodes", _f(s["rmse_all"]["rmse_t_m"])),
+        ("rotation RMSE (deg), all nodes", _f(s["rmse_all"]["rmse_r_deg"])),
+        ("determined / initialised / all", f"{s['n_determined']} / {s['n_initialised']} / {s['n_uavs']}"),
+        ("virtual time (ms): total / LTI", f"{_f(s['virtual_time_ms'], 1)} / {_f(s['lti_virtual_time_ms'], 1)}"),
+        ("wall time (s)", _f(s["wall_time_s"], 2)),
+        ("packets per UAV: init / iteration", f"{_f(s['packets']['init_per_uav_mean'], 2)} / {_f(s['packets']['iteration_per_uav_mean'], 2)}"),
+        ("bytes per UAV: init / iteration", f"{_f(s['bytes']['init_per_uav_mean'], 0)} / {_f(s['bytes']['iteration_per_uav_mean'], 0)}"),
+        ("NBM/PBM edges per UAV: dist / det / cv", " / ".join(_f(s["edges"][k], 2) for k in ("distance", "detection", "common_view"))),
+        ("layers", str(s["n_layers"])),
+    ]
+    if "distance_to_centralized" in s:
+        d = s["distance_to_centralized"]
+        rows.append(("distance to centralized: t (m) / R (deg)", f"{_f(d['rmse_t_m'], 4)} / {_f(d['rmse_r_deg'], 4)}"))
+    for r in rows:
+        t.add_row(*r)
+    console.print(t)
+
+
+def print_compare(results: dict[str, dict]) -> None:
+    c = results.get("centralized")
+    t = Table(title="schemes and models on identical measurements (RMSE over determined nodes)")
+    for col in ("method", "tE (m)", "RE (deg)", "geo (deg)", "×cent t", "×cent R", "to cent t (m)", "rounds",
+                "virtual (ms)", "iter virt (ms)", "init pk/UAV", "iter pk/UAV", "iter B/UAV", "conv"):
+        t.add_column(col, justify="right" if col != "method" else "left")
+    for name, s in results.items():
+        rt = s["rmse_t_m"] / c["rmse_t_m"] if c else float("nan")
+        rr = s["rmse_r_deg"] / c["rmse_r_deg"] if c else float("nan")
+        dc = s.get("distance_to_centralized", {}).get("rmse_t_m", 0.0)
+        t.add_row(name, _f(s["rmse_t_m"]), _f(s["rmse_r_deg"]), _f(s["rmse_r_geodesic_deg"]), _f(rt, 2), _f(rr, 2),
+                  _f(dc, 3), str(s["rounds"]), _f(s["virtual_time_ms"], 1), _f(s["iteration_virtual_time_ms"], 1),
+                  _f(s["packets"]["init_per_uav_mean"], 2), _f(s["packets"]["iteration_per_uav_mean"], 2),
+                  _f(s["bytes"]["iteration_per_uav_mean"], 0), "yes" if s["converged"] else "no")
+    console.print(t)

@@ -1,0 +1,110 @@
+"""One experiment on one set of measurements: schemes and models side by side.
+
+This is the library call behind ``uavrel sim``: it builds the sensors once, runs LTI
+and the requested schemes on identical measurements, solves the centralized baseline
+for reference (so every distributed summary carries its distance to it), analyses
+observability, and writes one run directory per configuration.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from uavrel.clock import wall_time_s
+from uavrel.graph.problem import compile_problem
+from uavrel.lie import Pose
+from uavrel.observability import Observability, analyse
+from uavrel.rundir import write_inputs, write_summary, write_traces
+from uavrel.scenario import Scenario
+from uavrel.sensors.suite import SensorSuite
+from uavrel.sim import InProcessExecutor, RunRecord, centralized_problem
+from uavrel.summary import build_summary
+
+log = logging.getLogger(__name__)
+
+SCHEMES = ("centralized", "sequential", "parallel", "ripple")
+MODELS = ("nbm", "pbm")
+
+
+@dataclass(frozen=True)
+class Config:
+    scheme: str
+    model: str
+    variant: str | None = None
+
+    @property
+    def name(self) -> str:
+        if self.scheme == "centralized":
+            return "centralized"
+        return "-".join(x for x in (self.scheme, self.model, self.variant) if x)
+
+
+def compare_configs() -> list[Config]:
+    return [Config("centralized", "pbm")] + [Config(s, m) for s in SCHEMES[1:] for m in MODELS]
+
+
+class Experiment:
+    """Runs configurations of one scenario on identical measurements."""
+
+    def __init__(self, scenario: Scenario, progress: Callable[[str, dict], None] | None = None) -> None:
+        self.s = scenario
+        self.suite = SensorSuite(scenario)
+        self.truth = self.suite.world.poses_uav1(0)
+        self.progress = progress
+        self._central: RunRecord | None = None
+        self._obs: Observability | None = None
+
+    def centralized(self) -> RunRecord:
+        if self._central is None:
+            t0 = wall_time_s()
+            ex = InProcessExecutor(self.s, self.suite, scheme="centralized",
+                                   progress=self._cb("centralized"))
+            rec = ex.run()
+            rec.wall_s = wall_time_s() - t0
+            self._central = rec
+            p, _ = centralized_problem(self.s, self.suite, set(rec.states))
+            self._obs = analyse(compile_problem(p), p.free, rec.states)
+        return self._central
+
+    def observability(self) -> Observability:
+        self.centralized()
+        assert self._obs is not None
+        return self._obs
+
+    def _cb(self, name: str):
+        if self.progress is None:
+            return None
+        return lambda d: self.progress(name, d)
+
+    def run(self, cfg: Config) -> tuple[RunRecord, dict]:
+        central = self.centralized()
+        if cfg.scheme == "centralized":
+            rec = central
+        else:
+            t0 = wall_time_s()
+            ex = InProcessExecutor(self.s, self.suite, scheme=cfg.scheme, model=cfg.model,
+                                   progress=self._cb(cfg.name))
+            rec = ex.run()
+            rec.wall_s = wall_time_s() - t0
+        return rec, self.summarise(cfg, rec, central.states)
+
+    def summarise(self, cfg: Config, rec: RunRecord, central: dict[int, Pose] | None, executor: str = "sim") -> dict:
+        obs = self.observability()
+        determined = obs.determined(sorted(rec.states))
+        return build_summary(
+            scheme=cfg.scheme, model=cfg.model, variant=cfg.variant, n_uavs=self.s.n_uavs, seed=self.s.seed,
+            converged=rec.converged, events=rec.events, states=rec.states, lti_states=rec.lti_states,
+            truth=self.truth, determined=determined, edges=rec.edges, virtual_ms=rec.virtual_ms,
+            lti_virtual_ms=rec.lti_virtual_ms, wall_s=rec.wall_s, observability=obs.to_dict(),
+            layers=rec.layers, init_methods=rec.init_methods, stop_reasons=rec.stop_reasons,
+            centralized=None if cfg.scheme == "centralized" else central, executor=executor,
+        )
+
+    def write(self, run: Path, rec: RunRecord, summary: dict) -> None:
+        ms, _ = self.suite.all_measurements(0)
+        write_inputs(run, self.s, [(0, 0.0, self.truth)], ms, self.suite.camera)
+        write_traces(run, rec.events)
+        write_summary(run, summary)

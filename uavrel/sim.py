@@ -1,0 +1,226 @@
+"""The in-process reference executor: every node in one process, messages in memory.
+
+It runs the same :class:`~uavrel.schemes.node.Node` step functions and the same
+:class:`~uavrel.schemes.schedule.Planner` as the swarm runtime, passes every radio
+message through the real codec and the receiver-side link model, and records the same
+trace events, so a run directory from either executor reads the same.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from uavrel.clock import CpuClock, cpu_time_s, wall_time_ns
+from uavrel.graph.measurements import MeasurementSet
+from uavrel.graph.problem import Problem, compile_problem
+from uavrel.graph.solver import LMParams, LMResult, solve
+from uavrel.lie import Pose
+from uavrel.net.codec import decode, encode
+from uavrel.net.link import LinkModel
+from uavrel.scenario import Scenario
+from uavrel.schemes.node import Node, NodeConfig, Phase, PhaseReport
+from uavrel.schemes.schedule import Planner
+from uavrel.sensors.suite import OwnMeasurements, SensorSuite
+
+ProgressFn = Callable[[dict], None]
+
+
+def node_config(s: Scenario) -> NodeConfig:
+    """Node settings from the scenario (PBM priors: prior_sigma_scale x the sensor sigmas)."""
+    e = s.estimation
+    return NodeConfig(
+        model=e.model, root=1, max_rounds=e.max_rounds, stop_rel_tol=e.stop_rel_tol, min_rounds=e.min_rounds,
+        prior_sigma_rot_rad=math.radians(s.sensors.common_view.sigma_rot_deg) * e.prior_sigma_scale,
+        prior_sigma_t_m=s.sensors.uwb.sigma_m * e.prior_sigma_scale,
+        lm=LMParams(max_iterations=e.local_lm_iterations, cost_rel_tol=1e-8, step_tol=1e-9),
+        robust=None if e.robust == "none" else e.robust,
+    )
+
+
+def make_node(s: Scenario, suite: SensorSuite, own: OwnMeasurements, cpu: CpuClock = cpu_time_s,
+              model: str | None = None) -> Node:
+    """The estimator of one UAV, exactly as a swarm agent builds it."""
+    cfg = node_config(s)
+    if model is not None:
+        cfg = NodeConfig(**{**cfg.__dict__, "model": model})
+    return Node(own.uav, own.ranges, own.detections, own.features, suite.camera, cfg, suite.common_view, cpu)
+
+
+@dataclass
+class RunRecord:
+    """Everything a run produced, for the summary and the run directory."""
+
+    scheme: str
+    model: str
+    events: list[dict] = field(default_factory=list)
+    states: dict[int, Pose] = field(default_factory=dict)
+    lti_states: dict[int, Pose] = field(default_factory=dict)
+    layers: dict[int, int] = field(default_factory=dict)
+    init_methods: dict[int, str] = field(default_factory=dict)
+    edges: dict[str, float] = field(default_factory=dict)
+    virtual_ms: float = 0.0
+    lti_virtual_ms: float = 0.0
+    wall_s: float = 0.0
+    converged: bool = False
+    stop_reasons: dict[int, str] = field(default_factory=dict)
+    centralized: LMResult | None = None
+
+
+class InProcessExecutor:
+    """Runs LTI and a scheme's iteration phases for all nodes of a scenario."""
+
+    def __init__(self, scenario: Scenario, suite: SensorSuite | None = None, scheme: str | None = None,
+                 model: str | None = None, progress: ProgressFn | None = None, period: int = 0) -> None:
+        self.s = scenario
+        self.suite = suite or SensorSuite(scenario)
+        self.period = period
+        self.scheme = scheme or scenario.estimation.scheme
+        self.model = model or scenario.estimation.model
+        self.progress = progress
+        world = self.suite.world
+        self.ids = world.ids
+        own = {i: self.suite.own(i, period) for i in self.ids}
+        self.nodes = {i: make_node(scenario, self.suite, own[i], model=self.model) for i in self.ids}
+        self.comm = world.comm_neighbours(period)
+        self.link = LinkModel(scenario.network, scenario.seed, {i: p.t for i, p in world.poses(period).items()})
+        plan_scheme = "parallel" if self.scheme == "centralized" else self.scheme
+        self.planner = Planner(plan_scheme, self.ids, self.comm, scenario.network, scenario.time.compute_scale,
+                               scenario.estimation.max_rounds)
+        self.seq = {i: 0 for i in self.ids}
+        self.record = RunRecord(self.scheme, self.model)
+
+    # ------------------------------------------------------------------
+    def _phase(self, phase: Phase) -> dict[int, PhaseReport]:
+        ev = self.record.events
+        inbox: dict[int, list] = {i: [] for i in self.ids}
+        tv_ms = self.planner.virtual_ms
+        for i in self.ids:
+            msg = self.nodes[i].begin_phase(phase)
+            if msg is None:
+                continue
+            self.seq[i] += 1
+            data = encode(msg, self.seq[i], phase.index, phase.slots.get(i, 0), int(tv_ms * 1e6), wall_time_ns())
+            self.nodes[i].note_sent(len(data))
+            ev.append({"ev": "sent", "uav": i, "type": msg.kind, "seq": self.seq[i], "phase": phase.index,
+                       "bytes": len(data), "tv_ms": tv_ms})
+            for j in self.ids:
+                if j == i:
+                    continue
+                d = self.link.deliver(i, j, phase.index, len(data))
+                if not d.delivered:
+                    if d.cause != "out_of_range":
+                        ev.append({"ev": "drop", "uav": j, "src": i, "type": msg.kind, "seq": self.seq[i],
+                                   "phase": phase.index, "bytes": len(data), "cause": d.cause})
+                    continue
+                inbox[j].append(decode(data).msg)
+                ev.append({"ev": "recv", "uav": j, "src": i, "type": msg.kind, "seq": self.seq[i],
+                           "phase": phase.index, "bytes": len(data), "delay_ms": d.delay_ms})
+        reports = {i: self.nodes[i].end_phase(phase, inbox[i]) for i in self.ids}
+        dur = self.planner.on_reports(phase, reports)
+        ev.append({"ev": "phase", "phase": phase.index, "kind": phase.kind, "active": list(phase.active),
+                   "slots": phase.n_slots, "duration_ms": dur, "virtual_ms": self.planner.virtual_ms})
+        for i, r in reports.items():
+            n = self.nodes[i]
+            if n.pose is not None and (i in phase.active or phase.kind == "lti"):
+                ev.append({"ev": "state", "uav": i, "phase": phase.index, "kind": phase.kind,
+                           "iteration": r.iteration, "cost": r.cost, "begin_ms": r.begin_s * 1e3,
+                           "end_ms": r.end_s * 1e3, "stopped": r.stopped, "layer": r.layer, **n.pose.to_dict()})
+        if self.progress:
+            self.progress({"phase": phase.index, "kind": phase.kind, "virtual_ms": self.planner.virtual_ms,
+                           "running": len(self.planner.running()), "n": len(self.ids),
+                           "round": max((r.iteration for r in reports.values()), default=0)})
+        return reports
+
+    def run_lti(self) -> None:
+        while self.planner.in_lti:
+            phase = self.planner.next_phase()
+            if phase is None or phase.kind not in ("lti", "lti_force"):
+                self._pending = phase
+                break
+            self._phase(phase)
+        else:
+            self._pending = None
+        rec = self.record
+        rec.lti_virtual_ms = self.planner.lti_virtual_ms
+        rec.lti_states = {i: n.pose for i, n in self.nodes.items() if n.pose is not None}
+        rec.layers = {i: n.layer for i, n in self.nodes.items() if n.layer is not None}
+        rec.init_methods = {i: n.init_method for i, n in self.nodes.items() if n.init_method}
+
+    def run_iterations(self) -> None:
+        phase = self._pending
+        while phase is not None:
+            self._phase(phase)
+            phase = self.planner.next_phase()
+        self._finish()
+
+    def _finish(self) -> None:
+        rec = self.record
+        for n in self.nodes.values():
+            n._finalise_graph()
+        rec.states = {i: n.pose for i, n in self.nodes.items() if n.pose is not None}
+        rec.virtual_ms = self.planner.virtual_ms
+        rec.edges = mean_edges(self.nodes)
+        for i, n in self.nodes.items():
+            if n.is_root:
+                rec.stop_reasons[i] = "root"
+            elif n.pose is None:
+                rec.stop_reasons[i] = "uninitialised"
+            elif n.iteration >= self.s.estimation.max_rounds:
+                rec.stop_reasons[i] = "round_limit"
+            elif n.stopped:
+                rec.stop_reasons[i] = "threshold" if n.iteration > 0 else "nothing_to_solve"
+            else:
+                rec.stop_reasons[i] = "running"
+        rec.converged = all(r in ("root", "threshold", "nothing_to_solve", "uninitialised")
+                            for r in rec.stop_reasons.values())
+
+    def run(self) -> RunRecord:
+        self.run_lti()
+        if self.scheme == "centralized":
+            t0 = cpu_time_s()
+            res = centralized_solve(self.s, self.suite, self.record.lti_states, self.period)
+            dt = cpu_time_s() - t0
+            self.record.centralized = res
+            self.record.states = {**self.record.lti_states, **res.states}
+            self.record.virtual_ms = self.planner.virtual_ms + dt * 1e3 * self.s.time.compute_scale
+            self.record.converged = res.converged
+            self.record.edges = mean_edges(self.nodes)
+            self.record.stop_reasons = {i: "centralized" for i in self.ids}
+            return self.record
+        self.run_iterations()
+        return self.record
+
+
+def mean_edges(nodes: dict[int, Node]) -> dict[str, float]:
+    """Mean per-UAV local-graph edge counts by type (Table I)."""
+    tot = {"distance": 0, "detection": 0, "common_view": 0}
+    k = 0
+    for n in nodes.values():
+        n._finalise_graph()
+        if n.graph is None:
+            continue
+        for key, v in n.graph.edge_counts().items():
+            tot[key] += v
+        k += 1
+    return {key: v / max(k, 1) for key, v in tot.items()}
+
+
+def centralized_problem(s: Scenario, suite: SensorSuite, ids: set[int], period: int = 0) -> tuple[Problem, MeasurementSet]:
+    """Every measurement among ``ids`` in one global problem, the root fixed."""
+    ms, _ = suite.all_measurements(period)
+    ms = ms.between(ids)
+    free = tuple(sorted(ids - {1}))
+    return Problem(free=free, fixed=frozenset({1}), measurements=ms, camera=suite.camera,
+                   robust=None if s.estimation.robust == "none" else s.estimation.robust), ms
+
+
+def centralized_solve(s: Scenario, suite: SensorSuite, init: dict[int, Pose], period: int = 0,
+                      params: LMParams | None = None) -> LMResult:
+    """The centralized baseline: same factors, same solver, all measurements, from ``init``."""
+    p, _ = centralized_problem(s, suite, set(init), period)
+    cp = compile_problem(p)
+    states = dict(init)
+    states[1] = Pose.identity()
+    return solve(cp, states, (), params or LMParams(max_iterations=100, cost_rel_tol=1e-12))

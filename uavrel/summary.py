@@ -1,0 +1,105 @@
+"""summary.json from trace events: the figures DESIGN.md lists, the same for both executors.
+
+Both executors record the same events (``sent`` / ``recv`` / ``drop`` radio packets,
+``phase`` records of the planner, ``state`` records of each node after each phase), so
+one function turns either run into its summary.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from collections.abc import Iterable, Mapping
+
+from uavrel.lie import Pose
+from uavrel.metrics import accuracy, distance_between
+
+PHASE_OF_TYPE = {"init": "init", "state": "iteration"}
+
+
+def packet_counts(events: Iterable[dict], n_uavs: int) -> tuple[dict, dict]:
+    """Radio packets and bytes sent, per phase of the algorithm (init vs iteration)."""
+    pk = {"init": 0, "iteration": 0}
+    by = {"init": 0, "iteration": 0}
+    for e in events:
+        if e["ev"] == "sent" and e["type"] in PHASE_OF_TYPE:
+            k = PHASE_OF_TYPE[e["type"]]
+            pk[k] += 1
+            by[k] += e["bytes"]
+    def out(d: dict) -> dict:
+        return {"init_total": d["init"], "iteration_total": d["iteration"],
+                "init_per_uav_mean": d["init"] / n_uavs, "iteration_per_uav_mean": d["iteration"] / n_uavs}
+    return out(pk), out(by)
+
+
+def per_uav_packets(events: Iterable[dict]) -> dict[int, dict[str, int]]:
+    """Packets sent per UAV per phase (paper Fig. 12)."""
+    out: dict[int, dict[str, int]] = defaultdict(lambda: {"init": 0, "iteration": 0})
+    for e in events:
+        if e["ev"] == "sent" and e["type"] in PHASE_OF_TYPE:
+            out[e["uav"]][PHASE_OF_TYPE[e["type"]]] += 1
+    return dict(out)
+
+
+def drops_by_cause(events: Iterable[dict]) -> dict[str, int]:
+    out: dict[str, int] = defaultdict(int)
+    for e in events:
+        if e["ev"] == "drop":
+            out[e["cause"]] += 1
+    return dict(out)
+
+
+def per_round(events: list[dict], truth: Mapping[int, Pose], lti_states: Mapping[int, Pose],
+              ids: Iterable[int] | None = None) -> list[dict]:
+    """RMSE after each round: the states after the last phase in which the round count was reached."""
+    states = dict(lti_states)
+    vt: dict[int, float] = {e["phase"]: e["virtual_ms"] for e in events if e["ev"] == "phase"}
+    by_phase: dict[int, list[dict]] = defaultdict(list)
+    for e in events:
+        if e["ev"] == "state" and e["kind"] == "iterate":
+            by_phase[e["phase"]].append(e)
+    rows: dict[int, dict] = {}
+    rnd = 0
+    ids = list(ids) if ids is not None else None
+    for ph in sorted(by_phase):
+        for e in by_phase[ph]:
+            states[e["uav"]] = Pose.from_dict(e)
+            rnd = max(rnd, e["iteration"])
+        a = accuracy(states, truth, ids)
+        rows[rnd] = {"round": rnd, "phase": ph, "rmse_t_m": a.rmse_t_m, "rmse_r_deg": a.rmse_r_deg,
+                     "rmse_r_geodesic_deg": a.rmse_r_geodesic_deg, "virtual_time_ms": vt.get(ph, 0.0)}
+    return [rows[k] for k in sorted(rows)]
+
+
+def build_summary(*, scheme: str, model: str, variant: str | None, n_uavs: int, seed: int, converged: bool,
+                  events: list[dict], states: Mapping[int, Pose], lti_states: Mapping[int, Pose],
+                  truth: Mapping[int, Pose], determined: list[int], edges: Mapping[str, float],
+                  virtual_ms: float, lti_virtual_ms: float, wall_s: float, observability: dict,
+                  layers: Mapping[int, int], init_methods: Mapping[int, str], stop_reasons: Mapping[int, str],
+                  centralized: Mapping[int, Pose] | None = None, executor: str = "sim") -> dict:
+    """The summary dict written to summary.json."""
+    est_ids = [i for i in states]
+    acc_all = accuracy(states, truth, est_ids)
+    acc_det = accuracy(states, truth, determined)
+    packets, nbytes = packet_counts(events, n_uavs)
+    rounds = max((e["iteration"] for e in events if e["ev"] == "state"), default=0)
+    summary = {
+        "executor": executor, "scheme": scheme, "model": model, "variant": variant, "n_uavs": n_uavs,
+        "seed": seed, "converged": converged, "rounds": rounds,
+        "rmse_t_m": acc_det.rmse_t_m, "rmse_r_deg": acc_det.rmse_r_deg,
+        "rmse_r_geodesic_deg": acc_det.rmse_r_geodesic_deg,
+        "rmse_all": acc_all.to_dict(), "rmse_determined": acc_det.to_dict(),
+        "rmse_lti": accuracy(lti_states, truth, determined).to_dict(),
+        "virtual_time_ms": virtual_ms, "lti_virtual_time_ms": lti_virtual_ms,
+        "iteration_virtual_time_ms": virtual_ms - lti_virtual_ms, "wall_time_s": wall_s,
+        "packets": packets, "bytes": nbytes, "drops": drops_by_cause(events),
+        "per_round": per_round(events, truth, lti_states, determined),
+        "edges": dict(edges), "observability": observability,
+        "n_initialised": len(states), "n_determined": len(determined),
+        "layers": {str(k): v for k, v in sorted(layers.items())}, "n_layers": max(layers.values(), default=0),
+        "init_methods": {str(k): v for k, v in sorted(init_methods.items())},
+        "stop_reasons": {str(k): v for k, v in sorted(stop_reasons.items())},
+        "states": {str(k): v.to_dict() for k, v in sorted(states.items())},
+    }
+    if centralized is not None:
+        summary["distance_to_centralized"] = distance_between(states, centralized, determined).to_dict()
+    return summary
