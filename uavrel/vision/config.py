@@ -31,9 +31,9 @@ class RenderedConfig(BaseModel):
     fields_per_km2: float = Field(500.0, ge=0.0, description="patchwork polygons (fields, lots) per km²")
     trees_per_km2: float = Field(12000.0, ge=0.0, description="trees and bushes per km²")
     roads_per_km2: float = Field(12.0, ge=0.0, description="road polylines per km²")
-    towns_per_km2: float = Field(3.0, ge=0.0, description="building clusters per km²")
+    towns_per_km2: float = Field(1.5, ge=0.0, description="building clusters per km²")
     buildings_per_town: tuple[int, int] = Field((15, 60), description="buildings per cluster, uniform range")
-    scattered_buildings_per_km2: float = Field(40.0, ge=0.0, description="isolated buildings per km²")
+    scattered_buildings_per_km2: float = Field(20.0, ge=0.0, description="isolated buildings per km²")
     building_height_m: tuple[float, float] = Field(
         (3.0, 14.0), description="building heights above local terrain (keep under the lowest flight altitude)"
     )
@@ -57,7 +57,7 @@ class RenderedConfig(BaseModel):
     grid_cells: tuple[int, int] = Field((8, 6), description="cells (x, y) of the even-distribution grid")
     # --- matching ---
     ratio: float = Field(0.8, gt=0.0, le=1.0, description="Lowe ratio test (1.0 = off)")
-    cross_check: bool = Field(True, description="keep only mutual best matches")
+    cross_check: bool = Field(False, description="also require mutual best matches (one more matching pass)")
     max_hamming: int = Field(80, ge=0, le=256, description="reject matches with a larger Hamming distance")
     # --- verification ---
     ransac_threshold_px: float = Field(1.0, gt=0.0, description="E / H RANSAC inlier threshold (px)")
@@ -68,6 +68,10 @@ class RenderedConfig(BaseModel):
     min_inlier_ratio: float = Field(0.25, ge=0.0, le=1.0, description="inliers after cheirality / matches must exceed this")
     max_model_disagreement_deg: float = Field(
         5.0, gt=0.0, description="when H and E both fit well, their rotations must agree within this"
+    )
+    ambiguity_margin: float = Field(
+        10.0, ge=0.0, description="a different pose must cost this many per-match residual variances more than the "
+        "best, else the pair is ambiguous (planar two-fold ambiguity) and rejected",
     )
     refine: bool = Field(True, description="Levenberg-Marquardt refinement of (R, t) on the inliers (eq. 3)")
 

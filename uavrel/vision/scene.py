@@ -57,7 +57,7 @@ class Scene:
     texture: tuple[np.ndarray, ...]  # base pyramid, uint8, level 0 first
     detail_texel_m: float
     detail_period_m: float
-    detail: tuple[np.ndarray, ...]  # zero-mean detail pyramid stored as int16
+    detail: tuple[np.ndarray, ...]  # detail pyramid, uint8, 128 = no change
     height_step_m: float
     height: np.ndarray  # float32 (n, n) periodic terrain height (m)
     boxes: Boxes
@@ -125,6 +125,18 @@ def _circles(img: np.ndarray, centres: np.ndarray, radii: np.ndarray, values: np
                 cv2.circle(img, (int(p[0, 0] * 16), int(p[0, 1] * 16)), r, int(v), -1, cv2.LINE_AA, 4)
 
 
+def _wrap_filter(fn: "callable", a: np.ndarray, pad: int) -> np.ndarray:
+    """Apply an image filter as if ``a`` were periodic (OpenCV filters have no wrap border)."""
+    p = np.pad(a, pad, mode="wrap")
+    return fn(p)[pad:-pad, pad:-pad]
+
+
+def pyr_down_wrap(a: np.ndarray) -> np.ndarray:
+    """cv2.pyrDown of a periodic image (side even)."""
+    p = np.pad(a, 4, mode="wrap")
+    return cv2.pyrDown(p)[2:-2, 2:-2]
+
+
 # ----------------------------------------------------------------------------- ground
 
 
@@ -187,7 +199,7 @@ def _ground_texture(cfg: RenderedConfig, seed: int) -> np.ndarray:
 
 
 def _detail_texture(cfg: RenderedConfig, seed: int) -> np.ndarray:
-    """Zero-mean high-frequency detail (int16, periodic) at ``detail_texel_m``: grass, pebbles, grain."""
+    """Zero-mean high-frequency detail (uint8 offset by 128, periodic) at ``detail_texel_m``: grass, pebbles."""
     n = int(round(cfg.detail_period_m / cfg.detail_texel_m))
     px_per_m = 1.0 / cfg.detail_texel_m
     rng = rng_for(seed, "scene-detail")
@@ -200,8 +212,8 @@ def _detail_texture(cfg: RenderedConfig, seed: int) -> np.ndarray:
     acc += rng.normal(0.0, 6.0, (n, n)).astype(np.float32)
     # Remove what the base texture already holds (wavelengths above ~2 base texels).
     k = int(2 * cfg.texel_m * px_per_m) | 1
-    acc -= cv2.GaussianBlur(acc, (0, 0), k / 2.0, borderType=cv2.BORDER_WRAP)
-    return np.clip(acc, -120, 120).astype(np.int16)
+    acc -= _wrap_filter(lambda a: cv2.GaussianBlur(a, (0, 0), k / 2.0), acc, 4 * k)
+    return (np.clip(acc, -120, 120) + 128.0).astype(np.uint8)
 
 
 def _terrain(cfg: RenderedConfig, seed: int) -> tuple[float, np.ndarray]:
@@ -265,9 +277,9 @@ def build_scene(config: RenderedConfig, seed: int) -> Scene:
     base = _ground_texture(config, seed)
     levels = [base]
     while min(levels[-1].shape) > 64:
-        levels.append(cv2.pyrDown(levels[-1], borderType=cv2.BORDER_WRAP) if hasattr(cv2, "BORDER_WRAP") else cv2.pyrDown(levels[-1]))
+        levels.append(pyr_down_wrap(levels[-1]))
     detail = _detail_texture(config, seed)
-    detail_levels = [detail, cv2.pyrDown(detail.astype(np.float32)).astype(np.int16)]
+    detail_levels = [detail, pyr_down_wrap(detail)]
     step, height = _terrain(config, seed)
     scene = Scene(
         size_m=config.scene_size_m,

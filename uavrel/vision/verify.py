@@ -1,55 +1,449 @@
 """Matching and geometric verification of two feature sets (OpenCV).
 
 Returns the pose of camera j in camera i's frame: rotation R_ci_cj and the unit
-direction from camera i's centre to camera j's, in camera i's frame.
+direction from camera i's centre to camera j's, in camera i's frame — or ``None``
+when the verification cannot trust a pose (paper III-B.3, eq. 3: an edge only from
+enough verified common features).
+
+Pipeline (as mature monocular SLAM initialisers do, e.g. ORB-SLAM):
+
+1. brute-force Hamming matching with Lowe's ratio test, a mutual (cross) check and a
+   Hamming ceiling;
+2. in parallel an essential matrix (5-point, robust) and a homography, each scored
+   over all matches with ORB-SLAM's truncated chi-square score; the homography is
+   chosen when S_H / (S_H + S_E) > 0.45 (near-planar view, or little parallax);
+3. the chosen model's pose with a cheirality check (points in front of both cameras);
+   for a homography, the decomposition whose triangulated points pass it best, with
+   the two-fold planar ambiguity resolved against the E pose;
+4. rejection of poses it cannot trust: too few inliers (``min_inliers``), too small
+   an inlier fraction, too little parallax (translation direction undefined), or H
+   and E both fitting well yet disagreeing about the rotation;
+5. a Levenberg–Marquardt refinement of (R, t̂) on the inliers (Sampson error, the
+   first-order reprojection error of eq. 3 with the points eliminated).
+
+Deterministic: RANSAC is re-seeded before each call and the pair is processed in a
+canonical order (by a hash of the two feature sets), so ``estimate(j, i)`` is exactly
+the inverse of ``estimate(i, j)`` and every node verifying a pair gets the same edge.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import logging
+import zlib
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
 
+from uavrel.lie import hat, so3_exp, so3_log
 from uavrel.sensors.frontend import Features
+
+log = logging.getLogger(__name__)
 
 #: Fixed RNG seed for RANSAC so every node that verifies the same pair gets the same edge.
 RANSAC_SEED = 12345
+#: ORB-SLAM chi-square thresholds (95%) for 1 and 2 degrees of freedom, and the score cap.
+_CHI2_1DOF, _CHI2_2DOF = 3.841, 5.991
+
+_METHODS = {"ransac": cv2.RANSAC, "magsac": cv2.USAC_MAGSAC, "lmeds": cv2.LMEDS}
 
 
 @dataclass(frozen=True)
 class RelPoseCam:
+    """Pose of camera j in camera i: x_ci = R_ci_cj x_cj + λ t_dir_ci (λ > 0 unknown)."""
+
     R_ci_cj: np.ndarray
     t_dir_ci: np.ndarray
     inliers: int
     matches: int
-    model: str
+    model: str  # "E" or "H"
 
 
-def match(feat_i: Features, feat_j: Features) -> np.ndarray:
-    """Cross-checked brute-force Hamming matches as an (m, 2) index array."""
-    if len(feat_i) == 0 or len(feat_j) == 0:
+@dataclass(frozen=True)
+class VerifyParams:
+    """Matching and verification settings (the defaults of :class:`RenderedConfig`)."""
+
+    ratio: float = 0.8
+    cross_check: bool = False
+    max_hamming: int = 80
+    ransac_threshold_px: float = 1.0
+    ransac_prob: float = 0.999
+    ransac_method: str = "magsac"
+    homography_ratio: float = 0.45
+    min_parallax_deg: float = 0.5
+    min_inlier_ratio: float = 0.25
+    max_model_disagreement_deg: float = 5.0
+    ambiguity_margin: float = 10.0
+    refine: bool = True
+
+    @classmethod
+    def from_config(cls, cfg: object) -> "VerifyParams":
+        return cls(**{f: getattr(cfg, f) for f in cls.__dataclass_fields__})
+
+
+@dataclass
+class VerifyDebug:
+    """Why a pair was accepted or rejected, and the matches (for --save-images pictures)."""
+
+    pairs: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), int))
+    inlier_mask: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
+    score_ratio_h: float = float("nan")
+    parallax_deg: float = float("nan")
+    reason: str = ""
+    candidates: list = field(default_factory=list)
+    n_support: int = 0
+
+
+# ----------------------------------------------------------------------------- matching
+
+
+def match(feat_i: Features, feat_j: Features, ratio: float = 0.8, cross_check: bool = False,
+          max_hamming: int = 80) -> np.ndarray:
+    """Brute-force Hamming matches i -> j as an (m, 2) index array.
+
+    Lowe's ratio test, a Hamming ceiling, one-to-one (a feature of j keeps only its
+    closest i) and, with ``cross_check``, the full mutual-best check (one more pass)."""
+    if len(feat_i) < 2 or len(feat_j) < 2:
         return np.zeros((0, 2), dtype=int)
-    bf = cv2.BFMatcher(cv2.NORM_HAMMING, crossCheck=True)
-    ms = bf.match(feat_i.descriptors, feat_j.descriptors)
-    return np.array([[m.queryIdx, m.trainIdx] for m in ms], dtype=int).reshape(-1, 2)
+    bf = cv2.BFMatcher(cv2.NORM_HAMMING, crossCheck=False)
+    knn = bf.knnMatch(feat_i.descriptors, feat_j.descriptors, k=2)
+    arr = np.array([(m[0].queryIdx, m[0].trainIdx, m[0].distance, m[1].distance) for m in knn if len(m) == 2])
+    if arr.size == 0:
+        return np.zeros((0, 2), dtype=int)
+    q_a, t_a = arr[:, 0].astype(int), arr[:, 1].astype(int)
+    d1_a, d2_a = arr[:, 2], arr[:, 3]
+    keep = d1_a <= max_hamming
+    if ratio < 1.0:
+        keep &= d1_a < ratio * d2_a
+    if cross_check:
+        back = bf.match(feat_j.descriptors, feat_i.descriptors)
+        best_i = np.full(len(feat_j), -1)
+        for m in back:
+            best_i[m.queryIdx] = m.trainIdx
+        keep &= best_i[t_a] == q_a
+    q_a, t_a, d1_a = q_a[keep], t_a[keep], d1_a[keep]
+    # One-to-one: for each j keep the i with the smallest distance (ties: smallest i).
+    order = np.lexsort((q_a, d1_a))
+    _, first = np.unique(t_a[order], return_index=True)
+    sel = np.sort(order[first])
+    return np.stack([q_a[sel], t_a[sel]], axis=1).astype(int).reshape(-1, 2)
 
 
-def estimate_relative_pose(feat_i: Features, feat_j: Features, K: np.ndarray, min_inliers: int = 15) -> RelPoseCam | None:
-    """Essential-matrix RANSAC + pose recovery; None when fewer than ``min_inliers`` survive."""
-    pairs = match(feat_i, feat_j)
-    if len(pairs) < max(min_inliers, 5):
-        return None
+# ----------------------------------------------------------------------------- scores
+
+
+def _score_h(H: np.ndarray, p_i: np.ndarray, p_j: np.ndarray, sigma: float) -> tuple[float, np.ndarray]:
+    """ORB-SLAM homography score: symmetric transfer error, truncated chi-square (2 dof)."""
+    def transfer(Hm, a, b):
+        ah = np.column_stack([a, np.ones(len(a))]) @ Hm.T
+        with np.errstate(divide="ignore", invalid="ignore"):
+            pr = ah[:, :2] / ah[:, 2:3]
+        return np.nan_to_num(np.sum((pr - b) ** 2, axis=1) / sigma**2, nan=1e9, posinf=1e9)
+
+    try:
+        Hinv = np.linalg.inv(H)
+    except np.linalg.LinAlgError:
+        return 0.0, np.zeros(len(p_i), bool)
+    e1, e2 = transfer(H, p_i, p_j), transfer(Hinv, p_j, p_i)
+    ok = (e1 < _CHI2_2DOF) & (e2 < _CHI2_2DOF)
+    score = np.sum(np.where(e1 < _CHI2_2DOF, _CHI2_2DOF - e1, 0.0) + np.where(e2 < _CHI2_2DOF, _CHI2_2DOF - e2, 0.0))
+    return float(score), ok
+
+
+def _score_f(F: np.ndarray, p_i: np.ndarray, p_j: np.ndarray, sigma: float) -> tuple[float, np.ndarray]:
+    """ORB-SLAM fundamental score: point-to-epipolar-line distances both ways, truncated (1 dof), capped by the 2-dof score."""
+    hi = np.column_stack([p_i, np.ones(len(p_i))])
+    hj = np.column_stack([p_j, np.ones(len(p_j))])
+    l_j = hi @ F.T  # lines in image j
+    l_i = hj @ F  # lines in image i
+    num = np.sum(hj * l_j, axis=1) ** 2
+    e1 = num / np.maximum(l_j[:, 0] ** 2 + l_j[:, 1] ** 2, 1e-12) / sigma**2
+    e2 = num / np.maximum(l_i[:, 0] ** 2 + l_i[:, 1] ** 2, 1e-12) / sigma**2
+    ok = (e1 < _CHI2_1DOF) & (e2 < _CHI2_1DOF)
+    score = np.sum(np.where(e1 < _CHI2_1DOF, _CHI2_2DOF - e1, 0.0) + np.where(e2 < _CHI2_1DOF, _CHI2_2DOF - e2, 0.0))
+    return float(score), ok
+
+
+# ----------------------------------------------------------------------------- geometry
+
+
+def _triangulate_check(R: np.ndarray, t: np.ndarray, x_i: np.ndarray, x_j: np.ndarray,
+                       max_err: float) -> tuple[np.ndarray, np.ndarray]:
+    """Cheirality + reprojection check of normalised correspondences under x_j = R x_i + t.
+
+    Returns (good mask, parallax angle in degrees per point)."""
+    P1 = np.hstack([np.eye(3), np.zeros((3, 1))])
+    P2 = np.hstack([R, t.reshape(3, 1)])
+    X = cv2.triangulatePoints(P1, P2, x_i.T.astype(np.float64), x_j.T.astype(np.float64))
+    w = X[3]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        X = (X[:3] / w).T
+    Xj = X @ R.T + t.reshape(1, 3)
+    z1, z2 = X[:, 2], Xj[:, 2]
+    finite = np.isfinite(z1) & np.isfinite(z2) & (np.abs(w) > 1e-12)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r1 = np.sum((X[:, :2] / z1[:, None] - x_i) ** 2, axis=1)
+        r2 = np.sum((Xj[:, :2] / z2[:, None] - x_j) ** 2, axis=1)
+    c_j = -R.T @ t.reshape(3)
+    v1 = X / np.maximum(np.linalg.norm(X, axis=1, keepdims=True), 1e-12)
+    v2 = X - c_j
+    v2 = v2 / np.maximum(np.linalg.norm(v2, axis=1, keepdims=True), 1e-12)
+    par = np.degrees(np.arccos(np.clip(np.sum(v1 * v2, axis=1), -1.0, 1.0)))
+    good = finite & (z1 > 0) & (z2 > 0) & (r1 < max_err**2) & (r2 < max_err**2)
+    return np.nan_to_num(good, nan=False).astype(bool), np.nan_to_num(par)
+
+
+def _angle_deg(Ra: np.ndarray, Rb: np.ndarray) -> float:
+    return float(np.degrees(np.linalg.norm(so3_log(Ra.T @ Rb))))
+
+
+def _sampson(params: np.ndarray, R0: np.ndarray, x_i: np.ndarray, x_j: np.ndarray) -> np.ndarray:
+    """Sampson residuals of x_j^T [t]x R x_i = 0 with R = R0 Exp(w), t = unit vector from spherical angles."""
+    R = R0 @ so3_exp(params[:3])
+    th, ph = params[3], params[4]
+    t = np.array([np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)])
+    E = hat(t) @ R
+    hi = np.column_stack([x_i, np.ones(len(x_i))])
+    hj = np.column_stack([x_j, np.ones(len(x_j))])
+    Ex = hi @ E.T
+    Etx = hj @ E
+    num = np.sum(hj * Ex, axis=1)
+    den = np.sqrt(Ex[:, 0] ** 2 + Ex[:, 1] ** 2 + Etx[:, 0] ** 2 + Etx[:, 1] ** 2) + 1e-15
+    return num / den
+
+
+def _t_from_angles(th: float, ph: float) -> np.ndarray:
+    return np.array([np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)])
+
+
+def _refine(R: np.ndarray, t: np.ndarray, x_i: np.ndarray, x_j: np.ndarray, f_px: float,
+            iterations: int = 8) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss–Newton (IRLS, Huber 1 px) refinement of (R, t̂) on the Sampson error of the inliers.
+
+    Sampson distance is the first-order approximation of the reprojection error of
+    eq. 3 with the 3-D points eliminated, so this is eq. 3's least-squares problem
+    solved without carrying the points. Rotation perturbed on the right."""
+    t = t / np.linalg.norm(t)
+    # Parametrise t̂ by spherical angles about an axis system where t is the pole (no singularity).
+    a = np.array([1.0, 0, 0]) if abs(t[0]) < 0.9 else np.array([0, 1.0, 0])
+    b1 = np.cross(t, a); b1 /= np.linalg.norm(b1)
+    b2 = np.cross(t, b1)
+    B = np.column_stack([b1, b2, t])  # t = B e_z
+
+    def res(p: np.ndarray) -> np.ndarray:
+        Rk = R @ so3_exp(p[:3])
+        tk = B @ _t_from_angles(np.hypot(p[3], p[4]), np.arctan2(p[4], p[3])) if np.hypot(p[3], p[4]) > 0 else t
+        E = hat(tk) @ Rk
+        hi = np.column_stack([x_i, np.ones(len(x_i))])
+        hj = np.column_stack([x_j, np.ones(len(x_j))])
+        Ex, Etx = hi @ E.T, hj @ E
+        num = np.sum(hj * Ex, axis=1)
+        return f_px * num / (np.sqrt(Ex[:, 0] ** 2 + Ex[:, 1] ** 2 + Etx[:, 0] ** 2 + Etx[:, 1] ** 2) + 1e-15)
+
+    p = np.zeros(5)
+    h = 1e-6
+    for _ in range(iterations):
+        r = res(p)
+        J = np.empty((len(r), 5))
+        for k in range(5):
+            dp = p.copy(); dp[k] += h
+            J[:, k] = (res(dp) - r) / h
+        w = np.where(np.abs(r) <= 1.0, 1.0, 1.0 / np.maximum(np.abs(r), 1e-12))
+        A = J.T @ (J * w[:, None]) + 1e-9 * np.eye(5)
+        step = -np.linalg.solve(A, J.T @ (w * r))
+        p = p + step
+        if np.linalg.norm(step) < 1e-9:
+            break
+    R1 = R @ so3_exp(p[:3])
+    rho = np.hypot(p[3], p[4])
+    t1 = B @ _t_from_angles(rho, np.arctan2(p[4], p[3])) if rho > 0 else t
+    return R1, t1
+
+
+def _robust_cost(R: np.ndarray, t: np.ndarray, x_i: np.ndarray, x_j: np.ndarray, f_px: float, cap_px: float) -> float:
+    """Sum of truncated squared Sampson errors (px²) — the model-competition score (lower is better)."""
+    th = np.arccos(np.clip(t[2] / np.linalg.norm(t), -1, 1))
+    ph = np.arctan2(t[1], t[0])
+    r = f_px * _sampson(np.array([0.0, 0.0, 0.0, th, ph]), R, x_i, x_j)
+    return float(np.sum(np.minimum(r**2, cap_px**2)))
+
+
+# ----------------------------------------------------------------------------- estimate
+
+
+def _fingerprint(f: Features) -> int:
+    return zlib.crc32(f.descriptors.tobytes(), zlib.crc32(f.keypoints_px.tobytes()))
+
+
+def estimate_relative_pose(feat_i: Features, feat_j: Features, K: np.ndarray, min_inliers: int = 15, *,
+                           params: VerifyParams | None = None, debug: VerifyDebug | None = None) -> RelPoseCam | None:
+    """Pose of camera j in camera i from matched features, or None when it cannot be trusted.
+
+    ``params`` overrides the verification settings; ``debug`` (if given) is filled with
+    the matches, the inlier mask and the reason for a rejection.
+    """
+    p = params or VerifyParams()
+    if _fingerprint(feat_j) < _fingerprint(feat_i):
+        sub = VerifyDebug() if debug is not None else None
+        res = _estimate(feat_j, feat_i, K, min_inliers, p, sub)
+        if debug is not None and sub is not None:
+            debug.pairs, debug.inlier_mask = sub.pairs[:, ::-1].copy(), sub.inlier_mask
+            debug.score_ratio_h, debug.parallax_deg, debug.reason = sub.score_ratio_h, sub.parallax_deg, sub.reason
+            debug.candidates, debug.n_support = sub.candidates, sub.n_support
+        if res is None:
+            return None
+        R_ji = res.R_ci_cj  # camera i in camera j
+        t_ji = res.t_dir_ci  # direction j -> i in camera j
+        t_ij = -(R_ji.T @ t_ji)
+        return RelPoseCam(R_ji.T, t_ij / np.linalg.norm(t_ij), res.inliers, res.matches, res.model)
+    return _estimate(feat_i, feat_j, K, min_inliers, p, debug)
+
+
+def _reject(debug: VerifyDebug | None, reason: str) -> None:
+    if debug is not None:
+        debug.reason = reason
+    log.debug("pair rejected: %s", reason)
+    return None
+
+
+def _estimate(feat_i: Features, feat_j: Features, K: np.ndarray, min_inliers: int, p: VerifyParams,
+              debug: VerifyDebug | None) -> RelPoseCam | None:
+    K = np.asarray(K, dtype=np.float64)
+    pairs = match(feat_i, feat_j, p.ratio, p.cross_check, p.max_hamming)
+    if debug is not None:
+        debug.pairs = pairs
+        debug.inlier_mask = np.zeros(len(pairs), bool)
+    n = len(pairs)
+    if n < max(min_inliers, 8):
+        return _reject(debug, f"{n} matches < {max(min_inliers, 8)}")
     p_i = feat_i.keypoints_px[pairs[:, 0]].astype(np.float64)
     p_j = feat_j.keypoints_px[pairs[:, 1]].astype(np.float64)
-    cv2.setRNGSeed(RANSAC_SEED)
-    E, mask = cv2.findEssentialMat(p_i, p_j, K, method=cv2.RANSAC, prob=0.999, threshold=1.0)
-    if E is None or E.shape != (3, 3):
-        return None
-    n, R, t, mask2 = cv2.recoverPose(E, p_i, p_j, K, mask=mask)
-    if n < min_inliers:
-        return None
-    # recoverPose gives x_j = R x_i + t: camera j's pose in camera i is (R^T, -R^T t).
+    Kinv = np.linalg.inv(K)
+    x_i = (np.column_stack([p_i, np.ones(n)]) @ Kinv.T)[:, :2]
+    x_j = (np.column_stack([p_j, np.ones(n)]) @ Kinv.T)[:, :2]
+    f_px = float(np.sqrt(K[0, 0] * K[1, 1]))
+    thr = p.ransac_threshold_px
+    method = _METHODS[p.ransac_method]
+    try:
+        cv2.setRNGSeed(RANSAC_SEED)
+        E, _ = cv2.findEssentialMat(p_i, p_j, K, method=method, prob=p.ransac_prob, threshold=thr)
+        cv2.setRNGSeed(RANSAC_SEED)
+        H, _ = cv2.findHomography(p_i, p_j, method if method != cv2.LMEDS else cv2.RANSAC, 2.0 * thr,
+                                  maxIters=2000, confidence=p.ransac_prob)
+    except cv2.error as exc:
+        return _reject(debug, f"estimator failed: {exc}")
+    if E is None or E.shape[0] < 3:
+        return _reject(debug, "no essential matrix")
+    # findEssentialMat may return several stacked solutions; score each, keep the best.
+    sigma = 1.0
+    best_e = None
+    for k in range(E.shape[0] // 3):
+        Ek = E[3 * k : 3 * k + 3]
+        F = Kinv.T @ Ek @ Kinv
+        s_f, ok_f = _score_f(F, p_i, p_j, sigma)
+        if best_e is None or s_f > best_e[1]:
+            best_e = (Ek, s_f, ok_f)
+    Ek, s_e, ok_e = best_e
+    s_h, ok_h = _score_h(H, p_i, p_j, sigma) if H is not None else (0.0, np.zeros(n, bool))
+    r_h = s_h / max(s_h + s_e, 1e-12)
+    if debug is not None:
+        debug.score_ratio_h = r_h
+    max_err = 4.0 * thr / f_px
+    # Candidates: the E decomposition passing cheirality, and every physically valid H decomposition.
+    cands: list[tuple[np.ndarray, np.ndarray, str]] = []
+    R_e, t_e, good_e, _ = _pose_from_e(Ek, x_i, x_j, ok_e, max_err)
+    if R_e is not None and good_e.sum() >= 5:
+        cands.append((R_e, t_e, "E"))
+    if H is not None:
+        for R_h, t_h, _, _ in _pose_from_h(H, K, x_i, x_j, ok_h, max_err) or []:
+            cands.append((R_h, t_h, "H"))
+    if not cands:
+        return _reject(debug, "no decomposition with points in front of both cameras")
+    # ORB-SLAM model selection: the chosen model's inliers carry the refinement and the scores.
+    model = "H" if r_h > p.homography_ratio and H is not None else "E"
+    support = ok_h if model == "H" else ok_e
+    if support.sum() < min_inliers:
+        return _reject(debug, f"{int(support.sum())} {model} inliers < {min_inliers}")
+    xs_i, xs_j = x_i[support], x_j[support]
+    scored = []
+    for R, t, label in cands:
+        if p.refine:
+            R, t = _refine(R, t, xs_i, xs_j, f_px)
+        good, par = _triangulate_check(R, t, x_i, x_j, max_err)
+        cost = _robust_cost(R, t, xs_i, xs_j, f_px, 2.0 * thr) + (4.0 * thr**2) * float(np.sum(support & ~good))
+        scored.append((cost, R, t, label, good, par))
+    scored.sort(key=lambda c: c[0])
+    if debug is not None:
+        debug.candidates = [(c[0], c[1].T, c[3], int(c[4].sum())) for c in scored]
+        debug.n_support = int(support.sum())
+    # After refinement every candidate is a general epipolar fit; the ORB-SLAM score ratio says
+    # which model seeded the winner (the label), the refined robust cost picks the pose.
+    cost, R, t, _, good, par = scored[0]
+    # Reject when another pose, clearly different, explains the matches nearly as well (the
+    # planar two-fold ambiguity, or E and H disagreeing): the cost gap must be significant
+    # in units of the per-match residual variance of the best pose.
+    n_sup = max(int(support.sum()), 1)
+    var = max(cost / n_sup, 0.05 * thr**2)
+    for c2 in scored[1:]:
+        if _angle_deg(c2[1], R) <= p.max_model_disagreement_deg:
+            continue
+        if (c2[0] - cost) / var < p.ambiguity_margin:
+            return _reject(debug, f"ambiguous: {c2[3]} pose {_angle_deg(c2[1], R):.1f} deg away costs "
+                                  f"{c2[0]:.1f} vs {cost:.1f} (margin {(c2[0] - cost) / var:.1f})")
+    n_in = int(good.sum())
+    if n_in < min_inliers:
+        return _reject(debug, f"{n_in} inliers < {min_inliers}")
+    if n_in < p.min_inlier_ratio * n:
+        return _reject(debug, f"inlier ratio {n_in / n:.2f} < {p.min_inlier_ratio}")
+    med_par = float(np.median(par[good]))
+    if debug is not None:
+        debug.parallax_deg = med_par
+    if med_par < p.min_parallax_deg:
+        return _reject(debug, f"parallax {med_par:.2f} deg < {p.min_parallax_deg}")
+    if debug is not None:
+        debug.inlier_mask = good
+        debug.reason = "accepted"
+    # x_j = R x_i + t  ->  camera j in camera i: R_ci_cj = R^T, centre direction -R^T t.
     R_ci_cj = R.T
-    t_dir = (-R.T @ t).ravel()
-    return RelPoseCam(R_ci_cj, t_dir / np.linalg.norm(t_dir), int(n), len(pairs), "E")
+    t_dir = -R.T @ t.reshape(3)
+    return RelPoseCam(R_ci_cj, t_dir / np.linalg.norm(t_dir), n_in, n, model)
+
+
+def _pose_from_e(E: np.ndarray, x_i: np.ndarray, x_j: np.ndarray, ok: np.ndarray, max_err: float):
+    """The decomposition of E with most inliers in front of both cameras."""
+    if ok.sum() < 5:
+        return None, None, np.zeros(len(x_i), bool), np.zeros(len(x_i))
+    R1, R2, t = cv2.decomposeEssentialMat(E)
+    best = None
+    for R in (R1, R2):
+        for tt in (t.ravel(), -t.ravel()):
+            good, par = _triangulate_check(R, tt, x_i, x_j, max_err)
+            good &= ok
+            if best is None or good.sum() > best[2].sum():
+                best = (R, tt, good, par)
+    return best
+
+
+def _pose_from_h(H: np.ndarray, K: np.ndarray, x_i: np.ndarray, x_j: np.ndarray, ok: np.ndarray, max_err: float):
+    """Physically valid decompositions of H (ORB-SLAM style): most good triangulations, ambiguity kept."""
+    try:
+        n_sol, Rs, ts, _ = cv2.decomposeHomographyMat(H, K)
+    except cv2.error:
+        return None
+    scored = []
+    for R, t in zip(Rs, ts):
+        tt = t.ravel()
+        if np.linalg.norm(tt) < 1e-9:
+            continue
+        tt = tt / np.linalg.norm(tt)
+        good, par = _triangulate_check(R, tt, x_i, x_j, max_err)
+        good &= ok
+        scored.append((R, tt, good, par))
+    if not scored:
+        return None
+    scored.sort(key=lambda c: -int(c[2].sum()))
+    best = int(scored[0][2].sum())
+    if best < 5:
+        return None
+    # Keep every solution nearly as good as the best (the planar two-fold ambiguity).
+    return [c for c in scored if c[2].sum() >= 0.75 * best]

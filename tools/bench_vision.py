@@ -1,0 +1,179 @@
+"""Benchmark of the rendered vision front end and of the same pipeline on real photographs.
+
+Prints, for random neighbour pairs over the rendered scene: edge yield among pairs
+whose true overlap is at least 30%, accuracy of accepted edges (camera frame; the
+body-frame rotation error is the same angle, since both UAVs share T_bc), render /
+ORB / verification times, and the compressed feature payload; then, for every
+adjacent pair of views in the real sets, the rotation and translation-direction
+errors.
+
+    OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 python tools/bench_vision.py --pairs 200
+
+Pairs are generated here (the scenario module's formations will replace them):
+UAV i uniform in a 1000 m box at 20-120 m altitude, UAV j 10-100 m away horizontally
+(±20 m in altitude), heading within ±30° of i's, roll/pitch within ±3°.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from uavrel.camera import Camera, mounting
+from uavrel.lie import Pose, R_from_ypr, geodesic_deg
+from uavrel.vision.codec import decode_features, encode_features, raw_size_bytes
+from uavrel.vision.config import RenderedConfig
+from uavrel.vision.orb import OrbExtractor
+from uavrel.vision.realviews import middlebury_set, relative_pose, strecha_set
+from uavrel.vision.rendered import RenderedFrontEnd, true_overlap
+from uavrel.vision.verify import VerifyDebug, VerifyParams, estimate_relative_pose
+
+REAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "real-views"
+
+
+def _pairs(n: int, rng: np.random.Generator) -> list[tuple[Pose, Pose]]:
+    out = []
+    for _ in range(n):
+        p = np.array([*rng.uniform(-500, 500, 2), rng.uniform(20, 120)])
+        yaw = rng.uniform(-np.pi, np.pi)
+        d, a = rng.uniform(10, 100), rng.uniform(-np.pi, np.pi)
+        q = p + np.array([d * np.cos(a), d * np.sin(a), rng.uniform(-20, 20)])
+        q[2] = np.clip(q[2], 20, 120)
+        Ti = Pose(R_from_ypr(yaw, *np.radians(rng.uniform(-3, 3, 2))), p)
+        Tj = Pose(R_from_ypr(yaw + np.radians(rng.uniform(-30, 30)), *np.radians(rng.uniform(-3, 3, 2))), q)
+        out.append((Ti, Tj))
+    return out
+
+
+def _angle_between(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.degrees(np.arccos(np.clip(a @ b / np.linalg.norm(a) / np.linalg.norm(b), -1, 1))))
+
+
+def _ms(x: list[float]) -> str:
+    a = np.array(x) * 1e3
+    return f"median {np.median(a):6.1f} ms  p90 {np.percentile(a, 90):6.1f} ms  (n={len(a)})"
+
+
+def bench_rendered(args: argparse.Namespace) -> None:
+    cfg = RenderedConfig(n_features=args.features)
+    cam = Camera(args.fx, args.fx, 480.0, 270.0, 960, 540, mounting(args.pitch_down))
+    t0 = time.perf_counter()
+    fe = RenderedFrontEnd(cam, cfg, args.seed)
+    t_scene = time.perf_counter() - t0
+    params = VerifyParams.from_config(cfg)
+    rng = np.random.default_rng(args.seed + 1)
+    t_render, t_orb, t_ver, rows = [], [], [], []
+    sizes, raws, nfeat = [], [], []
+    for k, (Ti, Tj) in enumerate(_pairs(args.pairs, rng)):
+        feats, depths = [], []
+        for uid, T in ((2 * k + 1, Ti), (2 * k + 2, Tj)):
+            t = time.perf_counter(); img, dep = fe.render(uid, T, 0, with_depth=True); t_render.append(time.perf_counter() - t)
+            t = time.perf_counter(); f = fe.extractor.extract(img); t_orb.append(time.perf_counter() - t)
+            blob = encode_features(f)
+            g = decode_features(blob)
+            assert np.array_equal(g.keypoints_px, f.keypoints_px) and np.array_equal(g.descriptors, f.descriptors)
+            sizes.append(len(blob)); raws.append(raw_size_bytes(f)); nfeat.append(len(f))
+            feats.append(g); depths.append(dep)
+        ov = min(true_overlap(cam, Ti, depths[0], Tj, depths[1]), true_overlap(cam, Tj, depths[1], Ti, depths[0]))
+        dbg = VerifyDebug()
+        t = time.perf_counter()
+        res = estimate_relative_pose(feats[0], feats[1], cam.K, args.min_inliers, params=params, debug=dbg)
+        t_ver.append(time.perf_counter() - t)
+        Ci, Cj = Ti.compose(cam.T_bc), Tj.compose(cam.T_bc)
+        rel = Ci.inverse().compose(Cj)
+        if res is None:
+            rows.append((ov, False, np.nan, np.nan, dbg.reason))
+        else:
+            rows.append((ov, True, float(geodesic_deg(res.R_ci_cj, rel.R)), _angle_between(res.t_dir_ci, rel.t), res.model))
+        if args.verbose:
+            print(f"pair {k:3d} overlap {ov:.2f} matches {len(dbg.pairs):4d} -> {rows[-1][1:]}")
+    ov = np.array([r[0] for r in rows]); acc = np.array([r[1] for r in rows])
+    er = np.array([r[2] for r in rows]); et = np.array([r[3] for r in rows])
+    big = ov >= 0.3
+    print(f"== rendered front end: {args.pairs} pairs, seed {args.seed}, fx {args.fx}, pitch down {args.pitch_down} deg, "
+          f"N_c {args.features}, scene built in {t_scene:.2f} s")
+    print(f"pairs with true overlap >= 30%: {big.sum()}; accepted {acc[big].sum()} -> yield {acc[big].mean() * 100:.1f}%  "
+          f"(all pairs: {acc.sum()}/{len(acc)} accepted)")
+    for lo, hi in ((0.0, 0.1), (0.1, 0.3), (0.3, 0.5), (0.5, 1.01)):
+        sel = (ov >= lo) & (ov < hi)
+        if sel.any():
+            print(f"   overlap [{lo:.1f},{hi:.1f}): {sel.sum():4d} pairs, yield {acc[sel].mean() * 100:5.1f}%")
+    ea, ta = er[acc], et[acc]
+    if acc.any():
+        print(f"accepted edges: {acc.sum()}; rotation error median {np.median(ea):.3f} deg, p90 {np.percentile(ea, 90):.3f}, "
+              f"max {ea.max():.2f}; > 5 deg: {(ea > 5).sum()} ({(ea > 5).mean() * 100:.2f}%)")
+        print(f"                translation-direction error median {np.median(ta):.3f} deg, p90 {np.percentile(ta, 90):.3f}, "
+              f"max {ta.max():.2f}")
+        print(f"   models: E {sum(1 for r in rows if r[1] and r[4] == 'E')}, H {sum(1 for r in rows if r[1] and r[4] == 'H')}")
+    reasons: dict[str, int] = {}
+    for r in rows:
+        if not r[1] and r[0] >= 0.3:
+            key = r[4].split(":")[0].split(" ")[-1] if "<" not in r[4] else r[4].split(" ", 1)[1]
+            reasons[key] = reasons.get(key, 0) + 1
+    if reasons:
+        print(f"   rejections among overlap >= 30%: {reasons}")
+    print(f"render 960x540:          {_ms(t_render)}")
+    print(f"ORB extraction:          {_ms(t_orb)}")
+    print(f"matching+verification:   {_ms(t_ver)}")
+    per_k = np.array(sizes) / np.maximum(np.array(nfeat), 1) * 1000
+    print(f"payload: {np.mean(sizes):.0f} B per image ({np.mean(nfeat):.0f} features) = {np.median(per_k):.0f} B per 1000 features; "
+          f"raw arrays {np.mean(raws):.0f} B; ratio raw/compressed {np.sum(raws) / np.sum(sizes):.2f}")
+
+
+def bench_real(args: argparse.Namespace) -> None:
+    print(f"== real photographs ({REAL}), N_c {args.real_features}, adjacent views")
+    ext = OrbExtractor(args.real_features, oversample=1.5, fast_threshold=12)
+    params = VerifyParams()
+    worst = 0.0
+    for name, views in (("fountain-P11", strecha_set(REAL / "strecha-fountain-P11")),
+                        ("Herz-Jesu-P8", strecha_set(REAL / "strecha-Herz-Jesu-P8")),
+                        ("templeRing", middlebury_set(REAL / "middlebury-templeRing"))):
+        feats = [ext.extract(cv2.imread(str(v.image), cv2.IMREAD_GRAYSCALE)) for v in views]
+        er, et, rej, t_v = [], [], 0, []
+        for a in range(len(views) - 1):
+            vi, vj = views[a], views[a + 1]
+            fi, fj = decode_features(encode_features(feats[a])), decode_features(encode_features(feats[a + 1]))
+            t = time.perf_counter()
+            res = estimate_relative_pose(fi, fj, vi.K, args.min_inliers, params=params)
+            t_v.append(time.perf_counter() - t)
+            R, d = relative_pose(vi, vj)
+            if res is None:
+                rej += 1
+                continue
+            er.append(float(geodesic_deg(res.R_ci_cj, R))); et.append(_angle_between(res.t_dir_ci, d))
+            if args.verbose:
+                print(f"   {name} {a}-{a + 1}: rot {er[-1]:.3f} t {et[-1]:.3f} inliers {res.inliers}/{res.matches} {res.model}")
+        worst = max([worst] + er)
+        print(f"{name:13s}: {len(views) - 1} pairs, accepted {len(er)}, rejected {rej}; rotation error median "
+              f"{np.median(er) if er else np.nan:.3f} deg, max {max(er) if er else np.nan:.3f}; translation-direction "
+              f"median {np.median(et) if et else np.nan:.3f} deg, max {max(et) if et else np.nan:.3f}; verify {_ms(t_v)}")
+    print(f"largest rotation error of any accepted real edge: {worst:.3f} deg")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--pairs", type=int, default=200)
+    ap.add_argument("--seed", type=int, default=7)
+    ap.add_argument("--fx", type=float, default=480.0)
+    ap.add_argument("--pitch-down", type=float, default=30.0)
+    ap.add_argument("--features", type=int, default=1000)
+    ap.add_argument("--real-features", type=int, default=3000)
+    ap.add_argument("--min-inliers", type=int, default=15)
+    ap.add_argument("--skip-real", action="store_true")
+    ap.add_argument("--skip-rendered", action="store_true")
+    ap.add_argument("--cv-threads", type=int, default=1, help="cv2.setNumThreads (1 = as one agent on a shared core)")
+    ap.add_argument("-v", "--verbose", action="store_true")
+    args = ap.parse_args()
+    cv2.setNumThreads(args.cv_threads)
+    if not args.skip_rendered:
+        bench_rendered(args)
+    if not args.skip_real:
+        bench_real(args)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,316 @@
+"""CPU renderer of the procedural scene: one grey image and depth buffer per camera pose.
+
+Ground: rays are intersected with the terrain on a coarse pixel grid (fixed-point
+iteration on the height field), the *inverse* ray parameter 1/s is upsampled (it is
+exactly affine in the pixel for flat ground, so bilinear upsampling is exact there),
+and the ground texture is sampled with ``cv2.remap`` from a mip pyramid with
+trilinear blending between levels chosen by the pixel footprint; a fine detail layer
+is added where the footprint is small. Buildings: box faces are clipped at the near
+plane, projected, and drawn z-buffered against the ground depth with a homography
+warp of their texture (``cv2.warpPerspective``) — so occlusion between hills, boxes
+and boxes is per pixel. Haze fades everything to the sky colour at ``far_m``, so the
+far cut-off (which differs per camera) never shows as an edge.
+
+Depth values are camera-frame z (m); ``inf`` marks sky. Image convention: pixel (u, v)
+has its centre at integer coordinates, matching :meth:`uavrel.camera.Camera.project`.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from uavrel.camera import Camera
+from uavrel.lie import Pose
+from uavrel.vision.config import RenderedConfig
+from uavrel.vision.scene import DETAIL_ANGLE_RAD, Scene
+
+#: Sky / haze grey level at the horizon and at the zenith.
+SKY_HORIZON = 205.0
+SKY_ZENITH = 170.0
+#: Direction of the sun in the world (for wall shading), unit horizontal + elevation.
+_SUN = np.array([0.55, 0.35, 0.76])
+_SUN = _SUN / np.linalg.norm(_SUN)
+
+
+class Renderer:
+    """Renders ``scene`` through ``camera``; precomputes the per-pixel ray grids once."""
+
+    def __init__(self, scene: Scene, camera: Camera, config: RenderedConfig) -> None:
+        self.scene, self.camera, self.cfg = scene, camera, config
+        W, H = camera.width, camera.height
+        self.X = ((np.arange(W, dtype=np.float64) - camera.cx) / camera.fx).astype(np.float32)
+        self.Y = ((np.arange(H, dtype=np.float64) - camera.cy) / camera.fy).astype(np.float32)
+        self.Xf, self.Yf = np.meshgrid(self.X, self.Y)
+        self.norm_d = np.sqrt(self.Xf**2 + self.Yf**2 + 1.0).astype(np.float32)
+        st = config.coarse_step_px
+        if W % st or H % st:
+            raise ValueError(f"image size {W}x{H} must be a multiple of coarse_step_px={st}")
+        # Coarse samples sit where cv2.resize(INTER_LINEAR) puts its source samples, with one
+        # extra sample beyond each border, so upsampling is exact bilinear interpolation.
+        self.cX = ((((np.arange(-1, W // st + 1) + 0.5) * st - 0.5) - camera.cx) / camera.fx).astype(np.float32)[None, :]
+        self.cY = ((((np.arange(-1, H // st + 1) + 0.5) * st - 0.5) - camera.cy) / camera.fy).astype(np.float32)[:, None]
+        self.c_norm = np.sqrt(self.cX**2 + self.cY**2 + 1.0).astype(np.float32)
+        self.step = st
+        self.f_mean = float(np.sqrt(camera.fx * camera.fy))
+        n_det = scene.detail[0].shape[0]
+        self._n_det = n_det
+
+    def _up(self, a: np.ndarray, r0c: int = 0) -> np.ndarray:
+        """Bilinear upsampling of coarse-grid rows ``r0c - 1`` .. end to full-resolution rows ``r0c*step`` .. H."""
+        st = self.step
+        a = a[r0c:]
+        up = cv2.resize(a, (a.shape[1] * st, a.shape[0] * st), interpolation=cv2.INTER_LINEAR)
+        return up[st : st + self.camera.height - r0c * st, st : st + self.camera.width]
+
+    # ------------------------------------------------------------------ ground
+
+    def _coarse(self, R: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """On the coarse grid: 1/s of the ray-terrain hit (0 = miss / too far), mip level, detail weight."""
+        X, Y = self.cX, self.cY
+        R = R.astype(np.float32)
+        d = [R[k, 0] * X + (R[k, 1] * Y + R[k, 2]) for k in range(3)]
+        dz = d[2]
+        down = dz < -1e-6
+        dz_safe = np.where(down, dz, np.float32(-1e-6))
+        cz = np.float32(c[2])
+        s = -cz / dz_safe
+        for _ in range(self.cfg.terrain_iterations):
+            x = np.float32(c[0]) + s * d[0]
+            y = np.float32(c[1]) + s * d[1]
+            mx, my = self.scene.height_coords(x, y)
+            h = cv2.remap(self.scene.height, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
+            s = (h - cz) / dz_safe
+        ok = down & (s > 0) & (s * self.c_norm < self.cfg.far_m * 1.05)
+        w = np.where(ok, 1.0 / np.maximum(s, 1e-3), 0.0).astype(np.float32)
+        # Isotropic footprint (m/px): range x angular pixel size, stretched by grazing incidence.
+        sin_e = np.clip(-dz / self.c_norm, 0.05, 1.0)
+        fp = np.where(ok, s / (self.f_mean * self.c_norm) / np.sqrt(sin_e), 1e3).astype(np.float32)
+        lvl = np.log2(np.maximum(fp, 1e-6) / self.scene.texel_m).astype(np.float32)
+        f0, f1 = self.cfg.detail_fade_m
+        wd = np.clip((f1 - fp) / max(f1 - f0, 1e-6), 0.0, 1.0).astype(np.float32)
+        return w, lvl, wd
+
+    def _band(self, lvl_c: np.ndarray, k: int, r0: int) -> tuple[int, int] | None:
+        """Full-image rows (relative to ``r0``) where pyramid level k has non-zero weight."""
+        st = self.step
+        sel = np.nonzero((lvl_c.min(axis=1) < k + 1) & (lvl_c.max(axis=1) > k - 1))[0]
+        if sel.size == 0:
+            return None
+        a = max(int((sel[0] - 1.5) * st) - r0, 0)
+        b = min(int((sel[-1] + 0.5) * st) + 1, self.camera.height) - r0
+        return (a, b) if b > a else None
+
+    def _pyramid(self, levels: tuple[np.ndarray, ...], mx0: np.ndarray, my0: np.ndarray, lvl: np.ndarray,
+                 bands: list[tuple[int, int] | None]) -> np.ndarray:
+        """Trilinear sample of a pyramid at level-0 texel coordinates; ``lvl`` already clipped to the levels."""
+        out = np.zeros(mx0.shape, np.float32)
+        for k, band in enumerate(bands):
+            if band is None:
+                continue
+            r0, r1 = band
+            w = cv2.max(cv2.subtract(1.0, cv2.absdiff(lvl[r0:r1], float(k))), 0.0)
+            if k == 0:
+                mx, my = mx0[r0:r1], my0[r0:r1]
+            else:
+                sc = 1.0 / 2**k
+                off = 0.5 * sc - 0.5
+                mx = cv2.addWeighted(mx0[r0:r1], sc, mx0[r0:r1], 0.0, off)
+                my = cv2.addWeighted(my0[r0:r1], sc, my0[r0:r1], 0.0, off)
+            tex = cv2.remap(levels[k], mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
+            cv2.add(out[r0:r1], cv2.multiply(tex, w, dtype=cv2.CV_32F), dst=out[r0:r1])
+        return out
+
+    def _ground(self, R: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        W, H = self.camera.width, self.camera.height
+        img = np.zeros((H, W), np.float32)
+        depth = np.full((H, W), np.inf, np.float32)
+        w_c, lvl_c, wd_c = self._coarse(R, c)
+        rows_c = np.nonzero((w_c > 0).any(axis=1))[0]
+        if rows_c.size == 0:
+            return img, depth
+        st = self.step
+        # Coarse row index i (0 = the extra row above the image) covers full rows < (i + 0.5)·st.
+        r0c = max(0, int(rows_c[0]) - 1)
+        r0 = r0c * st
+        w = self._up(w_c, r0c)
+        hit = w > np.float32(1.0 / (self.cfg.far_m * 1.05))
+        s = cv2.divide(1.0, cv2.max(w, 1e-9))
+        depth[r0:][hit] = s[hit]
+        s[~hit] = 0.0
+        Xf, Yf = self.Xf[r0:], self.Yf[r0:]
+        S, tau = self.scene.size_m, self.scene.texel_m
+        # Level-0 texel coordinates: m = (c + s d + S/2)/tau - 0.5, d linear in (X, Y).
+        mx0 = cv2.add(cv2.multiply(s, cv2.addWeighted(Xf, R[0, 0] / tau, Yf, R[0, 1] / tau, R[0, 2] / tau)),
+                      float((c[0] + S / 2) / tau - 0.5))
+        my0 = cv2.add(cv2.multiply(s, cv2.addWeighted(Xf, R[1, 0] / tau, Yf, R[1, 1] / tau, R[1, 2] / tau)),
+                      float((c[1] + S / 2) / tau - 0.5))
+        nl = len(self.scene.texture)
+        lvl_cc = np.clip(lvl_c, 0.0, nl - 1.0)
+        lvl = self._up(lvl_cc, r0c)
+        # Full rows influenced by coarse row i: [(i - 1.5)·st, (i + 0.5)·st) -> per-level row bands.
+        bands = [self._band(lvl_cc, k, r0) for k in range(nl)]
+        img[r0:] = self._pyramid(self.scene.texture, mx0, my0, lvl, bands)
+        rows_d = np.nonzero((wd_c > 0).any(axis=1))[0]
+        if rows_d.size:
+            rdc = max(r0c, int(rows_d[0]) - 1)
+            rd0 = rdc * st
+            a = rd0 - r0
+            wd = self._up(wd_c, rdc)
+            td = self.scene.detail_texel_m
+            ca, sa = np.cos(DETAIL_ANGLE_RAD), np.sin(DETAIL_ANGLE_RAD)
+            # Detail coords of world (x, y) rotated by the detail angle; constant part reduced mod the period.
+            Ra = np.array([[ca, -sa], [sa, ca]]) @ R[:2]
+            cr = np.array([[ca, -sa], [sa, ca]]) @ c[:2]
+            n_det = self._n_det
+            off = np.mod((cr + self.scene.detail_period_m / 2) / td, n_det) - 0.5
+            sx, Xd, Yd = s[a:], Xf[a:], Yf[a:]
+            ux = cv2.add(cv2.multiply(sx, cv2.addWeighted(Xd, Ra[0, 0] / td, Yd, Ra[0, 1] / td, Ra[0, 2] / td)), float(off[0]))
+            uy = cv2.add(cv2.multiply(sx, cv2.addWeighted(Xd, Ra[1, 0] / td, Yd, Ra[1, 1] / td, Ra[1, 2] / td)), float(off[1]))
+            lvl_d = np.clip(lvl[a:] + np.float32(np.log2(tau / td)), 0.0, len(self.scene.detail) - 1.0)
+            nd = len(self.scene.detail)
+            det = self._pyramid(self.scene.detail, ux, uy, lvl_d, [(0, len(ux))] * nd)
+            cv2.add(img[rd0:], cv2.multiply(cv2.subtract(det, 128.0), wd), dst=img[rd0:])
+        return img, depth
+
+    # ------------------------------------------------------------------ boxes
+
+    def _boxes(self, img: np.ndarray, depth: np.ndarray, R: np.ndarray, c: np.ndarray) -> None:
+        b = self.scene.boxes
+        if len(b) == 0:
+            return
+        cam, near, S = self.camera, self.cfg.near_m, self.scene.size_m
+        rel = (b.centre_xy - c[:2] + S / 2) % S - S / 2
+        rad = np.hypot(b.half_xy[:, 0], b.half_xy[:, 1])
+        zmid = 0.5 * (b.z_base + b.z_top)
+        rad3 = np.sqrt(rad**2 + (0.5 * (b.z_top - b.z_base)) ** 2)
+        pc = np.column_stack([rel, zmid - c[2]]) @ R  # camera-frame centres
+        tx, ty = cam.width / (2 * cam.fx), cam.height / (2 * cam.fy)
+        zz = pc[:, 2] + rad3
+        keep = (
+            (zz > near)
+            & (np.abs(pc[:, 0]) - rad3 * 1.5 < zz * tx)
+            & (np.abs(pc[:, 1]) - rad3 * 1.5 < zz * ty)
+            & (np.linalg.norm(pc, axis=1) - rad3 < self.cfg.far_m)
+        )
+        idx = np.nonzero(keep)[0]
+        if idx.size == 0:
+            return
+        m = idx.size
+        ca, sa = np.cos(b.yaw[idx]), np.sin(b.yaw[idx])
+        ex = np.stack([ca, sa, np.zeros(m)], 1)
+        ey = np.stack([-sa, ca, np.zeros(m)], 1)
+        hx, hy = b.half_xy[idx, 0:1], b.half_xy[idx, 1:2]
+        ctr = np.column_stack([rel[idx] + c[:2], np.zeros(m)])
+        signs = ((-1, -1), (1, -1), (1, 1), (-1, 1))
+        foot = np.stack([ctr + sx * hx * ex + sy * hy * ey for sx, sy in signs], 1)  # (m,4,3)
+        z0, z1 = b.z_base[idx], b.z_top[idx]
+        lo = foot.copy(); lo[:, :, 2] = z0[:, None]
+        hi = foot.copy(); hi[:, :, 2] = z1[:, None]
+        # Faces: roof (hi 0..3), walls i: lo_i, lo_i+1, hi_i+1, hi_i ; origin, edge a, edge b.
+        org = [hi[:, 0]] + [lo[:, i] for i in range(4)]
+        ea = [hi[:, 1] - hi[:, 0]] + [lo[:, (i + 1) % 4] - lo[:, i] for i in range(4)]
+        eb = [hi[:, 3] - hi[:, 0]] + [hi[:, i] - lo[:, i] for i in range(4)]
+        org, ea, eb = np.stack(org, 1), np.stack(ea, 1), np.stack(eb, 1)  # (m,5,3)
+        nrm = np.cross(ea, eb)
+        nrm /= np.linalg.norm(nrm, axis=2, keepdims=True)
+        centre = org + 0.5 * (ea + eb)
+        front = np.einsum("mfk,mfk->mf", nrm, c - centre) > 0
+        bi, fi = np.nonzero(front)
+        if bi.size == 0:
+            return
+        org, ea, eb, nrm = org[bi, fi], ea[bi, fi], eb[bi, fi], nrm[bi, fi]
+        quads = np.stack([org, org + ea, org + ea + eb, org + eb], 1)  # (F,4,3)
+        qc = (quads - c) @ R
+        # Texture homographies, batched: face coords (a, b) in metres -> image; image -> texture.
+        ua = ea / np.linalg.norm(ea, axis=1, keepdims=True)
+        ub = eb / np.linalg.norm(eb, axis=1, keepdims=True)
+        oc = (org - c) @ R
+        M = cam.K @ np.stack([ua @ R, ub @ R, oc], axis=2)
+        det = np.linalg.det(M)
+        good = np.abs(det) > 1e-12
+        Minv = np.zeros_like(M)
+        Minv[good] = np.linalg.inv(M[good])
+        zc = np.maximum(qc[:, :, 2].mean(axis=1), near)
+        lvl = np.clip(np.round(np.log2(zc / self.f_mean / self.scene.texel_m)), 0, 3).astype(int)
+        tau = self.scene.texel_m * 2.0**lvl
+        to = b.tex_origin_px[idx][bi, fi] / (2.0**lvl)[:, None] - 0.5
+        T = np.zeros((len(bi), 3, 3))
+        T[:, 0, 0] = T[:, 1, 1] = 1.0 / tau
+        T[:, 0, 2], T[:, 1, 2], T[:, 2, 2] = to[:, 0], to[:, 1], 1.0
+        Hm = T @ Minv
+        n_c = nrm @ R
+        d_c = np.einsum("fk,fk->f", n_c, oc)
+        shade = np.where(fi == 0, 0.55, 0.45 + 0.4 * np.clip(nrm @ _SUN, 0.0, 1.0))
+        offset = np.where(fi == 0, 95.0, 0.0)
+        for k in np.nonzero(good)[0]:
+            self._face(img, depth, qc[k], Hm[k], n_c[k], float(d_c[k]), int(lvl[k]), float(shade[k]), float(offset[k]))
+
+    def _face(self, img: np.ndarray, depth: np.ndarray, qc: np.ndarray, Hm: np.ndarray, n_c: np.ndarray, d_c: float,
+              lvl: int, shade: float, offset: float) -> None:
+        """Draw one (convex, camera-frame) face z-buffered; ``Hm`` maps image pixels to texture pixels."""
+        cam, near = self.camera, self.cfg.near_m
+        poly = qc if (qc[:, 2] >= near).all() else _clip_near(qc, near)
+        if len(poly) < 3:
+            return
+        u = cam.fx * poly[:, 0] / poly[:, 2] + cam.cx
+        v = cam.fy * poly[:, 1] / poly[:, 2] + cam.cy
+        x0, y0 = max(int(u.min()), 0), max(int(v.min()), 0)
+        x1, y1 = min(int(u.max()) + 2, cam.width), min(int(v.max()) + 2, cam.height)
+        if x1 <= x0 or y1 <= y0:
+            return
+        bw, bh = x1 - x0, y1 - y0
+        mask = np.zeros((bh, bw), np.uint8)
+        cv2.fillConvexPoly(mask, np.round(np.column_stack([u - x0, v - y0]) * 16).astype(np.int32), 1, cv2.LINE_8, 4)
+        # Depth of the face plane along each pixel ray: z = d / (n_c . (X, Y, 1)).
+        den = cv2.addWeighted(self.Xf[y0:y1, x0:x1], float(n_c[0]), self.Yf[y0:y1, x0:x1], float(n_c[1]), float(n_c[2]))
+        z = cv2.divide(d_c, den)
+        sub_d = depth[y0:y1, x0:x1]
+        vis = (mask > 0) & (z > near) & (z < sub_d)
+        if not vis.any():
+            return
+        if bw * bh <= 64:
+            val = np.float32(shade * 120.0 + offset)
+            img[y0:y1, x0:x1][vis] = val
+        else:
+            Tr = np.array([[1.0, 0, x0], [0, 1.0, y0], [0, 0, 1]])
+            tex = cv2.warpPerspective(self.scene.texture[lvl], Hm @ Tr, (bw, bh),
+                                      flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REFLECT)
+            val = cv2.addWeighted(tex, shade, tex, 0.0, offset, dtype=cv2.CV_32F)
+            img[y0:y1, x0:x1][vis] = val[vis]
+        sub_d[vis] = z[vis]
+
+    # ------------------------------------------------------------------ public
+
+    def render(self, T_wb: Pose) -> tuple[np.ndarray, np.ndarray]:
+        """(image uint8 (H, W), depth float32 (H, W) camera z in m, inf = sky) of a UAV at T_wb."""
+        T_wc = T_wb.compose(self.camera.T_bc)
+        R, c = np.asarray(T_wc.R, float), np.asarray(T_wc.t, float).copy()
+        img, depth = self._ground(R, c)
+        self._boxes(img, depth, R, c)
+        far = self.cfg.far_m
+        finite = np.isfinite(depth)
+        rng_m = np.where(finite, depth, far) * self.norm_d
+        hz = 1.0 - cv2.exp(np.minimum(rng_m, far) * np.float32(-1.0 / self.cfg.haze_m))
+        t = np.clip((rng_m - 0.7 * far) / (0.3 * far), 0.0, 1.0)
+        a = np.maximum(hz, t * t * (3 - 2 * t)).astype(np.float32)
+        a[~finite] = 1.0
+        dz = cv2.addWeighted(self.Xf, R[2, 0], self.Yf, R[2, 1], R[2, 2])
+        sky = cv2.addWeighted(cv2.max(cv2.divide(dz, self.norm_d), 0.0), SKY_ZENITH - SKY_HORIZON, dz, 0.0, SKY_HORIZON)
+        out = img + a * (sky - img)
+        return np.clip(out + 0.5, 0, 255).astype(np.uint8), depth
+
+
+def _clip_near(pts: np.ndarray, near: float) -> np.ndarray:
+    """Sutherland–Hodgman clip of a convex camera-frame polygon to z >= near."""
+    out = []
+    n = len(pts)
+    for i in range(n):
+        p, q = pts[i], pts[(i + 1) % n]
+        pin, qin = p[2] >= near, q[2] >= near
+        if pin:
+            out.append(p)
+        if pin != qin:
+            t = (near - p[2]) / (q[2] - p[2])
+            out.append(p + t * (q - p))
+    return np.array(out) if out else np.zeros((0, 3))

@@ -1,0 +1,100 @@
+"""The rendered-image front end: each UAV renders its own view and runs ORB on it.
+
+:class:`RenderedFrontEnd` implements :class:`uavrel.sensors.frontend.FrontEnd`. The
+scene is built once per process per (config, seed) and shared by every front end in
+that process (the in-process executor holds all nodes in one process). Per-UAV
+photometric variation — exposure gain and offset per UAV, pixel noise per (UAV,
+period), optional blur — comes from RNGs keyed by (seed, purpose, ids), so the image
+of a UAV at a pose is reproducible.
+"""
+
+from __future__ import annotations
+
+import logging
+from functools import lru_cache
+
+import cv2
+import numpy as np
+
+from uavrel.camera import Camera
+from uavrel.lie import Pose
+from uavrel.rng import rng_for
+from uavrel.sensors.frontend import Features
+from uavrel.vision.config import RenderedConfig
+from uavrel.vision.orb import OrbExtractor
+from uavrel.vision.render import Renderer
+from uavrel.vision.scene import Scene, build_scene
+
+log = logging.getLogger(__name__)
+
+
+@lru_cache(maxsize=2)
+def _scene_cached(config_json: str, seed: int) -> Scene:
+    return build_scene(RenderedConfig.model_validate_json(config_json), seed)
+
+
+def scene_for(config: RenderedConfig, seed: int) -> Scene:
+    """The (process-wide cached) scene of a config and seed."""
+    return _scene_cached(config.model_dump_json(), int(seed))
+
+
+class RenderedFrontEnd:
+    """Renders the UAV's camera image from its true pose, extracts ORB, quantises keypoints."""
+
+    def __init__(self, camera: Camera, config: RenderedConfig, seed: int, *, n_features: int | None = None,
+                 scene: Scene | None = None) -> None:
+        self.camera, self.config, self.seed = camera, config, int(seed)
+        self.scene = scene if scene is not None else scene_for(config, seed)
+        self.renderer = Renderer(self.scene, camera, config)
+        self.extractor = OrbExtractor.from_config(config, n_features)
+
+    def _photometric(self, img: np.ndarray, uav_id: int, period: int) -> np.ndarray:
+        cfg = self.config
+        g = rng_for(self.seed, "camera-exposure", uav_id)
+        gain = 1.0 + g.uniform(-cfg.exposure_spread, cfg.exposure_spread)
+        offset = g.uniform(-cfg.brightness_spread, cfg.brightness_spread)
+        out = img.astype(np.float32) * np.float32(gain) + np.float32(offset)
+        if cfg.blur_sigma_px > 0:
+            out = cv2.GaussianBlur(out, (0, 0), cfg.blur_sigma_px)
+        if cfg.noise_sigma > 0:
+            n = rng_for(self.seed, "camera-noise", uav_id, period).standard_normal(img.shape, dtype=np.float32)
+            out += np.float32(cfg.noise_sigma) * n
+        return np.clip(out + 0.5, 0, 255).astype(np.uint8)
+
+    def render(self, uav_id: int, T_wb: Pose, period: int, *, with_depth: bool = False):
+        """The UAV's camera image (uint8, H×W) as its ORB sees it; with ``with_depth`` also the depth (m, inf = sky)."""
+        img, depth = self.renderer.render(T_wb)
+        img = self._photometric(img, uav_id, period)
+        return (img, depth) if with_depth else img
+
+    def features(self, uav_id: int, T_wb: Pose, period: int) -> Features:
+        """ORB features of the UAV's view at its true pose (FrontEnd protocol)."""
+        return self.extractor.extract(self.render(uav_id, T_wb, period))
+
+
+def true_overlap(camera: Camera, T_wb_i: Pose, depth_i: np.ndarray, T_wb_j: Pose, depth_j: np.ndarray,
+                 step_px: int = 8, rel_tol: float = 0.03) -> float:
+    """Fraction of image i's scene pixels (not sky) that are visible, unoccluded, in image j.
+
+    Ground truth from the depth buffers: pixels of i on a grid are lifted to 3-D, projected
+    into j, and count when they land inside j in front of it with j's depth agreeing
+    within ``rel_tol`` (so a point hidden behind a building in j does not count)."""
+    H, W = depth_i.shape
+    vv, uu = np.mgrid[step_px // 2 : H : step_px, step_px // 2 : W : step_px]
+    z = depth_i[vv, uu]
+    ok = np.isfinite(z)
+    if not ok.any():
+        return 0.0
+    u, v, z = uu[ok].astype(float), vv[ok].astype(float), z[ok].astype(float)
+    p_c = np.column_stack([(u - camera.cx) / camera.fx * z, (v - camera.cy) / camera.fy * z, z])
+    p_w = T_wb_i.compose(camera.T_bc).apply(p_c)
+    q_c = camera.world_to_camera(T_wb_j, p_w)
+    front = q_c[:, 2] > 1e-3
+    uv = np.full((len(q_c), 2), -1.0)
+    uv[front] = camera.project(q_c[front])
+    inside = front & camera.in_image(uv)
+    ui = np.clip(np.round(uv[:, 0]).astype(int), 0, W - 1)
+    vi = np.clip(np.round(uv[:, 1]).astype(int), 0, H - 1)
+    dj = depth_j[vi, ui]
+    seen = inside & np.isfinite(dj) & (np.abs(dj - q_c[:, 2]) <= rel_tol * q_c[:, 2] + 0.5)
+    return float(seen.sum() / len(z))
