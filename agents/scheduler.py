@@ -315,7 +315,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 def main(argv: list[str] | None = None) -> int:
     a = parse_args(argv)
     stop = StopFlag().install()
-    setup_logging(a.log_level, log_path(a.run_dir, "sched"))
+    setup_logging(a.log_level, log_path(a.run_dir, "scheduler"))
     try:
         keys = Keys(a.run_id)
         scenario = load_scenario(a.scenario or a.run_dir / "scenario.yaml")
@@ -325,7 +325,7 @@ def main(argv: list[str] | None = None) -> int:
     except (ScenarioError, BusError, ValueError) as exc:
         sys.stderr.write(f"error: {exc}\n")
         return EXIT_USAGE
-    trace = TraceWriter(trace_path(a.run_dir, "sched"))
+    trace = TraceWriter(trace_path(a.run_dir, "scheduler"))
     try:
         sched = Scheduler(scenario, keys, bus, trace, stop, a.register_timeout, a.phase_timeout,
                           watch_parent=not a.no_parent_watch)

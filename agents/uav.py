@@ -354,9 +354,9 @@ class UavAgent:
                "iteration": report.iteration, "cost": report.cost, "begin_ms": report.begin_s * 1e3,
                "end_ms": report.end_s * 1e3, "stopped": report.stopped, "layer": report.layer,
                "initialised": report.initialised, "vms": st.vms}
-        if n.pose is not None:
-            rec.update(n.pose.to_dict())
-        self.trace.write("state", **rec)
+        if n.pose is not None and (rec["active"] or st.phase.kind == "lti"):
+            # the same condition as the reference executor, so the two traces hold the same records
+            self.trace.write("state", **rec, **n.pose.to_dict())
         self._send_ctrl("report", "report", i=st.phase.index, **ctrl.report_fields(report))
         self.cur = None
 

@@ -29,6 +29,8 @@ scenario_app = typer.Typer(no_args_is_help=True, help="Validate and inspect scen
 app.add_typer(scenario_app, name="scenario")
 
 # --- sub-apps (each group lives in its own module) ---
+from uavrel.cli_swarm import register as _register_swarm  # noqa: E402
+_register_swarm(app)  # swarm up / swarm router / agent / report
 
 
 class UserError(Exception):
@@ -121,7 +123,9 @@ def sim(
 def main() -> None:
     """Console entry point: user mistakes become one line on stderr and exit code 2."""
     try:
-        app(standalone_mode=False)
+        rc = app(standalone_mode=False)  # with standalone_mode=False, typer.Exit(n) comes back as n
+        if isinstance(rc, int) and rc != 0:
+            sys.exit(rc)
     except (ScenarioError, UserError) as exc:
         typer.echo(f"error: {exc}", err=True)
         sys.exit(2)

@@ -1,0 +1,173 @@
+"""CLI commands of the real-process runtime: ``swarm up``, ``swarm router``, ``agent``, ``report``.
+
+Mounted on the main app by :func:`register` (one line in :mod:`uavrel.cli`).
+Exit codes: 0 converged, 1 did not converge, 2 bad input, 3 a process failed or hung,
+130 interrupted.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+swarm_app = typer.Typer(no_args_is_help=True, help="Run the swarm as real processes over Zenoh.")
+
+
+class _Progress:
+    """Live status line from the scheduler's trace: phase, round, converged UAVs, virtual time."""
+
+    def __init__(self, n: int, enabled: bool) -> None:
+        self.n = n
+        self.enabled = enabled
+        self.live = None
+        self.state = {"stage": "starting", "phase": 0, "kind": "", "round": 0, "stopped": 0, "alive": n,
+                      "virtual_ms": 0.0}
+
+    def __enter__(self) -> "_Progress":
+        if self.enabled:
+            from rich.live import Live
+
+            self.live = Live(self._render(), refresh_per_second=5, transient=True)
+            self.live.__enter__()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self.live is not None:
+            self.live.__exit__(None, None, None)
+
+    def _render(self):
+        from rich.text import Text
+
+        s = self.state
+        return Text(f"[{s['stage']}] phase {s['phase']} ({s['kind']})  round {s['round']}  "
+                    f"converged {s['stopped']}/{s['alive']} UAVs  virtual {s['virtual_ms']:.1f} ms")
+
+    def __call__(self, ev: dict) -> None:
+        kind = ev.get("ev")
+        if kind == "register":
+            self.state["stage"] = "registering"
+        elif kind == "all_ready":
+            self.state["stage"] = "running"
+        elif kind == "phase":
+            self.state.update(phase=ev["phase"], kind=ev["kind"], round=ev["round"], stopped=ev["stopped"],
+                              alive=ev["alive"], virtual_ms=ev["virtual_ms"])
+        elif kind == "dead":
+            self.state["stage"] = f"UAV {ev['uav']} {ev['cause']}"
+        elif kind == "stop":
+            self.state["stage"] = "stopping"
+        if self.live is not None:
+            self.live.update(self._render())
+
+
+def _ids(spec: str | None, n: int) -> tuple[int, ...] | None:
+    """``"1-5,8"`` -> (1, 2, 3, 4, 5, 8)."""
+    if spec is None:
+        return None
+    out: list[int] = []
+    try:
+        for part in spec.split(","):
+            a, _, b = part.partition("-")
+            out += list(range(int(a), int(b or a) + 1))
+    except ValueError:
+        raise typer.BadParameter(f"--local {spec!r}: expected ids like 1-5,8") from None
+    if not out or min(out) < 1 or max(out) > n:
+        raise typer.BadParameter(f"--local {spec!r}: ids must be within 1..{n}")
+    return tuple(sorted(set(out)))
+
+
+@swarm_app.command("up")
+def swarm_up(
+    scenario: Annotated[Path, typer.Argument(help="scenario YAML file")],
+    scheme: Annotated[Optional[str], typer.Option(help="sequential | parallel | ripple")] = None,
+    model: Annotated[Optional[str], typer.Option(help="nbm | pbm")] = None,
+    seed: Annotated[Optional[int], typer.Option(help="override the scenario's seed")] = None,
+    set_: Annotated[Optional[list[str]], typer.Option("--set", help="override a scenario field: KEY=VALUE")] = None,
+    out: Annotated[Optional[Path], typer.Option(help="run directory (default: runs/<name>-swarm-<time>)")] = None,
+    timeout: Annotated[Optional[float], typer.Option(help="give up after this many seconds (default 120 + 4 per UAV)")] = None,
+    phase_timeout: Annotated[float, typer.Option(help="a UAV silent this long in a phase is dropped (s)")] = 60.0,
+    listen: Annotated[Optional[list[str]], typer.Option(help="extra scheduler listen endpoint for other hosts, e.g. tcp/10.0.0.1:7447")] = None,
+    local: Annotated[Optional[str], typer.Option(help="start only these UAV ids here (others join with `uavrel agent`), e.g. 1-5")] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no live progress")] = False,
+) -> None:
+    """Start the scheduler and one process per UAV, wait, write summary.json, print the results."""
+    from uavrel.cli import UserError, _load, _new_run_dir
+    from uavrel.cli_output import print_summary
+    from uavrel.swarm import SwarmOptions, run_swarm
+
+    extra = []
+    if scheme is not None:
+        extra.append(f"estimation.scheme={scheme}")
+    if model is not None:
+        extra.append(f"estimation.model={model}")
+    s = _load(scenario, seed, set_, extra)
+    if s.estimation.scheme == "centralized":
+        raise UserError("the swarm runs distributed schemes only (sequential, parallel, ripple); "
+                        "use `uavrel sim --scheme centralized`")
+    run = _new_run_dir(out, f"{s.name}-swarm-{s.estimation.scheme}-{s.estimation.model}")
+    opts = SwarmOptions(run_dir=run.resolve(), timeout_s=timeout, phase_timeout_s=phase_timeout,
+                        sched_listen=("tcp/127.0.0.1:0", *(listen or [])), local_uavs=_ids(local, s.n_uavs))
+    with _Progress(s.n_uavs, enabled=not quiet and sys.stderr.isatty()) as prog:
+        code, summary, msg = run_swarm(s, opts, progress=prog)
+    if summary is not None:
+        print_summary(summary)
+        sw = summary["swarm"]
+        typer.echo(f"processes: {s.n_uavs + 1}, spawn {sw['spawn_s']:.2f} s, dead {sw['dead'] or 'none'}, "
+                   f"drops {summary['drops'] or 'none'}")
+    if msg:
+        typer.echo(msg, err=True)
+    typer.echo(f"run directory: {run}")
+    raise typer.Exit(code)
+
+
+@swarm_app.command("router")
+def swarm_router(
+    connect: Annotated[list[str], typer.Option(help="the scheduler's router endpoint, e.g. tcp/10.0.0.1:7447")],
+    listen: Annotated[Optional[list[str]], typer.Option(help="where this host's agents connect (default tcp/127.0.0.1:0)")] = None,
+    locator_file: Annotated[Optional[Path], typer.Option(help="write the real locators here")] = None,
+) -> None:
+    """A router for a second host: links to the scheduler's router, serves local agents."""
+    from agents.router import main as router_main
+
+    argv = [a for c in connect for a in ("--connect", c)] + [a for li in (listen or []) for a in ("--listen", li)]
+    if locator_file is not None:
+        argv += ["--locator-file", str(locator_file)]
+    raise typer.Exit(router_main(argv + ["--no-parent-watch"]))
+
+
+def agent(
+    run_id: Annotated[str, typer.Option(help="the run id (printed in RUN_DIR/processes.json / sched.json)")],
+    uav: Annotated[int, typer.Option(help="this UAV's id (1..N)")],
+    connect: Annotated[list[str], typer.Option(help="Zenoh endpoint of a router of the run (repeatable)")],
+    run_dir: Annotated[Path, typer.Option(help="where this agent's trace/ and logs/ go")] = Path("."),
+) -> None:
+    """Start one UAV by hand against a run (e.g. on another host)."""
+    from agents.uav import main as agent_main
+
+    argv = ["--run-id", run_id, "--uav", str(uav), "--run-dir", str(run_dir), "--no-parent-watch"]
+    for c in connect:
+        argv += ["--connect", c]
+    raise typer.Exit(agent_main(argv))
+
+
+def report(
+    run_dir: Annotated[Path, typer.Argument(help="a run directory of `uavrel sim` or `uavrel swarm up`")],
+    no_plots: Annotated[bool, typer.Option("--no-plots", help="tables only")] = False,
+) -> None:
+    """Tables of packets, bytes, latencies, drops and convergence; PNG plots in RUN_DIR/report/."""
+    from uavrel.cli import UserError
+    from uavrel.report import ReportError, make_report
+
+    try:
+        make_report(run_dir, plots=not no_plots)
+    except ReportError as exc:
+        raise UserError(str(exc)) from None
+
+
+def register(app: typer.Typer) -> None:
+    """Mount these commands on the main ``uavrel`` app."""
+    app.add_typer(swarm_app, name="swarm")
+    app.command("agent")(agent)
+    app.command("report")(report)

@@ -1,0 +1,304 @@
+"""The swarm launcher behind ``uavrel swarm up``: describe the processes, run them, summarise.
+
+Order of events (docs/RUNTIME.md):
+
+1. the scenario is already validated by the caller; the run directory gets
+   ``scenario.yaml``, ``truth.json`` and ``measurements.json`` (as the reference executor
+   writes them);
+2. the scheduler starts first (a Zenoh router on ``tcp/127.0.0.1:0``); its real locator is
+   read back from ``sched.json``, which it writes once it listens;
+3. the N agents start as clients of that locator, each in its own process group;
+4. the launcher shows live progress from the scheduler's trace, watches the children and
+   an overall deadline, and stops everything (SIGINT -> SIGTERM -> SIGKILL, within 5 s)
+   on Ctrl-C, on a failure or on a hang;
+5. the traces are merged into ``summary.json`` by the same summary code as ``uavrel sim``.
+
+Two swarms at once on one host do not interfere: each has its own run id (the key
+space prefix) and its own router port.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import secrets
+import signal
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from agents.lifecycle import EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_NOT_CONVERGED, EXIT_OK
+from agents.procs import Child, ProcSpec, Supervisor
+from uavrel.clock import sleep_s, wall_time_s
+from uavrel.lie import Pose
+from uavrel.net.zenoh_bus import SMALL_RUNTIME
+from uavrel.scenario import Scenario
+from uavrel.sim import RunRecord
+from uavrel.trace import log_path, read_trace, trace_path
+
+log = logging.getLogger(__name__)
+
+LOCATOR_FILE = "sched.json"
+OK_STOPS = ("root", "threshold", "nothing_to_solve", "uninitialised")   # as uavrel.sim decides
+
+
+class SwarmError(RuntimeError):
+    """The swarm could not run to the end; one line for the user, with the exit code."""
+
+    def __init__(self, msg: str, code: int = EXIT_FAILURE) -> None:
+        super().__init__(msg)
+        self.code = code
+
+
+@dataclass(frozen=True)
+class SwarmOptions:
+    run_dir: Path
+    run_id: str | None = None
+    timeout_s: float | None = None              # whole run; default from the swarm size
+    phase_timeout_s: float = 60.0
+    register_timeout_s: float | None = None
+    lease_ms: int | None = None
+    sched_listen: tuple[str, ...] = ("tcp/127.0.0.1:0",)
+    local_uavs: tuple[int, ...] | None = None   # None: start every UAV here
+    python: str = sys.executable
+    stop_total_s: float = 4.5
+    compare_reference: bool = True              # centralized + observability for the summary
+    extra_env: dict[str, str] = field(default_factory=dict)
+
+
+def new_run_id(name: str) -> str:
+    safe = "".join(c if c.isalnum() or c in "_-" else "-" for c in name)[:32] or "run"
+    return f"{safe}-{os.getpid()}-{secrets.token_hex(3)}"
+
+
+def child_env(extra: dict[str, str] | None = None) -> dict[str, str]:
+    env = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+           "PYTHONUNBUFFERED": "1", "ZENOH_RUNTIME": SMALL_RUNTIME}
+    env.update(extra or {})
+    return env
+
+
+def scheduler_spec(o: SwarmOptions, run_id: str, n: int) -> ProcSpec:
+    argv = [o.python, "-m", "agents.scheduler", "--run-dir", str(o.run_dir), "--run-id", run_id,
+            "--phase-timeout", str(o.phase_timeout_s),
+            "--register-timeout", str(o.register_timeout_s or 60.0 + 1.0 * n)]
+    for ep in o.sched_listen:
+        argv += ["--listen", ep]
+    if o.lease_ms:
+        argv += ["--lease-ms", str(o.lease_ms)]
+    env = child_env(o.extra_env)
+    env.pop("ZENOH_RUNTIME")      # the router keeps Zenoh's default pools
+    return ProcSpec("scheduler", tuple(argv), env, o.run_dir / "logs" / "scheduler.out")
+
+
+def agent_spec(o: SwarmOptions, run_id: str, uav: int, locators: list[str]) -> ProcSpec:
+    argv = [o.python, "-m", "agents.uav", "--run-id", run_id, "--uav", str(uav), "--run-dir", str(o.run_dir)]
+    for loc in locators:
+        argv += ["--connect", loc]
+    if o.lease_ms:
+        argv += ["--lease-ms", str(o.lease_ms)]
+    return ProcSpec(f"uav-{uav:03d}", tuple(argv), child_env(o.extra_env), o.run_dir / "logs" / f"uav-{uav:03d}.out")
+
+
+def loopback_locators(locators: list[str]) -> list[str]:
+    """Agents on this host connect over loopback (DESIGN.md: explicit 127.0.0.1 endpoints)."""
+    lo = [x for x in locators if "127.0.0.1" in x]
+    return lo or list(locators)
+
+
+def wait_locators(path: Path, sched: Child, timeout_s: float = 30.0) -> list[str]:
+    deadline = wall_time_s() + timeout_s
+    while wall_time_s() < deadline:
+        if path.exists():
+            try:
+                return list(json.loads(path.read_text())["locators"])
+            except (ValueError, KeyError):
+                pass
+        if sched.poll() is not None:
+            raise SwarmError(f"the scheduler exited with code {sched.poll()} before listening; "
+                             f"see {log_path(path.parent, 'scheduler')}")
+        sleep_s(0.02)
+    raise SwarmError(f"the scheduler did not listen within {timeout_s:.0f} s")
+
+
+class _Tail:
+    """Reads new complete lines of a growing trace file."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.pos = 0
+
+    def new(self) -> list[dict]:
+        if not self.path.exists():
+            return []
+        with open(self.path, "rb") as f:
+            f.seek(self.pos)
+            data = f.read()
+        cut = data.rfind(b"\n") + 1
+        self.pos += cut
+        out = []
+        for raw in data[:cut].splitlines():
+            try:
+                out.append(json.loads(raw))
+            except ValueError:
+                continue
+        return out
+
+
+ProgressFn = Callable[[dict], None]
+
+
+class _Interrupt(Exception):
+    pass
+
+
+def _raise_interrupt(signum: int, _frame: object) -> None:
+    raise _Interrupt(signal.Signals(signum).name)
+
+
+def run_swarm(scenario: Scenario, o: SwarmOptions, progress: ProgressFn | None = None) -> tuple[int, dict | None, str]:
+    """Run one swarm to the end. Returns (exit code, summary or None, message)."""
+    from uavrel.experiment import Config, Experiment
+    from uavrel.rundir import write_inputs, write_summary
+
+    run_id = o.run_id or new_run_id(scenario.name)
+    exp = Experiment(scenario)
+    ms, _ = exp.suite.all_measurements(0)
+    write_inputs(o.run_dir, scenario, [(0, 0.0, exp.truth)], ms, exp.suite.camera)
+    ids = list(o.local_uavs) if o.local_uavs is not None else list(range(1, scenario.n_uavs + 1))
+    timeout_s = o.timeout_s or (120.0 + 4.0 * scenario.n_uavs)
+    old_term = signal.signal(signal.SIGTERM, _raise_interrupt)
+    t0 = wall_time_s()
+    code, msg = EXIT_OK, ""
+    sup = Supervisor()
+    spawn_s = 0.0
+    try:
+        try:
+            sched = sup.start(scheduler_spec(o, run_id, scenario.n_uavs))
+            locs = wait_locators(o.run_dir / LOCATOR_FILE, sched)
+            spawn_t0 = wall_time_s()
+            agents = [sup.start(agent_spec(o, run_id, i, loopback_locators(locs))) for i in ids]
+            spawn_s = wall_time_s() - spawn_t0
+            _monitor(sup, sched, agents, o.run_dir, t0 + timeout_s, progress)
+            sup.wait(agents, 10.0)
+        except (KeyboardInterrupt, _Interrupt):
+            code, msg = EXIT_INTERRUPTED, "interrupted: every child process stopped"
+        except SwarmError as exc:
+            code, msg = exc.code, str(exc)
+    finally:
+        # a second Ctrl-C must not cut the stop short and leave orphans
+        old_int = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        try:
+            rcs = sup.stop_all(o.stop_total_s)
+        finally:
+            signal.signal(signal.SIGINT, old_int)
+            signal.signal(signal.SIGTERM, old_term)
+    wall_s = wall_time_s() - t0
+    (o.run_dir / "processes.json").write_text(json.dumps(
+        {"run_id": run_id, "returncodes": rcs,
+         "stopped_by_launcher": {c.spec.name: c.stop_signal for c in sup.children if c.stop_signal}}, indent=1))
+    if code != EXIT_OK:
+        return code, None, msg
+    rec, extra = merge_traces(o.run_dir, scenario, wall_s)
+    cfg = Config(scenario.estimation.scheme, scenario.estimation.model)
+    central = exp.centralized().states if o.compare_reference else None
+    summary = exp.summarise(cfg, rec, central, executor="swarm")
+    summary["swarm"] = {**extra, "spawn_s": spawn_s, "run_id": run_id, "returncodes": rcs}
+    write_summary(o.run_dir, summary)
+    bad = {k: v for k, v in rcs.items() if v not in (0, None) and k.startswith("uav") and
+           k not in {f"uav-{u:03d}" for u in extra["dead"]}}
+    if bad:
+        return EXIT_FAILURE, summary, f"processes failed: {bad}"
+    if not summary["converged"]:
+        return EXIT_NOT_CONVERGED, summary, "did not converge: some nodes hit the round limit"
+    return EXIT_OK, summary, ""
+
+
+def _monitor(sup: Supervisor, sched: Child, agents: list[Child], run_dir: Path, deadline_s: float,
+             progress: ProgressFn | None) -> None:
+    tail = _Tail(trace_path(run_dir, "scheduler"))
+    started = False
+    while True:
+        for ev in tail.new():
+            if ev.get("ev") == "all_ready":
+                started = True
+            if progress is not None:
+                progress(ev)
+        rc = sched.poll()
+        if rc is not None:
+            for ev in tail.new():
+                if progress is not None:
+                    progress(ev)
+            if rc != 0:
+                raise SwarmError(f"the scheduler exited with code {rc}: {_last_error(run_dir)}")
+            return
+        if not started:
+            for c in agents:
+                if c.poll() not in (None, 0):
+                    raise SwarmError(f"{c.spec.name} exited with code {c.poll()} before the run started; "
+                                     f"see {c.spec.log_path}")
+        if wall_time_s() > deadline_s:
+            hung = [c.spec.name for c in sup.running()]
+            raise SwarmError(f"the run did not finish in time; still running: {', '.join(hung[:10])}")
+        sleep_s(0.1)
+
+
+def _last_error(run_dir: Path) -> str:
+    p = trace_path(run_dir, "scheduler")
+    if p.exists():
+        errs = [e for e in read_trace(p) if e.get("ev") == "sched_error"]
+        if errs:
+            return errs[-1]["error"]
+    return f"see {log_path(run_dir, 'scheduler')}"
+
+
+def merge_traces(run_dir: Path, scenario: Scenario, wall_s: float) -> tuple[RunRecord, dict]:
+    """The per-process traces as the reference executor's :class:`RunRecord` (plus swarm extras)."""
+    rec = RunRecord(scenario.estimation.scheme, scenario.estimation.model)
+    sched = list(read_trace(trace_path(run_dir, "scheduler")))
+    stop = next((e for e in sched if e["ev"] == "stop"), {})
+    dead = sorted({e["uav"] for e in sched if e["ev"] == "dead"})
+    rec.events = [e for e in sched if e["ev"] == "phase"]
+    edges_sum: dict[str, float] = {"distance": 0.0, "detection": 0.0, "common_view": 0.0}
+    n_edges = 0
+    drops: dict[str, int] = {}
+    finals = {}
+    for i in range(1, scenario.n_uavs + 1):
+        p = trace_path(run_dir, i)
+        evs = list(read_trace(p)) if p.exists() else []
+        rec.events += [e for e in evs if e["ev"] in ("sent", "recv", "drop", "state")]
+        for e in evs:
+            if e["ev"] == "state" and e["kind"] in ("lti", "lti_force"):
+                rec.lti_states[i] = Pose.from_dict(e)
+        fin = next((e for e in reversed(evs) if e["ev"] == "final"), None)
+        if fin is None:
+            rec.stop_reasons[i] = "died" if i in dead else "no_final_record"
+            last = next((e for e in reversed(evs) if e["ev"] == "state"), None)
+            if last is not None:
+                rec.states[i] = Pose.from_dict(last)
+            continue
+        finals[i] = fin
+        if fin["pose"] is not None:
+            rec.states[i] = Pose.from_dict(fin["pose"])
+        if fin["layer"] is not None:
+            rec.layers[i] = fin["layer"]
+        if fin["init_method"]:
+            rec.init_methods[i] = fin["init_method"]
+        rec.stop_reasons[i] = fin["stop_reason"]
+        for k, v in fin["edges"].items():
+            edges_sum[k] = edges_sum.get(k, 0.0) + v
+        n_edges += 1
+        for k, v in fin["drops"].items():
+            drops[k] = drops.get(k, 0) + v
+    rec.edges = {k: v / max(n_edges, 1) for k, v in edges_sum.items()}
+    rec.virtual_ms = float(stop.get("virtual_ms", 0.0))
+    rec.lti_virtual_ms = float(stop.get("lti_virtual_ms", 0.0))
+    rec.wall_s = wall_s
+    alive = [i for i in rec.stop_reasons if i not in dead]
+    rec.converged = bool(stop) and all(rec.stop_reasons[i] in OK_STOPS for i in alive)
+    extra = {"dead": dead, "agent_drops": drops, "phases": stop.get("phases"),
+             "ctrl_counts": stop.get("counts", {}), "run_wall_s": stop.get("run_wall_s")}
+    return rec, extra
