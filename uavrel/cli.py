@@ -31,6 +31,8 @@ app.add_typer(scenario_app, name="scenario")
 # --- sub-apps (each group lives in its own module) ---
 from uavrel.cli_swarm import register as _register_swarm  # noqa: E402
 _register_swarm(app)  # swarm up / swarm router / agent / report
+from uavrel.cli_vision import app as vision_app  # noqa: E402
+app.add_typer(vision_app, name="vision")  # vision relpose
 
 
 class UserError(Exception):

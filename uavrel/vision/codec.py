@@ -1,41 +1,124 @@
-"""Compression of features for Init_cmd: quantised keypoints + packed descriptors, zlib over the whole.
+"""Compression of features for Init_cmd (paper IV-C: the N_c part of O(Δ + N_c)).
 
-Round trip is exact for features on the :data:`KEYPOINT_STEP_PX` grid.
+Wire format ``F2``::
+
+    b"F2" | flags u8 | n u32 | len_kp u32 | keypoint block | descriptor block
+
+* keypoints are on the :data:`KEYPOINT_STEP_PX` grid (1/8 px), so they are integers
+  q = uv / step (u16 each). When the set is sorted by (v, u) — the ORB extractor emits
+  it so — v is sent as LEB128 varints of the row deltas (mostly one byte) and u as
+  u16; otherwise both as plain u16. The block is zlib-compressed (level 9).
+* descriptors (n × 32 bytes of near-random bits) are sent raw, or zlib-compressed
+  when that is smaller (flag bit 1) — ORB bits barely compress, so raw is the usual case.
+
+The round trip is exact for features on the grid, in their order. Malformed input
+raises ValueError, never anything else.
 """
 
 from __future__ import annotations
 
+import struct
 import zlib
 
 import numpy as np
 
 from uavrel.sensors.frontend import KEYPOINT_STEP_PX, Features
 
-_MAGIC = b"F1"
+_MAGIC = b"F2"
+_SORTED = 1
+_DESC_ZLIB = 2
+_HDR = struct.Struct("<2sBII")
+_MAX_Q = 65535
+
+
+def _varint_encode(vals: np.ndarray) -> bytes:
+    out = bytearray()
+    for v in vals.tolist():
+        while v >= 0x80:
+            out.append((v & 0x7F) | 0x80)
+            v >>= 7
+        out.append(v)
+    return bytes(out)
+
+
+def _varint_decode(buf: bytes, n: int) -> tuple[np.ndarray, int]:
+    vals = np.empty(n, np.int64)
+    pos = 0
+    for k in range(n):
+        shift, v = 0, 0
+        while True:
+            if pos >= len(buf) or shift > 28:
+                raise ValueError("truncated varint")
+            b = buf[pos]
+            pos += 1
+            v |= (b & 0x7F) << shift
+            shift += 7
+            if b < 0x80:
+                break
+        vals[k] = v
+    return vals, pos
 
 
 def encode_features(f: Features) -> bytes:
-    """Features -> compressed bytes."""
-    q = np.round(f.keypoints_px.astype(np.float64) / KEYPOINT_STEP_PX).astype("<u2")
-    n = len(f)
-    raw = n.to_bytes(4, "little") + q.tobytes() + np.ascontiguousarray(f.descriptors, dtype=np.uint8).tobytes()
-    return _MAGIC + zlib.compress(raw, 6)
+    """Features -> compressed bytes (exact for keypoints on the wire grid)."""
+    q = np.round(np.asarray(f.keypoints_px, np.float64) / KEYPOINT_STEP_PX)
+    if q.size and (q.min() < 0 or q.max() > _MAX_Q):
+        raise ValueError("keypoints outside the encodable range [0, 8191.875] px")
+    q = q.astype(np.int64).reshape(-1, 2)
+    n = len(q)
+    desc = np.ascontiguousarray(f.descriptors, dtype=np.uint8).reshape(n, 32).tobytes()
+    flags = 0
+    order = np.lexsort((q[:, 0], q[:, 1]))
+    if n and np.array_equal(order, np.arange(n)):
+        flags |= _SORTED
+        dv = np.diff(q[:, 1], prepend=0)
+        kp = _varint_encode(dv) + q[:, 0].astype("<u2").tobytes()
+    else:
+        kp = q.astype("<u2").tobytes()
+    kp_z = zlib.compress(kp, 9)
+    desc_z = zlib.compress(desc, 6)
+    if len(desc_z) < len(desc):
+        flags |= _DESC_ZLIB
+        desc = desc_z
+    return _HDR.pack(_MAGIC, flags, n, len(kp_z)) + kp_z + desc
 
 
 def decode_features(blob: bytes) -> Features:
     """Inverse of :func:`encode_features`; raises ValueError on malformed input."""
-    if not isinstance(blob, (bytes, bytearray)) or blob[:2] != _MAGIC:
+    if not isinstance(blob, (bytes, bytearray, memoryview)):
+        raise ValueError("feature blob must be bytes")
+    blob = bytes(blob)
+    if len(blob) < _HDR.size:
+        raise ValueError("feature blob too short")
+    magic, flags, n, len_kp = _HDR.unpack_from(blob)
+    if magic != _MAGIC or flags & ~(_SORTED | _DESC_ZLIB):
         raise ValueError("not a feature blob")
+    if n > 1_000_000 or _HDR.size + len_kp > len(blob):
+        raise ValueError("feature blob header inconsistent")
     try:
-        raw = zlib.decompress(bytes(blob[2:]))
+        kp = zlib.decompress(blob[_HDR.size : _HDR.size + len_kp])
+        desc = blob[_HDR.size + len_kp :]
+        if flags & _DESC_ZLIB:
+            desc = zlib.decompress(desc)
     except zlib.error as exc:
         raise ValueError(f"corrupt feature blob: {exc}") from exc
-    n = int.from_bytes(raw[:4], "little")
-    if len(raw) != 4 + n * 4 + n * 32:
-        raise ValueError("feature blob has the wrong length")
-    q = np.frombuffer(raw[4 : 4 + n * 4], dtype="<u2").reshape(n, 2)
-    desc = np.frombuffer(raw[4 + n * 4 :], dtype=np.uint8).reshape(n, 32).copy()
-    return Features((q.astype(np.float64) * KEYPOINT_STEP_PX).astype(np.float32), desc)
+    if len(desc) != 32 * n:
+        raise ValueError("descriptor block has the wrong length")
+    if flags & _SORTED:
+        dv, used = _varint_decode(kp, n)
+        if len(kp) - used != 2 * n:
+            raise ValueError("keypoint block has the wrong length")
+        v = np.cumsum(dv)
+        u = np.frombuffer(kp[used:], dtype="<u2").astype(np.int64)
+        if v.size and v.max() > _MAX_Q:
+            raise ValueError("keypoint row out of range")
+        q = np.stack([u, v], axis=1)
+    else:
+        if len(kp) != 4 * n:
+            raise ValueError("keypoint block has the wrong length")
+        q = np.frombuffer(kp, dtype="<u2").astype(np.int64).reshape(n, 2)
+    d = np.frombuffer(desc, dtype=np.uint8).reshape(n, 32).copy()
+    return Features((q.astype(np.float64) * KEYPOINT_STEP_PX).astype(np.float32).reshape(n, 2), d)
 
 
 def raw_size_bytes(f: Features) -> int:

@@ -72,4 +72,5 @@ class OrbExtractor:
         if desc is None or not kps:
             return Features(np.zeros((0, 2), np.float32), np.zeros((0, 32), np.uint8))
         uv = quantise_keypoints(np.array([k.pt for k in kps], dtype=np.float64))
-        return Features(uv, np.ascontiguousarray(desc, dtype=np.uint8))
+        order = np.lexsort((uv[:, 0], uv[:, 1]))  # by row then column: the codec's compact form
+        return Features(np.ascontiguousarray(uv[order]), np.ascontiguousarray(desc[order], dtype=np.uint8))
