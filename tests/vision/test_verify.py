@@ -1,0 +1,87 @@
+"""Matching and verification on rendered pairs with known relative pose, and on real photographs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from uavrel.lie import Pose, R_from_ypr, geodesic_deg
+from uavrel.vision.codec import decode_features, encode_features
+from uavrel.vision.orb import OrbExtractor
+from uavrel.vision.realviews import middlebury_set, relative_pose, strecha_set
+from uavrel.vision.verify import VerifyDebug, estimate_relative_pose
+
+
+def angle_deg(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.degrees(np.arccos(np.clip(a @ b / np.linalg.norm(a) / np.linalg.norm(b), -1.0, 1.0))))
+
+
+REAL = Path(__file__).resolve().parents[3] / "shared" / "data" / "real-views"
+
+
+def _truth(camera, Ti, Tj):
+    rel = Ti.compose(camera.T_bc).inverse().compose(Tj.compose(camera.T_bc))
+    return rel.R, rel.t / np.linalg.norm(rel.t)
+
+
+@pytest.mark.parametrize("dx,dy,dz,dyaw", [(30.0, 10.0, 0.0, 0.15), (-20.0, 35.0, 10.0, -0.3)])
+def test_rendered_pair_gives_the_true_relative_pose(front_end, camera, dx, dy, dz, dyaw) -> None:
+    Ti = Pose(R_from_ypr(0.5, 0.01, 0.0), np.array([0.0, 0.0, 55.0]))
+    Tj = Pose(R_from_ypr(0.5 + dyaw, 0.0, 0.02), np.array([dx, dy, 55.0 + dz]))
+    fi = decode_features(encode_features(front_end.features(1, Ti, 0)))
+    fj = decode_features(encode_features(front_end.features(2, Tj, 0)))
+    res = estimate_relative_pose(fi, fj, camera.K)
+    assert res is not None
+    R, t = _truth(camera, Ti, Tj)
+    assert geodesic_deg(res.R_ci_cj, R) < 1.0
+    assert angle_deg(res.t_dir_ci, t) < 3.0
+    assert res.inliers >= 15 and res.matches >= res.inliers
+    # Deterministic, and the reverse order gives exactly the inverse edge.
+    again = estimate_relative_pose(fi, fj, camera.K)
+    assert np.array_equal(again.R_ci_cj, res.R_ci_cj) and np.array_equal(again.t_dir_ci, res.t_dir_ci)
+    back = estimate_relative_pose(fj, fi, camera.K)
+    assert np.allclose(back.R_ci_cj, res.R_ci_cj.T, atol=1e-12)
+    assert np.allclose(back.t_dir_ci, -(res.R_ci_cj.T @ res.t_dir_ci), atol=1e-12)
+
+
+def test_pair_without_overlap_gives_no_edge(front_end, camera) -> None:
+    Ti = Pose(R_from_ypr(0.0, 0.0, 0.0), np.array([0.0, 0.0, 50.0]))
+    Tj = Pose(R_from_ypr(np.pi, 0.0, 0.0), np.array([-60.0, 0.0, 50.0]))  # back to back, 60 m apart
+    dbg = VerifyDebug()
+    assert estimate_relative_pose(front_end.features(1, Ti, 0), front_end.features(2, Tj, 0), camera.K, debug=dbg) is None
+    assert dbg.reason
+
+
+def test_random_features_give_no_edge(camera) -> None:
+    from uavrel.sensors.frontend import Features, quantise_keypoints
+    rng = np.random.default_rng(5)
+    f = [Features(quantise_keypoints(rng.uniform([0, 0], [960, 540], (800, 2))),
+                  rng.integers(0, 256, (800, 32), dtype=np.uint8)) for _ in range(2)]
+    assert estimate_relative_pose(f[0], f[1], camera.K) is None
+    empty = Features(np.zeros((0, 2), np.float32), np.zeros((0, 32), np.uint8))
+    assert estimate_relative_pose(empty, f[1], camera.K) is None
+
+
+@pytest.mark.skipif(not REAL.exists(), reason="real-views data not present")
+def test_real_photographs_fountain_pair() -> None:
+    views = strecha_set(REAL / "strecha-fountain-P11")
+    ext = OrbExtractor(1500)
+    fi, fj = (ext.extract(cv2.imread(str(v.image), cv2.IMREAD_GRAYSCALE)) for v in views[3:5])
+    res = estimate_relative_pose(fi, fj, views[3].K)
+    assert res is not None
+    R, t = relative_pose(views[3], views[4])
+    assert geodesic_deg(res.R_ci_cj, R) < 1.0
+    assert angle_deg(res.t_dir_ci, t) < 3.0
+
+
+@pytest.mark.skipif(not REAL.exists(), reason="real-views data not present")
+def test_real_view_conventions() -> None:
+    temple = middlebury_set(REAL / "middlebury-templeRing")
+    assert len(temple) == 15
+    R, _ = relative_pose(temple[0], temple[1])
+    assert geodesic_deg(np.eye(3), R) == pytest.approx(7.66, abs=0.05)
+    fountain = strecha_set(REAL / "strecha-fountain-P11")
+    assert len(fountain) == 11 and fountain[0].K[0, 0] == pytest.approx(1379.74, abs=0.01)
