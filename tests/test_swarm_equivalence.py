@@ -1,0 +1,62 @@
+"""The wire must not change the maths: `uavrel swarm up` == `uavrel sim` (DESIGN.md).
+
+Same scenario, seed and scheme -> the same final states (1e-6 m, 1e-6 rad) and the same
+radio packet counts, for RIPPLE, parallel and sequential. A reduced quickstart (fewer
+UAVs, fewer rounds) keeps CI time low; the three swarms run at the same time on this
+host, which also shows that concurrent swarms do not interfere. The full quickstart is
+the slow variant.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from swarm_helpers import QUICKSTART, events, finish, start, state_gap, summary
+
+REDUCED = ["--set", "n_uavs=7", "--set", "estimation.max_rounds=15"]
+SCHEMES = ["ripple", "parallel", "sequential"]
+
+
+def _packets(run):
+    evs = events(run)
+    sent = sorted((e["uav"], e["type"], e["seq"], e["phase"], e["bytes"]) for e in evs if e["ev"] == "sent")
+    recv = sorted((e["uav"], e["src"], e["seq"]) for e in evs if e["ev"] == "recv")
+    return sent, recv
+
+
+def _run_all(tmp_path, extra):
+    procs = {}
+    for scheme in SCHEMES:
+        procs[("sim", scheme)] = start(["sim", str(QUICKSTART), "--scheme", scheme, "--out",
+                                        str(tmp_path / f"sim-{scheme}"), "-q", *extra])
+        procs[("swarm", scheme)] = start(["swarm", "up", str(QUICKSTART), "--scheme", scheme, "--out",
+                                          str(tmp_path / f"swarm-{scheme}"), "-q", *extra])
+    return {k: finish(p, 240) for k, p in procs.items()}
+
+
+def _check(tmp_path, results, scheme):
+    r1, r2 = results[("sim", scheme)], results[("swarm", scheme)]
+    assert r1.returncode in (0, 1), r1.stderr
+    assert r2.returncode == r1.returncode, r2.stdout + r2.stderr
+    a, b = summary(tmp_path / f"sim-{scheme}"), summary(tmp_path / f"swarm-{scheme}")
+    dt, dr = state_gap(a, b)
+    assert dt <= 1e-6 and dr <= 1e-6, (scheme, dt, dr)
+    assert a["packets"] == b["packets"] and a["bytes"] == b["bytes"]
+    assert (a["rounds"], a["converged"]) == (b["rounds"], b["converged"])
+    s1, v1 = _packets(tmp_path / f"sim-{scheme}")
+    s2, v2 = _packets(tmp_path / f"swarm-{scheme}")
+    assert s1 == s2 and v1 == v2 and len(s1) > 0
+    assert b["executor"] == "swarm" and b["swarm"]["dead"] == []
+
+
+def test_swarm_equals_sim_three_schemes_at_once(tmp_path):
+    results = _run_all(tmp_path, REDUCED)
+    for scheme in SCHEMES:
+        _check(tmp_path, results, scheme)
+
+
+@pytest.mark.slow
+def test_swarm_equals_sim_full_quickstart(tmp_path):
+    results = _run_all(tmp_path, [])
+    for scheme in SCHEMES:
+        _check(tmp_path, results, scheme)
