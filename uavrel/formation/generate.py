@@ -8,8 +8,10 @@ Static (VII-B): n nodes uniform in a 300 x 100 x 100 m box. Tracking (VII-C): th
 drives 30 UAVs in Unity3D; our stand-in starts them uniformly in a small cube at the
 centre of a 100 m cube, each with a random heading and a speed in [0, 20] m/s, and lets
 the velocity random-walk (white acceleration, sigma_a per axis) with the speed clipped to
-[0, 20] m/s, specular reflection at the walls and a minimum separation, so the network
-spreads out and becomes sparser over the first slots, as in the paper's Fig. 9.
+[0, 20] m/s. The UAVs are kept inside the cube by a soft wall: within ``wall_margin_m`` of
+a face an inward acceleration grows linearly up to ``wall_accel_mps2`` (a hard reflection
+remains only as a last resort), and pairs closer than ``min_sep_m`` are pushed apart, so the
+network spreads out and becomes sparser over the first slots, as in the paper's Fig. 9.
 """
 
 from __future__ import annotations
@@ -41,6 +43,8 @@ class MotionConfig:
     max_speed_mps: float = 20.0
     sigma_a_mps2: float = 3.0      # white acceleration per axis
     min_sep_m: float = 2.0
+    wall_margin_m: float = 20.0
+    wall_accel_mps2: float = 12.0
 
 
 def random_motion(cfg: MotionConfig, rng: np.random.Generator) -> np.ndarray:
@@ -53,7 +57,11 @@ def random_motion(cfg: MotionConfig, rng: np.random.Generator) -> np.ndarray:
     out = np.zeros((cfg.slots, cfg.n, 3))
     for t in range(cfg.slots):
         out[t] = p
-        v = v + rng.normal(0.0, cfg.sigma_a_mps2 * cfg.dt_s, size=v.shape)
+        acc = rng.normal(0.0, cfg.sigma_a_mps2, size=v.shape)
+        near_lo = np.clip(1.0 - p / cfg.wall_margin_m, 0.0, 1.0)
+        near_hi = np.clip(1.0 - (cfg.cube_m - p) / cfg.wall_margin_m, 0.0, 1.0)
+        acc += cfg.wall_accel_mps2 * (near_lo - near_hi)
+        v = v + acc * cfg.dt_s
         speed = np.linalg.norm(v, axis=1, keepdims=True)
         v = np.where(speed > cfg.max_speed_mps, v * cfg.max_speed_mps / np.maximum(speed, 1e-12), v)
         p = p + v * cfg.dt_s
@@ -73,6 +81,6 @@ def _separate(p: np.ndarray, min_sep: float, rounds: int = 3) -> np.ndarray:
         close = dist < min_sep
         if not close.any():
             break
-        push = np.where(close, (min_sep - dist) / 2 / np.maximum(dist, 1e-9), 0.0)
+        push = np.where(close, (min_sep - np.where(close, dist, 0.0)) / 2 / np.maximum(np.where(close, dist, 1.0), 1e-9), 0.0)
         p = p + np.sum(push[:, :, None] * diff, axis=1)
     return p

@@ -1,0 +1,231 @@
+"""Experiment runners reproducing the 2018 paper's section VII (static, tracking, runtime).
+
+Every trial is keyed by (seed, purpose, setting, index) and appended as one JSON line to a
+per-setting file under the output folder, so an interrupted run resumes where it stopped
+(trials already on disk are skipped; a torn last line is ignored). Summaries (markdown,
+CSV, PNG) are rebuilt from whatever is on disk.
+
+Evaluation: per-node error ||p_i - p'_i|| after the best O(3) alignment of each estimate
+to ground truth (``align.node_errors``), over the largest connected component of the
+period's range graph (relative placement of disconnected parts is unobservable). Static
+methods run on that component; the trackers keep every node and are scored on it.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Callable, Iterable
+
+import numpy as np
+
+from uavrel.formation.align import node_errors
+from uavrel.formation.arap import ArapConfig, arap
+from uavrel.formation.ekf import EKFTracker, KfConfig, ekf_static
+from uavrel.formation.generate import MotionConfig, random_motion, rng_for, static_topology
+from uavrel.formation.rangegraph import RangeGraph, measure_ranges
+from uavrel.formation.sdp import SdpConfig, sdp
+from uavrel.formation.wckf import WCKFTracker, WckfConfig
+from uavrel.formation.wcs import WcsConfig, wcs
+
+log = logging.getLogger(__name__)
+Clock = Callable[[], float]
+Progress = Callable[[int], None]
+
+STATIC_METHODS = ("wcs", "arap", "sdp", "ekf")
+TRACK_METHODS = ("wckf", "arap", "ekf", "sdp", "iekf", "wcs")
+PAPER_BASELINES = ("arap", "ekf", "sdp")
+PAPER_TABLE3 = {(55, 1): 21.6, (55, 5): 32.5, (45, 1): 27.9, (45, 5): 35.9}
+PAPER_TABLE4 = {(55, 1): 28.2, (55, 5): 41.0, (45, 1): 48.2, (45, 5): 46.5}
+
+
+@dataclass(frozen=True)
+class MethodConfigs:
+    wcs: WcsConfig = field(default_factory=WcsConfig)
+    arap: ArapConfig = field(default_factory=ArapConfig)
+    sdp: SdpConfig = field(default_factory=SdpConfig)
+
+
+# ---------------------------------------------------------------- resumable JSONL storage
+
+def read_jsonl(path: Path) -> list[dict]:
+    if not path.exists():
+        return []
+    out = []
+    for line in path.read_text().splitlines():
+        try:
+            out.append(json.loads(line))
+        except json.JSONDecodeError:
+            log.warning("ignoring a torn line in %s", path)
+    return out
+
+
+def append_jsonl(path: Path, rec: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("a") as fh:
+        fh.write(json.dumps(rec) + "\n")
+        fh.flush()
+
+
+def _key(R: float, sigma: float) -> str:
+    return f"R{R:g}_s{sigma:g}"
+
+
+def run_static_method(name: str, g: RangeGraph, cfgs: MethodConfigs) -> np.ndarray:
+    if name == "wcs":
+        return wcs(g, cfgs.wcs).positions
+    if name == "arap":
+        return arap(g, cfgs.arap).positions
+    if name == "sdp":
+        return sdp(g, cfgs.sdp).positions
+    if name == "ekf":
+        return ekf_static(g, KfConfig(iekf_iters=5, gate=False, range_sigma_m=1.0))
+    raise ValueError(f"unknown method {name!r}")
+
+
+# ---------------------------------------------------------------- static (Fig. 7)
+
+@dataclass(frozen=True)
+class StaticSettings:
+    n: int = 50
+    box_m: tuple[float, float, float] = (300.0, 100.0, 100.0)
+    radii_m: tuple[float, ...] = (40, 45, 50, 55, 60, 65, 70, 75)
+    sigmas_m: tuple[float, ...] = (1, 2, 5)
+    topologies: int = 20
+    seed: int = 2018
+    methods: tuple[str, ...] = STATIC_METHODS
+
+
+def static_trial(s: StaticSettings, R: float, sigma: float, k: int, cfgs: MethodConfigs,
+                 clock: Clock = time.perf_counter) -> dict:
+    X = static_topology(s.n, s.box_m, rng_for(s.seed, "static-topology", k))
+    g = measure_ranges(X, R, sigma, rng_for(s.seed, "static-ranges", int(R * 1000), int(sigma * 1000), k))
+    nodes = g.largest_component()
+    sub, Xt = g.induced(nodes), X[nodes]
+    rec = {"topology": k, "n_lcc": int(len(nodes)), "mean_degree": float(sub.degree().mean()),
+           "errors": {}, "time_s": {}}
+    for name in s.methods:
+        t0 = clock()
+        P = run_static_method(name, sub, cfgs)
+        rec["time_s"][name] = clock() - t0
+        rec["errors"][name] = [round(float(e), 4) for e in node_errors(P, Xt)]
+    return rec
+
+
+def run_static(s: StaticSettings, out: Path, cfgs: MethodConfigs = MethodConfigs(),
+               progress: Progress = lambda k: None) -> None:
+    for R in s.radii_m:
+        for sigma in s.sigmas_m:
+            path = out / "static" / f"{_key(R, sigma)}.jsonl"
+            done = {r["topology"] for r in read_jsonl(path)}
+            for k in range(s.topologies):
+                if k not in done:
+                    append_jsonl(path, static_trial(s, R, sigma, k, cfgs))
+                progress(1)
+
+
+# ---------------------------------------------------------------- tracking (Tables III-IV)
+
+@dataclass(frozen=True)
+class TrackingSettings:
+    settings: tuple[tuple[float, float], ...] = ((55, 1), (55, 5), (45, 1), (45, 5))
+    runs: int = 5
+    motion: MotionConfig = field(default_factory=MotionConfig)
+    seed: int = 2018
+    sigma_a_mps2: float = 5.0       # filter process noise (the motion's random accel. + wall steering)
+    methods: tuple[str, ...] = TRACK_METHODS
+
+
+def tracking_trial(s: TrackingSettings, R: float, sigma: float, run: int, cfgs: MethodConfigs,
+                   clock: Clock = time.perf_counter) -> dict:
+    traj = random_motion(s.motion, rng_for(s.seed, "tracking-motion", run))
+    kf = KfConfig(sigma_a_mps2=s.sigma_a_mps2, range_sigma_m=sigma, gate=False)
+    trackers = {"wckf": WCKFTracker(WckfConfig(kf=kf, wcs=cfgs.wcs)),
+                "ekf": EKFTracker(replace(kf, iekf_iters=1)),
+                "iekf": EKFTracker(replace(kf, iekf_iters=3))}
+    per_slot = {m: [] for m in s.methods}
+    t_s = {m: 0.0 for m in s.methods}
+    lcc_sizes = []
+    for t in range(s.motion.slots):
+        X = traj[t]
+        g = measure_ranges(X, R, sigma, rng_for(s.seed, "tracking-ranges", int(R * 1000),
+                                                int(sigma * 1000), run, t))
+        ranges = [(int(i), int(j), float(d)) for (i, j), d in zip(g.edges, g.d_m)]
+        nodes = g.largest_component()
+        sub = g.induced(nodes)
+        lcc_sizes.append(int(len(nodes)))
+        for m in s.methods:
+            t0 = clock()
+            if m in trackers:
+                est = trackers[m].step(ranges, t * s.motion.dt_s)
+                P = np.array([est.get(int(i), np.zeros(3)) for i in nodes])
+            else:
+                P = run_static_method(m, sub, cfgs)
+            t_s[m] += clock() - t0
+            per_slot[m].append(round(float(node_errors(P, X[nodes]).mean()), 4))
+    return {"run": run, "per_slot": per_slot, "time_s": t_s, "lcc": lcc_sizes}
+
+
+def run_tracking(s: TrackingSettings, out: Path, cfgs: MethodConfigs = MethodConfigs(),
+                 progress: Progress = lambda k: None) -> None:
+    for R, sigma in s.settings:
+        path = out / "tracking" / f"{_key(R, sigma)}.jsonl"
+        done = {r["run"] for r in read_jsonl(path)}
+        for run in range(s.runs):
+            if run not in done:
+                append_jsonl(path, tracking_trial(s, R, sigma, run, cfgs))
+            progress(1)
+
+
+# ---------------------------------------------------------------- runtime (Fig. 6)
+
+@dataclass(frozen=True)
+class RuntimeSettings:
+    sizes: tuple[int, ...] = (50, 100, 200, 400)
+    radius_m: float = 60.0
+    sigma_m: float = 1.0
+    topologies: int = 5
+    seed: int = 2018
+    methods: tuple[str, ...] = ("wcs", "arap")
+
+
+def runtime_trial(s: RuntimeSettings, n: int, k: int, cfgs: MethodConfigs,
+                  clock: Clock = time.perf_counter) -> dict:
+    """Density of the static benchmark kept constant: the box grows along x with n."""
+    box = (300.0 * n / 50, 100.0, 100.0)
+    X = static_topology(n, box, rng_for(s.seed, "runtime-topology", n, k))
+    g = measure_ranges(X, s.radius_m, s.sigma_m, rng_for(s.seed, "runtime-ranges", n, k))
+    nodes = g.largest_component()
+    sub = g.induced(nodes)
+    rec = {"topology": k, "n": n, "n_lcc": int(len(nodes)), "time_s": {}, "iterations": {},
+           "mean_error_m": {}}
+    for m in s.methods:
+        t0 = clock()
+        if m == "wcs":
+            res = wcs(sub, cfgs.wcs); P, it = res.positions, res.stitch.iterations
+        elif m == "arap":
+            res = arap(sub, cfgs.arap); P, it = res.positions, res.iterations
+        else:
+            P, it = run_static_method(m, sub, cfgs), 0
+        rec["time_s"][m] = clock() - t0
+        rec["iterations"][m] = int(it)
+        rec["mean_error_m"][m] = float(node_errors(P, X[nodes]).mean())
+    return rec
+
+
+def run_runtime(s: RuntimeSettings, out: Path, cfgs: MethodConfigs = MethodConfigs(),
+                progress: Progress = lambda k: None) -> None:
+    for n in s.sizes:
+        path = out / "runtime" / f"n{n}.jsonl"
+        done = {r["topology"] for r in read_jsonl(path)}
+        for k in range(s.topologies):
+            if k not in done:
+                append_jsonl(path, runtime_trial(s, n, k, cfgs))
+            progress(1)
+
+
+def settings_to_json(s) -> dict:
+    return json.loads(json.dumps(asdict(s)))

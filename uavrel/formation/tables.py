@@ -1,0 +1,140 @@
+"""Summaries of the benchmark folders: markdown and CSV tables, PNG plots (matplotlib Agg).
+
+Pure functions from the JSONL records on disk to tables (lists of rows) and files; nothing
+here runs an estimator. The CLI prints the tables it gets back.
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+
+from uavrel.formation.bench import (PAPER_BASELINES, PAPER_TABLE3, PAPER_TABLE4, _key,
+                                    read_jsonl)
+
+
+def _write(out: Path, name: str, header: list[str], rows: list[list]) -> str:
+    out.mkdir(parents=True, exist_ok=True)
+    with (out / f"{name}.csv").open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(header)
+        w.writerows(rows)
+    fmt = lambda v: f"{v:.2f}" if isinstance(v, float) else str(v)
+    md = "| " + " | ".join(header) + " |\n|" + "---|" * len(header) + "\n"
+    md += "".join("| " + " | ".join(fmt(v) for v in r) + " |\n" for r in rows)
+    (out / f"{name}.md").write_text(md)
+    return md
+
+
+def _plt():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def static_summary(out: Path, radii, sigmas, methods) -> tuple[str, list[dict]]:
+    """Mean per-node error per (R, sigma, method); CDF plots at R = 40 and 50; mean vs R."""
+    rows, checks = [], []
+    per = {}
+    for R in radii:
+        for s in sigmas:
+            recs = read_jsonl(out / "static" / f"{_key(R, s)}.jsonl")
+            if not recs:
+                continue
+            errs = {m: np.concatenate([r["errors"][m] for r in recs]) for m in methods}
+            per[(R, s)] = errs
+            means = {m: float(errs[m].mean()) for m in methods}
+            best_other = min(v for m, v in means.items() if m != "wcs") if "wcs" in means else np.nan
+            rows.append([R, s, len(recs), float(np.mean([r["n_lcc"] for r in recs])),
+                         float(np.mean([r["mean_degree"] for r in recs]))]
+                        + [means[m] for m in methods]
+                        + ["yes" if means.get("wcs", np.inf) < best_other else "NO"])
+            checks.append({"R": R, "sigma": s, "topologies": len(recs), **means})
+    header = ["R_m", "sigma_m", "topologies", "lcc_nodes", "mean_degree"] + \
+             [f"{m}_mean_err_m" for m in methods] + ["wcs_best"]
+    md = _write(out, "static_mean_error", header, rows)
+    plt = _plt()
+    for R in (40, 50):
+        present = [s for s in sigmas if (R, s) in per]
+        if not present:
+            continue
+        fig, axes = plt.subplots(1, len(present), figsize=(4.5 * len(present), 3.6), squeeze=False)
+        for ax, s in zip(axes[0], present):
+            for m in methods:
+                e = np.sort(per[(R, s)][m])
+                ax.plot(e, np.arange(1, len(e) + 1) / len(e), label=m.upper())
+            ax.set_title(f"R = {R} m, sigma = {s} m"); ax.set_xlabel("node error (m)")
+            ax.set_ylabel("CDF"); ax.grid(alpha=0.3); ax.legend()
+        fig.tight_layout(); fig.savefig(out / f"static_cdf_R{R}.png", dpi=110); plt.close(fig)
+    fig, axes = plt.subplots(1, len(sigmas), figsize=(4.5 * len(sigmas), 3.6), squeeze=False)
+    for ax, s in zip(axes[0], sigmas):
+        rs = [R for R in radii if (R, s) in per]
+        for m in methods:
+            ax.plot(rs, [per[(R, s)][m].mean() for R in rs], marker="o", label=m.upper())
+        ax.set_title(f"sigma = {s} m"); ax.set_xlabel("ranging radius R (m)")
+        ax.set_ylabel("mean node error (m)"); ax.grid(alpha=0.3); ax.legend()
+    fig.tight_layout(); fig.savefig(out / "static_mean_vs_R.png", dpi=110); plt.close(fig)
+    return md, checks
+
+
+def tracking_summary(out: Path, settings, methods) -> tuple[str, str, list[dict]]:
+    """Tables III (all slots) and IV (slots 50-100) with the improvement over the best of the
+    paper's baselines (ARAP, EKF, SDP), beside the paper's figure; per-slot plots."""
+    rows3, rows4, checks = [], [], []
+    plt = _plt()
+    fig, axes = plt.subplots(1, max(len(settings), 1), figsize=(4.5 * len(settings), 3.6), squeeze=False)
+    for ax, (R, s) in zip(axes[0], settings):
+        recs = read_jsonl(out / "tracking" / f"{_key(R, s)}.jsonl")
+        if not recs:
+            continue
+        curves = {m: np.array([r["per_slot"][m] for r in recs]) for m in methods}
+        for rows, lo, paper, name in ((rows3, 0, PAPER_TABLE3, "all"), (rows4, 50, PAPER_TABLE4, "50-100")):
+            means = {m: float(curves[m][:, lo:].mean()) for m in methods}
+            base = min(means[m] for m in PAPER_BASELINES if m in means)
+            imp = 100.0 * (base - means["wckf"]) / base
+            others = min(v for m, v in means.items() if m != "wckf")
+            imp_all = 100.0 * (others - means["wckf"]) / others
+            rows.append([R, s, len(recs), imp, paper.get((int(R), int(s)), float("nan")), imp_all]
+                        + [means[m] for m in methods])
+            checks.append({"R": R, "sigma": s, "slots": name, "runs": len(recs),
+                           "improvement_pct": imp, **means})
+        for m in methods:
+            ax.plot(curves[m].mean(axis=0), label=m.upper())
+        ax.set_title(f"R = {R} m, sigma = {s} m ({len(recs)} runs)")
+        ax.set_xlabel("time slot (s)"); ax.set_ylabel("mean node error (m)")
+        ax.grid(alpha=0.3); ax.legend()
+    fig.tight_layout(); fig.savefig(out / "tracking_error_vs_slot.png", dpi=110); plt.close(fig)
+    header = ["R_m", "sigma_m", "runs", "wckf_improvement_pct", "paper_pct",
+              "improvement_vs_all_others_pct"] + [f"{m}_err_m" for m in methods]
+    md3 = _write(out, "tracking_table3", header, rows3)
+    md4 = _write(out, "tracking_table4_slots50_100", header, rows4)
+    return md3, md4, checks
+
+
+def runtime_summary(out: Path, sizes, methods) -> tuple[str, list[dict]]:
+    rows, checks = [], []
+    for n in sizes:
+        recs = read_jsonl(out / "runtime" / f"n{n}.jsonl")
+        if not recs:
+            continue
+        t = {m: float(np.mean([r["time_s"][m] for r in recs])) for m in methods}
+        it = {m: float(np.mean([r["iterations"][m] for r in recs])) for m in methods}
+        er = {m: float(np.mean([r["mean_error_m"][m] for r in recs])) for m in methods}
+        rows.append([n, len(recs), float(np.mean([r["n_lcc"] for r in recs]))]
+                    + [t[m] for m in methods] + [it[m] for m in methods] + [er[m] for m in methods]
+                    + (["yes" if t["wcs"] <= t["arap"] else "NO"] if {"wcs", "arap"} <= set(methods) else []))
+        checks.append({"n": n, **{f"{m}_s": t[m] for m in methods}})
+    header = ["n", "topologies", "lcc_nodes"] + [f"{m}_time_s" for m in methods] + \
+             [f"{m}_iterations" for m in methods] + [f"{m}_mean_err_m" for m in methods] + \
+             (["wcs_not_slower"] if {"wcs", "arap"} <= set(methods) else [])
+    md = _write(out, "runtime", header, rows)
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(5, 3.6))
+    for m in methods:
+        ax.plot([c["n"] for c in checks], [c[f"{m}_s"] for c in checks], marker="o", label=m.upper())
+    ax.set_xlabel("nodes n"); ax.set_ylabel("time per solve (s)"); ax.grid(alpha=0.3); ax.legend()
+    fig.tight_layout(); fig.savefig(out / "runtime.png", dpi=110); plt.close(fig)
+    return md, checks
