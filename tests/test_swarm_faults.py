@@ -1,0 +1,167 @@
+"""Faults on a real swarm: a SIGKILLed agent, 10% radio loss, a foreign garbage publisher, Ctrl-C.
+
+One CI run combines the first three (each is independent of the others): the scheduler
+reports the dead UAV and the rest converge; the dead agent's trace keeps every line it
+wrote; every packet a live receiver did not get is in its trace with its cause, and the
+loss drops are exactly the link model's keyed draws; garbage is counted, never fatal;
+no process is left. The Ctrl-C test checks that every child is gone within 5 s.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+from swarm_helpers import ENV, QUICKSTART, events, finish, pid_alive, start, summary
+from uavrel.rng import uniform_for
+from uavrel.scenario import load_scenario
+from uavrel.world.truth import World
+
+GARBAGE = r"""
+import sys, os, time
+from uavrel.net.zenoh_bus import BusConfig, open_bus
+run, loc = sys.argv[1], sys.argv[2]
+with open_bus(BusConfig("client", connect=(loc,))) as b:
+    for k in range(150):
+        b.put(f"uavrel/{run}/radio/{2 + k % 8}/state", os.urandom(40 + k))
+        b.put(f"uavrel/{run}/radio/{2 + k % 8}/init", b"\x85\xa1v\x01" + os.urandom(20))
+        b.put(f"uavrel/{run}/radio/zz/state", b"not even msgpack")
+        b.put(f"uavrel/{run}/ctrl/uav/{2 + k % 8}/report", os.urandom(30))
+        time.sleep(0.01)
+"""
+
+
+def _sched_events(run):
+    p = run / "trace" / "scheduler.jsonl"
+    if not p.exists():
+        return []
+    out = []
+    for line in p.read_text().splitlines():
+        try:
+            out.append(json.loads(line))
+        except ValueError:
+            pass
+    return out
+
+
+def _wait_for(pred, timeout_s, what):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        v = pred()
+        if v:
+            return v
+        time.sleep(0.05)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def _pids(run):
+    ev = _sched_events(run)
+    pids = {f"uav-{e['uav']:03d}": e["pid"] for e in ev if e["ev"] == "register"}
+    pids["scheduler"] = json.loads((run / "sched.json").read_text())["pid"]
+    return pids
+
+
+def test_kill_loss_and_garbage(tmp_path):
+    run = tmp_path / "run"
+    args = ["swarm", "up", str(QUICKSTART), "--out", str(run), "-q", "--set", "network.loss=0.1",
+            "--set", "estimation.stop_rel_tol=1e-5", "--phase-timeout", "20"]
+    launcher = start(args)
+    try:
+        _wait_for(lambda: any(e["ev"] == "all_ready" for e in _sched_events(run)), 90, "all agents ready")
+        run_id = json.loads((run / "sched.json").read_text())["run_id"]
+        loc = [x for x in json.loads((run / "sched.json").read_text())["locators"] if "127.0.0.1" in x][0]
+        garbage = subprocess.Popen([sys.executable, "-c", GARBAGE, run_id, loc], env=ENV, start_new_session=True)
+        _wait_for(lambda: any(e["ev"] == "phase" and e["kind"] == "iterate" for e in _sched_events(run)), 60,
+                  "the first iteration phase")
+        pids = _pids(run)
+        victim = 7
+        os.kill(pids[f"uav-{victim:03d}"], signal.SIGKILL)
+        assert garbage.wait(timeout=60) == 0
+        res = finish(launcher, 180)
+    finally:
+        if launcher.poll() is None:
+            os.killpg(launcher.pid, signal.SIGKILL)
+    assert res.returncode == 0, res.stdout + res.stderr
+    s = summary(run)
+    assert s["converged"] and s["swarm"]["dead"] == [victim]
+    assert s["stop_reasons"][str(victim)] == "died"
+    # the scheduler reported it
+    assert any(e["ev"] == "dead" and e["uav"] == victim for e in _sched_events(run))
+    # the dead agent's trace: every line intact, up to the kill, no final record
+    lines = (run / "trace" / f"uav-{victim:03d}.jsonl").read_bytes().split(b"\n")
+    recs = [json.loads(x) for x in lines if x]
+    assert recs[0]["ev"] == "start" and any(r["ev"] == "state" for r in recs)
+    assert not any(r["ev"] == "final" for r in recs)
+    # no process left
+    time.sleep(0.2)
+    assert [n for n, p in pids.items() if pid_alive(p)] == []
+    # garbage was counted and dropped by the agents
+    drops = s["swarm"]["agent_drops"]
+    assert drops.get("malformed", 0) > 0 and drops.get("foreign_key", 0) > 0
+    # every packet accounted for at every live receiver; loss drops == the keyed draws
+    sc = load_scenario(run / "scenario.yaml")
+    comm = World(sc).comm_neighbours(0)
+    evs = events(run)
+    dead_phase = min(e["phase"] for e in _sched_events(run) if e["ev"] == "dead")
+    got = {}
+    for e in evs:
+        if e["ev"] in ("recv", "drop") and "seq" in e and e.get("phase") is not None and "src" in e:
+            got.setdefault((e["uav"], e["src"], e["seq"]), []).append(e.get("cause", "ok"))
+    n_loss = 0
+    for e in evs:
+        if e["ev"] != "sent":
+            continue
+        for j in sc_ids(sc):
+            if j == e["uav"] or (j == victim and e["phase"] >= dead_phase):
+                continue
+            outcome = got.get((j, e["uav"], e["seq"]))
+            assert outcome is not None, f"packet {e['uav']}#{e['seq']} unaccounted at {j}"
+            lost = uniform_for(sc.seed, "loss", e["phase"], e["uav"], j) < 0.1
+            if j not in comm[e["uav"]]:
+                assert outcome == ["out_of_range"]
+            elif lost:
+                assert outcome == ["loss"]
+                n_loss += 1
+            else:
+                assert outcome == ["ok"]
+    assert n_loss > 0 and n_loss == s["drops"]["loss"]
+
+
+def sc_ids(sc):
+    return range(1, sc.n_uavs + 1)
+
+
+def test_ctrl_c_stops_every_child_within_5s(tmp_path):
+    """Ctrl-C mid-run, with one agent frozen (SIGSTOP) so the run cannot end by itself and the
+    stop has to escalate to SIGKILL for that one: every child is gone within 5 s."""
+    run = tmp_path / "run"
+    launcher = start(["swarm", "up", str(QUICKSTART), "--out", str(run), "-q", "--set", "n_uavs=6"])
+    frozen = 3
+    try:
+        _wait_for(lambda: any(e["ev"] == "phase" for e in _sched_events(run)), 90, "the first phase")
+        pids = _pids(run)
+        os.kill(pids[f"uav-{frozen:03d}"], signal.SIGSTOP)
+        time.sleep(0.3)
+        t0 = time.monotonic()
+        os.killpg(launcher.pid, signal.SIGINT)        # what Ctrl-C does to the foreground group
+        _wait_for(lambda: not any(pid_alive(p) for p in pids.values()), 6, "all children gone")
+        gone_s = time.monotonic() - t0
+        res = finish(launcher, 20)
+    finally:
+        if launcher.poll() is None:
+            os.killpg(launcher.pid, signal.SIGKILL)
+    assert gone_s < 5.0
+    assert res.returncode == 130, res.stderr
+    procs = json.loads((run / "processes.json").read_text())
+    assert procs["stopped_by_launcher"][f"uav-{frozen:03d}"] == "SIGINT"
+    assert procs["returncodes"][f"uav-{frozen:03d}"] == -signal.SIGKILL
+    # traces flushed: every other agent wrote its exit record on SIGINT
+    for i in range(1, 7):
+        if i == frozen:
+            continue
+        recs = [json.loads(x) for x in (run / "trace" / f"uav-{i:03d}.jsonl").read_text().splitlines()]
+        assert recs[-1]["ev"] == "exit" and recs[-1]["reason"] == "signal", recs[-1]
