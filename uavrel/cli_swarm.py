@@ -160,10 +160,23 @@ def report(
     from uavrel.cli import UserError
     from uavrel.report import ReportError, make_report
 
+    from rich.console import Console
+    from rich.table import Table
+
     try:
-        make_report(run_dir, plots=not no_plots)
+        rep = make_report(run_dir, plots=not no_plots)
     except ReportError as exc:
         raise UserError(str(exc)) from None
+    con = Console()
+    for t in rep.tables:
+        rt = Table(title=t.title)
+        for c in t.columns:
+            rt.add_column(c, justify="right")
+        for r in t.rows:
+            rt.add_row(*[str(x) for x in r])
+        con.print(rt)
+    for p in rep.plots:
+        typer.echo(f"plot: {p}")
 
 
 def register(app: typer.Typer) -> None:

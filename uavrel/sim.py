@@ -36,6 +36,8 @@ def node_config(s: Scenario) -> NodeConfig:
         prior_sigma_t_m=s.sensors.uwb.sigma_m * e.prior_sigma_scale,
         lm=LMParams(max_iterations=e.local_lm_iterations, cost_rel_tol=1e-8, step_tol=1e-9),
         robust=None if e.robust == "none" else e.robust,
+        detection_range_m=s.sensors.detection.range_m if s.sensors.detection.enabled else 0.0,
+        miss_penalty=-2.0 * math.log(max(s.sensors.detection.miss_rate, 1e-3)),
     )
 
 

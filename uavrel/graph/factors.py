@@ -35,7 +35,7 @@ import numpy as np
 
 from uavrel.camera import Camera
 from uavrel.graph.measurements import CommonView, Detection, PosePrior, Range
-from uavrel.lie import Pose, hat, right_jacobian_inv, so3_log
+from uavrel.lie import Pose, hat, so3_log
 
 #: Depth (m) below which the detection factor clamps the camera-frame z (see detection_residual).
 Z_MIN_M = 0.5
@@ -43,6 +43,49 @@ Z_MIN_M = 0.5
 _RANGE_EPS_M = 1e-9
 
 _GENERATORS = hat(np.eye(3))  # (3,3,3): G_k = [e_k]x
+
+
+_HAT_MAP = _GENERATORS.reshape(3, 9)  # v @ _HAT_MAP = vec([v]x), row-major
+_NEAR_PI = np.pi - 1e-4
+
+
+def _hat(v: np.ndarray) -> np.ndarray:
+    """[v]x of stacked (m,3) vectors with one matmul (hot path; same as lie.hat)."""
+    return (v @ _HAT_MAP).reshape(-1, 3, 3)
+
+
+def log_jrinv(M: np.ndarray, jac: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
+    """Log of stacked rotations (m,3,3) and, if ``jac``, J_r^{-1} of the result (m,3,3).
+
+    Same values as lie.so3_log / lie.right_jacobian_inv with fewer numpy calls (the local
+    solves are dominated by call overhead); rows within 1e-4 rad of pi use lie.so3_log.
+    J_r^{-1} = I + K/2 + c K^2 with c = 1/th^2 - sin(th) / (2 th (1 - cos(th))), the form that
+    stays finite at th = pi (c -> 1/pi^2), and c = 1/12 + th^2/720 for small th.
+    """
+    vee = np.stack([M[:, 2, 1] - M[:, 1, 2], M[:, 0, 2] - M[:, 2, 0], M[:, 1, 0] - M[:, 0, 1]], axis=1)
+    s2 = 0.5 * np.sqrt(np.einsum("mk,mk->m", vee, vee))
+    c = 0.5 * (M[:, 0, 0] + M[:, 1, 1] + M[:, 2, 2] - 1.0)
+    th = np.arctan2(s2, c)
+    small = th < 1e-6
+    scale = np.where(small, 0.5 + th * th / 12.0, th / (2.0 * np.where(small, 1.0, s2)))
+    phi = scale[:, None] * vee
+    far = th > _NEAR_PI
+    if far.any():
+        phi[far] = so3_log(M[far])
+        th = np.where(far, np.linalg.norm(phi, axis=1), th)
+    if not jac:
+        return phi, None
+    tiny = th < 1e-4
+    tt = np.where(tiny, 1.0, th)
+    coef = np.where(tiny, 1.0 / 12.0 + th * th / 720.0,
+                    1.0 / tt**2 - np.sin(tt) / (2.0 * tt * np.where(tiny, 1.0, 1.0 - np.cos(tt))))
+    J = (phi[:, :, None] * phi[:, None, :]) * coef[:, None, None]
+    d = 1.0 - coef * th * th
+    J[:, 0, 0] += d
+    J[:, 1, 1] += d
+    J[:, 2, 2] += d
+    J += 0.5 * _hat(phi)
+    return phi, J
 
 
 def _T(a: np.ndarray) -> np.ndarray:
@@ -237,7 +280,7 @@ def detection_residual(R_i, t_i, R_j, t_j, data: DetectionData, jac: bool = True
     PR = P @ data.R_bc.T                              # d r / d p_b
     B = PR @ _T(R_i)                                  # d r / d t_j  (p_b = R_i^T d)
     J_i = np.empty((m, 2, 6))
-    J_i[:, :, :3] = PR @ hat(p_b)                     # d p_b / d theta_i = [p_b]x
+    J_i[:, :, :3] = PR @ _hat(p_b)                     # d p_b / d theta_i = [p_b]x
     J_i[:, :, 3:] = -B
     J_j = np.zeros((m, 2, 6))
     J_j[:, :, 3:] = B
@@ -247,13 +290,13 @@ def detection_residual(R_i, t_i, R_j, t_j, data: DetectionData, jac: bool = True
 def rotation_residual(R_i, t_i, R_j, t_j, data: RotationData, jac: bool = True):
     """Eq. 6, geodesic form: r = Log(R_ij^T R_i^T R_j) / sigma, shape (m,3)."""
     RiRj = _T(R_i) @ R_j
-    phi = so3_log(_T(data.R_ij) @ RiRj)
+    phi, Jr = log_jrinv(_T(data.R_ij) @ RiRj, jac)
     inv_s = (1.0 / data.sigma_rad)[:, None]
     r = phi * inv_s
     if not jac:
         return r, None, None
     m = len(phi)
-    Jr = right_jacobian_inv(phi) * inv_s[:, :, None]
+    Jr = Jr * inv_s[:, :, None]
     J_i = np.zeros((m, 3, 6))
     J_i[:, :, :3] = -Jr @ _T(RiRj)                    # E Exp(-R_j^T R_i dtheta)
     J_j = np.zeros((m, 3, 6))
@@ -271,7 +314,7 @@ def translation_residual(R_i, t_i, R_j, t_j, data: TranslationData, jac: bool = 
     m = len(inv_s)
     eye = np.eye(3) * inv_s[:, None, None]
     J_i = np.empty((m, 3, 6))
-    J_i[:, :, :3] = R_i @ hat(data.t_dir) * (data.d_m * inv_s)[:, None, None]   # -d R_i Exp(dth) t_dir
+    J_i[:, :, :3] = R_i @ _hat(data.t_dir) * (data.d_m * inv_s)[:, None, None]   # -d R_i Exp(dth) t_dir
     J_i[:, :, 3:] = -eye
     J_j = np.zeros((m, 3, 6))
     J_j[:, :, 3:] = eye
@@ -280,7 +323,7 @@ def translation_residual(R_i, t_i, R_j, t_j, data: TranslationData, jac: bool = 
 
 def prior_residual(R, t, data: PriorData, jac: bool = True):
     """Pose prior: r = [Log(R0^T R) / sigma_rot, (t - t0) / sigma_t], shape (m,6)."""
-    phi = so3_log(_T(data.R0) @ R)
+    phi, Jr = log_jrinv(_T(data.R0) @ R, jac)
     inv_r = (1.0 / data.sigma_rot_rad)[:, None]
     inv_t = (1.0 / data.sigma_t_m)[:, None]
     r = np.concatenate([phi * inv_r, (t - data.t0) * inv_t], axis=1)
@@ -288,7 +331,7 @@ def prior_residual(R, t, data: PriorData, jac: bool = True):
         return r, None
     m = len(phi)
     J = np.zeros((m, 6, 6))
-    J[:, :3, :3] = right_jacobian_inv(phi) * inv_r[:, :, None]
+    J[:, :3, :3] = Jr * inv_r[:, :, None]
     J[:, 3:, 3:] = np.eye(3) * inv_t[:, :, None]
     return r, J
 
@@ -299,16 +342,15 @@ def relpose_residual(R_i, t_i, R_j, t_j, data: RelPoseData, jac: bool = True):
     ZRt = _T(data.Z_R)
     e_t = _mv(ZRt, p - data.Z_t)
     RiRj = _T(R_i) @ R_j
-    phi = so3_log(ZRt @ RiRj)
+    phi, Jr = log_jrinv(ZRt @ RiRj, jac)
     e = np.concatenate([e_t, phi], axis=1)
     r = _mv(data.sqrt_info, e)
     if not jac:
         return r, None, None
     m = len(phi)
-    Jr = right_jacobian_inv(phi)
     A = ZRt @ _T(R_i)
     Je_i = np.zeros((m, 6, 6))
-    Je_i[:, :3, :3] = ZRt @ hat(p)
+    Je_i[:, :3, :3] = ZRt @ _hat(p)
     Je_i[:, :3, 3:] = -A
     Je_i[:, 3:, :3] = -Jr @ _T(RiRj)
     Je_j = np.zeros((m, 6, 6))
@@ -337,7 +379,7 @@ def chordal_residual(R_i, t_i, R_j, t_j, data: ChordalData, jac: bool = True):
     dRiZ = np.einsum("mab,mkbc->mack", R_i, GZ).reshape(m, 9, 3)
     J_i = np.zeros((m, 12, 6))
     J_i[:, :9, :3] = -dRiZ * sk[:, :, None]
-    J_i[:, 9:, :3] = R_i @ hat(data.Z_t) * st[:, :, None]
+    J_i[:, 9:, :3] = R_i @ _hat(data.Z_t) * st[:, :, None]
     J_i[:, 9:, 3:] = -np.eye(3) * st[:, :, None]
     J_j = np.zeros((m, 12, 6))
     J_j[:, :9, :3] = dRj * sk[:, :, None]

@@ -122,6 +122,7 @@ class CompiledProblem:
     csc_indices: np.ndarray | None = None
     csc_indptr: np.ndarray | None = None
     diag_pos: np.ndarray | None = None   # positions of the diagonal in the H data array
+    _targets: dict = field(default_factory=dict)   # concatenated assembly targets, by block count
 
     @property
     def dof(self) -> int:
@@ -169,18 +170,21 @@ class CompiledProblem:
 
     def assemble(self, blocks: list[Block], evals, weights: list[np.ndarray | None]):
         """H = J^T W J (dense array or CSC data vector) and g = J^T W r."""
-        hv, gv, ht, gt = [], [], [], []
-        for b, (r, J), w in zip(blocks, evals, weights):
+        hv, gv = [], []
+        for (r, J), w in zip(evals, weights):
             Jw = J if w is None else J * w[:, None, None]
             JwT = np.swapaxes(Jw, 1, 2)
             hv.append((JwT @ J).ravel())
             gv.append((JwT @ r[:, :, None]).ravel())
-            ht.append(b.h_tgt)
-            gt.append(b.g_tgt)
         D = self.dof
         if hv:
-            h = np.bincount(np.concatenate(ht), np.concatenate(hv), minlength=self.h_size + 1)[: self.h_size]
-            g = np.bincount(np.concatenate(gt), np.concatenate(gv), minlength=D + 1)[:D]
+            key = len(blocks)                       # blocks is self.blocks, optionally + the prior block
+            if key not in self._targets:
+                self._targets[key] = (np.concatenate([b.h_tgt for b in blocks]),
+                                      np.concatenate([b.g_tgt for b in blocks]))
+            ht, gt = self._targets[key]
+            h = np.bincount(ht, np.concatenate(hv), minlength=self.h_size + 1)[: self.h_size]
+            g = np.bincount(gt, np.concatenate(gv), minlength=D + 1)[:D]
         else:
             h, g = np.zeros(self.h_size), np.zeros(D)
         if self.dense:

@@ -37,7 +37,7 @@ class LMParams:
     """Levenberg-Marquardt settings. An iteration is one damped linear solve (trial step).
 
     Stops, converged, when: an accepted step lowers the cost by at most ``cost_rel_tol``
-    times the cost before it; the step's largest component (rad or m) is at most
+    times the cost before it, or the damped linear model predicts no more than that; the step's largest component (rad or m) is at most
     ``step_tol``; or the gradient's largest component is at most ``gradient_tol`` (cost units
     per rad or m). Stops, not converged, after ``max_iterations`` or when lambda exceeds
     ``lambda_max`` (no step lowers the cost). For warm-started local solves a looser
@@ -208,6 +208,12 @@ def solve(
         if np.max(np.abs(dx)) <= params.step_tol:
             status, converged = "step_tol", True
             break
+        predicted = 0.5 * float(dx @ (lam * d * dx - g))
+        if predicted <= params.cost_rel_tol * cost:
+            # Even the linear model gains nothing measurable: stationary to the requested accuracy
+            # (avoids a train of steps rejected on rounding noise at the optimum).
+            status, converged = "cost_tol", True
+            break
         dx6 = dx.reshape(nf, 6)
         R_new = R.copy()
         t_new = t.copy()
@@ -215,8 +221,7 @@ def solve(
         t_new[:nf] += dx6[:, 3:]
         ev_new = cp.evaluate(blocks, R_new, t_new, jac=True)
         cost_new, w_new = _cost_weights(cp, blocks, ev_new)
-        predicted = 0.5 * float(dx @ (lam * d * dx - g))
-        if cost_new < cost and predicted > 0:
+        if cost_new < cost:
             gain = (cost - cost_new) / predicted
             drop = cost - cost_new
             prev = cost

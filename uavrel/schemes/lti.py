@@ -38,6 +38,8 @@ class InitContext:
     their_detections: dict[int, Detection]  # who detected me, by detector
     common_views: dict[int, CommonView]     # verified edges with neighbours, by the other end
     camera: Camera
+    detection_range_m: float = 0.0          # 0: no negative evidence
+    miss_penalty: float = 6.0               # -2 log(miss rate): an undetected UAV in view
 
 
 @dataclass(frozen=True)
@@ -80,7 +82,22 @@ def _cost(ctx: InitContext, R: np.ndarray, t: np.ndarray) -> float:
     for k, det in ctx.their_detections.items():
         if k in ctx.poses:
             c += _reproj(ctx.camera, ctx.poses[k], t, det)
+    if ctx.detection_range_m > 0:
+        # Negative evidence: an initialised UAV that would be in my image but that I did not
+        # detect (or that would see me but did not) makes this placement unlikely.
+        for k, Tk in ctx.poses.items():
+            if k not in ctx.my_detections and _would_see(ctx, me, Tk.t):
+                c += ctx.miss_penalty
+            if k not in ctx.their_detections and _would_see(ctx, Tk, t):
+                c += ctx.miss_penalty
     return c
+
+
+def _would_see(ctx: InitContext, T_obs: Pose, p: np.ndarray) -> bool:
+    p_c = ctx.camera.world_to_camera(T_obs, p)
+    if p_c[2] < 1.0 or np.linalg.norm(p_c) > ctx.detection_range_m:
+        return False
+    return bool(ctx.camera.in_image(ctx.camera.project(p_c), 20.0)[0])
 
 
 def _reproj(camera: Camera, T_obs: Pose, p: np.ndarray, det: Detection) -> float:

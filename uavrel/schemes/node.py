@@ -74,6 +74,8 @@ class NodeConfig:
     prior_sigma_t_m: float = 1.0
     lm: LMParams = LMParams()
     robust: str | None = None
+    detection_range_m: float = 0.0    # for LTI's negative evidence (0: off)
+    miss_penalty: float = 6.0
 
 
 class Node:
@@ -155,7 +157,7 @@ class Node:
                 if d.j == self.uav:
                     their[j] = d
         return InitContext(self.uav, dict(self.nb_states), self.ranges, self.my_detections, their,
-                           self.common_views, self.camera)
+                           self.common_views, self.camera, self.cfg.detection_range_m, self.cfg.miss_penalty)
 
     def _try_init(self, final: bool) -> None:
         if self.initialised or not self.heard:
@@ -165,8 +167,27 @@ class Node:
         if res is None and final:
             res = trilaterate(ctx)
         if res is not None:
-            self.pose = res.pose
+            self.pose = self._refine_init(res.pose)
             self.init_method = res.method if res.yaw_determined else f"{res.method}-yaw-guess"
+
+    def _refine_init(self, pose: Pose) -> Pose:
+        """Polish the LTI placement with every edge to the initialised neighbours heard so far.
+
+        The single-edge placement of eq. 10 chains the noise of one edge per hop; a short
+        solve of this node alone against all its initialised neighbours (held fixed) uses
+        every range, detection and common view it already has, at no extra communication.
+        """
+        heard = set(self.heard)
+        ms = self.known.touching(self.uav, heard)
+        extra = [e for e in self.common_views.values() if e.i in heard or e.j in heard]
+        ms = MeasurementSet(ms.ranges, ms.detections, ms.common_views + extra)
+        if not (ms.ranges or ms.detections or ms.common_views):
+            return pose
+        cp = compile_problem(Problem(free=(self.uav,), fixed=frozenset(heard), measurements=ms, camera=self.camera,
+                                     robust=self.cfg.robust))
+        states = {j: self.nb_states[j] for j in heard}
+        states[self.uav] = pose
+        return solve(cp, states, (), LMParams(max_iterations=10, cost_rel_tol=1e-8)).states[self.uav]
 
     # ------------------------------------------------------------ iteration
     def _finalise_graph(self) -> None:

@@ -11,7 +11,7 @@ runs it too, which is what makes the two executors agree.
   RIPPLE -- phase k activates the layers L <= k with L = k (mod 2): {1}, {2}, {1,3}, ...
   Stopped nodes are skipped; the run ends when every initialised node has stopped.
 * Virtual time of a phase = the slowest active node's compute + n_slots x slot length
-  (air time of the largest message + latency + guard) + the slowest receiver's processing.
+  (air time of the largest message + guard) + one latency + the slowest receiver's processing.
 """
 
 from __future__ import annotations
@@ -123,9 +123,11 @@ class Planner:
         compute_ms = max((r.begin_s for r in act), default=0.0) * 1e3 * self.compute_scale
         recv_ms = max((r.end_s for r in reports.values()), default=0.0) * 1e3 * self.compute_scale
         max_bytes = max((r.sent_bytes for r in act), default=0)
-        slot_ms = air_time_ms(max_bytes, self.net.bitrate_bps) + self.net.latency_ms + self.net.guard_ms
+        slot_ms = air_time_ms(max_bytes, self.net.bitrate_bps) + self.net.guard_ms
         sent = [r for r in act if r.sent_bytes > 0]
-        dur = compute_ms + (phase.n_slots * slot_ms if sent else 0.0) + recv_ms
+        # Slots follow each other back to back; the last message lands one latency later.
+        air_ms = phase.n_slots * slot_ms + self.net.latency_ms if sent else 0.0
+        dur = compute_ms + air_ms + recv_ms
         self.virtual_ms += dur
         self.phases.append({"phase": phase.index, "kind": phase.kind, "active": len(phase.active),
                             "slots": phase.n_slots, "slot_ms": slot_ms, "duration_ms": dur,

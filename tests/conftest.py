@@ -1,0 +1,22 @@
+"""Shared fixtures: small scenarios built in memory."""
+
+from __future__ import annotations
+
+import os
+
+for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+
+from pathlib import Path  # noqa: E402
+
+import pytest  # noqa: E402
+
+from uavrel.scenario import Scenario, load_scenario  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIOS = ROOT / "scenarios"
+
+
+@pytest.fixture(scope="session")
+def quickstart() -> Scenario:
+    return load_scenario(SCENARIOS / "quickstart.yaml")

@@ -1,0 +1,55 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from uavrel.graph.measurements import Detection, Range
+from uavrel.lie import Pose, R_from_ypr
+from uavrel.net.codec import CodecError, decode, encode
+from uavrel.schemes.messages import InitCmd, StateRefresh
+from uavrel.sensors.frontend import Features, quantise_keypoints
+
+
+def _init() -> InitCmd:
+    rng = np.random.default_rng(0)
+    f = Features(quantise_keypoints(rng.uniform(0, 900, (50, 2))), rng.integers(0, 256, (50, 32), dtype=np.uint8))
+    return InitCmd(3, Pose(R_from_ypr(0.1, 0.2, 0.3), np.array([1.0, 2.0, 3.0])), 2,
+                   (Range(1, 3, 55.5, 0.1),), (Detection(3, 4, (100.5, 200.25), 2.0),), f)
+
+
+def test_round_trip_both_types_and_auth() -> None:
+    m = _init()
+    env = decode(encode(m, 7, 3, 1, 10, 20))
+    assert env.seq == 7 and env.phase == 3 and env.msg.layer == 2 and env.msg.ranges == m.ranges
+    assert np.array_equal(env.msg.features.keypoints_px, m.features.keypoints_px)
+    s = StateRefresh(4, 9, m.pose)
+    got = decode(encode(s, 1, 2, 0, 0, 0)).msg
+    assert got.iteration == 9 and np.allclose(got.pose.R, s.pose.R, atol=1e-12)
+    key = b"k" * 32
+    data = encode(s, 1, 2, 0, 0, 0, key=key)
+    assert decode(data, key=key).msg.src == 4
+    with pytest.raises(CodecError, match="authentication"):
+        decode(data, key=b"x" * 32)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.binary(max_size=300))
+def test_garbage_never_raises_anything_but_codec_error(data: bytes) -> None:
+    try:
+        decode(data)
+    except CodecError:
+        pass
+
+
+def test_truncated_and_mutated_messages_are_rejected() -> None:
+    data = encode(_init(), 1, 1, 0, 0, 0)
+    for cut in (1, 10, len(data) // 2, len(data) - 1):
+        with pytest.raises(CodecError):
+            decode(data[:cut])
+    import msgpack
+    env = msgpack.unpackb(data, raw=False)
+    env["body"]["x"] = [float("nan")] * 7
+    with pytest.raises(CodecError):
+        decode(msgpack.packb(env, use_bin_type=True))

@@ -1,0 +1,65 @@
+from __future__ import annotations
+
+import numpy as np
+
+from uavrel.graph.measurements import Detection, Range
+from uavrel.lie import Pose, R_from_ypr, geodesic_deg
+from uavrel.schemes.messages import InitCmd
+from uavrel.schemes.node import Node, NodeConfig, Phase
+from uavrel.sensors.suite import camera_of
+from uavrel.scenario import parse_scenario
+from uavrel.sim import InProcessExecutor
+
+
+def test_one_init_packet_per_initialised_node_and_layers_are_hop_counts(quickstart) -> None:
+    ex = InProcessExecutor(quickstart)
+    ex.run_lti()
+    sent = [e for e in ex.record.events if e["ev"] == "sent" and e["type"] == "init"]
+    per = {}
+    for e in sent:
+        per[e["uav"]] = per.get(e["uav"], 0) + 1
+    init = {i for i, n in ex.nodes.items() if n.initialised}
+    assert set(per) == init and all(v == 1 for v in per.values())
+    # layers: hop counts from UAV 1 over the radio links to initialised nodes
+    import networkx as nx
+    g = nx.Graph([(i, j) for i in init for j in ex.comm[i] if j in init])
+    hops = nx.single_source_shortest_path_length(g, 1)
+    assert all(ex.nodes[i].layer == hops[i] + 1 for i in init)
+
+
+def test_delayed_initialisation_waits_for_a_helpful_message() -> None:
+    s = parse_scenario({"n_uavs": 3, "sensors": {"camera": {"fx": 300, "fy": 300, "pitch_down_deg": 0}}})
+    cam = camera_of(s)
+    truth = {1: Pose.identity(), 2: Pose(R_from_ypr(0.5, 0, 0), np.array([60.0, 10.0, 0.0])),
+             3: Pose(R_from_ypr(np.pi, 0, 0), np.array([90.0, 40.0, 0.0]))}
+    rng = {(a, b): Range(a, b, float(np.linalg.norm(truth[a].t - truth[b].t)), 0.1) for a, b in [(1, 2), (2, 3), (1, 3)]}
+    cfg = NodeConfig(detection_range_m=0.0)
+    uv23 = cam.project(cam.world_to_camera(truth[2], truth[3].t))[0]
+    own_det = Detection(2, 3, (float(uv23[0]), float(uv23[1])), 2.0)     # pins UAV 2's yaw once 3 is known
+    node = Node(2, [rng[(1, 2)], rng[(2, 3)]], [own_det], None, cam, cfg, lambda *a: None)
+    lti = Phase(1, "lti", (1,), {1: 0})
+    # UAV 1 saw nothing of UAV 2: a range alone cannot place it -> it waits.
+    r = node.end_phase(lti, [InitCmd(1, truth[1], 1, (rng[(1, 2)], rng[(1, 3)]), (), None)])
+    assert not r.initialised and not r.pending_init
+    # UAV 3 (initialised) detected UAV 2 and knows the range: now it can be placed.
+    uv = cam.project(cam.world_to_camera(truth[3], truth[2].t))[0]
+    det = Detection(3, 2, (float(uv[0]), float(uv[1])), 2.0)
+    r = node.end_phase(Phase(2, "lti", (3,), {3: 0}), [InitCmd(3, truth[3], 2, (rng[(1, 3)], rng[(2, 3)]), (det,), None)])
+    assert r.initialised and r.pending_init and r.layer == 2
+    assert np.linalg.norm(node.pose.t - truth[2].t) < 0.5 and geodesic_deg(node.pose.R, truth[2].R) < 2.0
+    msg = node.begin_phase(Phase(3, "lti", (2,), {2: 0}))
+    assert isinstance(msg, InitCmd) and msg.src == 2
+    assert node.begin_phase(Phase(4, "lti", (2,), {2: 0})) is None      # never a second Init_cmd
+
+
+def test_common_view_initialisation_is_exact_on_a_perfect_edge() -> None:
+    from uavrel.graph.measurements import CommonView
+    s = parse_scenario({"n_uavs": 2})
+    cam = camera_of(s)
+    T1, T2 = Pose.identity(), Pose(R_from_ypr(0.4, 0.01, -0.02), np.array([50.0, -20.0, 5.0]))
+    d = float(np.linalg.norm(T2.t))
+    e = CommonView(1, 2, T1.R.T @ T2.R, T1.R.T @ (T2.t - T1.t) / d, d, 0.01, 0.01, 0.1, 100)
+    node = Node(2, [Range(1, 2, d, 0.1)], [], None, cam, NodeConfig(), lambda *a: e)
+    node.end_phase(Phase(1, "lti", (1,), {1: 0}), [InitCmd(1, T1, 1, (Range(1, 2, d, 0.1),), (), None)])
+    assert node.init_method == "common_view"
+    assert np.linalg.norm(node.pose.t - T2.t) < 1e-6 and geodesic_deg(node.pose.R, T2.R) < 1e-6

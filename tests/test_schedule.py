@@ -1,0 +1,54 @@
+from __future__ import annotations
+
+from uavrel.net.tdma import assign_slots, two_hop_conflicts
+from uavrel.scenario import NetworkConfig
+from uavrel.schemes.node import PhaseReport
+from uavrel.schemes.schedule import Planner, ripple_layers
+
+
+def test_ripple_active_layer_sets() -> None:
+    got = [ripple_layers(k, 10) for k in range(1, 7)]
+    assert got == [{1}, {2}, {1, 3}, {2, 4}, {1, 3, 5}, {2, 4, 6}]
+    assert ripple_layers(9, 4) == {1, 3}
+
+
+def _line(n: int) -> dict[int, set[int]]:
+    return {i: {j for j in (i - 1, i + 1) if 1 <= j <= n} for i in range(1, n + 1)}
+
+
+def test_tdma_no_two_nodes_within_two_hops_share_a_slot() -> None:
+    comm = _line(9)
+    comm[1].add(5)
+    comm[5].add(1)
+    slots = assign_slots(range(1, 10), comm)
+    g = two_hop_conflicts(range(1, 10), comm)
+    assert all(slots[a] != slots[b] for a, b in g.edges)
+    assert assign_slots(range(1, 10), comm) == slots
+    # fewer transmitters, fewer slots: the source of RIPPLE's time advantage
+    assert max(assign_slots([1, 4, 7], _line(9)).values()) + 1 < max(assign_slots(range(1, 10), _line(9)).values()) + 1
+
+
+def _report(i: int, layer: int, stopped: bool = False) -> PhaseReport:
+    return PhaseReport(i, 0, 0.001, 0.0, 100, True, False, layer, stopped, 1, 1.0)
+
+
+def test_planner_schemes_activate_the_right_nodes() -> None:
+    comm = _line(5)
+    cases = {"parallel": [(2, 3, 4, 5)] * 3, "sequential": [(2,), (3,), (4,), (5,), (2,)],
+             "ripple": [(2,), (3,), (2, 4), (3, 5), (2, 4)]}     # phase 1 (root only) is empty: skipped
+    for scheme, expect in cases.items():
+        p = Planner(scheme, [1, 2, 3, 4, 5], comm, NetworkConfig())
+        p.in_lti = False
+        p.reports = {i: _report(i, i) for i in range(1, 6)}
+        p.reports[1] = _report(1, 1, stopped=True)
+        assert [p.next_phase().active for _ in expect] == expect, scheme
+
+
+def test_planner_stops_when_all_stopped_and_skips_dead_nodes() -> None:
+    p = Planner("parallel", [1, 2, 3], _line(3), NetworkConfig())
+    p.in_lti = False
+    p.reports = {1: _report(1, 1, True), 2: _report(2, 2), 3: _report(3, 3)}
+    p.drop(3)
+    assert p.next_phase().active == (2,)
+    p.reports[2] = _report(2, 2, True)
+    assert p.next_phase() is None

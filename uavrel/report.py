@@ -1,0 +1,224 @@
+"""``uavrel report RUN_DIR``: what a run cost and how it converged, as tables and PNG plots.
+
+Reads any run directory (``uavrel sim`` or ``uavrel swarm up``): ``summary.json``,
+``truth.json`` and the JSONL traces. Figures (paper Fig. 9-12):
+
+* radio packets and bytes per UAV per phase (init vs iteration), sent and received;
+* per-message latency: wall (swarm only: receive time minus the envelope's wall send
+  time, one host clock) and virtual (link latency + air time);
+* drops by cause; control-plane traffic, kept apart from the radio cost;
+* the convergence curve (RMSE per round with virtual time).
+
+Plots go to ``RUN_DIR/report/``: ``convergence.png``, ``packets_per_uav.png``,
+``topology.png`` (truth coloured by layer, the estimate beside it) and
+``latency.png``. :func:`make_report` returns the tables; the CLI prints them.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from collections import Counter, defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+
+class ReportError(ValueError):
+    """A run directory that cannot be reported on; one line."""
+
+
+@dataclass
+class Table:
+    title: str
+    columns: list[str]
+    rows: list[list] = field(default_factory=list)
+
+
+@dataclass
+class Report:
+    run_dir: Path
+    tables: list[Table]
+    plots: list[Path]
+
+
+def _events(run: Path) -> list[dict]:
+    out: list[dict] = []
+    for p in sorted((run / "trace").glob("*.jsonl")):
+        with open(p, "rb") as f:
+            for raw in f:
+                try:
+                    rec = json.loads(raw)
+                except ValueError:
+                    continue          # a line cut by a kill
+                if isinstance(rec, dict):
+                    rec.setdefault("_file", p.stem)
+                    out.append(rec)
+    return out
+
+
+def _pct(v: list[float]) -> list[str]:
+    if not v:
+        return ["-"] * 5
+    a = np.asarray(v, dtype=float)
+    return [str(len(a))] + [f"{np.percentile(a, q):.3f}" for q in (50, 90, 99)] + [f"{a.max():.3f}"]
+
+
+def load(run: Path) -> tuple[dict, dict, list[dict]]:
+    run = Path(run)
+    if not (run / "summary.json").exists():
+        raise ReportError(f"{run}: no summary.json (not a finished run directory)")
+    try:
+        summary = json.loads((run / "summary.json").read_text())
+        truth = json.loads((run / "truth.json").read_text()) if (run / "truth.json").exists() else {}
+    except ValueError as exc:
+        raise ReportError(f"{run}: unreadable summary.json / truth.json ({exc})") from None
+    return summary, truth, _events(run)
+
+
+def build_tables(summary: dict, events: list[dict]) -> list[Table]:
+    n = int(summary["n_uavs"])
+    kind = {"init": "init", "state": "iteration"}
+    sent_p: dict[int, Counter] = defaultdict(Counter)
+    sent_b: dict[int, Counter] = defaultdict(Counter)
+    recv_p: dict[int, Counter] = defaultdict(Counter)
+    wall: dict[str, list[float]] = defaultdict(list)
+    virt: dict[str, list[float]] = defaultdict(list)
+    drops: Counter = Counter()
+    ctrl: dict[str, Counter] = defaultdict(Counter)
+    for e in events:
+        ev = e.get("ev")
+        if ev == "sent" and e.get("type") in kind:
+            sent_p[e["uav"]][kind[e["type"]]] += 1
+            sent_b[e["uav"]][kind[e["type"]]] += e["bytes"]
+        elif ev == "recv" and e.get("type") in kind:
+            recv_p[e["uav"]][kind[e["type"]]] += 1
+            virt[kind[e["type"]]].append(e.get("delay_ms", 0.0))
+            if "lat_wall_ms" in e:
+                wall[kind[e["type"]]].append(e["lat_wall_ms"])
+        elif ev == "drop":
+            drops[e.get("cause", "?")] += 1
+        elif ev == "ctrl":
+            key = f"{e.get('dir')} {e.get('op')}"
+            ctrl[key]["messages"] += 1
+            ctrl[key]["bytes"] += int(e.get("bytes", 0))
+    t_pk = Table("radio packets and bytes per UAV (sent: init / iteration; received)",
+                 ["uav", "init sent", "iter sent", "init bytes", "iter bytes", "init recv", "iter recv"])
+    for i in range(1, n + 1):
+        t_pk.rows.append([i, sent_p[i]["init"], sent_p[i]["iteration"], sent_b[i]["init"], sent_b[i]["iteration"],
+                          recv_p[i]["init"], recv_p[i]["iteration"]])
+    t_pk.rows.append(["total", *[sum(c[k] for c in d.values()) for d, k in (
+        (sent_p, "init"), (sent_p, "iteration"), (sent_b, "init"), (sent_b, "iteration"),
+        (recv_p, "init"), (recv_p, "iteration"))]])
+    t_lat = Table("per-message latency (ms)", ["clock / type", "n", "p50", "p90", "p99", "max"])
+    for k in ("init", "iteration"):
+        t_lat.rows.append([f"virtual {k}", *_pct(virt[k])])
+        t_lat.rows.append([f"wall {k}", *_pct(wall[k])])
+    t_drop = Table("radio drops by cause (at receivers)", ["cause", "count"],
+                   [[c, v] for c, v in sorted(drops.items())] or [["none", 0]])
+    t_ctrl = Table("control plane (kept apart from the radio cost)", ["direction op", "messages", "bytes"],
+                   [[k, v["messages"], v["bytes"]] for k, v in sorted(ctrl.items())] or [["none traced", 0, 0]])
+    t_conv = Table("convergence per round", ["round", "phase", "rmse_t (m)", "rmse_r eq.15 (deg)", "virtual (ms)"],
+                   [[r["round"], r.get("phase", "-"), f"{r['rmse_t_m']:.4f}", f"{r['rmse_r_deg']:.4f}",
+                     f"{r['virtual_time_ms']:.1f}"] for r in summary.get("per_round", [])])
+    t_sum = Table("run", ["figure", "value"], [
+        ["executor / scheme / model", f"{summary.get('executor')} / {summary['scheme']} / {summary['model']}"],
+        ["converged / rounds", f"{summary['converged']} / {summary['rounds']}"],
+        ["rmse_t (m) / rmse_r (deg)", f"{summary['rmse_t_m']:.4f} / {summary['rmse_r_deg']:.4f}"],
+        ["virtual time (ms) / wall (s)", f"{summary['virtual_time_ms']:.1f} / {summary['wall_time_s']:.2f}"],
+    ])
+    return [t_sum, t_pk, t_lat, t_drop, t_ctrl, t_conv]
+
+
+def _plots(run: Path, summary: dict, truth: dict, events: list[dict]) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = run / "report"
+    out.mkdir(exist_ok=True)
+    paths = []
+    pr = summary.get("per_round", [])
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+    if pr:
+        ax[0].plot([r["round"] for r in pr], [r["rmse_t_m"] for r in pr], "o-")
+        ax[1].plot([r["round"] for r in pr], [r["rmse_r_deg"] for r in pr], "o-", color="C1")
+    ax[0].set(xlabel="round", ylabel="translation RMSE (m)", title="convergence (eq. 14)")
+    ax[1].set(xlabel="round", ylabel="rotation RMSE (deg)", title="convergence (eq. 15)")
+    fig.tight_layout()
+    paths.append(out / "convergence.png")
+    fig.savefig(paths[-1], dpi=100)
+    plt.close(fig)
+
+    n = int(summary["n_uavs"])
+    init = np.zeros(n)
+    it = np.zeros(n)
+    for e in events:
+        if e.get("ev") == "sent":
+            (init if e["type"] == "init" else it)[e["uav"] - 1] += 1
+    fig, ax = plt.subplots(figsize=(max(6, n * 0.25), 4))
+    x = np.arange(1, n + 1)
+    ax.bar(x, init, label="init (Init_cmd)")
+    ax.bar(x, it, bottom=init, label="iteration (StateRefresh_cmd)")
+    ax.set(xlabel="UAV", ylabel="radio packets sent", title="packets per UAV (Fig. 12)")
+    ax.legend()
+    fig.tight_layout()
+    paths.append(out / "packets_per_uav.png")
+    fig.savefig(paths[-1], dpi=100)
+    plt.close(fig)
+
+    poses = (truth.get("periods") or [{}])[0].get("poses", {})
+    if poses:
+        layers = summary.get("layers", {})
+        est = summary.get("states", {})
+        fig, ax = plt.subplots(1, 2, figsize=(11, 5), sharex=True, sharey=True)
+        ids = sorted(poses, key=int)
+        pt = np.array([poses[k]["t"] for k in ids])
+        col = [layers.get(k, 0) for k in ids]
+        for a, title, pts in ((ax[0], "truth (colour = layer)", pt),
+                              (ax[1], "estimate (x) over truth (o)", pt)):
+            sc = a.scatter(pts[:, 0], pts[:, 1], c=col, cmap="viridis", s=50, vmin=0)
+            for k, p in zip(ids, pts):
+                a.annotate(k, p[:2], fontsize=7, xytext=(3, 3), textcoords="offset points")
+            a.set(title=title, xlabel="x (m, UAV 1 frame)", ylabel="y (m)")
+            a.set_aspect("equal", adjustable="datalim")
+        pe = np.array([est[k]["t"] for k in ids if k in est]) if est else np.zeros((0, 3))
+        if len(pe):
+            ax[1].scatter(pe[:, 0], pe[:, 1], marker="x", color="red", s=40)
+        fig.colorbar(sc, ax=ax, label="layer (hops from UAV 1)")
+        paths.append(out / "topology.png")
+        fig.savefig(paths[-1], dpi=100)
+        plt.close(fig)
+
+    wall = [e["lat_wall_ms"] for e in events if e.get("ev") == "recv" and "lat_wall_ms" in e]
+    virt = [e.get("delay_ms", 0.0) for e in events if e.get("ev") == "recv"]
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+    if virt:
+        ax[0].hist(virt, bins=40)
+    if wall:
+        ax[1].hist(wall, bins=40, color="C1")
+    ax[0].set(xlabel="virtual latency (ms)", ylabel="messages", title="latency + air time (virtual)")
+    ax[1].set(xlabel="wall latency (ms)", title="wall (swarm runs only)")
+    fig.tight_layout()
+    paths.append(out / "latency.png")
+    fig.savefig(paths[-1], dpi=100)
+    plt.close(fig)
+    return paths
+
+
+def make_report(run_dir: Path, plots: bool = True) -> Report:
+    """Tables (returned) and PNG plots (written to RUN_DIR/report/)."""
+    run = Path(run_dir)
+    if not run.is_dir():
+        raise ReportError(f"{run}: no such run directory")
+    summary, truth, events = load(run)
+    try:
+        tables = build_tables(summary, events)
+    except (KeyError, TypeError) as exc:
+        raise ReportError(f"{run}: summary.json lacks a field the report needs ({exc})") from None
+    paths = _plots(run, summary, truth, events) if plots else []
+    return Report(run, tables, paths)
