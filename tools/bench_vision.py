@@ -17,6 +17,7 @@ UAV i uniform in a 1000 m box at 20-120 m altitude, UAV j 10-100 m away horizont
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from pathlib import Path
 
@@ -24,7 +25,7 @@ import cv2
 import numpy as np
 
 from uavrel.camera import Camera, mounting
-from uavrel.lie import Pose, R_from_ypr, geodesic_deg
+from uavrel.lie import Pose, R_from_ypr, so3_log
 from uavrel.vision.codec import decode_features, encode_features, raw_size_bytes
 from uavrel.vision.config import RenderedConfig
 from uavrel.vision.orb import OrbExtractor
@@ -49,6 +50,11 @@ def _pairs(n: int, rng: np.random.Generator) -> list[tuple[Pose, Pose]]:
     return out
 
 
+def _rot_err(Ra: np.ndarray, Rb: np.ndarray) -> float:
+    """Geodesic angle (deg) via the log map (arccos of the trace loses precision below ~0.05 deg)."""
+    return float(np.degrees(np.linalg.norm(so3_log(Ra.T @ Rb))))
+
+
 def _angle_between(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.degrees(np.arccos(np.clip(a @ b / np.linalg.norm(a) / np.linalg.norm(b), -1, 1))))
 
@@ -59,7 +65,7 @@ def _ms(x: list[float]) -> str:
 
 
 def bench_rendered(args: argparse.Namespace) -> None:
-    cfg = RenderedConfig(n_features=args.features)
+    cfg = RenderedConfig(n_features=args.features, ratio=args.ratio)
     cam = Camera(args.fx, args.fx, 480.0, 270.0, 960, 540, mounting(args.pitch_down))
     t0 = time.perf_counter()
     fe = RenderedFrontEnd(cam, cfg, args.seed)
@@ -67,12 +73,17 @@ def bench_rendered(args: argparse.Namespace) -> None:
     params = VerifyParams.from_config(cfg)
     rng = np.random.default_rng(args.seed + 1)
     t_render, t_orb, t_ver, rows = [], [], [], []
+    c_render, c_orb, c_ver = [], [], []
     sizes, raws, nfeat = [], [], []
     for k, (Ti, Tj) in enumerate(_pairs(args.pairs, rng)):
         feats, depths = [], []
         for uid, T in ((2 * k + 1, Ti), (2 * k + 2, Tj)):
-            t = time.perf_counter(); img, dep = fe.render(uid, T, 0, with_depth=True); t_render.append(time.perf_counter() - t)
-            t = time.perf_counter(); f = fe.extractor.extract(img); t_orb.append(time.perf_counter() - t)
+            t, c = time.perf_counter(), time.process_time()
+            img, dep = fe.render(uid, T, 0, with_depth=True)
+            t_render.append(time.perf_counter() - t); c_render.append(time.process_time() - c)
+            t, c = time.perf_counter(), time.process_time()
+            f = fe.extractor.extract(img)
+            t_orb.append(time.perf_counter() - t); c_orb.append(time.process_time() - c)
             blob = encode_features(f)
             g = decode_features(blob)
             assert np.array_equal(g.keypoints_px, f.keypoints_px) and np.array_equal(g.descriptors, f.descriptors)
@@ -80,15 +91,15 @@ def bench_rendered(args: argparse.Namespace) -> None:
             feats.append(g); depths.append(dep)
         ov = min(true_overlap(cam, Ti, depths[0], Tj, depths[1]), true_overlap(cam, Tj, depths[1], Ti, depths[0]))
         dbg = VerifyDebug()
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         res = estimate_relative_pose(feats[0], feats[1], cam.K, args.min_inliers, params=params, debug=dbg)
-        t_ver.append(time.perf_counter() - t)
+        t_ver.append(time.perf_counter() - t); c_ver.append(time.process_time() - c)
         Ci, Cj = Ti.compose(cam.T_bc), Tj.compose(cam.T_bc)
         rel = Ci.inverse().compose(Cj)
         if res is None:
             rows.append((ov, False, np.nan, np.nan, dbg.reason))
         else:
-            rows.append((ov, True, float(geodesic_deg(res.R_ci_cj, rel.R)), _angle_between(res.t_dir_ci, rel.t), res.model))
+            rows.append((ov, True, _rot_err(res.R_ci_cj, rel.R), _angle_between(res.t_dir_ci, rel.t), res.model))
         if args.verbose:
             print(f"pair {k:3d} overlap {ov:.2f} matches {len(dbg.pairs):4d} -> {rows[-1][1:]}")
     ov = np.array([r[0] for r in rows]); acc = np.array([r[1] for r in rows])
@@ -116,9 +127,11 @@ def bench_rendered(args: argparse.Namespace) -> None:
             reasons[key] = reasons.get(key, 0) + 1
     if reasons:
         print(f"   rejections among overlap >= 30%: {reasons}")
-    print(f"render 960x540:          {_ms(t_render)}")
-    print(f"ORB extraction:          {_ms(t_orb)}")
-    print(f"matching+verification:   {_ms(t_ver)}")
+    print(f"times (wall; CPU time of this process in brackets; load average {os.getloadavg()[0]:.1f} on "
+          f"{os.cpu_count()} cores, cv2 threads {cv2.getNumThreads()}):")
+    print(f"render 960x540:          {_ms(t_render)}   [CPU median {np.median(c_render) * 1e3:.1f} ms]")
+    print(f"ORB extraction:          {_ms(t_orb)}   [CPU median {np.median(c_orb) * 1e3:.1f} ms]")
+    print(f"matching+verification:   {_ms(t_ver)}   [CPU median {np.median(c_ver) * 1e3:.1f} ms]")
     per_k = np.array(sizes) / np.maximum(np.array(nfeat), 1) * 1000
     print(f"payload: {np.mean(sizes):.0f} B per image ({np.mean(nfeat):.0f} features) = {np.median(per_k):.0f} B per 1000 features; "
           f"raw arrays {np.mean(raws):.0f} B; ratio raw/compressed {np.sum(raws) / np.sum(sizes):.2f}")
@@ -144,7 +157,7 @@ def bench_real(args: argparse.Namespace) -> None:
             if res is None:
                 rej += 1
                 continue
-            er.append(float(geodesic_deg(res.R_ci_cj, R))); et.append(_angle_between(res.t_dir_ci, d))
+            er.append(_rot_err(res.R_ci_cj, R)); et.append(_angle_between(res.t_dir_ci, d))
             if args.verbose:
                 print(f"   {name} {a}-{a + 1}: rot {er[-1]:.3f} t {et[-1]:.3f} inliers {res.inliers}/{res.matches} {res.model}")
         worst = max([worst] + er)
@@ -163,6 +176,7 @@ def main() -> None:
     ap.add_argument("--features", type=int, default=1000)
     ap.add_argument("--real-features", type=int, default=3000)
     ap.add_argument("--min-inliers", type=int, default=15)
+    ap.add_argument("--ratio", type=float, default=RenderedConfig().ratio, help="Lowe ratio of the rendered pairs")
     ap.add_argument("--skip-real", action="store_true")
     ap.add_argument("--skip-rendered", action="store_true")
     ap.add_argument("--cv-threads", type=int, default=1, help="cv2.setNumThreads (1 = as one agent on a shared core)")

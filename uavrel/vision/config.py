@@ -56,7 +56,7 @@ class RenderedConfig(BaseModel):
     orb_oversample: float = Field(2.0, ge=1.0, description="detect this many times n_features, then keep a spatially even subset")
     grid_cells: tuple[int, int] = Field((8, 6), description="cells (x, y) of the even-distribution grid")
     # --- matching ---
-    ratio: float = Field(0.8, gt=0.0, le=1.0, description="Lowe ratio test (1.0 = off)")
+    ratio: float = Field(0.9, gt=0.0, le=1.0, description="Lowe ratio test (1.0 = off)")
     cross_check: bool = Field(False, description="also require mutual best matches (one more matching pass)")
     max_hamming: int = Field(80, ge=0, le=256, description="reject matches with a larger Hamming distance")
     # --- verification ---

@@ -63,7 +63,7 @@ class RelPoseCam:
 class VerifyParams:
     """Matching and verification settings (the defaults of :class:`RenderedConfig`)."""
 
-    ratio: float = 0.8
+    ratio: float = 0.9
     cross_check: bool = False
     max_hamming: int = 80
     ransac_threshold_px: float = 1.0
@@ -97,7 +97,7 @@ class VerifyDebug:
 # ----------------------------------------------------------------------------- matching
 
 
-def match(feat_i: Features, feat_j: Features, ratio: float = 0.8, cross_check: bool = False,
+def match(feat_i: Features, feat_j: Features, ratio: float = 0.9, cross_check: bool = False,
           max_hamming: int = 80) -> np.ndarray:
     """Brute-force Hamming matches i -> j as an (m, 2) index array.
 
@@ -212,12 +212,25 @@ def _sampson(params: np.ndarray, R0: np.ndarray, x_i: np.ndarray, x_j: np.ndarra
     return num / den
 
 
+def _skew(v: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def _rodrigues(w: np.ndarray) -> np.ndarray:
+    """Exp of one so(3) vector (the unbatched fast path of :func:`uavrel.lie.so3_exp`)."""
+    th = float(np.sqrt(w @ w))
+    K = _skew(w)
+    if th < 1e-8:
+        return np.eye(3) + K
+    return np.eye(3) + (np.sin(th) / th) * K + ((1.0 - np.cos(th)) / th**2) * (K @ K)
+
+
 def _t_from_angles(th: float, ph: float) -> np.ndarray:
     return np.array([np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)])
 
 
 def _refine(R: np.ndarray, t: np.ndarray, x_i: np.ndarray, x_j: np.ndarray, f_px: float,
-            iterations: int = 8) -> tuple[np.ndarray, np.ndarray]:
+            iterations: int = 6) -> tuple[np.ndarray, np.ndarray]:
     """Gauss–Newton (IRLS, Huber 1 px) refinement of (R, t̂) on the Sampson error of the inliers.
 
     Sampson distance is the first-order approximation of the reprojection error of
@@ -230,14 +243,16 @@ def _refine(R: np.ndarray, t: np.ndarray, x_i: np.ndarray, x_j: np.ndarray, f_px
     b2 = np.cross(t, b1)
     B = np.column_stack([b1, b2, t])  # t = B e_z
 
+    hi = np.column_stack([x_i, np.ones(len(x_i))])
+    hj = np.column_stack([x_j, np.ones(len(x_j))])
+
     def res(p: np.ndarray) -> np.ndarray:
-        Rk = R @ so3_exp(p[:3])
-        tk = B @ _t_from_angles(np.hypot(p[3], p[4]), np.arctan2(p[4], p[3])) if np.hypot(p[3], p[4]) > 0 else t
-        E = hat(tk) @ Rk
-        hi = np.column_stack([x_i, np.ones(len(x_i))])
-        hj = np.column_stack([x_j, np.ones(len(x_j))])
+        Rk = R @ _rodrigues(p[:3])
+        rho = np.hypot(p[3], p[4])
+        tk = B @ _t_from_angles(rho, np.arctan2(p[4], p[3])) if rho > 0 else t
+        E = _skew(tk) @ Rk
         Ex, Etx = hi @ E.T, hj @ E
-        num = np.sum(hj * Ex, axis=1)
+        num = np.einsum("ij,ij->i", hj, Ex)
         return f_px * num / (np.sqrt(Ex[:, 0] ** 2 + Ex[:, 1] ** 2 + Etx[:, 0] ** 2 + Etx[:, 1] ** 2) + 1e-15)
 
     p = np.zeros(5)
@@ -252,12 +267,22 @@ def _refine(R: np.ndarray, t: np.ndarray, x_i: np.ndarray, x_j: np.ndarray, f_px
         A = J.T @ (J * w[:, None]) + 1e-9 * np.eye(5)
         step = -np.linalg.solve(A, J.T @ (w * r))
         p = p + step
-        if np.linalg.norm(step) < 1e-9:
+        if np.linalg.norm(step) < 1e-7:
             break
-    R1 = R @ so3_exp(p[:3])
+    R1 = R @ _rodrigues(p[:3])
     rho = np.hypot(p[3], p[4])
     t1 = B @ _t_from_angles(rho, np.arctan2(p[4], p[3])) if rho > 0 else t
     return R1, t1
+
+
+def _residuals_px(R: np.ndarray, t: np.ndarray, x_i: np.ndarray, x_j: np.ndarray, f_px: float) -> np.ndarray:
+    """Sampson errors (px) of all correspondences under x_j = R x_i + t."""
+    E = _skew(t / np.linalg.norm(t)) @ R
+    hi = np.column_stack([x_i, np.ones(len(x_i))])
+    hj = np.column_stack([x_j, np.ones(len(x_j))])
+    Ex, Etx = hi @ E.T, hj @ E
+    num = np.einsum("ij,ij->i", hj, Ex)
+    return f_px * num / (np.sqrt(Ex[:, 0] ** 2 + Ex[:, 1] ** 2 + Etx[:, 0] ** 2 + Etx[:, 1] ** 2) + 1e-15)
 
 
 def _robust_cost(R: np.ndarray, t: np.ndarray, x_i: np.ndarray, x_j: np.ndarray, f_px: float, cap_px: float) -> float:
@@ -364,13 +389,22 @@ def _estimate(feat_i: Features, feat_j: Features, K: np.ndarray, min_inliers: in
     support = ok_h if model == "H" else ok_e
     if support.sum() < min_inliers:
         return _reject(debug, f"{int(support.sum())} {model} inliers < {min_inliers}")
-    xs_i, xs_j = x_i[support], x_j[support]
     scored = []
+    cap = 2.0 * thr
     for R, t, label in cands:
         if p.refine:
-            R, t = _refine(R, t, xs_i, xs_j, f_px)
+            # Refine on the matches this candidate explains (its own inliers), seeded by the
+            # chosen model's support, so no candidate is judged on another model's inlier set.
+            own = support & (np.abs(_residuals_px(R, t, x_i, x_j, f_px)) < cap)
+            if own.sum() >= 5:
+                R, t = _refine(R, t, x_i[own], x_j[own], f_px)
+            own = np.abs(_residuals_px(R, t, x_i, x_j, f_px)) < cap
+            if own.sum() >= 5:
+                R, t = _refine(R, t, x_i[own], x_j[own], f_px)
         good, par = _triangulate_check(R, t, x_i, x_j, max_err)
-        cost = _robust_cost(R, t, xs_i, xs_j, f_px, 2.0 * thr) + (4.0 * thr**2) * float(np.sum(support & ~good))
+        # Competition score over *all* matches: truncated Sampson error, cheirality failures at the cap.
+        r = _residuals_px(R, t, x_i, x_j, f_px)
+        cost = float(np.sum(np.where(good, np.minimum(r**2, cap**2), cap**2)))
         scored.append((cost, R, t, label, good, par))
     scored.sort(key=lambda c: c[0])
     if debug is not None:
@@ -382,8 +416,8 @@ def _estimate(feat_i: Features, feat_j: Features, K: np.ndarray, min_inliers: in
     # Reject when another pose, clearly different, explains the matches nearly as well (the
     # planar two-fold ambiguity, or E and H disagreeing): the cost gap must be significant
     # in units of the per-match residual variance of the best pose.
-    n_sup = max(int(support.sum()), 1)
-    var = max(cost / n_sup, 0.05 * thr**2)
+    n_good = max(int(good.sum()), 1)
+    var = max((cost - cap**2 * (n - n_good)) / n_good, 0.05 * thr**2)
     for c2 in scored[1:]:
         if _angle_deg(c2[1], R) <= p.max_model_disagreement_deg:
             continue
