@@ -258,8 +258,9 @@ class UavAgent:
             st.sent_seq = self.seq
             st.pending_kind = msg.kind
             self.node.note_sent(len(st.pending))
-        self._send_ctrl("begun", "begun", i=phase.index, send=st.pending is not None,
-                        bytes=len(st.pending) if st.pending else 0, seq=st.sent_seq)
+        if self.me in phase.active:   # the scheduler waits for the active nodes only
+            self._send_ctrl("begun", "begun", i=phase.index, send=st.pending is not None,
+                            bytes=len(st.pending) if st.pending else 0, seq=st.sent_seq)
         for ev, env in self.future.pop(phase.index, []):
             self._store(ev, env)
         for k in [k for k in self.future if k < phase.index]:

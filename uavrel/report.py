@@ -185,7 +185,7 @@ def _plots(run: Path, summary: dict, truth: dict, events: list[dict]) -> list[Pa
             for k, p in zip(ids, pts):
                 a.annotate(k, p[:2], fontsize=7, xytext=(3, 3), textcoords="offset points")
             a.set(title=title, xlabel="x (m, UAV 1 frame)", ylabel="y (m)")
-            a.set_aspect("equal", adjustable="datalim")
+            a.set_aspect("equal", adjustable="box")
         pe = np.array([est[k]["t"] for k in ids if k in est]) if est else np.zeros((0, 3))
         if len(pe):
             ax[1].scatter(pe[:, 0], pe[:, 1], marker="x", color="red", s=40)
