@@ -27,6 +27,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
 import logging  # noqa: E402
+import resource  # noqa: E402
 import socket  # noqa: E402
 import sys  # noqa: E402
 from collections import Counter  # noqa: E402
@@ -397,7 +398,8 @@ class UavAgent:
         self.trace.write("final", uav=self.me, pose=n.pose.to_dict() if n.pose is not None else None,
                          iteration=n.iteration, layer=n.layer, init_method=n.init_method, stop_reason=reason,
                          edges=edges, drops=dict(self.drops), ctrl_rx=dict(self.ctrl_rx), ctrl_tx=dict(self.ctrl_tx),
-                         overflow=self.bus.overflow, stop=m.get("reason"))
+                         overflow=self.bus.overflow, stop=m.get("reason"),
+                         peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)
 
     def close(self) -> None:
         self.trace.close()
