@@ -213,3 +213,20 @@ def test_kappa_tau_isotropic():
     kappa, tau = F.kappa_tau(info)
     np.testing.assert_allclose(tau, 100.0)
     np.testing.assert_allclose(kappa, 12.5)
+
+
+@pytest.mark.parametrize("kind", ["generic", "tiny", "zero", "near_pi", "pi"])
+def test_log_jrinv_matches_lie(kind):
+    from uavrel.lie import right_jacobian_inv
+
+    rng = np.random.default_rng(21)
+    axes = rng.normal(size=(30, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    th = {"generic": rng.uniform(0, 3.1, 30), "tiny": 10 ** rng.uniform(-12, -4, 30), "zero": np.zeros(30),
+          "near_pi": np.pi - 10 ** rng.uniform(-9, -3, 30), "pi": np.full(30, np.pi)}[kind]
+    M = so3_exp(axes * th[:, None])
+    phi, J = F.log_jrinv(M)
+    np.testing.assert_allclose(so3_exp(phi), M, atol=1e-12)
+    np.testing.assert_allclose(phi, so3_log(M), atol=1e-9)
+    np.testing.assert_allclose(J, right_jacobian_inv(phi), atol=1e-9)
+    assert np.isfinite(J).all()

@@ -19,6 +19,9 @@ from uavrel.graph.solver import LMParams, solve
 
 DATA = Path("/work/shared/data/g2o")
 PARAMS = LMParams(max_iterations=200, cost_rel_tol=1e-12)
+#: Gauss-Newton converges only linearly on the chordal objective (large residuals); four printed
+#: digits need far less than 1e-12 (SE-Sync itself stopped at a 1e-6 relative decrease).
+PARAMS_LARGE = LMParams(max_iterations=400, cost_rel_tol=1e-8)
 
 
 def _need(name: str) -> Path:
@@ -28,11 +31,11 @@ def _need(name: str) -> Path:
     return p
 
 
-def _solve(name: str, start: str, cost: str = "chordal"):
+def _solve(name: str, start: str, cost: str = "chordal", params: LMParams = PARAMS):
     g = read_g2o(_need(name))
     cp = compile_problem(g2o_problem(g, cost))
     init = g.poses if start == "given" else chordal_initial(g)
-    res = solve(cp, init, params=PARAMS)
+    res = solve(cp, init, params=params)
     assert res.converged, res.status
     states = {**res.states, min(g.poses): g.poses[min(g.poses)]}
     return g, res, states
@@ -86,5 +89,6 @@ def test_parking_garage_reaches_published_optimum():
 @pytest.mark.parametrize("name,f_star", [("sphere2500.g2o", 1.687e3), ("torus3D.g2o", 2.423e4),
                                          ("cubicle.g2o", 7.171e2)])
 def test_large_benchmarks_reach_published_optimum(name, f_star):
-    _, res, _ = _solve(name, "chordal")
+    """From the chordal start; sphere about 20 s, cubicle 30 s, torus several minutes."""
+    _, res, _ = _solve(name, "chordal", params=PARAMS_LARGE)
     assert _matches_printed(2 * res.cost, f_star), 2 * res.cost

@@ -121,7 +121,9 @@ def test_gradient_vanishes_at_solution_and_warm_start_stops_at_once():
     res = solve(cp, truth, params=TIGHT)
     st = {**res.states, 1: truth[1]}
     g = jacobian(cp, st).T @ residuals(cp, st)
-    assert np.abs(g).max() < 1e-6
+    step = np.linalg.solve(information_matrix(cp, st), g)     # Gauss-Newton step left to take
+    assert np.abs(step).max() < 1e-6      # floor: sqrt(eps * cost / smallest eigenvalue) ~ 1e-7
+    assert np.abs(g).max() < 1e-3 * np.abs(jacobian(cp, truth).T @ residuals(cp, truth)).max()
     again = solve(cp, st, params=LMParams())
     assert again.converged and again.iterations <= 2
     assert again.cost == pytest.approx(res.cost, rel=1e-9)
