@@ -50,6 +50,11 @@ def _pairs(n: int, rng: np.random.Generator) -> list[tuple[Pose, Pose]]:
     return out
 
 
+def _noisy(v: np.ndarray, rng: np.random.Generator, sigma_deg: float) -> np.ndarray:
+    from uavrel.lie import so3_exp
+    return so3_exp(np.radians(sigma_deg) * rng.standard_normal(3)) @ v
+
+
 def _rot_err(Ra: np.ndarray, Rb: np.ndarray) -> float:
     """Geodesic angle (deg) via the log map (arccos of the trace loses precision below ~0.05 deg)."""
     return float(np.degrees(np.linalg.norm(so3_log(Ra.T @ Rb))))
@@ -92,7 +97,12 @@ def bench_rendered(args: argparse.Namespace) -> None:
         ov = min(true_overlap(cam, Ti, depths[0], Tj, depths[1]), true_overlap(cam, Tj, depths[1], Ti, depths[0]))
         dbg = VerifyDebug()
         t, c = time.perf_counter(), time.process_time()
-        res = estimate_relative_pose(feats[0], feats[1], cam.K, args.min_inliers, params=params, debug=dbg)
+        hints = {}
+        if args.gravity:
+            # World up in each camera frame, from the true attitude plus IMU-like noise (0.5 deg).
+            hints = {k: _noisy(T.compose(cam.T_bc).R.T @ np.array([0.0, 0.0, 1.0]), rng, 0.5)
+                     for k, T in (("up_ci", Ti), ("up_cj", Tj))}
+        res = estimate_relative_pose(feats[0], feats[1], cam.K, args.min_inliers, params=params, debug=dbg, **hints)
         t_ver.append(time.perf_counter() - t); c_ver.append(time.process_time() - c)
         Ci, Cj = Ti.compose(cam.T_bc), Tj.compose(cam.T_bc)
         rel = Ci.inverse().compose(Cj)
@@ -106,7 +116,7 @@ def bench_rendered(args: argparse.Namespace) -> None:
     er = np.array([r[2] for r in rows]); et = np.array([r[3] for r in rows])
     big = ov >= 0.3
     print(f"== rendered front end: {args.pairs} pairs, seed {args.seed}, fx {args.fx}, pitch down {args.pitch_down} deg, "
-          f"N_c {args.features}, scene built in {t_scene:.2f} s")
+          f"N_c {args.features}, ratio {cfg.ratio}, gravity hints {'on' if args.gravity else 'off'}, scene built in {t_scene:.2f} s")
     print(f"pairs with true overlap >= 30%: {big.sum()}; accepted {acc[big].sum()} -> yield {acc[big].mean() * 100:.1f}%  "
           f"(all pairs: {acc.sum()}/{len(acc)} accepted)")
     for lo, hi in ((0.0, 0.1), (0.1, 0.3), (0.3, 0.5), (0.5, 1.01)):
@@ -178,6 +188,7 @@ def main() -> None:
     ap.add_argument("--min-inliers", type=int, default=15)
     ap.add_argument("--ratio", type=float, default=RenderedConfig().ratio, help="Lowe ratio of the rendered pairs")
     ap.add_argument("--skip-real", action="store_true")
+    ap.add_argument("--gravity", action="store_true", help="pass up-vector hints (true attitude + 0.5 deg noise)")
     ap.add_argument("--skip-rendered", action="store_true")
     ap.add_argument("--cv-threads", type=int, default=1, help="cv2.setNumThreads (1 = as one agent on a shared core)")
     ap.add_argument("-v", "--verbose", action="store_true")

@@ -85,3 +85,18 @@ def test_real_view_conventions() -> None:
     assert geodesic_deg(np.eye(3), R) == pytest.approx(7.66, abs=0.05)
     fountain = strecha_set(REAL / "strecha-fountain-P11")
     assert len(fountain) == 11 and fountain[0].K[0, 0] == pytest.approx(1379.74, abs=0.01)
+
+
+def test_gravity_hints_keep_the_true_pose_and_reject_a_wrong_up(front_end, camera) -> None:
+    Ti = Pose(R_from_ypr(0.5, 0.01, 0.0), np.array([0.0, 0.0, 55.0]))
+    Tj = Pose(R_from_ypr(0.6, 0.0, 0.02), np.array([30.0, 10.0, 55.0]))
+    fi, fj = front_end.features(1, Ti, 0), front_end.features(2, Tj, 0)
+    up = np.array([0.0, 0.0, 1.0])
+    up_i = Ti.compose(camera.T_bc).R.T @ up
+    up_j = Tj.compose(camera.T_bc).R.T @ up
+    res = estimate_relative_pose(fi, fj, camera.K, up_ci=up_i, up_cj=up_j)
+    assert res is not None
+    R, _ = _truth(camera, Ti, Tj)
+    assert geodesic_deg(res.R_ci_cj, R) < 1.0
+    tilted = R_from_ypr(0.0, 0.3, 0.0) @ up_j  # 17 degrees off: no candidate agrees
+    assert estimate_relative_pose(fi, fj, camera.K, up_ci=up_i, up_cj=tilted) is None

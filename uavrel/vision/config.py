@@ -73,6 +73,9 @@ class RenderedConfig(BaseModel):
         10.0, ge=0.0, description="a different pose must cost this many per-match residual variances more than the "
         "best, else the pair is ambiguous (planar two-fold ambiguity) and rejected",
     )
+    max_gravity_error_deg: float = Field(
+        3.0, gt=0.0, description="with up-vector hints, candidate rotations must align them within this"
+    )
     refine: bool = Field(True, description="Levenberg-Marquardt refinement of (R, t) on the inliers (eq. 3)")
 
     @model_validator(mode="after")

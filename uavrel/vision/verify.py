@@ -74,6 +74,7 @@ class VerifyParams:
     min_inlier_ratio: float = 0.25
     max_model_disagreement_deg: float = 5.0
     ambiguity_margin: float = 10.0
+    max_gravity_error_deg: float = 3.0
     refine: bool = True
 
     @classmethod
@@ -301,16 +302,24 @@ def _fingerprint(f: Features) -> int:
 
 
 def estimate_relative_pose(feat_i: Features, feat_j: Features, K: np.ndarray, min_inliers: int = 15, *,
-                           params: VerifyParams | None = None, debug: VerifyDebug | None = None) -> RelPoseCam | None:
+                           params: VerifyParams | None = None, debug: VerifyDebug | None = None,
+                           up_ci: np.ndarray | None = None, up_cj: np.ndarray | None = None) -> RelPoseCam | None:
     """Pose of camera j in camera i from matched features, or None when it cannot be trusted.
 
     ``params`` overrides the verification settings; ``debug`` (if given) is filled with
-    the matches, the inlier mask and the reason for a rejection.
+    the matches, the inlier mask and the reason for a rejection. ``up_ci`` / ``up_cj``
+    (optional, both or neither): the world "up" direction in each camera's frame, e.g.
+    from the IMU's roll/pitch and T_bc; candidate poses that do not map up_cj onto up_ci
+    within ``max_gravity_error_deg`` are discarded, which resolves the planar two-fold
+    ambiguity of near-flat ground seen from high altitude.
     """
     p = params or VerifyParams()
+    ups = None
+    if up_ci is not None and up_cj is not None:
+        ups = (np.asarray(up_ci, float) / np.linalg.norm(up_ci), np.asarray(up_cj, float) / np.linalg.norm(up_cj))
     if _fingerprint(feat_j) < _fingerprint(feat_i):
         sub = VerifyDebug() if debug is not None else None
-        res = _estimate(feat_j, feat_i, K, min_inliers, p, sub)
+        res = _estimate(feat_j, feat_i, K, min_inliers, p, sub, ups[::-1] if ups else None)
         if debug is not None and sub is not None:
             debug.pairs, debug.inlier_mask = sub.pairs[:, ::-1].copy(), sub.inlier_mask
             debug.score_ratio_h, debug.parallax_deg, debug.reason = sub.score_ratio_h, sub.parallax_deg, sub.reason
@@ -321,7 +330,7 @@ def estimate_relative_pose(feat_i: Features, feat_j: Features, K: np.ndarray, mi
         t_ji = res.t_dir_ci  # direction j -> i in camera j
         t_ij = -(R_ji.T @ t_ji)
         return RelPoseCam(R_ji.T, t_ij / np.linalg.norm(t_ij), res.inliers, res.matches, res.model)
-    return _estimate(feat_i, feat_j, K, min_inliers, p, debug)
+    return _estimate(feat_i, feat_j, K, min_inliers, p, debug, ups)
 
 
 def _reject(debug: VerifyDebug | None, reason: str) -> None:
@@ -332,7 +341,7 @@ def _reject(debug: VerifyDebug | None, reason: str) -> None:
 
 
 def _estimate(feat_i: Features, feat_j: Features, K: np.ndarray, min_inliers: int, p: VerifyParams,
-              debug: VerifyDebug | None) -> RelPoseCam | None:
+              debug: VerifyDebug | None, ups: tuple[np.ndarray, np.ndarray] | None = None) -> RelPoseCam | None:
     K = np.asarray(K, dtype=np.float64)
     pairs = match(feat_i, feat_j, p.ratio, p.cross_check, p.max_hamming)
     if debug is not None:
@@ -382,8 +391,12 @@ def _estimate(feat_i: Features, feat_j: Features, K: np.ndarray, min_inliers: in
     if H is not None:
         for R_h, t_h, _, _ in _pose_from_h(H, K, x_i, x_j, ok_h, max_err) or []:
             cands.append((R_h, t_h, "H"))
+    if ups is not None:
+        # x_j = R x_i + t, so up_cj = R up_ci for the true rotation.
+        cands = [c for c in cands if np.degrees(np.arccos(np.clip((c[0] @ ups[0]) @ ups[1], -1, 1)))
+                 <= p.max_gravity_error_deg]
     if not cands:
-        return _reject(debug, "no decomposition with points in front of both cameras")
+        return _reject(debug, "no decomposition with points in front of both cameras (and gravity-consistent)")
     # ORB-SLAM model selection: the chosen model's inliers carry the refinement and the scores.
     model = "H" if r_h > p.homography_ratio and H is not None else "E"
     support = ok_h if model == "H" else ok_e
@@ -401,11 +414,15 @@ def _estimate(feat_i: Features, feat_j: Features, K: np.ndarray, min_inliers: in
             own = np.abs(_residuals_px(R, t, x_i, x_j, f_px)) < cap
             if own.sum() >= 5:
                 R, t = _refine(R, t, x_i[own], x_j[own], f_px)
+        if ups is not None and np.degrees(np.arccos(np.clip((R @ ups[0]) @ ups[1], -1, 1))) > p.max_gravity_error_deg:
+            continue
         good, par = _triangulate_check(R, t, x_i, x_j, max_err)
         # Competition score over *all* matches: truncated Sampson error, cheirality failures at the cap.
         r = _residuals_px(R, t, x_i, x_j, f_px)
         cost = float(np.sum(np.where(good, np.minimum(r**2, cap**2), cap**2)))
         scored.append((cost, R, t, label, good, par))
+    if not scored:
+        return _reject(debug, "no candidate consistent with gravity after refinement")
     scored.sort(key=lambda c: c[0])
     if debug is not None:
         debug.candidates = [(c[0], c[1].T, c[3], int(c[4].sum())) for c in scored]
