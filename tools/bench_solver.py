@@ -157,13 +157,18 @@ def perturbed(truth: dict[int, Pose], seed: int, rot_rad: float, t_m: float) -> 
 # ----------------------------------------------------------------------------- timing
 
 
-def _timed(fn, repeat: int) -> tuple[float, object]:
-    best, out = float("inf"), None
+def _timed(fn, repeat: int) -> tuple[float, float, object]:
+    """Best wall time and best CPU time (s) over ``repeat`` runs, and the last result.
+
+    CPU time is what DESIGN.md's virtual clock charges a node, and what stays meaningful when
+    other processes load the host; wall time is printed beside it."""
+    best_w, best_c, out = float("inf"), float("inf"), None
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
+        best_w = min(best_w, time.perf_counter() - t0)
+        best_c = min(best_c, time.process_time() - c0)
+    return best_w, best_c, out
 
 
 def bench_graph(g: Graph, repeat: int) -> None:
@@ -181,15 +186,16 @@ def bench_graph(g: Graph, repeat: int) -> None:
         t_c0 = time.perf_counter()
         cp = compile_problem(central, dense_max_dof=dmax)
         t_comp = time.perf_counter() - t_c0
-        dt, res = _timed(lambda: solve(cp, start, params=CENTRAL_PARAMS), repeat)
-        rows.append((label, cp.dof, t_comp, dt, res))
+        dt, dc, res = _timed(lambda: solve(cp, start, params=CENTRAL_PARAMS), repeat)
+        rows.append((label, cp.dof, t_comp, dt, dc, res))
         opt = res
-    for label, dof, t_comp, dt, res in rows:
-        print(f"centralized {label:6s}: dof {dof:4d}  compile {t_comp * 1e3:7.1f} ms  solve {dt * 1e3:8.1f} ms  "
-              f"iterations {res.iterations:2d}  cost {res.initial_cost:.4g} -> {res.cost:.6g}  ({res.status})")
+    for label, dof, t_comp, dt, dc, res in rows:
+        print(f"centralized {label:6s}: dof {dof:4d}  compile {t_comp * 1e3:6.1f} ms  solve wall {dt * 1e3:7.1f} ms"
+              f" cpu {dc * 1e3:7.1f} ms  iterations {res.iterations:2d}  cost {res.initial_cost:.4g} -> "
+              f"{res.cost:.6g}  ({res.status})")
     at_opt = {**opt.states, ROOT: g.truth[ROOT]}
     for model in ("nbm", "pbm"):
-        times, iters, comps, sizes = [], [], [], []
+        times, cpus, iters, comps, sizes = [], [], [], [], []
         for node in sorted(g.truth):
             nb = nbs.get(node, set())
             if not nb:
@@ -201,15 +207,18 @@ def bench_graph(g: Graph, repeat: int) -> None:
             cp = compile_problem(p)
             comps.append(time.perf_counter() - t0)
             priors = [PosePrior(i, at_opt[i], PRIOR_SIGMA_ROT_RAD, PRIOR_SIGMA_T_M) for i in p.prior_ids]
-            dt, res = _timed(lambda: solve(cp, at_opt, priors, LOCAL_PARAMS), repeat)
+            dt, dc, res = _timed(lambda: solve(cp, at_opt, priors, LOCAL_PARAMS), repeat)
             times.append(dt)
+            cpus.append(dc)
             iters.append(res.iterations)
             sizes.append((len(p.free), sum(p.measurements.counts().values())))
         t = np.array(times) * 1e3
-        print(f"local {model}: {len(t)} nodes, median {len(sizes) and np.median([s[0] for s in sizes]):.0f} free poses"
-              f" / {np.median([s[1] for s in sizes]):.0f} edges;  solve median {np.median(t):.2f} ms  "
-              f"p90 {np.percentile(t, 90):.2f} ms  max {t.max():.2f} ms;  iterations median "
-              f"{np.median(iters):.0f} max {max(iters)};  compile median {np.median(comps) * 1e3:.2f} ms")
+        c = np.array(cpus) * 1e3
+        print(f"local {model}: {len(t)} nodes, median {np.median([s[0] for s in sizes]):.0f} free poses"
+              f" / {np.median([s[1] for s in sizes]):.0f} edges;  solve wall median {np.median(t):.2f} ms "
+              f"p90 {np.percentile(t, 90):.2f} max {t.max():.2f};  cpu median {np.median(c):.2f} ms "
+              f"p90 {np.percentile(c, 90):.2f};  iterations median {np.median(iters):.0f} max {max(iters)};  "
+              f"compile median {np.median(comps) * 1e3:.2f} ms")
 
 
 def main(argv: list[str] | None = None) -> int:
