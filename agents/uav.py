@@ -42,7 +42,7 @@ from agents.lifecycle import (  # noqa: E402
 )
 from uavrel.clock import wall_time_ns, wall_time_s  # noqa: E402
 from uavrel.net.codec import CodecError, Envelope, decode, encode  # noqa: E402
-from uavrel.net.keys import Keys  # noqa: E402
+from uavrel.net.keys import Keys, check_run_id  # noqa: E402
 from uavrel.net.link import LinkModel  # noqa: E402
 from uavrel.net.zenoh_bus import Bus, BusConfig, BusError, Event, open_bus  # noqa: E402
 from uavrel.scenario import ScenarioError, parse_scenario  # noqa: E402
@@ -430,11 +430,15 @@ def main(argv: list[str] | None = None) -> int:
         sys.stderr.write("error: give the router's endpoint with --connect tcp/HOST:PORT\n")
         return EXIT_USAGE
     try:
+        check_run_id(a.run_id)
         cfg = BusConfig(a.mode, connect=tuple(a.connect), lease_ms=a.lease_ms)
         opts = AgentOptions(a.uav, a.run_id, a.run_dir, register_timeout_s=a.register_timeout,
                             watch_parent=not a.no_parent_watch)
         bus = open_bus(cfg, attempts=100)
-    except (BusError, ValueError) as exc:
+    except ValueError as exc:      # KeyspaceError, BusConfig's BusError is a RuntimeError
+        sys.stderr.write(f"error: {exc}\n")
+        return EXIT_USAGE
+    except BusError as exc:
         sys.stderr.write(f"error: {exc}\n")
         return EXIT_FAILURE
     agent = None

@@ -64,6 +64,8 @@ class _Progress:
 
 def _ids(spec: str | None, n: int) -> tuple[int, ...] | None:
     """``"1-5,8"`` -> (1, 2, 3, 4, 5, 8)."""
+    from uavrel.cli import UserError
+
     if spec is None:
         return None
     out: list[int] = []
@@ -72,9 +74,9 @@ def _ids(spec: str | None, n: int) -> tuple[int, ...] | None:
             a, _, b = part.partition("-")
             out += list(range(int(a), int(b or a) + 1))
     except ValueError:
-        raise typer.BadParameter(f"--local {spec!r}: expected ids like 1-5,8") from None
+        raise UserError(f"--local {spec!r}: expected ids like 1-5,8") from None
     if not out or min(out) < 1 or max(out) > n:
-        raise typer.BadParameter(f"--local {spec!r}: ids must be within 1..{n}")
+        raise UserError(f"--local {spec!r}: ids must be within 1..{n}")
     return tuple(sorted(set(out)))
 
 
@@ -106,9 +108,10 @@ def swarm_up(
     if s.estimation.scheme == "centralized":
         raise UserError("the swarm runs distributed schemes only (sequential, parallel, ripple); "
                         "use `uavrel sim --scheme centralized`")
+    local_ids = _ids(local, s.n_uavs)
     run = _new_run_dir(out, f"{s.name}-swarm-{s.estimation.scheme}-{s.estimation.model}")
     opts = SwarmOptions(run_dir=run.resolve(), timeout_s=timeout, phase_timeout_s=phase_timeout,
-                        sched_listen=("tcp/127.0.0.1:0", *(listen or [])), local_uavs=_ids(local, s.n_uavs))
+                        sched_listen=("tcp/127.0.0.1:0", *(listen or [])), local_uavs=local_ids)
     with _Progress(s.n_uavs, enabled=not quiet and sys.stderr.isatty()) as prog:
         code, summary, msg = run_swarm(s, opts, progress=prog)
     if summary is not None:

@@ -31,6 +31,10 @@ class BusError(RuntimeError):
     """A Zenoh session could not be opened or used; the message is one line."""
 
 
+class BusConfigError(BusError, ValueError):
+    """A mode or endpoint that cannot be used (a user's mistake)."""
+
+
 @dataclass(frozen=True)
 class BusConfig:
     """How one process joins the run's Zenoh network."""
@@ -45,10 +49,10 @@ class BusConfig:
 
     def __post_init__(self) -> None:
         if self.mode not in ("client", "router", "peer"):
-            raise BusError(f"zenoh mode {self.mode!r}: expected client, router or peer")
+            raise BusConfigError(f"zenoh mode {self.mode!r}: expected client, router or peer")
         for ep in (*self.listen, *self.connect):
             if not isinstance(ep, str) or "/" not in ep:
-                raise BusError(f"zenoh endpoint {ep!r}: expected e.g. tcp/127.0.0.1:7447")
+                raise BusConfigError(f"zenoh endpoint {ep!r}: expected e.g. tcp/127.0.0.1:7447")
 
 
 def make_config(cfg: BusConfig) -> zenoh.Config:
