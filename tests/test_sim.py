@@ -1,0 +1,73 @@
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from uavrel.cli import app
+from uavrel.experiment import Config, Experiment
+from uavrel.graph.problem import compile_problem
+from uavrel.graph.solver import evaluate_cost
+from uavrel.scenario import load_scenario, parse_scenario
+from uavrel.sim import InProcessExecutor, centralized_problem, centralized_solve
+
+SCEN = Path(__file__).resolve().parents[1] / "scenarios"
+
+
+def test_quickstart_ripple_pbm_converges_end_to_end(quickstart, tmp_path: Path) -> None:
+    r = CliRunner().invoke(app, ["sim", str(SCEN / "quickstart.yaml"), "--out", str(tmp_path / "run"), "-q"])
+    assert r.exit_code == 0, r.output
+    s = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert s["converged"] and s["scheme"] == "ripple" and s["model"] == "pbm"
+    assert s["rmse_t_m"] < 5.0 and s["rmse_r_deg"] < 5.0
+    assert s["packets"]["init_total"] == s["n_initialised"]
+    for f in ("scenario.yaml", "truth.json", "measurements.json", "trace/scheduler.jsonl"):
+        assert (tmp_path / "run" / f).exists()
+    assert {"distance", "detection", "common_view"} <= set(s["edges"])
+    # nothing already written is lost: the same --out is refused
+    again = CliRunner().invoke(app, ["sim", str(SCEN / "quickstart.yaml"), "--out", str(tmp_path / "run"), "-q"])
+    assert again.exit_code != 0
+
+
+@pytest.mark.parametrize("scheme", ["ripple", "parallel", "sequential"])
+def test_same_seed_same_final_states(quickstart, scheme: str) -> None:
+    a = InProcessExecutor(quickstart, scheme=scheme).run()
+    b = InProcessExecutor(quickstart, scheme=scheme).run()
+    assert set(a.states) == set(b.states)
+    for i in a.states:
+        assert np.array_equal(a.states[i].t, b.states[i].t) and np.array_equal(a.states[i].R, b.states[i].R)
+    count = lambda rec: sum(1 for e in rec.events if e["ev"] == "sent")  # noqa: E731
+    assert count(a) == count(b)
+
+
+@pytest.mark.parametrize("name", ["quickstart", "paper-5", "paper-10", "paper-20",
+                                  pytest.param("paper-100", marks=pytest.mark.slow)])
+def test_centralized_from_lti_reaches_the_optimum_from_truth(name: str) -> None:
+    s = load_scenario(SCEN / f"{name}.yaml")
+    exp = Experiment(s)
+    rec = exp.centralized()
+    from_truth = centralized_solve(s, exp.suite, {i: exp.truth[i] for i in rec.states})
+    assert rec.centralized.cost == pytest.approx(from_truth.cost, rel=1e-6)
+
+
+def test_loss_is_traced_and_schemes_still_stop() -> None:
+    s = load_scenario(SCEN / "quickstart.yaml", ["network.loss=0.1"])
+    rec = InProcessExecutor(s).run()
+    drops = [e for e in rec.events if e["ev"] == "drop"]
+    assert drops and all(e["cause"] == "loss" for e in drops)
+    assert all(r != "running" for r in rec.stop_reasons.values())
+
+
+def test_observability_flags_a_node_with_ranges_only() -> None:
+    from uavrel.observability import analyse
+    s = parse_scenario({"n_uavs": 6, "formation": {"box_m": [150, 150], "heading_spread_deg": 180},
+                        "sensors": {"detection": {"enabled": False}, "common_view": {"enabled": False},
+                                    "camera": {"fx": 300, "fy": 300}}})
+    exp = Experiment(s)
+    truth = exp.truth
+    p, _ = centralized_problem(s, exp.suite, set(truth))
+    obs = analyse(compile_problem(p), p.free, truth)
+    assert set(obs.rotation_undetermined) == set(p.free)      # ranges say nothing about rotations
