@@ -136,7 +136,7 @@ class TrackingSettings:
     motion: MotionConfig = field(default_factory=MotionConfig)
     seed: int = 2018
     sigma_a_mps2: float = 5.0       # filter process noise (the motion's random accel. + wall steering)
-    methods: tuple[str, ...] = TRACK_METHODS
+    methods: tuple[str, ...] = ("wckf", "arap", "ekf", "sdp", "iekf")
 
 
 def tracking_trial(s: TrackingSettings, R: float, sigma: float, run: int, cfgs: MethodConfigs,

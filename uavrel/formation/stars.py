@@ -28,22 +28,33 @@ class Star:
     nodes: frozenset[int]
 
 
-def common_neighbour_blocks(g: nx.Graph, i: int, j: int) -> list[frozenset[int]]:
+def common_neighbour_blocks(adj: list[set[int]] | nx.Graph, i: int, j: int) -> list[frozenset[int]]:
     """Biconnected blocks (>= 3 vertices) of the subgraph induced by N(i) & N(j)."""
-    common = set(g[i]) & set(g[j])
-    if len(common) < 3:
+    nb = (lambda u: set(adj[u])) if isinstance(adj, nx.Graph) else (lambda u: adj[u])
+    common = nb(i) & nb(j)
+    k = len(common)
+    if k < 3:
         return []
-    h = g.subgraph(common)
+    inner = {u: nb(u) & common for u in common}
+    if sum(len(v) for v in inner.values()) == k * (k - 1):   # complete: one block (fast path)
+        return [frozenset(common)]
+    h = nx.Graph()
+    h.add_nodes_from(common)
+    h.add_edges_from((u, v) for u, vs in inner.items() for v in vs if u < v)
     return [frozenset(b) for b in nx.biconnected_components(h) if len(b) >= 3]
 
 
 def detect_stars(graph: RangeGraph | nx.Graph) -> list[Star]:
     """All distinct 2-4-stars of the graph (Algorithm 1), in a deterministic order."""
-    g = graph.nx_graph if isinstance(graph, RangeGraph) else graph
+    if isinstance(graph, RangeGraph):
+        adj, edges = graph.adjacency, graph.edges.tolist()
+    else:
+        adj = graph
+        edges = sorted((min(u, v), max(u, v)) for u, v in graph.edges())
     seen: set[frozenset[int]] = set()
     out: list[Star] = []
-    for i, j in sorted((min(u, v), max(u, v)) for u, v in g.edges()):
-        for block in sorted(common_neighbour_blocks(g, i, j), key=sorted):
+    for i, j in edges:
+        for block in sorted(common_neighbour_blocks(adj, i, j), key=sorted):
             nodes = frozenset(block | {i, j})
             if nodes not in seen:
                 seen.add(nodes)

@@ -27,6 +27,7 @@ def smacof(X0: np.ndarray, edges: np.ndarray, d: np.ndarray, w: np.ndarray | Non
     Returns (X, iterations). Stops when the relative stress decrease falls below
     ``rel_tol`` or after ``max_iter`` Guttman transforms. Components of the graph that are
     not connected keep their relative placement from ``X0`` (V^+ acts per component).
+    Dense k x k matrices: local components and the benchmark graphs are small (k <= 400).
     """
     X = np.array(X0, dtype=float)
     k = len(X)
@@ -34,27 +35,37 @@ def smacof(X0: np.ndarray, edges: np.ndarray, d: np.ndarray, w: np.ndarray | Non
         return X, 0
     w = np.ones(len(edges)) if w is None else np.asarray(w, dtype=float)
     a, b = edges[:, 0], edges[:, 1]
-    V = np.zeros((k, k))
-    np.add.at(V, (a, b), -w)
-    np.add.at(V, (b, a), -w)
-    V[np.diag_indices(k)] = -V.sum(axis=1)
-    Vp = np.linalg.pinv(V + np.ones((k, k)) / k) - np.ones((k, k)) / k
-    s_old = stress(X, edges, d, w)
+    W = np.zeros((k, k))
+    W[a, b] = W[b, a] = w
+    WD = np.zeros((k, k))
+    WD[a, b] = WD[b, a] = w * d
+    V = -W.copy()
+    V[np.diag_indices(k)] = W.sum(axis=1)
+    J = np.ones((k, k)) / k
+    Vp = np.linalg.pinv(V + J) - J
+    centroid = X.mean(axis=0)
+
+    def dists(Y: np.ndarray) -> np.ndarray:
+        G = Y @ Y.T
+        sq = np.diag(G)
+        return np.sqrt(np.maximum(sq[:, None] + sq[None, :] - 2 * G, 0.0))
+
+    def sigma(Dx: np.ndarray) -> float:
+        r = Dx[a, b] - d
+        return float(np.sum(w * r * r))
+
+    Dx = dists(X)
+    s_old = sigma(Dx)
     it = 0
     for it in range(1, max_iter + 1):
-        diff = X[a] - X[b]
-        dist = np.linalg.norm(diff, axis=1)
-        ratio = np.where(dist > 1e-12, w * d / np.maximum(dist, 1e-12), 0.0)
-        # B(X) X computed edge-wise: row i gets sum_j ratio_ij (x_i - x_j)
-        BX = np.zeros_like(X)
-        contrib = ratio[:, None] * diff
-        np.add.at(BX, a, contrib)
-        np.add.at(BX, b, -contrib)
-        Xn = Vp @ BX
-        # keep the centroid of X0 (Guttman transform returns a centred solution)
-        Xn += X.mean(axis=0) - Xn.mean(axis=0)
-        s_new = stress(Xn, edges, d, w)
-        X = Xn
+        with np.errstate(divide="ignore", invalid="ignore"):
+            B = -np.where(Dx > 1e-12, WD / Dx, 0.0)
+        B[np.diag_indices(k)] = 0.0
+        B[np.diag_indices(k)] = -B.sum(axis=1)
+        X = Vp @ (B @ X)
+        X += centroid - X.mean(axis=0)
+        Dx = dists(X)
+        s_new = sigma(Dx)
         if s_old <= 1e-18 or (s_old - s_new) <= rel_tol * s_old:
             break
         s_old = s_new

@@ -92,6 +92,8 @@ def tracking_summary(out: Path, settings, methods) -> tuple[str, str, list[dict]
             continue
         curves = {m: np.array([r["per_slot"][m] for r in recs]) for m in methods}
         for rows, lo, paper, name in ((rows3, 0, PAPER_TABLE3, "all"), (rows4, 50, PAPER_TABLE4, "50-100")):
+            if curves["wckf"].shape[1] <= lo:
+                continue                                   # runs shorter than 50 slots
             means = {m: float(curves[m][:, lo:].mean()) for m in methods}
             base = min(means[m] for m in PAPER_BASELINES if m in means)
             imp = 100.0 * (base - means["wckf"]) / base

@@ -1,0 +1,55 @@
+"""Reduced benchmarks through the CLI (few runs, small n); resumability; bad input."""
+
+from __future__ import annotations
+
+import json
+
+from typer.testing import CliRunner
+
+from uavrel.cli_formation import app
+from uavrel.formation.bench import StaticSettings, read_jsonl, static_trial, MethodConfigs
+
+runner = CliRunner()
+
+
+def test_static_bench_writes_tables_and_resumes(tmp_path):
+    args = ["bench", "static", "--runs", "2", "--radii", "60", "--sigmas", "1", "--nodes", "14",
+            "--out", str(tmp_path)]
+    res = runner.invoke(app, args)
+    assert res.exit_code == 0, res.output
+    assert "wcs_mean_err_m" in res.output
+    lines = (tmp_path / "static" / "R60_s1.jsonl").read_text().splitlines()
+    assert len(lines) == 2
+    for name in ("static_mean_error.md", "static_mean_error.csv", "static_mean_vs_R.png"):
+        assert (tmp_path / name).exists()
+    res = runner.invoke(app, args)                  # resume: nothing recomputed
+    assert res.exit_code == 0
+    assert (tmp_path / "static" / "R60_s1.jsonl").read_text().splitlines() == lines
+
+
+def test_tracking_and_runtime_bench(tmp_path):
+    res = runner.invoke(app, ["bench", "tracking", "--runs", "1", "--slots", "4", "--uavs", "8",
+                              "--settings", "55:1", "--out", str(tmp_path)])
+    assert res.exit_code == 0, res.output
+    rec = read_jsonl(tmp_path / "tracking" / "R55_s1.jsonl")[0]
+    assert set(rec["per_slot"]) >= {"wckf", "arap", "ekf", "sdp"} and len(rec["per_slot"]["wckf"]) == 4
+    assert (tmp_path / "tracking_table3.md").exists() and (tmp_path / "tracking_error_vs_slot.png").exists()
+    res = runner.invoke(app, ["bench", "runtime", "--runs", "1", "--sizes", "20", "--out", str(tmp_path)])
+    assert res.exit_code == 0, res.output
+    assert "wcs_time_s" in (tmp_path / "runtime.md").read_text()
+
+
+def test_trials_are_deterministic():
+    s = StaticSettings(n=12, methods=("wcs", "arap"))
+    a = static_trial(s, 60, 1, 3, MethodConfigs())
+    b = static_trial(s, 60, 1, 3, MethodConfigs())
+    assert a["errors"] == b["errors"]
+
+
+def test_bad_input_is_a_one_line_error(tmp_path):
+    res = runner.invoke(app, ["bench", "static", "--methods", "wcs,magic", "--out", str(tmp_path)])
+    assert res.exit_code != 0 and "unknown method" in res.output
+    res = runner.invoke(app, ["bench", "tracking", "--settings", "55-1", "--out", str(tmp_path)])
+    assert res.exit_code != 0 and "--settings" in res.output
+    res = runner.invoke(app, ["bench", "static", "--runs", "0", "--out", str(tmp_path)])
+    assert res.exit_code != 0

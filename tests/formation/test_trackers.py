@@ -1,0 +1,55 @@
+"""EKF and WCKF on a straight-line (constant-velocity) formation with ranges between all UAVs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from uavrel.formation.align import node_errors
+from uavrel.formation.ekf import EKFTracker, KfConfig
+from uavrel.formation.rangegraph import measure_ranges
+from uavrel.formation.wckf import WCKFTracker, WckfConfig
+
+
+def _straight_line(n: int = 10, slots: int = 15):
+    rng = np.random.default_rng(21)
+    p0 = rng.uniform(0, 40, size=(n, 3))
+    v = rng.normal(0, 3, size=(n, 3))
+    return np.array([p0 + t * v for t in range(slots)]), v
+
+
+@pytest.mark.parametrize("make", [
+    lambda kf: EKFTracker(kf),
+    lambda kf: WCKFTracker(WckfConfig(kf=kf)),
+], ids=["ekf", "wckf"])
+def test_tracks_straight_line_motion(make):
+    traj, _ = _straight_line()
+    sigma = 0.2
+    tr = make(KfConfig(range_sigma_m=sigma, sigma_a_mps2=0.5, sigma_v0_mps=5.0))
+    errs, pred_errs = [], []
+    for t, X in enumerate(traj):
+        g = measure_ranges(X, 1e3, sigma, np.random.default_rng(100 + t))
+        if t > 0:                                   # the prediction before the update
+            st = tr.state
+            pred = st.p + st.v * 1.0
+            pred_errs.append(node_errors(pred, X).mean())
+        est = tr.step([(int(i), int(j), float(d)) for (i, j), d in zip(g.edges, g.d_m)], float(t))
+        errs.append(node_errors(np.array([est[i] for i in range(len(X))]), X).mean())
+    assert max(errs[-5:]) < 0.5                     # metres, with 0.2 m range noise
+    # the velocity is learnt: late predictions are far better than the first one
+    assert np.mean(pred_errs[-5:]) < 0.3 * pred_errs[0]
+
+
+def test_wckf_accepts_new_ids_and_returns_all():
+    traj, _ = _straight_line(n=8, slots=3)
+    tr = WCKFTracker(WckfConfig(kf=KfConfig(range_sigma_m=0.1)))
+    ids = [10 + 3 * k for k in range(8)]
+    for t, X in enumerate(traj):
+        g = measure_ranges(X, 1e3, 0.1, np.random.default_rng(t))
+        ranges = [(ids[i], ids[j], float(d)) for (i, j), d in zip(g.edges, g.d_m)]
+        if t == 0:
+            ranges = [r for r in ranges if ids[7] not in r[:2]]      # last UAV joins later
+        out = tr.step(ranges, float(t))
+    assert sorted(out) == ids
+    est = np.array([out[i] for i in ids])
+    assert node_errors(est, traj[-1]).max() < 0.5
