@@ -1,0 +1,24 @@
+"""Print the 2018 paper's figures (Fig. 6, Fig. 7, Tables III-IV) from our reproduction.
+
+Thin wrapper over ``uavrel formation bench``:
+
+    python tools/bench_formation.py static   --runs 20 --radii 40,50 --out out/formation
+    python tools/bench_formation.py tracking --runs 5  --out out/formation
+    python tools/bench_formation.py runtime  --runs 5  --out out/formation
+
+Full counts by hand (resumable: rerun the same command to continue): static --runs 200,
+tracking --runs 30. BLAS threads are pinned to 1.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+from uavrel.cli_formation import app  # noqa: E402
+
+if __name__ == "__main__":
+    app(["bench", *sys.argv[1:]], prog_name="bench_formation.py")
