@@ -57,6 +57,14 @@ def _progress(total: int, label: str):
     return prog, prog.add_task(label, total=total)
 
 
+def _guard(fn) -> None:
+    from uavrel.formation.bench import SettingsMismatch
+    try:
+        fn()
+    except SettingsMismatch as exc:
+        raise typer.BadParameter(str(exc))
+
+
 def _check_runs(runs: int) -> None:
     if runs < 1:
         raise typer.BadParameter("--runs must be at least 1")
@@ -83,7 +91,7 @@ def static_cmd(
                        topologies=runs, seed=seed, methods=_methods(methods, STATIC_METHODS))
     prog, task = _progress(len(s.radii_m) * len(s.sigmas_m) * runs, "static")
     with prog:
-        run_static(s, out, progress=lambda k: prog.advance(task, k))
+        _guard(lambda: run_static(s, out, progress=lambda k: prog.advance(task, k)))
     md, checks = static_summary(out, s.radii_m, s.sigmas_m, s.methods)
     typer.echo(f"\nStatic: mean node error (m) after O(3) alignment, {out}/static_mean_error.md\n")
     typer.echo(md)
@@ -122,7 +130,7 @@ def tracking_cmd(
                          motion=replace(MotionConfig(), slots=slots, n=uavs))
     prog, task = _progress(len(pairs) * runs, "tracking")
     with prog:
-        run_tracking(s, out, progress=lambda k: prog.advance(task, k))
+        _guard(lambda: run_tracking(s, out, progress=lambda k: prog.advance(task, k)))
     md3, md4, _ = tracking_summary(out, pairs, ms)
     typer.echo("\nTable III: average error over all slots (m); improvement = WCKF vs the best of "
                "ARAP/EKF/SDP, paper 21.6-35.9 %\n")
@@ -148,7 +156,7 @@ def runtime_cmd(
     s = RuntimeSettings(sizes=ns, topologies=runs, seed=seed, methods=_methods(methods, STATIC_METHODS))
     prog, task = _progress(len(ns) * runs, "runtime")
     with prog:
-        run_runtime(s, out, progress=lambda k: prog.advance(task, k))
+        _guard(lambda: run_runtime(s, out, progress=lambda k: prog.advance(task, k)))
     md, _ = runtime_summary(out, ns, s.methods)
     typer.echo("\nRuntime (s per solve, single thread)\n")
     typer.echo(md)

@@ -53,3 +53,11 @@ def test_bad_input_is_a_one_line_error(tmp_path):
     assert res.exit_code != 0 and "--settings" in res.output
     res = runner.invoke(app, ["bench", "static", "--runs", "0", "--out", str(tmp_path)])
     assert res.exit_code != 0
+
+
+def test_resuming_with_other_settings_is_refused(tmp_path):
+    base = ["bench", "static", "--runs", "1", "--radii", "60", "--sigmas", "1", "--methods", "arap",
+            "--out", str(tmp_path)]
+    assert runner.invoke(app, base + ["--nodes", "10"]).exit_code == 0
+    res = runner.invoke(app, base + ["--nodes", "11"])
+    assert res.exit_code != 0 and "other settings" in res.output

@@ -70,6 +70,26 @@ def append_jsonl(path: Path, rec: dict) -> None:
         fh.flush()
 
 
+class SettingsMismatch(ValueError):
+    """The output folder holds trials made with other settings; resuming would mix them."""
+
+
+def check_settings(folder: Path, s, varying: tuple[str, ...]) -> None:
+    """Record the settings of a benchmark folder; refuse to resume with different ones.
+    Fields in ``varying`` (counts and sweeps) may change between resumptions."""
+    fixed = {k: v for k, v in settings_to_json(s).items() if k not in varying}
+    path = folder / "settings.json"
+    if path.exists():
+        old = json.loads(path.read_text())
+        if old != fixed:
+            diff = sorted(k for k in set(old) | set(fixed) if old.get(k) != fixed.get(k))
+            raise SettingsMismatch(f"{folder} was made with other settings ({', '.join(diff)}); "
+                                   "use another --out")
+    else:
+        folder.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(fixed, indent=1))
+
+
 def _key(R: float, sigma: float) -> str:
     return f"R{R:g}_s{sigma:g}"
 
@@ -117,6 +137,7 @@ def static_trial(s: StaticSettings, R: float, sigma: float, k: int, cfgs: Method
 
 def run_static(s: StaticSettings, out: Path, cfgs: MethodConfigs = MethodConfigs(),
                progress: Progress = lambda k: None) -> None:
+    check_settings(out / "static", s, ("radii_m", "sigmas_m", "topologies", "methods"))
     for R in s.radii_m:
         for sigma in s.sigmas_m:
             path = out / "static" / f"{_key(R, sigma)}.jsonl"
@@ -171,6 +192,7 @@ def tracking_trial(s: TrackingSettings, R: float, sigma: float, run: int, cfgs: 
 
 def run_tracking(s: TrackingSettings, out: Path, cfgs: MethodConfigs = MethodConfigs(),
                  progress: Progress = lambda k: None) -> None:
+    check_settings(out / "tracking", s, ("settings", "runs"))
     for R, sigma in s.settings:
         path = out / "tracking" / f"{_key(R, sigma)}.jsonl"
         done = {r["run"] for r in read_jsonl(path)}
@@ -218,6 +240,7 @@ def runtime_trial(s: RuntimeSettings, n: int, k: int, cfgs: MethodConfigs,
 
 def run_runtime(s: RuntimeSettings, out: Path, cfgs: MethodConfigs = MethodConfigs(),
                 progress: Progress = lambda k: None) -> None:
+    check_settings(out / "runtime", s, ("sizes", "topologies", "methods"))
     for n in s.sizes:
         path = out / "runtime" / f"n{n}.jsonl"
         done = {r["topology"] for r in read_jsonl(path)}
