@@ -170,9 +170,18 @@ class Bus:
     def locators(self, timeout_s: float = 2.0) -> list[str]:
         """The endpoints this session really listens on (needs ``adminspace``)."""
         zid = str(self.session.zid())
-        for rep in self.session.get(f"@/{zid}/**", timeout=timeout_s):
-            if rep.ok is not None and str(rep.ok.key_expr).endswith(("/router", "/peer")):
-                return list(json.loads(rep.ok.payload.to_string())["locators"])
+        for attempt in range(5):
+            try:
+                for rep in self.session.get(f"@/{zid}/**", timeout=timeout_s):
+                    if rep.ok is not None and str(rep.ok.key_expr).endswith(("/router", "/peer")):
+                        return list(json.loads(rep.ok.payload.to_string())["locators"])
+            except BaseException as exc:  # noqa: BLE001
+                # zenoh 1.10 sometimes panics while building the admin-space reply right after
+                # open ("index out of bounds"); pyo3 raises PanicException, a BaseException.
+                if type(exc).__name__ != "PanicException":
+                    raise
+                log.warning("admin-space query panicked (attempt %d); retrying", attempt + 1)
+            sleep_s(0.1)
         return []
 
     def zid(self) -> str:
