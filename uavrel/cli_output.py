@@ -63,6 +63,10 @@ def print_summary(s: dict) -> None:
     console.print(t)
 
 
+def _ratio(a: float, b: float | None) -> float:
+    return a / b if b else float("nan")
+
+
 def print_compare(results: dict[str, dict]) -> None:
     c = results.get("centralized")
     t = Table(title="schemes and models on identical measurements (RMSE over determined nodes)")
@@ -70,8 +74,8 @@ def print_compare(results: dict[str, dict]) -> None:
                 "virtual (ms)", "iter virt (ms)", "init pk/UAV", "iter pk/UAV", "iter B/UAV", "conv"):
         t.add_column(col, justify="right" if col != "method" else "left")
     for name, s in results.items():
-        rt = s["rmse_t_m"] / c["rmse_t_m"] if c else float("nan")
-        rr = s["rmse_r_deg"] / c["rmse_r_deg"] if c else float("nan")
+        rt = _ratio(s["rmse_t_m"], c["rmse_t_m"] if c else None)
+        rr = _ratio(s["rmse_r_deg"], c["rmse_r_deg"] if c else None)
         dc = s.get("distance_to_centralized", {}).get("rmse_t_m", 0.0)
         t.add_row(name, _f(s["rmse_t_m"]), _f(s["rmse_r_deg"]), _f(s["rmse_r_geodesic_deg"]), _f(rt, 2), _f(rr, 2),
                   _f(dc, 3), str(s["rounds"]), _f(s["virtual_time_ms"], 1), _f(s["iteration_virtual_time_ms"], 1),

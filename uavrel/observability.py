@@ -65,8 +65,9 @@ def analyse(cp: CompiledProblem, free: tuple[int, ...], states: Mapping[int, Pos
     for k, i in enumerate(free):
         rot_std[i] = float(np.degrees(np.sqrt(np.sum(cov_diag[6 * k: 6 * k + 3]))))
         pos_std[i] = float(np.sqrt(np.sum(cov_diag[6 * k + 3: 6 * k + 6])))
-        r_null = null.size and np.max(np.linalg.norm(null[6 * k: 6 * k + 3], axis=0)) > weight_tol
-        p_null = null.size and np.max(np.linalg.norm(null[6 * k + 3: 6 * k + 6], axis=0)) > weight_tol
+        # projection of the node's coordinates onto the null space (independent of its basis)
+        r_null = null.size and np.linalg.norm(null[6 * k: 6 * k + 3]) > weight_tol
+        p_null = null.size and np.linalg.norm(null[6 * k + 3: 6 * k + 6]) > weight_tol
         if r_null or rot_std[i] > MAX_ROT_STD_DEG:
             rot.append(i)
         if p_null or pos_std[i] > MAX_POS_STD_M:

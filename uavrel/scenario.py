@@ -132,8 +132,11 @@ class EstimationConfig(_Strict):
     stop_rel_tol: float = Field(1e-3, gt=0.0, description="a node stops when |dF|/F of its local objective falls below this")
     min_rounds: int = Field(2, ge=1, description="no node stops before this many iterations")
     prior_sigma_scale: float = Field(10.0, gt=0.0, description="PBM priors on neighbours: this many sensor sigmas")
+    pbm_gauge: Literal["align", "priors"] = Field(
+        "align", description="root-less PBM patch: undo its rigid motion (align) or trust the priors alone")
     local_lm_iterations: int = Field(10, ge=1)
-    robust: Literal["none", "huber", "cauchy"] = "none"
+    robust: Literal["none", "huber", "cauchy"] = Field(
+        "huber", description="robust loss on every factor (LTI guesses and stray edges cannot drag the rest)")
 
 
 class TimeConfig(_Strict):

@@ -35,7 +35,7 @@ def node_config(s: Scenario) -> NodeConfig:
         prior_sigma_rot_rad=math.radians(s.sensors.common_view.sigma_rot_deg) * e.prior_sigma_scale,
         prior_sigma_t_m=s.sensors.uwb.sigma_m * e.prior_sigma_scale,
         lm=LMParams(max_iterations=e.local_lm_iterations, cost_rel_tol=1e-8, step_tol=1e-9),
-        robust=None if e.robust == "none" else e.robust,
+        robust=None if e.robust == "none" else e.robust, pbm_gauge=e.pbm_gauge,
         detection_range_m=s.sensors.detection.range_m if s.sensors.detection.enabled else 0.0,
         miss_penalty=-2.0 * math.log(max(s.sensors.detection.miss_rate, 1e-3)),
     )
@@ -171,11 +171,13 @@ class InProcessExecutor:
                 rec.stop_reasons[i] = "uninitialised"
             elif n.iteration >= self.s.estimation.max_rounds:
                 rec.stop_reasons[i] = "round_limit"
+            elif n.guess:
+                rec.stop_reasons[i] = "lti_guess"
             elif n.stopped:
                 rec.stop_reasons[i] = "threshold" if n.iteration > 0 else "nothing_to_solve"
             else:
                 rec.stop_reasons[i] = "running"
-        rec.converged = all(r in ("root", "threshold", "nothing_to_solve", "uninitialised")
+        rec.converged = all(r in ("root", "threshold", "nothing_to_solve", "uninitialised", "lti_guess")
                             for r in rec.stop_reasons.values())
 
     def run(self) -> RunRecord:

@@ -61,6 +61,7 @@ def _body(msg: Message) -> dict:
         "d": [[r.i, r.j, r.d_m, r.sigma_m] for r in msg.ranges],
         "u": [[m.i, m.j, m.u_px[0], m.u_px[1], m.sigma_px] for m in msg.detections],
         "z": encode_features(msg.features) if msg.features is not None else None,
+        **({"G": True} if msg.guess else {}),
     }
 
 
@@ -108,7 +109,10 @@ def _decode_body(kind: str, src: int, b: object) -> Message:
         feats = decode_features(z) if z is not None else None
     except ValueError as exc:
         raise CodecError(str(exc)) from None
-    return InitCmd(src, _pose_in(b.get("x")), layer, tuple(ranges), tuple(dets), feats)
+    guess = b.get("G", False)
+    if not isinstance(guess, bool):
+        raise CodecError("bad guess flag")
+    return InitCmd(src, _pose_in(b.get("x")), layer, tuple(ranges), tuple(dets), feats, guess)
 
 
 def decode(data: bytes, key: bytes | None = None) -> Envelope:

@@ -165,15 +165,20 @@ def try_initialise(ctx: InitContext, order: list[int], final: bool = False) -> I
 
 
 def trilaterate(ctx: InitContext) -> InitResult | None:
-    """Last resort after LTI: position from >= 4 ranges (Gauss-Newton), yaw from the 1-D search."""
-    anchors = [(ctx.poses[k].t, r.d_m) for k, r in ctx.ranges.items() if k in ctx.poses]
-    if len(anchors) < 4:
+    """Last resort after LTI: position from the ranges (Gauss-Newton), yaw from the 1-D search.
+
+    With four or more ranges this is a proper trilateration; with fewer the placement is
+    a guess on the spheres (the method says so), which still lets the node inform its
+    neighbours: every UAV sends exactly one Init_cmd. Observability analysis flags it.
+    """
+    anchors = [(ctx.poses[k].t, r.d_m) for k, r in sorted(ctx.ranges.items()) if k in ctx.poses]
+    if not anchors:
         return None
     P = np.array([a for a, _ in anchors])
     d = np.array([b for _, b in anchors])
     best = None
     for z_off in (-20.0, 20.0):        # both sides of a flat anchor set (mirror ambiguity)
-        x = P.mean(axis=0) + np.array([0.0, 0.0, z_off])
+        x = P.mean(axis=0) + np.array([d.mean() * 0.5, d.mean() * 0.5, z_off])
         for _ in range(30):
             diff = x - P
             n = np.maximum(np.linalg.norm(diff, axis=1), 1e-9)
@@ -184,4 +189,4 @@ def trilaterate(ctx: InitContext) -> InitResult | None:
             best = (res, x)
     assert best is not None
     pose, ok = _best_yaw(ctx, lambda R, t=best[1]: t)
-    return InitResult(pose, "trilateration", -1, ok)
+    return InitResult(pose, "trilateration" if len(anchors) >= 4 else "range-guess", -1, ok and len(anchors) >= 4)

@@ -19,13 +19,15 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from uavrel.camera import Camera
 from uavrel.clock import CpuClock, cpu_time_s
 from uavrel.graph.localgraph import LocalGraph, Model, build_local_graph, observation_neighbours
 from uavrel.graph.measurements import CommonView, Detection, MeasurementSet, PosePrior, Range
 from uavrel.graph.problem import Problem, compile_problem
 from uavrel.graph.solver import LMParams, solve
-from uavrel.lie import Pose
+from uavrel.lie import Pose, project_so3
 from uavrel.schemes.lti import InitContext, try_initialise, trilaterate
 from uavrel.schemes.messages import InitCmd, Message, StateRefresh
 from uavrel.sensors.frontend import Features
@@ -74,6 +76,7 @@ class NodeConfig:
     prior_sigma_t_m: float = 1.0
     lm: LMParams = LMParams()
     robust: str | None = None
+    pbm_gauge: str = "align"          # "align" | "priors" (see _realign)
     detection_range_m: float = 0.0    # for LTI's negative evidence (0: off)
     miss_penalty: float = 6.0
 
@@ -98,6 +101,9 @@ class Node:
         self.layer: int | None = 1 if self.is_root else None
         self.init_method: str | None = "root" if self.is_root else None
         self.init_sent = False
+        self.guess = False                # placed by a last-resort guess (see messages.InitCmd)
+        self.guessed_by_others: set[int] = set()
+        self._guess_msgs: dict[int, InitCmd] = {}
         self.heard: dict[int, InitCmd] = {}
         self.heard_order: list[int] = []
         self.nb_states: dict[int, Pose] = {}
@@ -119,17 +125,21 @@ class Node:
         assert self.pose is not None and self.layer is not None
         own_ranges = tuple(sorted(self.ranges.values(), key=lambda r: (r.i, r.j)))
         own_dets = tuple(self.my_detections[k] for k in sorted(self.my_detections))
-        return InitCmd(self.uav, self.pose, self.layer, own_ranges, own_dets, self.features)
+        return InitCmd(self.uav, self.pose, self.layer, own_ranges, own_dets, self.features, self.guess)
 
     def _absorb_init(self, msg: InitCmd) -> None:
         j = msg.src
-        if j in self.heard or j == self.uav:
+        if j in self.heard or j == self.uav or j in self.guessed_by_others:
+            return
+        if not self.is_root and (self.layer is None or msg.layer + 1 < self.layer):
+            self.layer = msg.layer + 1      # hop count: one more than the smallest layer heard
+        if msg.guess:
+            self.guessed_by_others.add(j)   # counted and heard, but not built upon
+            self._guess_msgs[j] = msg
             return
         self.heard[j] = msg
         self.heard_order.append(j)
         self.nb_states[j] = msg.pose
-        if not self.is_root and (self.layer is None or msg.layer + 1 < self.layer):
-            self.layer = msg.layer + 1      # hop count: one more than the smallest layer heard
         for r in msg.ranges:
             self._add(("r", r.i, r.j), r, self.known.ranges)
         for d in msg.detections:
@@ -160,15 +170,28 @@ class Node:
                            self.common_views, self.camera, self.cfg.detection_range_m, self.cfg.miss_penalty)
 
     def _try_init(self, final: bool) -> None:
-        if self.initialised or not self.heard:
+        if self.initialised or not (self.heard or (final and self._guess_msgs)):
             return
         ctx = self._context()
-        res = try_initialise(ctx, self.heard_order, final=final)
+        res = try_initialise(ctx, self.heard_order, final=final) if self.heard else None
         if res is None and final:
             res = trilaterate(ctx)
+        if res is None and final and self._guess_msgs:
+            # Only guesses were heard: place this node from them, and it is a guess itself.
+            poses = {**ctx.poses, **{j: m.pose for j, m in self._guess_msgs.items()}}
+            ctx = InitContext(**{**ctx.__dict__, "poses": poses})
+            order = self.heard_order + sorted(self._guess_msgs)
+            res = try_initialise(ctx, order, final=True) or trilaterate(ctx)
+            if res is not None:
+                res = type(res)(res.pose, res.method + "-from-guess", res.helper, False)
         if res is not None:
             self.pose = self._refine_init(res.pose)
             self.init_method = res.method if res.yaw_determined else f"{res.method}-yaw-guess"
+            if not res.yaw_determined:
+                # A guess neither iterates nor anchors anyone: its state stays LTI's best
+                # guess and the observability analysis flags it.
+                self.guess = True
+                self.stopped = True
 
     def _refine_init(self, pose: Pose) -> Pose:
         """Polish the LTI placement with every edge to the initialised neighbours heard so far.
@@ -219,6 +242,8 @@ class Node:
             ))
         else:
             self.stopped = True
+        if self.guess:
+            self.stopped = True
 
     def iterate(self) -> StateRefresh | None:
         """One local solve (eq. 11/12/13 are this step under different schedules)."""
@@ -235,6 +260,8 @@ class Node:
                   for j in g.prior_ids]
         res = solve(self._compiled, states, priors, self.cfg.lm)
         self.pose = res.states[self.uav]
+        if g.prior_ids and self.cfg.root not in g.fixed and self.cfg.pbm_gauge == "align":
+            self.pose = _realign(self.pose, res.states, self.nb_states, g.prior_ids)
         prev, self.cost = self.cost, res.cost
         self.iteration += 1
         if prev is not None and self.iteration >= self.cfg.min_rounds:
@@ -282,3 +309,20 @@ class Node:
             self.uav, phase.index, begin_s, end_s, sent, self.initialised, self.initialised and not self.init_sent,
             self.layer, self.stopped, self.iteration, self.cost,
         )
+
+
+def _realign(pose: Pose, solved: dict[int, Pose], broadcast: dict[int, Pose], ids: tuple[int, ...]) -> Pose:
+    """Undo the rigid motion a root-less PBM patch made as a whole.
+
+    Only the root fixes the gauge; a patch without it is held in place by its neighbour
+    priors alone, and whatever rigid motion the solve gives the whole patch is drift, not
+    information. The rigid transform that maps the solved neighbours back onto their
+    broadcast states (rotation: projection of the summed corrections; translation: mean)
+    is applied to this node's result, so it keeps only its place *relative* to them.
+    """
+    M = np.zeros((3, 3))
+    for j in ids:
+        M += broadcast[j].R @ solved[j].R.T
+    R = project_so3(M)
+    t = np.mean([broadcast[j].t - R @ solved[j].t for j in ids], axis=0)
+    return Pose(R @ pose.R, R @ pose.t + t)
