@@ -114,7 +114,7 @@ def _best_yaw(ctx: InitContext, position_of_yaw) -> tuple[Pose, bool]:
     for yaw in _YAW_GRID:
         R = rot_z(yaw)
         costs.append(_cost(ctx, R, position_of_yaw(R)))
-    costs = np.array(costs)
+    costs = np.nan_to_num(np.array(costs), nan=1e300, posinf=1e300)
     k = int(np.argmin(costs))
     near = _YAW_GRID[costs < costs[k] + _AMBIGUITY_CHI2]
     spread = np.abs(np.angle(np.exp(1j * (near - _YAW_GRID[k]))))
@@ -185,8 +185,11 @@ def trilaterate(ctx: InitContext) -> InitResult | None:
             J = diff / n[:, None]
             x = x - np.linalg.lstsq(J, n - d, rcond=None)[0]
         res = float(np.sum((np.linalg.norm(x - P, axis=1) - d) ** 2))
+        if not np.all(np.isfinite(x)):
+            continue
         if best is None or res < best[0]:
             best = (res, x)
-    assert best is not None
+    if best is None:
+        return None
     pose, ok = _best_yaw(ctx, lambda R, t=best[1]: t)
     return InitResult(pose, "trilateration" if len(anchors) >= 4 else "range-guess", -1, ok and len(anchors) >= 4)
