@@ -116,7 +116,7 @@ def _best_yaw(ctx: InitContext, position_of_yaw) -> tuple[Pose, bool]:
         costs.append(_cost(ctx, R, position_of_yaw(R)))
     costs = np.nan_to_num(np.array(costs), nan=1e300, posinf=1e300)
     k = int(np.argmin(costs))
-    near = _YAW_GRID[costs < costs[k] + _AMBIGUITY_CHI2]
+    near = _YAW_GRID[costs <= costs[k] + _AMBIGUITY_CHI2]
     spread = np.abs(np.angle(np.exp(1j * (near - _YAW_GRID[k]))))
     determined = bool(np.max(spread) <= np.radians(_MAX_YAW_SPREAD_DEG))
     best = (costs[k], _YAW_GRID[k])
