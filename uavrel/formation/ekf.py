@@ -11,8 +11,10 @@ in the world frame cannot be applied in an anchor-free estimate's frame without 
 how that frame is rotated, so u enters as process noise.
 
 Update: all ranges of the period stacked, h_ij = ||p_i - p_j||, linearised at the
-prediction (optionally re-linearised: IEKF), chi-square(1) gate at 99 % on each range's
-innovation, Joseph-form covariance. Gauge directions (global translation, rotation,
+prediction (optionally re-linearised: IEKF), Joseph-form covariance. BASELINES.md suggests
+a chi-square(1) gate at 99 % on each range's innovation; it is available (``gate``) but off
+by default: on the tracking benchmark (R = 45, sigma = 5) the gated 3-pass IEKF averaged
+32 m against 11.7 m ungated, since it rejects the ranges of a UAV whose prediction is off. Gauge directions (global translation, rotation,
 reflection) are unobservable; evaluation aligns per period (BASELINES.md 5, option c).
 
 A new node is initialised from MDS-MAP + SMACOF of its connected component, aligned to the
@@ -40,7 +42,7 @@ class KfConfig:
     sigma_p0_m: float = 5.0         # initial position sigma
     sigma_v0_mps: float = 10.0      # initial velocity sigma
     range_sigma_m: float = 1.0      # UWB range noise
-    gate: bool = True
+    gate: bool = False              # chi-square(1) gate; measured to hurt (see module doc)
     iekf_iters: int = 1             # 1 = plain EKF
     min_component: int = 4          # smaller connected components give no update
 

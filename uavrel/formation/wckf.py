@@ -15,8 +15,11 @@ Choices the paper leaves open (ours, stated here):
 - Observation noise. Sigma_p and Sigma_c (3x3 diagonal) are estimated per period from the
   WCS fit: the mean squared residual per axis of the patch terms and of the LMCC terms,
   floored at range_sigma^2 (a relative position is never known better than its range).
-- Gating (not in the paper): an aggregated edge observation whose innovation exceeds the
-  chi-square(3) 99 % bound is dropped (``gate``).
+- Gating (not in the paper, off by default): an aggregated edge observation whose
+  innovation exceeds the chi-square(3) 99 % bound is dropped (``gate``). Measured: on a
+  noiseless complete graph with 30 UAVs the gated filter lost UAVs after sharp turns (mean
+  error 50 m over 40 slots against 0.00 m without the gate), because the edges of exactly
+  the UAV whose prediction is off get rejected.
 """
 
 from __future__ import annotations
@@ -40,7 +43,8 @@ class WckfConfig:
     kf: KfConfig = field(default_factory=KfConfig)
     wcs: WcsConfig = field(default_factory=WcsConfig)
     wcs_restart: bool = True
-    gate: bool = True
+    gate: bool = False            # measured harmful: it drops the edges of a node whose prediction
+                                  # went wrong, so that node is never corrected (see module doc)
 
 
 @dataclass(frozen=True)
