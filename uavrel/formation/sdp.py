@@ -10,11 +10,13 @@ it the relaxation folds into high rank on sparse graphs. Read-out: the top three
 eigenpairs of G, then SMACOF on the measured edges (BASELINES.md: always refine). The edge
 quantities are one sparse selection matrix applied to vec(G), so cvxpy compiles in one go.
 
-Solver: Clarabel by default. Measured here on the static benchmark graphs (50 nodes in
-300 x 100 x 100 m, R = 50, sigma = 1, L1 + reg; see the issue 4 report for the figures)
-Clarabel (interior point) was faster than SCS (first-order) at the accuracy needed, and its
-answers need no tolerance tuning; BASELINES.md 4.3 reports the same order of speed, and
-Clarabel's "optimal_inaccurate" answers match SCS. SCS stays selectable (``solver="SCS"``).
+Solver: Clarabel by default, because it was faster here at the same answers. Measured on
+2 shared cores (cvxpy + Clarabel vs SCS, L1 + reg, wall time per solve incl. compile):
+50-node static graph at R = 50 m: 3.3 s vs 4.3 s; same topology at R = 75 m: 2.7 s vs
+4.1 s; 29-node tracking graph (100 m cube, R = 45 m): 0.27 s vs 0.41 s. Errors after
+SMACOF agreed within 1 m. Clarabel sometimes reports "optimal_inaccurate" (as
+BASELINES.md 4.3 also saw); the answers still matched SCS. SCS stays selectable
+(``solver="SCS"``).
 """
 
 from __future__ import annotations

@@ -7,8 +7,10 @@ the whole set is stitched by the same alternating least squares as ARAP (eq. 9).
 
 The scale alpha of eq. 11 is not given in the paper. Redundant ratios of 2-4-stars are
 small (a 5-vertex 2-4-star is a K5 with r = 0.1), so alpha = 1 would give weights of about
-1.1, i.e. ARAP. The default alpha was chosen on tuning seeds disjoint from the benchmark
-seeds (see the report of issue 4 / tools/bench_formation.py --help).
+1.1, i.e. ARAP. alpha = 10 (weight 1.69 for r = 0.1) is our choice: a sweep of alpha in
+{1, 10, 50, 200} on 12 tuning topologies (seed 99, disjoint from the benchmark seed 2018;
+R in {40, 50, 60}, sigma in {1, 5}) showed no consistent winner (differences of 1-3 m on
+mean errors of 30-58 m, sign changing with the setting).
 """
 
 from __future__ import annotations
