@@ -48,7 +48,7 @@ from uavrel.net.zenoh_bus import Bus, BusConfig, BusError, Event, open_bus  # no
 from uavrel.scenario import ScenarioError, parse_scenario  # noqa: E402
 from uavrel.schemes.node import Node, Phase  # noqa: E402
 from uavrel.sensors.suite import SensorSuite  # noqa: E402
-from uavrel.sim import make_node, mean_edges  # noqa: E402
+from uavrel.sim import stop_reason, make_node, mean_edges  # noqa: E402
 from uavrel.trace import TraceWriter, log_path, trace_path  # noqa: E402
 
 log = logging.getLogger("agents.uav")
@@ -385,16 +385,7 @@ class UavAgent:
         n._finalise_graph()       # as the reference executor does before reading final states
         edges = mean_edges({self.me: n})
         max_rounds = self.scenario.estimation.max_rounds if self.scenario else 0
-        if n.is_root:
-            reason = "root"
-        elif n.pose is None:
-            reason = "uninitialised"
-        elif n.iteration >= max_rounds:
-            reason = "round_limit"
-        elif n.stopped:
-            reason = "threshold" if n.iteration > 0 else "nothing_to_solve"
-        else:
-            reason = "running"
+        reason = stop_reason(n, max_rounds)
         self.trace.write("final", uav=self.me, pose=n.pose.to_dict() if n.pose is not None else None,
                          iteration=n.iteration, layer=n.layer, init_method=n.init_method, stop_reason=reason,
                          edges=edges, drops=dict(self.drops), ctrl_rx=dict(self.ctrl_rx), ctrl_tx=dict(self.ctrl_tx),

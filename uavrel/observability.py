@@ -20,10 +20,11 @@ from uavrel.lie import Pose
 
 
 #: A node counts as determined only if its marginal standard deviations at the solution
-#: (from the inverse information matrix) stay below these: weakly constrained nodes drift
-#: by many metres or degrees between solvers and schedules, and would dominate an RMSE.
-MAX_ROT_STD_DEG = 5.0
-MAX_POS_STD_M = 5.0
+#: (from the pseudo-inverse of the information matrix) stay below these: a node this weakly
+#: held is numerically undetermined (its error then says nothing about a scheme). Chains of
+#: ranges and vision edges across a 100-UAV formation give honest stds of several metres.
+MAX_ROT_STD_DEG = 30.0
+MAX_POS_STD_M = 50.0
 
 
 @dataclass(frozen=True)

@@ -26,6 +26,26 @@ from uavrel.sensors.suite import OwnMeasurements, SensorSuite
 
 ProgressFn = Callable[[dict], None]
 
+#: Stop reasons that count as converged: every node that iterates stopped by the threshold.
+CONVERGED_STOPS = ("root", "threshold", "nothing_to_solve", "uninitialised", "lti_guess", "lti_yaw_ambiguous")
+
+
+def stop_reason(n: Node, max_rounds: int) -> str:
+    """Why a node ended (the same rule in both executors); see :data:`CONVERGED_STOPS`."""
+    if n.is_root:
+        return "root"
+    if n.pose is None:
+        return "uninitialised"
+    if n.guess:
+        return "lti_guess"
+    if n.trust != 0:
+        return "lti_yaw_ambiguous"
+    if n.iteration >= max_rounds:
+        return "round_limit"
+    if n.stopped:
+        return "threshold" if n.iteration > 0 else "nothing_to_solve"
+    return "running"
+
 
 def node_config(s: Scenario) -> NodeConfig:
     """Node settings from the scenario (PBM priors: prior_sigma_scale x the sensor sigmas)."""
@@ -138,7 +158,7 @@ class InProcessExecutor:
     def run_lti(self) -> None:
         while self.planner.in_lti:
             phase = self.planner.next_phase()
-            if phase is None or phase.kind not in ("lti", "lti_force"):
+            if phase is None or phase.kind not in ("lti", "lti_force", "lti_guess"):
                 self._pending = phase
                 break
             self._phase(phase)
@@ -164,21 +184,8 @@ class InProcessExecutor:
         rec.states = {i: n.pose for i, n in self.nodes.items() if n.pose is not None}
         rec.virtual_ms = self.planner.virtual_ms
         rec.edges = mean_edges(self.nodes)
-        for i, n in self.nodes.items():
-            if n.is_root:
-                rec.stop_reasons[i] = "root"
-            elif n.pose is None:
-                rec.stop_reasons[i] = "uninitialised"
-            elif n.iteration >= self.s.estimation.max_rounds:
-                rec.stop_reasons[i] = "round_limit"
-            elif n.guess:
-                rec.stop_reasons[i] = "lti_guess"
-            elif n.stopped:
-                rec.stop_reasons[i] = "threshold" if n.iteration > 0 else "nothing_to_solve"
-            else:
-                rec.stop_reasons[i] = "running"
-        rec.converged = all(r in ("root", "threshold", "nothing_to_solve", "uninitialised", "lti_guess")
-                            for r in rec.stop_reasons.values())
+        rec.stop_reasons = {i: stop_reason(n, self.s.estimation.max_rounds) for i, n in self.nodes.items()}
+        rec.converged = all(r in CONVERGED_STOPS for r in rec.stop_reasons.values())
 
     def run(self) -> RunRecord:
         self.run_lti()

@@ -35,13 +35,13 @@ from uavrel.clock import sleep_s, wall_time_s
 from uavrel.lie import Pose
 from uavrel.net.zenoh_bus import SMALL_RUNTIME
 from uavrel.scenario import Scenario
+from uavrel.sim import CONVERGED_STOPS as OK_STOPS  # one rule for both executors
 from uavrel.sim import RunRecord
 from uavrel.trace import log_path, read_trace, trace_path
 
 log = logging.getLogger(__name__)
 
 LOCATOR_FILE = "sched.json"
-OK_STOPS = ("root", "threshold", "nothing_to_solve", "uninitialised")   # as uavrel.sim decides
 
 
 class SwarmError(RuntimeError):

@@ -61,7 +61,7 @@ def _body(msg: Message) -> dict:
         "d": [[r.i, r.j, r.d_m, r.sigma_m] for r in msg.ranges],
         "u": [[m.i, m.j, m.u_px[0], m.u_px[1], m.sigma_px] for m in msg.detections],
         "z": encode_features(msg.features) if msg.features is not None else None,
-        **({"G": True} if msg.guess else {}),
+        **({"T": msg.trust} if msg.trust else {}),
     }
 
 
@@ -109,10 +109,10 @@ def _decode_body(kind: str, src: int, b: object) -> Message:
         feats = decode_features(z) if z is not None else None
     except ValueError as exc:
         raise CodecError(str(exc)) from None
-    guess = b.get("G", False)
-    if not isinstance(guess, bool):
-        raise CodecError("bad guess flag")
-    return InitCmd(src, _pose_in(b.get("x")), layer, tuple(ranges), tuple(dets), feats, guess)
+    trust = b.get("T", 0)
+    if not isinstance(trust, int) or isinstance(trust, bool) or trust not in (0, 1, 2):
+        raise CodecError("bad trust level")
+    return InitCmd(src, _pose_in(b.get("x")), layer, tuple(ranges), tuple(dets), feats, trust)
 
 
 def decode(data: bytes, key: bytes | None = None) -> Envelope:

@@ -38,6 +38,7 @@ class InitContext:
     their_detections: dict[int, Detection]  # who detected me, by detector
     common_views: dict[int, CommonView]     # verified edges with neighbours, by the other end
     camera: Camera
+    rot_ok: frozenset[int] | None = None    # anchors whose rotation may be used (None: all)
     detection_range_m: float = 0.0          # 0: no negative evidence
     miss_penalty: float = 6.0               # -2 log(miss rate): an undetected UAV in view
 
@@ -80,7 +81,7 @@ def _cost(ctx: InitContext, R: np.ndarray, t: np.ndarray) -> float:
         if k in ctx.poses:
             c += _reproj(ctx.camera, me, ctx.poses[k].t, det)
     for k, det in ctx.their_detections.items():
-        if k in ctx.poses:
+        if _rot_usable(ctx, k):
             c += _reproj(ctx.camera, ctx.poses[k], t, det)
     if ctx.detection_range_m > 0:
         # Negative evidence: an initialised UAV that would be in my image but that I did not
@@ -88,9 +89,14 @@ def _cost(ctx: InitContext, R: np.ndarray, t: np.ndarray) -> float:
         for k, Tk in ctx.poses.items():
             if k not in ctx.my_detections and _would_see(ctx, me, Tk.t):
                 c += ctx.miss_penalty
-            if k not in ctx.their_detections and _would_see(ctx, Tk, t):
+            if k not in ctx.their_detections and _rot_usable(ctx, k) and _would_see(ctx, Tk, t):
                 c += ctx.miss_penalty
     return c
+
+
+def _rot_usable(ctx: InitContext, k: int) -> bool:
+    """Whether anchor k's rotation may be used (its own yaw was pinned down)."""
+    return k in ctx.poses and (ctx.rot_ok is None or k in ctx.rot_ok)
 
 
 def _would_see(ctx: InitContext, T_obs: Pose, p: np.ndarray) -> bool:
@@ -137,12 +143,12 @@ def try_initialise(ctx: InitContext, order: list[int], final: bool = False) -> I
     """
     for j in order:
         e = ctx.common_views.get(j)
-        if e is not None and j in ctx.ranges:
+        if e is not None and j in ctx.ranges and _rot_usable(ctx, j):
             return InitResult(_from_common_view(ctx, j, e), "common_view", j, True)
     best: InitResult | None = None
     for j in order:
         det, r = ctx.their_detections.get(j), ctx.ranges.get(j)
-        if det is not None and r is not None:
+        if det is not None and r is not None and _rot_usable(ctx, j):
             t = _camera_ray_point(ctx.camera, ctx.poses[j], det.u_px, r.d_m)
             pose, ok = _best_yaw(ctx, lambda R, t=t: t)
             if ok:

@@ -2,10 +2,11 @@
 
 Init_cmd carries the sender's state, its ranges, detections and (compressed) features;
 we add the sender's layer (one small integer) so that a receiver learns its hop count
-from UAV 1 without extra traffic, and one flag: a node that LTI could only place by a
-last-resort guess (yaw or position not pinned by any visual link) still informs its
-neighbours once, but says so, and they neither initialise from it nor put it in their local
-graphs. StateRefresh_cmd carries the state and the iteration.
+from UAV 1 without extra traffic, and a trust level: a node whose yaw LTI could not pin down
+lets receivers use its position but not its rotation while they initialise, and a node that
+could only be placed by a last-resort guess still informs its neighbours once but is never
+built upon (not an anchor, not in local graphs). StateRefresh_cmd carries the state and the
+iteration.
 """
 
 from __future__ import annotations
@@ -16,6 +17,11 @@ from uavrel.graph.measurements import Detection, Range
 from uavrel.lie import Pose
 from uavrel.sensors.frontend import Features
 
+#: How far receivers may build on a sender's Init_cmd state.
+TRUST_FULL = 0        # pose pinned by its measurements to trusted anchors
+TRUST_POSITION = 1    # position pinned, yaw ambiguous: use its position, never its rotation
+TRUST_NONE = 2        # a last-resort guess: counted and heard, never built upon
+
 
 @dataclass(frozen=True)
 class InitCmd:
@@ -25,7 +31,7 @@ class InitCmd:
     ranges: tuple[Range, ...]
     detections: tuple[Detection, ...]
     features: Features | None
-    guess: bool = False      # placed by a last-resort guess: receivers must not build on it
+    trust: int = 0           # TRUST_FULL | TRUST_POSITION | TRUST_NONE (how LTI placed the sender)
 
     kind = "init"
 

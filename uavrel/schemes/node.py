@@ -29,7 +29,7 @@ from uavrel.graph.problem import Problem, compile_problem
 from uavrel.graph.solver import LMParams, solve
 from uavrel.lie import Pose, project_so3
 from uavrel.schemes.lti import InitContext, try_initialise, trilaterate
-from uavrel.schemes.messages import InitCmd, Message, StateRefresh
+from uavrel.schemes.messages import TRUST_FULL, TRUST_NONE, TRUST_POSITION, InitCmd, Message, StateRefresh
 from uavrel.sensors.frontend import Features
 
 #: (i, feat_i, j, feat_j, d_ij) -> the verified common-view edge or None.
@@ -41,7 +41,7 @@ class Phase:
     """One phase of the run, as the planner (scheduler) announces it."""
 
     index: int
-    kind: str                      # "lti" | "lti_force" | "iterate"
+    kind: str                      # "lti" | "lti_force" | "lti_guess" | "iterate"
     active: tuple[int, ...]
     slots: dict[int, int] = field(default_factory=dict)
 
@@ -101,8 +101,8 @@ class Node:
         self.layer: int | None = 1 if self.is_root else None
         self.init_method: str | None = "root" if self.is_root else None
         self.init_sent = False
-        self.guess = False                # placed by a last-resort guess (see messages.InitCmd)
-        self.guessed_by_others: set[int] = set()
+        self.trust = TRUST_FULL           # how LTI placed this node (see messages.InitCmd)
+        self.rot_untrusted: set[int] = set()   # neighbours whose yaw LTI could not pin down
         self._guess_msgs: dict[int, InitCmd] = {}
         self.heard: dict[int, InitCmd] = {}
         self.heard_order: list[int] = []
@@ -125,18 +125,23 @@ class Node:
         assert self.pose is not None and self.layer is not None
         own_ranges = tuple(sorted(self.ranges.values(), key=lambda r: (r.i, r.j)))
         own_dets = tuple(self.my_detections[k] for k in sorted(self.my_detections))
-        return InitCmd(self.uav, self.pose, self.layer, own_ranges, own_dets, self.features, self.guess)
+        return InitCmd(self.uav, self.pose, self.layer, own_ranges, own_dets, self.features, self.trust)
+
+    @property
+    def guess(self) -> bool:
+        return self.trust == TRUST_NONE
 
     def _absorb_init(self, msg: InitCmd) -> None:
         j = msg.src
-        if j in self.heard or j == self.uav or j in self.guessed_by_others:
+        if j in self.heard or j == self.uav or j in self._guess_msgs:
             return
         if not self.is_root and (self.layer is None or msg.layer + 1 < self.layer):
             self.layer = msg.layer + 1      # hop count: one more than the smallest layer heard
-        if msg.guess:
-            self.guessed_by_others.add(j)   # counted and heard, but not built upon
-            self._guess_msgs[j] = msg
+        if msg.trust == TRUST_NONE:
+            self._guess_msgs[j] = msg       # counted and heard, never built upon
             return
+        if msg.trust == TRUST_POSITION:
+            self.rot_untrusted.add(j)
         self.heard[j] = msg
         self.heard_order.append(j)
         self.nb_states[j] = msg.pose
@@ -166,32 +171,47 @@ class Node:
             for d in msg.detections:
                 if d.j == self.uav:
                     their[j] = d
-        return InitContext(self.uav, dict(self.nb_states), self.ranges, self.my_detections, their,
-                           self.common_views, self.camera, self.cfg.detection_range_m, self.cfg.miss_penalty)
+        anchors = {j: p for j, p in self.nb_states.items() if j not in self._guess_msgs}
+        return InitContext(self.uav, anchors, self.ranges, self.my_detections, their,
+                           self.common_views, self.camera,
+                           frozenset(set(anchors) - self.rot_untrusted),
+                           self.cfg.detection_range_m, self.cfg.miss_penalty)
 
-    def _try_init(self, final: bool) -> None:
-        if self.initialised or not (self.heard or (final and self._guess_msgs)):
+    def _try_init(self, final: int) -> None:
+        """Try to place this node. ``final``: 0 normal, 1 best yaw allowed, 2 range-only guesses allowed."""
+        if self.initialised or not (self.heard or (final >= 2 and self._guess_msgs)):
             return
         ctx = self._context()
-        res = try_initialise(ctx, self.heard_order, final=final) if self.heard else None
-        if res is None and final:
+        order = [j for j in self.heard_order if j not in self._guess_msgs]
+        res = try_initialise(ctx, order, final=final) if order else None
+        trust = TRUST_FULL
+        if res is not None and not res.yaw_determined:
+            trust = TRUST_POSITION
+        if res is None and final and self.rot_untrusted:
+            # Nothing better will come: build on neighbours whose yaw is itself a guess,
+            # and say so (this node's yaw is then no better than theirs).
+            res = try_initialise(InitContext(**{**ctx.__dict__, "rot_ok": None}), order, final=True)
+            trust = TRUST_POSITION
+        if res is None and final >= 2:
             res = trilaterate(ctx)
-        if res is None and final and self._guess_msgs:
+            if res is not None:
+                trust = TRUST_FULL if res.yaw_determined else (
+                    TRUST_POSITION if res.method == "trilateration" else TRUST_NONE)
+        if res is None and final >= 2 and self._guess_msgs:
             # Only guesses were heard: place this node from them, and it is a guess itself.
             poses = {**ctx.poses, **{j: m.pose for j, m in self._guess_msgs.items()}}
-            ctx = InitContext(**{**ctx.__dict__, "poses": poses})
-            order = self.heard_order + sorted(self._guess_msgs)
-            res = try_initialise(ctx, order, final=True) or trilaterate(ctx)
+            ctx = InitContext(**{**ctx.__dict__, "poses": poses, "rot_ok": None})
+            res = try_initialise(ctx, self.heard_order, final=True) or trilaterate(ctx)
             if res is not None:
                 res = type(res)(res.pose, res.method + "-from-guess", res.helper, False)
+                trust = TRUST_NONE
         if res is not None:
             self.pose = self._refine_init(res.pose)
             self.init_method = res.method if res.yaw_determined else f"{res.method}-yaw-guess"
-            if not res.yaw_determined:
-                # A guess neither iterates nor anchors anyone: its state stays LTI's best
-                # guess and the observability analysis flags it.
-                self.guess = True
-                self.stopped = True
+            self.trust = trust
+            if trust != TRUST_FULL:
+                self.stopped = True     # keeps LTI's placement; observability flags it
+
 
     def _refine_init(self, pose: Pose) -> Pose:
         """Polish the LTI placement with every edge to the initialised neighbours heard so far.
@@ -219,7 +239,10 @@ class Node:
             return
         if not self.initialised:
             self._try_init(final=True)
-        cands = set(self.heard)
+        # Only neighbours LTI placed with a pinned yaw take part in the iterations: a node with
+        # an ambiguous yaw is a free rotation inside every patch that holds it, and PBM patches
+        # then drag their determined members along (measured in docs/ARCHITECTURE.md).
+        cands = set(self.heard) - self.rot_untrusted
         # common-view edges among neighbours (PBM): this node holds both feature sets
         if self.cfg.model == "pbm":
             nb = sorted(cands)
@@ -242,8 +265,6 @@ class Node:
             ))
         else:
             self.stopped = True
-        if self.guess:
-            self.stopped = True
 
     def iterate(self) -> StateRefresh | None:
         """One local solve (eq. 11/12/13 are this step under different schedules)."""
@@ -260,8 +281,9 @@ class Node:
                   for j in g.prior_ids]
         res = solve(self._compiled, states, priors, self.cfg.lm)
         self.pose = res.states[self.uav]
-        if g.prior_ids and self.cfg.root not in g.fixed and self.cfg.pbm_gauge == "align":
-            self.pose = _realign(self.pose, res.states, self.nb_states, g.prior_ids)
+        ref = tuple(j for j in g.prior_ids if j not in self._guess_msgs)   # guesses move freely in a patch
+        if ref and self.cfg.root not in g.fixed and self.cfg.pbm_gauge == "align":
+            self.pose = _realign(self.pose, res.states, self.nb_states, ref)
         prev, self.cost = self.cost, res.cost
         self.iteration += 1
         if prev is not None and self.iteration >= self.cfg.min_rounds:
@@ -300,8 +322,8 @@ class Node:
                 self._absorb_init(msg)
             elif isinstance(msg, StateRefresh) and msg.src in self.nb_states:
                 self.nb_states[msg.src] = msg.pose
-        if phase.kind in ("lti", "lti_force"):
-            self._try_init(final=phase.kind == "lti_force")
+        if phase.kind in ("lti", "lti_force", "lti_guess"):
+            self._try_init(final={"lti": 0, "lti_force": 1, "lti_guess": 2}[phase.kind])
         end_s = self.cpu() - t0
         sent, self._sent_bytes = self._sent_bytes, 0
         begin_s, self._last_compute_s = self._last_compute_s, 0.0

@@ -4,8 +4,9 @@ The scheduler process of the swarm runs exactly this object; the in-process exec
 runs it too, which is what makes the two executors agree.
 
 * LTI phases: every node that is initialised and has not yet sent its Init_cmd transmits.
-  When none remains but some node still waits, one "lti_force" phase (no transmission)
-  lets waiting nodes take their best guess; LTI ends when that changes nothing.
+  When none remains but some node still waits, an "lti_force" phase (no transmission) lets
+  waiting nodes with a visual link take their best yaw; if that places nobody, an
+  "lti_guess" phase lets the rest guess from ranges; LTI ends when that changes nothing.
 * Iteration phases, by scheme (DESIGN.md "TDMA and RIPPLE parity"):
   sequential -- one node at a time, by id; parallel -- every node;
   RIPPLE -- phase k activates the layers L <= k with L = k (mod 2): {1}, {2}, {1,3}, ...
@@ -49,7 +50,7 @@ class Planner:
         self.iter_phase = 0
         self.seq_last = 0
         self.in_lti = True
-        self._forced = False
+        self._forced = 0
         self.virtual_ms = 0.0
         self.lti_virtual_ms = 0.0
         self.dead: set[int] = set()
@@ -79,14 +80,15 @@ class Planner:
             else:
                 active = [i for i in self._alive() if i in self.reports and self.reports[i].pending_init]
             if active:
-                self._forced = False
+                self._forced = 0
                 return self._make("lti", active)
             stuck = [i for i in self._alive() if i in self.reports and not self.reports[i].initialised]
-            if stuck and not self._forced:
-                # Delayed initialisation found no more helpful message: let waiting nodes take
-                # their best guess (yaw-ambiguous placement or trilateration) and go on informing.
-                self._forced = True
-                return self._make("lti_force", [])
+            if stuck and self._forced < 2:
+                # Delayed initialisation found no more helpful message. First let waiting nodes
+                # with a visual link take their best yaw ("lti_force"); only if that places
+                # nobody, let the rest guess from ranges alone ("lti_guess").
+                self._forced += 1
+                return self._make("lti_force" if self._forced == 1 else "lti_guess", [])
             self.in_lti = False
             self.lti_virtual_ms = self.virtual_ms
         return self._next_iteration()
