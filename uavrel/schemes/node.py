@@ -178,30 +178,33 @@ class Node:
                            self.cfg.detection_range_m, self.cfg.miss_penalty)
 
     def _try_init(self, final: int) -> None:
-        """Try to place this node. ``final``: 0 normal, 1 best yaw allowed, 2 range-only guesses allowed."""
+        """Try to place this node. ``final``: 0 normal, 1 best yaw allowed, 2 guesses allowed.
+
+        Trust: FULL only when placed from fully trusted anchors with a pinned yaw; POSITION
+        when the position does not depend on the (ambiguous) yaw -- seen by a trusted anchor,
+        or trilaterated; NONE for anything else (its position came through a guessed yaw).
+        Only FULL nodes anchor rotations for others and take part in the iterations.
+        """
         if self.initialised or not (self.heard or (final >= 2 and self._guess_msgs)):
             return
-        ctx = self._context()
-        order = [j for j in self.heard_order if j not in self._guess_msgs]
-        res = try_initialise(ctx, order, final=final) if order else None
+        full = self._context()                       # fully trusted anchors only
+        trusted = {j: p for j, p in full.poses.items() if j not in self.rot_untrusted}
+        ctx = InitContext(**{**full.__dict__, "poses": trusted, "rot_ok": None})
+        order = [j for j in self.heard_order if j in trusted]
+        res = try_initialise(ctx, order, final=final >= 1) if order else None
         trust = TRUST_FULL
         if res is not None and not res.yaw_determined:
-            trust = TRUST_POSITION
-        if res is None and final and self.rot_untrusted:
-            # Nothing better will come: build on neighbours whose yaw is itself a guess,
-            # and say so (this node's yaw is then no better than theirs).
-            res = try_initialise(InitContext(**{**ctx.__dict__, "rot_ok": None}), order, final=True)
-            trust = TRUST_POSITION
+            trust = TRUST_POSITION if res.method == "seen_by" else TRUST_NONE
         if res is None and final >= 2:
-            res = trilaterate(ctx)
+            # ranges alone, to trusted and position-trusted anchors
+            res = trilaterate(InitContext(**{**full.__dict__, "rot_ok": None}))
             if res is not None:
-                trust = TRUST_FULL if res.yaw_determined else (
-                    TRUST_POSITION if res.method == "trilateration" else TRUST_NONE)
-        if res is None and final >= 2 and self._guess_msgs:
-            # Only guesses were heard: place this node from them, and it is a guess itself.
-            poses = {**ctx.poses, **{j: m.pose for j, m in self._guess_msgs.items()}}
-            ctx = InitContext(**{**ctx.__dict__, "poses": poses, "rot_ok": None})
-            res = try_initialise(ctx, self.heard_order, final=True) or trilaterate(ctx)
+                trust = TRUST_POSITION if res.method == "trilateration" else TRUST_NONE
+        if res is None and final >= 2:
+            # only guesses (or neighbours with a guessed yaw) were heard: a guess itself
+            poses = {**full.poses, **{j: m.pose for j, m in self._guess_msgs.items()}}
+            ctx = InitContext(**{**full.__dict__, "poses": poses, "rot_ok": None})
+            res = try_initialise(ctx, self.heard_order + sorted(self._guess_msgs), final=True) or trilaterate(ctx)
             if res is not None:
                 res = type(res)(res.pose, res.method + "-from-guess", res.helper, False)
                 trust = TRUST_NONE

@@ -46,7 +46,7 @@ def make_front_end(scenario: Scenario, camera: Camera, world: World) -> FrontEnd
     if cv.front_end == "rendered":
         from uavrel.vision.rendered import RenderedFrontEnd  # heavy; only when asked for
 
-        return RenderedFrontEnd(camera, cv.rendered, scenario.seed)
+        return RenderedFrontEnd(camera, cv.rendered, scenario.seed, n_features=cv.n_features)
     p = world.positions(0)
     return SyntheticFrontEnd(scenario, camera, (p[:, 0].min(), p[:, 0].max(), p[:, 1].min(), p[:, 1].max()))
 
