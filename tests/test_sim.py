@@ -49,7 +49,8 @@ def test_centralized_from_lti_reaches_the_optimum_from_truth(name: str) -> None:
     s = load_scenario(SCEN / f"{name}.yaml")
     exp = Experiment(s)
     rec = exp.centralized()
-    from_truth = centralized_solve(s, exp.suite, {i: exp.truth[i] for i in rec.states})
+    solved = set(rec.centralized.states) | {1}
+    from_truth = centralized_solve(s, exp.suite, {i: exp.truth[i] for i in solved})
     assert rec.centralized.cost == pytest.approx(from_truth.cost, rel=1e-6)
 
 

@@ -42,6 +42,12 @@ class UserError(Exception):
 SetOpt = Annotated[Optional[list[str]], typer.Option("--set", help="override a scenario field: KEY=VALUE (repeatable)")]
 
 
+def scheme_overrides(scheme: str | None, model: str | None) -> list[str]:
+    """--scheme / --model as scenario overrides (validated with the rest of the scenario)."""
+    return ([f"estimation.scheme={scheme}"] if scheme is not None else []) + (
+        [f"estimation.model={model}"] if model is not None else [])
+
+
 def _load(path: Path, seed: int | None, overrides: list[str] | None, extra: list[str] = ()):  # noqa: B006
     ov = list(overrides or []) + list(extra)
     if seed is not None:
@@ -94,12 +100,7 @@ def sim(
     from uavrel.cli_output import print_compare, print_summary, progress_display
     from uavrel.experiment import Config, Experiment, compare_configs
 
-    extra = []
-    if scheme is not None:
-        extra.append(f"estimation.scheme={scheme}")
-    if model is not None:
-        extra.append(f"estimation.model={model}")
-    s = _load(scenario, seed, set_, extra)
+    s = _load(scenario, seed, set_, scheme_overrides(scheme, model))
     configs = compare_configs() if compare else [Config(s.estimation.scheme, s.estimation.model)]
     name = f"{s.name}-compare" if compare else f"{s.name}-{configs[0].name}"
     run = _new_run_dir(out, name)

@@ -95,16 +95,11 @@ def swarm_up(
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no live progress")] = False,
 ) -> None:
     """Start the scheduler and one process per UAV, wait, write summary.json, print the results."""
-    from uavrel.cli import UserError, _load, _new_run_dir
+    from uavrel.cli import UserError, _load, _new_run_dir, scheme_overrides
     from uavrel.cli_output import print_summary
     from uavrel.swarm import SwarmOptions, run_swarm
 
-    extra = []
-    if scheme is not None:
-        extra.append(f"estimation.scheme={scheme}")
-    if model is not None:
-        extra.append(f"estimation.model={model}")
-    s = _load(scenario, seed, set_, extra)
+    s = _load(scenario, seed, set_, scheme_overrides(scheme, model))
     if s.estimation.scheme == "centralized":
         raise UserError("the swarm runs distributed schemes only (sequential, parallel, ripple); "
                         "use `uavrel sim --scheme centralized`")

@@ -65,8 +65,11 @@ class Experiment:
             rec = ex.run()
             rec.wall_s = wall_time_s() - t0
             self._central = rec
+            # Which nodes the measurements determine is a property of the measurements and the
+            # geometry, so it is analysed at the true poses (an emulator knows them), not at a
+            # solution that may sit in a local minimum.
             p, _ = centralized_problem(self.s, self.suite, set(rec.states))
-            self._obs = analyse(compile_problem(p), p.free, rec.states)
+            self._obs = analyse(compile_problem(p), p.free, {i: self.truth[i] for i in rec.states})
         return self._central
 
     def observability(self) -> Observability:
@@ -93,7 +96,9 @@ class Experiment:
 
     def summarise(self, cfg: Config, rec: RunRecord, central: dict[int, Pose] | None, executor: str = "sim") -> dict:
         obs = self.observability()
-        determined = obs.determined(sorted(rec.states))
+        # RMSEs "over the determined nodes": determined by the measurements and estimated (LTI's
+        # last-resort guesses keep their guess in every scheme and are counted in rmse_all only)
+        determined = [i for i in obs.determined(sorted(rec.states)) if i not in self.centralized().guesses]
         return build_summary(
             scheme=cfg.scheme, model=cfg.model, variant=cfg.variant, n_uavs=self.s.n_uavs, seed=self.s.seed,
             converged=rec.converged, events=rec.events, states=rec.states, lti_states=rec.lti_states,

@@ -49,7 +49,7 @@ class Observability:
 
 
 def analyse(cp: CompiledProblem, free: tuple[int, ...], states: Mapping[int, Pose],
-            rel_tol: float = 1e-9, weight_tol: float = 0.05) -> Observability:
+            rel_tol: float = 1e-12, weight_tol: float = 0.05) -> Observability:
     """Flag nodes touched by (near) null directions of H."""
     H = information_matrix(cp, states)
     if H.size == 0:

@@ -81,6 +81,7 @@ class RunRecord:
     lti_states: dict[int, Pose] = field(default_factory=dict)
     layers: dict[int, int] = field(default_factory=dict)
     init_methods: dict[int, str] = field(default_factory=dict)
+    guesses: set[int] = field(default_factory=set)      # LTI's last-resort guesses (not estimated)
     edges: dict[str, float] = field(default_factory=dict)
     virtual_ms: float = 0.0
     lti_virtual_ms: float = 0.0
@@ -169,6 +170,7 @@ class InProcessExecutor:
         rec.lti_states = {i: n.pose for i, n in self.nodes.items() if n.pose is not None}
         rec.layers = {i: n.layer for i, n in self.nodes.items() if n.layer is not None}
         rec.init_methods = {i: n.init_method for i, n in self.nodes.items() if n.init_method}
+        rec.guesses = {i for i, n in self.nodes.items() if n.guess}
 
     def run_iterations(self) -> None:
         phase = self._pending
@@ -191,7 +193,11 @@ class InProcessExecutor:
         self.run_lti()
         if self.scheme == "centralized":
             t0 = cpu_time_s()
-            res = centralized_solve(self.s, self.suite, self.record.lti_states, self.period)
+            # LTI's last-resort guesses (trust NONE) are left out here as in the distributed
+            # schemes: started from a guess tens of metres off, the joint solve of a 100-UAV
+            # formation diverged (docs/ARCHITECTURE.md); they keep their LTI placement.
+            placed = {i: p for i, p in self.record.lti_states.items() if not self.nodes[i].guess}
+            res = centralized_solve(self.s, self.suite, placed, self.period)
             dt = cpu_time_s() - t0
             self.record.centralized = res
             self.record.states = {**self.record.lti_states, **res.states}

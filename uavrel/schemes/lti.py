@@ -191,11 +191,11 @@ def trilaterate(ctx: InitContext) -> InitResult | None:
             J = diff / n[:, None]
             x = x - np.linalg.lstsq(J, n - d, rcond=None)[0]
         res = float(np.sum((np.linalg.norm(x - P, axis=1) - d) ** 2))
-        if not np.all(np.isfinite(x)):
-            continue
+        if not np.all(np.isfinite(x)) or np.min(np.linalg.norm(x - P, axis=1) - d) > 10.0 * d.max():
+            continue      # Gauss-Newton ran off (too few or degenerate anchors)
         if best is None or res < best[0]:
             best = (res, x)
     if best is None:
-        return None
+        best = (0.0, P[0] + np.array([d[0], 0.0, 0.0]))     # on the first range's sphere
     pose, ok = _best_yaw(ctx, lambda R, t=best[1]: t)
     return InitResult(pose, "trilateration" if len(anchors) >= 4 else "range-guess", -1, ok and len(anchors) >= 4)
