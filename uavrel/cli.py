@@ -33,6 +33,8 @@ from uavrel.cli_swarm import register as _register_swarm  # noqa: E402
 _register_swarm(app)  # swarm up / swarm router / agent / report
 from uavrel.cli_vision import app as vision_app  # noqa: E402
 app.add_typer(vision_app, name="vision")  # vision relpose
+from uavrel.cli_formation import app as formation_app  # noqa: E402
+app.add_typer(formation_app, name="formation")  # formation bench static|tracking|runtime
 
 
 class UserError(Exception):
