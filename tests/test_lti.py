@@ -63,3 +63,23 @@ def test_common_view_initialisation_is_exact_on_a_perfect_edge() -> None:
     node.end_phase(Phase(1, "lti", (1,), {1: 0}), [InitCmd(1, T1, 1, (Range(1, 2, d, 0.1),), (), None)])
     assert node.init_method == "common_view"
     assert np.linalg.norm(node.pose.t - T2.t) < 1e-6 and geodesic_deg(node.pose.R, T2.R) < 1e-6
+
+
+def test_a_guess_is_heard_but_never_built_upon() -> None:
+    from uavrel.graph.measurements import CommonView
+    from uavrel.schemes.messages import TRUST_NONE
+    s = parse_scenario({"n_uavs": 3})
+    cam = camera_of(s)
+    T3, T2 = Pose(np.eye(3), np.array([40.0, 0.0, 0.0])), Pose(R_from_ypr(0.3, 0, 0), np.array([60.0, 30.0, 0.0]))
+    d = float(np.linalg.norm(T2.t - T3.t))
+    e = CommonView(2, 3, T2.R.T @ T3.R, T2.R.T @ (T3.t - T2.t) / d, d, 0.01, 0.01, 0.1, 100)
+    node = Node(2, [Range(2, 3, d, 0.1)], [], None, cam, NodeConfig(), lambda *a: e)
+    guess = InitCmd(3, T3, 2, (Range(2, 3, d, 0.1),), (), None, TRUST_NONE)
+    r = node.end_phase(Phase(1, "lti", (3,), {3: 0}), [guess])
+    assert not r.initialised                       # a perfect edge, but to a guess: wait
+    r = node.end_phase(Phase(2, "lti_force", ()), [])
+    assert not r.initialised
+    r = node.end_phase(Phase(3, "lti_guess", ()), [])
+    assert r.initialised and node.guess            # placed from a guess is a guess itself
+    node._finalise_graph()
+    assert node.stopped and 3 not in node.graph.neighbours
