@@ -11,13 +11,14 @@ rotation only aligns the pair's direction, i.e. it acts as a distance constraint
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from uavrel.formation.patches import Component, build_patches
 from uavrel.formation.rangegraph import RangeGraph
 from uavrel.formation.stitch import StitchConfig, StitchResult, stitch
+from uavrel.formation.stress import smacof
 
 
 @dataclass(frozen=True)
@@ -26,6 +27,20 @@ class ArapConfig:
     smacof_iters: int = 50
     smacof_tol: float = 1e-7
     stitch: StitchConfig = field(default_factory=StitchConfig)
+    refine_iters: int = 100       # final SMACOF on all measured ranges (0 = off); as SDP does
+    refine_tol: float = 1e-7
+
+
+def refine(res: StitchResult, g: RangeGraph, iters: int, tol: float) -> StitchResult:
+    """Final stress (eq. 1) refinement of a stitched solution on every measured range.
+
+    Stitching minimises its own energy (eq. 4 / eq. 9), not the stress of the ranges; a
+    few SMACOF steps from the stitched solution are the standard last step of
+    stitching-based localisation, and the SDP baseline gets the same (BASELINES.md 4.2)."""
+    if iters <= 0 or g.m == 0:
+        return res
+    X, _ = smacof(res.positions, g.edges, g.d_m, max_iter=iters, rel_tol=tol)
+    return replace(res, positions=X)
 
 
 def uncovered_edges(g: RangeGraph, components: list[Component]) -> list[Component]:
@@ -50,4 +65,5 @@ def arap_components(g: RangeGraph, cfg: ArapConfig = ArapConfig()) -> list[Compo
 def arap(g: RangeGraph, cfg: ArapConfig = ArapConfig(),
          init: np.ndarray | None = None) -> StitchResult:
     """Positions (g.n, 3) of a connected range graph, up to a rigid motion and reflection."""
-    return stitch(g.n, arap_components(g, cfg), cfg.stitch, g, init)
+    res = stitch(g.n, arap_components(g, cfg), cfg.stitch, g, init)
+    return refine(res, g, cfg.refine_iters, cfg.refine_tol)

@@ -9,6 +9,9 @@ Evaluation: per-node error ||p_i - p'_i|| after the best O(3) alignment of each 
 to ground truth (``align.node_errors``), over the largest connected component of the
 period's range graph (relative placement of disconnected parts is unobservable). Static
 methods run on that component; the trackers keep every node and are scored on it.
+The static benchmark also scores the uniquely localisable part (``rigid.localisable_nodes``:
+the largest certified globally rigid vertex set of that component), aligned and scored on
+those nodes only; every method sees the whole component either way.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ from uavrel.formation.arap import ArapConfig, arap
 from uavrel.formation.ekf import EKFTracker, KfConfig, ekf_static
 from uavrel.formation.generate import MotionConfig, random_motion, rng_for, static_topology
 from uavrel.formation.rangegraph import RangeGraph, measure_ranges
+from uavrel.formation.rigid import localisable_nodes
 from uavrel.formation.sdp import SdpConfig, sdp
 from uavrel.formation.wckf import WCKFTracker, WckfConfig
 from uavrel.formation.wcs import WcsConfig, wcs
@@ -125,13 +129,16 @@ def static_trial(s: StaticSettings, R: float, sigma: float, k: int, cfgs: Method
     g = measure_ranges(X, R, sigma, rng_for(s.seed, "static-ranges", int(R * 1000), int(sigma * 1000), k))
     nodes = g.largest_component()
     sub, Xt = g.induced(nodes), X[nodes]
+    rigid = localisable_nodes(sub)
     rec = {"topology": k, "n_lcc": int(len(nodes)), "mean_degree": float(sub.degree().mean()),
-           "errors": {}, "time_s": {}}
+           "n_rigid": int(len(rigid)), "errors": {}, "errors_rigid": {}, "time_s": {}}
     for name in s.methods:
         t0 = clock()
         P = run_static_method(name, sub, cfgs)
         rec["time_s"][name] = clock() - t0
         rec["errors"][name] = [round(float(e), 4) for e in node_errors(P, Xt)]
+        rec["errors_rigid"][name] = [round(float(e), 4) for e in node_errors(P[rigid], Xt[rigid])] \
+            if len(rigid) >= 4 else []
     return rec
 
 

@@ -17,7 +17,7 @@ import numpy as np
 
 from uavrel.formation.mds import classical_mds, complete_local
 from uavrel.formation.rangegraph import RangeGraph
-from uavrel.formation.stress import smacof
+from uavrel.formation.stress import smacof, smacof_batch
 
 
 @dataclass(frozen=True)
@@ -36,6 +36,13 @@ def local_coordinates(g: RangeGraph, nodes: np.ndarray, smacof_iters: int = 50,
 
     Returns (coords (k, 3), local measured edges (e, 2)).
     """
+    X, sub = mds_start(g, nodes)
+    X, _ = smacof(X, sub.edges, sub.d_m, max_iter=smacof_iters, rel_tol=smacof_tol)
+    return X, sub.edges
+
+
+def mds_start(g: RangeGraph, nodes: np.ndarray) -> tuple[np.ndarray, RangeGraph]:
+    """Classical MDS of the completed local distance matrix: (coords (k, 3), local graph)."""
     sub = g.induced(nodes)
     k = len(nodes)
     D = np.zeros((k, k))
@@ -44,21 +51,37 @@ def local_coordinates(g: RangeGraph, nodes: np.ndarray, smacof_iters: int = 50,
         a, b = sub.edges[:, 0], sub.edges[:, 1]
         D[a, b] = D[b, a] = sub.d_m
         known[a, b] = known[b, a] = True
-    X = classical_mds(complete_local(D, known), 3)
-    X, _ = smacof(X, sub.edges, sub.d_m, max_iter=smacof_iters, rel_tol=smacof_tol)
-    return X, sub.edges
+    return classical_mds(complete_local(D, known), 3), sub
+
+
+def local_coordinates_many(g: RangeGraph, node_sets: list[np.ndarray], smacof_iters: int = 50,
+                           smacof_tol: float = 1e-7) -> list[tuple[np.ndarray, np.ndarray]]:
+    """:func:`local_coordinates` for many components, with one batched SMACOF
+    (``stress.smacof_batch``): same starts, same iteration and stop rule."""
+    starts = [mds_start(g, np.asarray(nodes, dtype=int)) for nodes in node_sets]
+    X = smacof_batch([x for x, _ in starts], [s.edges for _, s in starts],
+                     [s.d_m for _, s in starts], smacof_iters, smacof_tol)
+    return [(x, s.edges) for x, (_, s) in zip(X, starts)]
+
+
+def patch_node_sets(g: RangeGraph, min_degree: int = 3) -> list[np.ndarray]:
+    """[i] + sorted N(i) for every node with at least ``min_degree`` neighbours."""
+    return [np.array([i] + sorted(g.adjacency[i]), dtype=int)
+            for i in range(g.n) if len(g.adjacency[i]) >= min_degree]
+
+
+def patches_from(node_sets: list[np.ndarray], coords: list[np.ndarray]) -> list[Component]:
+    out = []
+    for nodes, X in zip(node_sets, coords):
+        d = len(nodes) - 1
+        pairs = np.stack([np.zeros(d, dtype=int), np.arange(1, d + 1)], axis=1)
+        out.append(Component(nodes, X, pairs, 1.0, "patch"))
+    return out
 
 
 def build_patches(g: RangeGraph, min_degree: int = 3, smacof_iters: int = 50,
                   smacof_tol: float = 1e-7) -> list[Component]:
     """One patch per node with at least ``min_degree`` neighbours (BASELINES.md 3.5: d = 3)."""
-    out: list[Component] = []
-    for i in range(g.n):
-        nbrs = sorted(g.adjacency[i])
-        if len(nbrs) < min_degree:
-            continue
-        nodes = np.array([i] + nbrs, dtype=int)
-        coords, _ = local_coordinates(g, nodes, smacof_iters, smacof_tol)
-        pairs = np.stack([np.zeros(len(nbrs), dtype=int), np.arange(1, len(nbrs) + 1)], axis=1)
-        out.append(Component(nodes, coords, pairs, 1.0, "patch"))
-    return out
+    sets = patch_node_sets(g, min_degree)
+    local = local_coordinates_many(g, sets, smacof_iters, smacof_tol)
+    return patches_from(sets, [x for x, _ in local])

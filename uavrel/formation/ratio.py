@@ -39,12 +39,31 @@ def component_ratio(adj: list[set[int]], nodes: frozenset[int]) -> float:
     return redundant_ratio(len(nodes), induced_edge_count(adj, nodes))
 
 
+def _bits(nodes) -> int:
+    out = 0
+    for v in nodes:
+        out |= 1 << v
+    return out
+
+
+def _edge_count_bits(adj_bits: list[int], nodes_bits: int) -> int:
+    """Edges induced on a vertex set given as a bitset (each counted once)."""
+    total, rest = 0, nodes_bits
+    while rest:
+        low = rest & -rest
+        total += (adj_bits[low.bit_length() - 1] & nodes_bits).bit_count()
+        rest ^= low
+    return total // 2
+
+
 def merge_components(graph: RangeGraph, components: list[frozenset[int]],
                      min_shared: int = 4) -> list[frozenset[int]]:
     """Algorithm 2 (greedy LMCC merging); returns the merged vertex sets, largest first."""
     adj = graph.adjacency
+    adj_bits = [_bits(a) for a in adj]
     comps: dict[int, frozenset[int]] = dict(enumerate(components))
-    ratio = {c: component_ratio(adj, s) for c, s in comps.items()}
+    cbits = {c: _bits(s) for c, s in comps.items()}
+    ratio = {c: redundant_ratio(len(s), _edge_count_bits(adj_bits, cbits[c])) for c, s in comps.items()}
     members: dict[int, set[int]] = {}
     for c, s in comps.items():
         for v in s:
@@ -52,20 +71,21 @@ def merge_components(graph: RangeGraph, components: list[frozenset[int]],
     heap: list[tuple[float, int, int]] = []
     next_id = len(components)
 
-    def push_candidates(c: int) -> None:
+    def push_candidates(c: int, only_above: bool = False) -> None:
         shared: dict[int, int] = {}
         for v in comps[c]:
             for o in members[v]:
-                if o != c:
+                if o != c and (not only_above or o > c):
                     shared[o] = shared.get(o, 0) + 1
         for o, cnt in shared.items():
             if cnt >= min_shared:
-                r_union = component_ratio(adj, comps[c] | comps[o])
+                ub = cbits[c] | cbits[o]
+                r_union = redundant_ratio(ub.bit_count(), _edge_count_bits(adj_bits, ub))
                 if r_union > max(ratio[c], ratio[o]):
                     heapq.heappush(heap, (-r_union, min(c, o), max(c, o)))
 
     for c in list(comps):
-        push_candidates(c)
+        push_candidates(c, only_above=True)           # each initial pair once
     while heap:
         _, a, b = heapq.heappop(heap)
         if a not in comps or b not in comps:
@@ -74,7 +94,8 @@ def merge_components(graph: RangeGraph, components: list[frozenset[int]],
         for v in union:
             members[v].discard(a); members[v].discard(b); members[v].add(next_id)
         comps[next_id] = union
-        ratio[next_id] = component_ratio(adj, union)
+        cbits[next_id] = cbits.pop(a) | cbits.pop(b)
+        ratio[next_id] = redundant_ratio(len(union), _edge_count_bits(adj_bits, cbits[next_id]))
         push_candidates(next_id)
         next_id += 1
     return sorted(comps.values(), key=lambda s: (-len(s), sorted(s)))

@@ -54,9 +54,11 @@ class _Terms:
     k: np.ndarray                 # (T,) component index
     dq: np.ndarray                # (T, 3) q_a - q_b in the component frame
     w: np.ndarray                 # (T,) weight
+    sel: sp.csr_matrix | None = None   # (K, T) term -> component selector
+    inc: sp.csr_matrix | None = None   # (n, T) signed incidence: +1 at a, -1 at b
 
 
-def _terms(components: list[Component]) -> _Terms:
+def _terms(components: list[Component], n: int | None = None) -> _Terms:
     a, b, k, dq, w = [], [], [], [], []
     for idx, c in enumerate(components):
         la, lb = c.pairs[:, 0], c.pairs[:, 1]
@@ -64,8 +66,16 @@ def _terms(components: list[Component]) -> _Terms:
         k.append(np.full(len(la), idx)); dq.append(c.coords[la] - c.coords[lb])
         w.append(np.full(len(la), c.weight))
     cat = lambda xs, shape: np.concatenate(xs) if xs else np.zeros(shape)
-    return _Terms(cat(a, (0,)).astype(int), cat(b, (0,)).astype(int), cat(k, (0,)).astype(int),
-                  cat(dq, (0, 3)), cat(w, (0,)))
+    t = _Terms(cat(a, (0,)).astype(int), cat(b, (0,)).astype(int), cat(k, (0,)).astype(int),
+               cat(dq, (0, 3)), cat(w, (0,)))
+    if n is None:
+        return t
+    T, K = len(t.a), len(components)
+    cols = np.arange(T)
+    sel = sp.csr_matrix((np.ones(T), (t.k, cols)), shape=(K, T))
+    inc = sp.csr_matrix((np.concatenate([np.ones(T), -np.ones(T)]),
+                         (np.concatenate([t.a, t.b]), np.concatenate([cols, cols]))), shape=(n, T))
+    return _Terms(t.a, t.b, t.k, t.dq, t.w, sel, inc)
 
 
 def _laplacian(n: int, t: _Terms) -> np.ndarray:
@@ -79,14 +89,20 @@ def _laplacian(n: int, t: _Terms) -> np.ndarray:
 
 def _rotations(P: np.ndarray, t: _Terms, K: int) -> np.ndarray:
     dp = P[t.a] - P[t.b]
-    S = np.zeros((K, 3, 3))
-    np.add.at(S, t.k, t.w[:, None, None] * t.dq[:, :, None] * dp[:, None, :])
+    outer = (t.w[:, None] * t.dq)[:, :, None] * dp[:, None, :]
+    if t.sel is not None:
+        S = np.asarray(t.sel @ outer.reshape(-1, 9)).reshape(K, 3, 3)
+    else:
+        S = np.zeros((K, 3, 3))
+        np.add.at(S, t.k, outer)
     U, _, Vt = np.linalg.svd(S)
     return np.transpose(Vt, (0, 2, 1)) @ np.transpose(U, (0, 2, 1))
 
 
 def _global_rhs(n: int, R: np.ndarray, t: _Terms) -> np.ndarray:
     v = t.w[:, None] * np.einsum("tij,tj->ti", R[t.k], t.dq)
+    if t.inc is not None:
+        return np.asarray(t.inc @ v)
     B = np.zeros((n, 3))
     np.add.at(B, t.a, v)
     np.add.at(B, t.b, -v)
@@ -128,7 +144,7 @@ def aaap(n: int, components: list[Component], t: _Terms) -> np.ndarray:
 def stitch(n: int, components: list[Component], cfg: StitchConfig = StitchConfig(),
            graph: RangeGraph | None = None, init: np.ndarray | None = None) -> StitchResult:
     """Solve eq. 9 by alternating least squares from AAAP, MDS-MAP or a given ``init``."""
-    t = _terms(components)
+    t = _terms(components, n)
     K = len(components)
     if K == 0 or n == 0:
         return StitchResult(np.zeros((n, 3)), np.zeros((0, 3, 3)), 0, 0.0, np.zeros(0))

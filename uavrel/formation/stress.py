@@ -70,3 +70,89 @@ def smacof(X0: np.ndarray, edges: np.ndarray, d: np.ndarray, w: np.ndarray | Non
             break
         s_old = s_new
     return X, it
+
+
+def smacof_batch(X0s: list[np.ndarray], edges: list[np.ndarray], ds: list[np.ndarray],
+                 max_iter: int = 50, rel_tol: float = 1e-7) -> list[np.ndarray]:
+    """Unit-weight SMACOF on many small components at once (patches and LMCCs).
+
+    Same Guttman iteration and the same per-component stop rule as :func:`smacof`
+    (relative stress decrease below ``rel_tol``, or ``max_iter``), but the components are
+    padded to a common size and updated together, so the cost is a few batched matrix
+    products per iteration instead of a Python loop over components. A component that has
+    converged is frozen (its later updates are discarded), so each result equals what
+    :func:`smacof` returns for it alone, up to round-off.
+    """
+    K = len(X0s)
+    out: list[np.ndarray] = [np.array(X, dtype=float) for X in X0s]
+    if K == 0:
+        return out
+    order = sorted(range(K), key=lambda c: len(X0s[c]))
+    # buckets of similar size bound the padding waste
+    buckets: list[list[int]] = []
+    for c in order:
+        if buckets and len(X0s[c]) <= 1.5 * len(X0s[buckets[-1][0]]) + 2:
+            buckets[-1].append(c)
+        else:
+            buckets.append([c])
+    for bucket in buckets:
+        _smacof_bucket(bucket, X0s, edges, ds, out, max_iter, rel_tol)
+    return out
+
+
+def _smacof_bucket(idx: list[int], X0s, edges, ds, out, max_iter: int, rel_tol: float) -> None:
+    B_ = len(idx)
+    k = max(len(X0s[c]) for c in idx)
+    W = np.zeros((B_, k, k))
+    WD = np.zeros((B_, k, k))
+    Vp = np.zeros((B_, k, k))
+    X = np.zeros((B_, k, 3))
+    mask = np.zeros((B_, k))
+    for r, c in enumerate(idx):
+        kc = len(X0s[c])
+        X[r, :kc] = X0s[c]
+        mask[r, :kc] = 1.0
+        e = edges[c]
+        if len(e) == 0 or kc < 2:
+            continue
+        a, b = e[:, 0], e[:, 1]
+        W[r, a, b] = W[r, b, a] = 1.0
+        WD[r, a, b] = WD[r, b, a] = ds[c]
+        V = -W[r, :kc, :kc].copy()
+        V[np.diag_indices(kc)] = W[r, :kc, :kc].sum(axis=1)
+        J = np.ones((kc, kc)) / kc
+        Vp[r, :kc, :kc] = np.linalg.pinv(V + J) - J
+    count = mask.sum(axis=1)
+    centroid = X.sum(axis=1) / np.maximum(count, 1)[:, None]
+    active = np.array([len(edges[c]) > 0 and len(X0s[c]) >= 2 for c in idx])
+    iu = np.arange(k)
+
+    def dists(Y: np.ndarray) -> np.ndarray:
+        G = Y @ np.transpose(Y, (0, 2, 1))
+        sq = G[:, iu, iu]
+        return np.sqrt(np.maximum(sq[:, :, None] + sq[:, None, :] - 2 * G, 0.0))
+
+    def sigma(Dx: np.ndarray) -> np.ndarray:
+        r = W * Dx - WD
+        return 0.5 * np.sum(r * r, axis=(1, 2))
+
+    Dx = dists(X)
+    s_old = sigma(Dx)
+    for _ in range(max_iter):
+        if not active.any():
+            break
+        with np.errstate(divide="ignore", invalid="ignore"):
+            Bm = -np.where(Dx > 1e-12, WD / Dx, 0.0)
+        Bm[:, iu, iu] = -Bm.sum(axis=2)
+        Xn = Vp @ (Bm @ X)
+        Xn += (centroid - Xn.sum(axis=1) / np.maximum(count, 1)[:, None])[:, None, :]
+        Xn *= mask[:, :, None]
+        Dn = dists(Xn)
+        s_new = sigma(Dn)
+        X = np.where(active[:, None, None], Xn, X)
+        Dx = np.where(active[:, None, None], Dn, Dx)
+        done = (s_old <= 1e-18) | ((s_old - s_new) <= rel_tol * s_old)
+        s_old = np.where(active, s_new, s_old)
+        active &= ~done
+    for r, c in enumerate(idx):
+        out[c] = X[r, :len(X0s[c])].copy()

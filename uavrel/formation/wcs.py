@@ -20,8 +20,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from uavrel.formation.arap import uncovered_edges
-from uavrel.formation.patches import Component, build_patches, local_coordinates
+from uavrel.formation.arap import refine, uncovered_edges
+from uavrel.formation.patches import (Component, local_coordinates_many, patch_node_sets,
+                                      patches_from)
 from uavrel.formation.rangegraph import RangeGraph
 from uavrel.formation.ratio import component_ratio, merge_components
 from uavrel.formation.stars import detect_stars
@@ -51,6 +52,8 @@ class WcsConfig:
     smacof_tol: float = 1e-7
     use_patches: bool = True
     stitch: StitchConfig = field(default_factory=StitchConfig)
+    refine_iters: int = 100       # final SMACOF on all measured ranges (0 = off), as ARAP and SDP
+    refine_tol: float = 1e-7
 
 
 @dataclass(frozen=True)
@@ -65,29 +68,30 @@ class WcsResult:
         return self.stitch.positions
 
 
-def lmcc_components(g: RangeGraph, cfg: WcsConfig = WcsConfig()) -> tuple[list[Component], int]:
-    """LMCCs as weighted components, plus the number of 2-4-stars found."""
+def lmcc_sets(g: RangeGraph) -> tuple[list[frozenset[int]], int]:
+    """LMCC vertex sets (Algorithm 2 over the 2-4-stars of Algorithm 1), and the star count."""
     stars = detect_stars(g)
-    merged = merge_components(g, [s.nodes for s in stars])
-    out = []
-    for nodes in merged:
-        idx = np.array(sorted(nodes), dtype=int)
-        coords, pairs = local_coordinates(g, idx, cfg.smacof_iters, cfg.smacof_tol)
-        r = component_ratio(g.adjacency, nodes)
-        out.append(Component(idx, coords, pairs, weight(r, cfg.weight_fn, cfg.alpha), "lmcc", r))
-    return out, len(stars)
+    return merge_components(g, [s.nodes for s in stars]), len(stars)
 
 
 def wcs_components(g: RangeGraph, cfg: WcsConfig = WcsConfig()) -> tuple[list[Component], int, int]:
-    lmccs, n_stars = lmcc_components(g, cfg)
-    patches = build_patches(g, cfg.min_patch_degree, cfg.smacof_iters, cfg.smacof_tol) \
-        if cfg.use_patches else []
-    comps = lmccs + patches
+    """LMCCs (weight f(r), every measured pair inside) then patches (weight 1, centre-spoke
+    pairs), then 2-node guards for uncovered edges. All local coordinates come from one
+    batched MDS + SMACOF pass. Returns (components, number of 2-4-stars, number of LMCCs)."""
+    merged, n_stars = lmcc_sets(g)
+    lsets = [np.array(sorted(s), dtype=int) for s in merged]
+    psets = patch_node_sets(g, cfg.min_patch_degree) if cfg.use_patches else []
+    local = local_coordinates_many(g, lsets + psets, cfg.smacof_iters, cfg.smacof_tol)
+    lmccs = []
+    for nodes, idx, (coords, pairs) in zip(merged, lsets, local[:len(lsets)]):
+        r = component_ratio(g.adjacency, nodes)
+        lmccs.append(Component(idx, coords, pairs, weight(r, cfg.weight_fn, cfg.alpha), "lmcc", r))
+    comps = lmccs + patches_from(psets, [x for x, _ in local[len(lsets):]])
     return comps + uncovered_edges(g, comps), n_stars, len(lmccs)
 
 
 def wcs(g: RangeGraph, cfg: WcsConfig = WcsConfig(), init: np.ndarray | None = None) -> WcsResult:
     """Positions (g.n, 3) of a connected range graph, up to a rigid motion and reflection."""
     comps, n_stars, n_lmcc = wcs_components(g, cfg)
-    res = stitch(g.n, comps, cfg.stitch, g, init)
+    res = refine(stitch(g.n, comps, cfg.stitch, g, init), g, cfg.refine_iters, cfg.refine_tol)
     return WcsResult(res, comps, n_stars, n_lmcc)
