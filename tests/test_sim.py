@@ -8,9 +8,8 @@ import pytest
 from typer.testing import CliRunner
 
 from uavrel.cli import app
-from uavrel.experiment import Config, Experiment
+from uavrel.experiment import Experiment
 from uavrel.graph.problem import compile_problem
-from uavrel.graph.solver import evaluate_cost
 from uavrel.scenario import load_scenario, parse_scenario
 from uavrel.sim import InProcessExecutor, centralized_problem, centralized_solve
 

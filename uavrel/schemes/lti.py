@@ -18,7 +18,7 @@ import numpy as np
 
 from uavrel.camera import Camera
 from uavrel.graph.measurements import CommonView, Detection, Range
-from uavrel.lie import Pose, rot_z, ypr_from_R
+from uavrel.lie import Pose, rot_z
 
 _YAW_GRID = np.radians(np.arange(0.0, 360.0, 2.0))
 #: Yaws within this whitened cost of the best are plausible (chi-square, 3 sigma in 1-D).

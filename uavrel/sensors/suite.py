@@ -10,7 +10,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
 
 from uavrel.camera import Camera, mounting
 from uavrel.graph.measurements import CommonView, Detection, MeasurementSet, Range
