@@ -29,7 +29,12 @@ from uavrel.graph.problem import Problem, compile_problem
 from uavrel.graph.solver import LMParams, solve
 from uavrel.lie import Pose, project_so3
 from uavrel.schemes.lti import InitContext, try_initialise, trilaterate
-from uavrel.schemes.messages import TRUST_FULL, TRUST_NONE, TRUST_POSITION, InitCmd, Message, StateRefresh
+from uavrel.schemes.messages import (
+    TRUST_FULL, TRUST_NONE, TRUST_POSITION, CoarseDown, CoarseUp, InitCmd, Message, StateRefresh,
+)
+from uavrel.schemes.coarse import CoarseController
+from uavrel.schemes.sync import SYNC_KINDS, SyncNode
+from uavrel.schemes.variants import relax_step
 from uavrel.sensors.frontend import Features
 
 #: (i, feat_i, j, feat_j, d_ij) -> the verified common-view edge or None.
@@ -41,7 +46,7 @@ class Phase:
     """One phase of the run, as the planner (scheduler) announces it."""
 
     index: int
-    kind: str                      # "lti" | "lti_force" | "lti_guess" | "iterate"
+    kind: str                      # "lti" | "lti_force" | "lti_guess" | "iterate" | "coarse_up" | "coarse_down"
     active: tuple[int, ...]
     slots: dict[int, int] = field(default_factory=dict)
 
@@ -79,6 +84,18 @@ class NodeConfig:
     pbm_gauge: str = "align"          # "align" | "priors" (see _realign)
     detection_range_m: float = 0.0    # for LTI's negative evidence (0: off)
     miss_penalty: float = 6.0
+    # beyond the paper (issue 5; uavrel/schemes/variants.py): all off by default
+    coarse: bool = False              # two-level correction once per round (schemes/coarse.py)
+    global_stop: bool = False         # the root's rule on the global cost replaces the per-node rule
+    global_stop_tol: float = 1e-4     # relative decrease of the global cost per round
+    global_stop_patience: int = 2     # ... below the tolerance this many rounds in a row
+    relax: float = 1.0                # over-relaxation of the local step (1: the paper's step)
+    momentum: float = 0.0             # heavy-ball weight of the previous local step (0: off)
+
+    @property
+    def sync(self) -> bool:
+        """A once-per-round convergecast runs (for the coarse step and/or the global stop rule)."""
+        return self.coarse or self.global_stop
 
 
 class Node:
@@ -115,6 +132,12 @@ class Node:
         self._compiled = None
         self._last_compute_s = 0.0
         self._sent_bytes = 0
+        self._last_step: np.ndarray | None = None     # momentum: previous local step (tangent)
+        self.sync: SyncNode | None = None
+        if cfg.sync:
+            self.sync = SyncNode(self, cfg.coarse, CoarseController(
+                coarse=cfg.coarse, stop_tol=cfg.global_stop_tol if cfg.global_stop else 0.0,
+                patience=cfg.global_stop_patience if cfg.global_stop else 10**9))
 
     # ------------------------------------------------------------------ LTI
     @property
@@ -187,10 +210,11 @@ class Node:
         """
         if self.initialised or not (self.heard or (final >= 2 and self._guess_msgs)):
             return
-        full = self._context()                       # fully trusted anchors only
-        trusted = {j: p for j, p in full.poses.items() if j not in self.rot_untrusted}
-        ctx = InitContext(**{**full.__dict__, "poses": trusted, "rot_ok": None})
-        order = [j for j in self.heard_order if j in trusted]
+        full = self._context()
+        # anchors: FULL ones for everything, POSITION ones (seen by a trusted node, yaw
+        # ambiguous) only where their position alone is used (ranges, my detections of them)
+        ctx = full
+        order = [j for j in self.heard_order if j in full.poses]
         res = try_initialise(ctx, order, final=final >= 1) if order else None
         trust = TRUST_FULL
         if res is not None and not res.yaw_determined:
@@ -283,13 +307,17 @@ class Node:
         priors = [PosePrior(j, self.nb_states[j], self.cfg.prior_sigma_rot_rad, self.cfg.prior_sigma_t_m)
                   for j in g.prior_ids]
         res = solve(self._compiled, states, priors, self.cfg.lm)
+        old = self.pose
         self.pose = res.states[self.uav]
         ref = tuple(j for j in g.prior_ids if j not in self._guess_msgs)   # guesses move freely in a patch
         if ref and self.cfg.root not in g.fixed and self.cfg.pbm_gauge == "align":
             self.pose = _realign(self.pose, res.states, self.nb_states, ref)
+        if self.cfg.relax != 1.0 or self.cfg.momentum != 0.0:
+            self.pose, self._last_step = relax_step(old, self.pose, self.cfg.relax, self.cfg.momentum,
+                                                    self._last_step)
         prev, self.cost = self.cost, res.cost
         self.iteration += 1
-        if prev is not None and self.iteration >= self.cfg.min_rounds:
+        if prev is not None and self.iteration >= self.cfg.min_rounds and not self.cfg.global_stop:
             if abs(prev - res.cost) <= self.cfg.stop_rel_tol * max(res.cost, 1e-12):
                 self.stopped = True
         if self.iteration >= self.cfg.max_rounds:
@@ -301,7 +329,12 @@ class Node:
         """Compute if active; return the message to transmit in this node's slot."""
         t0 = self.cpu()
         msg: Message | None = None
-        if self.uav in phase.active:
+        if self.sync is not None and phase.kind not in SYNC_KINDS:
+            self.sync.on_phase(phase.kind)     # a sync cycle ends with the next other phase
+        if phase.kind in SYNC_KINDS:
+            if self.sync is not None:
+                msg = self.sync.begin(phase.kind, self.uav in phase.active)
+        elif self.uav in phase.active:
             if phase.kind == "lti":
                 if self.initialised and not self.init_sent:
                     msg = self.init_message()
@@ -325,6 +358,8 @@ class Node:
                 self._absorb_init(msg)
             elif isinstance(msg, StateRefresh) and msg.src in self.nb_states:
                 self.nb_states[msg.src] = msg.pose
+            elif isinstance(msg, (CoarseUp, CoarseDown)) and self.sync is not None:
+                self.sync.absorb(msg)
         if phase.kind in ("lti", "lti_force", "lti_guess"):
             self._try_init(final={"lti": 0, "lti_force": 1, "lti_guess": 2}[phase.kind])
         end_s = self.cpu() - t0
