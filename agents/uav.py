@@ -390,6 +390,7 @@ class UavAgent:
                          iteration=n.iteration, layer=n.layer, init_method=n.init_method, stop_reason=reason,
                          edges=edges, drops=dict(self.drops), ctrl_rx=dict(self.ctrl_rx), ctrl_tx=dict(self.ctrl_tx),
                          overflow=self.bus.overflow, stop=m.get("reason"),
+                         sync=n.sync.decisions if n.sync is not None else [],
                          peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)
 
     def close(self) -> None:

@@ -60,3 +60,18 @@ def test_swarm_equals_sim_full_quickstart(tmp_path):
     results = _run_all(tmp_path, [])
     for scheme in SCHEMES:
         _check(tmp_path, results, scheme)
+
+
+def test_swarm_equals_sim_coarse_variant(tmp_path):
+    """The two-level correction (cup / cdown radio messages, sync phases) runs the same in both."""
+    from uavrel.schemes.variants import variant_overrides
+    extra = REDUCED + [a for o in variant_overrides("coarse+polish") for a in ("--set", o)]
+    label = "ripple-coarse"
+    procs = {("sim", label): start(["sim", str(QUICKSTART), "--scheme", "ripple", "--out",
+                                    str(tmp_path / f"sim-{label}"), "-q", *extra]),
+             ("swarm", label): start(["swarm", "up", str(QUICKSTART), "--scheme", "ripple", "--out",
+                                      str(tmp_path / f"swarm-{label}"), "-q", *extra])}
+    results = {k: finish(p, 240) for k, p in procs.items()}
+    _check(tmp_path, results, label)
+    a = summary(tmp_path / f"sim-{label}")
+    assert a["packets"]["sync_total"] > 0 and a["sync"] == summary(tmp_path / f"swarm-{label}")["sync"]

@@ -96,6 +96,8 @@ def sim(
     set_: SetOpt = None,
     out: Annotated[Optional[Path], typer.Option(help="run directory (default: runs/<name>-<time>)")] = None,
     compare: Annotated[bool, typer.Option("--compare", help="run every scheme and model on the same measurements")] = False,
+    variants: Annotated[bool, typer.Option("--variants", help="with --compare: also the variants beyond the paper "
+                                                              "(coarse correction, global stop, polish, ...)")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress display")] = False,
 ) -> None:
     """Run the in-process reference executor (all nodes in one process, messages in memory)."""
@@ -103,7 +105,9 @@ def sim(
     from uavrel.experiment import Config, Experiment, compare_configs
 
     s = _load(scenario, seed, set_, scheme_overrides(scheme, model))
-    configs = compare_configs() if compare else [Config(s.estimation.scheme, s.estimation.model)]
+    if variants and not compare:
+        raise UserError("--variants needs --compare (a single variant: --set estimation.coarse=true ...)")
+    configs = compare_configs(variants) if compare else [Config(s.estimation.scheme, s.estimation.model)]
     name = f"{s.name}-compare" if compare else f"{s.name}-{configs[0].name}"
     run = _new_run_dir(out, name)
     results: dict[str, dict] = {}

@@ -71,7 +71,7 @@ def print_compare(results: dict[str, dict]) -> None:
     c = results.get("centralized")
     t = Table(title="schemes and models on identical measurements (RMSE over determined nodes)")
     for col in ("method", "tE (m)", "RE (deg)", "geo (deg)", "×cent t", "×cent R", "to cent t (m)", "rounds",
-                "virtual (ms)", "iter virt (ms)", "init pk/UAV", "iter pk/UAV", "iter B/UAV", "conv"):
+                "virtual (ms)", "iter virt (ms)", "init pk/UAV", "iter pk/UAV", "sync pk/UAV", "iter B/UAV", "conv"):
         t.add_column(col, justify="right" if col != "method" else "left")
     for name, s in results.items():
         rt = _ratio(s["rmse_t_m"], c["rmse_t_m"] if c else None)
@@ -80,5 +80,6 @@ def print_compare(results: dict[str, dict]) -> None:
         t.add_row(name, _f(s["rmse_t_m"]), _f(s["rmse_r_deg"]), _f(s["rmse_r_geodesic_deg"]), _f(rt, 2), _f(rr, 2),
                   _f(dc, 3), str(s["rounds"]), _f(s["virtual_time_ms"], 1), _f(s["iteration_virtual_time_ms"], 1),
                   _f(s["packets"]["init_per_uav_mean"], 2), _f(s["packets"]["iteration_per_uav_mean"], 2),
+                  _f(s["packets"].get("sync_per_uav_mean", 0.0), 2),
                   _f(s["bytes"]["iteration_per_uav_mean"], 0), "yes" if s["converged"] else "no")
     console.print(t)

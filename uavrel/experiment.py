@@ -20,6 +20,7 @@ from uavrel.observability import Observability, analyse
 from uavrel.rundir import write_inputs, write_summary, write_traces
 from uavrel.scenario import Scenario
 from uavrel.sensors.suite import SensorSuite
+from uavrel.schemes.variants import ALL_SCHEMES_VARIANTS, VARIANTS, with_variant
 from uavrel.sim import InProcessExecutor, RunRecord, centralized_problem
 from uavrel.summary import build_summary
 
@@ -42,8 +43,14 @@ class Config:
         return "-".join(x for x in (self.scheme, self.model, self.variant) if x)
 
 
-def compare_configs() -> list[Config]:
-    return [Config("centralized", "pbm")] + [Config(s, m) for s in SCHEMES[1:] for m in MODELS]
+def compare_configs(variants: bool = False) -> list[Config]:
+    """The paper's schemes and models; with ``variants`` also the variants of issue 5 (PBM):
+    every variant on RIPPLE, :data:`~uavrel.schemes.variants.ALL_SCHEMES_VARIANTS` on every scheme."""
+    out = [Config("centralized", "pbm")] + [Config(s, m) for s in SCHEMES[1:] for m in MODELS]
+    if variants:
+        out += [Config("ripple", "pbm", v) for v in VARIANTS]
+        out += [Config(s, "pbm", v) for v in ALL_SCHEMES_VARIANTS for s in SCHEMES[1:] if s != "ripple"]
+    return out
 
 
 class Experiment:
@@ -88,8 +95,8 @@ class Experiment:
             rec = central
         else:
             t0 = wall_time_s()
-            ex = InProcessExecutor(self.s, self.suite, scheme=cfg.scheme, model=cfg.model,
-                                   progress=self._cb(cfg.name))
+            ex = InProcessExecutor(with_variant(self.s, cfg.variant), self.suite, scheme=cfg.scheme,
+                                   model=cfg.model, progress=self._cb(cfg.name))
             rec = ex.run()
             rec.wall_s = wall_time_s() - t0
         return rec, self.summarise(cfg, rec, central.states)
@@ -105,11 +112,12 @@ class Experiment:
             truth=self.truth, determined=determined, edges=rec.edges, virtual_ms=rec.virtual_ms,
             lti_virtual_ms=rec.lti_virtual_ms, wall_s=rec.wall_s, observability=obs.to_dict(),
             layers=rec.layers, init_methods=rec.init_methods, stop_reasons=rec.stop_reasons,
-            centralized=None if cfg.scheme == "centralized" else central, executor=executor,
+            centralized=None if cfg.scheme == "centralized" else central, executor=executor, sync=rec.sync,
         )
 
     def write(self, run: Path, rec: RunRecord, summary: dict) -> None:
         ms, _ = self.suite.all_measurements(0)
-        write_inputs(run, self.s, [(0, 0.0, self.truth)], ms, self.suite.camera)
+        s = with_variant(self.s, summary.get("variant"))     # the scenario as this run resolved it
+        write_inputs(run, s, [(0, 0.0, self.truth)], ms, self.suite.camera)
         write_traces(run, rec.events)
         write_summary(run, summary)

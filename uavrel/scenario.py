@@ -137,6 +137,18 @@ class EstimationConfig(_Strict):
     local_lm_iterations: int = Field(10, ge=1)
     robust: Literal["none", "huber", "cauchy"] = Field(
         "huber", description="robust loss on every factor (LTI guesses and stray edges cannot drag the rest)")
+    # beyond the paper (issue 5, uavrel/schemes/variants.py); the defaults are the paper's schemes
+    coarse: bool = Field(False, description="two-level correction: once per round a global 6-DOF soft-mode step "
+                                            "(convergecast + broadcast over the BFS tree)")
+    stop: Literal["local", "global"] = Field(
+        "local", description="local: each node's own rule (paper); global: the root stops the run when the "
+                             "global cost stops improving (rides the same convergecast)")
+    global_stop_tol: float = Field(1e-4, gt=0.0, description="global rule: relative cost decrease per round")
+    global_stop_patience: int = Field(2, ge=1, description="global rule: rounds in a row below the tolerance")
+    relax: float = Field(1.0, gt=0.0, lt=2.0, description="over-relaxation of each node's local step (1: off)")
+    momentum: float = Field(0.0, ge=0.0, lt=1.0, description="heavy-ball weight of the previous local step (0: off)")
+    polish: bool = Field(False, description="PBM: finish each local step with an NBM solve of the own pose "
+                                            "(NBM's fixed point, the centralized optimum; no extra packets)")
 
 
 class TimeConfig(_Strict):

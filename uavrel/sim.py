@@ -47,6 +47,11 @@ def stop_reason(n: Node, max_rounds: int) -> str:
     return "running"
 
 
+def sync_cycles(s: Scenario) -> bool:
+    """Does the planner end each round with a convergecast + broadcast (schemes/sync.py)?"""
+    return s.estimation.scheme != "centralized" and (s.estimation.coarse or s.estimation.stop == "global")
+
+
 def node_config(s: Scenario) -> NodeConfig:
     """Node settings from the scenario (PBM priors: prior_sigma_scale x the sensor sigmas)."""
     e = s.estimation
@@ -56,6 +61,8 @@ def node_config(s: Scenario) -> NodeConfig:
         prior_sigma_t_m=s.sensors.uwb.sigma_m * e.prior_sigma_scale,
         lm=LMParams(max_iterations=e.local_lm_iterations, cost_rel_tol=1e-8, step_tol=1e-9),
         robust=None if e.robust == "none" else e.robust, pbm_gauge=e.pbm_gauge,
+        coarse=e.coarse, global_stop=e.stop == "global", global_stop_tol=e.global_stop_tol,
+        global_stop_patience=e.global_stop_patience, relax=e.relax, momentum=e.momentum, polish=e.polish,
         detection_range_m=s.sensors.detection.range_m if s.sensors.detection.enabled else 0.0,
         miss_penalty=-2.0 * math.log(max(s.sensors.detection.miss_rate, 1e-3)),
     )
@@ -89,6 +96,7 @@ class RunRecord:
     converged: bool = False
     stop_reasons: dict[int, str] = field(default_factory=dict)
     centralized: LMResult | None = None
+    sync: list[dict] = field(default_factory=list)      # the root's sync-cycle decisions
 
 
 class InProcessExecutor:
@@ -110,7 +118,7 @@ class InProcessExecutor:
         self.link = LinkModel(scenario.network, scenario.seed, {i: p.t for i, p in world.poses(period).items()})
         plan_scheme = "parallel" if self.scheme == "centralized" else self.scheme
         self.planner = Planner(plan_scheme, self.ids, self.comm, scenario.network, scenario.time.compute_scale,
-                               scenario.estimation.max_rounds)
+                               scenario.estimation.max_rounds, sync=sync_cycles(scenario))
         self.seq = {i: 0 for i in self.ids}
         self.record = RunRecord(self.scheme, self.model)
 
@@ -188,6 +196,8 @@ class InProcessExecutor:
         rec.edges = mean_edges(self.nodes)
         rec.stop_reasons = {i: stop_reason(n, self.s.estimation.max_rounds) for i, n in self.nodes.items()}
         rec.converged = all(r in CONVERGED_STOPS for r in rec.stop_reasons.values())
+        root = self.nodes.get(1)
+        rec.sync = list(root.sync.decisions) if root is not None and root.sync is not None else []
 
     def run(self) -> RunRecord:
         self.run_lti()

@@ -13,21 +13,26 @@ from collections.abc import Iterable, Mapping
 from uavrel.lie import Pose
 from uavrel.metrics import accuracy, distance_between
 
-PHASE_OF_TYPE = {"init": "init", "state": "iteration"}
+PHASE_OF_TYPE = {"init": "init", "state": "iteration", "cup": "iteration", "cdown": "iteration"}
+SYNC_TYPES = ("cup", "cdown")     # the once-per-round convergecast / broadcast (schemes/sync.py)
 
 
 def packet_counts(events: Iterable[dict], n_uavs: int) -> tuple[dict, dict]:
     """Radio packets and bytes sent, per phase of the algorithm (init vs iteration)."""
-    pk = {"init": 0, "iteration": 0}
-    by = {"init": 0, "iteration": 0}
+    pk = {"init": 0, "iteration": 0, "sync": 0}
+    by = {"init": 0, "iteration": 0, "sync": 0}
     for e in events:
         if e["ev"] == "sent" and e["type"] in PHASE_OF_TYPE:
             k = PHASE_OF_TYPE[e["type"]]
             pk[k] += 1
             by[k] += e["bytes"]
+            if e["type"] in SYNC_TYPES:      # part of the iteration phase, also given apart
+                pk["sync"] += 1
+                by["sync"] += e["bytes"]
     def out(d: dict) -> dict:
         return {"init_total": d["init"], "iteration_total": d["iteration"],
-                "init_per_uav_mean": d["init"] / n_uavs, "iteration_per_uav_mean": d["iteration"] / n_uavs}
+                "init_per_uav_mean": d["init"] / n_uavs, "iteration_per_uav_mean": d["iteration"] / n_uavs,
+                "sync_total": d["sync"], "sync_per_uav_mean": d["sync"] / n_uavs}
     return out(pk), out(by)
 
 
@@ -75,7 +80,8 @@ def build_summary(*, scheme: str, model: str, variant: str | None, n_uavs: int, 
                   truth: Mapping[int, Pose], determined: list[int], edges: Mapping[str, float],
                   virtual_ms: float, lti_virtual_ms: float, wall_s: float, observability: dict,
                   layers: Mapping[int, int], init_methods: Mapping[int, str], stop_reasons: Mapping[int, str],
-                  centralized: Mapping[int, Pose] | None = None, executor: str = "sim") -> dict:
+                  centralized: Mapping[int, Pose] | None = None, executor: str = "sim",
+                  sync: list[dict] | None = None) -> dict:
     """The summary dict written to summary.json."""
     est_ids = [i for i in states]
     acc_all = accuracy(states, truth, est_ids)
@@ -100,6 +106,11 @@ def build_summary(*, scheme: str, model: str, variant: str | None, n_uavs: int, 
         "stop_reasons": {str(k): v for k, v in sorted(stop_reasons.items())},
         "states": {str(k): v.to_dict() for k, v in sorted(states.items())},
     }
+    if sync:
+        # the root's decisions, one per sync cycle (schemes/sync.py): global cost, accept, stop
+        summary["sync"] = {"cycles": len(sync), "accepted": sum(1 for d in sync if d["accept"]),
+                           "final_cost": sync[-1]["cost"], "stopped_globally": bool(sync[-1]["stop"]),
+                           "decisions": sync}
     if centralized is not None:
         summary["distance_to_centralized"] = distance_between(states, centralized, determined).to_dict()
     return summary

@@ -288,6 +288,7 @@ def merge_traces(run_dir: Path, scenario: Scenario, wall_s: float) -> tuple[RunR
         if fin["init_method"]:
             rec.init_methods[i] = fin["init_method"]
         rec.stop_reasons[i] = fin["stop_reason"]
+        rec.sync = fin.get("sync") or rec.sync      # the root's sync-cycle decisions (schemes/sync.py)
         for k, v in fin["edges"].items():
             edges_sum[k] = edges_sum.get(k, 0.0) + v
         n_edges += 1

@@ -1,6 +1,6 @@
 """The radio envelope: one msgpack map per message, validated on decode.
 
-Envelope keys: ``v`` (version), ``type`` ("init" | "state"), ``src``, ``seq``, ``phase``,
+Envelope keys: ``v`` (version), ``type`` ("init" | "state" | "cup" | "cdown"), ``src``, ``seq``, ``phase``,
 ``slot``, ``tv_ns`` (virtual send time), ``tw_ns`` (wall send time), ``body``, and ``tag``
 (HMAC-SHA256 over the rest, when the run has a key). Both executors pass every radio
 message through :func:`encode` and :func:`decode`, so the receiver's copy of a state is
@@ -20,7 +20,7 @@ import numpy as np
 
 from uavrel.graph.measurements import Detection, Range
 from uavrel.lie import Pose, R_from_quat, quat_from_R
-from uavrel.schemes.messages import InitCmd, Message, StateRefresh
+from uavrel.schemes.messages import CoarseDown, CoarseUp, InitCmd, Message, StateRefresh
 from uavrel.vision.codec import decode_features, encode_features
 
 VERSION = 1
@@ -56,6 +56,14 @@ def _pose_in(v: object) -> Pose:
 def _body(msg: Message) -> dict:
     if isinstance(msg, StateRefresh):
         return {"it": msg.iteration, "x": _pose_out(msg.pose)}
+    if isinstance(msg, CoarseUp):
+        b = {"c": msg.cycle, "p": msg.parent, "n": msg.n, "a": [float(x) for x in msg.at_x]}
+        if msg.at_cand is not None:
+            b.update(m=msg.n_cand, b=[float(x) for x in msg.at_cand])
+        return b
+    if isinstance(msg, CoarseDown):
+        return {"c": msg.cycle, "A": bool(msg.accept), "S": bool(msg.stop),
+                "x": None if msg.xi is None else [float(x) for x in msg.xi]}
     return {
         "x": _pose_out(msg.pose), "L": msg.layer,
         "d": [[r.i, r.j, r.d_m, r.sigma_m] for r in msg.ranges],
@@ -82,9 +90,36 @@ def _num(x: object) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
 
+def _floats(v: object, lengths: tuple[int, ...], what: str) -> tuple[float, ...]:
+    if not isinstance(v, list) or len(v) not in lengths or not all(_num(x) for x in v):
+        raise CodecError(f"bad {what}")
+    return tuple(float(x) for x in v)
+
+
+def _count(v: object, what: str) -> int:
+    if not isinstance(v, int) or isinstance(v, bool) or v < 0:
+        raise CodecError(f"bad {what}")
+    return v
+
+
+def _decode_coarse(kind: str, src: int, b: dict) -> Message:
+    cycle = _count(b.get("c"), "cycle")
+    if kind == "cup":
+        at_cand = _floats(b["b"], (1, 28), "coarse sums") if b.get("b") is not None else None
+        return CoarseUp(src, cycle, _count(b.get("p"), "parent"), _count(b.get("n"), "count"),
+                        _floats(b.get("a"), (1, 28), "coarse sums"),
+                        _count(b.get("m", 0), "count"), at_cand)
+    if not isinstance(b.get("A"), bool) or not isinstance(b.get("S"), bool):
+        raise CodecError("bad coarse decision")
+    xi = _floats(b["x"], (6,), "coarse step") if b.get("x") is not None else None
+    return CoarseDown(src, cycle, b["A"], xi, b["S"])
+
+
 def _decode_body(kind: str, src: int, b: object) -> Message:
     if not isinstance(b, dict):
         raise CodecError("body is not a map")
+    if kind in ("cup", "cdown"):
+        return _decode_coarse(kind, src, b)
     if kind == "state":
         it = b.get("it")
         if not isinstance(it, int):

@@ -9,6 +9,7 @@ read the same.
 
     uavrel/<run>/radio/<src>/init        Init_cmd             (radio plane)
     uavrel/<run>/radio/<src>/state       StateRefresh_cmd     (radio plane)
+    uavrel/<run>/radio/<src>/cup|cdown   coarse convergecast / broadcast (radio plane)
     uavrel/<run>/ctrl/sched/cmd          phase / grant / close / stop (scheduler -> all)
     uavrel/<run>/ctrl/sched/register     queryable: register, ready (uav -> scheduler)
     uavrel/<run>/ctrl/uav/<id>/begun     "computed, will / will not transmit"
@@ -22,7 +23,7 @@ import re
 from dataclasses import dataclass
 
 ROOT = "uavrel"
-RADIO_KINDS = ("init", "state")
+RADIO_KINDS = ("init", "state", "cup", "cdown")   # cup / cdown: two-level correction (schemes/sync.py)
 _RUN_RE = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
 
 

@@ -45,4 +45,36 @@ class StateRefresh:
     kind = "state"
 
 
-Message = InitCmd | StateRefresh
+@dataclass(frozen=True)
+class CoarseUp:
+    """Convergecast of the two-level correction (:mod:`uavrel.schemes.sync`): the sender's
+    subtree sums, addressed to its parent in the BFS tree (every neighbour hears it; only the
+    parent adds it). ``at_x`` / ``at_cand``: packed (cost[, g, H]) at the current states and at
+    the states moved by the pending candidate step; ``n`` / ``n_cand``: UAVs summed in each."""
+
+    src: int
+    cycle: int
+    parent: int
+    n: int
+    at_x: tuple[float, ...]
+    n_cand: int = 0
+    at_cand: tuple[float, ...] | None = None
+
+    kind = "cup"
+
+
+@dataclass(frozen=True)
+class CoarseDown:
+    """Broadcast of the root's decision down the BFS tree: accept the pending candidate,
+    the next candidate step ``xi`` (6 numbers, rad; None without the coarse step), stop."""
+
+    src: int
+    cycle: int
+    accept: bool
+    xi: tuple[float, ...] | None
+    stop: bool
+
+    kind = "cdown"
+
+
+Message = InitCmd | StateRefresh | CoarseUp | CoarseDown

@@ -91,6 +91,7 @@ class NodeConfig:
     global_stop_patience: int = 2     # ... below the tolerance this many rounds in a row
     relax: float = 1.0                # over-relaxation of the local step (1: the paper's step)
     momentum: float = 0.0             # heavy-ball weight of the previous local step (0: off)
+    polish: bool = False              # PBM: finish each step with an NBM solve of the own pose (see iterate)
 
     @property
     def sync(self) -> bool:
@@ -133,6 +134,7 @@ class Node:
         self._last_compute_s = 0.0
         self._sent_bytes = 0
         self._last_step: np.ndarray | None = None     # momentum: previous local step (tangent)
+        self._polish_cp = None
         self.sync: SyncNode | None = None
         if cfg.sync:
             self.sync = SyncNode(self, cfg.coarse, CoarseController(
@@ -312,6 +314,8 @@ class Node:
         ref = tuple(j for j in g.prior_ids if j not in self._guess_msgs)   # guesses move freely in a patch
         if ref and self.cfg.root not in g.fixed and self.cfg.pbm_gauge == "align":
             self.pose = _realign(self.pose, res.states, self.nb_states, ref)
+        if self.cfg.polish and self.cfg.model == "pbm":
+            self.pose = self._polish(self.pose)
         if self.cfg.relax != 1.0 or self.cfg.momentum != 0.0:
             self.pose, self._last_step = relax_step(old, self.pose, self.cfg.relax, self.cfg.momentum,
                                                     self._last_step)
@@ -323,6 +327,23 @@ class Node:
         if self.iteration >= self.cfg.max_rounds:
             self.stopped = True
         return StateRefresh(self.uav, self.iteration, self.pose)
+
+    def _polish(self, pose: Pose) -> Pose:
+        """NBM solve of this UAV alone against its neighbours' broadcast states, from ``pose``.
+
+        PBM's fixed point is not the centralized optimum (DESIGN.md); NBM's is (a block-coordinate
+        minimiser of the global cost). Finishing every PBM step with an NBM solve keeps PBM's
+        faster transient and NBM's fixed point, at no extra communication.
+        """
+        g = self.graph
+        if self._polish_cp is None:
+            nb = set(g.neighbours) | ({self.cfg.root} if self.cfg.root in g.fixed else set())
+            ms = self.known.touching(self.uav, nb)
+            self._polish_cp = compile_problem(Problem(free=(self.uav,), fixed=frozenset(nb), measurements=ms,
+                                                      camera=self.camera, robust=self.cfg.robust))
+        states = {j: self.nb_states.get(j, Pose.identity()) for j in self._polish_cp.ids[1:]}
+        states[self.uav] = pose
+        return solve(self._polish_cp, states, (), self.cfg.lm).states[self.uav]
 
     # ---------------------------------------------------------------- phases
     def begin_phase(self, phase: Phase) -> Message | None:

@@ -11,6 +11,12 @@ runs it too, which is what makes the two executors agree.
   sequential -- one node at a time, by id; parallel -- every node;
   RIPPLE -- phase k activates the layers L <= k with L = k (mod 2): {1}, {2}, {1,3}, ...
   Stopped nodes are skipped; the run ends when every initialised node has stopped.
+* Sync cycles (``sync=True``: the two-level correction and/or the global stopping rule,
+  :mod:`uavrel.schemes.sync`): after every round (parallel: each phase; RIPPLE: each pair of
+  phases; sequential: each pass over the running nodes) a ``coarse_up`` phase per layer,
+  deepest first (that layer's initialised UAVs send to their parents), then a ``coarse_down``
+  phase per layer from 1 to D-1 (that layer's UAVs with a deeper radio neighbour re-broadcast
+  the root's decision).
 * Virtual time of a phase = the slowest active node's compute + n_slots x slot length
   (air time of the largest message + guard) + one latency + the slowest receiver's processing.
 """
@@ -23,6 +29,7 @@ from uavrel.net.link import air_time_ms
 from uavrel.net.tdma import assign_slots
 from uavrel.scenario import NetworkConfig
 from uavrel.schemes.node import Phase, PhaseReport
+from uavrel.schemes.sync import SYNC_DOWN, SYNC_UP
 
 
 def ripple_layers(k: int, max_layer: int) -> set[int]:
@@ -36,7 +43,7 @@ class Planner:
     SCHEMES = ("sequential", "parallel", "ripple")
 
     def __init__(self, scheme: str, ids: list[int], comm: Mapping[int, set[int]], net: NetworkConfig,
-                 compute_scale: float = 1.0, max_rounds: int = 60) -> None:
+                 compute_scale: float = 1.0, max_rounds: int = 60, sync: bool = False) -> None:
         if scheme not in self.SCHEMES:
             raise ValueError(f"unknown scheme {scheme!r}; expected one of {', '.join(self.SCHEMES)}")
         self.scheme = scheme
@@ -55,6 +62,10 @@ class Planner:
         self.lti_virtual_ms = 0.0
         self.dead: set[int] = set()
         self.phases: list[dict] = []
+        self.sync = sync
+        self._sync_queue: list[tuple[str, list[int]]] = []
+        self._round_done = False
+        self.sync_cycles = 0
 
     # --------------------------------------------------------------- status
     def _alive(self) -> list[int]:
@@ -99,19 +110,47 @@ class Planner:
             running = self.running()
             if not running or self.iter_phase >= limit * (len(self.ids) if self.scheme == "sequential" else 1):
                 return None
+            if self._sync_queue:
+                kind, active = self._sync_queue.pop(0)
+                return self._make(kind, active)
+            if self._round_done:
+                self._round_done = False
+                self._sync_queue = self._sync_cycle()
+                if self._sync_queue:
+                    self.sync_cycles += 1
+                    continue
             self.iter_phase += 1
             if self.scheme == "parallel":
                 active = running
+                boundary = True
             elif self.scheme == "sequential":
                 later = [i for i in running if i > self.seq_last]
                 active = [later[0] if later else running[0]]
                 self.seq_last = active[0]
+                boundary = active[0] == running[-1]
             else:
                 layers = self.layers()
                 on = ripple_layers(self.iter_phase, max(layers.values(), default=1))
                 active = [i for i in running if layers.get(i) in on]
+                boundary = self.iter_phase % 2 == 0
             if active:
+                self._round_done = self._round_done or (self.sync and boundary)
                 return self._make("iterate", active)
+
+    def _sync_cycle(self) -> list[tuple[str, list[int]]]:
+        """The phases of one convergecast + broadcast over the BFS tree (see the module doc)."""
+        tree = {i: r.layer for i, r in self.reports.items()
+                if i not in self.dead and r.initialised and r.layer is not None}
+        depth = max(tree.values(), default=1)
+        if depth < 2:
+            return []
+        out: list[tuple[str, list[int]]] = []
+        for L in range(depth, 1, -1):
+            out.append((SYNC_UP, sorted(i for i, l in tree.items() if l == L)))
+        for L in range(1, depth):
+            out.append((SYNC_DOWN, sorted(i for i, l in tree.items() if l == L
+                                          and any(tree.get(j, 0) > L for j in self.comm.get(i, ())))))
+        return [(k, a) for k, a in out if a]
 
     def _make(self, kind: str, active: list[int]) -> Phase:
         self.phase_index += 1

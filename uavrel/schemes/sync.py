@@ -1,0 +1,180 @@
+"""One UAV's side of the once-per-round convergecast and broadcast over LTI's BFS tree.
+
+The planner (:mod:`uavrel.schemes.schedule`) ends each round with a *sync cycle*:
+
+* ``coarse_up`` phases, deepest layer first (D, D-1, ..., 2): every initialised UAV of that
+  layer sends one :class:`CoarseUp` with its subtree's sums, addressed to its parent -- the
+  lowest-id UAV whose Init_cmd said layer ``L - 1`` (the tree LTI built; no extra traffic to
+  learn it). UAVs that do not iterate (LTI's guesses and yaw-ambiguous UAVs) relay with zero
+  contribution, so every subtree reaches the root;
+* ``coarse_down`` phases, layer 1 first: the root decides (:class:`CoarseController`) and
+  broadcasts :class:`CoarseDown`; every UAV of the next layers re-broadcasts the first copy it
+  heard (any upper neighbour's copy is the same decision, which also covers a lost packet).
+
+So a UAV sends at most two packets per cycle (one up, one down). What travels up is either
+the global cost alone (global stopping rule) or the cost with the coarse normal equations
+(1 + 6 + 21 numbers), at the current states and, when a candidate step is pending, at the
+states moved by it (:mod:`uavrel.schemes.coarse`). Every UAV applies an accepted step to its
+own pose *and* to its cached copies of its iterating neighbours, so no state needs resending.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from uavrel.graph.measurements import MeasurementSet
+from uavrel.graph.problem import CompiledProblem, Problem, compile_problem
+from uavrel.lie import Pose
+from uavrel.schemes.coarse import CoarseController, CoarseSums, Decision, apply_coarse, coarse_system, shifted
+from uavrel.schemes.messages import TRUST_FULL, CoarseDown, CoarseUp
+
+SYNC_UP = "coarse_up"
+SYNC_DOWN = "coarse_down"
+SYNC_KINDS = (SYNC_UP, SYNC_DOWN)
+
+
+class SyncNode:
+    """Per-UAV state of the sync cycles (``node`` is the owning :class:`~uavrel.schemes.node.Node`)."""
+
+    def __init__(self, node, coarse: bool, controller: CoarseController | None = None) -> None:
+        self.node = node
+        self.coarse = coarse
+        self.cycle = 0
+        self._in_cycle = False
+        self.acc: CoarseSums | None = None
+        self.down: CoarseDown | None = None
+        self.cand: np.ndarray | None = None        # the step broadcast last cycle, pending its test
+        self.ctrl = (controller or CoarseController(coarse=coarse)) if node.is_root else None
+        self.decisions: list[dict] = []            # root only: one record per cycle
+        self._cp: CompiledProblem | None = None
+        self._built = False
+
+    # ---------------------------------------------------------------- who is who
+    @property
+    def mover(self) -> bool:
+        """This UAV iterates, so the coarse step moves it (the root and LTI's unsure ones do not)."""
+        n = self.node
+        return n.initialised and not n.is_root and n.trust == TRUST_FULL
+
+    def _movers_heard(self) -> set[int]:
+        n = self.node
+        return {j for j in n.heard if j not in n.rot_untrusted and j != n.cfg.root}
+
+    def parent(self) -> int | None:
+        """Lowest-id UAV whose Init_cmd announced the layer above this one."""
+        n = self.node
+        if n.layer is None or n.is_root:
+            return None
+        ups = [j for j, m in {**n._guess_msgs, **n.heard}.items() if m.layer == n.layer - 1]
+        return min(ups) if ups else None
+
+    def _owned(self) -> CompiledProblem | None:
+        """The edges this UAV owns: to iterating neighbours (and the root) with a lower id."""
+        if self._built:
+            return self._cp
+        self._built = True
+        n = self.node
+        n._finalise_graph()
+        if not self.mover:
+            return None
+        lower = {j for j in self._movers_heard() if j < n.uav}
+        root = n.cfg.root
+        if root in n.heard:
+            lower.add(root)
+        ms = n.known.touching(n.uav, lower)
+        if not (ms.ranges or ms.detections or ms.common_views):
+            return None
+        ends = {e.i for e in ms.ranges + ms.detections + ms.common_views} | {
+            e.j for e in ms.ranges + ms.detections + ms.common_views}
+        free = (n.uav,) + tuple(sorted(ends - {n.uav, root}))
+        self._cp = compile_problem(Problem(free=free, fixed=frozenset(ends & {root}),
+                                           measurements=MeasurementSet(ms.ranges, ms.detections, ms.common_views),
+                                           camera=n.camera, robust=n.cfg.robust))
+        return self._cp
+
+    def own_sums(self) -> CoarseSums:
+        """This UAV's contribution at its current states (and at the candidate, if pending)."""
+        width = 28 if self.coarse else 1
+        if not self.mover:
+            return CoarseSums(0, np.zeros(width))
+        cp = self._owned()
+        cand = self.cand
+        if cp is None:
+            return CoarseSums(1, np.zeros(width), 1 if cand is not None else 0,
+                              np.zeros(width) if cand is not None else None)
+        n = self.node
+        states = {j: (Pose.identity() if j == n.cfg.root else n.nb_states[j]) for j in cp.ids if j != n.uav}
+        states[n.uav] = n.pose
+        a = coarse_system(cp, states, self.coarse)
+        if cand is None:
+            return CoarseSums(1, a)
+        b = coarse_system(cp, shifted(states, cp.ids[: cp.n_free], cand), self.coarse)
+        return CoarseSums(1, a, 1, b)
+
+    # --------------------------------------------------------------- the phases
+    def on_phase(self, kind: str) -> None:
+        """Every UAV sees every phase: a cycle starts with its first ``coarse_up`` phase."""
+        if kind == SYNC_UP and not self._in_cycle:
+            self._in_cycle = True
+            self.cycle += 1
+            self.acc = CoarseSums(0, np.zeros(28 if self.coarse else 1))
+            self.down = None
+        elif kind not in SYNC_KINDS:
+            self._in_cycle = False
+
+    def begin(self, kind: str, active: bool):
+        """The message to send in this sync phase (or None)."""
+        self.on_phase(kind)
+        if not active:
+            return None
+        n = self.node
+        if kind == SYNC_UP:
+            p = self.parent()
+            if p is None or self.acc is None:
+                return None
+            s = self.own_sums()
+            s.add(self.acc)
+            return CoarseUp(n.uav, self.cycle, p, s.n, tuple(s.at_x), s.n_cand,
+                            None if s.at_cand is None else tuple(s.at_cand))
+        if n.is_root and self.down is None and self.acc is not None:
+            d = self.ctrl.decide(self.acc)
+            self.decisions.append({"cycle": self.cycle, "cost": d.cost, "accept": d.accept, "stop": d.stop,
+                                   "n": self.acc.n, "step_rad": 0.0 if d.xi is None else float(np.abs(d.xi).max())})
+            self.down = CoarseDown(n.uav, self.cycle, d.accept, None if d.xi is None else tuple(d.xi), d.stop)
+            self._apply(self.down)
+        if self.down is None:
+            return None
+        m = self.down
+        return CoarseDown(n.uav, m.cycle, m.accept, m.xi, m.stop)
+
+    def absorb(self, msg) -> None:
+        n = self.node
+        if isinstance(msg, CoarseUp):
+            if msg.cycle == self.cycle and msg.parent == n.uav and self.acc is not None:
+                self.acc.add(CoarseSums(msg.n, np.array(msg.at_x), msg.n_cand,
+                                        None if msg.at_cand is None else np.array(msg.at_cand)))
+        elif isinstance(msg, CoarseDown):
+            if msg.cycle == self.cycle and self.down is None and not n.is_root:
+                self.down = msg
+                self._apply(msg)
+
+    def _apply(self, d: CoarseDown) -> None:
+        n = self.node
+        if d.accept and self.cand is not None:
+            if self.mover:
+                n.pose = apply_coarse(n.pose, self.cand)
+            for j in self._movers_heard():
+                n.nb_states[j] = apply_coarse(n.nb_states[j], self.cand)
+        self.cand = None if d.xi is None else np.array(d.xi)
+        if d.stop:
+            n.stopped = True
+
+
+def reference_decision(cp: CompiledProblem, states: dict[int, Pose], cand: np.ndarray | None,
+                       ctrl: CoarseController, coarse: bool = True) -> Decision:
+    """The root's decision computed in memory from one global problem (tests compare with it)."""
+    a = coarse_system(cp, states, coarse)
+    s = CoarseSums(1, a)
+    if cand is not None:
+        s = CoarseSums(1, a, 1, coarse_system(cp, shifted(states, cp.ids[: cp.n_free], cand), coarse))
+    return ctrl.decide(s)

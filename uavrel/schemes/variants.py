@@ -1,0 +1,71 @@
+"""Named variants of the iteration schemes beyond the paper (issue 5), and the local-step maths.
+
+A variant is a set of ``estimation`` fields applied on top of a scenario, so a variant run is
+an ordinary run of that scenario (both executors, same measurements) and the CLI can compare
+them side by side (``uavrel sim SCENARIO --compare --variants``). The run directory of a
+variant is ``<scheme>-<model>-<variant>`` (DESIGN.md "Run directory").
+
+* ``coarse``  -- the two-level correction once per round plus the global stopping rule
+  (:mod:`uavrel.schemes.coarse`, :mod:`uavrel.schemes.sync`);
+* ``gstop``   -- the global stopping rule alone (same convergecast, the cost only);
+* ``polish`` -- PBM with every local step finished by an NBM solve of the own pose (NBM's fixed
+  point, the centralized optimum; no extra packets), alone and on top of ``coarse``;
+* ``relax``, ``momentum`` -- over-relaxation / heavy-ball of each UAV's own local step, alone
+  (paper's per-node stop) and on top of ``coarse``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from uavrel.lie import Pose, so3_exp, so3_log
+
+RELAX = 1.5          # over-relaxation factor measured (tools/bench_coarse.py)
+MOMENTUM = 0.5       # heavy-ball weight measured
+
+GSTOP = {"stop": "global", "global_stop_tol": 1e-3}    # tolerance measured in tools/bench_coarse.py
+
+VARIANTS: dict[str, dict] = {
+    "coarse": {"coarse": True, **GSTOP},
+    "gstop": dict(GSTOP),
+    "polish": {"polish": True},
+    "coarse+polish": {"coarse": True, **GSTOP, "polish": True},
+    "relax": {"relax": RELAX},
+    "momentum": {"momentum": MOMENTUM},
+    "coarse+relax": {"coarse": True, **GSTOP, "relax": RELAX},
+    "coarse+momentum": {"coarse": True, **GSTOP, "momentum": MOMENTUM},
+}
+
+#: The variants ``--compare --variants`` runs on every iteration scheme (the rest on RIPPLE only).
+ALL_SCHEMES_VARIANTS = ("coarse+polish",)
+
+
+def variant_overrides(name: str) -> list[str]:
+    """The variant as ``--set`` style overrides (estimation.KEY=VALUE)."""
+    if name not in VARIANTS:
+        raise ValueError(f"unknown variant {name!r}; expected one of {', '.join(VARIANTS)}")
+    return [f"estimation.{k}={str(v).lower() if isinstance(v, bool) else v}" for k, v in VARIANTS[name].items()]
+
+
+def with_variant(scenario, name: str | None):
+    """A copy of ``scenario`` (a :class:`~uavrel.scenario.Scenario`) with the variant applied."""
+    if not name:
+        return scenario
+    if name not in VARIANTS:
+        raise ValueError(f"unknown variant {name!r}; expected one of {', '.join(VARIANTS)}")
+    est = scenario.estimation.model_copy(update=VARIANTS[name])
+    return scenario.model_copy(update={"estimation": type(scenario.estimation).model_validate(est.model_dump())})
+
+
+def relax_step(old: Pose, new: Pose, relax: float, momentum: float,
+               last: np.ndarray | None) -> tuple[Pose, np.ndarray]:
+    """Over-relaxed / heavy-ball local step: ``old (+) (relax * (new (-) old) + momentum * last)``.
+
+    The step is in ``old``'s tangent (right perturbation of R, additive t); returns the pose and
+    the step taken (the next call's ``last``).
+    """
+    d = np.concatenate([so3_log(old.R.T @ new.R), new.t - old.t])
+    step = relax * d
+    if momentum and last is not None:
+        step = step + momentum * last
+    return Pose(old.R @ so3_exp(step[:3]), old.t + step[3:]), step
