@@ -99,6 +99,8 @@ def sim(
     variants: Annotated[bool, typer.Option("--variants", help="with --compare: also the variants beyond the paper "
                                                               "(coarse correction, global stop, polish, ...)")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress display")] = False,
+    save_images: Annotated[bool, typer.Option("--save-images", help="rendered front end: each UAV's image and the "
+                                                                   "inlier matches of each common-view edge into RUN_DIR/report/")] = False,
 ) -> None:
     """Run the in-process reference executor (all nodes in one process, messages in memory)."""
     from uavrel.cli_output import print_compare, print_summary, progress_display
@@ -123,6 +125,10 @@ def sim(
         print_compare(results)
     else:
         print_summary(results[configs[0].name])
+    if save_images:
+        from uavrel.inspect_images import save_images as _save_images
+
+        typer.echo(_save_images(s, run, exp.suite).note)
     typer.echo(f"run directory: {run}")
     if not compare and not results[configs[0].name]["converged"]:
         typer.echo("did not converge: some nodes hit the round limit (estimation.max_rounds)", err=True)

@@ -1,0 +1,30 @@
+# Section VI-A of the 2023 paper with 100 UAVs and the rendered front end: every UAV renders
+# its own 960x540 view of the procedural scene and runs ORB on it (N_c = 1000), so a
+# common-view edge exists only where two real images match and verify.
+# Formation and camera differ from paper-100.yaml (synthetic landmarks, random headings)
+# because ORB does not match across large viewpoint changes: the swarm flies a common
+# heading (+-30 deg) at 90-110 m, and the camera is wider (fx 260, 123 deg horizontal)
+# and pitched 25 deg down, so neighbours see the same ground and the UAVs ahead of them.
+# The box is that of paper-100.yaml (about 4 UWB neighbours). Table I sparsity; check with
+#   python tools/calibrate_edges.py scenarios/rendered-paper-100.yaml
+name: rendered-paper-100
+description: 100 UAVs, paper section VI-A sensors, rendered images + ORB, Table I sparsity.
+seed: 1
+n_uavs: 100
+formation:
+  kind: random_box
+  box_m: [810, 810]
+  altitude_m: [90, 110]
+  min_separation_m: 20
+  heading_spread_deg: 30
+  tilt_spread_deg: 2
+sensors:
+  uwb: {range_m: 100, sigma_m: 0.1}
+  camera: {width: 960, height: 540, fx: 260, fy: 260, pitch_down_deg: 25, rate_hz: 10}
+  detection: {range_m: 100, sigma_px: 2.0, miss_rate: 0.05}
+  common_view:
+    front_end: rendered
+    n_features: 1000
+    min_matches: 15
+network: {comm_range_m: 100, loss: 0.0, latency_ms: 1.0, bitrate_bps: 2.0e6}
+estimation: {scheme: ripple, model: pbm, max_rounds: 60, stop_rel_tol: 1.0e-3}
