@@ -113,7 +113,7 @@ def tracking_cmd(
     settings: Annotated[str, typer.Option(help="R:sigma pairs.")] = "55:1,55:5,45:1,45:5",
     slots: Annotated[int, typer.Option(help="Time slots of 1 s per run.")] = 100,
     uavs: Annotated[int, typer.Option(help="UAVs.")] = 30,
-    methods: Annotated[str, typer.Option(help="Methods to run (wcs = per-slot WCS, optional).")] = "wckf,arap,ekf,sdp,iekf",
+    methods: Annotated[str, typer.Option(help="Methods to run (wcs = per-slot WCS, iekf = 3-pass IEKF, optional).")] = "wckf,arap,ekf,sdp",
     seed: SeedOpt = 2018,
 ) -> None:
     """Tables III-IV: 30 UAVs moving randomly (0-20 m/s) in a 100 m cube, 100 slots."""

@@ -163,8 +163,9 @@ class TrackingSettings:
     runs: int = 5
     motion: MotionConfig = field(default_factory=MotionConfig)
     seed: int = 2018
-    sigma_a_mps2: float = 5.0       # filter process noise (the motion's random accel. + wall steering)
-    methods: tuple[str, ...] = ("wckf", "arap", "ekf", "sdp", "iekf")
+    sigma_a_mps2: float = 4.0       # filter process noise: the generator's measured per-axis RMS
+                                    # acceleration (3.75 m/s^2, random accel. + wall steering)
+    methods: tuple[str, ...] = ("wckf", "arap", "ekf", "sdp")
 
 
 def tracking_trial(s: TrackingSettings, R: float, sigma: float, run: int, cfgs: MethodConfigs,

@@ -12,6 +12,13 @@ the velocity random-walk (white acceleration, sigma_a per axis) with the speed c
 a face an inward acceleration grows linearly up to ``wall_accel_mps2`` (a hard reflection
 remains only as a last resort), and pairs closer than ``min_sep_m`` are pushed apart, so the
 network spreads out and becomes sparser over the first slots, as in the paper's Fig. 9.
+
+Defaults (sigma_a = 1 m/s^2, walls 8 m/s^2 over the last 25 m) follow Definition 1: constant
+velocity plus acceleration noise. The earlier defaults (3 m/s^2, 12 m/s^2 over 20 m) made
+the motion erratic: per-axis RMS acceleration 5.6 m/s^2 and a constant-velocity
+prediction from the true past positions off by 7.8 m per slot (5 runs). With these
+defaults: 3.75 m/s^2 RMS (mostly the wall turns a 20 m/s UAV needs in a 100 m cube) and
+4.5 m, at a mean speed of 12.4 m/s (was 15.4).
 """
 
 from __future__ import annotations
@@ -41,10 +48,10 @@ class MotionConfig:
     slots: int = 100
     dt_s: float = 1.0
     max_speed_mps: float = 20.0
-    sigma_a_mps2: float = 3.0      # white acceleration per axis
+    sigma_a_mps2: float = 1.0      # white acceleration per axis (Definition 1's motion noise)
     min_sep_m: float = 2.0
-    wall_margin_m: float = 20.0
-    wall_accel_mps2: float = 12.0
+    wall_margin_m: float = 25.0
+    wall_accel_mps2: float = 8.0
 
 
 def random_motion(cfg: MotionConfig, rng: np.random.Generator) -> np.ndarray:

@@ -35,6 +35,7 @@ from uavrel.formation.rangegraph import RangeGraph
 class StitchConfig:
     max_iter: int = 40            # ARAP reference default
     rel_tol: float = 1e-6         # stop when ||P_new - P_old||_F <= rel_tol * ||P||_F
+    energy_tol: float = 0.0       # or when the ALS energy drops by <= energy_tol * F (0 = off)
     init: str = "aaap"            # "aaap" | "mdsmap"
 
 
@@ -160,6 +161,7 @@ def stitch(n: int, components: list[Component], cfg: StitchConfig = StitchConfig
     factor = sla.cho_factor(L)
     it = 0
     R = _rotations(P, t, K)
+    F_old = _energy(P, R, t)[0] if cfg.energy_tol > 0 else 0.0
     for it in range(1, cfg.max_iter + 1):
         Pn = sla.cho_solve(factor, _global_rhs(n, R, t))
         step = np.linalg.norm(Pn - P)
@@ -167,5 +169,10 @@ def stitch(n: int, components: list[Component], cfg: StitchConfig = StitchConfig
         R = _rotations(P, t, K)
         if step <= cfg.rel_tol * max(np.linalg.norm(P - P.mean(axis=0)), 1e-12):
             break
+        if cfg.energy_tol > 0:                     # ALS never increases F: a plateau is convergence
+            F_new = _energy(P, R, t)[0]
+            if F_old - F_new <= cfg.energy_tol * max(F_old, 1e-12):
+                break
+            F_old = F_new
     F, r2 = _energy(P, R, t)
     return StitchResult(P, R, it, F, r2)
