@@ -56,6 +56,22 @@ def _edge_count_bits(adj_bits: list[int], nodes_bits: int) -> int:
     return total // 2
 
 
+def _union_edge_count(adj_bits: list[int], a: int, ea: int, b: int, eb: int) -> int:
+    """Edges induced on a | b from the cached counts ea, eb: the edges inside the larger
+    side plus those touching the (small) difference D, so the cost is O(|D|), not O(|a|+|b|):
+    e(a | b) = e(b) + sum_{v in D} |N(v) & (a | b)| - e(D), with D = a - b (or the mirror)."""
+    da, db = a & ~b, b & ~a
+    if db.bit_count() < da.bit_count():
+        a, b, ea, eb, da = b, a, eb, ea, db
+    u = a | b
+    total, rest = 0, da
+    while rest:
+        low = rest & -rest
+        total += (adj_bits[low.bit_length() - 1] & u).bit_count()
+        rest ^= low
+    return eb + total - _edge_count_bits(adj_bits, da)
+
+
 def merge_components(graph: RangeGraph, components: list[frozenset[int]],
                      min_shared: int = 4) -> list[frozenset[int]]:
     """Algorithm 2 (greedy LMCC merging); returns the merged vertex sets, largest first."""
@@ -63,7 +79,8 @@ def merge_components(graph: RangeGraph, components: list[frozenset[int]],
     adj_bits = [_bits(a) for a in adj]
     comps: dict[int, frozenset[int]] = dict(enumerate(components))
     cbits = {c: _bits(s) for c, s in comps.items()}
-    ratio = {c: redundant_ratio(len(s), _edge_count_bits(adj_bits, cbits[c])) for c, s in comps.items()}
+    ecount = {c: _edge_count_bits(adj_bits, cbits[c]) for c in comps}
+    ratio = {c: redundant_ratio(len(s), ecount[c]) for c, s in comps.items()}
     members: dict[int, set[int]] = {}
     for c, s in comps.items():
         for v in s:
@@ -80,7 +97,8 @@ def merge_components(graph: RangeGraph, components: list[frozenset[int]],
         for o, cnt in shared.items():
             if cnt >= min_shared:
                 ub = cbits[c] | cbits[o]
-                r_union = redundant_ratio(ub.bit_count(), _edge_count_bits(adj_bits, ub))
+                e_union = _union_edge_count(adj_bits, cbits[c], ecount[c], cbits[o], ecount[o])
+                r_union = redundant_ratio(ub.bit_count(), e_union)
                 if r_union > max(ratio[c], ratio[o]):
                     heapq.heappush(heap, (-r_union, min(c, o), max(c, o)))
 
@@ -95,7 +113,8 @@ def merge_components(graph: RangeGraph, components: list[frozenset[int]],
             members[v].discard(a); members[v].discard(b); members[v].add(next_id)
         comps[next_id] = union
         cbits[next_id] = cbits.pop(a) | cbits.pop(b)
-        ratio[next_id] = redundant_ratio(len(union), _edge_count_bits(adj_bits, cbits[next_id]))
+        ecount[next_id] = _edge_count_bits(adj_bits, cbits[next_id])
+        ratio[next_id] = redundant_ratio(len(union), ecount[next_id])
         push_candidates(next_id)
         next_id += 1
     return sorted(comps.values(), key=lambda s: (-len(s), sorted(s)))
