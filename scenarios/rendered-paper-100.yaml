@@ -3,8 +3,8 @@
 # common-view edge exists only where two real images match and verify.
 # Formation and camera differ from paper-100.yaml (synthetic landmarks, random headings)
 # because ORB does not match across large viewpoint changes: the swarm flies a common
-# heading (+-30 deg) at 90-110 m, and the camera is wider (fx 260, 123 deg horizontal)
-# and pitched 25 deg down, so neighbours see the same ground and the UAVs ahead of them.
+# heading (+-30 deg) at 110-130 m, and the camera is wider (fx 220, 131 deg horizontal)
+# and pitched 30 deg down, so neighbours see the same ground and the UAVs ahead of them.
 # The box is that of paper-100.yaml (about 4 UWB neighbours). Table I sparsity; check with
 #   python tools/calibrate_edges.py scenarios/rendered-paper-100.yaml
 name: rendered-paper-100
@@ -14,13 +14,13 @@ n_uavs: 100
 formation:
   kind: random_box
   box_m: [810, 810]
-  altitude_m: [90, 110]
+  altitude_m: [110, 130]
   min_separation_m: 20
   heading_spread_deg: 30
   tilt_spread_deg: 2
 sensors:
   uwb: {range_m: 100, sigma_m: 0.1}
-  camera: {width: 960, height: 540, fx: 260, fy: 260, pitch_down_deg: 25, rate_hz: 10}
+  camera: {width: 960, height: 540, fx: 220, fy: 220, pitch_down_deg: 30, rate_hz: 10}
   detection: {range_m: 100, sigma_px: 2.0, miss_rate: 0.05}
   common_view:
     front_end: rendered

@@ -1,6 +1,6 @@
 # The quickstart swarm with the rendered front end: 10 UAVs, each rendering its own view
-# of the procedural scene and running ORB on it. Common heading (+-30 deg), 90-110 m
-# altitude, wide camera (fx 260) pitched 25 deg down, so neighbours' images overlap
+# of the procedural scene and running ORB on it. Common heading (+-30 deg), 110-130 m
+# altitude, wide camera (fx 220) pitched 30 deg down, so neighbours' images overlap
 # (see rendered-paper-10.yaml). Images: uavrel sim scenarios/rendered-quickstart.yaml --save-images
 name: rendered-quickstart
 description: 10 UAVs in a 230 m box, sparse like the paper's Table I, rendered images + ORB.
@@ -9,11 +9,11 @@ n_uavs: 10
 formation:
   kind: random_box
   box_m: [230, 230]
-  altitude_m: [90, 110]
+  altitude_m: [110, 130]
   heading_spread_deg: 30
 sensors:
   uwb: {range_m: 100, sigma_m: 0.1}
-  camera: {width: 960, height: 540, fx: 260, fy: 260, pitch_down_deg: 25, rate_hz: 10}
+  camera: {width: 960, height: 540, fx: 220, fy: 220, pitch_down_deg: 30, rate_hz: 10}
   detection: {range_m: 100, sigma_px: 2.0, miss_rate: 0.05}
   common_view:
     front_end: rendered
