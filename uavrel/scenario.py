@@ -134,7 +134,8 @@ class EstimationConfig(_Strict):
     prior_sigma_scale: float = Field(10.0, gt=0.0, description="PBM priors on neighbours: this many sensor sigmas")
     pbm_gauge: Literal["align", "priors"] = Field(
         "align", description="root-less PBM patch: undo its rigid motion (align) or trust the priors alone")
-    local_lm_iterations: int = Field(10, ge=1)
+    local_lm_iterations: int = Field(3, ge=1, description="LM iterations per local solve (warm-started)")
+    local_cost_rel_tol: float = Field(1e-6, gt=0.0, description="a local solve stops below this relative gain")
     robust: Literal["none", "huber", "cauchy"] = Field(
         "huber", description="robust loss on every factor (LTI guesses and stray edges cannot drag the rest)")
     # beyond the paper (issue 5, uavrel/schemes/variants.py); the defaults are the paper's schemes

@@ -59,7 +59,7 @@ def node_config(s: Scenario) -> NodeConfig:
         model=e.model, root=1, max_rounds=e.max_rounds, stop_rel_tol=e.stop_rel_tol, min_rounds=e.min_rounds,
         prior_sigma_rot_rad=math.radians(s.sensors.common_view.sigma_rot_deg) * e.prior_sigma_scale,
         prior_sigma_t_m=s.sensors.uwb.sigma_m * e.prior_sigma_scale,
-        lm=LMParams(max_iterations=e.local_lm_iterations, cost_rel_tol=1e-8, step_tol=1e-9),
+        lm=LMParams(max_iterations=e.local_lm_iterations, cost_rel_tol=e.local_cost_rel_tol, step_tol=1e-9),
         robust=None if e.robust == "none" else e.robust, pbm_gauge=e.pbm_gauge,
         coarse=e.coarse, global_stop=e.stop == "global", global_stop_tol=e.global_stop_tol,
         global_stop_patience=e.global_stop_patience, relax=e.relax, momentum=e.momentum, polish=e.polish,
