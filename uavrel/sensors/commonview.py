@@ -14,7 +14,7 @@ from uavrel.camera import Camera
 from uavrel.graph.measurements import CommonView
 from uavrel.scenario import CommonViewConfig
 from uavrel.sensors.frontend import Features
-from uavrel.vision.verify import RelPoseCam, estimate_relative_pose
+from uavrel.vision.verify import RelPoseCam, VerifyParams, estimate_relative_pose
 
 
 def body_edge(rel: RelPoseCam, camera: Camera, d_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -36,7 +36,10 @@ def common_view_edge(
     camera: Camera, cfg: CommonViewConfig,
 ) -> CommonView | None:
     """The edge (i, j) if the pair verifies with at least ``min_matches`` inliers, else None."""
-    rel = estimate_relative_pose(feat_i, feat_j, camera.K, min_inliers=cfg.min_matches)
+    # the rendered front end's matching/verification settings live in its config; the
+    # synthetic front end uses the verifier's defaults
+    params = VerifyParams.from_config(cfg.rendered) if cfg.front_end == "rendered" else None
+    rel = estimate_relative_pose(feat_i, feat_j, camera.K, min_inliers=cfg.min_matches, params=params)
     if rel is None:
         return None
     R_ij, t_dir = body_edge(rel, camera, d_m)
