@@ -17,7 +17,7 @@ import networkx as nx  # noqa: E402
 import numpy as np  # noqa: E402
 
 from uavrel.graph.localgraph import build_local_graph, observation_neighbours  # noqa: E402
-from uavrel.scenario import load_scenario  # noqa: E402
+from uavrel.scenario import ScenarioError, load_scenario  # noqa: E402
 from uavrel.sensors.suite import SensorSuite  # noqa: E402
 
 #: Table I (NBM) targets and the accepted band (+-25% around the paper's ranges).
@@ -46,7 +46,10 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4])
     ap.add_argument("--set", dest="overrides", action="append", default=[])
     a = ap.parse_args()
-    res = [edge_means(a.scenario, sd, a.overrides) for sd in a.seeds]
+    try:
+        res = [edge_means(a.scenario, sd, a.overrides) for sd in a.seeds]
+    except ScenarioError as exc:
+        raise SystemExit(f"error: {exc}") from None
     print(f"{a.scenario}: mean edges per UAV (NBM | PBM), distance / detection / common-view")
     for sd, r in zip(a.seeds, res):
         n, p = r["nbm"], r["pbm"]
