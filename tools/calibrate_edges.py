@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
@@ -49,7 +50,8 @@ def main() -> None:
     try:
         res = [edge_means(a.scenario, sd, a.overrides) for sd in a.seeds]
     except ScenarioError as exc:
-        raise SystemExit(f"error: {exc}") from None
+        print(f"error: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None
     print(f"{a.scenario}: mean edges per UAV (NBM | PBM), distance / detection / common-view")
     for sd, r in zip(a.seeds, res):
         n, p = r["nbm"], r["pbm"]
