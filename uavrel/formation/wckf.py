@@ -12,9 +12,25 @@ Choices the paper leaves open (ours, stated here):
   also rotates every component rotation R_k, so the observations live in the filter frame.
   With ``wcs_restart`` the WCS is also run from its AAAP start and the lower-energy solution
   (eq. 9) is kept, so a drifted prediction cannot trap it.
-- Observation noise. Sigma_p and Sigma_c (3x3 diagonal) are estimated per period from the
-  WCS fit: the mean squared residual per axis of the patch terms and of the LMCC terms,
-  floored at range_sigma^2 (a relative position is never known better than its range).
+- Observed solution (``observe``). "refined" (default): the WCS solution after its final
+  SMACOF on all measured ranges (what ``wcs()`` returns), aligned onto the prediction; every
+  pair a component offers gives z_ij = p_i - p_j of that solution, and the component
+  rotations R_k are refitted (Procrustes of q onto p) to it. "components": the paper's
+  literal eq. 15, z_ij = weighted mean of R_k (q_i - q_j) over the components, from the
+  stitched (unrefined) solution. Measured (one run, 100 slots, seed 2018): R = 55, sigma = 1:
+  1.29 m refined / 1.39 m components (ARAP 1.33 m); R = 45, sigma = 5: 9.75 / 9.58 m
+  (ARAP 9.92 m); the old code (components, no refit, per-kind noise) 1.59 / 10.00 m.
+- Observation noise. Eq. 16 with a variance per stitched term instead of one Sigma_p and
+  one Sigma_c: the term's squared residual per axis against the observed solution (how
+  much that component disagrees with it), floored at range_sigma^2 (a relative position is
+  never known better than its range).
+- Noise scale (``adaptive_noise``, ours). The M_t aggregated observations are treated as
+  independent (eq. 16), but they come from one realisation of 3n numbers, so the filter
+  was far over-confident in them: with a fixed x30 inflation of Sigma_ij the R = 45,
+  sigma = 5 error dropped from 9.6 to 7.9 m. Instead of a fixed factor, the scale c of
+  Q_t is estimated each period by moment matching of the innovation nu = z - H mu_bar,
+  E[nu^T nu] = tr(H P_bar H^T) + c tr(Q_t), clipped to [1, 1000] and smoothed
+  (exponential, ``noise_ema``).
 - Gating (not in the paper, off by default): an aggregated edge observation whose
   innovation exceeds the chi-square(3) 99 % bound is dropped (``gate``). Measured: on a
   noiseless complete graph with 30 UAVs the gated filter lost UAVs after sharp turns (mean
@@ -29,7 +45,8 @@ from typing import Sequence
 
 import numpy as np
 
-from uavrel.formation.align import procrustes_o3
+from uavrel.formation.align import align, procrustes_o3
+from uavrel.formation.arap import refine
 from uavrel.formation.ekf import CVState, KfConfig, graph_from_ranges, init_new_nodes
 from uavrel.formation.rangegraph import RangeGraph
 from uavrel.formation.wcs import WcsConfig, wcs, wcs_components
@@ -45,6 +62,10 @@ class WckfConfig:
     wcs_restart: bool = True
     gate: bool = False            # measured harmful: it drops the edges of a node whose prediction
                                   # went wrong, so that node is never corrected (see module doc)
+    observe: str = "refined"      # "refined" | "components" (see module doc)
+    adaptive_noise: bool = True   # innovation moment matching of the scale of Q_t
+    noise_ema: float = 0.5        # weight of the previous scale in the smoothing
+    noise_scale_max: float = 1000.0
 
 
 @dataclass(frozen=True)
@@ -56,34 +77,37 @@ class EdgeObservations:
 
 
 def aggregate_edges(comps, R: np.ndarray, r2: np.ndarray, range_var: float,
-                    to_state: np.ndarray) -> EdgeObservations:
+                    to_state: np.ndarray, positions: np.ndarray | None = None) -> EdgeObservations:
     """Eqs. 15-16: fuse every component's view of each pair (i, j) into one observation.
 
-    ``R`` (K,3,3) are component rotations already in the filter frame, ``r2`` the stitch
-    residuals per term (for Sigma_p, Sigma_c), ``to_state`` maps component-graph node ->
-    state index.
+    ``R`` (K,3,3) are component rotations already in the filter frame, ``r2`` (T,) the
+    squared residual of every stitched term (the per-term variance is r2/3 per axis,
+    floored at ``range_var``), ``to_state`` maps component-graph node -> state index. With
+    ``positions`` (the observed solution, filter frame) z_ij is p_i - p_j of it; otherwise
+    the weighted mean of R_k (q_i - q_j) (eq. 15).
     """
-    kinds = np.concatenate([[c.kind] * len(c.pairs) for c in comps]) if comps else np.zeros(0)
-    lm = kinds == "lmcc"
-    var_c = max(float(np.mean(r2[lm])) / 3 if lm.any() else range_var, range_var)
-    var_p = max(float(np.mean(r2[~lm])) / 3 if (~lm).any() else range_var, range_var)
-    acc: dict[tuple[int, int], list] = {}
-    for k, c in enumerate(comps):
-        la, lb = c.pairs[:, 0], c.pairs[:, 1]
-        vec = (c.coords[la] - c.coords[lb]) @ R[k].T
-        s2 = var_c if c.kind == "lmcc" else var_p
-        for i, j, o in zip(c.nodes[la], c.nodes[lb], vec):
-            key, sgn = ((i, j), 1.0) if i < j else ((j, i), -1.0)
-            e = acc.setdefault(key, [np.zeros(3), 0.0, 0.0])
-            e[0] += c.weight * sgn * o
-            e[1] += c.weight
-            e[2] += c.weight ** 2 * s2
-    keys = sorted(acc)
-    a = np.array([to_state[i] for i, _ in keys], dtype=int)
-    b = np.array([to_state[j] for _, j in keys], dtype=int)
-    z = np.array([acc[k][0] / acc[k][1] for k in keys]).reshape(-1, 3)
-    var = np.array([acc[k][2] / acc[k][1] ** 2 for k in keys])
-    return EdgeObservations(a, b, z, var)
+    if not comps:
+        return EdgeObservations(np.zeros(0, int), np.zeros(0, int), np.zeros((0, 3)), np.zeros(0))
+    ga = np.concatenate([c.nodes[c.pairs[:, 0]] for c in comps])
+    gb = np.concatenate([c.nodes[c.pairs[:, 1]] for c in comps])
+    vec = np.concatenate([(c.coords[c.pairs[:, 0]] - c.coords[c.pairs[:, 1]]) @ R[k].T
+                          for k, c in enumerate(comps)])
+    w = np.concatenate([np.full(len(c.pairs), c.weight) for c in comps])
+    s2 = np.maximum(np.asarray(r2, dtype=float) / 3.0, range_var)
+    flip = ga > gb
+    lo, hi = np.where(flip, gb, ga), np.where(flip, ga, gb)
+    vec = np.where(flip[:, None], -vec, vec)
+    keys, inv = np.unique(np.stack([lo, hi], axis=1), axis=0, return_inverse=True)
+    inv = inv.ravel()
+    E = len(keys)
+    wsum = np.bincount(inv, weights=w, minlength=E)
+    var = np.bincount(inv, weights=w ** 2 * s2, minlength=E) / wsum ** 2            # eq. 16
+    if positions is not None:
+        z = positions[keys[:, 0]] - positions[keys[:, 1]]
+    else:
+        z = np.stack([np.bincount(inv, weights=w * vec[:, c], minlength=E) for c in range(3)],
+                     axis=1) / wsum[:, None]                                         # eq. 15
+    return EdgeObservations(to_state[keys[:, 0]], to_state[keys[:, 1]], z, var)
 
 
 class WCKFTracker:
@@ -95,6 +119,7 @@ class WCKFTracker:
         self.cfg = cfg
         self.state = CVState(cfg.kf)
         self.last_wcs_iterations = 0
+        self.noise_scale = 1.0       # smoothed scale of Q_t (adaptive_noise)
 
     def _realise(self, g: RangeGraph) -> np.ndarray:
         return wcs(g, self.cfg.wcs).positions
@@ -125,13 +150,23 @@ class WCKFTracker:
             if alt.energy < res.energy:
                 res = alt
         self.last_wcs_iterations = res.iterations
-        Q, _ = procrustes_o3(res.positions, pred)
-        R = Q[None] @ res.rotations
-        return aggregate_edges(comps, R, res.term_residual2, cfg.kf.range_sigma_m ** 2, to_state)
+        if cfg.observe == "components":
+            Q, _ = procrustes_o3(res.positions, pred)
+            return aggregate_edges(comps, Q[None] @ res.rotations, res.term_residual2,
+                                   cfg.kf.range_sigma_m ** 2, to_state)
+        if cfg.observe != "refined":
+            raise ValueError(f"unknown observe mode {cfg.observe!r} (refined, components)")
+        res = refine(res, sub, cfg.wcs.refine_iters, cfg.wcs.refine_tol)
+        P = align(res.positions, pred)
+        R = np.array([procrustes_o3(c.coords, P[c.nodes])[0] for c in comps])
+        r2 = np.concatenate([np.sum(((P[c.nodes[c.pairs[:, 0]]] - P[c.nodes[c.pairs[:, 1]]])
+                                     - (c.coords[c.pairs[:, 0]] - c.coords[c.pairs[:, 1]]) @ R[k].T)
+                                    ** 2, axis=1) for k, c in enumerate(comps)])
+        return aggregate_edges(comps, R, r2, cfg.kf.range_sigma_m ** 2, to_state, positions=P)
 
     def _update(self, o: EdgeObservations) -> None:
         """Eqs. 17-20: z = H X + v with H rows [.. I .. -I ..] on positions, Q = diag(Sigma_ij)."""
-        st = self.state
+        st, cfg = self.state, self.cfg
         n = st.n
         e = len(o.a)
         H = np.zeros((3 * e, 6 * n))
@@ -141,7 +176,13 @@ class WCKFTracker:
         x = st.mean()
         innov = o.z.ravel() - H @ x
         Qv = np.repeat(o.var, 3)
-        S = H @ st.P @ H.T + np.diag(Qv)
+        HPH = H @ st.P @ H.T
+        if cfg.adaptive_noise:          # E[nu^T nu] = tr(H P_bar H^T) + c tr(Q_t)  (module doc)
+            c = (innov @ innov - np.trace(HPH)) / max(float(Qv.sum()), 1e-12)
+            c = float(np.clip(c, 1.0, cfg.noise_scale_max))
+            self.noise_scale = cfg.noise_ema * self.noise_scale + (1 - cfg.noise_ema) * c
+            Qv = Qv * self.noise_scale
+        S = HPH + np.diag(Qv)
         if self.cfg.gate:
             keep = np.ones(e, dtype=bool)
             for k in range(e):
