@@ -53,3 +53,13 @@ def test_truncated_and_mutated_messages_are_rejected() -> None:
     env["body"]["x"] = [float("nan")] * 7
     with pytest.raises(CodecError):
         decode(msgpack.packb(env, use_bin_type=True))
+
+
+def test_feature_blob_carries_the_gravity_vector_exactly() -> None:
+    from uavrel.vision.codec import decode_features, encode_features
+    rng = np.random.default_rng(1)
+    up = np.array([0.01, -0.02, 0.9997], np.float32)
+    f = Features(quantise_keypoints(rng.uniform(0, 900, (20, 2))), rng.integers(0, 256, (20, 32), dtype=np.uint8), up)
+    g = decode_features(encode_features(f))
+    assert np.array_equal(g.up_body, up) and np.array_equal(g.keypoints_px, f.keypoints_px)
+    assert decode_features(encode_features(Features(f.keypoints_px, f.descriptors))).up_body is None

@@ -72,6 +72,13 @@ class CameraConfig(_Strict):
     t_m: tuple[float, float, float] = Field((0.1, 0.0, 0.0), description="camera position in the body frame (m)")
 
 
+class ImuConfig(_Strict):
+    """The attitude (roll/pitch) an onboard IMU gives: the gravity direction in the body frame."""
+
+    enabled: bool = True
+    tilt_sigma_deg: float = Field(0.2, ge=0.0, description="noise of the measured up direction (deg)")
+
+
 class DetectionConfig(_Strict):
     """Object detection of other UAVs (eq. 2)."""
 
@@ -104,12 +111,14 @@ class CommonViewConfig(_Strict):
     min_matches: int = Field(15, ge=5, description="an edge needs at least this many inliers (paper: 15)")
     sigma_rot_deg: float = Field(0.7, gt=0.0, description="relative rotation noise assumed by the factors")
     sigma_dir_deg: float = Field(1.0, gt=0.0, description="translation direction noise assumed by the factors")
+    gravity_hint: bool = Field(True, description="verification rejects poses that disagree with the IMUs' up vectors")
     synthetic: SyntheticConfig = SyntheticConfig()
     rendered: RenderedConfig = RenderedConfig()
 
 
 class SensorsConfig(_Strict):
     uwb: UwbConfig = UwbConfig()
+    imu: ImuConfig = ImuConfig()
     camera: CameraConfig = CameraConfig()
     detection: DetectionConfig = DetectionConfig()
     common_view: CommonViewConfig = CommonViewConfig()

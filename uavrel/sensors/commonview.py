@@ -39,7 +39,13 @@ def common_view_edge(
     # the rendered front end's matching/verification settings live in its config; the
     # synthetic front end uses the verifier's defaults
     params = VerifyParams.from_config(cfg.rendered) if cfg.front_end == "rendered" else None
-    rel = estimate_relative_pose(feat_i, feat_j, camera.K, min_inliers=cfg.min_matches, params=params)
+    up_ci = up_cj = None
+    if cfg.gravity_hint and feat_i.up_body is not None and feat_j.up_body is not None:
+        # the IMUs' up directions, in each camera's frame
+        up_ci = camera.T_bc.R.T @ np.asarray(feat_i.up_body, float)
+        up_cj = camera.T_bc.R.T @ np.asarray(feat_j.up_body, float)
+    rel = estimate_relative_pose(feat_i, feat_j, camera.K, min_inliers=cfg.min_matches, params=params,
+                                 up_ci=up_ci, up_cj=up_cj)
     if rel is None:
         return None
     R_ij, t_dir = body_edge(rel, camera, d_m)

@@ -31,10 +31,16 @@ def quantise_keypoints(uv: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Features:
-    """One image's features: keypoints (n,2) float32 pixels, descriptors (n,32) uint8."""
+    """One image's features: keypoints (n,2) float32 pixels, descriptors (n,32) uint8.
+
+    ``up_body`` (3,) float32, optional: the gravity "up" direction in the body frame as the
+    UAV's IMU measures it at the image time (roll/pitch). It travels with the features so a
+    verifier can reject relative poses that do not map one camera's up onto the other's.
+    """
 
     keypoints_px: np.ndarray
     descriptors: np.ndarray
+    up_body: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.keypoints_px.shape[0])

@@ -8,10 +8,15 @@ two feature sets alone, so any node holding both computes the same edge (cached 
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
+
+import numpy as np
 
 
 from uavrel.camera import Camera, mounting
+from uavrel.lie import Pose, so3_exp
+from uavrel.rng import rng_for
 from uavrel.graph.measurements import CommonView, Detection, MeasurementSet, Range
 from uavrel.scenario import Scenario
 from uavrel.sensors.commonview import common_view_edge
@@ -28,6 +33,15 @@ def camera_of(scenario: Scenario) -> Camera:
         c.fx, c.fy, c.cx if c.cx is not None else c.width / 2.0, c.cy if c.cy is not None else c.height / 2.0,
         c.width, c.height, mounting(c.pitch_down_deg, c.yaw_deg, c.t_m),
     )
+
+
+def measured_up(s: Scenario, T_wb: Pose, period: int, uav: int) -> np.ndarray:
+    """The IMU's up direction in the body frame (world z seen from the body), with seeded tilt noise."""
+    up = T_wb.R.T @ np.array([0.0, 0.0, 1.0])
+    sigma = np.radians(s.sensors.imu.tilt_sigma_deg)
+    if sigma > 0:
+        up = so3_exp(rng_for(s.seed, "imu", period, uav).normal(0.0, sigma, 3)) @ up
+    return (up / np.linalg.norm(up)).astype(np.float32)
 
 
 @dataclass(frozen=True)
@@ -73,6 +87,8 @@ class SensorSuite:
         ranges = ranges_of(s.sensors.uwb, s.seed, period, uav, positions)
         dets = detections_of(s.sensors.detection, self.camera, s.seed, period, uav, poses)
         feats = self.front_end.features(uav, poses[uav], period) if s.sensors.common_view.enabled else None
+        if feats is not None and s.sensors.imu.enabled:
+            feats = dataclasses.replace(feats, up_body=measured_up(s, poses[uav], period, uav))
         return OwnMeasurements(uav, ranges, dets, feats)
 
     def common_view(

@@ -11,6 +11,7 @@ Wire format ``F2``::
 * descriptors (n × 32 bytes of near-random bits) are sent raw, or zlib-compressed
   when that is smaller (flag bit 1) — ORB bits barely compress, so raw is the usual case.
 
+An optional gravity vector (flag bit 4, 3 float32 after the header) rides along.
 The round trip is exact for features on the grid, in their order. Malformed input
 raises ValueError, never anything else.
 """
@@ -27,6 +28,8 @@ from uavrel.sensors.frontend import KEYPOINT_STEP_PX, Features
 _MAGIC = b"F2"
 _SORTED = 1
 _DESC_ZLIB = 2
+_UP = 4          # a gravity vector (3 float32, body frame) follows the header
+_UP_FMT = struct.Struct("<3f")
 _HDR = struct.Struct("<2sBII")
 _MAX_Q = 65535
 
@@ -80,7 +83,11 @@ def encode_features(f: Features) -> bytes:
     if len(desc_z) < len(desc):
         flags |= _DESC_ZLIB
         desc = desc_z
-    return _HDR.pack(_MAGIC, flags, n, len(kp_z)) + kp_z + desc
+    up = b""
+    if f.up_body is not None:
+        flags |= _UP
+        up = _UP_FMT.pack(*np.asarray(f.up_body, np.float32).tolist())
+    return _HDR.pack(_MAGIC, flags, n, len(kp_z)) + up + kp_z + desc
 
 
 def decode_features(blob: bytes) -> Features:
@@ -91,13 +98,22 @@ def decode_features(blob: bytes) -> Features:
     if len(blob) < _HDR.size:
         raise ValueError("feature blob too short")
     magic, flags, n, len_kp = _HDR.unpack_from(blob)
-    if magic != _MAGIC or flags & ~(_SORTED | _DESC_ZLIB):
+    if magic != _MAGIC or flags & ~(_SORTED | _DESC_ZLIB | _UP):
         raise ValueError("not a feature blob")
-    if n > 1_000_000 or _HDR.size + len_kp > len(blob):
+    start = _HDR.size
+    up = None
+    if flags & _UP:
+        if len(blob) < start + _UP_FMT.size:
+            raise ValueError("feature blob too short")
+        up = np.array(_UP_FMT.unpack_from(blob, start), dtype=np.float32)
+        if not np.all(np.isfinite(up)):
+            raise ValueError("bad gravity vector")
+        start += _UP_FMT.size
+    if n > 1_000_000 or start + len_kp > len(blob):
         raise ValueError("feature blob header inconsistent")
     try:
-        kp = zlib.decompress(blob[_HDR.size : _HDR.size + len_kp])
-        desc = blob[_HDR.size + len_kp :]
+        kp = zlib.decompress(blob[start : start + len_kp])
+        desc = blob[start + len_kp :]
         if flags & _DESC_ZLIB:
             desc = zlib.decompress(desc)
     except zlib.error as exc:
@@ -118,7 +134,7 @@ def decode_features(blob: bytes) -> Features:
             raise ValueError("keypoint block has the wrong length")
         q = np.frombuffer(kp, dtype="<u2").astype(np.int64).reshape(n, 2)
     d = np.frombuffer(desc, dtype=np.uint8).reshape(n, 32).copy()
-    return Features((q.astype(np.float64) * KEYPOINT_STEP_PX).astype(np.float32).reshape(n, 2), d)
+    return Features((q.astype(np.float64) * KEYPOINT_STEP_PX).astype(np.float32).reshape(n, 2), d, up)
 
 
 def raw_size_bytes(f: Features) -> int:
