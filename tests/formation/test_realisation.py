@@ -84,3 +84,11 @@ def test_sdp_localises_a_small_rigid_graph():
     g = measure_ranges(X, 1e3, 0.0, np.random.default_rng(12))
     res = sdp(g)
     assert node_errors(res.positions, X).max() < 0.05
+
+
+def test_wcs_lmcc_from_patch_exact_from_noiseless_ranges():
+    X = _points(16, 40, 7)
+    g = measure_ranges(X, 38, 0.0, np.random.default_rng(8))
+    res = wcs(g, WcsConfig(lmcc_from_patch=True))
+    assert res.n_lmcc >= 1
+    assert node_errors(res.positions, X).max() < 0.05

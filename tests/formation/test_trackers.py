@@ -53,3 +53,22 @@ def test_wckf_accepts_new_ids_and_returns_all():
     assert sorted(out) == ids
     est = np.array([out[i] for i in ids])
     assert node_errors(est, traj[-1]).max() < 0.5
+
+
+def test_edge_aggregation_follows_eqs_15_16():
+    from uavrel.formation.patches import Component
+    from uavrel.formation.wckf import aggregate_edges
+    I = np.eye(3)
+    # pair (0, 1) seen by a patch (weight 1, as 1 -> 0) and an LMCC (weight 3, as 0 -> 1)
+    c1 = Component(np.array([1, 0]), np.array([[0.0, 0, 0], [-2.0, 0, 0]]), np.array([[0, 1]]), 1.0, "patch")
+    c2 = Component(np.array([0, 1, 2]), np.array([[1.0, 0, 0], [0.0, 0, 0], [0, 5.0, 0]]),
+                   np.array([[0, 1], [1, 2]]), 3.0, "lmcc", 0.1)
+    r2 = np.array([3 * 4.0, 3 * 0.5, 0.0])          # per-term squared residuals -> 4, 0.5 (floored 1)
+    o = aggregate_edges([c1, c2], np.stack([I, I]), r2, 1.0, np.array([10, 11, 12]))
+    assert o.a.tolist() == [10, 11] and o.b.tolist() == [11, 12]
+    # z_01 = p_0 - p_1 = (1 * (-2,0,0) + 3 * (1,0,0)) / 4 ; var = (1 * 4 + 9 * 1) / 16
+    assert np.allclose(o.z[0], [0.25, 0, 0]) and np.isclose(o.var[0], 13 / 16)
+    assert np.allclose(o.z[1], [0, -5.0, 0]) and np.isclose(o.var[1], 1.0)
+    P = np.array([[0.0, 0, 0], [-1.0, 0, 0], [0, 4, 0]])
+    o2 = aggregate_edges([c1, c2], np.stack([I, I]), r2, 1.0, np.array([10, 11, 12]), positions=P)
+    assert np.allclose(o2.z, [[1.0, 0, 0], [-1.0, -4.0, 0]]) and np.allclose(o2.var, o.var)

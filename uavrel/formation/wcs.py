@@ -27,6 +27,7 @@ from uavrel.formation.rangegraph import RangeGraph
 from uavrel.formation.ratio import component_ratio, merge_components
 from uavrel.formation.stars import detect_stars
 from uavrel.formation.stitch import StitchConfig, StitchResult, stitch
+from uavrel.formation.stress import smacof_batch
 
 
 def weight(r: float, kind: str = "log", alpha: float = 10.0) -> float:
@@ -54,6 +55,8 @@ class WcsConfig:
     stitch: StitchConfig = field(default_factory=StitchConfig)
     refine_iters: int = 100       # final SMACOF on all measured ranges (0 = off), as ARAP and SDP
     refine_tol: float = 1e-7
+    lmcc_from_patch: bool = False  # LMCC start = rows of a patch that contains it (see below)
+    lmcc_polish_iters: int = 10    # SMACOF iterations on the LMCC's pairs from that start
 
 
 @dataclass(frozen=True)
@@ -81,13 +84,57 @@ def wcs_components(g: RangeGraph, cfg: WcsConfig = WcsConfig()) -> tuple[list[Co
     merged, n_stars = lmcc_sets(g)
     lsets = [np.array(sorted(s), dtype=int) for s in merged]
     psets = patch_node_sets(g, cfg.min_patch_degree) if cfg.use_patches else []
-    local = local_coordinates_many(g, lsets + psets, cfg.smacof_iters, cfg.smacof_tol)
+    if cfg.lmcc_from_patch and psets:
+        local = _lmcc_from_patches(g, lsets, psets, cfg)
+    else:
+        local = local_coordinates_many(g, lsets + psets, cfg.smacof_iters, cfg.smacof_tol)
     lmccs = []
     for nodes, idx, (coords, pairs) in zip(merged, lsets, local[:len(lsets)]):
         r = component_ratio(g.adjacency, nodes)
         lmccs.append(Component(idx, coords, pairs, weight(r, cfg.weight_fn, cfg.alpha), "lmcc", r))
     comps = lmccs + patches_from(psets, [x for x, _ in local[len(lsets):]])
     return comps + uncovered_edges(g, comps), n_stars, len(lmccs)
+
+
+def _lmcc_from_patches(g: RangeGraph, lsets: list[np.ndarray], psets: list[np.ndarray],
+                       cfg: WcsConfig) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Local coordinates of LMCCs from the patch fits (``lmcc_from_patch``), then patches.
+
+    A 2-4-star with centres (i, j) lies inside patch i ({i} + N(i)), and so does any LMCC
+    that one node is adjacent to entirely. Such an LMCC starts from the rows of that patch's
+    SMACOF fit (a fit of a superset of its pairs) and gets ``lmcc_polish_iters`` SMACOF
+    iterations on its own pairs, instead of MDS completion + a full SMACOF. An LMCC inside
+    no patch is fitted from MDS as before. Returns [(coords, local edges)] for lsets + psets.
+    """
+    plocal = local_coordinates_many(g, psets, cfg.smacof_iters, cfg.smacof_tol)
+    by_centre = {int(ps[0]): (ps, X) for ps, (X, _) in zip(psets, plocal)}
+    starts, subs, unfit = [], [], []
+    for r, nodes in enumerate(lsets):
+        sub = g.induced(nodes)
+        subs.append(sub)
+        found = None
+        for v in nodes:
+            hit = by_centre.get(int(v))
+            if hit is not None and len(hit[0]) >= len(nodes):
+                pos = {int(u): k for k, u in enumerate(hit[0])}
+                if all(int(u) in pos for u in nodes):
+                    found = hit[1][[pos[int(u)] for u in nodes]]
+                    break
+        if found is None:
+            unfit.append(r)
+            starts.append(None)
+        else:
+            starts.append(found)
+    fitted = local_coordinates_many(g, [lsets[r] for r in unfit], cfg.smacof_iters, cfg.smacof_tol)
+    for r, (X, _) in zip(unfit, fitted):
+        starts[r] = X
+    polish = [r for r in range(len(lsets)) if r not in set(unfit)]
+    if polish and cfg.lmcc_polish_iters > 0:
+        Xp = smacof_batch([starts[r] for r in polish], [subs[r].edges for r in polish],
+                          [subs[r].d_m for r in polish], cfg.lmcc_polish_iters, cfg.smacof_tol)
+        for r, X in zip(polish, Xp):
+            starts[r] = X
+    return [(starts[r], subs[r].edges) for r in range(len(lsets))] + plocal
 
 
 def wcs(g: RangeGraph, cfg: WcsConfig = WcsConfig(), init: np.ndarray | None = None) -> WcsResult:
