@@ -93,3 +93,15 @@ def test_merging_requires_a_higher_ratio():
     g = _rg(8, edges)
     assert redundant_ratio(8, 25) < redundant_ratio(7, 21)
     assert sorted(map(len, merge_components(g, [a, b]))) == [5, 7]
+
+
+def test_block_fast_path_matches_networkx():
+    rng = np.random.default_rng(11)
+    for trial in range(60):
+        n = int(rng.integers(5, 14))
+        p = rng.uniform(0.3, 1.0)
+        edges = [(0, 1)] + [(c, v) for c in (0, 1) for v in range(2, n)]
+        edges += [(u, v) for u, v in itertools.combinations(range(2, n), 2) if rng.uniform() < p]
+        g = nx.Graph(edges)
+        want = {frozenset(b) for b in nx.biconnected_components(g.subgraph(range(2, n))) if len(b) >= 3}
+        assert set(common_neighbour_blocks(g, 0, 1)) == want

@@ -36,7 +36,9 @@ def common_neighbour_blocks(adj: list[set[int]] | nx.Graph, i: int, j: int) -> l
     if k < 3:
         return []
     inner = {u: nb(u) & common for u in common}
-    if sum(len(v) for v in inner.values()) == k * (k - 1):   # complete: one block (fast path)
+    if 2 * min(len(v) for v in inner.values()) >= k:
+        # fast path: minimum degree >= k/2 (k >= 3) makes G[C] Hamiltonian (Dirac's theorem),
+        # hence 2-connected: one block, no graph library call (includes the complete case)
         return [frozenset(common)]
     h = nx.Graph()
     h.add_nodes_from(common)
