@@ -89,13 +89,11 @@ def merge_components(graph: RangeGraph, components: list[frozenset[int]],
     next_id = len(components)
 
     def push_candidates(c: int, only_above: bool = False) -> None:
-        shared: dict[int, int] = {}
-        for v in comps[c]:
-            for o in members[v]:
-                if o != c and (not only_above or o > c):
-                    shared[o] = shared.get(o, 0) + 1
-        for o, cnt in shared.items():
-            if cnt >= min_shared:
+        bc = cbits[c]
+        for o in sorted(set().union(*(members[v] for v in comps[c]))):
+            if o == c or (only_above and o < c):
+                continue
+            if (bc & cbits[o]).bit_count() >= min_shared:
                 ub = cbits[c] | cbits[o]
                 e_union = _union_edge_count(adj_bits, cbits[c], ecount[c], cbits[o], ecount[o])
                 r_union = redundant_ratio(ub.bit_count(), e_union)
