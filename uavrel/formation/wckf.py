@@ -31,6 +31,14 @@ Choices the paper leaves open (ours, stated here):
   Q_t is estimated each period by moment matching of the innovation nu = z - H mu_bar,
   E[nu^T nu] = tr(H P_bar H^T) + c tr(Q_t), clipped to [1, 1000] and smoothed
   (exponential, ``noise_ema``).
+- Measured (``uavrel formation bench tracking --runs 5``, seed 2018, 100 slots, Table III
+  average error, m; WCKF / ARAP / EKF / SDP): R55 s1 1.37 / 1.26 / 2.08 / 1.45 (WCKF 8.4 %
+  worse than ARAP: spikes of 3-5 m in some slots, probably wall turns the constant-velocity
+  prediction misses while the noise scale trusts it); R55 s5 4.83 / 5.47 / 5.66 / 7.80
+  (+11.7 %); R45 s1 4.09 / 4.66 / 24.97 / 5.21 (+12.1 %); R45 s5 8.60 / 10.34 / 10.68 / 16.09
+  (+16.8 %). The paper reports 21.6-35.9 %. At sigma = 1 the snapshot error (1.3 m) is well
+  below the prediction error of this motion (4.5 m per slot from the true past states,
+  generate.py), which bounds what any filter can add.
 - Gating (not in the paper, off by default): an aggregated edge observation whose
   innovation exceeds the chi-square(3) 99 % bound is dropped (``gate``). Measured: on a
   noiseless complete graph with 30 UAVs the gated filter lost UAVs after sharp turns (mean
