@@ -105,6 +105,10 @@ def _lmcc_from_patches(g: RangeGraph, lsets: list[np.ndarray], psets: list[np.nd
     SMACOF fit (a fit of a superset of its pairs) and gets ``lmcc_polish_iters`` SMACOF
     iterations on its own pairs, instead of MDS completion + a full SMACOF. An LMCC inside
     no patch is fitted from MDS as before. Returns [(coords, local edges)] for lsets + psets.
+    Off by default: on the runtime benchmark's graphs (R = 60, sigma = 1, 3 topologies) it
+    cut WCS time by a third (n = 50: 0.34 against 0.51 s; n = 100: 1.63 against 2.52 s, on
+    a loaded host) but raised the mean error (17.7 against 16.5 m; 110.0 against 101.5 m),
+    and WCS stayed slower than ARAP (0.29 s; 0.56 s) anyway.
     """
     plocal = local_coordinates_many(g, psets, cfg.smacof_iters, cfg.smacof_tol)
     by_centre = {int(ps[0]): (ps, X) for ps, (X, _) in zip(psets, plocal)}
