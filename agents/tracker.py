@@ -89,6 +89,7 @@ class TrackerCore:
         self.trace = trace
         self.wckf = WCKFTracker(cfg)
         self.phases: dict[int, PhaseRanges] = {}
+        self.known_ranges: dict[tuple[int, int], float] = {}   # every range heard so far (one period)
         self.closed: dict[int, tuple[set[int], float]] = {}   # phase -> (senders, deadline)
         self.missing_wait_s = missing_wait_s
         self.done_upto = 0            # phases <= this have been stepped (or skipped)
@@ -122,8 +123,11 @@ class TrackerCore:
         """Step WCKF on phase ``phase`` (and any earlier unflushed one), in order."""
         for p in sorted(q for q in self.phases if q <= phase):
             pr = self.phases.pop(p)
-            triples = pr.triples()
-            if triples:
+            # ranges are static within a period: every range heard so far, newest value per pair
+            for i, j, d in pr.triples():
+                self.known_ranges[(min(i, j), max(i, j))] = d
+            triples = [(i, j, d) for (i, j), d in sorted(self.known_ranges.items())]
+            if pr.triples():
                 t0 = time.process_time()
                 est = self.wckf.step(triples, pr.tv_ns * 1e-9)
                 self.steps += 1

@@ -130,6 +130,11 @@ def build_tables(summary: dict, events: list[dict]) -> list[Table]:
         ["rmse_t (m) / rmse_r (deg)", f"{summary['rmse_t_m']:.4f} / {summary['rmse_r_deg']:.4f}"],
         ["virtual time (ms) / wall (s)", f"{summary['virtual_time_ms']:.1f} / {summary['wall_time_s']:.2f}"],
     ])
+    tr = summary.get("tracker")
+    if tr and "mean_error_m" in tr:
+        # the range-only formation estimate (2018 paper, WCKF) beside the 6-DOF one above
+        t_sum.rows.append(["range-only tracker: mean / rms error (m), UAVs, steps",
+                           f"{tr['mean_error_m']:.3f} / {tr['rmse_m']:.3f}, {tr['n_uavs']}, {tr['steps']}"])
     return [t_sum, t_pk, t_lat, t_drop, t_ctrl, t_conv]
 
 

@@ -161,6 +161,13 @@ class EstimationConfig(_Strict):
                                             "(NBM's fixed point, the centralized optimum; no extra packets)")
 
 
+class TrackerConfig(_Strict):
+    """An optional range-only formation tracker process in the swarm (2018 paper's WCKF)."""
+
+    enabled: bool = Field(False, description="swarm up also starts agents/tracker.py on the run's radio plane")
+    sigma_a_mps2: float = Field(4.0, gt=0.0, description="WCKF process noise (acceleration, per axis)")
+
+
 class TimeConfig(_Strict):
     compute_scale: float = Field(1.0, gt=0.0, description="multiplies measured CPU time (slower onboard computers)")
 
@@ -178,6 +185,7 @@ class Scenario(_Strict):
     network: NetworkConfig = NetworkConfig()
     estimation: EstimationConfig = EstimationConfig()
     time: TimeConfig = TimeConfig()
+    tracker: TrackerConfig = TrackerConfig()
 
     @model_validator(mode="after")
     def _check(self) -> "Scenario":

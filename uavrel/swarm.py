@@ -35,6 +35,8 @@ from uavrel.clock import sleep_s, wall_time_s
 from uavrel.lie import Pose
 from uavrel.net.zenoh_bus import SMALL_RUNTIME
 from uavrel.scenario import Scenario
+import numpy as np
+
 from uavrel.sim import CONVERGED_STOPS as OK_STOPS  # one rule for both executors
 from uavrel.sim import RunRecord
 from uavrel.trace import log_path, read_trace, trace_path
@@ -100,6 +102,36 @@ def agent_spec(o: SwarmOptions, run_id: str, uav: int, locators: list[str]) -> P
     if o.lease_ms:
         argv += ["--lease-ms", str(o.lease_ms)]
     return ProcSpec(f"uav-{uav:03d}", tuple(argv), child_env(o.extra_env), o.run_dir / "logs" / f"uav-{uav:03d}.out")
+
+
+def tracker_spec(o: SwarmOptions, run_id: str, locators: list[str], scenario: Scenario) -> ProcSpec:
+    """The read-only WCKF tracker (agents/tracker.py), fed by the UWB ranges of the Init_cmds."""
+    argv = [o.python, "-m", "agents.tracker", "--run-id", run_id, "--run-dir", str(o.run_dir),
+            "--range-sigma", str(scenario.sensors.uwb.sigma_m), "--sigma-a", str(scenario.tracker.sigma_a_mps2)]
+    for loc in locators:
+        argv += ["--connect", loc]
+    return ProcSpec("tracker", tuple(argv), child_env(o.extra_env), o.run_dir / "logs" / "tracker.out")
+
+
+def tracker_summary(run_dir: Path, truth: dict) -> dict | None:
+    """The tracker's last formation estimate against the truth (best O(3) alignment, as the 2018 paper)."""
+    from uavrel.formation.align import node_errors
+
+    p = trace_path(run_dir, "tracker")
+    if not p.exists():
+        return None
+    forms = [e for e in read_trace(p) if e.get("ev") == "formation"]
+    if not forms:
+        return {"steps": 0}
+    last = forms[-1]
+    ids = sorted(int(k) for k in last["positions"] if int(k) in truth)
+    if len(ids) < 4:
+        return {"steps": len(forms), "n_uavs": len(ids)}
+    est = np.array([last["positions"][str(i)] for i in ids])
+    tru = np.array([truth[i].t for i in ids])
+    err = node_errors(est, tru)
+    return {"steps": len(forms), "n_uavs": len(ids), "mean_error_m": float(err.mean()),
+            "rmse_m": float(np.sqrt(np.mean(err**2))), "phase": last["phase"]}
 
 
 def loopback_locators(locators: list[str]) -> list[str]:
@@ -180,6 +212,8 @@ def run_swarm(scenario: Scenario, o: SwarmOptions, progress: ProgressFn | None =
             locs = wait_locators(o.run_dir / LOCATOR_FILE, sched)
             spawn_t0 = wall_time_s()
             agents = [sup.start(agent_spec(o, run_id, i, loopback_locators(locs))) for i in ids]
+            if scenario.tracker.enabled:
+                sup.start(tracker_spec(o, run_id, loopback_locators(locs), scenario))
             spawn_s = wall_time_s() - spawn_t0
             _monitor(sup, sched, agents, o.run_dir, t0 + timeout_s, progress)
             sup.wait(agents, 10.0)
@@ -207,6 +241,8 @@ def run_swarm(scenario: Scenario, o: SwarmOptions, progress: ProgressFn | None =
     central = exp.centralized().states if o.compare_reference else None
     summary = exp.summarise(cfg, rec, central, executor="swarm")
     summary["swarm"] = {**extra, "spawn_s": spawn_s, "run_id": run_id, "returncodes": rcs}
+    if scenario.tracker.enabled:
+        summary["tracker"] = tracker_summary(o.run_dir, exp.truth)
     write_summary(o.run_dir, summary)
     bad = {k: v for k, v in rcs.items() if v not in (0, None) and k.startswith("uav") and
            k not in {f"uav-{u:03d}" for u in extra["dead"]}}
