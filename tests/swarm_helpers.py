@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from uavrel.lie import Pose, geodesic_deg
+from uavrel.rundir import read_traces
 
 ENV = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 QUICKSTART = Path(__file__).resolve().parents[1] / "scenarios" / "quickstart.yaml"
@@ -44,14 +45,7 @@ def summary(run: Path) -> dict:
 
 
 def events(run: Path) -> list[dict]:
-    out = []
-    for p in sorted((run / "trace").glob("*.jsonl")):
-        for line in p.read_text().splitlines():
-            try:
-                out.append(json.loads(line))
-            except ValueError:
-                pass
-    return out
+    return read_traces(run)
 
 
 def state_gap(a: dict, b: dict) -> tuple[float, float]:

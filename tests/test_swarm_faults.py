@@ -17,8 +17,10 @@ import sys
 import time
 
 from swarm_helpers import ENV, QUICKSTART, events, finish, pid_alive, start, summary
+
 from uavrel.rng import uniform_for
 from uavrel.scenario import load_scenario
+from uavrel.trace import read_trace
 from uavrel.world.truth import World
 
 GARBAGE = r"""
@@ -37,15 +39,7 @@ with open_bus(BusConfig("client", connect=(loc,))) as b:
 
 def _sched_events(run):
     p = run / "trace" / "scheduler.jsonl"
-    if not p.exists():
-        return []
-    out = []
-    for line in p.read_text().splitlines():
-        try:
-            out.append(json.loads(line))
-        except ValueError:
-            pass
-    return out
+    return list(read_trace(p)) if p.exists() else []
 
 
 def _wait_for(pred, timeout_s, what):

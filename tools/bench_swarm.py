@@ -20,6 +20,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from uavrel.trace import read_trace
+
 ROOT = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
 
@@ -33,13 +35,7 @@ def _cli(args: list[str], timeout_s: float) -> int:
 
 
 def _trace(path: Path) -> list[dict]:
-    out = []
-    for line in path.read_text().splitlines():
-        try:
-            out.append(json.loads(line))
-        except ValueError:
-            pass
-    return out
+    return list(read_trace(path))
 
 
 def bench(scenario: Path, scheme: str | None, extra: list[str], out: Path) -> dict:

@@ -11,6 +11,7 @@ from uavrel.camera import Camera
 from uavrel.graph.measurements import MeasurementSet
 from uavrel.lie import Pose
 from uavrel.scenario import Scenario, scenario_to_yaml
+from uavrel.trace import read_trace
 
 
 def _dump(path: Path, obj) -> None:
@@ -45,17 +46,8 @@ def write_traces(run: Path, events: list[dict]) -> None:
 
 
 def read_traces(run: Path) -> list[dict]:
-    """All events of a run directory, in file order (scheduler first)."""
-    out: list[dict] = []
-    for p in sorted((run / "trace").glob("*.jsonl")):
-        for line in p.read_text().splitlines():
-            line = line.strip()
-            if line:
-                try:
-                    out.append(json.loads(line))
-                except json.JSONDecodeError:
-                    continue  # a line cut by a kill
-    return out
+    """All events of a run directory, file by file in name order (torn lines skipped)."""
+    return [e for p in sorted((run / "trace").glob("*.jsonl")) for e in read_trace(p)]
 
 
 def write_summary(run: Path, summary: dict) -> None:
