@@ -242,6 +242,26 @@ class Node:
                 self.stopped = True     # keeps LTI's placement; observability flags it
 
 
+    def _resolve_late(self) -> None:
+        """Retry a yaw LTI had to guess, now that every Init_cmd that will come has come.
+
+        A node forced to guess (``lti_force``) often had one trusted neighbour at the time;
+        by the end of LTI most of its neighbours are placed, and their positions, detections
+        and common views may pin its yaw down (measured on a 100-UAV lattice: guessed yaws
+        up to 100 deg off). Only a yaw the trusted anchors now determine is taken; the node
+        then iterates as a trusted one. Its neighbours built their graphs without it (they
+        cannot know without another message), so it uses their states and gives none.
+        """
+        ctx = self._context()
+        order = [j for j in self.heard_order if j in ctx.poses]
+        res = try_initialise(ctx, order, final=False) if order else None
+        if res is None or not res.yaw_determined:
+            return
+        self.pose = self._refine_init(res.pose)
+        self.init_method = f"{self.init_method}>late-{res.method}"
+        self.trust = TRUST_FULL
+        self.stopped = False
+
     def _refine_init(self, pose: Pose) -> Pose:
         """Polish the LTI placement with every edge to the initialised neighbours heard so far.
 
@@ -249,7 +269,8 @@ class Node:
         solve of this node alone against all its initialised neighbours (held fixed) uses
         every range, detection and common view it already has, at no extra communication.
         """
-        heard = set(self.heard)
+        # anchors whose yaw was guessed would pull this placement towards their error
+        heard = set(self.heard) - self.rot_untrusted
         ms = self.known.touching(self.uav, heard)
         extra = [e for e in self.common_views.values() if e.i in heard or e.j in heard]
         ms = MeasurementSet(ms.ranges, ms.detections, ms.common_views + extra)
@@ -268,6 +289,8 @@ class Node:
             return
         if not self.initialised:
             self._try_init(final=True)
+        elif self.trust != TRUST_FULL and not self.is_root:
+            self._resolve_late()
         # Only neighbours LTI placed with a pinned yaw take part in the iterations: a node with
         # an ambiguous yaw is a free rotation inside every patch that holds it, and PBM patches
         # then drag their determined members along (measured in docs/ARCHITECTURE.md).
