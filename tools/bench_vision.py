@@ -70,7 +70,7 @@ def _ms(x: list[float]) -> str:
 
 
 def bench_rendered(args: argparse.Namespace) -> None:
-    cfg = RenderedConfig(n_features=args.features, ratio=args.ratio)
+    cfg = RenderedConfig(n_features=args.features, ratio=args.ratio, ransac_pool_ratio=args.pool_ratio)
     cam = Camera(args.fx, args.fx, 480.0, 270.0, 960, 540, mounting(args.pitch_down))
     t0 = time.perf_counter()
     fe = RenderedFrontEnd(cam, cfg, args.seed)
@@ -116,7 +116,7 @@ def bench_rendered(args: argparse.Namespace) -> None:
     er = np.array([r[2] for r in rows]); et = np.array([r[3] for r in rows])
     big = ov >= 0.3
     print(f"== rendered front end: {args.pairs} pairs, seed {args.seed}, fx {args.fx}, pitch down {args.pitch_down} deg, "
-          f"N_c {args.features}, ratio {cfg.ratio}, gravity hints {'on' if args.gravity else 'off'}, scene built in {t_scene:.2f} s")
+          f"N_c {args.features}, ratio {cfg.ratio}, pool {cfg.ransac_pool_ratio}, gravity hints {'on' if args.gravity else 'off'}, scene built in {t_scene:.2f} s")
     print(f"pairs with true overlap >= 30%: {big.sum()}; accepted {acc[big].sum()} -> yield {acc[big].mean() * 100:.1f}%  "
           f"(all pairs: {acc.sum()}/{len(acc)} accepted)")
     for lo, hi in ((0.0, 0.1), (0.1, 0.3), (0.3, 0.5), (0.5, 1.01)):
@@ -187,6 +187,8 @@ def main() -> None:
     ap.add_argument("--real-features", type=int, default=3000)
     ap.add_argument("--min-inliers", type=int, default=15)
     ap.add_argument("--ratio", type=float, default=RenderedConfig().ratio, help="Lowe ratio of the rendered pairs")
+    ap.add_argument("--pool-ratio", type=float, default=RenderedConfig().ransac_pool_ratio,
+                    help="Lowe ratio below which matches feed RANSAC's hypotheses")
     ap.add_argument("--skip-real", action="store_true")
     ap.add_argument("--gravity", action="store_true", help="pass up-vector hints (true attitude + 0.5 deg noise)")
     ap.add_argument("--skip-rendered", action="store_true")

@@ -63,6 +63,10 @@ class RenderedConfig(BaseModel):
     ransac_threshold_px: float = Field(1.0, gt=0.0, description="E / H RANSAC inlier threshold (px)")
     ransac_prob: float = Field(0.999, gt=0.0, lt=1.0)
     ransac_method: str = Field("magsac", pattern="^(ransac|magsac|lmeds)$")
+    ransac_pool_ratio: float = Field(
+        0.8, gt=0.0, le=1.0, description="RANSAC draws its hypotheses from matches with a Lowe ratio below this "
+        "(all matches score them); a pool smaller than min_matches falls back to all matches",
+    )
     homography_ratio: float = Field(0.45, gt=0.0, lt=1.0, description="choose H when S_H/(S_H+S_E) exceeds this (ORB-SLAM)")
     min_parallax_deg: float = Field(0.5, ge=0.0, description="median triangulation angle of inliers must exceed this")
     min_inlier_ratio: float = Field(0.25, ge=0.0, le=1.0, description="inliers after cheirality / matches must exceed this")

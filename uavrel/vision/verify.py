@@ -69,6 +69,7 @@ class VerifyParams:
     ransac_threshold_px: float = 1.0
     ransac_prob: float = 0.999
     ransac_method: str = "magsac"
+    ransac_pool_ratio: float = 0.8
     homography_ratio: float = 0.45
     min_parallax_deg: float = 0.5
     min_inlier_ratio: float = 0.25
@@ -104,30 +105,35 @@ def match(feat_i: Features, feat_j: Features, ratio: float = 0.9, cross_check: b
 
     Lowe's ratio test, a Hamming ceiling, one-to-one (a feature of j keeps only its
     closest i) and, with ``cross_check``, the full mutual-best check (one more pass)."""
+    return match_ratios(feat_i, feat_j, ratio, cross_check, max_hamming)[0]
+
+
+def match_ratios(feat_i: Features, feat_j: Features, ratio: float = 0.9, cross_check: bool = False,
+                 max_hamming: int = 80) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`match`, plus each match's Lowe ratio d1/d2 (the distinctiveness RANSAC samples by)."""
+    empty = (np.zeros((0, 2), dtype=int), np.zeros(0))
     if len(feat_i) < 2 or len(feat_j) < 2:
-        return np.zeros((0, 2), dtype=int)
-    bf = cv2.BFMatcher(cv2.NORM_HAMMING, crossCheck=False)
-    knn = bf.knnMatch(feat_i.descriptors, feat_j.descriptors, k=2)
-    arr = np.array([(m[0].queryIdx, m[0].trainIdx, m[0].distance, m[1].distance) for m in knn if len(m) == 2])
-    if arr.size == 0:
-        return np.zeros((0, 2), dtype=int)
-    q_a, t_a = arr[:, 0].astype(int), arr[:, 1].astype(int)
-    d1_a, d2_a = arr[:, 2], arr[:, 3]
-    keep = d1_a <= max_hamming
+        return empty
+    # cv2.batchDistance is the kernel of BFMatcher.knnMatch, returning arrays (no DMatch objects).
+    dist, idx = cv2.batchDistance(feat_i.descriptors, feat_j.descriptors, cv2.CV_32S, normType=cv2.NORM_HAMMING,
+                                  K=2, update=0, crosscheck=False)
+    q_a = np.arange(len(feat_i))
+    t_a = idx[:, 0].astype(int)
+    d1_a, d2_a = dist[:, 0].astype(np.float64), dist[:, 1].astype(np.float64)
+    keep = (d1_a <= max_hamming) & (t_a >= 0)
     if ratio < 1.0:
         keep &= d1_a < ratio * d2_a
     if cross_check:
-        back = bf.match(feat_j.descriptors, feat_i.descriptors)
-        best_i = np.full(len(feat_j), -1)
-        for m in back:
-            best_i[m.queryIdx] = m.trainIdx
-        keep &= best_i[t_a] == q_a
-    q_a, t_a, d1_a = q_a[keep], t_a[keep], d1_a[keep]
+        _, back = cv2.batchDistance(feat_j.descriptors, feat_i.descriptors, cv2.CV_32S, normType=cv2.NORM_HAMMING,
+                                    K=1, update=0, crosscheck=False)
+        keep &= back[np.maximum(t_a, 0), 0] == q_a
+    q_a, t_a, d1_a, d2_a = q_a[keep], t_a[keep], d1_a[keep], d2_a[keep]
     # One-to-one: for each j keep the i with the smallest distance (ties: smallest i).
     order = np.lexsort((q_a, d1_a))
     _, first = np.unique(t_a[order], return_index=True)
     sel = np.sort(order[first])
-    return np.stack([q_a[sel], t_a[sel]], axis=1).astype(int).reshape(-1, 2)
+    pairs = np.stack([q_a[sel], t_a[sel]], axis=1).astype(int).reshape(-1, 2)
+    return pairs, d1_a[sel] / np.maximum(d2_a[sel], 1e-9)
 
 
 # ----------------------------------------------------------------------------- scores
@@ -173,24 +179,42 @@ def _triangulate_check(R: np.ndarray, t: np.ndarray, x_i: np.ndarray, x_j: np.nd
     """Cheirality + reprojection check of normalised correspondences under x_j = R x_i + t.
 
     Returns (good mask, parallax angle in degrees per point)."""
-    P1 = np.hstack([np.eye(3), np.zeros((3, 1))])
-    P2 = np.hstack([R, t.reshape(3, 1)])
-    X = cv2.triangulatePoints(P1, P2, x_i.T.astype(np.float64), x_j.T.astype(np.float64))
-    w = X[3]
+    # Triangulation in closed form (elementwise, no per-point SVD): in camera j the ray of i
+    # is t + l1 a (a = R x_i), the ray of j is l2 b; (l1, l2) minimise |t + l1 a - l2 b|, and
+    # the point sits on the gap between the two closest points where the two angular
+    # (image) errors have the least sum of squares: a fraction r_i^2 / (r_i^2 + r_j^2) of
+    # the gap away from ray i, r = range along each ray.
+    t = np.asarray(t, float).reshape(3)
+    hi = np.column_stack([x_i, np.ones(len(x_i))])
+    b = np.column_stack([x_j, np.ones(len(x_j))])
+    a = hi @ R.T
+    aa, bb, ab = np.sum(a * a, axis=1), np.sum(b * b, axis=1), np.sum(a * b, axis=1)
+    at, bt = a @ t, b @ t
+    det = aa * bb - ab * ab
     with np.errstate(divide="ignore", invalid="ignore"):
-        X = (X[:3] / w).T
-    Xj = X @ R.T + t.reshape(1, 3)
+        l1 = (ab * bt - bb * at) / det
+        l2 = (aa * bt - ab * at) / det
+    P1, P2 = t + l1[:, None] * a, l2[:, None] * b
+    ri2, rj2 = l1**2 * aa, l2**2 * bb
+    with np.errstate(divide="ignore", invalid="ignore"):
+        alpha = ri2 / (ri2 + rj2)
+    Xj = P1 + alpha[:, None] * (P2 - P1)
+    X = (Xj - t) @ R  # in camera i
     z1, z2 = X[:, 2], Xj[:, 2]
-    finite = np.isfinite(z1) & np.isfinite(z2) & (np.abs(w) > 1e-12)
+    finite = np.isfinite(z1) & np.isfinite(z2) & (np.abs(det) > 1e-18)
     with np.errstate(divide="ignore", invalid="ignore"):
         r1 = np.sum((X[:, :2] / z1[:, None] - x_i) ** 2, axis=1)
         r2 = np.sum((Xj[:, :2] / z2[:, None] - x_j) ** 2, axis=1)
-    c_j = -R.T @ t.reshape(3)
-    v1 = X / np.maximum(np.linalg.norm(X, axis=1, keepdims=True), 1e-12)
-    v2 = X - c_j
-    v2 = v2 / np.maximum(np.linalg.norm(v2, axis=1, keepdims=True), 1e-12)
-    par = np.degrees(np.arccos(np.clip(np.sum(v1 * v2, axis=1), -1.0, 1.0)))
+    # Parallax: the angle between the two viewing rays (independent of the triangulated depth).
+    with np.errstate(divide="ignore", invalid="ignore"):
+        par = np.degrees(np.arccos(np.clip(ab / np.sqrt(aa * bb), -1.0, 1.0)))
     good = finite & (z1 > 0) & (z2 > 0) & (r1 < max_err**2) & (r2 < max_err**2)
+    # Rays parallel within the noise: the point is (near) infinity, where the closest-point
+    # solution may flip behind a camera; it passes if the point at infinity along ray i lies
+    # in front of both cameras and reprojects into j within the threshold.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r_inf = np.sum((a[:, :2] / a[:, 2:3] - x_j) ** 2, axis=1)
+    good |= ~good & (a[:, 2] > 0) & (r_inf < max_err**2)
     return np.nan_to_num(good, nan=False).astype(bool), np.nan_to_num(par)
 
 
@@ -231,49 +255,46 @@ def _t_from_angles(th: float, ph: float) -> np.ndarray:
 
 
 def _refine(R: np.ndarray, t: np.ndarray, x_i: np.ndarray, x_j: np.ndarray, f_px: float,
-            iterations: int = 6) -> tuple[np.ndarray, np.ndarray]:
+            iterations: int = 6, tol: float = 1e-5) -> tuple[np.ndarray, np.ndarray]:
     """Gauss–Newton (IRLS, Huber 1 px) refinement of (R, t̂) on the Sampson error of the inliers.
 
     Sampson distance is the first-order approximation of the reprojection error of
     eq. 3 with the 3-D points eliminated, so this is eq. 3's least-squares problem
-    solved without carrying the points. Rotation perturbed on the right."""
+    solved without carrying the points. Each step re-linearises on the manifold:
+    R <- R Exp(w) (right perturbation), t̂ <- normalise(t̂ + a b1 + b b2) with (b1, b2)
+    spanning the tangent plane of t̂; the Jacobian is analytic (dE/dθ for the five θ)."""
     t = t / np.linalg.norm(t)
-    # Parametrise t̂ by spherical angles about an axis system where t is the pole (no singularity).
-    a = np.array([1.0, 0, 0]) if abs(t[0]) < 0.9 else np.array([0, 1.0, 0])
-    b1 = np.cross(t, a); b1 /= np.linalg.norm(b1)
-    b2 = np.cross(t, b1)
-    B = np.column_stack([b1, b2, t])  # t = B e_z
-
     hi = np.column_stack([x_i, np.ones(len(x_i))])
     hj = np.column_stack([x_j, np.ones(len(x_j))])
-
-    def res(p: np.ndarray) -> np.ndarray:
-        Rk = R @ _rodrigues(p[:3])
-        rho = np.hypot(p[3], p[4])
-        tk = B @ _t_from_angles(rho, np.arctan2(p[4], p[3])) if rho > 0 else t
-        E = _skew(tk) @ Rk
-        Ex, Etx = hi @ E.T, hj @ E
-        num = np.einsum("ij,ij->i", hj, Ex)
-        return f_px * num / (np.sqrt(Ex[:, 0] ** 2 + Ex[:, 1] ** 2 + Etx[:, 0] ** 2 + Etx[:, 1] ** 2) + 1e-15)
-
-    p = np.zeros(5)
-    h = 1e-6
+    gens = [_skew(e) for e in np.eye(3)]
     for _ in range(iterations):
-        r = res(p)
-        J = np.empty((len(r), 5))
-        for k in range(5):
-            dp = p.copy(); dp[k] += h
-            J[:, k] = (res(dp) - r) / h
+        tx = _skew(t)
+        b1 = tx @ (np.array([1.0, 0, 0]) if abs(t[0]) < 0.9 else np.array([0, 1.0, 0]))
+        b1 /= np.sqrt(b1 @ b1)
+        b2 = tx @ b1
+        E = tx @ R
+        dE = np.stack([E @ g for g in gens] + [_skew(b1) @ R, _skew(b2) @ R])  # (5, 3, 3)
+        Ex, Etx = hi @ E.T, hj @ E  # (n, 3)
+        e = np.einsum("ij,ij->i", hj, Ex)
+        g = Ex[:, 0] ** 2 + Ex[:, 1] ** 2 + Etx[:, 0] ** 2 + Etx[:, 1] ** 2 + 1e-30
+        sg = np.sqrt(g)
+        r = f_px * e / sg
+        # One (n, 3) x (3, 15) product each: dEx[n, k, a] = (dE_k hi_n)_a, dEtx[n, k, a] = (dE_k^T hj_n)_a.
+        dEx = (hi @ dE.transpose(2, 0, 1).reshape(3, 15)).reshape(-1, 5, 3)
+        dEtx = (hj @ dE.transpose(1, 0, 2).reshape(3, 15)).reshape(-1, 5, 3)
+        de = np.einsum("na,nka->nk", hj, dEx)
+        dg = 2.0 * (Ex[:, None, 0] * dEx[..., 0] + Ex[:, None, 1] * dEx[..., 1]
+                    + Etx[:, None, 0] * dEtx[..., 0] + Etx[:, None, 1] * dEtx[..., 1])
+        J = f_px * (de / sg[:, None] - 0.5 * (e / (g * sg))[:, None] * dg)  # (n, 5)
         w = np.where(np.abs(r) <= 1.0, 1.0, 1.0 / np.maximum(np.abs(r), 1e-12))
         A = J.T @ (J * w[:, None]) + 1e-9 * np.eye(5)
         step = -np.linalg.solve(A, J.T @ (w * r))
-        p = p + step
-        if np.linalg.norm(step) < 1e-7:
+        R = R @ _rodrigues(step[:3])
+        t = t + step[3] * b1 + step[4] * b2
+        t = t / np.sqrt(t @ t)
+        if step @ step < tol * tol:  # 1e-5 rad = 0.0006 deg, far below the edge accuracy
             break
-    R1 = R @ _rodrigues(p[:3])
-    rho = np.hypot(p[3], p[4])
-    t1 = B @ _t_from_angles(rho, np.arctan2(p[4], p[3])) if rho > 0 else t
-    return R1, t1
+    return R, t
 
 
 def _residuals_px(R: np.ndarray, t: np.ndarray, x_i: np.ndarray, x_j: np.ndarray, f_px: float) -> np.ndarray:
@@ -343,7 +364,7 @@ def _reject(debug: VerifyDebug | None, reason: str) -> None:
 def _estimate(feat_i: Features, feat_j: Features, K: np.ndarray, min_inliers: int, p: VerifyParams,
               debug: VerifyDebug | None, ups: tuple[np.ndarray, np.ndarray] | None = None) -> RelPoseCam | None:
     K = np.asarray(K, dtype=np.float64)
-    pairs = match(feat_i, feat_j, p.ratio, p.cross_check, p.max_hamming)
+    pairs, ratios = match_ratios(feat_i, feat_j, p.ratio, p.cross_check, p.max_hamming)
     if debug is not None:
         debug.pairs = pairs
         debug.inlier_mask = np.zeros(len(pairs), bool)
@@ -356,13 +377,30 @@ def _estimate(feat_i: Features, feat_j: Features, K: np.ndarray, min_inliers: in
     x_i = (np.column_stack([p_i, np.ones(n)]) @ Kinv.T)[:, :2]
     x_j = (np.column_stack([p_j, np.ones(n)]) @ Kinv.T)[:, :2]
     f_px = float(np.sqrt(K[0, 0] * K[1, 1]))
+    # Hypotheses first from the distinctive matches only (the RANSAC pool): their inlier
+    # fraction is far higher, so RANSAC needs a fraction of the iterations; every model is
+    # then scored, refined and checked on all matches. A pair the pool's models cannot verify
+    # is tried once more with hypotheses from all matches (hard pairs: few distinctive inliers).
+    pool = ratios < p.ransac_pool_ratio
+    if pool.sum() >= max(min_inliers, 8) and not pool.all():
+        res = _verify(p_i, p_j, x_i, x_j, pool, K, Kinv, f_px, min_inliers, p, debug, ups)
+        if res is not None:
+            return res
+    return _verify(p_i, p_j, x_i, x_j, np.ones(n, bool), K, Kinv, f_px, min_inliers, p, debug, ups)
+
+
+def _verify(p_i: np.ndarray, p_j: np.ndarray, x_i: np.ndarray, x_j: np.ndarray, pool: np.ndarray, K: np.ndarray,
+            Kinv: np.ndarray, f_px: float, min_inliers: int, p: VerifyParams, debug: VerifyDebug | None,
+            ups: tuple[np.ndarray, np.ndarray] | None) -> RelPoseCam | None:
+    """E and H hypotheses from the ``pool`` matches, then model choice, refinement and checks on all matches."""
+    n = len(p_i)
     thr = p.ransac_threshold_px
     method = _METHODS[p.ransac_method]
     try:
         cv2.setRNGSeed(RANSAC_SEED)
-        E, _ = cv2.findEssentialMat(p_i, p_j, K, method=method, prob=p.ransac_prob, threshold=thr)
+        E, _ = cv2.findEssentialMat(p_i[pool], p_j[pool], K, method=method, prob=p.ransac_prob, threshold=thr)
         cv2.setRNGSeed(RANSAC_SEED)
-        H, _ = cv2.findHomography(p_i, p_j, method if method != cv2.LMEDS else cv2.RANSAC, 2.0 * thr,
+        H, _ = cv2.findHomography(p_i[pool], p_j[pool], method if method != cv2.LMEDS else cv2.RANSAC, 2.0 * thr,
                                   maxIters=2000, confidence=p.ransac_prob)
     except cv2.error as exc:
         return _reject(debug, f"estimator failed: {exc}")
