@@ -100,10 +100,11 @@ def static_cmd(
         ok = sum(c["wcs"] < min(v for m, v in c.items() if m in s.methods and m != "wcs") for c in focus)
         typer.echo(f"WCS below every other method at R in {{40, 50}}, all component nodes: "
                    f"{ok} of {len(focus)} settings")
-        rig = [c for c in focus if "rigid" in c]
-        okr = sum(c["rigid"]["wcs"] < min(v for m, v in c["rigid"].items() if m != "wcs") for c in rig)
-        typer.echo(f"WCS below every other method at R in {{40, 50}}, localisable nodes: "
-                   f"{okr} of {len(rig)} settings")
+        for tag, label in (("rigid", "largest rigid set"), ("rigid_sets", "every rigid set")):
+            rig = [c for c in focus if tag in c]
+            okr = sum(c[tag]["wcs"] < min(v for m, v in c[tag].items() if m != "wcs") for c in rig)
+            typer.echo(f"WCS below every other method at R in {{40, 50}}, localisable nodes "
+                       f"({label}): {okr} of {len(rig)} settings")
 
 
 @bench_app.command("tracking")

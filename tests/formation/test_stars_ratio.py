@@ -8,7 +8,7 @@ import networkx as nx
 import numpy as np
 import pytest
 
-from uavrel.formation.rangegraph import RangeGraph
+from uavrel.formation.rangegraph import RangeGraph, measure_ranges
 from uavrel.formation.ratio import merge_components, redundant_ratio
 from uavrel.formation.stars import common_neighbour_blocks, detect_stars
 
@@ -105,3 +105,20 @@ def test_block_fast_path_matches_networkx():
         g = nx.Graph(edges)
         want = {frozenset(b) for b in nx.biconnected_components(g.subgraph(range(2, n))) if len(b) >= 3}
         assert set(common_neighbour_blocks(g, 0, 1)) == want
+
+
+def test_contained_components_are_dropped():
+    from uavrel.formation.wcs import WcsConfig, drop_contained_sets, wcs_components
+    a, b, c = frozenset({0, 1, 2, 3, 4}), frozenset({0, 1, 2, 3}), frozenset({3, 4, 5, 6, 7})
+    assert drop_contained_sets([b, a, c]) == [a, c]
+    rng = np.random.default_rng(5)
+    X = rng.uniform(0, 60, size=(30, 3))
+    g = measure_ranges(X, 35.0, 0.0, rng)
+    comps, _, n_lmcc = wcs_components(g, WcsConfig())
+    lmccs = [frozenset(c.nodes.tolist()) for c in comps if c.kind == "lmcc"]
+    patches = [frozenset(c.nodes.tolist()) for c in comps if c.kind == "patch"]
+    assert n_lmcc == len(lmccs) > 0
+    assert not any(x < y for x in lmccs for y in lmccs)
+    assert not any(p <= l for p in patches for l in lmccs)
+    full, _, _ = wcs_components(g, WcsConfig(drop_contained=False, patches="all"))
+    assert len(comps) < len(full)

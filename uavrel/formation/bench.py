@@ -9,9 +9,21 @@ Evaluation: per-node error ||p_i - p'_i|| after the best O(3) alignment of each 
 to ground truth (``align.node_errors``), over the largest connected component of the
 period's range graph (relative placement of disconnected parts is unobservable). Static
 methods run on that component; the trackers keep every node and are scored on it.
-The static benchmark also scores the uniquely localisable part (``rigid.localisable_nodes``:
-the largest certified globally rigid vertex set of that component), aligned and scored on
-those nodes only; every method sees the whole component either way.
+The static benchmark also scores the uniquely localisable part, with the same definition
+for every method (every method always sees the whole component):
+
+- "largest rigid": the largest certified globally rigid vertex set (``rigid``), aligned and
+  scored on those nodes only;
+- "rigid sets": every certified globally rigid set, each aligned separately and scored on its
+  nodes (a node in two sets counts twice). Two such sets that share fewer than 4 vertices
+  are not held together by the ranges, so each is determined only up to its own isometry,
+  just as the whole formation is. This covers every certified localisable node, not only
+  the largest set's (at R = 40 m the largest set has ~6 of ~30 nodes).
+
+On the paper's static geometry (50 nodes in 300 x 100 x 100 m) the mean degree is 3.6 (R =
+40) to 5.5 (R = 50); most nodes hang on fewer than 4 ranges and have a continuum of
+placements, so the all-node error (40-50 m for every method) measures how each method
+places unconstrained nodes, not localisation accuracy.
 """
 
 from __future__ import annotations
@@ -30,7 +42,7 @@ from uavrel.formation.arap import ArapConfig, arap
 from uavrel.formation.ekf import EKFTracker, KfConfig, ekf_static
 from uavrel.formation.generate import MotionConfig, random_motion, rng_for, static_topology
 from uavrel.formation.rangegraph import RangeGraph, measure_ranges
-from uavrel.formation.rigid import localisable_nodes
+from uavrel.formation.rigid import globally_rigid_sets
 from uavrel.formation.sdp import SdpConfig, sdp
 from uavrel.formation.wckf import WCKFTracker, WckfConfig
 from uavrel.formation.wcs import WcsConfig, wcs
@@ -129,9 +141,12 @@ def static_trial(s: StaticSettings, R: float, sigma: float, k: int, cfgs: Method
     g = measure_ranges(X, R, sigma, rng_for(s.seed, "static-ranges", int(R * 1000), int(sigma * 1000), k))
     nodes = g.largest_component()
     sub, Xt = g.induced(nodes), X[nodes]
-    rigid = localisable_nodes(sub)
+    sets = [np.array(sorted(c), dtype=int) for c in globally_rigid_sets(sub)]
+    rigid = sets[0] if sets else np.zeros(0, dtype=int)
     rec = {"topology": k, "n_lcc": int(len(nodes)), "mean_degree": float(sub.degree().mean()),
-           "n_rigid": int(len(rigid)), "errors": {}, "errors_rigid": {}, "time_s": {}}
+           "n_rigid": int(len(rigid)), "n_rigid_sets": len(sets),
+           "n_rigid_set_nodes": int(sum(len(c) for c in sets)),
+           "errors": {}, "errors_rigid": {}, "errors_rigid_sets": {}, "time_s": {}}
     for name in s.methods:
         t0 = clock()
         P = run_static_method(name, sub, cfgs)
@@ -139,6 +154,8 @@ def static_trial(s: StaticSettings, R: float, sigma: float, k: int, cfgs: Method
         rec["errors"][name] = [round(float(e), 4) for e in node_errors(P, Xt)]
         rec["errors_rigid"][name] = [round(float(e), 4) for e in node_errors(P[rigid], Xt[rigid])] \
             if len(rigid) >= 4 else []
+        rec["errors_rigid_sets"][name] = [round(float(e), 4) for c in sets
+                                          for e in node_errors(P[c], Xt[c])]
     return rec
 
 

@@ -28,35 +28,91 @@ class Star:
     nodes: frozenset[int]
 
 
-def common_neighbour_blocks(adj: list[set[int]] | nx.Graph, i: int, j: int) -> list[frozenset[int]]:
-    """Biconnected blocks (>= 3 vertices) of the subgraph induced by N(i) & N(j)."""
-    nb = (lambda u: set(adj[u])) if isinstance(adj, nx.Graph) else (lambda u: adj[u])
-    common = nb(i) & nb(j)
-    k = len(common)
+def _bits(nodes) -> int:
+    out = 0
+    for v in nodes:
+        out |= 1 << int(v)
+    return out
+
+
+def _members(bits: int) -> list[int]:
+    out = []
+    while bits:
+        low = bits & -bits
+        out.append(low.bit_length() - 1)
+        bits ^= low
+    return out
+
+
+def _connected(adjb: list[int], mask: int) -> bool:
+    """Whether the subgraph induced on the bitset ``mask`` is connected (bitset BFS)."""
+    if not mask:
+        return True
+    reach = frontier = mask & -mask
+    while frontier:
+        nxt = 0
+        for v in _members(frontier):
+            nxt |= adjb[v]
+        frontier = nxt & mask & ~reach
+        reach |= frontier
+    return reach == mask
+
+
+def _two_connected(adjb: list[int], mask: int, members: list[int]) -> bool:
+    """Exact test: G[mask] (>= 3 vertices) is connected and stays connected after removing
+    any one vertex, i.e. it is 2-connected (one block)."""
+    if not _connected(adjb, mask):
+        return False
+    return all(_connected(adjb, mask & ~(1 << v)) for v in members)
+
+
+def common_neighbour_blocks(adj: list[set[int]] | nx.Graph, i: int, j: int,
+                            adjb: list[int] | None = None) -> list[frozenset[int]]:
+    """Biconnected blocks (>= 3 vertices) of the subgraph induced by N(i) & N(j).
+
+    ``adjb`` (optional): the adjacency as integer bitsets (bit v of adjb[u] set iff u ~ v),
+    which makes the set operations cheap. Two exact fast paths avoid building a graph for
+    the common case that G[C] is a single block: minimum degree >= |C|/2 (Dirac's theorem:
+    Hamiltonian, hence 2-connected), and a bitset test that G[C] stays connected after
+    removing any one vertex. Otherwise networkx (Hopcroft-Tarjan) computes the blocks.
+    """
+    if adjb is None:
+        if isinstance(adj, nx.Graph):
+            nodes = list(adj.nodes)
+            adjb = [0] * (max(nodes) + 1 if nodes else 0)
+            for u in nodes:
+                adjb[u] = _bits(adj[u])
+        else:
+            adjb = [_bits(a) for a in adj]
+    cb = adjb[i] & adjb[j]
+    k = cb.bit_count()
     if k < 3:
         return []
-    inner = {u: nb(u) & common for u in common}
-    if 2 * min(len(v) for v in inner.values()) >= k:
-        # fast path: minimum degree >= k/2 (k >= 3) makes G[C] Hamiltonian (Dirac's theorem),
-        # hence 2-connected: one block, no graph library call (includes the complete case)
+    common = _members(cb)
+    inner = [(adjb[u] & cb).bit_count() for u in common]
+    if 2 * min(inner) >= k or _two_connected(adjb, cb, common):
         return [frozenset(common)]
     h = nx.Graph()
     h.add_nodes_from(common)
-    h.add_edges_from((u, v) for u, vs in inner.items() for v in vs if u < v)
+    h.add_edges_from((u, v) for u in common for v in _members(adjb[u] & cb) if u < v)
     return [frozenset(b) for b in nx.biconnected_components(h) if len(b) >= 3]
 
 
 def detect_stars(graph: RangeGraph | nx.Graph) -> list[Star]:
     """All distinct 2-4-stars of the graph (Algorithm 1), in a deterministic order."""
     if isinstance(graph, RangeGraph):
-        adj, edges = graph.adjacency, graph.edges.tolist()
+        adjb = [_bits(a) for a in graph.adjacency]
+        edges = graph.edges.tolist()
     else:
-        adj = graph
+        nodes = list(graph.nodes)
+        adjb = [0] * (max(nodes) + 1 if nodes else 0)
+        for u in nodes:
+            adjb[u] = _bits(graph[u])
         edges = sorted((min(u, v), max(u, v)) for u, v in graph.edges())
     seen: set[frozenset[int]] = set()
     out: list[Star] = []
     for i, j in edges:
-        for block in sorted(common_neighbour_blocks(adj, i, j), key=sorted):
+        for block in sorted(common_neighbour_blocks(None, i, j, adjb), key=sorted):
             nodes = frozenset(block | {i, j})
             if nodes not in seen:
                 seen.add(nodes)

@@ -58,6 +58,11 @@ def static_summary(out: Path, radii, sigmas, methods) -> tuple[str, list[dict]]:
     md = _write(out, "static_mean_error", header, rows)
     md += "\nLocalisable part only (largest certified globally rigid set; topologies with one):\n\n"
     md += _write(out, "static_mean_error_rigid", *_rigid_rows(out, radii, sigmas, methods, checks))
+    md += ("\nLocalisable part only (every certified globally rigid set, each aligned "
+           "separately):\n\n")
+    md += _write(out, "static_mean_error_rigid_sets",
+                 *_rigid_rows(out, radii, sigmas, methods, checks, field="errors_rigid_sets",
+                              count="n_rigid_set_nodes", tag="rigid_sets"))
     plt = _plt()
     for R in (40, 50):
         present = [s for s in sigmas if (R, s) in per]
@@ -82,25 +87,26 @@ def static_summary(out: Path, radii, sigmas, methods) -> tuple[str, list[dict]]:
     return md, checks
 
 
-def _rigid_rows(out: Path, radii, sigmas, methods, checks: list[dict]) -> tuple[list[str], list[list]]:
+def _rigid_rows(out: Path, radii, sigmas, methods, checks: list[dict], field: str = "errors_rigid",
+                count: str = "n_rigid", tag: str = "rigid") -> tuple[list[str], list[list]]:
     rows = []
     for R in radii:
         for s in sigmas:
             recs = [r for r in read_jsonl(out / "static" / f"{_key(R, s)}.jsonl")
-                    if r.get("errors_rigid") and all(r["errors_rigid"].get(m) for m in methods)]
+                    if r.get(field) and all(r[field].get(m) for m in methods)]
             if not recs:
                 continue
-            errs = {m: np.concatenate([r["errors_rigid"][m] for r in recs]) for m in methods}
+            errs = {m: np.concatenate([r[field][m] for r in recs]) for m in methods}
             means = {m: float(errs[m].mean()) for m in methods}
             best_other = min(v for m, v in means.items() if m != "wcs") if "wcs" in means else np.nan
-            rows.append([R, s, len(recs), float(np.mean([r["n_rigid"] for r in recs])),
+            rows.append([R, s, len(recs), float(np.mean([r[count] for r in recs])),
                          float(np.mean([r["n_lcc"] for r in recs]))]
                         + [means[m] for m in methods]
                         + ["yes" if means.get("wcs", np.inf) < best_other else "NO"])
             for c in checks:
                 if c["R"] == R and c["sigma"] == s:
-                    c["rigid"] = means
-    header = ["R_m", "sigma_m", "topologies", "rigid_nodes", "lcc_nodes"] + \
+                    c[tag] = means
+    header = ["R_m", "sigma_m", "topologies", f"{tag}_nodes", "lcc_nodes"] + \
              [f"{m}_mean_err_m" for m in methods] + ["wcs_best"]
     return header, rows
 

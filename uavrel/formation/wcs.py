@@ -11,6 +11,27 @@ small (a 5-vertex 2-4-star is a K5 with r = 0.1), so alpha = 1 would give weight
 {1, 10, 50, 200} on 12 tuning topologies (seed 99, disjoint from the benchmark seed 2018;
 R in {40, 50, 60}, sigma in {1, 5}) showed no consistent winner (differences of 1-3 m on
 mean errors of 30-58 m, sign changing with the setting).
+
+Contained components (ours; ``drop_contained``, ``patches``). Eq. 6 is strict, so a
+2-4-star or LMCC whose vertex set lies inside another LMCC never merges into it (the union
+is the larger one, with the same ratio) and stays as a separate component; on the runtime
+benchmark's graphs (n = 400, R = 60 m) 387 of 506 LMCCs were such subsets. An LMCC offers
+every measured pair inside it, so a contained component offers only pairs the containing
+LMCC already offers, realised from fewer constraints: it duplicates information. We drop
+contained LMCCs (``drop_contained``), contained 2-4-stars before Algorithm 2 (they would
+mostly end up contained in an LMCC; dropping them first cuts the merge candidates, n = 400:
+merging 0.27 -> 0.01 s, with slightly different LMCCs) and, by the same rule, patches
+whose vertex set lies
+inside an LMCC (``patches="maximal"``; the text of IV-F uses patches for "the sparse parts
+... not included in these LMCCs"). "uncovered" drops the patch of every node in an LMCC,
+which also drops the patches joining an LMCC to its sparse surroundings. Measured on 60
+tuning topologies (seed 99, R in {40, 50}, sigma in {1, 2, 5}; mean error over every
+certified rigid set, m): all-patches WCS 1.09/2.21/4.57/1.78/2.80/5.52, drop_contained
+1.09/2.21/4.57/1.84/2.77/5.51, + maximal patches 1.09/2.21/4.56/1.86/2.76/5.50, + contained
+stars dropped before merging (the default) 1.09/2.21/4.56/1.80/2.80/5.51; "uncovered"
+1.30/2.27/4.58/2.05/2.97/5.65 (worse). So the default keeps the accuracy and cuts the
+component count (n = 400: 899 -> about 410, ARAP has 395), which is what brings WCS's cost
+close to ARAP's (it still has twice the stitched terms: an LMCC offers all its pairs).
 """
 
 from __future__ import annotations
@@ -57,6 +78,8 @@ class WcsConfig:
     refine_tol: float = 1e-7
     lmcc_from_patch: bool = False  # LMCC start = rows of a patch that contains it (see below)
     lmcc_polish_iters: int = 10    # SMACOF iterations on the LMCC's pairs from that start
+    drop_contained: bool = True    # drop stars / LMCCs whose vertex set lies inside another one
+    patches: str = "maximal"       # "maximal" | "all" (eq. 9 literally) | "uncovered" (see doc)
 
 
 @dataclass(frozen=True)
@@ -71,19 +94,48 @@ class WcsResult:
         return self.stitch.positions
 
 
-def lmcc_sets(g: RangeGraph) -> tuple[list[frozenset[int]], int]:
-    """LMCC vertex sets (Algorithm 2 over the 2-4-stars of Algorithm 1), and the star count."""
+def lmcc_sets(g: RangeGraph, drop_contained: bool = False) -> tuple[list[frozenset[int]], int]:
+    """LMCC vertex sets (Algorithm 2 over the 2-4-stars of Algorithm 1), and the star count.
+    With ``drop_contained``, stars inside another star are dropped before merging and LMCCs
+    inside another LMCC after it (module doc)."""
     stars = detect_stars(g)
-    return merge_components(g, [s.nodes for s in stars]), len(stars)
+    sets = [s.nodes for s in stars]
+    if drop_contained:
+        sets = drop_contained_sets(sets)
+    merged = merge_components(g, sets)
+    if drop_contained:
+        merged = drop_contained_sets(merged)
+    return merged, len(stars)
+
+
+def _inside_any(nodes: np.ndarray, sets: list[frozenset[int]]) -> bool:
+    s = frozenset(int(v) for v in nodes)
+    return any(s <= c for c in sets if len(c) >= len(s))
+
+
+def drop_contained_sets(sets: list[frozenset[int]]) -> list[frozenset[int]]:
+    """Keep only the sets that are no proper subset of another (input largest first)."""
+    keep: list[frozenset[int]] = []
+    for s in sorted(sets, key=lambda x: -len(x)):
+        if not any(s <= k for k in keep):
+            keep.append(s)
+    return sorted(keep, key=lambda x: (-len(x), sorted(x)))
 
 
 def wcs_components(g: RangeGraph, cfg: WcsConfig = WcsConfig()) -> tuple[list[Component], int, int]:
     """LMCCs (weight f(r), every measured pair inside) then patches (weight 1, centre-spoke
     pairs), then 2-node guards for uncovered edges. All local coordinates come from one
     batched MDS + SMACOF pass. Returns (components, number of 2-4-stars, number of LMCCs)."""
-    merged, n_stars = lmcc_sets(g)
+    merged, n_stars = lmcc_sets(g, cfg.drop_contained)
     lsets = [np.array(sorted(s), dtype=int) for s in merged]
     psets = patch_node_sets(g, cfg.min_patch_degree) if cfg.use_patches else []
+    if cfg.patches == "uncovered":
+        covered = set().union(*merged) if merged else set()
+        psets = [p for p in psets if int(p[0]) not in covered]
+    elif cfg.patches == "maximal":
+        psets = [p for p in psets if not _inside_any(p, merged)]
+    elif cfg.patches != "all":
+        raise ValueError(f"unknown patches mode {cfg.patches!r} (all, uncovered)")
     if cfg.lmcc_from_patch and psets:
         local = _lmcc_from_patches(g, lsets, psets, cfg)
     else:
