@@ -77,7 +77,7 @@ def static_cmd(
     radii: Annotated[str, typer.Option(help="Ranging radii in metres.")] = "40,45,50,55,60,65,70,75",
     sigmas: Annotated[str, typer.Option(help="Range noise sigmas in metres.")] = "1,2,5",
     nodes: Annotated[int, typer.Option(help="Nodes per topology.")] = 50,
-    methods: Annotated[str, typer.Option(help="Methods to run.")] = "wcs,arap,sdp,ekf",
+    methods: Annotated[str, typer.Option(help="Methods to run (arap_mds: ARAP from WCS's MDS-MAP start, an ablation).")] = "wcs,arap,sdp,ekf,arap_mds",
     seed: SeedOpt = 2018,
 ) -> None:
     """Fig. 7: 50 nodes in 300 x 100 x 100 m; mean error per R and CDFs at R = 40, 50."""
@@ -97,13 +97,14 @@ def static_cmd(
     typer.echo(md)
     focus = [c for c in checks if c["R"] in (40, 50)]
     if focus and "wcs" in s.methods:
-        ok = sum(c["wcs"] < min(v for m, v in c.items() if m in s.methods and m != "wcs") for c in focus)
-        typer.echo(f"WCS below every other method at R in {{40, 50}}, all component nodes: "
+        base = [m for m in ("arap", "sdp", "ekf") if m in s.methods]
+        ok = sum(c["wcs"] < min(c[m] for m in base) for c in focus)
+        typer.echo(f"WCS below {'/'.join(base).upper()} at R in {{40, 50}}, all component nodes: "
                    f"{ok} of {len(focus)} settings")
         for tag, label in (("rigid", "largest rigid set"), ("rigid_sets", "every rigid set")):
             rig = [c for c in focus if tag in c]
-            okr = sum(c[tag]["wcs"] < min(v for m, v in c[tag].items() if m != "wcs") for c in rig)
-            typer.echo(f"WCS below every other method at R in {{40, 50}}, localisable nodes "
+            okr = sum(c[tag]["wcs"] < min(c[tag][m] for m in base) for c in rig)
+            typer.echo(f"WCS below {'/'.join(base).upper()} at R in {{40, 50}}, localisable nodes "
                        f"({label}): {okr} of {len(rig)} settings")
 
 

@@ -51,7 +51,7 @@ log = logging.getLogger(__name__)
 Clock = Callable[[], float]
 Progress = Callable[[int], None]
 
-STATIC_METHODS = ("wcs", "arap", "sdp", "ekf")
+STATIC_METHODS = ("wcs", "arap", "sdp", "ekf", "arap_mds")
 TRACK_METHODS = ("wckf", "arap", "ekf", "sdp", "iekf", "wcs")
 PAPER_BASELINES = ("arap", "ekf", "sdp")
 PAPER_TABLE3 = {(55, 1): 21.6, (55, 5): 32.5, (45, 1): 27.9, (45, 5): 35.9}
@@ -115,6 +115,8 @@ def run_static_method(name: str, g: RangeGraph, cfgs: MethodConfigs) -> np.ndarr
         return wcs(g, cfgs.wcs).positions
     if name == "arap":
         return arap(g, cfgs.arap).positions
+    if name == "arap_mds":                   # ablation: ARAP from WCS's MDS-MAP start
+        return arap(g, replace(cfgs.arap, stitch=replace(cfgs.arap.stitch, init="mdsmap"))).positions
     if name == "sdp":
         return sdp(g, cfgs.sdp).positions
     if name == "ekf":

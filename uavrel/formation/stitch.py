@@ -55,8 +55,11 @@ class _Terms:
     k: np.ndarray                 # (T,) component index
     dq: np.ndarray                # (T, 3) q_a - q_b in the component frame
     w: np.ndarray                 # (T,) weight
-    sel: sp.csr_matrix | None = None   # (K, T) term -> component selector
-    inc: sp.csr_matrix | None = None   # (n, T) signed incidence: +1 at a, -1 at b
+    sel: sp.csr_matrix | None = None   # (K, I) incidence -> component selector
+    inc: sp.csr_matrix | None = None   # (n, I) incidence -> node selector
+    inc_k: np.ndarray | None = None    # (I,) component of each (component, node) incidence
+    inc_node: np.ndarray | None = None  # (I,) node of each incidence
+    inc_c: np.ndarray | None = None    # (I, 3) sum of signed weighted dq at that incidence
 
 
 def _terms(components: list[Component], n: int | None = None) -> _Terms:
@@ -71,12 +74,22 @@ def _terms(components: list[Component], n: int | None = None) -> _Terms:
                cat(dq, (0, 3)), cat(w, (0,)))
     if n is None:
         return t
+    # Node incidences: the ALS steps touch the terms only through, per (component k, node v),
+    # c_kv = sum_{terms of k at v} +-w dq (+ where v = a, - where v = b), because
+    # S_k = sum_t w dq_t (p_a - p_b)^T = sum_v c_kv p_v^T and the global right-hand side at v
+    # is sum_k R_k c_kv. An LMCC offers all its pairs, so this has far fewer rows than terms.
     T, K = len(t.a), len(components)
-    cols = np.arange(T)
-    sel = sp.csr_matrix((np.ones(T), (t.k, cols)), shape=(K, T))
-    inc = sp.csr_matrix((np.concatenate([np.ones(T), -np.ones(T)]),
-                         (np.concatenate([t.a, t.b]), np.concatenate([cols, cols]))), shape=(n, T))
-    return _Terms(t.a, t.b, t.k, t.dq, t.w, sel, inc)
+    wdq = t.w[:, None] * t.dq
+    key = np.concatenate([t.k * n + t.a, t.k * n + t.b])
+    uniq, inv = np.unique(key, return_inverse=True)
+    I = len(uniq)
+    c = np.zeros((I, 3))
+    np.add.at(c, inv.ravel(), np.concatenate([wdq, -wdq]))
+    inc_k, inc_node = uniq // n, uniq % n
+    cols = np.arange(I)
+    sel = sp.csr_matrix((np.ones(I), (inc_k, cols)), shape=(K, I))
+    inc = sp.csr_matrix((np.ones(I), (inc_node, cols)), shape=(n, I))
+    return _Terms(t.a, t.b, t.k, t.dq, t.w, sel, inc, inc_k, inc_node, c)
 
 
 def _laplacian(n: int, t: _Terms) -> np.ndarray:
@@ -89,11 +102,12 @@ def _laplacian(n: int, t: _Terms) -> np.ndarray:
 
 
 def _rotations(P: np.ndarray, t: _Terms, K: int) -> np.ndarray:
-    dp = P[t.a] - P[t.b]
-    outer = (t.w[:, None] * t.dq)[:, :, None] * dp[:, None, :]
     if t.sel is not None:
+        outer = t.inc_c[:, :, None] * P[t.inc_node][:, None, :]
         S = np.asarray(t.sel @ outer.reshape(-1, 9)).reshape(K, 3, 3)
     else:
+        dp = P[t.a] - P[t.b]
+        outer = (t.w[:, None] * t.dq)[:, :, None] * dp[:, None, :]
         S = np.zeros((K, 3, 3))
         np.add.at(S, t.k, outer)
     U, _, Vt = np.linalg.svd(S)
@@ -101,9 +115,9 @@ def _rotations(P: np.ndarray, t: _Terms, K: int) -> np.ndarray:
 
 
 def _global_rhs(n: int, R: np.ndarray, t: _Terms) -> np.ndarray:
-    v = t.w[:, None] * np.einsum("tij,tj->ti", R[t.k], t.dq)
     if t.inc is not None:
-        return np.asarray(t.inc @ v)
+        return np.asarray(t.inc @ np.einsum("tij,tj->ti", R[t.inc_k], t.inc_c))
+    v = t.w[:, None] * np.einsum("tij,tj->ti", R[t.k], t.dq)
     B = np.zeros((n, 3))
     np.add.at(B, t.a, v)
     np.add.at(B, t.b, -v)

@@ -28,6 +28,13 @@ def _write(out: Path, name: str, header: list[str], rows: list[list]) -> str:
     return md
 
 
+def _best_baseline(means: dict[str, float]) -> float:
+    """Lowest mean error among the paper's baselines present (ARAP, SDP, EKF); ablations such
+    as ``arap_mds`` are shown in the tables but are not what the paper compares against."""
+    vals = [means[m] for m in ("arap", "sdp", "ekf") if m in means]
+    return min(vals) if "wcs" in means and vals else float("nan")
+
+
 def _plt():
     import matplotlib
     matplotlib.use("Agg")
@@ -47,14 +54,14 @@ def static_summary(out: Path, radii, sigmas, methods) -> tuple[str, list[dict]]:
             errs = {m: np.concatenate([r["errors"][m] for r in recs]) for m in methods}
             per[(R, s)] = errs
             means = {m: float(errs[m].mean()) for m in methods}
-            best_other = min(v for m, v in means.items() if m != "wcs") if "wcs" in means else np.nan
+            best_other = _best_baseline(means)
             rows.append([R, s, len(recs), float(np.mean([r["n_lcc"] for r in recs])),
                          float(np.mean([r["mean_degree"] for r in recs]))]
                         + [means[m] for m in methods]
                         + ["yes" if means.get("wcs", np.inf) < best_other else "NO"])
             checks.append({"R": R, "sigma": s, "topologies": len(recs), **means})
     header = ["R_m", "sigma_m", "topologies", "lcc_nodes", "mean_degree"] + \
-             [f"{m}_mean_err_m" for m in methods] + ["wcs_best"]
+             [f"{m}_mean_err_m" for m in methods] + ["wcs_below_arap_sdp_ekf"]
     md = _write(out, "static_mean_error", header, rows)
     md += "\nLocalisable part only (largest certified globally rigid set; topologies with one):\n\n"
     md += _write(out, "static_mean_error_rigid", *_rigid_rows(out, radii, sigmas, methods, checks))
@@ -98,7 +105,7 @@ def _rigid_rows(out: Path, radii, sigmas, methods, checks: list[dict], field: st
                 continue
             errs = {m: np.concatenate([r[field][m] for r in recs]) for m in methods}
             means = {m: float(errs[m].mean()) for m in methods}
-            best_other = min(v for m, v in means.items() if m != "wcs") if "wcs" in means else np.nan
+            best_other = _best_baseline(means)
             rows.append([R, s, len(recs), float(np.mean([r[count] for r in recs])),
                          float(np.mean([r["n_lcc"] for r in recs]))]
                         + [means[m] for m in methods]
@@ -107,7 +114,7 @@ def _rigid_rows(out: Path, radii, sigmas, methods, checks: list[dict], field: st
                 if c["R"] == R and c["sigma"] == s:
                     c[tag] = means
     header = ["R_m", "sigma_m", "topologies", f"{tag}_nodes", "lcc_nodes"] + \
-             [f"{m}_mean_err_m" for m in methods] + ["wcs_best"]
+             [f"{m}_mean_err_m" for m in methods] + ["wcs_below_arap_sdp_ekf"]
     return header, rows
 
 

@@ -12,6 +12,18 @@ small (a 5-vertex 2-4-star is a K5 with r = 0.1), so alpha = 1 would give weight
 R in {40, 50, 60}, sigma in {1, 5}) showed no consistent winner (differences of 1-3 m on
 mean errors of 30-58 m, sign changing with the setting).
 
+Start of the alternation (ours; the paper does not say): MDS-MAP (classical MDS of the
+shortest-path distances) instead of ARAP's AAAP. AAAP pins one component and chains affine
+frames outward, so on a long sparse graph it folds the far ends back; the geodesic
+distances of MDS-MAP keep the formation spread out, as the SDP's trace term does. Only
+nodes the ranges do not pin down are affected much. Measured on the 60 tuning topologies
+(seed 99; R in {40, 50} x sigma in {1, 2, 5}; mean error over all component nodes, m):
+AAAP start 38.8/45.5/38.2/49.6/44.7/51.9, MDS-MAP start 33.5/33.9/34.2/35.1/34.9/38.8 (SDP
+41.1/39.9/41.9/41.3/41.6/44.6); over the certified rigid sets 1.09/2.21/4.56/1.80/2.80/5.51
+against 1.15/2.23/4.65/1.66/2.71/5.63 (a wash). The start, not the weighting, makes that
+all-node difference: ARAP from the same MDS-MAP start gives 33.6/34.5/34.0/35.1/35.0/40.3
+(the benchmark's ``arap_mds`` ablation). ARAP itself keeps AAAP, its reference code's start.
+
 Contained components (ours; ``drop_contained``, ``patches``). Eq. 6 is strict, so a
 2-4-star or LMCC whose vertex set lies inside another LMCC never merges into it (the union
 is the larger one, with the same ratio) and stays as a separate component; on the runtime
@@ -73,7 +85,7 @@ class WcsConfig:
     smacof_iters: int = 50
     smacof_tol: float = 1e-7
     use_patches: bool = True
-    stitch: StitchConfig = field(default_factory=StitchConfig)
+    stitch: StitchConfig = field(default_factory=lambda: StitchConfig(init="mdsmap"))
     refine_iters: int = 100       # final SMACOF on all measured ranges (0 = off), as ARAP and SDP
     refine_tol: float = 1e-7
     lmcc_from_patch: bool = False  # LMCC start = rows of a patch that contains it (see below)
