@@ -8,7 +8,9 @@ trilinear blending between levels chosen by the pixel footprint; a fine detail l
 is added where the footprint is small. Buildings: box faces are clipped at the near
 plane, projected, and drawn z-buffered against the ground depth with a homography
 warp of their texture (``cv2.warpPerspective``) — so occlusion between hills, boxes
-and boxes is per pixel. Haze fades everything to the sky colour at ``far_m``, so the
+and boxes is per pixel. The z-buffer holds *inverse* depth 1/z (0 = sky): over a
+plane it is affine in the pixel, so a face's depth test costs one weighted sum.
+Mip levels are sampled only on the rows where they carry weight. Haze fades everything to the sky colour at ``far_m``, so the
 far cut-off (which differs per camera) never shows as an edge.
 
 Depth values are camera-frame z (m); ``inf`` marks sky. Image convention: pixel (u, v)
@@ -55,6 +57,8 @@ class Renderer:
         self.f_mean = float(np.sqrt(camera.fx * camera.fy))
         n_det = scene.detail[0].shape[0]
         self._n_det = n_det
+        self._inv_near = np.float32(1.0 / config.near_m)
+        self._mask = np.zeros((camera.height, camera.width), np.uint8)
 
     def _up(self, a: np.ndarray, r0c: int = 0) -> np.ndarray:
         """Bilinear upsampling of coarse-grid rows ``r0c - 1`` .. end to full-resolution rows ``r0c*step`` .. H."""
@@ -122,13 +126,15 @@ class Renderer:
         return out
 
     def _ground(self, R: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Ground image and *inverse* depth (1/z, 0 = sky): z-tests of the boxes compare 1/z, which
+        is affine in the pixel over a plane, so a face's test costs one weighted sum."""
         W, H = self.camera.width, self.camera.height
         img = np.zeros((H, W), np.float32)
-        depth = np.full((H, W), np.inf, np.float32)
+        idepth = np.zeros((H, W), np.float32)
         w_c, lvl_c, wd_c = self._coarse(R, c)
         rows_c = np.nonzero((w_c > 0).any(axis=1))[0]
         if rows_c.size == 0:
-            return img, depth
+            return img, idepth
         st = self.step
         # Coarse row index i (0 = the extra row above the image) covers full rows < (i + 0.5)·st.
         r0c = max(0, int(rows_c[0]) - 1)
@@ -136,7 +142,7 @@ class Renderer:
         w = self._up(w_c, r0c)
         hit = w > np.float32(1.0 / (self.cfg.far_m * 1.05))
         s = cv2.divide(1.0, cv2.max(w, 1e-9))
-        depth[r0:][hit] = s[hit]
+        np.copyto(idepth[r0:], w, where=hit)
         s[~hit] = 0.0
         Xf, Yf = self.Xf[r0:], self.Yf[r0:]
         S, tau = self.scene.size_m, self.scene.texel_m
@@ -167,15 +173,17 @@ class Renderer:
             sx, Xd, Yd = s[a:], Xf[a:], Yf[a:]
             ux = cv2.add(cv2.multiply(sx, cv2.addWeighted(Xd, Ra[0, 0] / td, Yd, Ra[0, 1] / td, Ra[0, 2] / td)), float(off[0]))
             uy = cv2.add(cv2.multiply(sx, cv2.addWeighted(Xd, Ra[1, 0] / td, Yd, Ra[1, 1] / td, Ra[1, 2] / td)), float(off[1]))
-            lvl_d = np.clip(lvl[a:] + np.float32(np.log2(tau / td)), 0.0, len(self.scene.detail) - 1.0)
             nd = len(self.scene.detail)
-            det = self._pyramid(self.scene.detail, ux, uy, lvl_d, [(0, len(ux))] * nd)
+            lvl_d = np.clip(lvl[a:] + np.float32(np.log2(tau / td)), 0.0, nd - 1.0)
+            # Per-level row bands as for the ground texture (the fine level is often not needed at all).
+            lvl_dc = np.clip(lvl_cc + np.float32(np.log2(tau / td)), 0.0, nd - 1.0)
+            det = self._pyramid(self.scene.detail, ux, uy, lvl_d, [self._band(lvl_dc, k, rd0) for k in range(nd)])
             cv2.add(img[rd0:], cv2.multiply(cv2.subtract(det, 128.0), wd), dst=img[rd0:])
-        return img, depth
+        return img, idepth
 
     # ------------------------------------------------------------------ boxes
 
-    def _boxes(self, img: np.ndarray, depth: np.ndarray, R: np.ndarray, c: np.ndarray) -> None:
+    def _boxes(self, img: np.ndarray, idepth: np.ndarray, R: np.ndarray, c: np.ndarray) -> None:
         b = self.scene.boxes
         if len(b) == 0:
             return
@@ -241,64 +249,107 @@ class Renderer:
         Hm = T @ Minv
         n_c = nrm @ R
         d_c = np.einsum("fk,fk->f", n_c, oc)
+        # Inverse depth over the face plane n.p = d along pixel ray (X, Y, 1): 1/z = n.(X, Y, 1) / d.
+        with np.errstate(divide="ignore", invalid="ignore"):
+            iz_coef = n_c / d_c[:, None]
         shade = np.where(fi == 0, 0.55, 0.45 + 0.4 * np.clip(nrm @ _SUN, 0.0, 1.0))
         offset = np.where(fi == 0, 95.0, 0.0)
-        for k in np.nonzero(good)[0]:
-            self._face(img, depth, qc[k], Hm[k], n_c[k], float(d_c[k]), int(lvl[k]), float(shade[k]), float(offset[k]))
+        # Projected corners and pixel bounding boxes of every face in front of the near plane, at once.
+        front_all = qc[:, :, 2].min(axis=1) >= near
+        zq = np.where(front_all[:, None], qc[:, :, 2], 1.0)
+        uq = cam.fx * qc[:, :, 0] / zq + cam.cx
+        vq = cam.fy * qc[:, :, 1] / zq + cam.cy
+        bx0 = np.maximum(np.floor(uq.min(axis=1)), 0).astype(int)
+        by0 = np.maximum(np.floor(vq.min(axis=1)), 0).astype(int)
+        bx1 = np.minimum(np.floor(uq.max(axis=1)) + 2, cam.width).astype(int)
+        by1 = np.minimum(np.floor(vq.max(axis=1)) + 2, cam.height).astype(int)
+        on_screen = ~front_all | ((bx1 > bx0) & (by1 > by0))
+        for k in np.nonzero(good & on_screen & np.isfinite(iz_coef).all(axis=1))[0]:
+            if front_all[k]:
+                uv, box = np.column_stack([uq[k], vq[k]]), (bx0[k], by0[k], bx1[k], by1[k])
+            else:
+                uv, box = self._clipped(qc[k])
+                if uv is None:
+                    continue
+            self._face(img, idepth, uv, box, Hm[k], iz_coef[k], int(lvl[k]), float(shade[k]), float(offset[k]))
 
-    def _face(self, img: np.ndarray, depth: np.ndarray, qc: np.ndarray, Hm: np.ndarray, n_c: np.ndarray, d_c: float,
-              lvl: int, shade: float, offset: float) -> None:
-        """Draw one (convex, camera-frame) face z-buffered; ``Hm`` maps image pixels to texture pixels."""
-        cam, near = self.camera, self.cfg.near_m
-        poly = qc if (qc[:, 2] >= near).all() else _clip_near(qc, near)
+    def _clipped(self, qc: np.ndarray) -> tuple[np.ndarray | None, tuple[int, int, int, int]]:
+        """Projected corners and bounding box of a face crossing the near plane, after clipping it."""
+        cam = self.camera
+        poly = _clip_near(qc, self.cfg.near_m)
         if len(poly) < 3:
-            return
+            return None, (0, 0, 0, 0)
         u = cam.fx * poly[:, 0] / poly[:, 2] + cam.cx
         v = cam.fy * poly[:, 1] / poly[:, 2] + cam.cy
-        x0, y0 = max(int(u.min()), 0), max(int(v.min()), 0)
-        x1, y1 = min(int(u.max()) + 2, cam.width), min(int(v.max()) + 2, cam.height)
+        x0, y0 = max(int(np.floor(u.min())), 0), max(int(np.floor(v.min())), 0)
+        x1, y1 = min(int(np.floor(u.max())) + 2, cam.width), min(int(np.floor(v.max())) + 2, cam.height)
         if x1 <= x0 or y1 <= y0:
-            return
+            return None, (0, 0, 0, 0)
+        return np.column_stack([u, v]), (x0, y0, x1, y1)
+
+    def _face(self, img: np.ndarray, idepth: np.ndarray, uv: np.ndarray, box: tuple[int, int, int, int],
+              Hm: np.ndarray, iz_coef: np.ndarray, lvl: int, shade: float, offset: float) -> None:
+        """Draw one convex face (projected corners ``uv``) z-buffered; ``Hm`` maps image pixels to texture pixels."""
+        x0, y0, x1, y1 = box
         bw, bh = x1 - x0, y1 - y0
-        mask = np.zeros((bh, bw), np.uint8)
-        cv2.fillConvexPoly(mask, np.round(np.column_stack([u - x0, v - y0]) * 16).astype(np.int32), 1, cv2.LINE_8, 4)
-        # Depth of the face plane along each pixel ray: z = d / (n_c . (X, Y, 1)).
-        den = cv2.addWeighted(self.Xf[y0:y1, x0:x1], float(n_c[0]), self.Yf[y0:y1, x0:x1], float(n_c[1]), float(n_c[2]))
-        z = cv2.divide(d_c, den)
-        sub_d = depth[y0:y1, x0:x1]
-        vis = (mask > 0) & (z > near) & (z < sub_d)
+        mask = self._mask_buf(bh, bw)
+        cv2.fillConvexPoly(mask, np.rint((uv - (x0, y0)) * 16).astype(np.int32), 1, cv2.LINE_8, 4)
+        iz = cv2.addWeighted(self.Xf[y0:y1, x0:x1], float(iz_coef[0]), self.Yf[y0:y1, x0:x1], float(iz_coef[1]),
+                             float(iz_coef[2]))
+        sub_i = idepth[y0:y1, x0:x1]
+        vis = iz > sub_i
+        vis &= iz < self._inv_near
+        vis &= mask.view(bool)
         if not vis.any():
             return
+        sub = img[y0:y1, x0:x1]
         if bw * bh <= 64:
-            val = np.float32(shade * 120.0 + offset)
-            img[y0:y1, x0:x1][vis] = val
+            np.copyto(sub, np.float32(shade * 120.0 + offset), where=vis)
         else:
             Tr = np.array([[1.0, 0, x0], [0, 1.0, y0], [0, 0, 1]])
             tex = cv2.warpPerspective(self.scene.texture[lvl], Hm @ Tr, (bw, bh),
                                       flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REFLECT)
-            val = cv2.addWeighted(tex, shade, tex, 0.0, offset, dtype=cv2.CV_32F)
-            img[y0:y1, x0:x1][vis] = val[vis]
-        sub_d[vis] = z[vis]
+            np.copyto(sub, cv2.addWeighted(tex, shade, tex, 0.0, offset, dtype=cv2.CV_32F), where=vis)
+        np.copyto(sub_i, iz, where=vis)
+
+    def _mask_buf(self, h: int, w: int) -> np.ndarray:
+        """A zeroed (h, w) uint8 view of a reused buffer (faces are drawn one at a time)."""
+        buf = self._mask
+        if buf.shape[0] < h or buf.shape[1] < w:
+            buf = self._mask = np.zeros((max(h, buf.shape[0]), max(w, buf.shape[1])), np.uint8)
+        m = buf[:h, :w]
+        m[:] = 0
+        return m
 
     # ------------------------------------------------------------------ public
 
-    def render(self, T_wb: Pose) -> tuple[np.ndarray, np.ndarray]:
-        """(image uint8 (H, W), depth float32 (H, W) camera z in m, inf = sky) of a UAV at T_wb."""
+    def render_float(self, T_wb: Pose) -> tuple[np.ndarray, np.ndarray]:
+        """(image float32 (H, W) in grey levels, not yet quantised; depth float32 (H, W) camera z in m,
+        inf = sky) of a UAV at T_wb. The front end applies exposure and noise before quantising."""
         T_wc = T_wb.compose(self.camera.T_bc)
         R, c = np.asarray(T_wc.R, float), np.asarray(T_wc.t, float).copy()
-        img, depth = self._ground(R, c)
-        self._boxes(img, depth, R, c)
+        img, idepth = self._ground(R, c)
+        self._boxes(img, idepth, R, c)
         far = self.cfg.far_m
-        finite = np.isfinite(depth)
-        rng_m = np.where(finite, depth, far) * self.norm_d
-        hz = 1.0 - cv2.exp(np.minimum(rng_m, far) * np.float32(-1.0 / self.cfg.haze_m))
-        t = np.clip((rng_m - 0.7 * far) / (0.3 * far), 0.0, 1.0)
-        a = np.maximum(hz, t * t * (3 - 2 * t)).astype(np.float32)
-        a[~finite] = 1.0
+        # Haze weight a = max(1 - exp(-r / haze), smoothstep((r - 0.7 far) / (0.3 far))) of the
+        # range r, capped at far (sky: 1/z = 0 -> r = far -> a = 1).
+        rc = cv2.min(cv2.divide(self.norm_d, cv2.max(idepth, 1e-12)), far)
+        ext = cv2.exp(cv2.multiply(rc, -1.0 / self.cfg.haze_m))
+        t = cv2.max(cv2.addWeighted(rc, 1.0 / (0.3 * far), rc, 0.0, -0.7 / 0.3), 0.0)
+        ss = cv2.multiply(cv2.multiply(t, t), cv2.addWeighted(t, -2.0, t, 0.0, 3.0))
+        a = cv2.max(cv2.subtract(1.0, ext), ss)
         dz = cv2.addWeighted(self.Xf, R[2, 0], self.Yf, R[2, 1], R[2, 2])
         sky = cv2.addWeighted(cv2.max(cv2.divide(dz, self.norm_d), 0.0), SKY_ZENITH - SKY_HORIZON, dz, 0.0, SKY_HORIZON)
-        out = img + a * (sky - img)
-        return np.clip(out + 0.5, 0, 255).astype(np.uint8), depth
+        out = cv2.add(img, cv2.multiply(a, cv2.subtract(sky, img)))
+        with np.errstate(divide="ignore"):
+            depth = cv2.divide(1.0, idepth)
+        depth[idepth <= 0] = np.inf
+        return out, depth
+
+    def render(self, T_wb: Pose) -> tuple[np.ndarray, np.ndarray]:
+        """(image uint8 (H, W), depth float32 (H, W) camera z in m, inf = sky) of a UAV at T_wb."""
+        out, depth = self.render_float(T_wb)
+        return cv2.addWeighted(out, 1.0, out, 0.0, 0.0, dtype=cv2.CV_8U), depth
 
 
 def _clip_near(pts: np.ndarray, near: float) -> np.ndarray:

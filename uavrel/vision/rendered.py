@@ -28,6 +28,16 @@ from uavrel.vision.scene import Scene, build_scene
 log = logging.getLogger(__name__)
 
 
+def _normal_lut() -> np.ndarray:
+    """Inverse normal CDF at the 256 byte levels, rescaled to unit variance."""
+    from statistics import NormalDist
+    q = np.array([NormalDist().inv_cdf((k + 0.5) / 256.0) for k in range(256)])
+    return (q / q.std()).astype(np.float32)
+
+
+_NORMAL_LUT = _normal_lut()
+
+
 @lru_cache(maxsize=2)
 def _scene_cached(config_json: str, seed: int) -> Scene:
     return build_scene(RenderedConfig.model_validate_json(config_json), seed)
@@ -49,21 +59,27 @@ class RenderedFrontEnd:
         self.extractor = OrbExtractor.from_config(config, n_features)
 
     def _photometric(self, img: np.ndarray, uav_id: int, period: int) -> np.ndarray:
+        """Exposure gain/offset per UAV, optional blur, pixel noise per (UAV, period); float image -> uint8.
+
+        The noise is Gaussian quantised to 256 levels: one uniform byte per pixel through the
+        inverse normal CDF (truncated at ±2.9σ, rescaled to unit variance) — a tenth of the
+        cost of drawing float normals, and indistinguishable at σ of a few grey levels."""
         cfg = self.config
         g = rng_for(self.seed, "camera-exposure", uav_id)
         gain = 1.0 + g.uniform(-cfg.exposure_spread, cfg.exposure_spread)
         offset = g.uniform(-cfg.brightness_spread, cfg.brightness_spread)
-        out = img.astype(np.float32) * np.float32(gain) + np.float32(offset)
+        img = np.asarray(img, np.float32)
         if cfg.blur_sigma_px > 0:
-            out = cv2.GaussianBlur(out, (0, 0), cfg.blur_sigma_px)
+            img = cv2.GaussianBlur(img, (0, 0), cfg.blur_sigma_px)
         if cfg.noise_sigma > 0:
-            n = rng_for(self.seed, "camera-noise", uav_id, period).standard_normal(img.shape, dtype=np.float32)
-            out += np.float32(cfg.noise_sigma) * n
-        return np.clip(out + 0.5, 0, 255).astype(np.uint8)
+            b = rng_for(self.seed, "camera-noise", uav_id, period).integers(0, 256, img.shape, dtype=np.uint8)
+            noise = cv2.LUT(b, _NORMAL_LUT * np.float32(cfg.noise_sigma / gain))
+            img = cv2.add(img, noise)
+        return cv2.addWeighted(img, float(gain), img, 0.0, float(offset) + 0.0, dtype=cv2.CV_8U)
 
     def render(self, uav_id: int, T_wb: Pose, period: int, *, with_depth: bool = False):
         """The UAV's camera image (uint8, H×W) as its ORB sees it; with ``with_depth`` also the depth (m, inf = sky)."""
-        img, depth = self.renderer.render(T_wb)
+        img, depth = self.renderer.render_float(T_wb)
         img = self._photometric(img, uav_id, period)
         return (img, depth) if with_depth else img
 
