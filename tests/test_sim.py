@@ -43,7 +43,8 @@ def test_same_seed_same_final_states(quickstart, scheme: str) -> None:
 
 
 @pytest.mark.parametrize("name", ["quickstart", "paper-5", "paper-10", "paper-20",
-                                  pytest.param("paper-100", marks=pytest.mark.slow)])
+                                  pytest.param("paper-100", marks=pytest.mark.slow),
+                                  pytest.param("lattice-100", marks=pytest.mark.slow)])
 def test_centralized_from_lti_reaches_the_optimum_from_truth(name: str) -> None:
     s = load_scenario(SCEN / f"{name}.yaml")
     exp = Experiment(s)
