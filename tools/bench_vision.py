@@ -111,7 +111,7 @@ def bench_rendered(args: argparse.Namespace) -> None:
         else:
             rows.append((ov, True, _rot_err(res.R_ci_cj, rel.R), _angle_between(res.t_dir_ci, rel.t), res.model))
         if args.verbose:
-            print(f"pair {k:3d} overlap {ov:.2f} matches {len(dbg.pairs):4d} -> {rows[-1][1:]}")
+            print(f"pair {k:3d} overlap {ov:.2f} matches {len(dbg.pairs):4d} z {dbg.ambiguity_z:6.2f} -> {rows[-1][1:]}")
     ov = np.array([r[0] for r in rows]); acc = np.array([r[1] for r in rows])
     er = np.array([r[2] for r in rows]); et = np.array([r[3] for r in rows])
     big = ov >= 0.3

@@ -67,6 +67,10 @@ class RenderedConfig(BaseModel):
         0.8, gt=0.0, le=1.0, description="RANSAC draws its hypotheses from matches with a Lowe ratio below this "
         "(all matches score them); a pool smaller than min_matches falls back to all matches",
     )
+    ransac_pool_max_iters: int = Field(
+        500, ge=10, description="iteration cap of the pool pass; a pair it cannot verify is retried with "
+        "hypotheses from all matches (OpenCV's default cap, 1000)",
+    )
     homography_ratio: float = Field(0.45, gt=0.0, lt=1.0, description="choose H when S_H/(S_H+S_E) exceeds this (ORB-SLAM)")
     min_parallax_deg: float = Field(0.5, ge=0.0, description="median triangulation angle of inliers must exceed this")
     min_inlier_ratio: float = Field(0.25, ge=0.0, le=1.0, description="inliers after cheirality / matches must exceed this")

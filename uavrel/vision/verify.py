@@ -70,6 +70,7 @@ class VerifyParams:
     ransac_prob: float = 0.999
     ransac_method: str = "magsac"
     ransac_pool_ratio: float = 0.8
+    ransac_pool_max_iters: int = 500
     homography_ratio: float = 0.45
     min_parallax_deg: float = 0.5
     min_inlier_ratio: float = 0.25
@@ -94,6 +95,7 @@ class VerifyDebug:
     reason: str = ""
     candidates: list = field(default_factory=list)
     n_support: int = 0
+    ambiguity_z: float = float("nan")
 
 
 # ----------------------------------------------------------------------------- matching
@@ -344,7 +346,7 @@ def estimate_relative_pose(feat_i: Features, feat_j: Features, K: np.ndarray, mi
         if debug is not None and sub is not None:
             debug.pairs, debug.inlier_mask = sub.pairs[:, ::-1].copy(), sub.inlier_mask
             debug.score_ratio_h, debug.parallax_deg, debug.reason = sub.score_ratio_h, sub.parallax_deg, sub.reason
-            debug.candidates, debug.n_support = sub.candidates, sub.n_support
+            debug.candidates, debug.n_support, debug.ambiguity_z = sub.candidates, sub.n_support, sub.ambiguity_z
         if res is None:
             return None
         R_ji = res.R_ci_cj  # camera i in camera j
@@ -394,11 +396,17 @@ def _verify(p_i: np.ndarray, p_j: np.ndarray, x_i: np.ndarray, x_j: np.ndarray, 
             ups: tuple[np.ndarray, np.ndarray] | None) -> RelPoseCam | None:
     """E and H hypotheses from the ``pool`` matches, then model choice, refinement and checks on all matches."""
     n = len(p_i)
+    if debug is not None:
+        debug.ambiguity_z = float("nan")
     thr = p.ransac_threshold_px
     method = _METHODS[p.ransac_method]
     try:
         cv2.setRNGSeed(RANSAC_SEED)
-        E, _ = cv2.findEssentialMat(p_i[pool], p_j[pool], K, method=method, prob=p.ransac_prob, threshold=thr)
+        # The pool pass is capped (its inlier fraction is high; a pair it cannot verify is retried
+        # on all matches with OpenCV's default cap), so a hard pair costs two bounded passes, not one long one.
+        iters = p.ransac_pool_max_iters if not pool.all() else 1000  # 1000: OpenCV default
+        E, _ = cv2.findEssentialMat(p_i[pool], p_j[pool], K, method=method, prob=p.ransac_prob, threshold=thr,
+                                    maxIters=iters)
         cv2.setRNGSeed(RANSAC_SEED)
         H, _ = cv2.findHomography(p_i[pool], p_j[pool], method if method != cv2.LMEDS else cv2.RANSAC, 2.0 * thr,
                                   maxIters=2000, confidence=p.ransac_prob)
@@ -457,8 +465,8 @@ def _verify(p_i: np.ndarray, p_j: np.ndarray, x_i: np.ndarray, x_j: np.ndarray, 
         good, par = _triangulate_check(R, t, x_i, x_j, max_err)
         # Competition score over *all* matches: truncated Sampson error, cheirality failures at the cap.
         r = _residuals_px(R, t, x_i, x_j, f_px)
-        cost = float(np.sum(np.where(good, np.minimum(r**2, cap**2), cap**2)))
-        scored.append((cost, R, t, label, good, par))
+        per = np.where(good, np.minimum(r**2, cap**2), cap**2)
+        scored.append((float(np.sum(per)), R, t, label, good, par, per))
     if not scored:
         return _reject(debug, "no candidate consistent with gravity after refinement")
     scored.sort(key=lambda c: c[0])
@@ -467,7 +475,7 @@ def _verify(p_i: np.ndarray, p_j: np.ndarray, x_i: np.ndarray, x_j: np.ndarray, 
         debug.n_support = int(support.sum())
     # After refinement every candidate is a general epipolar fit; the ORB-SLAM score ratio says
     # which model seeded the winner (the label), the refined robust cost picks the pose.
-    cost, R, t, _, good, par = scored[0]
+    cost, R, t, _, good, par, per = scored[0]
     # Reject when another pose, clearly different, explains the matches nearly as well (the
     # planar two-fold ambiguity, or E and H disagreeing): the cost gap must be significant
     # in units of the per-match residual variance of the best pose.
@@ -476,6 +484,11 @@ def _verify(p_i: np.ndarray, p_j: np.ndarray, x_i: np.ndarray, x_j: np.ndarray, 
     for c2 in scored[1:]:
         if _angle_deg(c2[1], R) <= p.max_model_disagreement_deg:
             continue
+        # Paired test of the gap: per-match cost differences, mean over its standard error.
+        d = c2[6] - per
+        z = float(d.sum() / max(np.sqrt(len(d)) * d.std(), 1e-12))
+        if debug is not None and not np.isfinite(debug.ambiguity_z):
+            debug.ambiguity_z = z
         if (c2[0] - cost) / var < p.ambiguity_margin:
             return _reject(debug, f"ambiguous: {c2[3]} pose {_angle_deg(c2[1], R):.1f} deg away costs "
                                   f"{c2[0]:.1f} vs {cost:.1f} (margin {(c2[0] - cost) / var:.1f})")
@@ -504,13 +517,16 @@ def _pose_from_e(E: np.ndarray, x_i: np.ndarray, x_j: np.ndarray, ok: np.ndarray
         return None, None, np.zeros(len(x_i), bool), np.zeros(len(x_i))
     R1, R2, t = cv2.decomposeEssentialMat(E)
     best = None
+    xi_s, xj_s = x_i[ok], x_j[ok]  # only the model's support can vote
     for R in (R1, R2):
         for tt in (t.ravel(), -t.ravel()):
-            good, par = _triangulate_check(R, tt, x_i, x_j, max_err)
-            good &= ok
-            if best is None or good.sum() > best[2].sum():
-                best = (R, tt, good, par)
-    return best
+            g_s, par_s = _triangulate_check(R, tt, xi_s, xj_s, max_err)
+            if best is None or g_s.sum() > best[2].sum():
+                best = (R, tt, g_s, par_s)
+    R, tt, g_s, par_s = best
+    good, par = np.zeros(len(x_i), bool), np.zeros(len(x_i))
+    good[ok], par[ok] = g_s, par_s
+    return R, tt, good, par
 
 
 def _pose_from_h(H: np.ndarray, K: np.ndarray, x_i: np.ndarray, x_j: np.ndarray, ok: np.ndarray, max_err: float):
@@ -525,8 +541,9 @@ def _pose_from_h(H: np.ndarray, K: np.ndarray, x_i: np.ndarray, x_j: np.ndarray,
         if np.linalg.norm(tt) < 1e-9:
             continue
         tt = tt / np.linalg.norm(tt)
-        good, par = _triangulate_check(R, tt, x_i, x_j, max_err)
-        good &= ok
+        g_s, par_s = _triangulate_check(R, tt, x_i[ok], x_j[ok], max_err)  # only the support votes
+        good, par = np.zeros(len(x_i), bool), np.zeros(len(x_i))
+        good[ok], par[ok] = g_s, par_s
         scored.append((R, tt, good, par))
     if not scored:
         return None
