@@ -9,6 +9,9 @@ errors.
 
     OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 python tools/bench_vision.py --pairs 200
 
+Each pair is verified as deployed (with the UAVs' IMU up vectors as gravity hints, the
+scenario default) and, from the same features, without hints; times are of the first.
+
 Pairs are generated here (the scenario module's formations will replace them):
 UAV i uniform in a 1000 m box at 20-120 m altitude, UAV j 10-100 m away horizontally
 (±20 m in altitude), heading within ±30° of i's, roll/pitch within ±3°.
@@ -77,7 +80,16 @@ def bench_rendered(args: argparse.Namespace) -> None:
     t_scene = time.perf_counter() - t0
     params = VerifyParams.from_config(cfg)
     rng = np.random.default_rng(args.seed + 1)
-    t_render, t_orb, t_ver, rows = [], [], [], []
+    rng_imu = np.random.default_rng(args.seed + 2)
+    # The deployed configuration first (scenario default: gravity_hint on, each UAV's IMU up
+    # vector travels with its features); the same pairs without hints beside it.
+    variants = [("gravity hints (IMU up vectors, 0.5 deg noise)", True)]
+    if args.gravity != "on":
+        variants.append(("no gravity hints", False))
+    if args.gravity == "off":
+        variants = variants[1:]
+    t_render, t_orb, t_ver = [], [], []
+    rows: dict[str, list] = {name: [] for name, _ in variants}
     c_render, c_orb, c_ver = [], [], []
     sizes, raws, nfeat = [], [], []
     for k, (Ti, Tj) in enumerate(_pairs(args.pairs, rng)):
@@ -95,28 +107,41 @@ def bench_rendered(args: argparse.Namespace) -> None:
             sizes.append(len(blob)); raws.append(raw_size_bytes(f)); nfeat.append(len(f))
             feats.append(g); depths.append(dep)
         ov = min(true_overlap(cam, Ti, depths[0], Tj, depths[1]), true_overlap(cam, Tj, depths[1], Ti, depths[0]))
-        dbg = VerifyDebug()
-        t, c = time.perf_counter(), time.process_time()
-        hints = {}
-        if args.gravity:
-            # World up in each camera frame, from the true attitude plus IMU-like noise (0.5 deg).
-            hints = {k: _noisy(T.compose(cam.T_bc).R.T @ np.array([0.0, 0.0, 1.0]), rng, 0.5)
-                     for k, T in (("up_ci", Ti), ("up_cj", Tj))}
-        res = estimate_relative_pose(feats[0], feats[1], cam.K, args.min_inliers, params=params, debug=dbg, **hints)
-        t_ver.append(time.perf_counter() - t); c_ver.append(time.process_time() - c)
         Ci, Cj = Ti.compose(cam.T_bc), Tj.compose(cam.T_bc)
         rel = Ci.inverse().compose(Cj)
-        if res is None:
-            rows.append((ov, False, np.nan, np.nan, dbg.reason))
-        else:
-            rows.append((ov, True, _rot_err(res.R_ci_cj, rel.R), _angle_between(res.t_dir_ci, rel.t), res.model))
-        if args.verbose:
-            print(f"pair {k:3d} overlap {ov:.2f} matches {len(dbg.pairs):4d} z {dbg.ambiguity_z:6.2f} -> {rows[-1][1:]}")
+        # World up in each camera frame, from the true attitude plus IMU-like noise (0.5 deg).
+        hints = {key: _noisy(T.compose(cam.T_bc).R.T @ np.array([0.0, 0.0, 1.0]), rng_imu, 0.5)
+                 for key, T in (("up_ci", Ti), ("up_cj", Tj))}
+        for name, use in variants:
+            dbg = VerifyDebug()
+            t, c = time.perf_counter(), time.process_time()
+            res = estimate_relative_pose(feats[0], feats[1], cam.K, args.min_inliers, params=params, debug=dbg,
+                                         **(hints if use else {}))
+            if name == variants[0][0]:
+                t_ver.append(time.perf_counter() - t); c_ver.append(time.process_time() - c)
+            if res is None:
+                rows[name].append((ov, False, np.nan, np.nan, dbg.reason))
+            else:
+                rows[name].append((ov, True, _rot_err(res.R_ci_cj, rel.R), _angle_between(res.t_dir_ci, rel.t), res.model))
+            if args.verbose:
+                print(f"pair {k:3d} {name[:10]:10s} overlap {ov:.2f} matches {len(dbg.pairs):4d} z {dbg.ambiguity_z:6.2f} "
+                      f"-> {rows[name][-1][1:]}")
+    print(f"== rendered front end: {args.pairs} pairs, seed {args.seed}, fx {args.fx}, pitch down {args.pitch_down} deg, "
+          f"N_c {args.features}, ratio {cfg.ratio}, pool {cfg.ransac_pool_ratio}, scene built in {t_scene:.2f} s")
+    for name, _ in variants:
+        _summary(name, rows[name])
+    _times(t_render, c_render, t_orb, c_orb, t_ver, c_ver, variants[0][0])
+    per_k = np.array(sizes) / np.maximum(np.array(nfeat), 1) * 1000
+    print(f"payload: {np.mean(sizes):.0f} B per image ({np.mean(nfeat):.0f} features) = {np.median(per_k):.0f} B per 1000 features; "
+          f"raw arrays {np.mean(raws):.0f} B; ratio raw/compressed {np.sum(raws) / np.sum(sizes):.2f}")
+
+
+def _summary(name: str, rows: list) -> None:
+    """Yield by true-overlap bin, accuracy of accepted edges and rejection reasons of one variant."""
     ov = np.array([r[0] for r in rows]); acc = np.array([r[1] for r in rows])
     er = np.array([r[2] for r in rows]); et = np.array([r[3] for r in rows])
     big = ov >= 0.3
-    print(f"== rendered front end: {args.pairs} pairs, seed {args.seed}, fx {args.fx}, pitch down {args.pitch_down} deg, "
-          f"N_c {args.features}, ratio {cfg.ratio}, pool {cfg.ransac_pool_ratio}, gravity hints {'on' if args.gravity else 'off'}, scene built in {t_scene:.2f} s")
+    print(f"-- {name}")
     print(f"pairs with true overlap >= 30%: {big.sum()}; accepted {acc[big].sum()} -> yield {acc[big].mean() * 100:.1f}%  "
           f"(all pairs: {acc.sum()}/{len(acc)} accepted)")
     for lo, hi in ((0.0, 0.1), (0.1, 0.3), (0.3, 0.5), (0.5, 1.01)):
@@ -137,14 +162,14 @@ def bench_rendered(args: argparse.Namespace) -> None:
             reasons[key] = reasons.get(key, 0) + 1
     if reasons:
         print(f"   rejections among overlap >= 30%: {reasons}")
+
+
+def _times(t_render: list, c_render: list, t_orb: list, c_orb: list, t_ver: list, c_ver: list, ver_name: str) -> None:
     print(f"times (wall; CPU time of this process in brackets; load average {os.getloadavg()[0]:.1f} on "
-          f"{os.cpu_count()} cores, cv2 threads {cv2.getNumThreads()}):")
+          f"{os.cpu_count()} cores, cv2 threads {cv2.getNumThreads()}; verification: {ver_name}):")
     print(f"render 960x540:          {_ms(t_render)}   [CPU median {np.median(c_render) * 1e3:.1f} ms]")
     print(f"ORB extraction:          {_ms(t_orb)}   [CPU median {np.median(c_orb) * 1e3:.1f} ms]")
     print(f"matching+verification:   {_ms(t_ver)}   [CPU median {np.median(c_ver) * 1e3:.1f} ms]")
-    per_k = np.array(sizes) / np.maximum(np.array(nfeat), 1) * 1000
-    print(f"payload: {np.mean(sizes):.0f} B per image ({np.mean(nfeat):.0f} features) = {np.median(per_k):.0f} B per 1000 features; "
-          f"raw arrays {np.mean(raws):.0f} B; ratio raw/compressed {np.sum(raws) / np.sum(sizes):.2f}")
 
 
 def bench_real(args: argparse.Namespace) -> None:
@@ -190,7 +215,8 @@ def main() -> None:
     ap.add_argument("--pool-ratio", type=float, default=RenderedConfig().ransac_pool_ratio,
                     help="Lowe ratio below which matches feed RANSAC's hypotheses")
     ap.add_argument("--skip-real", action="store_true")
-    ap.add_argument("--gravity", action="store_true", help="pass up-vector hints (true attitude + 0.5 deg noise)")
+    ap.add_argument("--gravity", choices=("both", "on", "off"), default="both",
+                    help="verify with up-vector hints (true attitude + 0.5 deg noise), without, or both (timed: the first)")
     ap.add_argument("--skip-rendered", action="store_true")
     ap.add_argument("--cv-threads", type=int, default=1, help="cv2.setNumThreads (1 = as one agent on a shared core)")
     ap.add_argument("-v", "--verbose", action="store_true")
