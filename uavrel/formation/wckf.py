@@ -74,6 +74,9 @@ class WckfConfig:
     adaptive_noise: bool = True   # innovation moment matching of the scale of Q_t
     noise_ema: float = 0.5        # weight of the previous scale in the smoothing
     noise_scale_max: float = 1000.0
+    noise_scale_min: float = 1.0
+    fading: bool = False          # innovation-based fading factor on P_bar instead (see doc)
+    fading_max: float = 100.0
 
 
 @dataclass(frozen=True)
@@ -128,6 +131,7 @@ class WCKFTracker:
         self.state = CVState(cfg.kf)
         self.last_wcs_iterations = 0
         self.noise_scale = 1.0       # smoothed scale of Q_t (adaptive_noise)
+        self.fading_factor = 1.0     # last fading factor (fading)
 
     def _realise(self, g: RangeGraph) -> np.ndarray:
         return wcs(g, self.cfg.wcs).positions
@@ -185,9 +189,15 @@ class WCKFTracker:
         innov = o.z.ravel() - H @ x
         Qv = np.repeat(o.var, 3)
         HPH = H @ st.P @ H.T
-        if cfg.adaptive_noise:          # E[nu^T nu] = tr(H P_bar H^T) + c tr(Q_t)  (module doc)
+        if cfg.fading:                  # E[nu^T nu] = lam tr(H P_bar H^T) + tr(Q_t)
+            lam = (innov @ innov - float(Qv.sum())) / max(float(np.trace(HPH)), 1e-12)
+            lam = float(np.clip(lam, 1.0, cfg.fading_max))
+            self.fading_factor = lam
+            st.P = lam * st.P
+            HPH = lam * HPH
+        elif cfg.adaptive_noise:          # E[nu^T nu] = tr(H P_bar H^T) + c tr(Q_t)  (module doc)
             c = (innov @ innov - np.trace(HPH)) / max(float(Qv.sum()), 1e-12)
-            c = float(np.clip(c, 1.0, cfg.noise_scale_max))
+            c = float(np.clip(c, cfg.noise_scale_min, cfg.noise_scale_max))
             self.noise_scale = cfg.noise_ema * self.noise_scale + (1 - cfg.noise_ema) * c
             Qv = Qv * self.noise_scale
         S = HPH + np.diag(Qv)
