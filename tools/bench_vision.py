@@ -122,7 +122,8 @@ def bench_rendered(args: argparse.Namespace) -> None:
             if res is None:
                 rows[name].append((ov, False, np.nan, np.nan, dbg.reason))
             else:
-                rows[name].append((ov, True, _rot_err(res.R_ci_cj, rel.R), _angle_between(res.t_dir_ci, rel.t), res.model))
+                rows[name].append((ov, True, _rot_err(res.R_ci_cj, rel.R), _angle_between(res.t_dir_ci, rel.t), res.model,
+                                   np.degrees(res.sigma_rot_rad), np.degrees(res.sigma_dir_rad)))
             if args.verbose:
                 print(f"pair {k:3d} {name[:10]:10s} overlap {ov:.2f} matches {len(dbg.pairs):4d} z {dbg.ambiguity_z:6.2f} "
                       f"-> {rows[name][-1][1:]}")
@@ -155,6 +156,7 @@ def _summary(name: str, rows: list) -> None:
         print(f"                translation-direction error median {np.median(ta):.3f} deg, p90 {np.percentile(ta, 90):.3f}, "
               f"max {ta.max():.2f}")
         print(f"   models: E {sum(1 for r in rows if r[1] and r[4] == 'E')}, H {sum(1 for r in rows if r[1] and r[4] == 'H')}")
+        _calibration([r for r in rows if r[1]])
     reasons: dict[str, int] = {}
     for r in rows:
         if not r[1] and r[0] >= 0.3:
@@ -162,6 +164,19 @@ def _summary(name: str, rows: list) -> None:
             reasons[key] = reasons.get(key, 0) + 1
     if reasons:
         print(f"   rejections among overlap >= 30%: {reasons}")
+
+
+def _calibration(acc_rows: list) -> None:
+    """Fit-covariance sigmas (verify.pose_sigmas) against the actual errors of accepted edges.
+
+    A calibrated per-axis sigma gives an angle error with RMS sqrt(3) sigma (rotation) and
+    sqrt(2) sigma (direction); the printed ratios are RMS(error / (sqrt(k) sigma))."""
+    er = np.array([r[2] for r in acc_rows]); et = np.array([r[3] for r in acc_rows])
+    sr = np.array([r[5] for r in acc_rows]); sd = np.array([r[6] for r in acc_rows])
+    zr, zd = er / (np.sqrt(3) * sr), et / (np.sqrt(2) * sd)
+    print(f"   fit sigmas: rotation median {np.median(sr):.3f} deg/axis, direction median {np.median(sd):.3f} deg/axis; "
+          f"RMS(err/predicted) rotation {np.sqrt(np.mean(zr**2)):.2f} (median {np.median(zr):.2f}), "
+          f"direction {np.sqrt(np.mean(zd**2)):.2f} (median {np.median(zd):.2f})")
 
 
 def _times(t_render: list, c_render: list, t_orb: list, c_orb: list, t_ver: list, c_ver: list, ver_name: str) -> None:

@@ -100,3 +100,73 @@ def test_gravity_hints_keep_the_true_pose_and_reject_a_wrong_up(front_end, camer
     assert geodesic_deg(res.R_ci_cj, R) < 1.0
     tilted = R_from_ypr(0.0, 0.3, 0.0) @ up_j  # 17 degrees off: no candidate agrees
     assert estimate_relative_pose(fi, fj, camera.K, up_ci=up_i, up_cj=tilted) is None
+
+
+def test_match_equals_brute_force_reference() -> None:
+    """match_ratios (cv2.batchDistance) against a numpy Hamming reference: ratio test, ceiling, one-to-one."""
+    from uavrel.sensors.frontend import Features
+    from uavrel.vision.verify import match_ratios
+    rng = np.random.default_rng(11)
+    d_i = rng.integers(0, 256, (300, 32), dtype=np.uint8)
+    d_j = d_i[rng.permutation(300)[:250]].copy()
+    flips = rng.random((250, 256)) < 0.08  # ~20 bits flipped per matching descriptor
+    d_j = np.packbits(np.unpackbits(d_j, axis=1) ^ flips, axis=1)
+    d_j = np.vstack([d_j, rng.integers(0, 256, (100, 32), dtype=np.uint8)])
+    kp = lambda n: rng.uniform(0, 500, (n, 2)).astype(np.float32)  # noqa: E731
+    pairs, ratios = match_ratios(Features(kp(300), d_i), Features(kp(350), d_j), 0.9, False, 80)
+    D = np.unpackbits(d_i[:, None, :] ^ d_j[None, :, :], axis=2).sum(axis=2)
+    order = np.argsort(D, axis=1, kind="stable")
+    d1, d2 = D[np.arange(300), order[:, 0]], D[np.arange(300), order[:, 1]]
+    ok = (d1 <= 80) & (d1 < 0.9 * d2)
+    ref = {(q, order[q, 0]) for q in np.nonzero(ok)[0]}
+    # one-to-one: a j claimed twice keeps its closest i
+    best: dict[int, tuple[int, int]] = {}
+    for q, t in sorted(ref):
+        if t not in best or D[q, t] < best[t][1]:
+            best[t] = (q, D[q, t])
+    assert {(int(q), int(t)) for q, t in pairs} == {(q, t) for t, (q, _) in best.items()}
+    assert len(pairs) > 200
+    assert np.allclose(ratios, D[pairs[:, 0], pairs[:, 1]] / d2[pairs[:, 0]])
+
+
+def _synthetic_correspondences(rng, n=150, sigma_px=0.5, f=480.0):
+    from uavrel.lie import so3_exp
+    R = so3_exp(np.array([0.03, 0.25, -0.02]))
+    t = np.array([-0.9, 0.05, 0.2]); t /= np.linalg.norm(t)
+    X = np.column_stack([rng.uniform(-30, 30, (n, 2)), rng.uniform(20, 80, n)])
+    Xj = X @ R.T + t * 10.0
+    x_i = X[:, :2] / X[:, 2:] + rng.normal(0, sigma_px / f, (n, 2))
+    x_j = Xj[:, :2] / Xj[:, 2:] + rng.normal(0, sigma_px / f, (n, 2))
+    return R, t, x_i, x_j
+
+
+def test_refinement_and_fit_sigmas_are_calibrated() -> None:
+    """Gauss-Newton on the Sampson error recovers (R, t); pose_sigmas predicts the spread of its errors."""
+    from uavrel.vision.verify import _refine, pose_sigmas
+    rng = np.random.default_rng(2)
+    zr, zd = [], []
+    for _ in range(40):
+        R, t, x_i, x_j = _synthetic_correspondences(rng)
+        Rh, th = _refine(R @ R_from_ypr(0.01, -0.01, 0.005), t + np.array([0.0, 0.03, -0.02]), x_i, x_j, 480.0)
+        s_rot, s_dir = pose_sigmas(Rh, th, x_i, x_j, 480.0)
+        zr.append(np.radians(geodesic_deg(Rh, R)) / (np.sqrt(3) * s_rot))
+        zd.append(np.radians(angle_deg(th, t)) / (np.sqrt(2) * s_dir))
+    assert 0.7 < np.sqrt(np.mean(np.square(zr))) < 1.4
+    assert 0.7 < np.sqrt(np.mean(np.square(zd))) < 1.4
+
+
+def test_triangulation_check_cheirality_and_points_at_infinity() -> None:
+    from uavrel.vision.verify import _triangulate_check
+    rng = np.random.default_rng(4)
+    R, t, x_i, x_j = _synthetic_correspondences(rng, n=100, sigma_px=0.0)
+    good, par = _triangulate_check(R, t, x_i, x_j, 2.0 / 480.0)
+    assert good.all() and (par > 0).all()
+    # the twisted pair (rotation by pi about the baseline) puts points behind a camera
+    from uavrel.lie import so3_exp
+    R_tw = so3_exp(np.pi * t) @ R
+    assert _triangulate_check(R_tw, t, x_i, x_j, 2.0 / 480.0)[0].mean() < 0.1
+    # very distant points: rays parallel within the noise still pass (in front of both cameras)
+    far = np.column_stack([rng.uniform(-1, 1, (50, 2)) * 1e4, np.full(50, 1e5)])
+    xi_f, xj_f = far[:, :2] / far[:, 2:], ((far @ R.T + t)[:, :2] / (far @ R.T + t)[:, 2:])
+    xj_f = xj_f + rng.normal(0, 0.3 / 480.0, xj_f.shape)
+    assert _triangulate_check(R, t, xi_f, xj_f, 2.0 / 480.0)[0].all()

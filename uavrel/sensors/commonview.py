@@ -14,7 +14,7 @@ from uavrel.camera import Camera
 from uavrel.graph.measurements import CommonView
 from uavrel.scenario import CommonViewConfig
 from uavrel.sensors.frontend import Features
-from uavrel.vision.verify import RelPoseCam, VerifyParams, estimate_relative_pose
+from uavrel.vision.verify import RelPoseCam, VerifyParams, edge_sigmas, estimate_relative_pose
 
 
 def body_edge(rel: RelPoseCam, camera: Camera, d_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -49,7 +49,10 @@ def common_view_edge(
     if rel is None:
         return None
     R_ij, t_dir = body_edge(rel, camera, d_m)
+    sig = (np.radians(cfg.sigma_rot_deg), np.radians(cfg.sigma_dir_deg))
+    if cfg.front_end == "rendered" and cfg.rendered.edge_sigma == "fit":
+        # per-edge sigmas from the fit covariance (rotation angles and sigmas are frame-invariant)
+        sig = edge_sigmas(rel, cfg.rendered.edge_sigma_scale, np.radians(cfg.rendered.edge_sigma_floor_deg)) or sig
     return CommonView(
-        i, j, R_ij, t_dir, float(d_m), float(np.radians(cfg.sigma_rot_deg)), float(np.radians(cfg.sigma_dir_deg)),
-        float(sigma_d_m), int(rel.inliers),
+        i, j, R_ij, t_dir, float(d_m), float(sig[0]), float(sig[1]), float(sigma_d_m), int(rel.inliers),
     )

@@ -84,7 +84,21 @@ class RenderedConfig(BaseModel):
     max_gravity_error_deg: float = Field(
         3.0, gt=0.0, description="with up-vector hints, candidate rotations must align them within this"
     )
+    max_sigma_rot_deg: float = Field(
+        0.5, gt=0.0, description="reject a pose whose fit gives a rotation sigma above this (deg per axis): "
+        "weakly constrained fits are where wrong poses pass the other checks",
+    )
     refine: bool = Field(True, description="Levenberg-Marquardt refinement of (R, t) on the inliers (eq. 3)")
+    # --- edge uncertainty handed to the factors ---
+    edge_sigma: str = Field(
+        "fit", pattern="^(fit|fixed)$", description="fit: each edge's rotation / direction sigma from its own "
+        "fit covariance (scaled, floored); fixed: common_view.sigma_rot_deg / sigma_dir_deg for every edge",
+    )
+    edge_sigma_scale: float = Field(
+        1.5, gt=0.0, description="fit sigmas x this (first-order covariance is optimistic: keypoint "
+        "quantisation and rendering make errors heavier-tailed; measured by tools/bench_vision.py)",
+    )
+    edge_sigma_floor_deg: float = Field(0.05, ge=0.0, description="no edge sigma below this (deg per axis)")
 
     @model_validator(mode="after")
     def _check(self) -> "RenderedConfig":

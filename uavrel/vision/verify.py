@@ -57,6 +57,10 @@ class RelPoseCam:
     inliers: int
     matches: int
     model: str  # "E" or "H"
+    #: First-order standard deviations (rad) of the fit, per rotation axis and per direction axis
+    #: (:func:`pose_sigmas`); None when not computed.
+    sigma_rot_rad: float | None = None
+    sigma_dir_rad: float | None = None
 
 
 @dataclass(frozen=True)
@@ -77,6 +81,7 @@ class VerifyParams:
     max_model_disagreement_deg: float = 5.0
     ambiguity_margin: float = 10.0
     max_gravity_error_deg: float = 3.0
+    max_sigma_rot_deg: float = 180.0  # off by default (synthetic front end); RenderedConfig: 0.5
     refine: bool = True
 
     @classmethod
@@ -256,6 +261,40 @@ def _t_from_angles(th: float, ph: float) -> np.ndarray:
     return np.array([np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)])
 
 
+_GENS = [np.array([[0.0, 0, 0], [0, 0, -1], [0, 1, 0]]), np.array([[0.0, 0, 1], [0, 0, 0], [-1, 0, 0]]),
+         np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 0]])]
+
+
+def _tangent(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Orthonormal basis (b1, b2) of the tangent plane of the unit vector t."""
+    tx = _skew(t)
+    b1 = tx @ (np.array([1.0, 0, 0]) if abs(t[0]) < 0.9 else np.array([0, 1.0, 0]))
+    b1 /= np.sqrt(b1 @ b1)
+    return b1, tx @ b1
+
+
+def _sampson_jacobian(R: np.ndarray, t: np.ndarray, hi: np.ndarray, hj: np.ndarray,
+                      f_px: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Sampson residuals (px) and their analytic Jacobian (n, 5) w.r.t. (w, a, b) at (R, t̂):
+    R Exp(w) (right perturbation), t̂ + a b1 + b b2; also returns (b1, b2)."""
+    b1, b2 = _tangent(t)
+    E = _skew(t) @ R
+    dE = np.stack([E @ g for g in _GENS] + [_skew(b1) @ R, _skew(b2) @ R])  # (5, 3, 3)
+    Ex, Etx = hi @ E.T, hj @ E  # (n, 3)
+    e = np.einsum("ij,ij->i", hj, Ex)
+    g = Ex[:, 0] ** 2 + Ex[:, 1] ** 2 + Etx[:, 0] ** 2 + Etx[:, 1] ** 2 + 1e-30
+    sg = np.sqrt(g)
+    r = f_px * e / sg
+    # One (n, 3) x (3, 15) product each: dEx[n, k, a] = (dE_k hi_n)_a, dEtx[n, k, a] = (dE_k^T hj_n)_a.
+    dEx = (hi @ dE.transpose(2, 0, 1).reshape(3, 15)).reshape(-1, 5, 3)
+    dEtx = (hj @ dE.transpose(1, 0, 2).reshape(3, 15)).reshape(-1, 5, 3)
+    de = np.einsum("na,nka->nk", hj, dEx)
+    dg = 2.0 * (Ex[:, None, 0] * dEx[..., 0] + Ex[:, None, 1] * dEx[..., 1]
+                + Etx[:, None, 0] * dEtx[..., 0] + Etx[:, None, 1] * dEtx[..., 1])
+    J = f_px * (de / sg[:, None] - 0.5 * (e / (g * sg))[:, None] * dg)  # (n, 5)
+    return r, J, b1, b2
+
+
 def _refine(R: np.ndarray, t: np.ndarray, x_i: np.ndarray, x_j: np.ndarray, f_px: float,
             iterations: int = 6, tol: float = 1e-5) -> tuple[np.ndarray, np.ndarray]:
     """Gauss–Newton (IRLS, Huber 1 px) refinement of (R, t̂) on the Sampson error of the inliers.
@@ -268,26 +307,8 @@ def _refine(R: np.ndarray, t: np.ndarray, x_i: np.ndarray, x_j: np.ndarray, f_px
     t = t / np.linalg.norm(t)
     hi = np.column_stack([x_i, np.ones(len(x_i))])
     hj = np.column_stack([x_j, np.ones(len(x_j))])
-    gens = [_skew(e) for e in np.eye(3)]
     for _ in range(iterations):
-        tx = _skew(t)
-        b1 = tx @ (np.array([1.0, 0, 0]) if abs(t[0]) < 0.9 else np.array([0, 1.0, 0]))
-        b1 /= np.sqrt(b1 @ b1)
-        b2 = tx @ b1
-        E = tx @ R
-        dE = np.stack([E @ g for g in gens] + [_skew(b1) @ R, _skew(b2) @ R])  # (5, 3, 3)
-        Ex, Etx = hi @ E.T, hj @ E  # (n, 3)
-        e = np.einsum("ij,ij->i", hj, Ex)
-        g = Ex[:, 0] ** 2 + Ex[:, 1] ** 2 + Etx[:, 0] ** 2 + Etx[:, 1] ** 2 + 1e-30
-        sg = np.sqrt(g)
-        r = f_px * e / sg
-        # One (n, 3) x (3, 15) product each: dEx[n, k, a] = (dE_k hi_n)_a, dEtx[n, k, a] = (dE_k^T hj_n)_a.
-        dEx = (hi @ dE.transpose(2, 0, 1).reshape(3, 15)).reshape(-1, 5, 3)
-        dEtx = (hj @ dE.transpose(1, 0, 2).reshape(3, 15)).reshape(-1, 5, 3)
-        de = np.einsum("na,nka->nk", hj, dEx)
-        dg = 2.0 * (Ex[:, None, 0] * dEx[..., 0] + Ex[:, None, 1] * dEx[..., 1]
-                    + Etx[:, None, 0] * dEtx[..., 0] + Etx[:, None, 1] * dEtx[..., 1])
-        J = f_px * (de / sg[:, None] - 0.5 * (e / (g * sg))[:, None] * dg)  # (n, 5)
+        r, J, b1, b2 = _sampson_jacobian(R, t, hi, hj, f_px)
         w = np.where(np.abs(r) <= 1.0, 1.0, 1.0 / np.maximum(np.abs(r), 1e-12))
         A = J.T @ (J * w[:, None]) + 1e-9 * np.eye(5)
         step = -np.linalg.solve(A, J.T @ (w * r))
@@ -297,6 +318,36 @@ def _refine(R: np.ndarray, t: np.ndarray, x_i: np.ndarray, x_j: np.ndarray, f_px
         if step @ step < tol * tol:  # 1e-5 rad = 0.0006 deg, far below the edge accuracy
             break
     return R, t
+
+
+def edge_sigmas(rel: RelPoseCam, scale: float, floor_rad: float) -> tuple[float, float] | None:
+    """(rotation, direction) sigmas (rad per axis) an edge hands to the factors: the fit's
+    first-order sigmas x ``scale``, at least ``floor_rad``; None when the fit gave none."""
+    if rel.sigma_rot_rad is None or rel.sigma_dir_rad is None:
+        return None
+    if not (np.isfinite(rel.sigma_rot_rad) and np.isfinite(rel.sigma_dir_rad)):
+        return None
+    return max(scale * rel.sigma_rot_rad, floor_rad), max(scale * rel.sigma_dir_rad, floor_rad)
+
+
+def pose_sigmas(R: np.ndarray, t: np.ndarray, x_i: np.ndarray, x_j: np.ndarray, f_px: float) -> tuple[float, float]:
+    """First-order standard deviations (rad) of the rotation (per axis) and of the direction
+    (per tangent axis) of a pose fitted to these inlier correspondences.
+
+    Covariance s² (JᵀJ)⁻¹ of the Sampson fit, s² the residual variance (px², n - 5 dof, from
+    the median absolute residual so a few marginal inliers do not inflate it); the scalar
+    sigmas are the RMS over the axes, sqrt(trace/3) and sqrt(trace/2). Few inliers, a short
+    baseline (poorly conditioned direction) or a narrow spread of points all show here."""
+    hi = np.column_stack([x_i, np.ones(len(x_i))])
+    hj = np.column_stack([x_j, np.ones(len(x_j))])
+    r, J, _, _ = _sampson_jacobian(R, t / np.linalg.norm(t), hi, hj, f_px)
+    n = len(r)
+    s2 = max((1.4826 * float(np.median(np.abs(r)))) ** 2, float(np.mean(r**2))) * n / max(n - 5, 1)
+    try:
+        cov = s2 * np.linalg.inv(J.T @ J)
+    except np.linalg.LinAlgError:
+        return float("inf"), float("inf")
+    return float(np.sqrt(max(np.trace(cov[:3, :3]), 0.0) / 3.0)), float(np.sqrt(max(np.trace(cov[3:, 3:]), 0.0) / 2.0))
 
 
 def _residuals_px(R: np.ndarray, t: np.ndarray, x_i: np.ndarray, x_j: np.ndarray, f_px: float) -> np.ndarray:
@@ -352,7 +403,8 @@ def estimate_relative_pose(feat_i: Features, feat_j: Features, K: np.ndarray, mi
         R_ji = res.R_ci_cj  # camera i in camera j
         t_ji = res.t_dir_ci  # direction j -> i in camera j
         t_ij = -(R_ji.T @ t_ji)
-        return RelPoseCam(R_ji.T, t_ij / np.linalg.norm(t_ij), res.inliers, res.matches, res.model)
+        return RelPoseCam(R_ji.T, t_ij / np.linalg.norm(t_ij), res.inliers, res.matches, res.model,
+                          res.sigma_rot_rad, res.sigma_dir_rad)
     return _estimate(feat_i, feat_j, K, min_inliers, p, debug, ups)
 
 
@@ -502,13 +554,17 @@ def _verify(p_i: np.ndarray, p_j: np.ndarray, x_i: np.ndarray, x_j: np.ndarray, 
         debug.parallax_deg = med_par
     if med_par < p.min_parallax_deg:
         return _reject(debug, f"parallax {med_par:.2f} deg < {p.min_parallax_deg}")
-    if debug is not None:
-        debug.inlier_mask = good
-        debug.reason = "accepted"
     # x_j = R x_i + t  ->  camera j in camera i: R_ci_cj = R^T, centre direction -R^T t.
     R_ci_cj = R.T
     t_dir = -R.T @ t.reshape(3)
-    return RelPoseCam(R_ci_cj, t_dir / np.linalg.norm(t_dir), n_in, n, model)
+    s_rot, s_dir = pose_sigmas(R, t, x_i[good], x_j[good], f_px)
+    if not s_rot <= np.radians(p.max_sigma_rot_deg):
+        # A weakly constrained fit (few or clustered inliers, wide pixels): wrong poses hide here.
+        return _reject(debug, f"rotation sigma {np.degrees(s_rot):.2f} deg > {p.max_sigma_rot_deg}")
+    if debug is not None:
+        debug.inlier_mask = good
+        debug.reason = "accepted"
+    return RelPoseCam(R_ci_cj, t_dir / np.linalg.norm(t_dir), n_in, n, model, s_rot, s_dir)
 
 
 def _pose_from_e(E: np.ndarray, x_i: np.ndarray, x_j: np.ndarray, ok: np.ndarray, max_err: float):
