@@ -72,3 +72,17 @@ def test_edge_aggregation_follows_eqs_15_16():
     P = np.array([[0.0, 0, 0], [-1.0, 0, 0], [0, 4, 0]])
     o2 = aggregate_edges([c1, c2], np.stack([I, I]), r2, 1.0, np.array([10, 11, 12]), positions=P)
     assert np.allclose(o2.z, [[1.0, 0, 0], [-1.0, -4.0, 0]]) and np.allclose(o2.var, o.var)
+
+
+def test_process_noise_gain():
+    from uavrel.formation.ekf import CVState, KfConfig
+    covs = {}
+    for gain in ("midpoint", "euler"):
+        st = CVState(KfConfig(sigma_a_mps2=2.0, sigma_p0_m=0.0, sigma_v0_mps=0.0, noise_gain=gain))
+        st.add(0, np.zeros(3))
+        st.predict(0.0)
+        st.predict(1.0)
+        covs[gain] = st.P
+    assert np.isclose(covs["midpoint"][0, 0], 4.0 / 4) and np.isclose(covs["euler"][0, 0], 4.0)
+    assert np.isclose(covs["midpoint"][3, 3], 4.0) and np.isclose(covs["euler"][3, 3], 4.0)
+    assert np.isclose(covs["midpoint"][0, 3], 2.0) and np.isclose(covs["euler"][0, 3], 4.0)

@@ -184,13 +184,17 @@ class TrackingSettings:
     seed: int = 2018
     sigma_a_mps2: float = 4.0       # filter process noise: the generator's measured per-axis RMS
                                     # acceleration (3.75 m/s^2, random accel. + wall steering)
+    noise_gain: str = "euler"       # the generator integrates velocity first (p += v_new dt), so an
+                                    # acceleration moves the position by a dt^2, not a dt^2 / 2:
+                                    # both filters' process noise uses that gain (KfConfig.noise_gain)
     methods: tuple[str, ...] = ("wckf", "arap", "ekf", "sdp")
 
 
 def tracking_trial(s: TrackingSettings, R: float, sigma: float, run: int, cfgs: MethodConfigs,
                    clock: Clock = time.perf_counter) -> dict:
     traj = random_motion(s.motion, rng_for(s.seed, "tracking-motion", run))
-    kf = KfConfig(sigma_a_mps2=s.sigma_a_mps2, range_sigma_m=sigma, gate=False)
+    kf = KfConfig(sigma_a_mps2=s.sigma_a_mps2, range_sigma_m=sigma, gate=False,
+                  noise_gain=s.noise_gain)
     trackers = {"wckf": WCKFTracker(WckfConfig(kf=kf, wcs=cfgs.wcs)),
                 "ekf": EKFTracker(replace(kf, iekf_iters=1)),
                 "iekf": EKFTracker(replace(kf, iekf_iters=3))}

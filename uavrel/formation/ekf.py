@@ -4,8 +4,10 @@
 State: positions of all tracked nodes, then their velocities, X = [p_1..p_n, v_1..v_n]
 (metres, m/s), in the tracker's own frame (anchor-free: the frame is whatever the first
 realisation gave, carried forward by the prediction). Prediction with A = [[I, dt I], [0, I]]
-and discrete white-acceleration noise Q = sigma_a^2 [[dt^4/4, dt^3/2], [dt^3/2, dt^2]] per
-axis (we pick this form of the paper's motion-noise matrix; sigma_a is a parameter). The
+and discrete white-acceleration noise Q = sigma_a^2 g g^T per axis, g = [dt^2/2, dt] (the
+gain of Definition 1's B; ``noise_gain="midpoint"``, the default) or g = [dt^2, dt]
+(``"euler"``: a motion integrated velocity first, p += (v + a dt) dt, as the tracking
+benchmark's generator does; the benchmark uses it for both filters). sigma_a is a parameter. The
 paper's control input B u (accelerations from the autopilot) is not used: accelerations
 in the world frame cannot be applied in an anchor-free estimate's frame without knowing
 how that frame is rotated, so u enters as process noise.
@@ -45,6 +47,8 @@ class KfConfig:
     gate: bool = False              # chi-square(1) gate; measured to hurt (see module doc)
     iekf_iters: int = 1             # 1 = plain EKF
     min_component: int = 4          # smaller connected components give no update
+    noise_gain: str = "midpoint"    # how an acceleration a enters the position over dt: "midpoint"
+                                    # a dt^2/2 (Definition 1's B) | "euler" a dt^2 (velocity first)
 
 
 class CVState:
@@ -105,7 +109,8 @@ class CVState:
         I = np.eye(3 * n)
         A = np.block([[I, dt * I], [np.zeros_like(I), I]])
         q = self.cfg.sigma_a_mps2 ** 2
-        Q = np.block([[q * dt ** 4 / 4 * I, q * dt ** 3 / 2 * I], [q * dt ** 3 / 2 * I, q * dt ** 2 * I]])
+        g = dt ** 2 / 2 if self.cfg.noise_gain == "midpoint" else dt ** 2
+        Q = np.block([[q * g * g * I, q * g * dt * I], [q * g * dt * I, q * dt ** 2 * I]])
         self.P = A @ self.P @ A.T + Q
 
     def positions(self) -> dict[int, np.ndarray]:

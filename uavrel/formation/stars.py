@@ -74,7 +74,8 @@ def common_neighbour_blocks(adj: list[set[int]] | nx.Graph, i: int, j: int,
     which makes the set operations cheap. Two exact fast paths avoid building a graph for
     the common case that G[C] is a single block: minimum degree >= |C|/2 (Dirac's theorem:
     Hamiltonian, hence 2-connected), and a bitset test that G[C] stays connected after
-    removing any one vertex. Otherwise networkx (Hopcroft-Tarjan) computes the blocks.
+    removing any one vertex; fewer than 3 edges in G[C] means no block at all. Otherwise
+    networkx (Hopcroft-Tarjan) computes the blocks.
     """
     if adjb is None:
         if isinstance(adj, nx.Graph):
@@ -90,8 +91,11 @@ def common_neighbour_blocks(adj: list[set[int]] | nx.Graph, i: int, j: int,
         return []
     common = _members(cb)
     inner = [(adjb[u] & cb).bit_count() for u in common]
-    if 2 * min(inner) >= k or _two_connected(adjb, cb, common):
-        return [frozenset(common)]
+    if sum(inner) < 6:
+        return []                 # fewer than 3 edges: no cycle, so no block of >= 3 vertices
+    low = min(inner)
+    if 2 * low >= k or (low >= 2 and _two_connected(adjb, cb, common)):
+        return [frozenset(common)]  # (a vertex of inner degree < 2 rules out one block)
     h = nx.Graph()
     h.add_nodes_from(common)
     h.add_edges_from((u, v) for u in common for v in _members(adjb[u] & cb) if u < v)
