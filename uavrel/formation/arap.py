@@ -45,16 +45,16 @@ def refine(res: StitchResult, g: RangeGraph, iters: int, tol: float) -> StitchRe
 
 def uncovered_edges(g: RangeGraph, components: list[Component]) -> list[Component]:
     """2-node components for measured edges no component offers as a pair."""
-    covered: set[tuple[int, int]] = set()
+    if g.m == 0:
+        return []
+    keys = [np.zeros(0, dtype=np.int64)]
     for c in components:
         a, b = c.nodes[c.pairs[:, 0]], c.nodes[c.pairs[:, 1]]
-        covered.update(zip(np.minimum(a, b).tolist(), np.maximum(a, b).tolist()))
-    out = []
-    for (i, j), d in zip(g.edges.tolist(), g.d_m):
-        if (i, j) not in covered:
-            out.append(Component(np.array([i, j]), np.array([[0.0, 0, 0], [d, 0, 0]]),
-                                 np.array([[0, 1]]), 1.0, "edge"))
-    return out
+        keys.append(np.minimum(a, b).astype(np.int64) * g.n + np.maximum(a, b))
+    edge_keys = g.edges[:, 0].astype(np.int64) * g.n + g.edges[:, 1]
+    missing = np.flatnonzero(~np.isin(edge_keys, np.concatenate(keys)))
+    return [Component(g.edges[e].copy(), np.array([[0.0, 0, 0], [g.d_m[e], 0, 0]]),
+                      np.array([[0, 1]]), 1.0, "edge") for e in missing]
 
 
 def arap_components(g: RangeGraph, cfg: ArapConfig = ArapConfig()) -> list[Component]:

@@ -145,7 +145,11 @@ def wcs_components(g: RangeGraph, cfg: WcsConfig = WcsConfig()) -> tuple[list[Co
         covered = set().union(*merged) if merged else set()
         psets = [p for p in psets if int(p[0]) not in covered]
     elif cfg.patches == "maximal":
-        psets = [p for p in psets if not _inside_any(p, merged)]
+        holding: dict[int, list[frozenset[int]]] = {}
+        for c in merged:
+            for v in c:
+                holding.setdefault(v, []).append(c)
+        psets = [p for p in psets if not _inside_any(p, holding.get(int(p[0]), []))]
     elif cfg.patches != "all":
         raise ValueError(f"unknown patches mode {cfg.patches!r} (all, uncovered)")
     if cfg.lmcc_from_patch and psets:
