@@ -85,7 +85,7 @@ class RenderedConfig(BaseModel):
         3.0, gt=0.0, description="with up-vector hints, candidate rotations must align them within this"
     )
     max_sigma_rot_deg: float = Field(
-        0.5, gt=0.0, description="reject a pose whose fit gives a rotation sigma above this (deg per axis): "
+        0.6, gt=0.0, description="reject a pose whose fit gives a rotation sigma above this (deg per axis): "
         "weakly constrained fits are where wrong poses pass the other checks",
     )
     refine: bool = Field(True, description="Levenberg-Marquardt refinement of (R, t) on the inliers (eq. 3)")

@@ -9,17 +9,22 @@ Pipeline (as mature monocular SLAM initialisers do, e.g. ORB-SLAM):
 
 1. brute-force Hamming matching with Lowe's ratio test, a mutual (cross) check and a
    Hamming ceiling;
-2. in parallel an essential matrix (5-point, robust) and a homography, each scored
-   over all matches with ORB-SLAM's truncated chi-square score; the homography is
-   chosen when S_H / (S_H + S_E) > 0.45 (near-planar view, or little parallax);
+2. in parallel an essential matrix (5-point, robust) and a homography, hypothesised
+   from the distinctive matches only (Lowe ratio < ``ransac_pool_ratio``, a capped
+   RANSAC) and scored over all matches with ORB-SLAM's truncated chi-square score;
+   the homography is chosen when S_H / (S_H + S_E) > 0.45 (near-planar view, or
+   little parallax). A pair this pass cannot verify is retried once with hypotheses
+   from all matches;
 3. the chosen model's pose with a cheirality check (points in front of both cameras);
    for a homography, the decomposition whose triangulated points pass it best, with
    the two-fold planar ambiguity resolved against the E pose;
 4. rejection of poses it cannot trust: too few inliers (``min_inliers``), too small
-   an inlier fraction, too little parallax (translation direction undefined), or H
-   and E both fitting well yet disagreeing about the rotation;
-5. a Levenberg–Marquardt refinement of (R, t̂) on the inliers (Sampson error, the
-   first-order reprojection error of eq. 3 with the points eliminated).
+   an inlier fraction, too little parallax (translation direction undefined), H
+   and E both fitting well yet disagreeing about the rotation, or (rendered front
+   end) a fit whose rotation sigma exceeds ``max_sigma_rot_deg``;
+5. a Gauss–Newton refinement of (R, t̂) on the inliers (Sampson error, the
+   first-order reprojection error of eq. 3 with the points eliminated), whose
+   covariance gives the edge's sigmas (:func:`pose_sigmas`).
 
 Deterministic: RANSAC is re-seeded before each call and the pair is processed in a
 canonical order (by a hash of the two feature sets), so ``estimate(j, i)`` is exactly
@@ -81,7 +86,7 @@ class VerifyParams:
     max_model_disagreement_deg: float = 5.0
     ambiguity_margin: float = 10.0
     max_gravity_error_deg: float = 3.0
-    max_sigma_rot_deg: float = 180.0  # off by default (synthetic front end); RenderedConfig: 0.5
+    max_sigma_rot_deg: float = 180.0  # off by default (synthetic front end); RenderedConfig: 0.6
     refine: bool = True
 
     @classmethod
