@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -21,7 +23,8 @@ def _straight_line(n: int = 10, slots: int = 15):
 @pytest.mark.parametrize("make", [
     lambda kf: EKFTracker(kf),
     lambda kf: WCKFTracker(WckfConfig(kf=kf)),
-], ids=["ekf", "wckf"])
+    lambda kf: WCKFTracker(WckfConfig(kf=replace(kf, noise_gain="euler"), maneuver=True)),
+], ids=["ekf", "wckf", "wckf_euler_maneuver"])
 def test_tracks_straight_line_motion(make):
     traj, _ = _straight_line()
     sigma = 0.2

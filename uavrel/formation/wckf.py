@@ -76,6 +76,8 @@ class WckfConfig:
     noise_scale_max: float = 1000.0
     noise_scale_min: float = 1.0
     fading: bool = False          # innovation-based fading factor on P_bar instead (see doc)
+    maneuver: bool = False        # per-node covariance inflation when a node left its prediction
+    maneuver_chi2: float = 11.345  # chi-square(3) 99 % bound of that test
     fading_max: float = 100.0
 
 
@@ -132,17 +134,24 @@ class WCKFTracker:
         self.last_wcs_iterations = 0
         self.noise_scale = 1.0       # smoothed scale of Q_t (adaptive_noise)
         self.fading_factor = 1.0     # last fading factor (fading)
+        self.maneuvers = 0           # node-periods flagged by the manoeuvre test
+        self._dt: float | None = None
+        self._deviation: list[tuple[np.ndarray, np.ndarray]] = []
 
     def _realise(self, g: RangeGraph) -> np.ndarray:
         return wcs(g, self.cfg.wcs).positions
 
     def step(self, ranges: Sequence[tuple[int, int, float]], t_s: float) -> dict[int, np.ndarray]:
         st, cfg = self.state, self.cfg
+        self._dt = None if st.t_s is None else t_s - st.t_s
         st.predict(t_s)
         ids, g = graph_from_ranges(ranges)
         init_new_nodes(st, ids, g, self._realise, cfg.kf.min_component)
+        self._deviation: list[tuple[np.ndarray, np.ndarray]] = []
         obs = [self._observe(ids, g, comp) for comp in g.components(cfg.kf.min_component)]
         obs = [o for o in obs if o is not None and len(o.a)]
+        if cfg.maneuver and self._deviation and obs:
+            self._inflate_maneuvering(obs)
         if obs:
             self._update(EdgeObservations(np.concatenate([o.a for o in obs]),
                                           np.concatenate([o.b for o in obs]),
@@ -170,11 +179,60 @@ class WCKFTracker:
             raise ValueError(f"unknown observe mode {cfg.observe!r} (refined, components)")
         res = refine(res, sub, cfg.wcs.refine_iters, cfg.wcs.refine_tol)
         P = align(res.positions, pred)
+        self._deviation.append((to_state, P - pred))
         R = np.array([procrustes_o3(c.coords, P[c.nodes])[0] for c in comps])
         r2 = np.concatenate([np.sum(((P[c.nodes[c.pairs[:, 0]]] - P[c.nodes[c.pairs[:, 1]]])
                                      - (c.coords[c.pairs[:, 0]] - c.coords[c.pairs[:, 1]]) @ R[k].T)
                                     ** 2, axis=1) for k, c in enumerate(comps)])
         return aggregate_edges(comps, R, r2, cfg.kf.range_sigma_m ** 2, to_state, positions=P)
+
+    def _inflate_maneuvering(self, obs: list[EdgeObservations]) -> None:
+        """Per-node manoeuvre test (``maneuver``, ours). A node whose realised position (the
+        WCS solution aligned onto the prediction) deviates from its prediction by more than
+        the predicted *relative* position variance plus the range noise allow (chi-square(3)
+        at 99 %) turned or braked harder than the constant-velocity process noise covers.
+        The test uses the relative variance (per incident observed edge (i, j), the variance
+        of p_i - p_j under P_bar, halved; median over the node's edges), because the absolute
+        variances grow without bound along the unobservable gauge. For such a node the
+        missing process noise is added to its own blocks of P_bar: q = |d|^2 / 3 - u per axis
+        on the position and q / dt^2 on the velocity (its velocity is unknown by as much), so
+        the update follows the measurements for that node instead of the prediction; the
+        adaptive measurement-noise scale is then estimated after it (otherwise that
+        manoeuvre would inflate every edge's noise).
+
+        Off by default: it removed the error spikes of the one run it was diagnosed on (seed
+        2018, R = 55, sigma = 1, run 0: 1.41 -> 1.33 m, ARAP 1.33 m) but was worse on every
+        setting of the tuning seed 99 (run 0; R55 s1 1.33 against 1.28 m, R55 s5 5.49 / 5.04,
+        R45 s1 3.94 / 3.55, R45 s5 9.57 / 7.81): the test cannot tell a node that left its
+        prediction from a node the snapshot misplaced, and at sigma = 5 the latter dominate."""
+        st, cfg = self.state, self.cfg
+        n = st.n
+        r2 = cfg.kf.range_sigma_m ** 2
+        a = np.concatenate([o.a for o in obs])
+        b = np.concatenate([o.b for o in obs])
+        P = st.P
+        ev = np.zeros(len(a))
+        for c in range(3):
+            ia, ib = 3 * a + c, 3 * b + c
+            ev += P[ia, ia] + P[ib, ib] - 2 * P[ia, ib]
+        ev /= 3.0                                     # per-axis variance of p_i - p_j
+        inc: dict[int, list[float]] = {}
+        for e, (i, j) in enumerate(zip(a.tolist(), b.tolist())):
+            inc.setdefault(i, []).append(ev[e]); inc.setdefault(j, []).append(ev[e])
+        dt = 1.0 if self._dt is None else max(self._dt, 1e-6)
+        for idx, dev in self._deviation:
+            d2 = np.sum(dev * dev, axis=1)
+            for k, dk in zip(idx.tolist(), d2.tolist()):
+                if k not in inc:
+                    continue
+                u = 0.5 * float(np.median(inc[k]))
+                if dk > cfg.maneuver_chi2 * (u + r2):
+                    q = dk / 3.0 - u
+                    pi = np.arange(3 * k, 3 * k + 3)
+                    vi = 3 * n + pi
+                    P[pi, pi] += q
+                    P[vi, vi] += q / dt ** 2
+                    self.maneuvers += 1
 
     def _update(self, o: EdgeObservations) -> None:
         """Eqs. 17-20: z = H X + v with H rows [.. I .. -I ..] on positions, Q = diag(Sigma_ij)."""
