@@ -243,29 +243,36 @@ class RuntimeSettings:
     topologies: int = 5
     seed: int = 2018
     methods: tuple[str, ...] = ("wcs", "arap")
+    repeats: int = 3               # each method timed this often (interleaved); the minimum is kept
 
 
 def runtime_trial(s: RuntimeSettings, n: int, k: int, cfgs: MethodConfigs,
                   clock: Clock = time.perf_counter) -> dict:
-    """Density of the static benchmark kept constant: the box grows along x with n."""
+    """Density of the static benchmark kept constant: the box grows along x with n.
+
+    Timing on a shared machine: the methods are run ``repeats`` times in turn (wcs, arap,
+    wcs, arap, ...) and each keeps its fastest run, the least disturbed by other load; the
+    per-run times are stored too (``times_s``). Results are identical across repeats."""
     box = (300.0 * n / 50, 100.0, 100.0)
     X = static_topology(n, box, rng_for(s.seed, "runtime-topology", n, k))
     g = measure_ranges(X, s.radius_m, s.sigma_m, rng_for(s.seed, "runtime-ranges", n, k))
     nodes = g.largest_component()
     sub = g.induced(nodes)
-    rec = {"topology": k, "n": n, "n_lcc": int(len(nodes)), "time_s": {}, "iterations": {},
-           "mean_error_m": {}}
-    for m in s.methods:
-        t0 = clock()
-        if m == "wcs":
-            res = wcs(sub, cfgs.wcs); P, it = res.positions, res.stitch.iterations
-        elif m == "arap":
-            res = arap(sub, cfgs.arap); P, it = res.positions, res.iterations
-        else:
-            P, it = run_static_method(m, sub, cfgs), 0
-        rec["time_s"][m] = clock() - t0
-        rec["iterations"][m] = int(it)
-        rec["mean_error_m"][m] = float(node_errors(P, X[nodes]).mean())
+    rec = {"topology": k, "n": n, "n_lcc": int(len(nodes)), "time_s": {}, "times_s": {},
+           "iterations": {}, "mean_error_m": {}}
+    for _ in range(max(s.repeats, 1)):
+        for m in s.methods:
+            t0 = clock()
+            if m == "wcs":
+                res = wcs(sub, cfgs.wcs); P, it = res.positions, res.stitch.iterations
+            elif m == "arap":
+                res = arap(sub, cfgs.arap); P, it = res.positions, res.iterations
+            else:
+                P, it = run_static_method(m, sub, cfgs), 0
+            rec["times_s"].setdefault(m, []).append(clock() - t0)
+            rec["iterations"][m] = int(it)
+            rec["mean_error_m"][m] = float(node_errors(P, X[nodes]).mean())
+    rec["time_s"] = {m: min(v) for m, v in rec["times_s"].items()}
     return rec
 
 

@@ -10,6 +10,7 @@ neighbour (upper bound); take the midpoint, clipped to the upper bound.
 from __future__ import annotations
 
 import numpy as np
+import scipy.linalg as sla
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import shortest_path
 
@@ -17,9 +18,15 @@ from scipy.sparse.csgraph import shortest_path
 def classical_mds(D: np.ndarray, dim: int = 3) -> np.ndarray:
     """Coordinates (k, dim) whose distances best match the full matrix ``D`` (metres)."""
     k = len(D)
-    J = np.eye(k) - np.ones((k, k)) / k
-    B = -0.5 * J @ (D * D) @ J
-    vals, vecs = np.linalg.eigh((B + B.T) / 2)
+    D2 = D * D
+    # double centring J D2 J without forming J: subtract row and column means, add the grand mean
+    rm = D2.mean(axis=1)
+    B = -0.5 * (D2 - rm[:, None] - rm[None, :] + rm.mean())
+    B = (B + B.T) / 2
+    if k > 64:                          # only the top ``dim`` eigenpairs are needed
+        vals, vecs = sla.eigh(B, subset_by_index=[k - min(dim, k), k - 1])
+    else:
+        vals, vecs = np.linalg.eigh(B)
     order = np.argsort(vals)[::-1][:dim]
     lam = np.clip(vals[order], 0.0, None)
     X = vecs[:, order] * np.sqrt(lam)

@@ -149,9 +149,9 @@ def aaap(n: int, components: list[Component], t: _Terms) -> np.ndarray:
                       shape=(T, N))
     y = np.zeros((T, 3))
     y[~fk] = sw[~fk, None] * t.dq[~fk]
-    M = (J.T @ J).tolil()
-    M[:n, :n] += np.ones((n, n)) / n
-    M = M.tocsc() + sp.identity(N, format="csc") * 1e-9
+    r, c = np.divmod(np.arange(n * n), n)
+    gauge = sp.csc_matrix((np.full(n * n, 1.0 / n), (r, c)), shape=(N, N))   # 11^T / n on p
+    M = (J.T @ J).tocsc() + gauge + sp.identity(N, format="csc") * 1e-9
     X = spla.splu(M).solve(np.asarray(J.T @ y))
     return X[:n]
 
