@@ -13,23 +13,33 @@ import copy
 
 import numpy as np
 import pytest
+from swarm_helpers import QUICKSTART
 
 from uavrel.graph.problem import Problem, compile_problem
 from uavrel.lie import Pose
 from uavrel.scenario import load_scenario
-from uavrel.schemes.coarse import CoarseController, CoarseSums, apply_coarse, coarse_basis, coarse_system, pack_system
+from uavrel.schemes.coarse import (
+    CellGrid,
+    CoarseController,
+    CoarseSums,
+    System,
+    apply_coarse,
+    coarse_basis,
+    coarse_system,
+    inverse_step,
+    pack_step,
+    unpack_step,
+)
 from uavrel.schemes.sync import SYNC_DOWN, SYNC_UP, reference_decision
 from uavrel.schemes.variants import VARIANTS, variant_overrides, with_variant
 from uavrel.sensors.suite import SensorSuite
 from uavrel.sim import InProcessExecutor
 
-from swarm_helpers import QUICKSTART
-
 OV = ["n_uavs=7", "estimation.max_rounds=15"]
 
 
-def _executor(variant: str = "coarse") -> InProcessExecutor:
-    s = with_variant(load_scenario(QUICKSTART, OV), variant)
+def _executor(variant: str = "coarse", extra: tuple[str, ...] = ()) -> InProcessExecutor:
+    s = with_variant(load_scenario(QUICKSTART, [*OV, *extra]), variant)
     ex = InProcessExecutor(s, SensorSuite(s))
     ex.run_lti()
     return ex
@@ -63,20 +73,57 @@ def _step_until(ex: InProcessExecutor, pred):
     return phase
 
 
+def test_inverse_step_undoes_the_step():
+    rng = np.random.default_rng(4)
+    p = Pose(apply_coarse(Pose.identity(), rng.normal(size=6), np.zeros(3)).R, rng.normal(size=3) * 50)
+    pivot = rng.normal(size=3) * 100
+    xi = {(1, 2): rng.normal(size=6) * [0.3, 0.3, 0.3, 20, 20, 20]}
+    q = apply_coarse(apply_coarse(p, xi[(1, 2)], pivot), inverse_step(xi)[(1, 2)], pivot)
+    assert np.allclose(q.t, p.t, atol=1e-9) and np.allclose(q.R, p.R, atol=1e-12)
+
+
 def test_coarse_basis_is_the_derivative_of_the_step():
     rng = np.random.default_rng(3)
-    p = Pose(apply_coarse(Pose.identity(), rng.normal(size=6) * 0.3).R, rng.normal(size=3) * 30)
+    pivot = rng.normal(size=3) * 100
+    p = Pose(apply_coarse(Pose.identity(), rng.normal(size=6) * 0.3, np.zeros(3)).R, rng.normal(size=3) * 30)
     xi = rng.normal(size=6) * 1e-6
-    q = apply_coarse(p, xi)
+    q = apply_coarse(p, xi, pivot)
     from uavrel.lie import so3_log
     d = np.concatenate([so3_log(p.R.T @ q.R), q.t - p.t])
-    assert np.allclose(d, coarse_basis(p) @ xi, atol=1e-10)
+    assert np.allclose(d, coarse_basis(p, pivot) @ xi, atol=1e-10)
 
 
-def test_convergecast_delivers_the_exact_global_step():
-    ex = _executor("coarse")
+def test_sparse_system_and_step_round_trip_and_reject_garbage():
+    rng = np.random.default_rng(5)
+    s = System(3.5, True)
+    for c in [(0, 0), (1, -1), (2, 0)]:
+        s.g[c] = rng.normal(size=6)
+    a = rng.normal(size=(6, 6))
+    s.H[((0, 0), (0, 0))] = a + a.T
+    s.H[((0, 0), (1, -1))] = rng.normal(size=(6, 6))
+    t = System.unpack(s.pack())
+    assert t.cost == s.cost and t.g.keys() == s.g.keys() and t.H.keys() == s.H.keys()
+    assert all(np.array_equal(t.g[c], s.g[c]) for c in s.g) and all(np.array_equal(t.H[k], s.H[k]) for k in s.H)
+    assert System.unpack((2.0,)).full is False
+    xi = {(0, 0): rng.normal(size=6), (-3, 4): rng.normal(size=6)}
+    back = unpack_step(pack_step(xi))
+    assert back.keys() == xi.keys() and all(np.array_equal(back[c], xi[c]) for c in xi)
+    for bad in ((), (1.0, 5.0), (1.0, 1.0, 0.5, 0.0, *[0.0] * 6, 0.0), (float("nan"),)):
+        with pytest.raises(ValueError):
+            System.unpack(bad)
+    with pytest.raises(ValueError):
+        unpack_step((2.0, 0.0, 0.0, *[0.0] * 6))
+
+
+@pytest.mark.parametrize("cell_m", [0.0, 60.0])
+def test_convergecast_delivers_the_exact_global_step(cell_m):
+    ex = _executor("coarse", (f"estimation.coarse_cell_m={cell_m}",))
     cp, movers = _global_problem(ex)
     root = ex.nodes[1]
+    # turn and shift the movers off their LTI placement so the coarse steps have work to do
+    off = {ex.nodes[i].sync.cell(i): np.array([0.0, 0.0, 0.03, 3.0, -2.0, 0.5]) for i in movers}
+    for n in ex.nodes.values():
+        n.sync._move_all(off)
     checked = 0
     for _ in range(3):       # three cycles: the first has no candidate, the later ones test one
         phase = _step_until(ex, lambda ph: ph.kind == SYNC_DOWN and 1 in ph.active)
@@ -84,52 +131,81 @@ def test_convergecast_delivers_the_exact_global_step():
         states = {i: ex.nodes[i].pose for i in movers}
         states[1] = Pose.identity()
         ref_ctrl = copy.deepcopy(root.sync.ctrl)
-        ref = reference_decision(cp, states, root.sync.cand, ref_ctrl)
+        cells = {i: ex.nodes[i].sync.cell(i) for i in movers}
+        grid = CellGrid(cell_m)
+        ref = reference_decision(cp, states, root.sync.cand, ref_ctrl, cells, grid)
         got = root.sync.acc
         assert got.n == len(movers)
-        assert np.allclose(got.at_x, coarse_system(cp, states), rtol=1e-9, atol=1e-9)
+        want = coarse_system(cp, states, cells, grid)
+        assert got.at_x.cost == pytest.approx(want.cost, rel=1e-9)
+        assert got.at_x.g.keys() == want.g.keys() and set(got.at_x.H) >= set(want.H)
+        assert all(np.allclose(got.at_x.g[c], want.g[c], rtol=1e-9, atol=1e-9) for c in want.g)
+        assert all(np.allclose(got.at_x.H[k], want.H.get(k, 0.0), rtol=1e-9, atol=1e-9) for k in got.at_x.H)
+        if cell_m > 0:
+            assert len(want.g) > 1        # the test exercises several cells
         ex._phase(phase)
         ex._pending = ex.planner.next_phase()
         d = root.sync.down
+        tie = got.at_cand is not None and abs(got.at_cand.cost - got.at_x.cost) <= 1e-9 * got.at_x.cost
+        if tie:     # the test compares equal costs: summation order decides, either is right
+            break
         assert d.accept == ref.accept and d.stop == ref.stop
-        assert np.allclose(d.xi, ref.xi, rtol=1e-8, atol=1e-12)
+        got_xi = unpack_step(d.xi)
+        assert got_xi.keys() == ref.xi.keys()
+        assert all(np.allclose(got_xi[c], ref.xi[c], rtol=1e-8, atol=1e-12) for c in ref.xi)
         # the broadcast reaches every mover with the same candidate
         phase = _step_until(ex, lambda ph: ph.kind not in (SYNC_UP, SYNC_DOWN))
+        undo = inverse_step(got_xi)
         for i in movers:
-            assert np.array_equal(ex.nodes[i].sync.cand, np.array(d.xi)), i
+            cand = ex.nodes[i].sync.cand
+            assert cand.keys() == undo.keys() and all(np.array_equal(cand[c], undo[c]) for c in cand), i
         checked += 1
         ex._pending = phase
     assert checked == 3
 
 
 def test_a_step_that_raises_the_cost_is_rejected_and_nobody_moves():
-    c = CoarseController()
-    c.cand = np.full(6, 0.01)
-    lam = c.lam
-    up = CoarseSums(3, pack_system(10.0, np.ones(6), np.eye(6)), 3, pack_system(12.0, np.ones(6), np.eye(6)))
-    d = c.decide(up)
-    assert not d.accept and c.lam > lam and d.cost == 10.0
-    c.cand = np.full(6, 0.01)
-    down = CoarseSums(3, pack_system(10.0, np.ones(6), np.eye(6)), 3, pack_system(9.0, -0.01 * np.ones(6), np.eye(6)))
-    d = c.decide(down)
-    assert d.accept and d.cost == 9.0      # the next step comes from the system at the accepted states
-    assert np.allclose(d.xi, np.linalg.solve(np.eye(6) * (1 + c.lam), 0.01 * np.ones(6)))
-    c.cand = np.full(6, 0.01)      # lost packets: the candidate was costed over fewer UAVs -> no accept
-    assert not c.decide(CoarseSums(3, pack_system(10.0), 2, pack_system(1.0))).accept
+    def sys(cost, g=None):
+        s = System(cost, g is not None)
+        if g is not None:
+            s.g[(0, 0)] = g
+            s.H[((0, 0), (0, 0))] = np.eye(6)
+        return s
 
-    # in a run: plant a large bad candidate (0.3 rad) in every UAV; the cycle rejects it
+    # the candidate is the undoing of the step in force: taken only when it lowers the cost
+    c = CoarseController()
+    c.cand = {(0, 0): np.full(6, 0.01)}
+    lam = c.lam
+    d = c.decide(CoarseSums(3, sys(10.0, np.ones(6)), 3, sys(12.0, np.ones(6))))
+    assert not d.accept and c.lam < lam and d.cost == 10.0      # the step stays
+    c.cand = {(0, 0): np.full(6, 0.01)}
+    lam = c.lam
+    d = c.decide(CoarseSums(3, sys(10.0, np.ones(6)), 3, sys(9.0, -0.01 * np.ones(6))))
+    assert d.accept and d.cost == 9.0 and c.lam > lam   # undone; the next step from the states kept
+    assert np.allclose(d.xi[(0, 0)], np.linalg.solve(np.eye(6) * (1 + c.lam), 0.01 * np.ones(6)))
+    assert all(np.allclose(c.cand[k], inverse_step(d.xi)[k]) for k in d.xi)
+    c.cand = {(0, 0): np.full(6, 0.01)}   # lost packets: the candidate was costed over fewer UAVs -> no undo
+    assert not c.decide(CoarseSums(3, sys(10.0), 2, sys(1.0))).accept
+
+    # in a run: every UAV applies a large bad step (0.3 rad, 30 m); the next cycle undoes it
     ex = _executor("coarse")
     phase = _step_until(ex, lambda ph: ph.kind == SYNC_UP)
-    bad = np.array([0.3, 0.0, 0.0, 0.0, 0.3, 0.0])
-    for n in ex.nodes.values():
-        n.sync.cand = bad.copy()
-    ex.nodes[1].sync.ctrl.cand = bad.copy()
+    bad = {(0, 0): np.array([0.3, 0.0, 0.0, 0.0, 30.0, 0.0])}
     before = {i: n.pose for i, n in ex.nodes.items() if n.pose is not None}
+    for n in ex.nodes.values():
+        n.sync._move_all(bad)
+        n.sync.cand = inverse_step(bad)
+    ex.nodes[1].sync.ctrl.cand = inverse_step(bad)
     ex._pending = phase
     _step_until(ex, lambda ph: ph.kind not in (SYNC_UP, SYNC_DOWN))
-    assert ex.nodes[1].sync.down.accept is False
-    for i, p in before.items():
-        assert np.allclose(ex.nodes[i].pose.t, p.t) and np.allclose(ex.nodes[i].pose.R, p.R), i
+    down = ex.nodes[1].sync.down
+    assert down.accept is True
+    new = unpack_step(down.xi) if down.xi is not None else {}
+    for i, p in before.items():      # back where they were, plus only the (small) new step
+        n = ex.nodes[i]
+        want = n.sync._moved(i, p, new) if n.sync.mover else p
+        assert np.allclose(n.pose.t, want.t, atol=1e-9) and np.allclose(n.pose.R, want.R, atol=1e-12), i
+    assert all(np.linalg.norm(v[:3]) <= 0.05 + 1e-12 for v in new.values())
 
 
 @pytest.mark.parametrize("variant", ["coarse+polish", "gstop"])
@@ -143,7 +219,7 @@ def test_variants_are_deterministic_and_send_at_most_two_sync_packets_per_cycle(
     assert set(a.states) == set(b.states)
     for i in a.states:
         assert np.array_equal(a.states[i].t, b.states[i].t) and np.array_equal(a.states[i].R, b.states[i].R)
-    pk = lambda r: sorted((e["uav"], e["type"], e["phase"], e["bytes"]) for e in r.events if e["ev"] == "sent")  # noqa: E731
+    pk = lambda r: sorted((e["uav"], e["type"], e["phase"], e["bytes"]) for e in r.events if e["ev"] == "sent")
     assert pk(a) == pk(b)
     sync_phases = {e["phase"]: e["kind"] for e in a.events if e["ev"] == "phase"}
     cycles = a.sync

@@ -63,3 +63,25 @@ def test_feature_blob_carries_the_gravity_vector_exactly() -> None:
     g = decode_features(encode_features(f))
     assert np.array_equal(g.up_body, up) and np.array_equal(g.keypoints_px, f.keypoints_px)
     assert decode_features(encode_features(Features(f.keypoints_px, f.descriptors))).up_body is None
+
+
+def test_coarse_messages_round_trip_and_malformed_sums_are_rejected() -> None:
+    from uavrel.schemes.coarse import System, pack_step
+    from uavrel.schemes.messages import CoarseDown, CoarseUp
+
+    rng = np.random.default_rng(2)
+    s = System(12.5, True)
+    s.g[(0, 0)] = rng.normal(size=6)
+    s.g[(1, -2)] = rng.normal(size=6)
+    s.H[((0, 0), (0, 0))] = np.eye(6)
+    s.H[((0, 0), (1, -2))] = rng.normal(size=(6, 6))
+    up = CoarseUp(5, 3, 2, 4, s.pack(), 4, System(11.0).pack())
+    got = decode(encode(up, 1, 2, 0, 0, 0)).msg
+    assert got == up
+    down = CoarseDown(1, 3, True, pack_step({(0, 0): rng.normal(size=6)}), False)
+    assert decode(encode(down, 1, 2, 0, 0, 0)).msg == down
+    broken = CoarseUp(5, 3, 2, 4, s.pack()[:-3], 0, None)          # truncated block
+    with pytest.raises(CodecError, match="coarse sums"):
+        decode(encode(broken, 1, 2, 0, 0, 0))
+    with pytest.raises(CodecError, match="coarse step"):
+        decode(encode(CoarseDown(1, 3, False, (2.0, 0.0, 0.0, 1.0), False), 1, 2, 0, 0, 0))

@@ -63,9 +63,11 @@ def test_swarm_equals_sim_full_quickstart(tmp_path):
 
 
 def test_swarm_equals_sim_coarse_variant(tmp_path):
-    """The two-level correction (cup / cdown radio messages, sync phases) runs the same in both."""
+    """The two-level correction (cup / cdown radio messages, sync phases) runs the same in both,
+    with several coarse cells (60 m at quickstart's scale)."""
     from uavrel.schemes.variants import variant_overrides
-    extra = REDUCED + [a for o in variant_overrides("coarse+polish") for a in ("--set", o)]
+    extra = REDUCED + [a for o in [*variant_overrides("cells+polish"), "estimation.coarse_cell_m=60"]
+                       for a in ("--set", o)]
     label = "ripple-coarse"
     procs = {("sim", label): start(["sim", str(QUICKSTART), "--scheme", "ripple", "--out",
                                     str(tmp_path / f"sim-{label}"), "-q", *extra]),
@@ -75,3 +77,4 @@ def test_swarm_equals_sim_coarse_variant(tmp_path):
     _check(tmp_path, results, label)
     a = summary(tmp_path / f"sim-{label}")
     assert a["packets"]["sync_total"] > 0 and a["sync"] == summary(tmp_path / f"swarm-{label}")["sync"]
+    assert max(d["cells"] for d in a["sync"]["decisions"]) > 1

@@ -20,7 +20,7 @@ for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
 from uavrel.experiment import Config, Experiment  # noqa: E402
 from uavrel.scenario import load_scenario  # noqa: E402
 
-VARIANTS = (None, "coarse", "coarse+polish", "polish")
+VARIANTS = (None, "coarse", "coarse+polish", "cells", "cells+polish", "polish")
 
 
 def main() -> None:

@@ -148,8 +148,10 @@ class EstimationConfig(_Strict):
     robust: Literal["none", "huber", "cauchy"] = Field(
         "huber", description="robust loss on every factor (LTI guesses and stray edges cannot drag the rest)")
     # beyond the paper (issue 5, uavrel/schemes/variants.py); the defaults are the paper's schemes
-    coarse: bool = Field(False, description="two-level correction: once per round a global 6-DOF soft-mode step "
-                                            "(convergecast + broadcast over the BFS tree)")
+    coarse: bool = Field(False, description="two-level correction: once per round a coarse step, a rigid "
+                                            "correction per cell (convergecast + broadcast over the BFS tree)")
+    coarse_cell_m: float = Field(0.0, ge=0.0, description="coarse cells: squares of this size (m) in UAV 1's "
+                                                           "horizontal plane; 0: one cell, the whole formation")
     stop: Literal["local", "global"] = Field(
         "local", description="local: each node's own rule (paper); global: the root stops the run when the "
                              "global cost stops improving (rides the same convergecast)")

@@ -61,7 +61,7 @@ def node_config(s: Scenario) -> NodeConfig:
         prior_sigma_t_m=s.sensors.uwb.sigma_m * e.prior_sigma_scale,
         lm=LMParams(max_iterations=e.local_lm_iterations, cost_rel_tol=e.local_cost_rel_tol, step_tol=1e-9),
         robust=None if e.robust == "none" else e.robust, pbm_gauge=e.pbm_gauge,
-        coarse=e.coarse, global_stop=e.stop == "global", global_stop_tol=e.global_stop_tol,
+        coarse=e.coarse, coarse_cell_m=e.coarse_cell_m, global_stop=e.stop == "global", global_stop_tol=e.global_stop_tol,
         global_stop_patience=e.global_stop_patience, relax=e.relax, momentum=e.momentum, polish=e.polish,
         detection_range_m=s.sensors.detection.range_m if s.sensors.detection.enabled else 0.0,
         miss_penalty=-2.0 * math.log(max(s.sensors.detection.miss_rate, 1e-3)),

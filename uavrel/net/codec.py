@@ -20,6 +20,7 @@ import numpy as np
 
 from uavrel.graph.measurements import Detection, Range
 from uavrel.lie import Pose, R_from_quat, quat_from_R
+from uavrel.schemes.coarse import System, unpack_step
 from uavrel.schemes.messages import CoarseDown, CoarseUp, InitCmd, Message, StateRefresh
 from uavrel.vision.codec import decode_features, encode_features
 
@@ -90,9 +91,14 @@ def _num(x: object) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
 
-def _floats(v: object, lengths: tuple[int, ...], what: str) -> tuple[float, ...]:
-    if not isinstance(v, list) or len(v) not in lengths or not all(_num(x) for x in v):
+def _coarse_floats(v: object, parse, what: str) -> tuple[float, ...]:
+    """A variable-length coarse vector, checked by the parser its receiver will use."""
+    if not isinstance(v, list) or not v or not all(_num(x) for x in v):
         raise CodecError(f"bad {what}")
+    try:
+        parse(v)
+    except ValueError:
+        raise CodecError(f"bad {what}") from None
     return tuple(float(x) for x in v)
 
 
@@ -105,13 +111,13 @@ def _count(v: object, what: str) -> int:
 def _decode_coarse(kind: str, src: int, b: dict) -> Message:
     cycle = _count(b.get("c"), "cycle")
     if kind == "cup":
-        at_cand = _floats(b["b"], (1, 28), "coarse sums") if b.get("b") is not None else None
+        at_cand = _coarse_floats(b["b"], System.unpack, "coarse sums") if b.get("b") is not None else None
         return CoarseUp(src, cycle, _count(b.get("p"), "parent"), _count(b.get("n"), "count"),
-                        _floats(b.get("a"), (1, 28), "coarse sums"),
+                        _coarse_floats(b.get("a"), System.unpack, "coarse sums"),
                         _count(b.get("m", 0), "count"), at_cand)
     if not isinstance(b.get("A"), bool) or not isinstance(b.get("S"), bool):
         raise CodecError("bad coarse decision")
-    xi = _floats(b["x"], (6,), "coarse step") if b.get("x") is not None else None
+    xi = _coarse_floats(b["x"], unpack_step, "coarse step") if b.get("x") is not None else None
     return CoarseDown(src, cycle, b["A"], xi, b["S"])
 
 

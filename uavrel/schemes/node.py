@@ -86,6 +86,7 @@ class NodeConfig:
     miss_penalty: float = 6.0
     # beyond the paper (issue 5; uavrel/schemes/variants.py): all off by default
     coarse: bool = False              # two-level correction once per round (schemes/coarse.py)
+    coarse_cell_m: float = 0.0        # ... its cells (m); 0: one cell, the formation as a whole
     global_stop: bool = False         # the root's rule on the global cost replaces the per-node rule
     global_stop_tol: float = 1e-4     # relative decrease of the global cost per round
     global_stop_patience: int = 2     # ... below the tolerance this many rounds in a row
@@ -119,6 +120,8 @@ class Node:
         self.layer: int | None = 1 if self.is_root else None
         self.init_method: str | None = "root" if self.is_root else None
         self.init_sent = False
+        self.init_pose: Pose | None = None     # the pose this node's Init_cmd announced
+        self.late = False                 # yaw resolved after LTI (_resolve_late): neighbours do not know
         self.trust = TRUST_FULL           # how LTI placed this node (see messages.InitCmd)
         self.rot_untrusted: set[int] = set()   # neighbours whose yaw LTI could not pin down
         self._guess_msgs: dict[int, InitCmd] = {}
@@ -150,6 +153,7 @@ class Node:
         assert self.pose is not None and self.layer is not None
         own_ranges = tuple(sorted(self.ranges.values(), key=lambda r: (r.i, r.j)))
         own_dets = tuple(self.my_detections[k] for k in sorted(self.my_detections))
+        self.init_pose = self.pose
         return InitCmd(self.uav, self.pose, self.layer, own_ranges, own_dets, self.features, self.trust)
 
     @property
@@ -261,6 +265,7 @@ class Node:
         self.init_method = f"{self.init_method}>late-{res.method}"
         self.trust = TRUST_FULL
         self.stopped = False
+        self.late = True
 
     def _refine_init(self, pose: Pose) -> Pose:
         """Polish the LTI placement with every edge to the initialised neighbours heard so far.

@@ -13,8 +13,8 @@ The planner (:mod:`uavrel.schemes.schedule`) ends each round with a *sync cycle*
 
 So a UAV sends at most two packets per cycle (one up, one down). What travels up is either
 the global cost alone (global stopping rule) or the cost with the coarse normal equations
-(1 + 6 + 21 numbers), at the current states and, when a candidate step is pending, at the
-states moved by it (:mod:`uavrel.schemes.coarse`). Every UAV applies an accepted step to its
+(sparse in cells: 6 gradient numbers per cell, 21 or 36 per Hessian block), at the current
+states and, when a step is in force, at the states with it undone (:mod:`uavrel.schemes.coarse`). Every UAV applies an accepted step to its
 own pose *and* to its cached copies of its iterating neighbours, so no state needs resending.
 """
 
@@ -25,7 +25,21 @@ import numpy as np
 from uavrel.graph.measurements import MeasurementSet
 from uavrel.graph.problem import CompiledProblem, Problem, compile_problem
 from uavrel.lie import Pose
-from uavrel.schemes.coarse import CoarseController, CoarseSums, Decision, apply_coarse, coarse_system, shifted
+from uavrel.schemes.coarse import (
+    Cell,
+    CellGrid,
+    CoarseController,
+    CoarseSums,
+    Decision,
+    Step,
+    System,
+    apply_coarse,
+    coarse_system,
+    inverse_step,
+    pack_step,
+    shifted,
+    unpack_step,
+)
 from uavrel.schemes.messages import TRUST_FULL, CoarseDown, CoarseUp
 
 SYNC_UP = "coarse_up"
@@ -43,7 +57,9 @@ class SyncNode:
         self._in_cycle = False
         self.acc: CoarseSums | None = None
         self.down: CoarseDown | None = None
-        self.cand: np.ndarray | None = None        # the step broadcast last cycle, pending its test
+        self.cand: Step | None = None              # the inverse of the step in force, pending its test
+        self.grid = CellGrid(node.cfg.coarse_cell_m)
+        self._cells: dict[int, Cell] = {}
         self.ctrl = (controller or CoarseController(coarse=coarse)) if node.is_root else None
         self.decisions: list[dict] = []            # root only: one record per cycle
         self._cp: CompiledProblem | None = None
@@ -54,7 +70,18 @@ class SyncNode:
     def mover(self) -> bool:
         """This UAV iterates, so the coarse step moves it (the root and LTI's unsure ones do not)."""
         n = self.node
-        return n.initialised and not n.is_root and n.trust == TRUST_FULL
+        return n.initialised and not n.is_root and n.trust == TRUST_FULL and not n.late
+
+    def cell(self, j: int) -> Cell:
+        """The cell of UAV j: of the position its Init_cmd announced (every UAV agrees)."""
+        if j not in self._cells:
+            n = self.node
+            pose = n.init_pose if j == n.uav else n.heard[j].pose
+            self._cells[j] = self.grid.cell(pose.t if pose is not None else np.zeros(3))
+        return self._cells[j]
+
+    def _cells_of(self, ids) -> dict[int, Cell]:
+        return {j: self.cell(j) for j in ids}
 
     def _movers_heard(self) -> set[int]:
         n = self.node
@@ -94,21 +121,24 @@ class SyncNode:
 
     def own_sums(self) -> CoarseSums:
         """This UAV's contribution at its current states (and at the candidate, if pending)."""
-        width = 28 if self.coarse else 1
+        def zero() -> System:
+            return System(0.0, self.coarse)
+
         if not self.mover:
-            return CoarseSums(0, np.zeros(width))
+            return CoarseSums(0, zero())
         cp = self._owned()
         cand = self.cand
         if cp is None:
-            return CoarseSums(1, np.zeros(width), 1 if cand is not None else 0,
-                              np.zeros(width) if cand is not None else None)
+            return CoarseSums(1, zero(), 1 if cand is not None else 0, zero() if cand is not None else None)
         n = self.node
         states = {j: (Pose.identity() if j == n.cfg.root else n.nb_states[j]) for j in cp.ids if j != n.uav}
         states[n.uav] = n.pose
-        a = coarse_system(cp, states, self.coarse)
+        free = cp.ids[: cp.n_free]
+        cells = self._cells_of(free)
+        a = coarse_system(cp, states, cells, self.grid, self.coarse)
         if cand is None:
             return CoarseSums(1, a)
-        b = coarse_system(cp, shifted(states, cp.ids[: cp.n_free], cand), self.coarse)
+        b = coarse_system(cp, shifted(states, free, cand, cells, self.grid), cells, self.grid, self.coarse)
         return CoarseSums(1, a, 1, b)
 
     # --------------------------------------------------------------- the phases
@@ -117,7 +147,7 @@ class SyncNode:
         if kind == SYNC_UP and not self._in_cycle:
             self._in_cycle = True
             self.cycle += 1
-            self.acc = CoarseSums(0, np.zeros(28 if self.coarse else 1))
+            self.acc = CoarseSums(0, System(0.0, self.coarse))
             self.down = None
         elif kind not in SYNC_KINDS:
             self._in_cycle = False
@@ -134,13 +164,15 @@ class SyncNode:
                 return None
             s = self.own_sums()
             s.add(self.acc)
-            return CoarseUp(n.uav, self.cycle, p, s.n, tuple(s.at_x), s.n_cand,
-                            None if s.at_cand is None else tuple(s.at_cand))
+            return CoarseUp(n.uav, self.cycle, p, s.n, s.at_x.pack(), s.n_cand,
+                            None if s.at_cand is None else s.at_cand.pack())
         if n.is_root and self.down is None and self.acc is not None:
             d = self.ctrl.decide(self.acc)
             self.decisions.append({"cycle": self.cycle, "cost": d.cost, "accept": d.accept, "stop": d.stop,
-                                   "n": self.acc.n, "step_rad": 0.0 if d.xi is None else float(np.abs(d.xi).max())})
-            self.down = CoarseDown(n.uav, self.cycle, d.accept, None if d.xi is None else tuple(d.xi), d.stop)
+                                   "n": self.acc.n, "cells": 0 if d.xi is None else len(d.xi),
+                                   "step_rad": 0.0 if not d.xi else max(float(np.linalg.norm(v[:3])) for v in d.xi.values()),
+                                   "step_m": 0.0 if not d.xi else max(float(np.linalg.norm(v[3:])) for v in d.xi.values())})
+            self.down = CoarseDown(n.uav, self.cycle, d.accept, None if d.xi is None else pack_step(d.xi), d.stop)
             self._apply(self.down)
         if self.down is None:
             return None
@@ -151,8 +183,8 @@ class SyncNode:
         n = self.node
         if isinstance(msg, CoarseUp):
             if msg.cycle == self.cycle and msg.parent == n.uav and self.acc is not None:
-                self.acc.add(CoarseSums(msg.n, np.array(msg.at_x), msg.n_cand,
-                                        None if msg.at_cand is None else np.array(msg.at_cand)))
+                self.acc.add(CoarseSums(msg.n, System.unpack(msg.at_x), msg.n_cand,
+                                        None if msg.at_cand is None else System.unpack(msg.at_cand)))
         elif isinstance(msg, CoarseDown):
             if msg.cycle == self.cycle and self.down is None and not n.is_root:
                 self.down = msg
@@ -161,20 +193,35 @@ class SyncNode:
     def _apply(self, d: CoarseDown) -> None:
         n = self.node
         if d.accept and self.cand is not None:
-            if self.mover:
-                n.pose = apply_coarse(n.pose, self.cand)
-            for j in self._movers_heard():
-                n.nb_states[j] = apply_coarse(n.nb_states[j], self.cand)
-        self.cand = None if d.xi is None else np.array(d.xi)
+            self._move_all(self.cand)            # undo last cycle's step
+        self.cand = None
+        if d.xi is not None:
+            xi = unpack_step(d.xi)
+            self._move_all(xi)                   # the new step, at once
+            self.cand = inverse_step(xi)         # pending its test next cycle
         if d.stop:
             n.stopped = True
 
+    def _move_all(self, step: Step) -> None:
+        """Apply a coarse step to this UAV (if it moves) and to its copies of moving neighbours."""
+        n = self.node
+        if self.mover:
+            n.pose = self._moved(n.uav, n.pose, step)
+        for j in self._movers_heard():
+            n.nb_states[j] = self._moved(j, n.nb_states[j], step)
 
-def reference_decision(cp: CompiledProblem, states: dict[int, Pose], cand: np.ndarray | None,
-                       ctrl: CoarseController, coarse: bool = True) -> Decision:
+    def _moved(self, j: int, pose: Pose, step: Step) -> Pose:
+        xi = step.get(self.cell(j))
+        return pose if xi is None else apply_coarse(pose, xi, self.grid.pivot(self.cell(j)))
+
+
+def reference_decision(cp: CompiledProblem, states: dict[int, Pose], cand: Step | None,
+                       ctrl: CoarseController, cells: dict[int, Cell], grid: CellGrid,
+                       coarse: bool = True) -> Decision:
     """The root's decision computed in memory from one global problem (tests compare with it)."""
-    a = coarse_system(cp, states, coarse)
+    a = coarse_system(cp, states, cells, grid, coarse)
     s = CoarseSums(1, a)
     if cand is not None:
-        s = CoarseSums(1, a, 1, coarse_system(cp, shifted(states, cp.ids[: cp.n_free], cand), coarse))
+        moved = shifted(states, cp.ids[: cp.n_free], cand, cells, grid)
+        s = CoarseSums(1, a, 1, coarse_system(cp, moved, cells, grid, coarse))
     return ctrl.decide(s)

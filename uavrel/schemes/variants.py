@@ -6,7 +6,10 @@ them side by side (``uavrel sim SCENARIO --compare --variants``). The run direct
 variant is ``<scheme>-<model>-<variant>`` (DESIGN.md "Run directory").
 
 * ``coarse``  -- the two-level correction once per round plus the global stopping rule
-  (:mod:`uavrel.schemes.coarse`, :mod:`uavrel.schemes.sync`);
+  (:mod:`uavrel.schemes.coarse`, :mod:`uavrel.schemes.sync`), one rigid correction for the
+  whole formation;
+* ``cells``   -- the same with one rigid correction per cell of :data:`CELL_M` metres (the
+  aggregation coarse space that removes LTI's hop-by-hop drift on deep formations);
 * ``gstop``   -- the global stopping rule alone (same convergecast, the cost only);
 * ``polish`` -- PBM with every local step finished by an NBM solve of the own pose (NBM's fixed
   point, the centralized optimum; no extra packets), alone and on top of ``coarse``;
@@ -24,12 +27,17 @@ RELAX = 1.5          # over-relaxation factor measured (tools/bench_coarse.py)
 MOMENTUM = 0.5       # heavy-ball weight measured
 
 GSTOP = {"stop": "global", "global_stop_tol": 1e-3}    # tolerance measured in tools/bench_coarse.py
+#: Coarse cell size (m): twice the UWB range, so a cell holds a few hops of UAVs. Measured on
+#: lattice-100 (coarse+polish, 60 rounds): 150 m cost 163.4, 200 m 163.7, one cell 425 (optimum 154).
+CELL_M = 200.0
 
 VARIANTS: dict[str, dict] = {
     "coarse": {"coarse": True, **GSTOP},
     "gstop": dict(GSTOP),
     "polish": {"polish": True},
     "coarse+polish": {"coarse": True, **GSTOP, "polish": True},
+    "cells": {"coarse": True, "coarse_cell_m": CELL_M, **GSTOP},
+    "cells+polish": {"coarse": True, "coarse_cell_m": CELL_M, **GSTOP, "polish": True},
     "relax": {"relax": RELAX},
     "momentum": {"momentum": MOMENTUM},
     "coarse+relax": {"coarse": True, **GSTOP, "relax": RELAX},
@@ -37,7 +45,7 @@ VARIANTS: dict[str, dict] = {
 }
 
 #: The variants ``--compare --variants`` runs on every iteration scheme (the rest on RIPPLE only).
-ALL_SCHEMES_VARIANTS = ("coarse+polish",)
+ALL_SCHEMES_VARIANTS = ("cells+polish",)
 
 
 def variant_overrides(name: str) -> list[str]:
