@@ -32,13 +32,18 @@ Choices the paper leaves open (ours, stated here):
   E[nu^T nu] = tr(H P_bar H^T) + c tr(Q_t), clipped to [1, 1000] and smoothed
   (exponential, ``noise_ema``).
 - Measured (``uavrel formation bench tracking --runs 5``, seed 2018, 100 slots, Table III
-  average error, m; WCKF / ARAP / EKF / SDP): R55 s1 1.37 / 1.26 / 2.08 / 1.45 (WCKF 8.4 %
-  worse than ARAP: spikes of 3-5 m in some slots, probably wall turns the constant-velocity
-  prediction misses while the noise scale trusts it); R55 s5 4.83 / 5.47 / 5.66 / 7.80
-  (+11.7 %); R45 s1 4.09 / 4.66 / 24.97 / 5.21 (+12.1 %); R45 s5 8.60 / 10.34 / 10.68 / 16.09
-  (+16.8 %). The paper reports 21.6-35.9 %. At sigma = 1 the snapshot error (1.3 m) is well
-  below the prediction error of this motion (4.5 m per slot from the true past states,
-  generate.py), which bounds what any filter can add.
+  average error, m; WCKF / ARAP / EKF / SDP; WCS with its MDS-MAP start and both filters with
+  the generator's velocity-first noise gain): R55 s1 1.29 / 1.26 / 2.44 / 1.45 (WCKF 1.8 %
+  worse than ARAP); R55 s5 4.82 / 5.47 / 5.82 / 7.80 (+11.8 %); R45 s1 3.83 / 4.66 / 24.72 /
+  5.21 (+17.7 %); R45 s5 7.78 / 10.34 / 11.48 / 16.09 (+24.7 %); slots 50-100: -4.3, +12.7,
+  +23.5, +28.4 %. The paper reports 21.6-35.9 % (28-48 %). Before (AAAP-started WCS,
+  midpoint gain): 1.35 / 4.79 / 3.85 / 7.72 m against ARAP 1.26 / 5.47 / 4.66 / 10.34.
+  At sigma = 1 and R = 55 the WCS snapshot is itself as good as ARAP's (about 1.3 m) and far
+  better than the constant-velocity prediction of this motion (4.5 m per slot even from
+  the true past states, generate.py), so a filter can add little there; the remaining
+  loss comes from a few slots where a UAV turns hard at a wall and the filter follows its
+  prediction (seed 2018, run 0, slots 17, 27-28, 83-85: 3-8 m against a 1.0-2.0 m
+  snapshot). The per-node manoeuvre test below removes those but costs more elsewhere.
 - Gating (not in the paper, off by default): an aggregated edge observation whose
   innovation exceeds the chi-square(3) 99 % bound is dropped (``gate``). Measured: on a
   noiseless complete graph with 30 UAVs the gated filter lost UAVs after sharp turns (mean
