@@ -103,11 +103,15 @@ def test_sparse_system_and_step_round_trip_and_reject_garbage():
     s.H[((0, 0), (1, -1))] = rng.normal(size=(6, 6))
     t = System.unpack(s.pack())
     assert t.cost == s.cost and t.g.keys() == s.g.keys() and t.H.keys() == s.H.keys()
-    assert all(np.array_equal(t.g[c], s.g[c]) for c in s.g) and all(np.array_equal(t.H[k], s.H[k]) for k in s.H)
+    f32 = lambda v: v.astype(np.float32).astype(float)  # noqa: E731 -- the radio carries float32
+    assert all(np.array_equal(t.g[c], f32(s.g[c])) for c in s.g)
+    assert all(np.array_equal(t.H[k], f32(s.H[k])) for k in s.H)
+    assert t.pack() == s.pack()
     assert System.unpack((2.0,)).full is False
     xi = {(0, 0): rng.normal(size=6), (-3, 4): rng.normal(size=6)}
     back = unpack_step(pack_step(xi))
-    assert back.keys() == xi.keys() and all(np.array_equal(back[c], xi[c]) for c in xi)
+    assert back.keys() == xi.keys() and all(np.array_equal(back[c], f32(xi[c])) for c in xi)
+    assert pack_step(back) == pack_step(xi)
     for bad in ((), (1.0, 5.0), (1.0, 1.0, 0.5, 0.0, *[0.0] * 6, 0.0), (float("nan"),)):
         with pytest.raises(ValueError):
             System.unpack(bad)
@@ -139,8 +143,10 @@ def test_convergecast_delivers_the_exact_global_step(cell_m):
         want = coarse_system(cp, states, cells, grid)
         assert got.at_x.cost == pytest.approx(want.cost, rel=1e-9)
         assert got.at_x.g.keys() == want.g.keys() and set(got.at_x.H) >= set(want.H)
-        assert all(np.allclose(got.at_x.g[c], want.g[c], rtol=1e-9, atol=1e-9) for c in want.g)
-        assert all(np.allclose(got.at_x.H[k], want.H.get(k, 0.0), rtol=1e-9, atol=1e-9) for k in got.at_x.H)
+        # float32 on the radio: partial sums rounded at every hop
+        scale = max(np.abs(v).max() for v in want.H.values())
+        assert all(np.allclose(got.at_x.g[c], want.g[c], rtol=1e-5, atol=1e-6 * scale) for c in want.g)
+        assert all(np.allclose(got.at_x.H[k], want.H.get(k, 0.0), rtol=1e-5, atol=1e-6 * scale) for k in got.at_x.H)
         if cell_m > 0:
             assert len(want.g) > 1        # the test exercises several cells
         ex._phase(phase)
@@ -152,7 +158,7 @@ def test_convergecast_delivers_the_exact_global_step(cell_m):
         assert d.accept == ref.accept and d.stop == ref.stop
         got_xi = unpack_step(d.xi)
         assert got_xi.keys() == ref.xi.keys()
-        assert all(np.allclose(got_xi[c], ref.xi[c], rtol=1e-8, atol=1e-12) for c in ref.xi)
+        assert all(np.allclose(got_xi[c], ref.xi[c], rtol=1e-4, atol=1e-7) for c in ref.xi)
         # the broadcast reaches every mover with the same candidate
         phase = _step_until(ex, lambda ph: ph.kind not in (SYNC_UP, SYNC_DOWN))
         undo = inverse_step(got_xi)

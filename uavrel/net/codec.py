@@ -58,13 +58,13 @@ def _body(msg: Message) -> dict:
     if isinstance(msg, StateRefresh):
         return {"it": msg.iteration, "x": _pose_out(msg.pose)}
     if isinstance(msg, CoarseUp):
-        b = {"c": msg.cycle, "p": msg.parent, "n": msg.n, "a": [float(x) for x in msg.at_x]}
+        b = {"c": msg.cycle, "p": msg.parent, "n": msg.n, "a": _coarse_out(msg.at_x)}
         if msg.at_cand is not None:
-            b.update(m=msg.n_cand, b=[float(x) for x in msg.at_cand])
+            b.update(m=msg.n_cand, b=_coarse_out(msg.at_cand))
         return b
     if isinstance(msg, CoarseDown):
         return {"c": msg.cycle, "A": bool(msg.accept), "S": bool(msg.stop),
-                "x": None if msg.xi is None else [float(x) for x in msg.xi]}
+                "x": None if msg.xi is None else _coarse_out(msg.xi)}
     return {
         "x": _pose_out(msg.pose), "L": msg.layer,
         "d": [[r.i, r.j, r.d_m, r.sigma_m] for r in msg.ranges],
@@ -91,15 +91,23 @@ def _num(x: object) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
 
+def _coarse_out(v: tuple[float, ...]) -> list:
+    """A coarse vector on the wire: its head (cost or count) as a float, the rest as one
+    little-endian float32 blob (the senders rounded them to float32 already, so this is exact)."""
+    return [float(v[0]), np.asarray(v[1:], dtype="<f4").tobytes()]
+
+
 def _coarse_floats(v: object, parse, what: str) -> tuple[float, ...]:
     """A variable-length coarse vector, checked by the parser its receiver will use."""
-    if not isinstance(v, list) or not v or not all(_num(x) for x in v):
+    if (not isinstance(v, list) or len(v) != 2 or not _num(v[0]) or not isinstance(v[1], bytes)
+            or len(v[1]) % 4):
         raise CodecError(f"bad {what}")
+    out = (float(v[0]), *(float(x) for x in np.frombuffer(v[1], dtype="<f4")))
     try:
-        parse(v)
+        parse(out)
     except ValueError:
         raise CodecError(f"bad {what}") from None
-    return tuple(float(x) for x in v)
+    return out
 
 
 def _count(v: object, what: str) -> int:

@@ -47,6 +47,12 @@ Cell = tuple[int, int]
 Step = dict[Cell, np.ndarray]          # the coarse step: one 6-vector per cell
 
 
+def _f32(v) -> list[float]:
+    """Values as the radio carries them (float32: 4 bytes each, ample for a damped GN step).
+    Rounding here, not in the codec, keeps the in-process executor bit-identical to the swarm."""
+    return [float(x) for x in np.asarray(v, dtype=np.float32).ravel()]
+
+
 @dataclass(frozen=True)
 class CellGrid:
     """Square cells of ``cell_m`` metres in UAV 1's horizontal plane, centred on UAV 1."""
@@ -112,17 +118,18 @@ class System:
 
     def pack(self) -> tuple[float, ...]:
         """Wire form: [cost] or [cost, n_g, (cx, cy, g6)..., n_H, (ax, ay, bx, by, block)...]
-        with a diagonal block as its upper triangle (21) and an off-diagonal one whole (36)."""
+        with a diagonal block as its upper triangle (21) and an off-diagonal one whole (36);
+        the cost stays float64 (the undo test compares costs), the rest is float32."""
         if not self.full:
             return (float(self.cost),)
         out: list[float] = [float(self.cost), float(len(self.g))]
         for c in sorted(self.g):
-            out += [float(c[0]), float(c[1]), *map(float, self.g[c])]
+            out += [float(c[0]), float(c[1]), *_f32(self.g[c])]
         out.append(float(len(self.H)))
         for a, b in sorted(self.H):
             blk = self.H[(a, b)]
             out += [float(a[0]), float(a[1]), float(b[0]), float(b[1])]
-            out += list(map(float, blk[_IU] if a == b else blk.ravel()))
+            out += _f32(blk[_IU] if a == b else blk)
         return tuple(out)
 
     @classmethod
@@ -195,7 +202,7 @@ def pack_step(xi: Step) -> tuple[float, ...]:
     """Wire form of a step: [n, (cx, cy, xi6)...]."""
     out: list[float] = [float(len(xi))]
     for c in sorted(xi):
-        out += [float(c[0]), float(c[1]), *map(float, xi[c])]
+        out += [float(c[0]), float(c[1]), *_f32(xi[c])]
     return tuple(out)
 
 
@@ -366,4 +373,4 @@ class CoarseController:
         scale = max(1.0, np.abs(np.linalg.norm(x[:, :3], axis=1)).max() / self.max_step_rad,
                     np.linalg.norm(x[:, 3:], axis=1).max() / self.max_step_m)
         x = x / scale
-        return {c: x[n].copy() for n, c in enumerate(cells)}
+        return {c: np.array(_f32(x[n])) for n, c in enumerate(cells)}
