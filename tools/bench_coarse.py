@@ -7,6 +7,9 @@ Per seed and configuration: translation / rotation RMSE as a ratio to the centra
 (over the determined nodes), distance to the centralized solution, rounds, iteration-phase
 packets and bytes per UAV (sync = the convergecast/broadcast share), iteration virtual time,
 and the iteration virtual time at which both ratios first reached 1.10 (per-round records).
+``xt_w xR_w``: the same ratios over the *well-determined* UAVs only (marginal std at the truth
+at most 5 deg and 5 m; the summary's "determined" allows 30 deg / 50 m, and a few UAVs near that
+limit can dominate either RMSE), with their count.
 """
 
 from __future__ import annotations
@@ -18,7 +21,10 @@ for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
     os.environ.setdefault(_v, "1")
 
 from uavrel.experiment import Config, Experiment  # noqa: E402
+from uavrel.metrics import accuracy  # noqa: E402
 from uavrel.scenario import load_scenario  # noqa: E402
+
+WELL_ROT_DEG, WELL_POS_M = 5.0, 5.0
 
 VARIANTS = (None, "coarse", "coarse+polish", "cells", "cells+polish", "polish")
 
@@ -30,16 +36,22 @@ def main() -> None:
     ap.add_argument("--variants", nargs="+", default=[v or "none" for v in VARIANTS])
     a = ap.parse_args()
     print("seed variant          xt    xR   dc_t(m) dc_R(deg) rounds iter_pk/UAV sync_pk/UAV iter_B/UAV "
-          "iter_vt(ms) vt_to_1.10(ms)")
+          "iter_vt(ms) vt_to_1.10(ms)  xt_w  xR_w (n_w)")
     for seed in a.seeds:
         s = load_scenario(a.scenario, [f"seed={seed}"])
         exp = Experiment(s)
-        _, c = exp.run(Config("centralized", "pbm"))
+        crec, c = exp.run(Config("centralized", "pbm"))
+        obs = exp.observability()
+        well = [i for i in exp.observability().determined(sorted(crec.states))
+                if obs.rot_std_deg.get(i, 0.0) <= WELL_ROT_DEG and obs.pos_std_m.get(i, 0.0) <= WELL_POS_M]
+        cw = accuracy(crec.states, exp.truth, well)
         print(f"{seed:4d} centralized   t {c['rmse_t_m']:.3f} m  R {c['rmse_r_deg']:.3f} deg  "
-              f"determined {c['n_determined']}/{c['n_uavs']}", flush=True)
+              f"determined {c['n_determined']}/{c['n_uavs']}  well-determined {len(well)}: "
+              f"t {cw.rmse_t_m:.3f} m  R {cw.rmse_r_deg:.3f} deg", flush=True)
         for v in a.variants:
             v = None if v == "none" else v
-            _, r = exp.run(Config("ripple", "pbm", v))
+            rec, r = exp.run(Config("ripple", "pbm", v))
+            rw = accuracy(rec.states, exp.truth, well)
             xt, xr = r["rmse_t_m"] / c["rmse_t_m"], r["rmse_r_deg"] / c["rmse_r_deg"]
             lti = r["lti_virtual_time_ms"]
             hit = next((row["virtual_time_ms"] - lti for row in r["per_round"]
@@ -48,7 +60,8 @@ def main() -> None:
             print(f"{seed:4d} {v or 'plain':<15} {xt:5.2f} {xr:5.2f} {d['rmse_t_m']:8.3f} {d['rmse_r_deg']:9.3f} "
                   f"{r['rounds']:6d} {r['packets']['iteration_per_uav_mean']:11.1f} "
                   f"{r['packets']['sync_per_uav_mean']:11.1f} {r['bytes']['iteration_per_uav_mean']:10.0f} "
-                  f"{r['iteration_virtual_time_ms']:11.0f} {'-' if hit is None else f'{hit:.0f}':>14}", flush=True)
+                  f"{r['iteration_virtual_time_ms']:11.0f} {'-' if hit is None else f'{hit:.0f}':>14} "
+                  f"{rw.rmse_t_m / cw.rmse_t_m:5.2f} {rw.rmse_r_deg / cw.rmse_r_deg:5.2f} ({len(well)})", flush=True)
 
 
 if __name__ == "__main__":
