@@ -247,3 +247,19 @@ def test_variant_names_and_overrides():
         assert load_scenario(QUICKSTART, variant_overrides(name)).estimation == v.estimation
     with pytest.raises(ValueError):
         with_variant(s, "nope")
+
+
+def test_cells_variant_survives_packet_loss():
+    """Lost cup/cdown packets: the root compares like with like (counts) and the run still ends."""
+    ex = _executor("cells+polish", ("network.loss=0.1", "n_uavs=10"))
+    ex.run_iterations()
+    rec = ex.record
+    drops = [e for e in rec.events if e["ev"] == "drop" and e.get("type") in ("cup", "cdown")]
+    assert drops, "the test needs lost sync packets"
+    assert rec.sync and all(np.isfinite(d["cost"]) for d in rec.sync)
+    assert all(n.stopped for n in ex.nodes.values() if n.pose is not None)
+    from uavrel.metrics import accuracy
+    truth = ex.suite.world.poses_uav1(0)
+    ids = [i for i in rec.states if not ex.nodes[i].guess]
+    acc = accuracy(rec.states, truth, ids)
+    assert acc.rmse_t_m < 3.0 and acc.rmse_r_deg < 2.0     # lossless: 1.17 m / 0.85 deg on these UAVs
