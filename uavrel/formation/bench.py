@@ -161,17 +161,23 @@ def static_trial(s: StaticSettings, R: float, sigma: float, k: int, cfgs: Method
     return rec
 
 
+def _resume(path: Path, key: str, n: int, trial: Callable[[int], dict], progress: Progress) -> None:
+    """Run the trials 0..n-1 that ``path`` does not hold yet (records keyed by ``key``), appending
+    each as it finishes: an interrupted benchmark resumes where it stopped."""
+    done = {r[key] for r in read_jsonl(path)}
+    for k in range(n):
+        if k not in done:
+            append_jsonl(path, trial(k))
+        progress(1)
+
+
 def run_static(s: StaticSettings, out: Path, cfgs: MethodConfigs = MethodConfigs(),
                progress: Progress = lambda k: None) -> None:
     check_settings(out / "static", s, ("radii_m", "sigmas_m", "topologies", "methods"))
     for R in s.radii_m:
         for sigma in s.sigmas_m:
-            path = out / "static" / f"{_key(R, sigma)}.jsonl"
-            done = {r["topology"] for r in read_jsonl(path)}
-            for k in range(s.topologies):
-                if k not in done:
-                    append_jsonl(path, static_trial(s, R, sigma, k, cfgs))
-                progress(1)
+            _resume(out / "static" / f"{_key(R, sigma)}.jsonl", "topology", s.topologies,
+                    lambda k, R=R, sigma=sigma: static_trial(s, R, sigma, k, cfgs), progress)
 
 
 # ---------------------------------------------------------------- tracking (Tables III-IV)
@@ -225,12 +231,8 @@ def run_tracking(s: TrackingSettings, out: Path, cfgs: MethodConfigs = MethodCon
                  progress: Progress = lambda k: None) -> None:
     check_settings(out / "tracking", s, ("settings", "runs"))
     for R, sigma in s.settings:
-        path = out / "tracking" / f"{_key(R, sigma)}.jsonl"
-        done = {r["run"] for r in read_jsonl(path)}
-        for run in range(s.runs):
-            if run not in done:
-                append_jsonl(path, tracking_trial(s, R, sigma, run, cfgs))
-            progress(1)
+        _resume(out / "tracking" / f"{_key(R, sigma)}.jsonl", "run", s.runs,
+                lambda k, R=R, sigma=sigma: tracking_trial(s, R, sigma, k, cfgs), progress)
 
 
 # ---------------------------------------------------------------- runtime (Fig. 6)
@@ -280,12 +282,8 @@ def run_runtime(s: RuntimeSettings, out: Path, cfgs: MethodConfigs = MethodConfi
                 progress: Progress = lambda k: None) -> None:
     check_settings(out / "runtime", s, ("sizes", "topologies", "methods"))
     for n in s.sizes:
-        path = out / "runtime" / f"n{n}.jsonl"
-        done = {r["topology"] for r in read_jsonl(path)}
-        for k in range(s.topologies):
-            if k not in done:
-                append_jsonl(path, runtime_trial(s, n, k, cfgs))
-            progress(1)
+        _resume(out / "runtime" / f"n{n}.jsonl", "topology", s.topologies,
+                lambda k, n=n: runtime_trial(s, n, k, cfgs), progress)
 
 
 def settings_to_json(s) -> dict:
