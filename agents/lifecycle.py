@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import logging
 import os
 import signal
@@ -16,6 +17,24 @@ EXIT_USAGE = 2
 EXIT_FAILURE = 3
 EXIT_DROPPED = 4
 EXIT_INTERRUPTED = 130
+
+
+def agent_parser(prog: str, description: str, run_dir_required: bool = False,
+                 client: bool = True) -> argparse.ArgumentParser:
+    """The options every swarm process takes: its run, where it writes, how it is supervised;
+    with ``client`` also how it reaches the router (``--connect``, ``--mode``)."""
+    p = argparse.ArgumentParser(prog=prog, description=description)
+    p.add_argument("--run-id", required=True)
+    if run_dir_required:
+        p.add_argument("--run-dir", type=Path, required=True)
+    else:
+        p.add_argument("--run-dir", type=Path, default=Path("."), help="where trace/ and logs/ go")
+    if client:
+        p.add_argument("--connect", action="append", default=[], help="Zenoh endpoint of the router (repeatable)")
+        p.add_argument("--mode", default="client", choices=["client", "peer"])
+    p.add_argument("--no-parent-watch", action="store_true")
+    p.add_argument("--log-level", default="INFO")
+    return p
 
 
 class StopFlag:

@@ -39,7 +39,8 @@ import msgpack  # noqa: E402
 
 from agents import ctrl  # noqa: E402
 from agents.lifecycle import (  # noqa: E402
-    EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_NOT_CONVERGED, EXIT_OK, EXIT_USAGE, ParentWatch, StopFlag, setup_logging,
+    EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_NOT_CONVERGED, EXIT_OK, EXIT_USAGE, ParentWatch, StopFlag, agent_parser,
+    setup_logging,
 )
 from uavrel.clock import wall_time_s  # noqa: E402
 from uavrel.net.keys import Keys  # noqa: E402
@@ -299,17 +300,14 @@ def write_locators(path: Path, locators: list[str], run_id: str) -> None:
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(prog="python -m agents.scheduler", description="Scheduler of a uavrel swarm.")
-    p.add_argument("--run-dir", type=Path, required=True)
-    p.add_argument("--run-id", required=True)
+    p = agent_parser("python -m agents.scheduler", "Scheduler of a uavrel swarm.", run_dir_required=True,
+                     client=False)
     p.add_argument("--scenario", type=Path, default=None, help="default: RUN_DIR/scenario.yaml")
     p.add_argument("--listen", action="append", default=[], help="default tcp/127.0.0.1:0 (repeatable)")
     p.add_argument("--connect", action="append", default=[], help="other routers to link to (repeatable)")
     p.add_argument("--lease-ms", type=int, default=None)
     p.add_argument("--register-timeout", type=float, default=120.0)
     p.add_argument("--phase-timeout", type=float, default=60.0)
-    p.add_argument("--no-parent-watch", action="store_true")
-    p.add_argument("--log-level", default="INFO")
     return p.parse_args(argv)
 
 

@@ -44,7 +44,7 @@ from pathlib import Path  # noqa: E402
 
 from agents import ctrl  # noqa: E402
 from agents.lifecycle import (  # noqa: E402
-    EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, ParentWatch, StopFlag, setup_logging,
+    EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, ParentWatch, StopFlag, agent_parser, setup_logging,
 )
 from uavrel.clock import wall_time_s  # noqa: E402
 from uavrel.formation.ekf import KfConfig  # noqa: E402
@@ -228,16 +228,9 @@ class TrackerAgent:
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(prog="python -m agents.tracker",
-                                description="Read-only WCKF formation tracker of a uavrel swarm run.")
-    p.add_argument("--run-id", required=True)
-    p.add_argument("--connect", action="append", default=[], help="Zenoh endpoint of the router (repeatable)")
-    p.add_argument("--mode", default="client", choices=["client", "peer"])
-    p.add_argument("--run-dir", type=Path, default=Path("."), help="where trace/ and logs/ go")
+    p = agent_parser("python -m agents.tracker", "Read-only WCKF formation tracker of a uavrel swarm run.")
     p.add_argument("--range-sigma", type=float, default=1.0, help="UWB range noise, metres")
     p.add_argument("--sigma-a", type=float, default=4.0, help="process noise, m/s^2 per axis")
-    p.add_argument("--no-parent-watch", action="store_true")
-    p.add_argument("--log-level", default="INFO")
     return p.parse_args(argv)
 
 

@@ -38,7 +38,8 @@ import yaml  # noqa: E402
 
 from agents import ctrl  # noqa: E402
 from agents.lifecycle import (  # noqa: E402
-    EXIT_DROPPED, EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, ParentWatch, StopFlag, setup_logging,
+    EXIT_DROPPED, EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, ParentWatch, StopFlag, agent_parser,
+    setup_logging,
 )
 from uavrel.clock import wall_time_ns, wall_time_s  # noqa: E402
 from uavrel.net.codec import CodecError, Envelope, decode, encode  # noqa: E402
@@ -398,16 +399,10 @@ class UavAgent:
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(prog="python -m agents.uav", description="One UAV of a uavrel swarm.")
-    p.add_argument("--run-id", required=True)
+    p = agent_parser("python -m agents.uav", "One UAV of a uavrel swarm.")
     p.add_argument("--uav", type=int, required=True)
-    p.add_argument("--connect", action="append", default=[], help="Zenoh endpoint of the router (repeatable)")
-    p.add_argument("--mode", default="client", choices=["client", "peer"])
-    p.add_argument("--run-dir", type=Path, default=Path("."), help="where trace/ and logs/ go")
     p.add_argument("--lease-ms", type=int, default=None)
     p.add_argument("--register-timeout", type=float, default=120.0)
-    p.add_argument("--no-parent-watch", action="store_true")
-    p.add_argument("--log-level", default="INFO")
     return p.parse_args(argv)
 
 
