@@ -152,9 +152,6 @@ def test_convergecast_delivers_the_exact_global_step(cell_m):
         ex._phase(phase)
         ex._pending = ex.planner.next_phase()
         d = root.sync.down
-        tie = got.at_cand is not None and abs(got.at_cand.cost - got.at_x.cost) <= 1e-9 * got.at_x.cost
-        if tie:     # the test compares equal costs: summation order decides, either is right
-            break
         assert d.accept == ref.accept and d.stop == ref.stop
         got_xi = unpack_step(d.xi)
         assert got_xi.keys() == ref.xi.keys()

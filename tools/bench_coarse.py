@@ -42,7 +42,7 @@ def main() -> None:
         exp = Experiment(s)
         crec, c = exp.run(Config("centralized", "pbm"))
         obs = exp.observability()
-        well = [i for i in exp.observability().determined(sorted(crec.states))
+        well = [i for i in obs.determined(sorted(crec.states))
                 if obs.rot_std_deg.get(i, 0.0) <= WELL_ROT_DEG and obs.pos_std_m.get(i, 0.0) <= WELL_POS_M]
         cw = accuracy(crec.states, exp.truth, well)
         print(f"{seed:4d} centralized   t {c['rmse_t_m']:.3f} m  R {c['rmse_r_deg']:.3f} deg  "

@@ -147,7 +147,7 @@ def wait_locators(path: Path, sched: Child, timeout_s: float = 30.0) -> list[str
             try:
                 return list(json.loads(path.read_text())["locators"])
             except (ValueError, KeyError):
-                pass
+                pass        # caught mid-write: read it again on the next poll
         if sched.poll() is not None:
             raise SwarmError(f"the scheduler exited with code {sched.poll()} before listening; "
                              f"see {log_path(path.parent, 'scheduler')}")
@@ -183,7 +183,7 @@ ProgressFn = Callable[[dict], None]
 
 
 class _Interrupt(Exception):
-    pass
+    """SIGINT / SIGTERM turned into an exception, so the launcher's cleanup runs."""
 
 
 def _raise_interrupt(signum: int, _frame: object) -> None:

@@ -112,9 +112,8 @@ class System:
             self.H[k] = self.H[k] + v if k in self.H else v.copy()
 
     def copy(self) -> System:
-        out = System(self.cost, self.full)
-        out.add(System(0.0, self.full, self.g, self.H))
-        return out
+        return System(self.cost, self.full, {c: v.copy() for c, v in self.g.items()},
+                      {k: v.copy() for k, v in self.H.items()})
 
     def pack(self) -> tuple[float, ...]:
         """Wire form: [cost] or [cost, n_g, (cx, cy, g6)..., n_H, (ax, ay, bx, by, block)...]
