@@ -51,9 +51,15 @@ class RenderedConfig(BaseModel):
     # --- ORB ---
     n_features: int = Field(1000, ge=10, description="N_c, ORB features per image")
     orb_scale_factor: float = Field(1.2, gt=1.0)
-    orb_levels: int = Field(8, ge=1)
-    orb_fast_threshold: int = Field(12, ge=1)
-    orb_oversample: float = Field(2.0, ge=1.0, description="detect this many times n_features, then keep a spatially even subset")
+    orb_levels: int = Field(6, ge=1, description="pyramid levels (6 x 1.2: a 2.5x scale range, more than the "
+                            "altitude spread of a formation; 8 cost 8% more time and gave no more edges)")
+    orb_fast_threshold: int = Field(20, ge=1, description="FAST threshold (12 found 2x the corners for the same "
+                                    "edges and accuracy, at 25% more extraction time)")
+    orb_score: str = Field("fast", pattern="^(fast|harris)$", description="keypoint ranking (FAST score: cheaper "
+                           "than Harris and as good here)")
+    orb_oversample: float = Field(
+        1.0, ge=1.0, description="detect this many times n_features, then keep a spatially even subset over "
+        "grid_cells (1.0: ORB's own per-level selection, one pyramid instead of two; measured as accurate)")
     grid_cells: tuple[int, int] = Field((8, 6), description="cells (x, y) of the even-distribution grid")
     # --- matching ---
     ratio: float = Field(0.9, gt=0.0, le=1.0, description="Lowe ratio test (1.0 = off)")
@@ -62,13 +68,15 @@ class RenderedConfig(BaseModel):
     # --- verification ---
     ransac_threshold_px: float = Field(1.0, gt=0.0, description="E / H RANSAC inlier threshold (px)")
     ransac_prob: float = Field(0.999, gt=0.0, lt=1.0)
-    ransac_method: str = Field("magsac", pattern="^(ransac|magsac|lmeds)$")
+    ransac_method: str = Field(
+        "usac_fast", pattern="^(ransac|magsac|lmeds|usac_fast|usac_default|usac_accurate|usac_prosac)$",
+        description="cv2 robust estimator of E and H (usac_fast: as accurate as magsac on the bench pairs, E in ~60% of its time)")
     ransac_pool_ratio: float = Field(
         0.8, gt=0.0, le=1.0, description="RANSAC draws its hypotheses from matches with a Lowe ratio below this "
         "(all matches score them); a pool smaller than min_matches falls back to all matches",
     )
     ransac_pool_max_iters: int = Field(
-        500, ge=10, description="iteration cap of the pool pass; a pair it cannot verify is retried with "
+        200, ge=10, description="iteration cap of the pool pass (200: same edges as 500 on the bench); a pair it cannot verify is retried with "
         "hypotheses from all matches (OpenCV's default cap, 1000)",
     )
     homography_ratio: float = Field(0.45, gt=0.0, lt=1.0, description="choose H when S_H/(S_H+S_E) exceeds this (ORB-SLAM)")

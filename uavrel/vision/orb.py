@@ -22,19 +22,22 @@ class OrbExtractor:
     """Configured ORB detector + descriptor (one per process; cv2 objects are not picklable)."""
 
     def __init__(self, n_features: int = 1000, *, scale_factor: float = 1.2, n_levels: int = 8,
-                 fast_threshold: int = 12, oversample: float = 2.0, grid_cells: tuple[int, int] = (8, 6)) -> None:
+                 fast_threshold: int = 12, oversample: float = 2.0, grid_cells: tuple[int, int] = (8, 6),
+                 fast_score: bool = False) -> None:
         self.n_features = int(n_features)
         self.oversample = float(oversample)
         self.grid_cells = grid_cells
         self.orb = cv2.ORB_create(
             nfeatures=int(np.ceil(n_features * oversample)), scaleFactor=scale_factor, nlevels=n_levels,
             edgeThreshold=31, patchSize=31, fastThreshold=fast_threshold,
+            scoreType=cv2.ORB_FAST_SCORE if fast_score else cv2.ORB_HARRIS_SCORE,
         )
 
     @classmethod
     def from_config(cls, cfg: RenderedConfig, n_features: int | None = None) -> "OrbExtractor":
         return cls(n_features or cfg.n_features, scale_factor=cfg.orb_scale_factor, n_levels=cfg.orb_levels,
-                   fast_threshold=cfg.orb_fast_threshold, oversample=cfg.orb_oversample, grid_cells=cfg.grid_cells)
+                   fast_threshold=cfg.orb_fast_threshold, oversample=cfg.orb_oversample, grid_cells=cfg.grid_cells,
+                   fast_score=cfg.orb_score == "fast")
 
     def _select(self, kps: list, shape: tuple[int, int]) -> list:
         """Keep n_features keypoints spread over a grid: per-cell quota by response, then the best leftovers."""
@@ -66,9 +69,12 @@ class OrbExtractor:
         """Grey uint8 image -> Features (keypoints quantised, descriptors (n,32) uint8)."""
         if image.ndim == 3:
             image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
-        kps = self.orb.detect(image, mask)
-        kps = self._select(kps, image.shape[:2])
-        kps, desc = self.orb.compute(image, kps)
+        if self.oversample <= 1.0:
+            kps, desc = self.orb.detectAndCompute(image, mask)  # one pyramid, no spatial re-selection
+        else:
+            kps = self.orb.detect(image, mask)
+            kps = self._select(kps, image.shape[:2])
+            kps, desc = self.orb.compute(image, kps)
         if desc is None or not kps:
             return Features(np.zeros((0, 2), np.float32), np.zeros((0, 32), np.uint8))
         uv = quantise_keypoints(np.array([k.pt for k in kps], dtype=np.float64))

@@ -50,7 +50,8 @@ RANSAC_SEED = 12345
 #: ORB-SLAM chi-square thresholds (95%) for 1 and 2 degrees of freedom, and the score cap.
 _CHI2_1DOF, _CHI2_2DOF = 3.841, 5.991
 
-_METHODS = {"ransac": cv2.RANSAC, "magsac": cv2.USAC_MAGSAC, "lmeds": cv2.LMEDS}
+_METHODS = {"ransac": cv2.RANSAC, "magsac": cv2.USAC_MAGSAC, "lmeds": cv2.LMEDS, "usac_fast": cv2.USAC_FAST,
+            "usac_default": cv2.USAC_DEFAULT, "usac_accurate": cv2.USAC_ACCURATE, "usac_prosac": cv2.USAC_PROSAC}
 
 
 @dataclass(frozen=True)
@@ -77,9 +78,9 @@ class VerifyParams:
     max_hamming: int = 80
     ransac_threshold_px: float = 1.0
     ransac_prob: float = 0.999
-    ransac_method: str = "magsac"
+    ransac_method: str = "usac_fast"
     ransac_pool_ratio: float = 0.8
-    ransac_pool_max_iters: int = 500
+    ransac_pool_max_iters: int = 200
     homography_ratio: float = 0.45
     min_parallax_deg: float = 0.5
     min_inlier_ratio: float = 0.25
@@ -111,6 +112,12 @@ class VerifyDebug:
 # ----------------------------------------------------------------------------- matching
 
 
+def _signs(desc: np.ndarray) -> np.ndarray:
+    """Binary descriptors (n, B) uint8 -> (n, 8B) float32 of ±1 per bit."""
+    bits = np.unpackbits(np.ascontiguousarray(desc, dtype=np.uint8), axis=1).astype(np.float32)
+    return bits * np.float32(2.0) - np.float32(1.0)
+
+
 def match(feat_i: Features, feat_j: Features, ratio: float = 0.9, cross_check: bool = False,
           max_hamming: int = 80) -> np.ndarray:
     """Brute-force Hamming matches i -> j as an (m, 2) index array.
@@ -126,19 +133,27 @@ def match_ratios(feat_i: Features, feat_j: Features, ratio: float = 0.9, cross_c
     empty = (np.zeros((0, 2), dtype=int), np.zeros(0))
     if len(feat_i) < 2 or len(feat_j) < 2:
         return empty
-    # cv2.batchDistance is the kernel of BFMatcher.knnMatch, returning arrays (no DMatch objects).
-    dist, idx = cv2.batchDistance(feat_i.descriptors, feat_j.descriptors, cv2.CV_32S, normType=cv2.NORM_HAMMING,
-                                  K=2, update=0, crosscheck=False)
-    q_a = np.arange(len(feat_i))
-    t_a = idx[:, 0].astype(int)
-    d1_a, d2_a = dist[:, 0].astype(np.float64), dist[:, 1].astype(np.float64)
-    keep = (d1_a <= max_hamming) & (t_a >= 0)
+    # Hamming distances of all pairs as one float32 matrix product of the ±1 bit vectors:
+    # a·b = 256 - 2 d, exact in float32 (integers far below 2^24, so bit-identical on any BLAS),
+    # and about twice as fast as cv2's Hamming kernel, which this OpenCV build runs without
+    # POPCNT (cv2.batchDistance / BFMatcher: ~13 ms for 1000 x 1000 on this machine).
+    sim = _signs(feat_i.descriptors) @ _signs(feat_j.descriptors).T
+    nb = 8 * feat_i.descriptors.shape[1]
+    rows = np.arange(len(feat_i))
+    t_a = np.argmax(sim, axis=1)  # first index of the closest (ties: smallest j, as batchDistance)
+    s1 = sim[rows, t_a].copy()
+    if cross_check:
+        back = np.argmax(sim, axis=0)
+    sim[rows, t_a] = -np.inf
+    s2 = sim.max(axis=1)  # second closest (= the first when tied, so a tie fails the ratio test)
+    q_a = rows
+    d1_a = (nb - s1.astype(np.float64)) * 0.5
+    d2_a = (nb - s2.astype(np.float64)) * 0.5
+    keep = d1_a <= max_hamming
     if ratio < 1.0:
         keep &= d1_a < ratio * d2_a
     if cross_check:
-        _, back = cv2.batchDistance(feat_j.descriptors, feat_i.descriptors, cv2.CV_32S, normType=cv2.NORM_HAMMING,
-                                    K=1, update=0, crosscheck=False)
-        keep &= back[np.maximum(t_a, 0), 0] == q_a
+        keep &= back[t_a] == q_a
     q_a, t_a, d1_a, d2_a = q_a[keep], t_a[keep], d1_a[keep], d2_a[keep]
     # One-to-one: for each j keep the i with the smallest distance (ties: smallest i).
     order = np.lexsort((q_a, d1_a))
