@@ -1,5 +1,6 @@
-# A small swarm that converges in seconds: the first thing to run.
-name: quickstart
+# The quickstart swarm with the synthetic-landmark front end and random headings: no
+# images to render, so it is the fast scenario for tests and first experiments.
+name: synthetic-quickstart
 description: 10 UAVs in a 220 m box, sparse like the paper's Table I, synthetic landmarks.
 seed: 1
 n_uavs: 10

@@ -24,7 +24,7 @@ SMALL = [
 ]
 
 
-@pytest.mark.parametrize("name", ["rendered-quickstart", "rendered-paper-10", "rendered-paper-20", "rendered-paper-100"])
+@pytest.mark.parametrize("name", ["quickstart", "paper-5", "paper-10", "paper-20", "paper-100"])
 def test_shipped_rendered_scenarios_load(name: str) -> None:
     s = load_scenario(SCEN / f"{name}.yaml")
     assert s.sensors.common_view.front_end == "rendered"
@@ -33,7 +33,7 @@ def test_shipped_rendered_scenarios_load(name: str) -> None:
 
 @pytest.fixture(scope="module")
 def small_suite() -> SensorSuite:
-    return SensorSuite(load_scenario(SCEN / "rendered-quickstart.yaml", SMALL))
+    return SensorSuite(load_scenario(SCEN / "quickstart.yaml", SMALL))
 
 
 def test_small_rendered_swarm_builds_true_common_view_edges(small_suite: SensorSuite) -> None:
@@ -59,14 +59,14 @@ def test_save_images_writes_views_and_match_pictures(small_suite: SensorSuite, t
 
 
 def test_save_images_skips_synthetic_scenarios(tmp_path: Path) -> None:
-    s = load_scenario(SCEN / "quickstart.yaml", ["n_uavs=3"])
+    s = load_scenario(SCEN / "synthetic-quickstart.yaml", ["n_uavs=3"])
     res = save_images(s, tmp_path)
     assert res.folder is None and not res.views and "synthetic" in res.note
     assert not (tmp_path / "report").exists()
 
 
 def test_sim_save_images_flag_on_a_synthetic_scenario(tmp_path: Path) -> None:
-    r = CliRunner().invoke(app, ["sim", str(SCEN / "quickstart.yaml"), "--set", "n_uavs=4", "--save-images", "-q",
+    r = CliRunner().invoke(app, ["sim", str(SCEN / "synthetic-quickstart.yaml"), "--set", "n_uavs=4", "--save-images", "-q",
                                  "--out", str(tmp_path / "run")])
     assert "synthetic front end; there are no images to save" in r.output, r.output
     assert not (tmp_path / "run" / "report" / "view_1.png").exists()

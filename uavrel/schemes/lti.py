@@ -25,6 +25,8 @@ _YAW_GRID = np.radians(np.arange(0.0, 360.0, 2.0))
 _AMBIGUITY_CHI2 = 9.0
 #: The yaw counts as determined when every plausible yaw lies within this of the best.
 _MAX_YAW_SPREAD_DEG = 20.0
+#: Grid local minima refined (the deepest first); more basins than this means noise ripples.
+_MAX_BASINS = 8
 
 
 @dataclass(frozen=True)
@@ -115,23 +117,51 @@ def _reproj(camera: Camera, T_obs: Pose, p: np.ndarray, det: Detection) -> float
 
 
 def _best_yaw(ctx: InitContext, position_of_yaw) -> tuple[Pose, bool]:
-    """Yaw by a 1-D search; also whether the constraints pin it down (one clear minimum)."""
-    costs = []
-    for yaw in _YAW_GRID:
+    """Yaw by a 1-D search; also whether the constraints pin it down (one clear minimum).
+
+    The cost is sharp: a UWB sigma of 0.1 m at a 100 m lever makes a 2-degree grid step worth
+    ~1000 in chi-square, so grid values say little about how deep each basin is (measured on
+    paper-100: the true basin's best grid yaw cost 98, a wrong basin 150 deg away won after the
+    fine search of the grid's best alone, and the node landed 150 m off while the grid-based
+    ambiguity test called the yaw determined). So every grid local minimum is refined on its
+    own, and the ambiguity test compares the refined basin minima.
+    """
+    def cost(yaw: float) -> float:
         R = rot_z(yaw)
-        costs.append(_cost(ctx, R, position_of_yaw(R)))
-    costs = np.nan_to_num(np.array(costs), nan=1e300, posinf=1e300)
-    k = int(np.argmin(costs))
-    near = _YAW_GRID[costs <= costs[k] + _AMBIGUITY_CHI2]
-    spread = np.abs(np.angle(np.exp(1j * (near - _YAW_GRID[k]))))
+        c = _cost(ctx, R, position_of_yaw(R))
+        return c if np.isfinite(c) else 1e300
+
+    costs = np.array([cost(y) for y in _YAW_GRID])
+    n = len(costs)
+    basins = [k for k in range(n) if costs[k] <= costs[k - 1] and costs[k] <= costs[(k + 1) % n]]
+    basins = sorted(basins, key=lambda k: costs[k])[:_MAX_BASINS]
+    step = _YAW_GRID[1] - _YAW_GRID[0]
+    refined = [_refine_yaw(cost, _YAW_GRID[k], step) for k in basins]
+    c_best, y_best = min(refined)
+    plausible = [y for c, y in refined if c <= c_best + _AMBIGUITY_CHI2]
+    spread = np.abs(np.angle(np.exp(1j * (np.array(plausible) - y_best))))
     determined = bool(np.max(spread) <= np.radians(_MAX_YAW_SPREAD_DEG))
-    best = (costs[k], _YAW_GRID[k])
-    for yaw in _YAW_GRID[k] + np.radians(np.linspace(-2.0, 2.0, 41)):
-        c = _cost(ctx, rot_z(yaw), position_of_yaw(rot_z(yaw)))
-        if c < best[0]:
-            best = (c, yaw)
-    R = rot_z(best[1])
+    R = rot_z(y_best)
     return Pose(R, position_of_yaw(R)), determined
+
+
+def _refine_yaw(cost, yaw0: float, step: float) -> tuple[float, float]:
+    """(cost, yaw) at the bottom of the basin around grid yaw ``yaw0`` (golden-section search
+    over one grid step either side, to 0.01 deg)."""
+    lo, hi = yaw0 - step, yaw0 + step
+    g = (np.sqrt(5.0) - 1.0) / 2.0
+    a, b = hi - g * (hi - lo), lo + g * (hi - lo)
+    ca, cb = cost(a), cost(b)
+    while hi - lo > np.radians(0.01):
+        if ca <= cb:
+            hi, b, cb = b, a, ca
+            a = hi - g * (hi - lo)
+            ca = cost(a)
+        else:
+            lo, a, ca = a, b, cb
+            b = lo + g * (hi - lo)
+            cb = cost(b)
+    return min((ca, a), (cb, b), (cost(yaw0), yaw0))
 
 
 def try_initialise(ctx: InitContext, order: list[int], final: bool = False) -> InitResult | None:
