@@ -47,7 +47,7 @@ from agents.lifecycle import (  # noqa: E402
     EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, ParentWatch, StopFlag, agent_parser, setup_logging,
 )
 from uavrel.clock import wall_time_s  # noqa: E402
-from uavrel.formation.ekf import KfConfig  # noqa: E402
+from uavrel.formation.ekf import TRACKING_SIGMA_A_MPS2, tracking_kf  # noqa: E402
 from uavrel.formation.wckf import WCKFTracker, WckfConfig  # noqa: E402
 from uavrel.net.codec import CodecError, Envelope, decode  # noqa: E402
 from uavrel.net.keys import Keys, check_run_id  # noqa: E402
@@ -230,7 +230,8 @@ class TrackerAgent:
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = agent_parser("python -m agents.tracker", "Read-only WCKF formation tracker of a uavrel swarm run.")
     p.add_argument("--range-sigma", type=float, default=1.0, help="UWB range noise, metres")
-    p.add_argument("--sigma-a", type=float, default=4.0, help="process noise, m/s^2 per axis")
+    p.add_argument("--sigma-a", type=float, default=TRACKING_SIGMA_A_MPS2,
+                   help="process noise, m/s^2 per axis (default: the tracking benchmark's)")
     return p.parse_args(argv)
 
 
@@ -253,7 +254,7 @@ def main(argv: list[str] | None = None) -> int:
     except BusError as exc:
         sys.stderr.write(f"error: {exc}\n")
         return EXIT_FAILURE
-    cfg = WckfConfig(kf=KfConfig(range_sigma_m=a.range_sigma, sigma_a_mps2=a.sigma_a))
+    cfg = WckfConfig(kf=tracking_kf(a.range_sigma, a.sigma_a))   # the benchmark's filter settings
     agent = None
     try:
         agent = TrackerAgent(a.run_id, a.run_dir, bus, stop, cfg, watch_parent=not a.no_parent_watch)

@@ -116,6 +116,7 @@ def tracking_cmd(
     slots: Annotated[int, typer.Option(help="Time slots of 1 s per run.")] = 100,
     uavs: Annotated[int, typer.Option(help="UAVs.")] = 30,
     methods: Annotated[str, typer.Option(help="Methods to run (wcs = per-slot WCS, iekf = 3-pass IEKF, optional).")] = "wckf,arap,ekf,sdp",
+    controls: Annotated[bool, typer.Option("--controls", help="Give both filters each UAV's acceleration (eq. 12's B u).")] = False,
     seed: SeedOpt = 2018,
 ) -> None:
     """Tables III-IV: 30 UAVs moving randomly (0-20 m/s) in a 100 m cube, 100 slots."""
@@ -133,7 +134,7 @@ def tracking_cmd(
         raise typer.BadParameter("--methods must include wckf")
     if slots < 2 or uavs < 5:
         raise typer.BadParameter("--slots must be >= 2 and --uavs >= 5")
-    s = TrackingSettings(settings=pairs, runs=runs, seed=seed, methods=ms,
+    s = TrackingSettings(settings=pairs, runs=runs, seed=seed, methods=ms, controls=controls,
                          motion=replace(MotionConfig(), slots=slots, n=uavs))
     prog, task = _progress(len(pairs) * runs, "tracking")
     with prog:

@@ -39,8 +39,10 @@ import numpy as np
 
 from uavrel.formation.align import node_errors
 from uavrel.formation.arap import ArapConfig, arap
-from uavrel.formation.ekf import EKFTracker, KfConfig, ekf_static
-from uavrel.formation.generate import MotionConfig, random_motion, rng_for, static_topology
+from uavrel.formation.ekf import (TRACKING_NOISE_GAIN, TRACKING_SIGMA_A_CONTROL_MPS2,
+                                  TRACKING_SIGMA_A_MPS2, EKFTracker, KfConfig, ekf_static,
+                                  tracking_kf)
+from uavrel.formation.generate import MotionConfig, random_motion_controls, rng_for, static_topology
 from uavrel.formation.rangegraph import RangeGraph, measure_ranges
 from uavrel.formation.rigid import globally_rigid_sets
 from uavrel.formation.sdp import SdpConfig, sdp
@@ -188,19 +190,18 @@ class TrackingSettings:
     runs: int = 5
     motion: MotionConfig = field(default_factory=MotionConfig)
     seed: int = 2018
-    sigma_a_mps2: float = 4.0       # filter process noise: the generator's measured per-axis RMS
-                                    # acceleration (3.75 m/s^2, random accel. + wall steering)
-    noise_gain: str = "euler"       # the generator integrates velocity first (p += v_new dt), so an
-                                    # acceleration moves the position by a dt^2, not a dt^2 / 2:
-                                    # both filters' process noise uses that gain (KfConfig.noise_gain)
+    sigma_a_mps2: float = TRACKING_SIGMA_A_MPS2     # filter process noise (ekf.tracking_kf)
+    noise_gain: str = TRACKING_NOISE_GAIN           # velocity-first gain, both filters
+    controls: bool = False          # give both filters each UAV's acceleration (eq. 12's B u;
+                                    # ekf module doc): --controls
+    sigma_a_control_mps2: float = TRACKING_SIGMA_A_CONTROL_MPS2
     methods: tuple[str, ...] = ("wckf", "arap", "ekf", "sdp")
 
 
 def tracking_trial(s: TrackingSettings, R: float, sigma: float, run: int, cfgs: MethodConfigs,
                    clock: Clock = time.perf_counter) -> dict:
-    traj = random_motion(s.motion, rng_for(s.seed, "tracking-motion", run))
-    kf = KfConfig(sigma_a_mps2=s.sigma_a_mps2, range_sigma_m=sigma, gate=False,
-                  noise_gain=s.noise_gain)
+    traj, acc = random_motion_controls(s.motion, rng_for(s.seed, "tracking-motion", run))
+    kf = tracking_kf(sigma, s.sigma_a_mps2, s.noise_gain, s.sigma_a_control_mps2)
     trackers = {"wckf": WCKFTracker(WckfConfig(kf=kf, wcs=cfgs.wcs)),
                 "ekf": EKFTracker(replace(kf, iekf_iters=1)),
                 "iekf": EKFTracker(replace(kf, iekf_iters=3))}
@@ -218,7 +219,8 @@ def tracking_trial(s: TrackingSettings, R: float, sigma: float, run: int, cfgs: 
         for m in s.methods:
             t0 = clock()
             if m in trackers:
-                est = trackers[m].step(ranges, t * s.motion.dt_s)
+                u = {k: acc[t - 1, k] for k in range(len(X))} if s.controls and t > 0 else None
+                est = trackers[m].step(ranges, t * s.motion.dt_s, u)
                 P = np.array([est.get(int(i), np.zeros(3)) for i in nodes])
             else:
                 P = run_static_method(m, sub, cfgs)

@@ -7,10 +7,18 @@ realisation gave, carried forward by the prediction). Prediction with A = [[I, d
 and discrete white-acceleration noise Q = sigma_a^2 g g^T per axis, g = [dt^2/2, dt] (the
 gain of Definition 1's B; ``noise_gain="midpoint"``, the default) or g = [dt^2, dt]
 (``"euler"``: a motion integrated velocity first, p += (v + a dt) dt, as the tracking
-benchmark's generator does; the benchmark uses it for both filters). sigma_a is a parameter. The
-paper's control input B u (accelerations from the autopilot) is not used: accelerations
-in the world frame cannot be applied in an anchor-free estimate's frame without knowing
-how that frame is rotated, so u enters as process noise.
+benchmark's generator does; the benchmark uses it for both filters). sigma_a is a parameter.
+
+Control input (eq. 12's B u, Definition 1). When the caller passes each UAV's world-frame
+acceleration for the period (``step(..., controls=)``), the prediction applies it with the
+same gain g as the process noise (p += g_p u, v += dt u). The filter's frame is anchor-free
+(whatever the first realisation gave), so the world-to-filter rotation is estimated
+(:class:`ControlFrame`, ours): the O(3) Procrustes fit of the filter's own velocity changes
+(posterior minus previous posterior) onto u dt over a sliding window, per period centred
+(the common velocity is unobservable). Until that fit exists the control is not applied
+and the process noise is ``sigma_a_mps2``; once it is applied, ``sigma_a_control_mps2``
+(what the control does not explain). Without controls (the swarm's tracker: UAVs do not
+broadcast accelerations) u enters as process noise, as before.
 
 Update: all ranges of the period stacked, h_ij = ||p_i - p_j||, linearised at the
 prediction (optionally re-linearised: IEKF), Joseph-form covariance. BASELINES.md suggests
@@ -25,8 +33,9 @@ tracked nodes of that component (or, at the start, to nothing).
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -49,6 +58,63 @@ class KfConfig:
     min_component: int = 4          # smaller connected components give no update
     noise_gain: str = "midpoint"    # how an acceleration a enters the position over dt: "midpoint"
                                     # a dt^2/2 (Definition 1's B) | "euler" a dt^2 (velocity first)
+    sigma_a_control_mps2: float | None = None  # process noise once controls are applied (None:
+                                    # sigma_a_mps2): only what the control does not explain
+    frame_window: int = 10          # periods of velocity changes in the control-frame fit
+    frame_min_age: int = 3          # a node's velocity changes count from its 3rd period on
+    frame_source: str = "velocity"  # "velocity": the filter's velocity changes | "positions":
+                                    # second differences of measured positions (record_positions;
+                                    # the WCKF's WCS solutions)
+
+
+# The tracking defaults shared by the benchmark and the swarm's tracker process (one source).
+TRACKING_SIGMA_A_MPS2 = 4.0        # the tracking generator's measured per-axis RMS acceleration
+                                   # (3.75 m/s^2: random acceleration + wall steering)
+TRACKING_NOISE_GAIN = "euler"      # the generator integrates velocity first: p += (v + a dt) dt
+TRACKING_SIGMA_A_CONTROL_MPS2 = 2.0  # what known controls leave unexplained (1.85 m/s^2 per axis
+                                   # on seed 99: reflections of last resort, collision pushes)
+
+
+def tracking_kf(range_sigma_m: float, sigma_a_mps2: float = TRACKING_SIGMA_A_MPS2,
+                noise_gain: str = TRACKING_NOISE_GAIN,
+                sigma_a_control_mps2: float | None = TRACKING_SIGMA_A_CONTROL_MPS2) -> KfConfig:
+    """The filter configuration of the tracking benchmark, for EKF and WCKF alike, and of
+    ``agents.tracker``: ungated, with the process-noise (and control) gain of the motion."""
+    return KfConfig(sigma_a_mps2=sigma_a_mps2, range_sigma_m=range_sigma_m, gate=False,
+                    noise_gain=noise_gain, sigma_a_control_mps2=sigma_a_control_mps2)
+
+
+def acceleration_gain(kind: str, dt: float) -> tuple[float, float]:
+    """(position, velocity) gain of an acceleration held over ``dt``: the B of Definition 1
+    ("midpoint", dt^2/2) or a velocity-first integration p += (v + a dt) dt ("euler", dt^2).
+    Shared by the process noise and the control input of every filter here."""
+    if kind == "midpoint":
+        return dt * dt / 2.0, dt
+    if kind == "euler":
+        return dt * dt, dt
+    raise ValueError(f"unknown noise gain {kind!r} (midpoint, euler)")
+
+
+class ControlFrame:
+    """World -> filter rotation (O(3)) for the control input, fitted by Procrustes of the
+    filter's velocity changes onto the integrated controls u dt (module doc)."""
+
+    def __init__(self, window: int = 10, min_periods: int = 3):
+        self.min_periods = min_periods
+        self.pairs: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=max(window, 1))
+        self.Q: np.ndarray | None = None
+
+    def add(self, dv: np.ndarray, du: np.ndarray) -> None:
+        """One period's velocity changes (filter frame) and u dt (world), (k, 3) each."""
+        if len(dv) < 3:
+            return
+        self.pairs.append((dv - dv.mean(axis=0), du - du.mean(axis=0)))
+        if len(self.pairs) < self.min_periods:
+            return
+        A = np.concatenate([p[1] for p in self.pairs])     # world
+        B = np.concatenate([p[0] for p in self.pairs])     # filter
+        U, _, Vt = np.linalg.svd(A.T @ B)
+        self.Q = Vt.T @ U.T                                 # min sum ||B_k - Q A_k||^2, Q in O(3)
 
 
 class CVState:
@@ -62,6 +128,13 @@ class CVState:
         self.v = np.zeros((0, 3))
         self.P = np.zeros((0, 0))      # covariance of [p (3n), v (3n)]
         self.t_s: float | None = None
+        self.age = np.zeros(0, dtype=int)  # periods since each node was added
+        self.p_cv: np.ndarray | None = None  # this period's prediction without the control term
+        self.frame = ControlFrame(cfg.frame_window)
+        self._pending: tuple[int, np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._snap_now: dict[int, np.ndarray] = {}
+        self._snaps: deque[dict[int, np.ndarray]] = deque(maxlen=3)
+        self._dt_last = 0.0
 
     @property
     def n(self) -> int:
@@ -94,9 +167,14 @@ class CVState:
         self.index[int(node_id)] = n
         self.p = np.vstack([self.p, np.asarray(p, dtype=float)[None]])
         self.v = np.vstack([self.v, np.zeros((1, 3))])
+        self.age = np.append(self.age, 0)
 
-    def predict(self, t_s: float) -> None:
-        """Eqs. 12-13 (corrected: P <- A P A^T + Q)."""
+    def predict(self, t_s: float, controls: Mapping[int, np.ndarray] | None = None) -> None:
+        """Eqs. 12-13 (corrected: P <- A P A^T + Q), with eq. 12's B u when ``controls``
+        ({id: world-frame acceleration over the period, m/s^2}) are given and the control
+        frame is known (module doc)."""
+        self._pending = None
+        self.p_cv = None
         if self.t_s is None:
             self.t_s = t_s
             return
@@ -105,13 +183,55 @@ class CVState:
         n = self.n
         if n == 0 or dt == 0.0:
             return
-        self.p = self.p + dt * self.v
+        self.age = self.age + 1
+        gp, gv = acceleration_gain(self.cfg.noise_gain, dt)
+        sigma_a = self.cfg.sigma_a_mps2
+        if controls:
+            has = np.array([i in controls for i in self.ids])
+            U = np.array([np.asarray(controls.get(i, np.zeros(3)), dtype=float) for i in self.ids])
+            self._pending = (n, self.v.copy(), U * dt, has & (self.age >= self.cfg.frame_min_age))
+        self._dt_last = dt
+        self.p = self.p + dt * self.v                          # eq. 12: A mu ...
+        if controls and self.frame.Q is not None and has.any():
+            uf = np.where(has[:, None], U @ self.frame.Q.T, 0.0)
+            if self.cfg.sigma_a_control_mps2 is not None and has.all():
+                sigma_a = self.cfg.sigma_a_control_mps2
+            self.p_cv = self.p.copy()                          # A mu alone (WCKF aligns onto it)
+            self.p = self.p + gp * uf                          # ... + B u
+            self.v = self.v + gv * uf
         I = np.eye(3 * n)
         A = np.block([[I, dt * I], [np.zeros_like(I), I]])
-        q = self.cfg.sigma_a_mps2 ** 2
-        g = dt ** 2 / 2 if self.cfg.noise_gain == "midpoint" else dt ** 2
-        Q = np.block([[q * g * g * I, q * g * dt * I], [q * g * dt * I, q * dt ** 2 * I]])
+        q = sigma_a ** 2
+        Q = np.block([[q * gp * gp * I, q * gp * gv * I], [q * gp * gv * I, q * gv * gv * I]])
         self.P = A @ self.P @ A.T + Q
+
+    def record_positions(self, idx: np.ndarray, pos: np.ndarray) -> None:
+        """This period's measured positions of state nodes ``idx`` (filter frame): the WCKF's
+        aligned WCS solution, the EKF's posterior. Their second differences feed the control
+        frame (``frame_source="positions"``)."""
+        self._snap_now.update({int(k): np.asarray(x, dtype=float) for k, x in zip(idx, pos)})
+
+    def end_period(self) -> None:
+        """After the update: feed this period's velocity changes (``frame_source``) to the
+        control-frame fit (module doc)."""
+        pend, self._pending = self._pending, None
+        snap, self._snap_now = self._snap_now, {}
+        self._snaps.append(snap)
+        if pend is None:
+            return
+        n0, v0, du, use = pend
+        if self.cfg.frame_source == "velocity":
+            ks = np.flatnonzero(use[:n0])
+            if len(ks) >= 3:
+                self.frame.add((self.v[:n0] - v0)[ks], du[ks])
+            return
+        if len(self._snaps) < 3 or self._dt_last <= 0:
+            return
+        s2, s1, s0 = self._snaps[-3], self._snaps[-2], self._snaps[-1]
+        ks = [k for k in s0 if k in s1 and k in s2 and k < n0 and use[k]]
+        if len(ks) >= 3:
+            dv = np.array([(s0[k] - 2 * s1[k] + s2[k]) / self._dt_last for k in ks])
+            self.frame.add(dv, du[ks])
 
     def positions(self) -> dict[int, np.ndarray]:
         return {i: self.p[k].copy() for i, k in self.index.items()}
@@ -156,9 +276,12 @@ class EKFTracker:
         self.cfg = cfg
         self.state = CVState(cfg)
 
-    def step(self, ranges: Sequence[tuple[int, int, float]], t_s: float) -> dict[int, np.ndarray]:
+    def step(self, ranges: Sequence[tuple[int, int, float]], t_s: float,
+             controls: Mapping[int, np.ndarray] | None = None) -> dict[int, np.ndarray]:
+        """One period: predict (with ``controls``, {id: world acceleration m/s^2}, if given),
+        add new ids, update with the period's ranges (id_i, id_j, d_m)."""
         st = self.state
-        st.predict(t_s)
+        st.predict(t_s, controls)
         ids, g = graph_from_ranges(ranges)
         init_new_nodes(st, ids, g, _mdsmap_smacof, self.cfg.min_component)
         keep = [e for e in range(g.m) if ids[g.edges[e, 0]] in st.index and ids[g.edges[e, 1]] in st.index]
@@ -166,6 +289,7 @@ class EKFTracker:
             a = np.array([st.index[ids[g.edges[e, 0]]] for e in keep])
             b = np.array([st.index[ids[g.edges[e, 1]]] for e in keep])
             self._update(a, b, g.d_m[keep])
+        st.end_period()
         return st.positions()
 
     def _update(self, a: np.ndarray, b: np.ndarray, d: np.ndarray) -> None:

@@ -56,27 +56,39 @@ class MotionConfig:
 
 def random_motion(cfg: MotionConfig, rng: np.random.Generator) -> np.ndarray:
     """Ground-truth positions (slots, n, 3) in metres."""
+    return random_motion_controls(cfg, rng)[0]
+
+
+def random_motion_controls(cfg: MotionConfig, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Ground-truth positions (slots, n, 3), metres, and the commanded accelerations
+    (slots, n, 3), m/s^2, world frame: ``acc[t]`` is the acceleration each UAV's autopilot
+    delivers between slots t and t + 1 (its random manoeuvre plus its wall steering, within
+    its speed limit), i.e. the control u of Definition 1 that eq. 12 applies. What it does
+    not command (the reflection of last resort, collision pushes) is process noise."""
     lo = (cfg.cube_m - cfg.start_cube_m) / 2
     p = lo + rng.uniform(0, cfg.start_cube_m, size=(cfg.n, 3))
     heading = rng.normal(size=(cfg.n, 3))
     heading /= np.linalg.norm(heading, axis=1, keepdims=True)
     v = heading * rng.uniform(0, cfg.max_speed_mps, size=(cfg.n, 1))
     out = np.zeros((cfg.slots, cfg.n, 3))
+    controls = np.zeros((cfg.slots, cfg.n, 3))
     for t in range(cfg.slots):
         out[t] = p
         acc = rng.normal(0.0, cfg.sigma_a_mps2, size=v.shape)
         near_lo = np.clip(1.0 - p / cfg.wall_margin_m, 0.0, 1.0)
         near_hi = np.clip(1.0 - (cfg.cube_m - p) / cfg.wall_margin_m, 0.0, 1.0)
         acc += cfg.wall_accel_mps2 * (near_lo - near_hi)
+        v_old = v
         v = v + acc * cfg.dt_s
         speed = np.linalg.norm(v, axis=1, keepdims=True)
         v = np.where(speed > cfg.max_speed_mps, v * cfg.max_speed_mps / np.maximum(speed, 1e-12), v)
+        controls[t] = (v - v_old) / cfg.dt_s
         p = p + v * cfg.dt_s
         low, high = p < 0, p > cfg.cube_m                   # specular reflection at the walls
         p = np.where(low, -p, np.where(high, 2 * cfg.cube_m - p, p))
         v = np.where(low | high, -v, v)
         p = _separate(p, cfg.min_sep_m)
-    return out
+    return out, controls
 
 
 def _separate(p: np.ndarray, min_sep: float, rounds: int = 3) -> np.ndarray:

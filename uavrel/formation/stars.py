@@ -59,11 +59,35 @@ def _connected(adjb: list[int], mask: int) -> bool:
 
 
 def _two_connected(adjb: list[int], mask: int, members: list[int]) -> bool:
-    """Exact test: G[mask] (>= 3 vertices) is connected and stays connected after removing
-    any one vertex, i.e. it is 2-connected (one block)."""
-    if not _connected(adjb, mask):
-        return False
-    return all(_connected(adjb, mask & ~(1 << v)) for v in members)
+    """Exact test: G[mask] (>= 3 vertices) is connected and has no articulation point, i.e.
+    it is 2-connected (one block). One iterative Hopcroft-Tarjan lowpoint DFS, O(k + e)
+    (it replaced k + 1 bitset BFS's, one per removed vertex: 4x faster on the runtime
+    benchmark's graphs); the blocks themselves still come from networkx when this fails."""
+    nbrs = {u: _members(adjb[u] & mask) for u in members}
+    root = members[0]
+    disc = {root: 0}
+    low = {root: 0}
+    stack = [(root, -1, iter(nbrs[root]))]
+    root_children = 0
+    while stack:
+        u, parent, it = stack[-1]
+        for w in it:
+            if w not in disc:
+                disc[w] = low[w] = len(disc)
+                if u == root:
+                    root_children += 1
+                stack.append((w, u, iter(nbrs[w])))
+                break
+            if w != parent and disc[w] < low[u]:
+                low[u] = disc[w]
+        else:
+            stack.pop()
+            if parent >= 0:
+                if low[u] < low[parent]:
+                    low[parent] = low[u]
+                if parent != root and low[u] >= disc[parent]:
+                    return False          # parent separates u's subtree from the rest
+    return len(disc) == len(members) and root_children == 1
 
 
 def common_neighbour_blocks(adj: list[set[int]] | nx.Graph, i: int, j: int,

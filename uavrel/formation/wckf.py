@@ -53,8 +53,9 @@ Choices the paper leaves open (ours, stated here):
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Sequence
+from collections import deque
+from dataclasses import dataclass, field, replace
+from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -84,6 +85,8 @@ class WckfConfig:
     maneuver: bool = False        # per-node covariance inflation when a node left its prediction
     maneuver_chi2: float = 11.345  # chi-square(3) 99 % bound of that test
     fading_max: float = 100.0
+    along_range: bool = True      # the range measures p_i - p_j along the edge (module doc)
+    edge_dof: bool = True         # eq. 16 variance x E_c / (n_c - 1): edges share 3 n_c numbers
 
 
 @dataclass(frozen=True)
@@ -92,6 +95,20 @@ class EdgeObservations:
     b: np.ndarray          # (e,) state index of j
     z: np.ndarray          # (e, 3) aggregated p_i - p_j (eq. 15), filter frame
     var: np.ndarray        # (e,) per-axis variance of the aggregate (eq. 16, isotropic)
+    u: np.ndarray | None = None          # (e, 3) unit edge directions (``along_range``)
+    var_along: np.ndarray | None = None  # (e,) variance along u: the range's own
+
+
+def along_range(o: EdgeObservations, d: np.ndarray, range_var: float) -> EdgeObservations:
+    """Split each aggregated p_i - p_j into the component along the edge, which is what the
+    UWB range d_ij itself measures, and the two across it, which only the components'
+    geometry supplies (module doc, ``along_range``): z_ij -> d_ij u + (I - u u^T) z_ij with
+    u = z_ij / |z_ij|, variance range_var along u and the eq. 16 variance across."""
+    nrm = np.linalg.norm(o.z, axis=1)
+    ok = nrm > 1e-9
+    u = np.where(ok[:, None], o.z / np.maximum(nrm, 1e-9)[:, None], 0.0)
+    z = np.where(ok[:, None], o.z + (d - nrm)[:, None] * u, o.z)
+    return EdgeObservations(o.a, o.b, z, o.var, u, np.where(ok, range_var, o.var))
 
 
 def aggregate_edges(comps, R: np.ndarray, r2: np.ndarray, range_var: float,
@@ -135,7 +152,7 @@ class WCKFTracker:
 
     def __init__(self, cfg: WckfConfig = WckfConfig()):
         self.cfg = cfg
-        self.state = CVState(cfg.kf)
+        self.state = CVState(replace(cfg.kf, frame_source="positions"))
         self.last_wcs_iterations = 0
         self.noise_scale = 1.0       # smoothed scale of Q_t (adaptive_noise)
         self.fading_factor = 1.0     # last fading factor (fading)
@@ -146,22 +163,33 @@ class WCKFTracker:
     def _realise(self, g: RangeGraph) -> np.ndarray:
         return wcs(g, self.cfg.wcs).positions
 
-    def step(self, ranges: Sequence[tuple[int, int, float]], t_s: float) -> dict[int, np.ndarray]:
+    def step(self, ranges: Sequence[tuple[int, int, float]], t_s: float,
+             controls: Mapping[int, np.ndarray] | None = None) -> dict[int, np.ndarray]:
+        """One period: predict (eq. 12 with ``controls``, {id: world acceleration m/s^2}, if
+        given), realise and observe every component by WCS, update (eqs. 17-20)."""
         st, cfg = self.state, self.cfg
         self._dt = None if st.t_s is None else t_s - st.t_s
-        st.predict(t_s)
+        st.predict(t_s, controls)
         ids, g = graph_from_ranges(ranges)
         init_new_nodes(st, ids, g, self._realise, cfg.kf.min_component)
         self._deviation: list[tuple[np.ndarray, np.ndarray]] = []
         obs = [self._observe(ids, g, comp) for comp in g.components(cfg.kf.min_component)]
+        if cfg.edge_dof:
+            obs = [None if o is None else replace(
+                o, var=o.var * max(len(o.a) / max(len(np.unique(np.r_[o.a, o.b])) - 1, 1), 1.0))
+                   for o in obs]
         obs = [o for o in obs if o is not None and len(o.a)]
         if cfg.maneuver and self._deviation and obs:
             self._inflate_maneuvering(obs)
         if obs:
+            aniso = all(o.u is not None for o in obs)
             self._update(EdgeObservations(np.concatenate([o.a for o in obs]),
                                           np.concatenate([o.b for o in obs]),
                                           np.concatenate([o.z for o in obs]),
-                                          np.concatenate([o.var for o in obs])))
+                                          np.concatenate([o.var for o in obs]),
+                                          np.concatenate([o.u for o in obs]) if aniso else None,
+                                          np.concatenate([o.var_along for o in obs]) if aniso else None))
+        st.end_period()
         return st.positions()
 
     def _observe(self, ids: list[int], g: RangeGraph, comp: np.ndarray) -> EdgeObservations | None:
@@ -183,13 +211,27 @@ class WCKFTracker:
         if cfg.observe != "refined":
             raise ValueError(f"unknown observe mode {cfg.observe!r} (refined, components)")
         res = refine(res, sub, cfg.wcs.refine_iters, cfg.wcs.refine_tol)
-        P = align(res.positions, pred)
+        gauge = pred
+        if st.p_cv is not None:           # align onto A mu, not A mu + B u (module doc, controls)
+            full = st.p.copy()
+            full[:len(st.p_cv)] = st.p_cv
+            gauge = full[to_state]
+        P = align(res.positions, gauge)
         self._deviation.append((to_state, P - pred))
+        st.record_positions(to_state, P)
         R = np.array([procrustes_o3(c.coords, P[c.nodes])[0] for c in comps])
         r2 = np.concatenate([np.sum(((P[c.nodes[c.pairs[:, 0]]] - P[c.nodes[c.pairs[:, 1]]])
                                      - (c.coords[c.pairs[:, 0]] - c.coords[c.pairs[:, 1]]) @ R[k].T)
                                     ** 2, axis=1) for k, c in enumerate(comps)])
-        return aggregate_edges(comps, R, r2, cfg.kf.range_sigma_m ** 2, to_state, positions=P)
+        o = aggregate_edges(comps, R, r2, cfg.kf.range_sigma_m ** 2, to_state, positions=P)
+        if cfg.along_range and len(o.a):
+            # every stitched pair is a measured edge (patch spokes, LMCC pairs, guards)
+            meas = {(int(to_state[i]), int(to_state[j])): dij for (i, j), dij in zip(sub.edges, sub.d_m)}
+            meas.update({(b, a): dij for (a, b), dij in list(meas.items())})
+            d = np.array([meas.get((int(a), int(b)), np.nan) for a, b in zip(o.a, o.b)])
+            if np.isfinite(d).all():
+                o = along_range(o, d, cfg.kf.range_sigma_m ** 2)
+        return o
 
     def _inflate_maneuvering(self, obs: list[EdgeObservations]) -> None:
         """Per-node manoeuvre test (``maneuver``, ours). A node whose realised position (the
@@ -252,6 +294,28 @@ class WCKFTracker:
         innov = o.z.ravel() - H @ x
         Qv = np.repeat(o.var, 3)
         HPH = H @ st.P @ H.T
+        if o.u is not None:
+            Uo = o.u[:, :, None] * o.u[:, None, :]
+            Qa = o.var_along[:, None, None] * Uo                     # along the range: its own variance
+            Qp = o.var[:, None, None] * (np.eye(3)[None] - Uo)        # across: eq. 16
+            c = 1.0
+            if cfg.adaptive_noise:        # scale only the across part: the ranges' noise is known
+                c = (innov @ innov - np.trace(HPH) - float(np.trace(Qa, axis1=1, axis2=2).sum())) \
+                    / max(float(np.trace(Qp, axis1=1, axis2=2).sum()), 1e-12)
+                c = float(np.clip(c, cfg.noise_scale_min, cfg.noise_scale_max))
+                self.noise_scale = cfg.noise_ema * self.noise_scale + (1 - cfg.noise_ema) * c
+                c = self.noise_scale
+            Qm = np.zeros((3 * e, 3 * e))
+            blk = Qa + c * Qp
+            for r in range(3):
+                for q in range(3):
+                    Qm[3 * np.arange(e) + r, 3 * np.arange(e) + q] = blk[:, r, q]
+            S = HPH + Qm
+            K = np.linalg.solve(S, H @ st.P).T                  # eq. 18
+            st.set_mean(x + K @ innov)                          # eq. 19
+            IKH = np.eye(6 * n) - K @ H
+            st.P = IKH @ st.P @ IKH.T + K @ Qm @ K.T            # eq. 20 (Joseph form)
+            return
         if cfg.fading:                  # E[nu^T nu] = lam tr(H P_bar H^T) + tr(Q_t)
             lam = (innov @ innov - float(Qv.sum())) / max(float(np.trace(HPH)), 1e-12)
             lam = float(np.clip(lam, 1.0, cfg.fading_max))
