@@ -83,3 +83,39 @@ def test_a_guess_is_heard_but_never_built_upon() -> None:
     assert r.initialised and node.guess            # placed from a guess is a guess itself
     node._finalise_graph()
     assert node.stopped and 3 not in node.graph.neighbours
+
+
+def _yaw_ctx(ranges: dict[int, float], anchors: dict[int, np.ndarray]):
+    from uavrel.schemes.lti import InitContext
+    cam = camera_of(parse_scenario({}))
+    return InitContext(me=9, poses={k: Pose(np.eye(3), t) for k, t in anchors.items()},
+                       ranges={k: Range(min(9, k), max(9, k), d, 0.1) for k, d in ranges.items()},
+                       my_detections={}, their_detections={}, common_views={}, camera=cam)
+
+
+def test_yaw_search_ranks_sharp_basins_by_their_bottoms_not_by_grid_values() -> None:
+    """A position that swings with yaw on a 60 m lever and ranges (sigma 0.1 m) to two anchors:
+    anchor A on the bisector of yaws 37 and 100 deg fits both; anchor B, just off it, fits 37
+    exactly and misses 100 by 0.59 m (chi-square 35). 100 is a grid yaw, 37 lies between grid
+    yaws (cost > 100 there): judged by grid values the wrong basin wins."""
+    from uavrel.schemes.lti import _best_yaw
+
+    def on(deg: float, r: float) -> np.ndarray:
+        return r * np.array([np.cos(np.radians(deg)), np.sin(np.radians(deg)), 0.0])
+
+    anchors = {2: on(68.5, 130.0), 3: on(68.8, 90.0)}
+    me = on(37.0, 60.0)
+    ctx = _yaw_ctx({k: float(np.linalg.norm(me - a)) for k, a in anchors.items()}, anchors)
+    lever = np.array([60.0, 0.0, 0.0])
+    pose, determined = _best_yaw(ctx, lambda R: R @ lever)
+    yaw = np.degrees(np.arctan2(pose.R[1, 0], pose.R[0, 0]))
+    assert abs(yaw - 37.0) < 0.05 and determined
+
+
+def test_yaw_search_calls_a_flat_cost_ambiguous() -> None:
+    """One range to one anchor from a yaw-independent position: every yaw fits; not determined."""
+    from uavrel.schemes.lti import _best_yaw
+    t = np.array([50.0, 0.0, 0.0])
+    ctx = _yaw_ctx({2: 50.0}, {2: np.zeros(3)})
+    _, determined = _best_yaw(ctx, lambda R: t)
+    assert not determined

@@ -138,7 +138,10 @@ def _best_yaw(ctx: InitContext, position_of_yaw) -> tuple[Pose, bool]:
     step = _YAW_GRID[1] - _YAW_GRID[0]
     refined = [_refine_yaw(cost, _YAW_GRID[k], step) for k in basins]
     c_best, y_best = min(refined)
+    # plausible: refined basin bottoms and grid yaws (upper bounds of their basins) near the
+    # best -- the grid term keeps a flat cost (negative evidence only) ambiguous
     plausible = [y for c, y in refined if c <= c_best + _AMBIGUITY_CHI2]
+    plausible += list(_YAW_GRID[costs <= c_best + _AMBIGUITY_CHI2])
     spread = np.abs(np.angle(np.exp(1j * (np.array(plausible) - y_best))))
     determined = bool(np.max(spread) <= np.radians(_MAX_YAW_SPREAD_DEG))
     R = rot_z(y_best)
