@@ -52,3 +52,13 @@ def test_planner_stops_when_all_stopped_and_skips_dead_nodes() -> None:
     assert p.next_phase().active == (2,)
     p.reports[2] = _report(2, 2, True)
     assert p.next_phase() is None
+
+
+def test_stopping_rule_fires_on_an_exact_fit_and_on_small_relative_changes() -> None:
+    from uavrel.schemes.node import objective_settled
+    # an exactly fitted local graph: its cost shrinks tenfold per round; relative alone never fires
+    costs = [1e-3 * 0.1 ** k for k in range(12)]
+    settled = [objective_settled(a, b, 1e-3, 1e-8) for a, b in zip(costs, costs[1:])]
+    assert not any(objective_settled(a, b, 1e-3, 0.0) for a, b in zip(costs, costs[1:]))
+    assert settled.index(True) == 5          # from 1e-8 to 1e-9: |dF| = 9e-9
+    assert objective_settled(35.50, 35.48, 1e-3, 1e-8) and not objective_settled(35.6, 35.5, 1e-3, 1e-8)

@@ -138,7 +138,8 @@ class EstimationConfig(_Strict):
     scheme: Literal["ripple", "parallel", "sequential", "centralized"] = "ripple"
     model: Literal["pbm", "nbm"] = "pbm"
     max_rounds: int = Field(60, ge=1, description="per-node iteration limit")
-    stop_rel_tol: float = Field(1e-3, gt=0.0, description="a node stops when |dF|/F of its local objective falls below this")
+    stop_rel_tol: float = Field(1e-3, gt=0.0, description="a node stops when |dF| <= stop_rel_tol F + stop_abs_tol")
+    stop_abs_tol: float = Field(1e-8, ge=0.0, description="... of its local objective F (cost units: half chi-square)")
     min_rounds: int = Field(2, ge=1, description="no node stops before this many iterations")
     prior_sigma_scale: float = Field(10.0, gt=0.0, description="PBM priors on neighbours: this many sensor sigmas")
     pbm_gauge: Literal["align", "priors"] = Field(

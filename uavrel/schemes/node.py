@@ -70,12 +70,26 @@ class PhaseReport:
     cost: float | None
 
 
+def objective_settled(prev: float, cost: float, rel_tol: float, abs_tol: float) -> bool:
+    """The paper's stopping rule: the change of the local objective under a threshold.
+
+    Relative (``rel_tol``) plus an absolute floor (``abs_tol``, cost units) at numerical zero:
+    a node whose local graph it fits exactly sees its cost shrink tenfold each round for ever,
+    a relative change of 0.9 (measured on paper-20: such a node ran every scheme to the round
+    limit). The floor sits at numerical zero so that it decides only for such nodes; a larger
+    one starts to trade accuracy for time (paper-20 PBM+RIPPLE: 0.974 m at 1e-8, 0.982 m at
+    1e-4, 1.041 m at 1e-2).
+    """
+    return abs(prev - cost) <= rel_tol * cost + abs_tol
+
+
 @dataclass(frozen=True)
 class NodeConfig:
     model: Model = "pbm"
     root: int = 1
     max_rounds: int = 60
     stop_rel_tol: float = 1e-3
+    stop_abs_tol: float = 1e-8
     min_rounds: int = 2
     prior_sigma_rot_rad: float = 0.17
     prior_sigma_t_m: float = 1.0
@@ -350,7 +364,7 @@ class Node:
         prev, self.cost = self.cost, res.cost
         self.iteration += 1
         if prev is not None and self.iteration >= self.cfg.min_rounds and not self.cfg.global_stop:
-            if abs(prev - res.cost) <= self.cfg.stop_rel_tol * max(res.cost, 1e-12):
+            if objective_settled(prev, res.cost, self.cfg.stop_rel_tol, self.cfg.stop_abs_tol):
                 self.stopped = True
         if self.iteration >= self.cfg.max_rounds:
             self.stopped = True
