@@ -73,7 +73,8 @@ def _ms(x: list[float]) -> str:
 
 
 def bench_rendered(args: argparse.Namespace) -> None:
-    cfg = RenderedConfig(n_features=args.features, ratio=args.ratio, ransac_pool_ratio=args.pool_ratio)
+    cfg = RenderedConfig(n_features=args.features, ratio=args.ratio, ransac_pool_ratio=args.pool_ratio,
+                         cv_threads=args.cv_threads)
     cam = Camera(args.fx, args.fx, 480.0, 270.0, 960, 540, mounting(args.pitch_down))
     t0 = time.perf_counter()
     fe = RenderedFrontEnd(cam, cfg, args.seed)
@@ -88,16 +89,23 @@ def bench_rendered(args: argparse.Namespace) -> None:
         variants.append(("no gravity hints", False))
     if args.gravity == "off":
         variants = variants[1:]
-    t_render, t_orb, t_ver = [], [], []
+    t_render, t_orb, t_ver, t_first = [], [], [], []
+    load0 = os.getloadavg()[0]
     rows: dict[str, list] = {name: [] for name, _ in variants}
     c_render, c_orb, c_ver = [], [], []
     sizes, raws, nfeat = [], [], []
     for k, (Ti, Tj) in enumerate(_pairs(args.pairs, rng)):
         feats, depths = [], []
         for uid, T in ((2 * k + 1, Ti), (2 * k + 2, Tj)):
+            # First view of a pose paints the scene tiles it needs (a UAV does so as it flies into an
+            # area); the render itself is timed with its tiles in the cache, as in steady flight.
+            t = time.perf_counter()
+            fe.render(uid, T, 0)
+            t_first.append(time.perf_counter() - t)
             t, c = time.perf_counter(), time.process_time()
-            img, dep = fe.render(uid, T, 0, with_depth=True)
+            img = fe.render(uid, T, 0)
             t_render.append(time.perf_counter() - t); c_render.append(time.process_time() - c)
+            dep = fe.render(uid, T, 0, with_depth=True)[1]  # ground truth for the overlap only (not timed)
             t, c = time.perf_counter(), time.process_time()
             f = fe.extractor.extract(img)
             t_orb.append(time.perf_counter() - t); c_orb.append(time.process_time() - c)
@@ -131,7 +139,11 @@ def bench_rendered(args: argparse.Namespace) -> None:
           f"N_c {args.features}, ratio {cfg.ratio}, pool {cfg.ransac_pool_ratio}, scene built in {t_scene:.2f} s")
     for name, _ in variants:
         _summary(name, rows[name])
-    _times(t_render, c_render, t_orb, c_orb, t_ver, c_ver, variants[0][0])
+    _times(t_render, c_render, t_orb, c_orb, t_ver, c_ver, variants[0][0], load0)
+    sc = fe.scene
+    print(f"scene tiles painted over the run: {len(sc.ground.tiles)} ground + {len(sc.detail.tiles)} detail "
+          f"({(sc.ground.nbytes + sc.detail.nbytes) / 1e6:.1f} MB); first render of a pose, painting its new tiles: "
+          f"{_ms(t_first)}")
     per_k = np.array(sizes) / np.maximum(np.array(nfeat), 1) * 1000
     print(f"payload: {np.mean(sizes):.0f} B per image ({np.mean(nfeat):.0f} features) = {np.median(per_k):.0f} B per 1000 features; "
           f"raw arrays {np.mean(raws):.0f} B; ratio raw/compressed {np.sum(raws) / np.sum(sizes):.2f}")
@@ -179,9 +191,12 @@ def _calibration(acc_rows: list) -> None:
           f"direction {np.sqrt(np.mean(zd**2)):.2f} (median {np.median(zd):.2f})")
 
 
-def _times(t_render: list, c_render: list, t_orb: list, c_orb: list, t_ver: list, c_ver: list, ver_name: str) -> None:
-    print(f"times (wall; CPU time of this process in brackets; load average {os.getloadavg()[0]:.1f} on "
-          f"{os.cpu_count()} cores, cv2 threads {cv2.getNumThreads()}; verification: {ver_name}):")
+def _times(t_render: list, c_render: list, t_orb: list, c_orb: list, t_ver: list, c_ver: list, ver_name: str,
+           load0: float) -> None:
+    print(f"times (wall; CPU time of this process in brackets; stages interleaved per pair; load average "
+          f"{load0:.1f} at the start, {os.getloadavg()[0]:.1f} at the end, on {os.cpu_count()} cores; cv2 threads "
+          f"{cv2.getNumThreads()}, OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}; "
+          f"verification: {ver_name}):")
     print(f"render 960x540:          {_ms(t_render)}   [CPU median {np.median(c_render) * 1e3:.1f} ms]")
     print(f"ORB extraction:          {_ms(t_orb)}   [CPU median {np.median(c_orb) * 1e3:.1f} ms]")
     print(f"matching+verification:   {_ms(t_ver)}   [CPU median {np.median(c_ver) * 1e3:.1f} ms]")
@@ -217,6 +232,40 @@ def bench_real(args: argparse.Namespace) -> None:
     print(f"largest rotation error of any accepted real edge: {worst:.3f} deg")
 
 
+def bench_agent(args: argparse.Namespace) -> None:
+    """What one swarm agent pays for its own view: scene build, first render (painting its tiles), a
+    render with the tiles cached, ORB; peak RSS above this interpreter's baseline (imports done)."""
+    import resource
+
+    def rss_mb() -> float:
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+    cfg = RenderedConfig(n_features=args.features, cv_threads=args.cv_threads)
+    cam = Camera(args.fx, args.fx, 480.0, 270.0, 960, 540, mounting(args.pitch_down))
+    from uavrel.vision.scene import build_scene
+    T = Pose(R_from_ypr(0.7, 0.0, 0.0), np.array([35.0, -60.0, 120.0]))
+    base = rss_mb()
+    t0 = time.perf_counter()
+    scene = build_scene(cfg, args.seed)
+    t_build = time.perf_counter() - t0
+    fe = RenderedFrontEnd(cam, cfg, args.seed, scene=scene)
+    t0 = time.perf_counter()
+    fe.render(1, T, 0)
+    t_first = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    img = fe.render(1, T, 1)
+    t_render = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    f = fe.extractor.extract(img)
+    t_orb = time.perf_counter() - t0
+    print(f"== one agent's view (fx {args.fx}, pitch down {args.pitch_down} deg, 120 m, seed {args.seed}): scene build "
+          f"{t_build:.3f} s; first render (paints {len(scene.ground.tiles)} ground + {len(scene.detail.tiles)} detail "
+          f"tiles, {(scene.ground.nbytes + scene.detail.nbytes) / 1e6:.1f} MB) {t_first:.3f} s; render {t_render * 1e3:.1f} ms; "
+          f"ORB {t_orb * 1e3:.1f} ms ({len(f)} features)")
+    print(f"peak RSS {rss_mb():.0f} MB, {rss_mb() - base:.0f} MB above the interpreter with uavrel, numpy and cv2 "
+          f"imported ({base:.0f} MB)")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--pairs", type=int, default=200)
@@ -233,10 +282,16 @@ def main() -> None:
     ap.add_argument("--gravity", choices=("both", "on", "off"), default="both",
                     help="verify with up-vector hints (true attitude + 0.5 deg noise), without, or both (timed: the first)")
     ap.add_argument("--skip-rendered", action="store_true")
-    ap.add_argument("--cv-threads", type=int, default=1, help="cv2.setNumThreads (1 = as one agent on a shared core)")
+    ap.add_argument("--cv-threads", type=int, default=RenderedConfig().cv_threads,
+                    help="cv2.setNumThreads (default: RenderedConfig.cv_threads, what each UAV agent's front end sets)")
+    ap.add_argument("--agent-memory", action="store_true",
+                    help="only: scene build, render and ORB of one UAV view with its peak RSS (run it alone, fx 220 as in the scenarios)")
     ap.add_argument("-v", "--verbose", action="store_true")
     args = ap.parse_args()
     cv2.setNumThreads(args.cv_threads)
+    if args.agent_memory:
+        bench_agent(args)
+        return
     if not args.skip_rendered:
         bench_rendered(args)
     if not args.skip_real:

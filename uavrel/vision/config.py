@@ -22,7 +22,9 @@ class RenderedConfig(BaseModel):
     )
     texel_m: float = Field(0.5, gt=0.0, description="ground texture resolution (m per texel)")
     detail_texel_m: float = Field(0.125, gt=0.0, description="fine detail texture resolution (m per texel)")
-    detail_period_m: float = Field(384.0, gt=0.0, description="period of the (rotated) fine detail layer (m)")
+    detail_period_m: float = Field(
+        128.0, gt=0.0, description="period of the (rotated) fine detail layer (m); it shows only within ~150 m of "
+        "a camera, under a non-repeating ground, and a whole period is 1.3 MB of tiles")
     detail_fade_m: tuple[float, float] = Field(
         (0.25, 0.6), description="detail layer fully on below / off above this pixel footprint (m)"
     )
@@ -48,6 +50,10 @@ class RenderedConfig(BaseModel):
     blur_sigma_px: float = Field(0.0, ge=0.0, description="Gaussian blur of the rendered image (px); 0 = off")
     exposure_spread: float = Field(0.15, ge=0.0, lt=1.0, description="per-UAV gain uniform in 1 ± spread")
     brightness_spread: float = Field(10.0, ge=0.0, description="per-UAV offset uniform in ± spread (grey levels)")
+    cv_threads: int = Field(
+        1, ge=0, description="cv2.setNumThreads for the process holding this front end (process-wide): one "
+        "thread, as each UAV agent is one process sharing few cores with its neighbours (0 = OpenCV's default)",
+    )
     # --- ORB ---
     n_features: int = Field(1000, ge=10, description="N_c, ORB features per image")
     orb_scale_factor: float = Field(1.2, gt=1.0)

@@ -33,6 +33,10 @@ SKY_ZENITH = 170.0
 #: Direction of the sun in the world (for wall shading), unit horizontal + elevation.
 _SUN = np.array([0.55, 0.35, 0.76])
 _SUN = _SUN / np.linalg.norm(_SUN)
+#: Faces whose pixel bounding box is at most this are z-buffered together in one vectorised pass.
+_SMALL_FACE_PX = 4096
+#: Faces whose pixel bounding box is at most this are drawn in painter's order among themselves.
+_TINY_FACE_PX = 1024
 
 
 class Renderer:
@@ -55,10 +59,10 @@ class Renderer:
         self.c_norm = np.sqrt(self.cX**2 + self.cY**2 + 1.0).astype(np.float32)
         self.step = st
         self.f_mean = float(np.sqrt(camera.fx * camera.fy))
-        n_det = scene.detail[0].shape[0]
-        self._n_det = n_det
+        self._n_det = scene.detail.period_px
         self._inv_near = np.float32(1.0 / config.near_m)
         self._mask = np.zeros((camera.height, camera.width), np.uint8)
+        self._ids = np.zeros((camera.height, camera.width), np.int32)
 
     def _up(self, a: np.ndarray, r0c: int = 0) -> np.ndarray:
         """Bilinear upsampling of coarse-grid rows ``r0c - 1`` .. end to full-resolution rows ``r0c*step`` .. H."""
@@ -86,7 +90,10 @@ class Renderer:
             h = cv2.remap(self.scene.height, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
             s = (h - cz) / dz_safe
         ok = down & (s > 0) & (s * self.c_norm < self.cfg.far_m * 1.05)
+        self._hit_c = ok
+        self._ds_c = (s * d[0], s * d[1])  # ground hit minus camera position (m), for the texel rectangles
         w = np.where(ok, 1.0 / np.maximum(s, 1e-3), 0.0).astype(np.float32)
+        self._w_c, self._dz_c = w, dz
         # Isotropic footprint (m/px): range x angular pixel size, stretched by grazing incidence.
         sin_e = np.clip(-dz / self.c_norm, 0.05, 1.0)
         fp = np.where(ok, s / (self.f_mean * self.c_norm) / np.sqrt(sin_e), 1e3).astype(np.float32)
@@ -95,34 +102,90 @@ class Renderer:
         wd = np.clip((f1 - fp) / max(f1 - f0, 1e-6), 0.0, 1.0).astype(np.float32)
         return w, lvl, wd
 
-    def _band(self, lvl_c: np.ndarray, k: int, r0: int) -> tuple[int, int] | None:
-        """Full-image rows (relative to ``r0``) where pyramid level k has non-zero weight."""
+    def _band(self, lvl_c: np.ndarray, k: int, r0: int, weight_c: np.ndarray | None = None) -> tuple[int, int, int, int] | None:
+        """Pixel rectangle (rows relative to ``r0``: a, b; columns c0, c1) where pyramid level k can have
+        weight: the pixels of every coarse cell whose corner levels reach into (k-1, k+1) (and, for the
+        detail layer, with a corner of non-zero detail weight)."""
         st = self.step
-        sel = np.nonzero((lvl_c.min(axis=1) < k + 1) & (lvl_c.max(axis=1) > k - 1))[0]
-        if sel.size == 0:
+        cell = ((lvl_c[:-1, :-1] > k - 1) | (lvl_c[1:, :-1] > k - 1) | (lvl_c[:-1, 1:] > k - 1) | (lvl_c[1:, 1:] > k - 1)) & \
+               ((lvl_c[:-1, :-1] < k + 1) | (lvl_c[1:, :-1] < k + 1) | (lvl_c[:-1, 1:] < k + 1) | (lvl_c[1:, 1:] < k + 1))
+        if weight_c is not None:
+            wp = weight_c > 0
+            cell &= wp[:-1, :-1] | wp[1:, :-1] | wp[:-1, 1:] | wp[1:, 1:]
+        rows = np.nonzero(cell.any(axis=1))[0]
+        if rows.size == 0:
             return None
-        a = max(int((sel[0] - 1.5) * st) - r0, 0)
-        b = min(int((sel[-1] + 0.5) * st) + 1, self.camera.height) - r0
-        return (a, b) if b > a else None
+        cols = np.nonzero(cell.any(axis=0))[0]
+        # Cell i lies between coarse samples i and i+1, at full-res (i - 1 + 0.5)·st - 0.5 and (i + 0.5)·st - 0.5.
+        a = max(int(np.floor((rows[0] - 0.5) * st - 0.5)), 0) - r0
+        b = min(int(np.ceil((rows[-1] + 0.5) * st - 0.5)) + 1, self.camera.height) - r0
+        c0 = max(int(np.floor((cols[0] - 0.5) * st - 0.5)), 0)
+        c1 = min(int(np.ceil((cols[-1] + 0.5) * st - 0.5)) + 1, self.camera.width)
+        a = max(a, 0)
+        return (a, b, c0, c1) if b > a and c1 > c0 else None
 
-    def _pyramid(self, levels: tuple[np.ndarray, ...], mx0: np.ndarray, my0: np.ndarray, lvl: np.ndarray,
-                 bands: list[tuple[int, int] | None]) -> np.ndarray:
-        """Trilinear sample of a pyramid at level-0 texel coordinates; ``lvl`` already clipped to the levels."""
+    def _rect(self, uc: np.ndarray, vc: np.ndarray, lvl_c: np.ndarray, weight_c: np.ndarray | None, k: int,
+              tiles) -> tuple | None:
+        """Level-k texel rectangle (x0, y0, x1, y1, inclusive) that every pixel with weight at level k samples,
+        and the set of (unwrapped) tile indices within it that such pixels reach.
+
+        From the coarse grid: the corners of every cell with a corner at a level in (k-1, k+1) (and one
+        with detail weight) — a pixel's level, weight and position interpolate its cell's corners —
+        plus two texels for bilinear reach. Pixels outside it carry zero weight at this level."""
+        def any4(m: np.ndarray) -> np.ndarray:  # per coarse cell: any of its 4 corner samples
+            return m[:-1, :-1] | m[1:, :-1] | m[:-1, 1:] | m[1:, 1:]
+
+        cell = any4(self._hit_c & (lvl_c > k - 1) & (lvl_c < k + 1))
+        if weight_c is not None:
+            cell &= any4(weight_c > 0)
+        if not cell.any():
+            return None
+        sel = np.zeros_like(self._hit_c)
+        sel[:-1, :-1] |= cell
+        sel[1:, :-1] |= cell
+        sel[:-1, 1:] |= cell
+        sel[1:, 1:] |= cell
+        sel &= self._hit_c
+        if not sel.any():
+            return None
+        period_px = tiles.period_px
+        sc = 1.0 / 2**k
+        u, v = uc[sel] * sc + (0.5 * sc - 0.5), vc[sel] * sc + (0.5 * sc - 0.5)
+        x0, x1 = int(np.floor(u.min())) - 2, int(np.floor(u.max())) + 3
+        y0, y1 = int(np.floor(v.min())) - 2, int(np.floor(v.max())) + 3
+        # Never more than one period plus the bilinear reach (a view wider than the scene repeats it).
+        lim = (period_px >> k) + 4
+        x1, y1 = min(x1, x0 + lim), min(y1, y0 + lim)
+        # The tiles this level really samples: those holding a sample's texel ± 2 (a coarse cell spans
+        # a few texels of its own level, a tile 128), so a wide view does not paint its whole bounding box.
+        n = tiles.tile_px(k)
+        tx0, ty0 = x0 // n, y0 // n
+        grid = np.zeros((y1 // n - ty0 + 1, x1 // n - tx0 + 1), bool)
+        uu = np.floor(np.clip(np.concatenate([u - 2.0, u + 2.0]), x0, x1) / n).astype(np.int64) - tx0
+        vv = np.floor(np.clip(np.concatenate([v - 2.0, v + 2.0]), y0, y1) / n).astype(np.int64) - ty0
+        m = len(u)
+        for a in (0, m):  # the four corners (u ± 2, v ± 2) of each sample's bilinear reach
+            for b in (0, m):
+                grid[vv[b : b + m], uu[a : a + m]] = True
+        ti, tj = np.nonzero(grid)
+        return x0, y0, x1, y1, frozenset(zip((ti + ty0).tolist(), (tj + tx0).tolist()))
+
+    def _pyramid(self, tiles, mx0: np.ndarray, my0: np.ndarray, lvl: np.ndarray,
+                 bands: list[tuple[int, int] | None], rects: list) -> np.ndarray:
+        """Trilinear sample of a tiled pyramid at level-0 texel coordinates; ``lvl`` already clipped to the
+        levels. Each level is sampled from a mosaic of just the tiles its rectangle needs."""
         out = np.zeros(mx0.shape, np.float32)
-        for k, band in enumerate(bands):
-            if band is None:
+        for k, (band, rect) in enumerate(zip(bands, rects)):
+            if band is None or rect is None:
                 continue
-            r0, r1 = band
-            w = cv2.max(cv2.subtract(1.0, cv2.absdiff(lvl[r0:r1], float(k))), 0.0)
-            if k == 0:
-                mx, my = mx0[r0:r1], my0[r0:r1]
-            else:
-                sc = 1.0 / 2**k
-                off = 0.5 * sc - 0.5
-                mx = cv2.addWeighted(mx0[r0:r1], sc, mx0[r0:r1], 0.0, off)
-                my = cv2.addWeighted(my0[r0:r1], sc, my0[r0:r1], 0.0, off)
-            tex = cv2.remap(levels[k], mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
-            cv2.add(out[r0:r1], cv2.multiply(tex, w, dtype=cv2.CV_32F), dst=out[r0:r1])
+            r0, r1, c0, c1 = band
+            w = cv2.max(cv2.subtract(1.0, cv2.absdiff(lvl[r0:r1, c0:c1], float(k))), 0.0)
+            tex, ox, oy = tiles.mosaic(k, *rect)
+            sc = 1.0 / 2**k
+            mx = cv2.addWeighted(mx0[r0:r1, c0:c1], sc, mx0[r0:r1, c0:c1], 0.0, 0.5 * sc - 0.5 - ox)
+            my = cv2.addWeighted(my0[r0:r1, c0:c1], sc, my0[r0:r1, c0:c1], 0.0, 0.5 * sc - 0.5 - oy)
+            t = cv2.remap(tex, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+            cv2.add(out[r0:r1, c0:c1], cv2.multiply(t, w, dtype=cv2.CV_32F), dst=out[r0:r1, c0:c1])
         return out
 
     def _ground(self, R: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -141,22 +204,25 @@ class Renderer:
         r0 = r0c * st
         w = self._up(w_c, r0c)
         hit = w > np.float32(1.0 / (self.cfg.far_m * 1.05))
-        s = cv2.divide(1.0, cv2.max(w, 1e-9))
         np.copyto(idepth[r0:], w, where=hit)
-        s[~hit] = 0.0
-        Xf, Yf = self.Xf[r0:], self.Yf[r0:]
         S, tau = self.scene.size_m, self.scene.texel_m
-        # Level-0 texel coordinates: m = (c + s d + S/2)/tau - 0.5, d linear in (X, Y).
-        mx0 = cv2.add(cv2.multiply(s, cv2.addWeighted(Xf, R[0, 0] / tau, Yf, R[0, 1] / tau, R[0, 2] / tau)),
-                      float((c[0] + S / 2) / tau - 0.5))
-        my0 = cv2.add(cv2.multiply(s, cv2.addWeighted(Xf, R[1, 0] / tau, Yf, R[1, 1] / tau, R[1, 2] / tau)),
-                      float((c[1] + S / 2) / tau - 0.5))
-        nl = len(self.scene.texture)
+        # Level-0 texel coordinates m = (c + s d + S/2)/tau - 0.5 on the coarse grid (misses: the camera's
+        # own position), bilinearly upsampled: over a 4-px cell the perspective curvature of m is a few
+        # hundredths of a texel at the texel's own mip level, far below what the bilinear texture lookup
+        # resolves, and it saves the per-pixel division.
+        dx_c, dy_c = self._ds_c
+        hit_c = self._hit_c
+        cx0, cy0 = float((c[0] + S / 2) / tau - 0.5), float((c[1] + S / 2) / tau - 0.5)
+        uc = np.where(hit_c, dx_c / tau + cx0, cx0).astype(np.float32)
+        vc = np.where(hit_c, dy_c / tau + cy0, cy0).astype(np.float32)
+        mx0, my0 = self._up(uc, r0c), self._up(vc, r0c)
+        nl = self.scene.n_levels
         lvl_cc = np.clip(lvl_c, 0.0, nl - 1.0)
         lvl = self._up(lvl_cc, r0c)
         # Full rows influenced by coarse row i: [(i - 1.5)·st, (i + 0.5)·st) -> per-level row bands.
         bands = [self._band(lvl_cc, k, r0) for k in range(nl)]
-        img[r0:] = self._pyramid(self.scene.texture, mx0, my0, lvl, bands)
+        rects = [self._rect(uc, vc, lvl_cc, None, k, self.scene.ground) for k in range(nl)]
+        img[r0:] = self._pyramid(self.scene.ground, mx0, my0, lvl, bands, rects)
         rows_d = np.nonzero((wd_c > 0).any(axis=1))[0]
         if rows_d.size:
             rdc = max(r0c, int(rows_d[0]) - 1)
@@ -170,14 +236,16 @@ class Renderer:
             cr = np.array([[ca, -sa], [sa, ca]]) @ c[:2]
             n_det = self._n_det
             off = np.mod((cr + self.scene.detail_period_m / 2) / td, n_det) - 0.5
-            sx, Xd, Yd = s[a:], Xf[a:], Yf[a:]
-            ux = cv2.add(cv2.multiply(sx, cv2.addWeighted(Xd, Ra[0, 0] / td, Yd, Ra[0, 1] / td, Ra[0, 2] / td)), float(off[0]))
-            uy = cv2.add(cv2.multiply(sx, cv2.addWeighted(Xd, Ra[1, 0] / td, Yd, Ra[1, 1] / td, Ra[1, 2] / td)), float(off[1]))
-            nd = len(self.scene.detail)
+            nd = self.scene.n_detail_levels
             lvl_d = np.clip(lvl[a:] + np.float32(np.log2(tau / td)), 0.0, nd - 1.0)
             # Per-level row bands as for the ground texture (the fine level is often not needed at all).
             lvl_dc = np.clip(lvl_cc + np.float32(np.log2(tau / td)), 0.0, nd - 1.0)
-            det = self._pyramid(self.scene.detail, ux, uy, lvl_d, [self._band(lvl_dc, k, rd0) for k in range(nd)])
+            udc = np.where(hit_c, (ca * dx_c - sa * dy_c) / td + float(off[0]), float(off[0])).astype(np.float32)
+            vdc = np.where(hit_c, (sa * dx_c + ca * dy_c) / td + float(off[1]), float(off[1])).astype(np.float32)
+            ux, uy = self._up(udc, rdc), self._up(vdc, rdc)
+            rects_d = [self._rect(udc, vdc, lvl_dc, wd_c, k, self.scene.detail) for k in range(nd)]
+            det = self._pyramid(self.scene.detail, ux, uy, lvl_d, [self._band(lvl_dc, k, rd0, wd_c) for k in range(nd)],
+                                rects_d)
             cv2.add(img[rd0:], cv2.multiply(cv2.subtract(det, 128.0), wd), dst=img[rd0:])
         return img, idepth
 
@@ -264,14 +332,102 @@ class Renderer:
         bx1 = np.minimum(np.floor(uq.max(axis=1)) + 2, cam.width).astype(int)
         by1 = np.minimum(np.floor(vq.max(axis=1)) + 2, cam.height).astype(int)
         on_screen = ~front_all | ((bx1 > bx0) & (by1 > by0))
-        for k in np.nonzero(good & on_screen & np.isfinite(iz_coef).all(axis=1))[0]:
+        uv_all = np.stack([uq, vq], axis=2)
+        p16_all = np.rint(np.where(np.isfinite(uv_all), uv_all, 0.0) * 16).clip(-2**26, 2**26).astype(np.int32)
+        order = np.argsort(-np.linalg.norm(pc[idx[bi]], axis=1), kind="stable")  # far boxes first (only for ties)
+        small: list[tuple[int, np.ndarray, tuple[int, int, int, int]]] = []  # (face, corners, pixel box)
+        tiny: list[tuple[int, np.ndarray, tuple[int, int, int, int]]] = []
+        for k in order[(good & on_screen & np.isfinite(iz_coef).all(axis=1))[order]]:
             if front_all[k]:
-                uv, box = np.column_stack([uq[k], vq[k]]), (bx0[k], by0[k], bx1[k], by1[k])
+                uv, box = uv_all[k], (bx0[k], by0[k], bx1[k], by1[k])
+                p16 = p16_all[k]
             else:
                 uv, box = self._clipped(qc[k])
                 if uv is None:
                     continue
-            self._face(img, idepth, uv, box, Hm[k], iz_coef[k], int(lvl[k]), float(shade[k]), float(offset[k]))
+                p16 = np.rint(uv * 16).astype(np.int32)
+            x0, y0, x1, y1 = box
+            if (x1 - x0) * (y1 - y0) <= _TINY_FACE_PX:
+                tiny.append((k, p16, box))
+            elif (x1 - x0) * (y1 - y0) <= _SMALL_FACE_PX:
+                small.append((k, p16, box))
+            else:
+                self._face(img, idepth, uv, box, Hm[k], iz_coef[k], int(lvl[k]), float(shade[k]), float(offset[k]))
+        if small:
+            self._small_faces(img, idepth, small, Hm, iz_coef, lvl, shade, offset)
+        if tiny:
+            self._tiny_faces(img, idepth, tiny, Hm, iz_coef, lvl, shade, offset)
+
+    def _shade(self, faces: list, k: np.ndarray, x: np.ndarray, y: np.ndarray, Hm: np.ndarray, lvl: np.ndarray,
+               shade: np.ndarray, offset: np.ndarray) -> np.ndarray:
+        """Grey values of face pixels: faces under 64 px flat-shaded (texture would alias), others from the atlas."""
+        val = np.empty(len(k), np.float32)
+        box_px = np.zeros(len(shade), np.int64)
+        for f, _, (x0, y0, x1, y1) in faces:
+            box_px[f] = (x1 - x0) * (y1 - y0)
+        flat_shaded = box_px[k] <= 64
+        val[flat_shaded] = (shade[k[flat_shaded]] * 120.0 + offset[k[flat_shaded]]).astype(np.float32)
+        for lv in np.unique(lvl[k[~flat_shaded]]):
+            sel = ~flat_shaded & (lvl[k] == lv)
+            H = Hm[k[sel]]
+            xf, yf = x[sel].astype(np.float64), y[sel].astype(np.float64)
+            den = H[:, 2, 0] * xf + H[:, 2, 1] * yf + H[:, 2, 2]
+            mu = ((H[:, 0, 0] * xf + H[:, 0, 1] * yf + H[:, 0, 2]) / den).astype(np.float32).reshape(1, -1)
+            mv = ((H[:, 1, 0] * xf + H[:, 1, 1] * yf + H[:, 1, 2]) / den).astype(np.float32).reshape(1, -1)
+            tex = _remap_points(self.scene.facade[int(lv)], mu.ravel(), mv.ravel(), cv2.BORDER_REFLECT)
+            val[sel] = tex * shade[k[sel]].astype(np.float32) + offset[k[sel]].astype(np.float32)
+        return val
+
+    def _small_faces(self, img: np.ndarray, idepth: np.ndarray, faces: list, Hm: np.ndarray, iz_coef: np.ndarray,
+                     lvl: np.ndarray, shade: np.ndarray, offset: np.ndarray) -> None:
+        """Z-buffer many small faces at once: rasterise each one's pixels, then resolve every pixel's nearest
+        face (largest 1/z) in one vectorised pass — the same result as drawing them one by one."""
+        ys, xs, ks = [], [], []
+        for k, p16, (x0, y0, x1, y1) in faces:
+            mask = self._mask_buf(y1 - y0, x1 - x0)
+            cv2.fillConvexPoly(mask, p16 - np.int32(16) * np.array([x0, y0], np.int32), 1, cv2.LINE_8, 4)
+            yy, xx = np.nonzero(mask)
+            ys.append(yy + y0); xs.append(xx + x0); ks.append(np.full(len(yy), k))
+        y, x, k = np.concatenate(ys), np.concatenate(xs), np.concatenate(ks)
+        iz = (iz_coef[k, 0] * self.X[x] + iz_coef[k, 1] * self.Y[y] + iz_coef[k, 2]).astype(np.float32)
+        ok = (iz > idepth[y, x]) & (iz < self._inv_near)
+        y, x, k, iz = y[ok], x[ok], k[ok], iz[ok]
+        if not len(k):
+            return
+        W = self.camera.width
+        flat = y * W + x
+        # Most pixels are covered by one face; only where faces overlap is the nearest one searched.
+        shared = np.bincount(flat, minlength=self.camera.height * W)[flat] > 1
+        if shared.any():
+            fs, izs = flat[shared], iz[shared]
+            order = np.lexsort((-izs, fs))  # per pixel, nearest first (ties: first in draw order)
+            first = order[np.r_[True, fs[order][1:] != fs[order][:-1]]]
+            keep = ~shared
+            keep[np.nonzero(shared)[0][first]] = True
+            y, x, k, iz = y[keep], x[keep], k[keep], iz[keep]
+        img[y, x] = self._shade(faces, k, x, y, Hm, lvl, shade, offset)
+        idepth[y, x] = iz
+
+    def _tiny_faces(self, img: np.ndarray, idepth: np.ndarray, faces: list, Hm: np.ndarray, iz_coef: np.ndarray,
+                    lvl: np.ndarray, shade: np.ndarray, offset: np.ndarray) -> None:
+        """Faces of a few pixels (far buildings): drawn farthest box first into an id buffer, then each pixel
+        depth-tested against the ground and the larger faces. Among themselves tiny faces are ordered by
+        their box's distance (painter's order), an approximation only at pixels two tiny faces share."""
+        ids = self._ids
+        xa, ya = min(f[2][0] for f in faces), min(f[2][1] for f in faces)
+        xb, yb = max(f[2][2] for f in faces), max(f[2][3] for f in faces)
+        sub = ids[ya:yb, xa:xb]
+        sub[:] = -1
+        for k, p16, _ in faces:
+            cv2.fillConvexPoly(ids, p16, int(k), cv2.LINE_8, 4)
+        yy, xx = np.nonzero(sub >= 0)
+        k = sub[yy, xx]
+        y, x = yy + ya, xx + xa
+        iz = (iz_coef[k, 0] * self.X[x] + iz_coef[k, 1] * self.Y[y] + iz_coef[k, 2]).astype(np.float32)
+        ok = (iz > idepth[y, x]) & (iz < self._inv_near)
+        y, x, k, iz = y[ok], x[ok], k[ok], iz[ok]
+        img[y, x] = self._shade(faces, k, x, y, Hm, lvl, shade, offset)
+        idepth[y, x] = iz
 
     def _clipped(self, qc: np.ndarray) -> tuple[np.ndarray | None, tuple[int, int, int, int]]:
         """Projected corners and bounding box of a face crossing the near plane, after clipping it."""
@@ -307,7 +463,7 @@ class Renderer:
             np.copyto(sub, np.float32(shade * 120.0 + offset), where=vis)
         else:
             Tr = np.array([[1.0, 0, x0], [0, 1.0, y0], [0, 0, 1]])
-            tex = cv2.warpPerspective(self.scene.texture[lvl], Hm @ Tr, (bw, bh),
+            tex = cv2.warpPerspective(self.scene.facade[lvl], Hm @ Tr, (bw, bh),
                                       flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REFLECT)
             np.copyto(sub, cv2.addWeighted(tex, shade, tex, 0.0, offset, dtype=cv2.CV_32F), where=vis)
         np.copyto(sub_i, iz, where=vis)
@@ -323,24 +479,35 @@ class Renderer:
 
     # ------------------------------------------------------------------ public
 
-    def render_float(self, T_wb: Pose) -> tuple[np.ndarray, np.ndarray]:
+    def _haze_weight(self, rc: np.ndarray) -> np.ndarray:
+        """Haze weight a = max(1 - exp(-r / haze), smoothstep((r - 0.7 far) / (0.3 far))) of the range r
+        (m, capped at far: sky has 1/z = 0 -> r = far -> a = 1)."""
+        far = self.cfg.far_m
+        rc = np.minimum(rc, far)
+        t = np.clip(rc / (0.3 * far) - 0.7 / 0.3, 0.0, 1.0)
+        return np.maximum(1.0 - np.exp(-rc / self.cfg.haze_m), t * t * (3.0 - 2.0 * t)).astype(np.float32)
+
+    def render_float(self, T_wb: Pose, with_depth: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
         """(image float32 (H, W) in grey levels, not yet quantised; depth float32 (H, W) camera z in m,
-        inf = sky) of a UAV at T_wb. The front end applies exposure and noise before quantising."""
+        inf = sky, or None without ``with_depth``) of a UAV at T_wb. The front end applies exposure and
+        noise before quantising."""
         T_wc = T_wb.compose(self.camera.T_bc)
         R, c = np.asarray(T_wc.R, float), np.asarray(T_wc.t, float).copy()
         img, idepth = self._ground(R, c)
+        ground_idepth = idepth.copy()
         self._boxes(img, idepth, R, c)
-        far = self.cfg.far_m
-        # Haze weight a = max(1 - exp(-r / haze), smoothstep((r - 0.7 far) / (0.3 far))) of the
-        # range r, capped at far (sky: 1/z = 0 -> r = far -> a = 1).
-        rc = cv2.min(cv2.divide(self.norm_d, cv2.max(idepth, 1e-12)), far)
-        ext = cv2.exp(cv2.multiply(rc, -1.0 / self.cfg.haze_m))
-        t = cv2.max(cv2.addWeighted(rc, 1.0 / (0.3 * far), rc, 0.0, -0.7 / 0.3), 0.0)
-        ss = cv2.multiply(cv2.multiply(t, t), cv2.addWeighted(t, -2.0, t, 0.0, 3.0))
-        a = cv2.max(cv2.subtract(1.0, ext), ss)
-        dz = cv2.addWeighted(self.Xf, R[2, 0], self.Yf, R[2, 1], R[2, 2])
-        sky = cv2.addWeighted(cv2.max(cv2.divide(dz, self.norm_d), 0.0), SKY_ZENITH - SKY_HORIZON, dz, 0.0, SKY_HORIZON)
+        # Haze and sky vary slowly over the ground: computed on the coarse grid (range from its 1/z)
+        # and upsampled like the depth; pixels the boxes changed get their exact haze below.
+        with np.errstate(divide="ignore"):
+            a_c = self._haze_weight(np.where(self._w_c > 0, self.c_norm / np.maximum(self._w_c, 1e-12), np.inf))
+        sky_c = (np.maximum(self._dz_c / self.c_norm, 0.0) * (SKY_ZENITH - SKY_HORIZON) + SKY_HORIZON).astype(np.float32)
+        a, sky = self._up(a_c), self._up(sky_c)
+        yb, xb = np.nonzero(idepth != ground_idepth)
+        if len(yb):
+            a[yb, xb] = self._haze_weight(self.norm_d[yb, xb] / idepth[yb, xb])
         out = cv2.add(img, cv2.multiply(a, cv2.subtract(sky, img)))
+        if not with_depth:
+            return out, None
         with np.errstate(divide="ignore"):
             depth = cv2.divide(1.0, idepth)
         depth[idepth <= 0] = np.inf
@@ -350,6 +517,18 @@ class Renderer:
         """(image uint8 (H, W), depth float32 (H, W) camera z in m, inf = sky) of a UAV at T_wb."""
         out, depth = self.render_float(T_wb)
         return cv2.addWeighted(out, 1.0, out, 0.0, 0.0, dtype=cv2.CV_8U), depth
+
+
+def _remap_points(tex: np.ndarray, u: np.ndarray, v: np.ndarray, border: int) -> np.ndarray:
+    """Bilinear samples of ``tex`` at scattered points (float32 arrays), as float32; cv2.remap takes
+    maps under 32767 columns, so the points go in rows of 1024."""
+    n = len(u)
+    rows = -(-n // 1024)
+    mu = np.zeros(rows * 1024, np.float32)
+    mv = np.zeros(rows * 1024, np.float32)
+    mu[:n], mv[:n] = u, v
+    out = cv2.remap(tex, mu.reshape(rows, 1024), mv.reshape(rows, 1024), cv2.INTER_LINEAR, borderMode=border)
+    return out.ravel()[:n].astype(np.float32)
 
 
 def _clip_near(pts: np.ndarray, near: float) -> np.ndarray:

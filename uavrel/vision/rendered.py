@@ -54,6 +54,8 @@ class RenderedFrontEnd:
     def __init__(self, camera: Camera, config: RenderedConfig, seed: int, *, n_features: int | None = None,
                  scene: Scene | None = None) -> None:
         self.camera, self.config, self.seed = camera, config, int(seed)
+        if config.cv_threads:
+            cv2.setNumThreads(config.cv_threads)  # process-wide; the agent's own choice (RenderedConfig.cv_threads)
         self.scene = scene if scene is not None else scene_for(config, seed)
         self.renderer = Renderer(self.scene, camera, config)
         self.extractor = OrbExtractor.from_config(config, n_features)
@@ -79,7 +81,7 @@ class RenderedFrontEnd:
 
     def render(self, uav_id: int, T_wb: Pose, period: int, *, with_depth: bool = False):
         """The UAV's camera image (uint8, H×W) as its ORB sees it; with ``with_depth`` also the depth (m, inf = sky)."""
-        img, depth = self.renderer.render_float(T_wb)
+        img, depth = self.renderer.render_float(T_wb, with_depth=with_depth)
         img = self._photometric(img, uav_id, period)
         return (img, depth) if with_depth else img
 

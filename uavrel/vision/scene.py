@@ -1,24 +1,39 @@
-"""A deterministic procedural 3-D scene for the rendered front end.
+"""A deterministic procedural 3-D scene for the rendered front end, built tile by tile.
 
-The scene is a square tile of side ``scene_size_m`` centred on the world origin and
+The scene is a square of side ``scene_size_m`` centred on the world origin and
 repeated periodically (so any formation position has ground under it): a textured
 ground (field patchwork, roads, trees, multi-scale noise) on a gentle terrain height
 field, plus box buildings in clusters and scattered. Everything is drawn from RNGs
 keyed by ``(seed, "scene-...")`` so every agent process builds the identical scene
 locally; nothing about it travels on the radio plane.
 
-World frame: x east, y north, z up, ground near z = 0 (metres). Texture texel (i, j)
-of level L covers world x in [-S/2 + j·τ_L, -S/2 + (j+1)·τ_L) (and likewise y with i),
-τ_L = texel_m · 2^L, so texture coordinates are ``(x + S/2)/τ_L - 0.5``.
+Cheap per agent: :func:`build_scene` makes only the *vector* description — field
+polygons, road segments, tree discs, buildings, noise lattices, the terrain height map
+(a few MB, well under a second) — and the ground texture is rasterised lazily, one
+tile of one mip level at a time, when a camera first samples it (:class:`TileSet`).
+A tile of level L is a pure function of (seed, L, tile index): it is drawn directly
+at that level's resolution from the primitives that touch it (anti-aliased polygons
+and discs; discs smaller than a texel and a half are splatted as area-weighted
+coverage so the level's mean matches the finer ones), never derived from a
+neighbouring tile or a finer level. So an image does not depend on which other
+tiles a process happens to hold: a swarm agent that builds only its own view's tiles
+renders bit-identically to the simulator that holds everyone's.
 
-Memory: the base texture is (S/τ)² bytes (16.8 MB at the defaults) plus a third for its
-pyramid; the detail layer is (P/τ_d)² bytes (9.4 MB). Build time about 1–2 s.
+World frame: x east, y north, z up, ground near z = 0 (metres). Texel (i, j) of level
+L covers world x in [-S/2 + j·τ_L, -S/2 + (j+1)·τ_L) (and likewise y with i),
+τ_L = texel_m · 2^L, so texture coordinates are ``(x + S/2)/τ_L - 0.5``. Every level
+has tiles of TILE_PX² texels (fewer at the coarsest levels, where one tile is the whole
+period), so a tile of level L is TILE_PX·τ_L metres wide and a view needs a few tens of
+tiles per level whatever its range.
+
+Memory: a tile is 16 KB; one view touches ~100-200 of them (ground and detail); the
+whole period at every level would be ~30 MB (22 MB ground, 12 MB detail).
 """
 
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -31,36 +46,158 @@ log = logging.getLogger(__name__)
 #: Angle of the detail layer's axes relative to the world axes (rad); breaks alignment
 #: between the base and detail periods so their sum never visibly repeats.
 DETAIL_ANGLE_RAD = 0.5235987755982988 * 0.7  # 21 degrees
+#: Texels per tile side at every level (16 KB per uint8 tile).
+TILE_PX = 128
+#: Side of the facade atlas (level-0 texels) that building faces take their texture from.
+FACADE_PX = 1024
+#: Discs with a radius under this many texels are splatted as coverage instead of drawn.
+SPLAT_BELOW_TEXELS = 1.5
 
 
 @dataclass(frozen=True)
 class Boxes:
-    """Box buildings as arrays: centre (n,2), half sizes (n,2), yaw (n,), base z and top z (n,), shade ids."""
+    """Box buildings as arrays: centre (n,2), half sizes (n,2), yaw (n,), base z and top z (n,), facade origins."""
 
     centre_xy: np.ndarray
     half_xy: np.ndarray
     yaw: np.ndarray
     z_base: np.ndarray
     z_top: np.ndarray
-    tex_origin_px: np.ndarray  # (n, 5, 2): per face (roof, 4 walls) origin in base-texture pixels
+    tex_origin_px: np.ndarray  # (n, 5, 2): per face (roof, 4 walls) origin in facade-atlas level-0 texels
 
     def __len__(self) -> int:
         return int(self.centre_xy.shape[0])
 
 
+# ----------------------------------------------------------------------------- primitives
+
+
+@dataclass(frozen=True)
+class Discs:
+    """Filled discs (trees, crowns, rocks; detail blobs) in draw order, binned on a square grid for lookup."""
+
+    pos: np.ndarray  # (n, 2) float64 metres in [0, period), from the -S/2 corner
+    radius: np.ndarray  # (n,) metres
+    value: np.ndarray  # (n,) grey level
+    bin_m: float
+    n_bins: int
+    starts: np.ndarray  # CSR: discs of bin b are order[starts[b]:starts[b+1]]
+    order: np.ndarray
+
+    @classmethod
+    def binned(cls, pos: np.ndarray, radius: np.ndarray, value: np.ndarray, period: float, n_bins: int) -> "Discs":
+        bin_m = period / n_bins
+        b = (np.floor(pos[:, 1] / bin_m).astype(np.int64) % n_bins) * n_bins + np.floor(pos[:, 0] / bin_m).astype(np.int64) % n_bins
+        order = np.argsort(b, kind="stable")
+        starts = np.searchsorted(b[order], np.arange(n_bins * n_bins + 1))
+        return cls(pos, radius, value, bin_m, n_bins, starts, order)
+
+    def near(self, x0: float, y0: float, side: float) -> np.ndarray:
+        """Indices (draw order) of discs whose bin is within one bin of the square [x0, x0+side)² (metres, periodic);
+        a superset of the discs touching it (the caller tests the exact extent)."""
+        nb, bm = self.n_bins, self.bin_m
+        i0, i1 = int(np.floor(y0 / bm)) - 1, int(np.floor((y0 + side) / bm)) + 1
+        j0, j1 = int(np.floor(x0 / bm)) - 1, int(np.floor((x0 + side) / bm)) + 1
+        ii = np.unique(np.arange(i0, i1 + 1) % nb)
+        jj = np.unique(np.arange(j0, j1 + 1) % nb)
+        bins = (ii[:, None] * nb + jj[None, :]).ravel()
+        a, b = self.starts[bins], self.starts[bins + 1]
+        lens = b - a
+        total = int(lens.sum())
+        if total == 0:
+            return np.zeros(0, np.int64)
+        # Concatenated ranges a[i]:b[i] without a Python loop.
+        pos = np.arange(total) - np.repeat(np.cumsum(lens) - lens, lens) + np.repeat(a, lens)
+        return np.sort(self.order[pos])
+
+
+@dataclass(frozen=True)
+class GroundPrimitives:
+    """Vector description of the ground texture (metres from the -S/2 corner, periodic with S)."""
+
+    field_centre: np.ndarray  # (n, 2)
+    field_verts: np.ndarray  # (n, 6, 2) relative to the centre (repeated last vertex when fewer)
+    field_reach: np.ndarray  # (n,)
+    field_value: np.ndarray  # (n,)
+    road_a: np.ndarray  # (m, 2) segment start (unwrapped)
+    road_b: np.ndarray  # (m, 2) segment end
+    road_width: np.ndarray  # (m,) metres
+    road_value: np.ndarray  # (m,)
+    discs: Discs
+    noise: tuple[tuple[float, float, np.ndarray], ...]  # (cell m, amplitude, periodic lattice) per octave
+
+
+@dataclass(frozen=True)
+class DetailPrimitives:
+    discs: Discs
+    noise: tuple[tuple[float, float, np.ndarray], ...]
+
+
+# ----------------------------------------------------------------------------- tiles
+
+
+@dataclass
+class TileSet:
+    """Lazily rasterised tiles of a periodic mip pyramid: ``tile(level, i, j)`` draws a tile once and keeps it.
+
+    ``mosaic`` assembles the tiles covering a texel rectangle of one level into one array
+    (tile-aligned, so its origin depends only on the rectangle)."""
+
+    period_px: int  # level-0 texels per period
+    n_levels: int
+    painter: object  # callable(level, i, j, n_px) -> uint8 (n_px, n_px)
+    tiles: dict = field(default_factory=dict)
+
+    def tile_px(self, level: int) -> int:
+        return min(TILE_PX, self.period_px >> level)
+
+    def tiles_per_side(self, level: int) -> int:
+        return (self.period_px >> level) // self.tile_px(level)
+
+    def tile(self, level: int, i: int, j: int) -> np.ndarray:
+        key = (level, i, j)
+        t = self.tiles.get(key)
+        if t is None:
+            t = self.tiles[key] = self.painter(level, i, j, self.tile_px(level))
+        return t
+
+    def mosaic(self, level: int, x0: int, y0: int, x1: int, y1: int,
+               need: frozenset | None = None) -> tuple[np.ndarray, int, int]:
+        """(array, ox, oy): texels [x0, x1] × [y0, y1] of ``level`` (inclusive, unwrapped) lie at
+        array[y - oy, x - ox]; the array is the union of the tiles holding them. With ``need`` (a set
+        of unwrapped (i, j) tile indices) only those tiles are drawn in; the others hold a constant
+        grey whatever this process has cached, so the result never depends on the cache."""
+        n, T = self.tile_px(level), self.tiles_per_side(level)
+        tx0, tx1, ty0, ty1 = x0 // n, x1 // n, y0 // n, y1 // n
+        out = np.empty(((ty1 - ty0 + 1) * n, (tx1 - tx0 + 1) * n), np.uint8)
+        for a, ti in enumerate(range(ty0, ty1 + 1)):
+            for b, tj in enumerate(range(tx0, tx1 + 1)):
+                dst = out[a * n : (a + 1) * n, b * n : (b + 1) * n]
+                if need is None or (ti, tj) in need:
+                    dst[:] = self.tile(level, ti % T, tj % T)
+                else:
+                    dst[:] = 128
+        return out, tx0 * n, ty0 * n
+
+    @property
+    def nbytes(self) -> int:
+        return sum(t.nbytes for t in self.tiles.values())
+
+
 @dataclass(frozen=True)
 class Scene:
-    """Ground texture pyramid, detail pyramid, terrain height map and buildings."""
+    """Lazily tiled ground and detail pyramids, terrain height map, buildings and their facade atlas."""
 
     size_m: float
     texel_m: float
-    texture: tuple[np.ndarray, ...]  # base pyramid, uint8, level 0 first
+    ground: TileSet
     detail_texel_m: float
     detail_period_m: float
-    detail: tuple[np.ndarray, ...]  # detail pyramid, uint8, 128 = no change
+    detail: TileSet
     height_step_m: float
     height: np.ndarray  # float32 (n, n) periodic terrain height (m)
     boxes: Boxes
+    facade: tuple[np.ndarray, ...]  # facade atlas pyramid (uint8), level 0 at texel_m
 
     def terrain_height(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Terrain height (m) at world points (bilinear, periodic)."""
@@ -76,8 +213,225 @@ class Scene:
         inv = np.float32(1.0 / self.height_step_m)
         return (x + h) * inv - np.float32(0.5), (y + h) * inv - np.float32(0.5)
 
+    @property
+    def n_levels(self) -> int:
+        return self.ground.n_levels
 
-# ----------------------------------------------------------------------------- helpers
+    @property
+    def n_detail_levels(self) -> int:
+        return self.detail.n_levels
+
+
+# ----------------------------------------------------------------------------- rasterising helpers
+
+
+def _lattices(seed: int, purpose: str, period: float, octaves: tuple[tuple[float, float], ...]):
+    out = []
+    for o, (cell_m, amp) in enumerate(octaves):
+        p = max(1, int(round(period / cell_m)))
+        out.append((period / p, amp, rng_for(seed, purpose, o).uniform(-1.0, 1.0, (p, p)).astype(np.float32)))
+    return tuple(out)
+
+
+def _noise(octaves, x0: float, y0: float, tau: float, n: int) -> np.ndarray:
+    """Sum of periodic value-noise octaves (bicubic in the lattice) at the texel centres of a tile.
+
+    Each octave is one ``cv2.remap`` of the few lattice values around the tile. An octave
+    whose cell is under two texels is attenuated by cell / (2 τ), roughly the box filter a
+    coarser texel applies to it."""
+    out = np.zeros((n, n), np.float32)
+    c = (np.arange(n, dtype=np.float64) + 0.5) * tau
+    for cell, amp, lat in octaves:
+        if cell < 2.0 * tau:
+            amp = amp * cell / (2.0 * tau)
+        if amp < 0.25:
+            continue
+        p = lat.shape[0]
+        u, v = (x0 + c) / cell, (y0 + c) / cell
+        iu, iv = int(np.floor(u[0])) - 2, int(np.floor(v[0])) - 2
+        nu, nv = int(np.floor(u[-1])) - iu + 4, int(np.floor(v[-1])) - iv + 4
+        block = lat[np.ix_(np.arange(iv, iv + nv) % p, np.arange(iu, iu + nu) % p)]
+        mx = np.broadcast_to((u - iu).astype(np.float32)[None, :], (n, n))
+        my = np.broadcast_to((v - iv).astype(np.float32)[:, None], (n, n))
+        out += np.float32(amp) * cv2.remap(block, np.ascontiguousarray(mx), np.ascontiguousarray(my), cv2.INTER_CUBIC,
+                                           borderMode=cv2.BORDER_REPLICATE)
+    return out
+
+
+def _rel(p: np.ndarray, ref: np.ndarray, period: float) -> np.ndarray:
+    """Periodic offset of points from ``ref`` in [-period/2, period/2)."""
+    return (p - ref + period / 2.0) % period - period / 2.0
+
+
+def _discs(img: np.ndarray, d: Discs, idx: np.ndarray, x0: float, y0: float, tau: float, period: float,
+           offset: float = 0.0) -> None:
+    """Draw discs ``idx`` (in order) into a tile whose corner is (x0, y0) m; small ones are splatted."""
+    if idx.size == 0:
+        return
+    n = img.shape[0]
+    side = n * tau
+    ctr = np.array([x0 + side / 2.0, y0 + side / 2.0])
+    rel = _rel(d.pos[idx], ctr, period)
+    r = d.radius[idx]
+    inside = (np.abs(rel) <= side / 2.0 + r[:, None] + tau).all(axis=1)
+    idx, rel, r = idx[inside], rel[inside], r[inside]
+    px = (rel + side / 2.0) / tau - 0.5  # pixel coordinates (centre convention)
+    rp = r / tau
+    v = d.value[idx] + offset
+    small = rp < SPLAT_BELOW_TEXELS
+    if small.any():
+        # Area-weighted coverage, bilinearly splatted: img <- img (1 - A) + V, A = sum of coverages.
+        ps, a = px[small], np.minimum(np.pi * rp[small] ** 2, 4.0)
+        i0 = np.floor(ps).astype(np.int64)
+        f = ps - i0
+        # A one-texel border catches the splats that reach just outside, then is cut off.
+        m = n + 2
+        jx, jy = np.clip(i0[:, 0] + 1, 0, m - 2), np.clip(i0[:, 1] + 1, 0, m - 2)
+        base = jy * m + jx
+        av = a * v[small]
+        A = np.zeros(m * m)
+        V = np.zeros(m * m)
+        for off, w in ((0, (1 - f[:, 0]) * (1 - f[:, 1])), (1, f[:, 0] * (1 - f[:, 1])),
+                       (m, (1 - f[:, 0]) * f[:, 1]), (m + 1, f[:, 0] * f[:, 1])):
+            A += np.bincount(base + off, a * w, m * m)
+            V += np.bincount(base + off, av * w, m * m)
+        A, V = A.reshape(m, m)[1:-1, 1:-1], V.reshape(m, m)[1:-1, 1:-1]
+        cov = np.minimum(A, 1.0)
+        img[:] = np.clip(img * (1.0 - cov) + V * (cov / np.maximum(A, 1e-12)) + 0.5, 0, 255).astype(np.uint8)
+    big = ~small
+    for (x, y), rr, vv in zip(np.round(px[big] * 16).astype(np.int64).tolist(),
+                              np.round(rp[big] * 16).astype(np.int64).tolist(), v[big].tolist()):
+        cv2.circle(img, (x, y), rr, int(vv), -1, cv2.LINE_AA, 4)
+
+
+# ----------------------------------------------------------------------------- ground
+
+
+def _ground_primitives(cfg: RenderedConfig, seed: int) -> GroundPrimitives:
+    S = cfg.scene_size_m
+    area_km2 = (S / 1000.0) ** 2
+    rng = rng_for(seed, "scene-fields")
+    n_f = int(cfg.fields_per_km2 * area_km2)
+    centre = rng.uniform(0, S, (n_f, 2))
+    k = rng.integers(3, 7, n_f)
+    size = rng.uniform(15.0, 160.0, n_f)
+    ang = rng.uniform(0, 2 * np.pi, (n_f, 6))
+    ang[np.arange(6)[None, :] >= k[:, None]] = np.inf
+    ang = np.sort(ang, axis=1)
+    ang = np.where(np.isfinite(ang), ang, ang[np.arange(n_f), k - 1][:, None])
+    rad = size[:, None] * rng.uniform(0.5, 1.0, (n_f, 6))
+    squash = rng.uniform(0.4, 1.0, (n_f, 1))
+    verts = np.stack([np.cos(ang) * rad, np.sin(ang) * rad * squash], axis=2)
+    reach = np.abs(verts).max(axis=(1, 2))
+    value = rng.integers(45, 205, n_f)
+    # Roads: wandering polylines, dark asphalt or light gravel, kept as segments.
+    rng = rng_for(seed, "scene-roads")
+    ra, rb, rw, rv = [], [], [], []
+    for _ in range(int(cfg.roads_per_km2 * area_km2)):
+        p = rng.uniform(0, S, 2)
+        heading = rng.uniform(0, 2 * np.pi)
+        width = rng.uniform(3.0, 8.0)
+        val = int(rng.choice([rng.integers(50, 80), rng.integers(175, 215)]))
+        for _ in range(int(rng.integers(4, 14))):
+            heading += rng.normal(0.0, 0.35)
+            q = p + rng.uniform(30.0, 120.0) * np.array([np.cos(heading), np.sin(heading)])
+            ra.append(p); rb.append(q); rw.append(width); rv.append(val)
+            p = q
+    # Trees and bushes: clustered dark discs with a lighter crown spot; small bright objects.
+    rng = rng_for(seed, "scene-trees")
+    n_t = int(cfg.trees_per_km2 * area_km2)
+    n_c = max(1, n_t // 150)
+    centres = rng.uniform(0, S, (n_c, 2))
+    spread = rng.uniform(10.0, 60.0, n_c)
+    which = rng.integers(0, n_c, n_t)
+    pos = (centres[which] + rng.normal(0.0, 1.0, (n_t, 2)) * spread[which, None]) % S
+    radii = rng.uniform(0.8, 4.0, n_t)
+    vals = rng.integers(15, 75, n_t)
+    light = rng.random(n_t) < 0.5
+    lpos = (pos[light] - radii[light, None] * 0.3) % S
+    lrad, lval = radii[light] * 0.45, rng.integers(60, 120, int(light.sum()))
+    n_s = n_t // 4
+    spos, srad, sval = rng.uniform(0, S, (n_s, 2)), rng.uniform(0.4, 1.5, n_s), rng.integers(170, 250, n_s)
+    n_bins = max(1, int(round(S / (TILE_PX * cfg.texel_m))))
+    discs = Discs.binned(np.concatenate([pos, lpos, spos]), np.concatenate([radii, lrad, srad]),
+                         np.concatenate([vals, lval, sval]).astype(np.float64), S, n_bins)
+    noise = _lattices(seed, "scene-noise", S, ((180.0, 22.0), (45.0, 14.0), (10.0, 9.0), (3.0, 7.0)))
+    z2 = np.zeros((0, 2))
+    return GroundPrimitives(centre, verts, reach, value, np.array(ra) if ra else z2, np.array(rb) if rb else z2,
+                            np.array(rw), np.array(rv), discs, noise)
+
+
+def _ground_painter(prim: GroundPrimitives, cfg: RenderedConfig, seed: int):
+    S, tau0 = cfg.scene_size_m, cfg.texel_m
+
+    def paint(level: int, ti: int, tj: int, n: int) -> np.ndarray:
+        tau = tau0 * 2**level
+        side = n * tau
+        x0, y0 = tj * side, ti * side
+        ctr = np.array([x0 + side / 2.0, y0 + side / 2.0])
+        img = np.full((n, n), 110, np.uint8)
+        # Patchwork of convex polygons (fields, lots, clearings): later ones overlap earlier ones.
+        rel = _rel(prim.field_centre, ctr, S)
+        sel = np.nonzero((np.abs(rel) <= side / 2.0 + prim.field_reach[:, None] + tau).all(axis=1))[0]
+        pts = ((rel[sel, None, :] + prim.field_verts[sel] + side / 2.0) / tau - 0.5) * 16
+        for p, v in zip(np.round(pts).astype(np.int32), prim.field_value[sel].tolist()):
+            cv2.fillConvexPoly(img, p, int(v), cv2.LINE_AA, 4)
+        # Multi-scale intensity variation inside the fields.
+        img = np.clip(img.astype(np.float32) + _noise(prim.noise, x0, y0, tau, n), 0, 255).astype(np.uint8)
+        # Roads (thinner than a texel: drawn one texel wide at the width-weighted grey).
+        if len(prim.road_a):
+            mid = 0.5 * (prim.road_a + prim.road_b)
+            half = 0.5 * np.abs(prim.road_b - prim.road_a) + prim.road_width[:, None]
+            rel = _rel(mid, ctr, S)
+            for k in np.nonzero((np.abs(rel) <= side / 2.0 + half + tau).all(axis=1))[0]:
+                d = prim.road_b[k] - prim.road_a[k]
+                a = (rel[k] - d / 2.0 + side / 2.0) / tau - 0.5
+                b = a + d / tau
+                w = prim.road_width[k] / tau
+                val = prim.road_value[k] if w >= 1 else 110.0 + (prim.road_value[k] - 110.0) * w
+                cv2.line(img, tuple(np.round(a * 16).astype(int)), tuple(np.round(b * 16).astype(int)), float(val),
+                         max(1, int(round(w))), cv2.LINE_AA, 4)
+        _discs(img, prim.discs, prim.discs.near(x0, y0, side), x0, y0, tau, S)
+        # Per-texel grain (the std of a box average of level-0 grain at this level).
+        g = rng_for(seed, "scene-grain", level, ti, tj).normal(0.0, 5.0 / 2**level, (n, n)).astype(np.float32)
+        return np.clip(img.astype(np.float32) + g + 0.5, 0, 255).astype(np.uint8)
+
+    return paint
+
+
+# ----------------------------------------------------------------------------- detail
+
+
+def _detail_primitives(cfg: RenderedConfig, seed: int) -> DetailPrimitives:
+    P = cfg.detail_period_m
+    rng = rng_for(seed, "scene-detail")
+    n_blobs = int(0.6 * P**2)
+    pos = rng.uniform(0, P, (n_blobs, 2))
+    n_bins = max(1, int(round(P / (TILE_PX * cfg.detail_texel_m))))
+    discs = Discs.binned(pos, rng.uniform(0.06, 0.35, n_blobs), rng.integers(78, 178, n_blobs).astype(np.float64) - 128.0,
+                         P, n_bins)
+    return DetailPrimitives(discs, _lattices(seed, "scene-detail-noise", P, ((0.8, 10.0),)))
+
+
+def _detail_painter(prim: DetailPrimitives, cfg: RenderedConfig, seed: int):
+    """Zero-mean high-frequency detail (uint8 offset by 128): grass, pebbles. Its blobs are grey levels
+    symmetric about 128 and its noise zero-mean, so it adds texture without shifting the base's tone."""
+    P, tau0 = cfg.detail_period_m, cfg.detail_texel_m
+
+    def paint(level: int, ti: int, tj: int, n: int) -> np.ndarray:
+        tau = tau0 * 2**level
+        side = n * tau
+        x0, y0 = tj * side, ti * side
+        img = np.full((n, n), 128, np.uint8)
+        _discs(img, prim.discs, prim.discs.near(x0, y0, side), x0, y0, tau, P, offset=128.0)
+        acc = img.astype(np.float32) + _noise(prim.noise, x0, y0, tau, n)
+        acc += rng_for(seed, "scene-detail-grain", level, ti, tj).normal(0.0, 6.0 / 2**level, (n, n)).astype(np.float32)
+        return (np.clip(acc, 8, 248) + 0.5).astype(np.uint8)
+
+    return paint
+
+
+# ----------------------------------------------------------------------------- terrain, buildings
 
 
 def _periodic_noise(rng: np.random.Generator, n_px: int, cell_px: int) -> np.ndarray:
@@ -93,127 +447,6 @@ def _periodic_noise(rng: np.random.Generator, n_px: int, cell_px: int) -> np.nda
     if out.shape[0] != n_px:
         out = cv2.resize(out, (n_px, n_px), interpolation=cv2.INTER_LINEAR)
     return out
-
-
-def _shifts(pts: np.ndarray, n_px: int, reach: float) -> list[np.ndarray]:
-    """Copies of ``pts`` shifted by ±n_px so a primitive crossing the tile border wraps."""
-    out = [pts]
-    lo, hi = pts.min(axis=0) - reach, pts.max(axis=0) + reach
-    sx = [0] + ([n_px] if lo[0] < 0 else []) + ([-n_px] if hi[0] >= n_px else [])
-    sy = [0] + ([n_px] if lo[1] < 0 else []) + ([-n_px] if hi[1] >= n_px else [])
-    for dx in sx:
-        for dy in sy:
-            if dx or dy:
-                out.append(pts + np.array([dx, dy], dtype=pts.dtype))
-    return out
-
-
-def _poly(img: np.ndarray, pts: np.ndarray, value: int) -> None:
-    n_px = img.shape[0]
-    for p in _shifts(pts, n_px, 0.0):
-        cv2.fillConvexPoly(img, np.round(p * 16).astype(np.int32), int(value), cv2.LINE_AA, 4)
-
-
-def _circles(img: np.ndarray, centres: np.ndarray, radii: np.ndarray, values: np.ndarray) -> None:
-    n_px = img.shape[0]
-    c16 = np.round(centres * 16).astype(np.int64)
-    r16 = np.maximum(np.round(radii * 16), 8).astype(np.int64)
-    for (x, y), r, v in zip(c16.tolist(), r16.tolist(), values.tolist()):
-        cv2.circle(img, (x, y), r, int(v), -1, cv2.LINE_AA, 4)
-        if x < r or y < r or x >= n_px * 16 - r or y >= n_px * 16 - r:
-            for p in _shifts(np.array([[x, y]]) / 16.0, n_px, r / 16.0)[1:]:
-                cv2.circle(img, (int(p[0, 0] * 16), int(p[0, 1] * 16)), r, int(v), -1, cv2.LINE_AA, 4)
-
-
-def _wrap_filter(fn: "callable", a: np.ndarray, pad: int) -> np.ndarray:
-    """Apply an image filter as if ``a`` were periodic (OpenCV filters have no wrap border)."""
-    p = np.pad(a, pad, mode="wrap")
-    return fn(p)[pad:-pad, pad:-pad]
-
-
-def pyr_down_wrap(a: np.ndarray) -> np.ndarray:
-    """cv2.pyrDown of a periodic image (side even)."""
-    p = np.pad(a, 4, mode="wrap")
-    return cv2.pyrDown(p)[2:-2, 2:-2]
-
-
-# ----------------------------------------------------------------------------- ground
-
-
-def _ground_texture(cfg: RenderedConfig, seed: int) -> np.ndarray:
-    """Base ground texture (uint8, periodic) at ``texel_m``."""
-    n = int(round(cfg.scene_size_m / cfg.texel_m))
-    px_per_m = 1.0 / cfg.texel_m
-    area_km2 = (cfg.scene_size_m / 1000.0) ** 2
-    rng = rng_for(seed, "scene-ground")
-    img = np.full((n, n), 110, np.uint8)
-    # Patchwork of convex polygons (fields, lots, clearings): later ones overlap earlier ones.
-    n_fields = int(cfg.fields_per_km2 * area_km2)
-    for _ in range(n_fields):
-        c = rng.uniform(0, n, 2)
-        k = int(rng.integers(3, 7))
-        size = rng.uniform(15.0, 160.0) * px_per_m
-        ang = np.sort(rng.uniform(0, 2 * np.pi, k))
-        rad = size * rng.uniform(0.5, 1.0, k)
-        pts = c + np.stack([np.cos(ang) * rad, np.sin(ang) * rad * rng.uniform(0.4, 1.0)], axis=1)
-        _poly(img, pts, int(rng.integers(45, 205)))
-    # Multi-scale intensity variation inside the fields.
-    acc = img.astype(np.float32)
-    for cell_m, amp in ((180.0, 22.0), (45.0, 14.0), (10.0, 9.0), (3.0, 7.0)):
-        acc += amp * _periodic_noise(rng, n, max(2, int(cell_m * px_per_m)))
-    img = np.clip(acc, 0, 255).astype(np.uint8)
-    del acc
-    # Roads: wandering polylines, dark asphalt or light gravel.
-    n_roads = int(cfg.roads_per_km2 * area_km2)
-    for _ in range(n_roads):
-        p = rng.uniform(0, n, 2)
-        heading = rng.uniform(0, 2 * np.pi)
-        pts = [p.copy()]
-        for _ in range(int(rng.integers(4, 14))):
-            heading += rng.normal(0.0, 0.35)
-            p = p + rng.uniform(30.0, 120.0) * px_per_m * np.array([np.cos(heading), np.sin(heading)])
-            pts.append(p.copy())
-        pts_a = np.array(pts)
-        width = max(1, int(rng.uniform(3.0, 8.0) * px_per_m))
-        val = int(rng.choice([rng.integers(50, 80), rng.integers(175, 215)]))
-        for q in _shifts(pts_a, n, width):
-            cv2.polylines(img, [np.round(q * 16).astype(np.int32)], False, val, width, cv2.LINE_AA, 4)
-    # Trees and bushes: clustered dark discs with a lighter crown spot.
-    n_trees = int(cfg.trees_per_km2 * area_km2)
-    n_clusters = max(1, n_trees // 150)
-    centres = rng.uniform(0, n, (n_clusters, 2))
-    spread = rng.uniform(10.0, 60.0, n_clusters) * px_per_m
-    which = rng.integers(0, n_clusters, n_trees)
-    pos = (centres[which] + rng.normal(0.0, 1.0, (n_trees, 2)) * spread[which, None]) % n
-    radii = rng.uniform(0.8, 4.0, n_trees) * px_per_m
-    _circles(img, pos, radii, rng.integers(15, 75, n_trees))
-    light = rng.random(n_trees) < 0.5
-    _circles(img, pos[light] - radii[light, None] * 0.3, radii[light] * 0.45, rng.integers(60, 120, int(light.sum())))
-    # Small bright objects (rocks, vehicles, sheds).
-    n_small = n_trees // 4
-    pos = rng.uniform(0, n, (n_small, 2))
-    _circles(img, pos, rng.uniform(0.4, 1.5, n_small) * px_per_m, rng.integers(170, 250, n_small))
-    # Per-texel grain.
-    grain = rng.normal(0.0, 5.0, (n, n)).astype(np.float32)
-    return np.clip(img.astype(np.float32) + grain, 0, 255).astype(np.uint8)
-
-
-def _detail_texture(cfg: RenderedConfig, seed: int) -> np.ndarray:
-    """Zero-mean high-frequency detail (uint8 offset by 128, periodic) at ``detail_texel_m``: grass, pebbles."""
-    n = int(round(cfg.detail_period_m / cfg.detail_texel_m))
-    px_per_m = 1.0 / cfg.detail_texel_m
-    rng = rng_for(seed, "scene-detail")
-    img = np.full((n, n), 128, np.uint8)
-    n_blobs = int(0.6 * cfg.detail_period_m**2)
-    pos = rng.uniform(0, n, (n_blobs, 2))
-    _circles(img, pos, rng.uniform(0.06, 0.35, n_blobs) * px_per_m, rng.integers(78, 178, n_blobs))
-    acc = img.astype(np.float32) - 128.0
-    acc += 10.0 * _periodic_noise(rng, n, max(2, int(0.8 * px_per_m)))
-    acc += rng.normal(0.0, 6.0, (n, n)).astype(np.float32)
-    # Remove what the base texture already holds (wavelengths above ~2 base texels).
-    k = int(2 * cfg.texel_m * px_per_m) | 1
-    acc -= _wrap_filter(lambda a: cv2.GaussianBlur(a, (0, 0), k / 2.0), acc, 4 * k)
-    return (np.clip(acc, -120, 120) + 128.0).astype(np.uint8)
 
 
 def _terrain(cfg: RenderedConfig, seed: int) -> tuple[float, np.ndarray]:
@@ -234,7 +467,29 @@ def _terrain(cfg: RenderedConfig, seed: int) -> tuple[float, np.ndarray]:
     return step, h.astype(np.float32)
 
 
-def _boxes(cfg: RenderedConfig, seed: int, height_of: "callable", tex_px: int) -> Boxes:
+def _facade_atlas(cfg: RenderedConfig, seed: int) -> tuple[np.ndarray, ...]:
+    """Facade and roof texture atlas (4 levels): panels and windows over noise; faces take unique regions."""
+    n = FACADE_PX
+    rng = rng_for(seed, "scene-facades")
+    img = np.full((n, n), 120, np.uint8)
+    tau = cfg.texel_m
+    m = int(6.0 * (n * tau / 32.0) ** 2)  # ~6 panels per 32 m square
+    xy = rng.uniform(0, n, (m, 2))
+    wh = rng.uniform(1.0, 5.0, (m, 2)) / tau
+    vals = rng.integers(30, 230, m)
+    for (x, y), (w, h), v in zip(np.round(xy * 16).astype(np.int64).tolist(), np.round(wh * 16).astype(np.int64).tolist(),
+                                 vals.tolist()):
+        cv2.rectangle(img, (x, y), (x + w, y + h), int(v), -1, cv2.LINE_AA, 4)
+    acc = img.astype(np.float32) + 10.0 * _periodic_noise(rng, n, max(2, int(8.0 / tau)))
+    acc += rng.normal(0.0, 4.0, (n, n)).astype(np.float32)
+    levels = [np.clip(acc, 0, 255).astype(np.uint8)]
+    for _ in range(3):
+        levels.append(cv2.resize(levels[-1], (levels[-1].shape[1] // 2, levels[-1].shape[0] // 2),
+                                 interpolation=cv2.INTER_AREA))
+    return tuple(levels)
+
+
+def _boxes(cfg: RenderedConfig, seed: int, height_of: "callable") -> Boxes:
     rng = rng_for(seed, "scene-buildings")
     S = cfg.scene_size_m
     area_km2 = (S / 1000.0) ** 2
@@ -267,31 +522,29 @@ def _boxes(cfg: RenderedConfig, seed: int, height_of: "callable", tex_px: int) -
     ground = np.min(np.stack(corners + [height_of(cxy_a[:, 0], cxy_a[:, 1])]), axis=0)
     z_base = ground - 1.0
     z_top = ground + rng.uniform(*cfg.building_height_m, len(cxy_a))
-    # Each face borrows a unique region of the ground texture (no repeated facades).
-    tex = rng.uniform(200, tex_px - 200 - 2 * 60 / cfg.texel_m, (len(cxy_a), 5, 2))
+    # Each face takes its own region of the facade atlas (offsets spread so few faces share texels).
+    tex = rng.uniform(0, FACADE_PX - 2 * 30 / cfg.texel_m, (len(cxy_a), 5, 2))
     return Boxes(cxy_a, half_a, yaw_a, z_base, z_top, tex)
 
 
 def build_scene(config: RenderedConfig, seed: int) -> Scene:
-    """The scene of a scenario seed (deterministic; about 1–2 s at the defaults)."""
-    base = _ground_texture(config, seed)
-    levels = [base]
-    while min(levels[-1].shape) > 64:
-        levels.append(pyr_down_wrap(levels[-1]))
-    detail = _detail_texture(config, seed)
-    detail_levels = [detail, pyr_down_wrap(detail)]
+    """The scene of a scenario seed: vector primitives now, texture tiles on first use (deterministic)."""
+    S = config.scene_size_m
+    n0 = int(round(S / config.texel_m))
+    nd = int(round(config.detail_period_m / config.detail_texel_m))
+    for name, n, per, tau in (("scene_size_m / texel_m", n0, S, config.texel_m),
+                              ("detail_period_m / detail_texel_m", nd, config.detail_period_m, config.detail_texel_m)):
+        if abs(n * tau - per) > 1e-6 * per or n % TILE_PX:
+            raise ValueError(f"{name} must be a whole multiple of {TILE_PX} texels (got {per / tau:g})")
+    n_levels = 1
+    while (n0 >> n_levels) >= 64 and (n0 >> n_levels) << n_levels == n0:
+        n_levels += 1
+    ground = TileSet(n0, n_levels, _ground_painter(_ground_primitives(config, seed), config, seed))
+    detail = TileSet(nd, 2, _detail_painter(_detail_primitives(config, seed), config, seed))
     step, height = _terrain(config, seed)
-    scene = Scene(
-        size_m=config.scene_size_m,
-        texel_m=config.texel_m,
-        texture=tuple(levels),
-        detail_texel_m=config.detail_texel_m,
-        detail_period_m=config.detail_period_m,
-        detail=tuple(detail_levels),
-        height_step_m=step,
-        height=height,
-        boxes=Boxes(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), np.zeros(0), np.zeros(0), np.zeros((0, 5, 2))),
-    )
-    boxes = _boxes(config, seed, scene.terrain_height, base.shape[0])
-    log.debug("scene seed=%d: %d px texture, %d buildings", seed, base.shape[0], len(boxes))
+    empty = Boxes(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), np.zeros(0), np.zeros(0), np.zeros((0, 5, 2)))
+    scene = Scene(S, config.texel_m, ground, config.detail_texel_m, config.detail_period_m, detail, step, height,
+                  empty, _facade_atlas(config, seed))
+    boxes = _boxes(config, seed, scene.terrain_height)
+    log.debug("scene seed=%d: %d ground levels, %d buildings", seed, n_levels, len(boxes))
     return Scene(**{**scene.__dict__, "boxes": boxes})
