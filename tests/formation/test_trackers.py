@@ -89,3 +89,60 @@ def test_process_noise_gain():
     assert np.isclose(covs["midpoint"][0, 0], 4.0 / 4) and np.isclose(covs["euler"][0, 0], 4.0)
     assert np.isclose(covs["midpoint"][3, 3], 4.0) and np.isclose(covs["euler"][3, 3], 4.0)
     assert np.isclose(covs["midpoint"][0, 3], 2.0) and np.isclose(covs["euler"][0, 3], 4.0)
+
+
+def test_along_range_replaces_the_edge_component_by_the_range():
+    from uavrel.formation.wckf import EdgeObservations, along_range
+    o = EdgeObservations(np.array([0, 1]), np.array([1, 2]), np.array([[3.0, 4.0, 0.0], [0.0, 0.0, 2.0]]),
+                         np.array([9.0, 4.0]))
+    a = along_range(o, np.array([10.0, 2.5]), 0.25)
+    # the direction of each snapshot edge is kept, its length becomes the measured range
+    assert np.allclose(a.z, [[6.0, 8.0, 0.0], [0.0, 0.0, 2.5]])
+    assert np.allclose(a.u, [[0.6, 0.8, 0.0], [0.0, 0.0, 1.0]])
+    assert np.allclose(a.var_along, 0.25) and np.allclose(a.var, o.var)
+
+
+def test_control_frame_recovers_a_mirrored_rotation():
+    from uavrel.formation.ekf import ControlFrame
+    from uavrel.lie import so3_exp
+    rng = np.random.default_rng(2)
+    Q = so3_exp(np.array([0.3, -1.1, 0.7])) @ np.diag([1.0, 1.0, -1.0])     # world -> filter, det -1
+    f = ControlFrame(window=5, min_periods=3)
+    for k in range(4):
+        du = rng.normal(0, 3, size=(20, 3))
+        f.add(du @ Q.T + rng.normal(0, 0.3, size=(20, 3)) + 5.0, du)     # common offset ignored
+        assert (f.Q is None) == (k < 2)
+    assert np.abs(f.Q - Q).max() < 0.05
+
+
+@pytest.mark.parametrize("make", [lambda kf: EKFTracker(kf), lambda kf: WCKFTracker(WckfConfig(kf=kf))],
+                         ids=["ekf", "wckf"])
+def test_known_accelerations_improve_tracking_of_a_manoeuvring_formation(make):
+    """Every UAV accelerates hard (4 m/s^2 per axis, new each second): with the accelerations
+    given (eq. 12's B u) the filter predicts the manoeuvre once it has found the rotation of
+    its anchor-free frame, and tracks better than treating them as process noise."""
+    from uavrel.formation.ekf import tracking_kf
+    rng = np.random.default_rng(8)
+    n, slots, sigma = 10, 16, 2.0
+    p = rng.uniform(0, 40, size=(n, 3))
+    v = rng.normal(0, 3, size=(n, 3))
+    traj, acc = [], []
+    for _ in range(slots):
+        traj.append(p.copy())
+        a = rng.normal(0, 4.0, size=(n, 3))
+        acc.append(a)
+        v = v + a
+        p = p + v                                     # velocity first, as the benchmark's generator
+    errs = {}
+    for use in (False, True):
+        tr = make(tracking_kf(sigma, sigma_a_mps2=4.0, sigma_a_control_mps2=0.5))
+        e = []
+        for t, X in enumerate(traj):
+            g = measure_ranges(X, 1e3, sigma, np.random.default_rng(300 + t))
+            u = {k: acc[t - 1][k] for k in range(n)} if use and t > 0 else None
+            est = tr.step([(int(i), int(j), float(d)) for (i, j), d in zip(g.edges, g.d_m)], float(t), u)
+            e.append(node_errors(np.array([est[i] for i in range(n)]), X).mean())
+        errs[use] = np.mean(e[8:])
+        if use:
+            assert tr.state.frame.Q is not None
+    assert errs[True] < 0.8 * errs[False]

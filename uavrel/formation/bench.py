@@ -202,7 +202,7 @@ def tracking_trial(s: TrackingSettings, R: float, sigma: float, run: int, cfgs: 
                    clock: Clock = time.perf_counter) -> dict:
     traj, acc = random_motion_controls(s.motion, rng_for(s.seed, "tracking-motion", run))
     kf = tracking_kf(sigma, s.sigma_a_mps2, s.noise_gain, s.sigma_a_control_mps2)
-    trackers = {"wckf": WCKFTracker(WckfConfig(kf=kf, wcs=cfgs.wcs)),
+    trackers = {"wckf": WCKFTracker(WckfConfig(kf=kf)),      # its own WCS (40 iterations, warm-started)
                 "ekf": EKFTracker(replace(kf, iekf_iters=1)),
                 "iekf": EKFTracker(replace(kf, iekf_iters=3))}
     per_slot = {m: [] for m in s.methods}

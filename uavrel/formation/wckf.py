@@ -24,26 +24,55 @@ Choices the paper leaves open (ours, stated here):
   one Sigma_c: the term's squared residual per axis against the observed solution (how
   much that component disagrees with it), floored at range_sigma^2 (a relative position is
   never known better than its range).
-- Noise scale (``adaptive_noise``, ours). The M_t aggregated observations are treated as
-  independent (eq. 16), but they come from one realisation of 3n numbers, so the filter
-  was far over-confident in them: with a fixed x30 inflation of Sigma_ij the R = 45,
-  sigma = 5 error dropped from 9.6 to 7.9 m. Instead of a fixed factor, the scale c of
-  Q_t is estimated each period by moment matching of the innovation nu = z - H mu_bar,
+- Along the edge, the range (``along_range``, ours; the paper's Sigma_p, Sigma_c are
+  diagonal). Every stitched pair is a measured edge, and along the edge direction u the UWB
+  range d_ij measures p_i - p_j directly, independently of every other edge, with the known
+  variance range_sigma^2. Across the edge only the components' geometry says anything, and
+  that information comes from one realisation of the same ranges. So the aggregated z_ij
+  keeps the snapshot's direction and takes the measured length, z_ij = d_ij u, with the
+  3x3 variance range_sigma^2 u u^T + Sigma_ij (I - u u^T) (Sigma_ij of eq. 16); the adaptive
+  scale below applies only to the across part. Along u this is the range update of the EKF,
+  linearised at the WCS solution instead of the prediction.
+- Shared realisation (``edge_dof``, ours). The E_c aggregated observations of a component
+  of n_c nodes are treated as independent (eq. 16) but carry at most 3 n_c numbers of one
+  realisation: if each node of the snapshot is off by an independent error of variance s^2,
+  the E_c independent edge terms of variance 2 s^2 give the information L / (2 s^2) (L the
+  graph Laplacian), whose mean eigenvalue exceeds the true 1 / s^2 by E_c / (n_c - 1). The
+  eq. 16 variances are multiplied by that factor (mean degree / 2, about 3-9 here).
+- Noise scale (``adaptive_noise``, ours). Even so the snapshot errors are not those of
+  eq. 16 (with a fixed x30 inflation of Sigma_ij the R = 45, sigma = 5 error dropped from
+  9.6 to 7.9 m in an older version), so the scale c of Q_t (of its across part) is
+  estimated each period by moment matching of the innovation nu = z - H mu_bar,
   E[nu^T nu] = tr(H P_bar H^T) + c tr(Q_t), clipped to [1, 1000] and smoothed
   (exponential, ``noise_ema``).
-- Measured (``uavrel formation bench tracking --runs 5``, seed 2018, 100 slots, Table III
-  average error, m; WCKF / ARAP / EKF / SDP; WCS with its MDS-MAP start and both filters with
-  the generator's velocity-first noise gain): R55 s1 1.29 / 1.26 / 2.44 / 1.45 (WCKF 1.8 %
-  worse than ARAP); R55 s5 4.82 / 5.47 / 5.82 / 7.80 (+11.8 %); R45 s1 3.83 / 4.66 / 24.72 /
-  5.21 (+17.7 %); R45 s5 7.78 / 10.34 / 11.48 / 16.09 (+24.7 %); slots 50-100: -4.3, +12.7,
-  +23.5, +28.4 %. The paper reports 21.6-35.9 % (28-48 %). Before (AAAP-started WCS,
-  midpoint gain): 1.35 / 4.79 / 3.85 / 7.72 m against ARAP 1.26 / 5.47 / 4.66 / 10.34.
-  At sigma = 1 and R = 55 the WCS snapshot is itself as good as ARAP's (about 1.3 m) and far
-  better than the constant-velocity prediction of this motion (4.5 m per slot even from
-  the true past states, generate.py), so a filter can add little there; the remaining
-  loss comes from a few slots where a UAV turns hard at a wall and the filter follows its
-  prediction (seed 2018, run 0, slots 17, 27-28, 83-85: 3-8 m against a 1.0-2.0 m
-  snapshot). The per-node manoeuvre test below removes those but costs more elsewhere.
+- Why the earlier WCKF lost to ARAP at R = 55, sigma = 1 (1.29 against 1.26 m, seed 2018):
+  there the WCS snapshot is the maximum-likelihood realisation and reaches the Cramer-Rao
+  bound of the ranges (94 % of the error mass is on rigid nodes of degree >= 7, median
+  0.9 m), while this generator's motion makes the constant-velocity prediction 4.5 m off
+  per slot even from the true past states (generate.py), so an ideal fusion gains only a
+  few per cent; the isotropic, edge-independent eq. 16 noise made the filter too sure of
+  the snapshot's across-edge geometry and, after a misplaced snapshot, too sure of a
+  prediction its velocity had inherited (the adaptive scale then rose to ~100 and the filter
+  followed a bad prediction: seed 2018 run 0 slots 17 and 27, 4.1 and 7.9 m against a 1.3
+  and 1.2 m snapshot). Measured on tuning seed 99 (runs 0 and 1, 100 slots, Table III
+  average error, m): R55 s1 old 1.277 / 1.245, along_range 1.163 (run 1), + edge_dof (the
+  default) 1.145 (run 1), ARAP 1.348 / 1.260; R55 s5 old 5.04 / 4.85, default 4.78 (run 1),
+  ARAP 5.81 / 5.60; R45 s1 (run 0) old 3.55, default 3.33, ARAP 4.50; R45 s5 (run 0) old
+  7.81, default 8.15 (worse), ARAP 10.35, EKF 8.93.
+- Control input (``step(..., controls=)``, ekf module doc). With the benchmark's known
+  accelerations both filters predict manoeuvres (the prediction from the true past states
+  improves from 4.4 to 0.8 m); the WCS solution is then aligned onto A mu, not A mu + B u: a
+  control applied with a slightly wrong world-to-filter rotation displaces the predicted
+  nodes along the inward wall accelerations, i.e. rotates the predicted formation, and
+  aligning onto that would rotate the filter frame by the same error each period (measured:
+  the frame error grew from 17 to 70 deg in 15 periods; 12 deg steady with A mu). The
+  frame is learnt from second differences of these aligned WCS solutions, not from the
+  filter's velocities (which echo the control the filter applied itself). Measured on seed
+  99 run 0 (m; WCKF / EKF, both with controls; ARAP): R55 s1 1.16 / 1.32 / 1.35, R55 s5 4.59 /
+  4.50 / 5.81 (EKF better: with a good prediction on a dense graph the EKF's exact range
+  model wins), and, before along_range and edge_dof, R45 s1 3.15 / 16.7 / 4.50, R45 s5
+  7.39 / 7.80 / 10.35. Off by default in the benchmark (``--controls``; the earlier
+  benchmarks had no controls either); the swarm's tracker has no controls.
 - Gating (not in the paper, off by default): an aggregated edge observation whose
   innovation exceeds the chi-square(3) 99 % bound is dropped (``gate``). Measured: on a
   noiseless complete graph with 30 UAVs the gated filter lost UAVs after sharp turns (mean
@@ -64,7 +93,7 @@ from uavrel.formation.arap import refine
 from uavrel.formation.ekf import CVState, KfConfig, graph_from_ranges, init_new_nodes
 from uavrel.formation.rangegraph import RangeGraph
 from uavrel.formation.wcs import WcsConfig, wcs, wcs_components
-from uavrel.formation.stitch import stitch
+from uavrel.formation.stitch import StitchConfig, stitch
 
 CHI2_3_99 = 11.345
 
@@ -72,7 +101,7 @@ CHI2_3_99 = 11.345
 @dataclass(frozen=True)
 class WckfConfig:
     kf: KfConfig = field(default_factory=KfConfig)
-    wcs: WcsConfig = field(default_factory=WcsConfig)
+    wcs: WcsConfig = field(default_factory=lambda: WcsConfig(stitch=StitchConfig(init="mdsmap", max_iter=40)))
     wcs_restart: bool = True
     gate: bool = False            # measured harmful: it drops the edges of a node whose prediction
                                   # went wrong, so that node is never corrected (see module doc)

@@ -44,6 +44,20 @@ stars dropped before merging (the default) 1.09/2.21/4.56/1.80/2.80/5.51; "uncov
 1.30/2.27/4.58/2.05/2.97/5.65 (worse). So the default keeps the accuracy and cuts the
 component count (n = 400: 899 -> about 410, ARAP has 395), which is what brings WCS's cost
 close to ARAP's (it still has twice the stitched terms: an LMCC offers all its pairs).
+
+Iterations (h of Theorem 5; ours: 10, ARAP keeps its reference 40). The paper says WCS
+"converges quickly than ARAP, i.e., using less number of iterations". Here neither
+alternation meets its step tolerance within 40 iterations on sparse graphs, and for WCS
+the later iterations fold the barely-constrained parts of its well-spread MDS-MAP start
+while the certified rigid parts no longer change. Measured on the tuning seed 99 (15
+topologies per setting, R in {40, 50} x sigma in {1, 2, 5}; mean error over all component
+nodes, m) for h = 5 / 10 / 20 / 40: R40 39.3/39.1/39.2/39.2, 39.4/39.3/39.6/40.1,
+40.6/40.1/39.7/39.8; R50 33.4/33.8/34.3/34.9, 33.2/32.9/33.6/34.5, 36.6/37.4/38.5/40.5; over
+the certified rigid sets within +-0.08 m of each other in every setting. ARAP from its
+AAAP start does not gain from stopping early (same sweep: R40 45.9/46.1/45.8/45.1,
+51.6/50.7/50.0/49.1, 50.3/51.1/51.9/52.9; R50 48.7/49.5/50.3/50.2, 47.9/47.1/46.5/46.9,
+51.1/50.6/50.5/49.7), so it keeps the reference code's 40. The WCKF warm-starts WCS from its
+prediction and keeps 40 (``WckfConfig.wcs``; its figures were measured so).
 """
 
 from __future__ import annotations
@@ -85,7 +99,7 @@ class WcsConfig:
     smacof_iters: int = 50
     smacof_tol: float = 1e-7
     use_patches: bool = True
-    stitch: StitchConfig = field(default_factory=lambda: StitchConfig(init="mdsmap"))
+    stitch: StitchConfig = field(default_factory=lambda: StitchConfig(init="mdsmap", max_iter=10))
     refine_iters: int = 100       # final SMACOF on all measured ranges (0 = off), as ARAP and SDP
     refine_tol: float = 1e-7
     lmcc_from_patch: bool = False  # LMCC start = rows of a patch that contains it (see below)
