@@ -112,6 +112,14 @@ class VerifyDebug:
 # ----------------------------------------------------------------------------- matching
 
 
+def _homog(x: np.ndarray) -> np.ndarray:
+    """(n, 2) points -> (n, 3) homogeneous, float64 (a tenth of np.column_stack's overhead)."""
+    out = np.empty((len(x), 3))
+    out[:, :2] = x
+    out[:, 2] = 1.0
+    return out
+
+
 def _signs(desc: np.ndarray) -> np.ndarray:
     """Binary descriptors (n, B) uint8 -> (n, 8B) float32 of ±1 per bit."""
     bits = np.unpackbits(np.ascontiguousarray(desc, dtype=np.uint8), axis=1).astype(np.float32)
@@ -169,7 +177,7 @@ def match_ratios(feat_i: Features, feat_j: Features, ratio: float = 0.9, cross_c
 def _score_h(H: np.ndarray, p_i: np.ndarray, p_j: np.ndarray, sigma: float) -> tuple[float, np.ndarray]:
     """ORB-SLAM homography score: symmetric transfer error, truncated chi-square (2 dof)."""
     def transfer(Hm, a, b):
-        ah = np.column_stack([a, np.ones(len(a))]) @ Hm.T
+        ah = _homog(a) @ Hm.T
         with np.errstate(divide="ignore", invalid="ignore"):
             pr = ah[:, :2] / ah[:, 2:3]
         return np.nan_to_num(np.sum((pr - b) ** 2, axis=1) / sigma**2, nan=1e9, posinf=1e9)
@@ -186,8 +194,8 @@ def _score_h(H: np.ndarray, p_i: np.ndarray, p_j: np.ndarray, sigma: float) -> t
 
 def _score_f(F: np.ndarray, p_i: np.ndarray, p_j: np.ndarray, sigma: float) -> tuple[float, np.ndarray]:
     """ORB-SLAM fundamental score: point-to-epipolar-line distances both ways, truncated (1 dof), capped by the 2-dof score."""
-    hi = np.column_stack([p_i, np.ones(len(p_i))])
-    hj = np.column_stack([p_j, np.ones(len(p_j))])
+    hi = _homog(p_i)
+    hj = _homog(p_j)
     l_j = hi @ F.T  # lines in image j
     l_i = hj @ F  # lines in image i
     num = np.sum(hj * l_j, axis=1) ** 2
@@ -212,8 +220,8 @@ def _triangulate_check(R: np.ndarray, t: np.ndarray, x_i: np.ndarray, x_j: np.nd
     # (image) errors have the least sum of squares: a fraction r_i^2 / (r_i^2 + r_j^2) of
     # the gap away from ray i, r = range along each ray.
     t = np.asarray(t, float).reshape(3)
-    hi = np.column_stack([x_i, np.ones(len(x_i))])
-    b = np.column_stack([x_j, np.ones(len(x_j))])
+    hi = _homog(x_i)
+    b = _homog(x_j)
     a = hi @ R.T
     aa, bb, ab = np.sum(a * a, axis=1), np.sum(b * b, axis=1), np.sum(a * b, axis=1)
     at, bt = a @ t, b @ t
@@ -255,8 +263,8 @@ def _sampson(params: np.ndarray, R0: np.ndarray, x_i: np.ndarray, x_j: np.ndarra
     th, ph = params[3], params[4]
     t = np.array([np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)])
     E = hat(t) @ R
-    hi = np.column_stack([x_i, np.ones(len(x_i))])
-    hj = np.column_stack([x_j, np.ones(len(x_j))])
+    hi = _homog(x_i)
+    hj = _homog(x_j)
     Ex = hi @ E.T
     Etx = hj @ E
     num = np.sum(hj * Ex, axis=1)
@@ -325,8 +333,8 @@ def _refine(R: np.ndarray, t: np.ndarray, x_i: np.ndarray, x_j: np.ndarray, f_px
     R <- R Exp(w) (right perturbation), t̂ <- normalise(t̂ + a b1 + b b2) with (b1, b2)
     spanning the tangent plane of t̂; the Jacobian is analytic (dE/dθ for the five θ)."""
     t = t / np.linalg.norm(t)
-    hi = np.column_stack([x_i, np.ones(len(x_i))])
-    hj = np.column_stack([x_j, np.ones(len(x_j))])
+    hi = _homog(x_i)
+    hj = _homog(x_j)
     for _ in range(iterations):
         r, J, b1, b2 = _sampson_jacobian(R, t, hi, hj, f_px)
         w = np.where(np.abs(r) <= 1.0, 1.0, 1.0 / np.maximum(np.abs(r), 1e-12))
@@ -358,8 +366,8 @@ def pose_sigmas(R: np.ndarray, t: np.ndarray, x_i: np.ndarray, x_j: np.ndarray, 
     the median absolute residual so a few marginal inliers do not inflate it); the scalar
     sigmas are the RMS over the axes, sqrt(trace/3) and sqrt(trace/2). Few inliers, a short
     baseline (poorly conditioned direction) or a narrow spread of points all show here."""
-    hi = np.column_stack([x_i, np.ones(len(x_i))])
-    hj = np.column_stack([x_j, np.ones(len(x_j))])
+    hi = _homog(x_i)
+    hj = _homog(x_j)
     r, J, _, _ = _sampson_jacobian(R, t / np.linalg.norm(t), hi, hj, f_px)
     n = len(r)
     s2 = max((1.4826 * float(np.median(np.abs(r)))) ** 2, float(np.mean(r**2))) * n / max(n - 5, 1)
@@ -373,8 +381,8 @@ def pose_sigmas(R: np.ndarray, t: np.ndarray, x_i: np.ndarray, x_j: np.ndarray, 
 def _residuals_px(R: np.ndarray, t: np.ndarray, x_i: np.ndarray, x_j: np.ndarray, f_px: float) -> np.ndarray:
     """Sampson errors (px) of all correspondences under x_j = R x_i + t."""
     E = _skew(t / np.linalg.norm(t)) @ R
-    hi = np.column_stack([x_i, np.ones(len(x_i))])
-    hj = np.column_stack([x_j, np.ones(len(x_j))])
+    hi = _homog(x_i)
+    hj = _homog(x_j)
     Ex, Etx = hi @ E.T, hj @ E
     num = np.einsum("ij,ij->i", hj, Ex)
     return f_px * num / (np.sqrt(Ex[:, 0] ** 2 + Ex[:, 1] ** 2 + Etx[:, 0] ** 2 + Etx[:, 1] ** 2) + 1e-15)
@@ -448,8 +456,8 @@ def _estimate(feat_i: Features, feat_j: Features, K: np.ndarray, min_inliers: in
     p_i = feat_i.keypoints_px[pairs[:, 0]].astype(np.float64)
     p_j = feat_j.keypoints_px[pairs[:, 1]].astype(np.float64)
     Kinv = np.linalg.inv(K)
-    x_i = (np.column_stack([p_i, np.ones(n)]) @ Kinv.T)[:, :2]
-    x_j = (np.column_stack([p_j, np.ones(n)]) @ Kinv.T)[:, :2]
+    x_i = (_homog(p_i) @ Kinv.T)[:, :2]
+    x_j = (_homog(p_j) @ Kinv.T)[:, :2]
     f_px = float(np.sqrt(K[0, 0] * K[1, 1]))
     # Hypotheses first from the distinctive matches only (the RANSAC pool): their inlier
     # fraction is far higher, so RANSAC needs a fraction of the iterations; every model is
