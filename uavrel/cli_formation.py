@@ -166,8 +166,8 @@ def runtime_cmd(
     with prog:
         _guard(lambda: run_runtime(s, out, progress=lambda k: prog.advance(task, k)))
     md, _ = runtime_summary(out, ns, s.methods)
-    typer.echo(f"\nRuntime (s per solve, single thread; fastest of {s.repeats} interleaved runs per topology, "
-               "mean over topologies)\n")
+    typer.echo(f"\nRuntime (s per solve, single thread; time_s: fastest of {s.repeats} interleaved runs per "
+               "topology, mean over topologies; median_s: median of all those runs)\n")
     typer.echo(md)
 
 

@@ -37,6 +37,7 @@ def test_tracking_and_runtime_bench(tmp_path):
     res = runner.invoke(app, ["bench", "runtime", "--runs", "1", "--sizes", "20", "--out", str(tmp_path)])
     assert res.exit_code == 0, res.output
     assert "wcs_time_s" in (tmp_path / "runtime.md").read_text()
+    assert "wcs_not_slower_median" in (tmp_path / "runtime.md").read_text()
 
 
 def test_trials_are_deterministic():

@@ -161,15 +161,23 @@ def runtime_summary(out: Path, sizes, methods) -> tuple[str, list[dict]]:
         if not recs:
             continue
         t = {m: float(np.mean([r["time_s"][m] for r in recs])) for m in methods}
+        # median over every timed run (topologies x interleaved repeats): robust to the
+        # load spikes of a shared machine, and computed from the same side-by-side runs
+        med = {m: float(np.median([x for r in recs for x in r.get("times_s", {}).get(m, [r["time_s"][m]])]))
+               for m in methods}
         it = {m: float(np.mean([r["iterations"][m] for r in recs])) for m in methods}
         er = {m: float(np.mean([r["mean_error_m"][m] for r in recs])) for m in methods}
+        both = {"wcs", "arap"} <= set(methods)
         rows.append([n, len(recs), float(np.mean([r["n_lcc"] for r in recs]))]
-                    + [t[m] for m in methods] + [it[m] for m in methods] + [er[m] for m in methods]
-                    + (["yes" if t["wcs"] <= t["arap"] else "NO"] if {"wcs", "arap"} <= set(methods) else []))
-        checks.append({"n": n, **{f"{m}_s": t[m] for m in methods}})
+                    + [t[m] for m in methods] + [med[m] for m in methods]
+                    + [it[m] for m in methods] + [er[m] for m in methods]
+                    + (["yes" if t["wcs"] <= t["arap"] else "NO",
+                        "yes" if med["wcs"] <= med["arap"] else "NO"] if both else []))
+        checks.append({"n": n, **{f"{m}_s": t[m] for m in methods}, **{f"{m}_median_s": med[m] for m in methods}})
     header = ["n", "topologies", "lcc_nodes"] + [f"{m}_time_s" for m in methods] + \
+             [f"{m}_median_s" for m in methods] + \
              [f"{m}_iterations" for m in methods] + [f"{m}_mean_err_m" for m in methods] + \
-             (["wcs_not_slower"] if {"wcs", "arap"} <= set(methods) else [])
+             (["wcs_not_slower", "wcs_not_slower_median"] if {"wcs", "arap"} <= set(methods) else [])
     md = _write(out, "runtime", header, rows)
     plt = _plt()
     fig, ax = plt.subplots(figsize=(5, 3.6))
