@@ -97,10 +97,10 @@ def bench_rendered(args: argparse.Namespace) -> None:
     for k, (Ti, Tj) in enumerate(_pairs(args.pairs, rng)):
         feats, depths = [], []
         for uid, T in ((2 * k + 1, Ti), (2 * k + 2, Tj)):
-            # First view of a pose paints the scene tiles it needs (a UAV does so as it flies into an
-            # area); the render itself is timed with its tiles in the cache, as in steady flight.
+            # The first view of an area paints the scene tiles it needs (a UAV does so as it flies
+            # into it; timed apart); the render is timed with its tiles in the cache, as in steady flight.
             t = time.perf_counter()
-            fe.render(uid, T, 0)
+            fe.renderer.paint_tiles(T)
             t_first.append(time.perf_counter() - t)
             t, c = time.perf_counter(), time.process_time()
             img = fe.render(uid, T, 0)
@@ -142,7 +142,7 @@ def bench_rendered(args: argparse.Namespace) -> None:
     _times(t_render, c_render, t_orb, c_orb, t_ver, c_ver, variants[0][0], load0)
     sc = fe.scene
     print(f"scene tiles painted over the run: {len(sc.ground.tiles)} ground + {len(sc.detail.tiles)} detail "
-          f"({(sc.ground.nbytes + sc.detail.nbytes) / 1e6:.1f} MB); first render of a pose, painting its new tiles: "
+          f"({(sc.ground.nbytes + sc.detail.nbytes) / 1e6:.1f} MB); painting a pose's new tiles before its render: "
           f"{_ms(t_first)}")
     per_k = np.array(sizes) / np.maximum(np.array(nfeat), 1) * 1000
     print(f"payload: {np.mean(sizes):.0f} B per image ({np.mean(nfeat):.0f} features) = {np.median(per_k):.0f} B per 1000 features; "

@@ -46,3 +46,13 @@ def test_tiles_are_pure_functions_of_seed_level_and_index(small_config) -> None:
         assert np.array_equal(a.ground.tile(*key), b.ground.tile(*key))
     c = build_scene(small_config, 6)
     assert not np.array_equal(a.ground.tile(0, 1, 1), c.ground.tile(0, 1, 1))
+
+
+def test_paint_tiles_paints_exactly_what_the_render_needs(small_config, camera) -> None:
+    scene = build_scene(small_config, 5)
+    fe = RenderedFrontEnd(camera, small_config, 5, scene=scene)
+    assert fe.renderer.paint_tiles(POSE) > 0
+    held = set(scene.ground.tiles) | {("d",) + k for k in scene.detail.tiles}
+    fe.render(3, POSE, 7)
+    assert set(scene.ground.tiles) | {("d",) + k for k in scene.detail.tiles} == held
+    assert fe.renderer.paint_tiles(POSE) == 0

@@ -1,17 +1,25 @@
 """CPU renderer of the procedural scene: one grey image and depth buffer per camera pose.
 
 Ground: rays are intersected with the terrain on a coarse pixel grid (fixed-point
-iteration on the height field), the *inverse* ray parameter 1/s is upsampled (it is
-exactly affine in the pixel for flat ground, so bilinear upsampling is exact there),
-and the ground texture is sampled with ``cv2.remap`` from a mip pyramid with
-trilinear blending between levels chosen by the pixel footprint; a fine detail layer
-is added where the footprint is small. Buildings: box faces are clipped at the near
-plane, projected, and drawn z-buffered against the ground depth with a homography
-warp of their texture (``cv2.warpPerspective``) — so occlusion between hills, boxes
-and boxes is per pixel. The z-buffer holds *inverse* depth 1/z (0 = sky): over a
-plane it is affine in the pixel, so a face's depth test costs one weighted sum.
-Mip levels are sampled only on the rows where they carry weight. Haze fades everything to the sky colour at ``far_m``, so the
-far cut-off (which differs per camera) never shows as an edge.
+iteration on the height field); the *inverse* ray parameter 1/s, the ground texel
+coordinates, the mip level, the detail weight and the haze are computed there and
+upsampled bilinearly (1/s is exactly affine in the pixel for flat ground; the texel
+coordinates' perspective curvature over a 4-px cell is a few hundredths of a texel).
+The ground texture is sampled with ``cv2.remap`` with trilinear blending between mip
+levels chosen by the pixel footprint, each level from a mosaic of just the scene tiles
+(:class:`uavrel.vision.scene.TileSet`) its pixels reach — tiles are painted on first
+use, and a tile the view does not need is a constant grey in the mosaic, so the image
+never depends on which tiles the process holds. A fine detail layer is added where the
+footprint is small. Buildings: box faces are clipped at the near plane, projected and
+z-buffered against the ground depth, textured from a facade atlas by the face's
+homography: large faces one by one (``cv2.warpPerspective``), faces under 4096 px
+together in one vectorised nearest-face pass (the same result), and faces under 1024 px
+(far buildings) through an id buffer in painter's order among themselves (farthest box
+first; only pixels two such faces share can differ from a full z-buffer), each pixel
+still depth-tested against the ground and the larger faces. The z-buffer holds
+*inverse* depth 1/z (0 = sky): over a plane it is affine in the pixel, so a face's depth
+is one weighted sum. Haze fades everything to the sky colour at ``far_m``, so the far
+cut-off (which differs per camera) never shows as an edge.
 
 Depth values are camera-frame z (m); ``inf`` marks sky. Image convention: pixel (u, v)
 has its centre at integer coordinates, matching :meth:`uavrel.camera.Camera.project`.
@@ -170,6 +178,22 @@ class Renderer:
         ti, tj = np.nonzero(grid)
         return x0, y0, x1, y1, frozenset(zip((ti + ty0).tolist(), (tj + tx0).tolist()))
 
+    @staticmethod
+    def _paint(tiles, rects: list) -> None:
+        for k, rect in enumerate(rects):
+            if rect is not None:
+                T = tiles.tiles_per_side(k)
+                for i, j in rect[4]:
+                    tiles.tile(k, i % T, j % T)
+
+    def paint_tiles(self, T_wb: Pose) -> int:
+        """Paint (and keep) the scene tiles a view from T_wb samples, without rendering it: what a UAV
+        pays on first seeing an area. Returns the number of tiles painted now."""
+        T_wc = T_wb.compose(self.camera.T_bc)
+        before = len(self.scene.ground.tiles) + len(self.scene.detail.tiles)
+        self._ground(np.asarray(T_wc.R, float), np.asarray(T_wc.t, float).copy(), paint_only=True)
+        return len(self.scene.ground.tiles) + len(self.scene.detail.tiles) - before
+
     def _pyramid(self, tiles, mx0: np.ndarray, my0: np.ndarray, lvl: np.ndarray,
                  bands: list[tuple[int, int] | None], rects: list) -> np.ndarray:
         """Trilinear sample of a tiled pyramid at level-0 texel coordinates; ``lvl`` already clipped to the
@@ -188,7 +212,7 @@ class Renderer:
             cv2.add(out[r0:r1, c0:c1], cv2.multiply(t, w, dtype=cv2.CV_32F), dst=out[r0:r1, c0:c1])
         return out
 
-    def _ground(self, R: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _ground(self, R: np.ndarray, c: np.ndarray, paint_only: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """Ground image and *inverse* depth (1/z, 0 = sky): z-tests of the boxes compare 1/z, which
         is affine in the pixel over a plane, so a face's test costs one weighted sum."""
         W, H = self.camera.width, self.camera.height
@@ -222,7 +246,10 @@ class Renderer:
         # Full rows influenced by coarse row i: [(i - 1.5)·st, (i + 0.5)·st) -> per-level row bands.
         bands = [self._band(lvl_cc, k, r0) for k in range(nl)]
         rects = [self._rect(uc, vc, lvl_cc, None, k, self.scene.ground) for k in range(nl)]
-        img[r0:] = self._pyramid(self.scene.ground, mx0, my0, lvl, bands, rects)
+        if paint_only:
+            self._paint(self.scene.ground, rects)
+        else:
+            img[r0:] = self._pyramid(self.scene.ground, mx0, my0, lvl, bands, rects)
         rows_d = np.nonzero((wd_c > 0).any(axis=1))[0]
         if rows_d.size:
             rdc = max(r0c, int(rows_d[0]) - 1)
@@ -244,6 +271,9 @@ class Renderer:
             vdc = np.where(hit_c, (sa * dx_c + ca * dy_c) / td + float(off[1]), float(off[1])).astype(np.float32)
             ux, uy = self._up(udc, rdc), self._up(vdc, rdc)
             rects_d = [self._rect(udc, vdc, lvl_dc, wd_c, k, self.scene.detail) for k in range(nd)]
+            if paint_only:
+                self._paint(self.scene.detail, rects_d)
+                return img, idepth
             det = self._pyramid(self.scene.detail, ux, uy, lvl_d, [self._band(lvl_dc, k, rd0, wd_c) for k in range(nd)],
                                 rects_d)
             cv2.add(img[rd0:], cv2.multiply(cv2.subtract(det, 128.0), wd), dst=img[rd0:])
