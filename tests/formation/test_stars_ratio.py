@@ -97,9 +97,9 @@ def test_merging_requires_a_higher_ratio():
 
 def test_block_fast_path_matches_networkx():
     rng = np.random.default_rng(11)
-    for trial in range(60):
+    for trial in range(150):
         n = int(rng.integers(5, 14))
-        p = rng.uniform(0.3, 1.0)
+        p = rng.uniform(0.05, 1.0)      # sparse ones exercise the 2-core peel
         edges = [(0, 1)] + [(c, v) for c in (0, 1) for v in range(2, n)]
         edges += [(u, v) for u, v in itertools.combinations(range(2, n), 2) if rng.uniform() < p]
         g = nx.Graph(edges)
