@@ -13,9 +13,12 @@ Control input (eq. 12's B u, Definition 1). When the caller passes each UAV's wo
 acceleration for the period (``step(..., controls=)``), the prediction applies it with the
 same gain g as the process noise (p += g_p u, v += dt u). The filter's frame is anchor-free
 (whatever the first realisation gave), so the world-to-filter rotation is estimated
-(:class:`ControlFrame`, ours): the O(3) Procrustes fit of the filter's own velocity changes
-(posterior minus previous posterior) onto u dt over a sliding window, per period centred
-(the common velocity is unobservable). Until that fit exists the control is not applied
+(:class:`ControlFrame`, ours): the O(3) Procrustes fit of velocity changes in the filter
+frame onto u dt over a sliding window (``frame_window`` periods), per period centred (the
+common velocity is unobservable). The EKF uses its own velocity changes (posterior minus
+previous posterior; measured on seed 99 run 0, R = 55, sigma = 1: frame error 7-20 deg, from
+its posterior positions' second differences 30-150 deg); the WCKF uses second differences
+of its aligned WCS solutions (wckf module doc). Until that fit exists the control is not applied
 and the process noise is ``sigma_a_mps2``; once it is applied, ``sigma_a_control_mps2``
 (what the control does not explain). Without controls (the swarm's tracker: UAVs do not
 broadcast accelerations) u enters as process noise, as before.
@@ -206,9 +209,10 @@ class CVState:
         self.P = A @ self.P @ A.T + Q
 
     def record_positions(self, idx: np.ndarray, pos: np.ndarray) -> None:
-        """This period's measured positions of state nodes ``idx`` (filter frame): the WCKF's
-        aligned WCS solution, the EKF's posterior. Their second differences feed the control
-        frame (``frame_source="positions"``)."""
+        """This period's measured positions of state nodes ``idx`` (filter frame; the WCKF's
+        aligned WCS solution). With ``frame_source="positions"`` their second differences,
+        (S_t - 2 S_{t-1} + S_{t-2}) / dt (periods of equal length assumed), feed the control
+        frame."""
         self._snap_now.update({int(k): np.asarray(x, dtype=float) for k, x in zip(idx, pos)})
 
     def end_period(self) -> None:
