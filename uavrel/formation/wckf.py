@@ -180,6 +180,8 @@ class WCKFTracker:
     (anchor-free; align to any reference with ``align.procrustes_o3``)."""
 
     def __init__(self, cfg: WckfConfig = WckfConfig()):
+        if cfg.along_range and (cfg.gate or cfg.fading):
+            raise ValueError("gate and fading work on the isotropic eq. 16 noise: set along_range=False")
         self.cfg = cfg
         self.state = CVState(replace(cfg.kf, frame_source="positions"))
         self.last_wcs_iterations = 0
