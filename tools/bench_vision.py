@@ -94,14 +94,22 @@ def bench_rendered(args: argparse.Namespace) -> None:
     rows: dict[str, list] = {name: [] for name, _ in variants}
     c_render, c_orb, c_ver = [], [], []
     sizes, raws, nfeat = [], [], []
-    for k, (Ti, Tj) in enumerate(_pairs(args.pairs, rng)):
+    pairs = _pairs(args.pairs, rng)
+
+    def paint(k: int) -> None:
+        # The first view of an area paints the scene tiles it needs (a UAV does so as it flies into
+        # it; timed apart). One pair ahead, so a timed render does not find them just painted in cache.
+        if k < len(pairs):
+            for T in pairs[k]:
+                t = time.perf_counter()
+                fe.renderer.paint_tiles(T)
+                t_first.append(time.perf_counter() - t)
+
+    paint(0)
+    for k, (Ti, Tj) in enumerate(pairs):
+        paint(k + 1)
         feats, depths = [], []
         for uid, T in ((2 * k + 1, Ti), (2 * k + 2, Tj)):
-            # The first view of an area paints the scene tiles it needs (a UAV does so as it flies
-            # into it; timed apart); the render is timed with its tiles in the cache, as in steady flight.
-            t = time.perf_counter()
-            fe.renderer.paint_tiles(T)
-            t_first.append(time.perf_counter() - t)
             t, c = time.perf_counter(), time.process_time()
             img = fe.render(uid, T, 0)
             t_render.append(time.perf_counter() - t); c_render.append(time.process_time() - c)
@@ -142,7 +150,7 @@ def bench_rendered(args: argparse.Namespace) -> None:
     _times(t_render, c_render, t_orb, c_orb, t_ver, c_ver, variants[0][0], load0)
     sc = fe.scene
     print(f"scene tiles painted over the run: {len(sc.ground.tiles)} ground + {len(sc.detail.tiles)} detail "
-          f"({(sc.ground.nbytes + sc.detail.nbytes) / 1e6:.1f} MB); painting a pose's new tiles before its render: "
+          f"({(sc.ground.nbytes + sc.detail.nbytes) / 1e6:.1f} MB); painting a pose's new tiles (one pair ahead of its render): "
           f"{_ms(t_first)}")
     per_k = np.array(sizes) / np.maximum(np.array(nfeat), 1) * 1000
     print(f"payload: {np.mean(sizes):.0f} B per image ({np.mean(nfeat):.0f} features) = {np.median(per_k):.0f} B per 1000 features; "

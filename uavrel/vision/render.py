@@ -110,16 +110,24 @@ class Renderer:
         wd = np.clip((f1 - fp) / max(f1 - f0, 1e-6), 0.0, 1.0).astype(np.float32)
         return w, lvl, wd
 
-    def _band(self, lvl_c: np.ndarray, k: int, r0: int, weight_c: np.ndarray | None = None) -> tuple[int, int, int, int] | None:
-        """Pixel rectangle (rows relative to ``r0``: a, b; columns c0, c1) where pyramid level k can have
-        weight: the pixels of every coarse cell whose corner levels reach into (k-1, k+1) (and, for the
-        detail layer, with a corner of non-zero detail weight)."""
-        st = self.step
-        cell = ((lvl_c[:-1, :-1] > k - 1) | (lvl_c[1:, :-1] > k - 1) | (lvl_c[:-1, 1:] > k - 1) | (lvl_c[1:, 1:] > k - 1)) & \
-               ((lvl_c[:-1, :-1] < k + 1) | (lvl_c[1:, :-1] < k + 1) | (lvl_c[:-1, 1:] < k + 1) | (lvl_c[1:, 1:] < k + 1))
+    @staticmethod
+    def _any4(m: np.ndarray) -> np.ndarray:
+        """Per coarse cell (between samples i, i+1 and j, j+1): any of its 4 corner samples."""
+        return m[:-1, :-1] | m[1:, :-1] | m[:-1, 1:] | m[1:, 1:]
+
+    def _cells(self, lvl_c: np.ndarray, weight_c: np.ndarray | None = None):
+        """A function k -> coarse cells where pyramid level k can carry weight: corner levels reaching
+        into (k-1, k+1), some corner hitting the ground (and, for the detail, some with detail weight)."""
+        cmin = np.minimum(np.minimum(lvl_c[:-1, :-1], lvl_c[1:, :-1]), np.minimum(lvl_c[:-1, 1:], lvl_c[1:, 1:]))
+        cmax = np.maximum(np.maximum(lvl_c[:-1, :-1], lvl_c[1:, :-1]), np.maximum(lvl_c[:-1, 1:], lvl_c[1:, 1:]))
+        base = self._any4(self._hit_c)
         if weight_c is not None:
-            wp = weight_c > 0
-            cell &= wp[:-1, :-1] | wp[1:, :-1] | wp[:-1, 1:] | wp[1:, 1:]
+            base &= self._any4(weight_c > 0)
+        return lambda k: base & (cmax > k - 1) & (cmin < k + 1)
+
+    def _band(self, cell: np.ndarray, r0: int) -> tuple[int, int, int, int] | None:
+        """Pixel rectangle (rows relative to ``r0``: a, b; columns c0, c1) covering the given coarse cells."""
+        st = self.step
         rows = np.nonzero(cell.any(axis=1))[0]
         if rows.size == 0:
             return None
@@ -132,20 +140,12 @@ class Renderer:
         a = max(a, 0)
         return (a, b, c0, c1) if b > a and c1 > c0 else None
 
-    def _rect(self, uc: np.ndarray, vc: np.ndarray, lvl_c: np.ndarray, weight_c: np.ndarray | None, k: int,
-              tiles) -> tuple | None:
-        """Level-k texel rectangle (x0, y0, x1, y1, inclusive) that every pixel with weight at level k samples,
-        and the set of (unwrapped) tile indices within it that such pixels reach.
+    def _rect(self, uc: np.ndarray, vc: np.ndarray, cell: np.ndarray, k: int, tiles) -> tuple | None:
+        """Level-k texel rectangle (x0, y0, x1, y1, inclusive) that the pixels of ``cell`` sample, and the
+        set of (unwrapped) tile indices within it that they reach.
 
-        From the coarse grid: the corners of every cell with a corner at a level in (k-1, k+1) (and one
-        with detail weight) — a pixel's level, weight and position interpolate its cell's corners —
-        plus two texels for bilinear reach. Pixels outside it carry zero weight at this level."""
-        def any4(m: np.ndarray) -> np.ndarray:  # per coarse cell: any of its 4 corner samples
-            return m[:-1, :-1] | m[1:, :-1] | m[:-1, 1:] | m[1:, 1:]
-
-        cell = any4(self._hit_c & (lvl_c > k - 1) & (lvl_c < k + 1))
-        if weight_c is not None:
-            cell &= any4(weight_c > 0)
+        A pixel's level, weight and position interpolate its cell's corners, so the corners of the
+        cells (those that hit the ground) plus two texels for bilinear reach bound what it samples."""
         if not cell.any():
             return None
         sel = np.zeros_like(self._hit_c)
@@ -244,8 +244,10 @@ class Renderer:
         lvl_cc = np.clip(lvl_c, 0.0, nl - 1.0)
         lvl = self._up(lvl_cc, r0c)
         # Full rows influenced by coarse row i: [(i - 1.5)·st, (i + 0.5)·st) -> per-level row bands.
-        bands = [self._band(lvl_cc, k, r0) for k in range(nl)]
-        rects = [self._rect(uc, vc, lvl_cc, None, k, self.scene.ground) for k in range(nl)]
+        cells = self._cells(lvl_cc)
+        cell_k = [cells(k) for k in range(nl)]
+        bands = [self._band(cell_k[k], r0) for k in range(nl)]
+        rects = [self._rect(uc, vc, cell_k[k], k, self.scene.ground) for k in range(nl)]
         if paint_only:
             self._paint(self.scene.ground, rects)
         else:
@@ -270,11 +272,13 @@ class Renderer:
             udc = np.where(hit_c, (ca * dx_c - sa * dy_c) / td + float(off[0]), float(off[0])).astype(np.float32)
             vdc = np.where(hit_c, (sa * dx_c + ca * dy_c) / td + float(off[1]), float(off[1])).astype(np.float32)
             ux, uy = self._up(udc, rdc), self._up(vdc, rdc)
-            rects_d = [self._rect(udc, vdc, lvl_dc, wd_c, k, self.scene.detail) for k in range(nd)]
+            cells_d = self._cells(lvl_dc, wd_c)
+            cell_d = [cells_d(k) for k in range(nd)]
+            rects_d = [self._rect(udc, vdc, cell_d[k], k, self.scene.detail) for k in range(nd)]
             if paint_only:
                 self._paint(self.scene.detail, rects_d)
                 return img, idepth
-            det = self._pyramid(self.scene.detail, ux, uy, lvl_d, [self._band(lvl_dc, k, rd0, wd_c) for k in range(nd)],
+            det = self._pyramid(self.scene.detail, ux, uy, lvl_d, [self._band(cell_d[k], rd0) for k in range(nd)],
                                 rects_d)
             cv2.add(img[rd0:], cv2.multiply(cv2.subtract(det, 128.0), wd), dst=img[rd0:])
         return img, idepth
@@ -437,6 +441,7 @@ class Renderer:
             y, x, k, iz = y[keep], x[keep], k[keep], iz[keep]
         img[y, x] = self._shade(faces, k, x, y, Hm, lvl, shade, offset)
         idepth[y, x] = iz
+        self._box_px.append((y, x))
 
     def _tiny_faces(self, img: np.ndarray, idepth: np.ndarray, faces: list, Hm: np.ndarray, iz_coef: np.ndarray,
                     lvl: np.ndarray, shade: np.ndarray, offset: np.ndarray) -> None:
@@ -458,6 +463,7 @@ class Renderer:
         y, x, k, iz = y[ok], x[ok], k[ok], iz[ok]
         img[y, x] = self._shade(faces, k, x, y, Hm, lvl, shade, offset)
         idepth[y, x] = iz
+        self._box_px.append((y, x))
 
     def _clipped(self, qc: np.ndarray) -> tuple[np.ndarray | None, tuple[int, int, int, int]]:
         """Projected corners and bounding box of a face crossing the near plane, after clipping it."""
@@ -497,6 +503,8 @@ class Renderer:
                                       flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REFLECT)
             np.copyto(sub, cv2.addWeighted(tex, shade, tex, 0.0, offset, dtype=cv2.CV_32F), where=vis)
         np.copyto(sub_i, iz, where=vis)
+        yy, xx = np.nonzero(vis)
+        self._box_px.append((yy + y0, xx + x0))
 
     def _mask_buf(self, h: int, w: int) -> np.ndarray:
         """A zeroed (h, w) uint8 view of a reused buffer (faces are drawn one at a time)."""
@@ -524,7 +532,7 @@ class Renderer:
         T_wc = T_wb.compose(self.camera.T_bc)
         R, c = np.asarray(T_wc.R, float), np.asarray(T_wc.t, float).copy()
         img, idepth = self._ground(R, c)
-        ground_idepth = idepth.copy()
+        self._box_px: list[tuple[np.ndarray, np.ndarray]] = []  # (rows, cols) the boxes drew
         self._boxes(img, idepth, R, c)
         # Haze and sky vary slowly over the ground: computed on the coarse grid (range from its 1/z)
         # and upsampled like the depth; pixels the boxes changed get their exact haze below.
@@ -532,8 +540,9 @@ class Renderer:
             a_c = self._haze_weight(np.where(self._w_c > 0, self.c_norm / np.maximum(self._w_c, 1e-12), np.inf))
         sky_c = (np.maximum(self._dz_c / self.c_norm, 0.0) * (SKY_ZENITH - SKY_HORIZON) + SKY_HORIZON).astype(np.float32)
         a, sky = self._up(a_c), self._up(sky_c)
-        yb, xb = np.nonzero(idepth != ground_idepth)
-        if len(yb):
+        if self._box_px:
+            yb = np.concatenate([p[0] for p in self._box_px])
+            xb = np.concatenate([p[1] for p in self._box_px])
             a[yb, xb] = self._haze_weight(self.norm_d[yb, xb] / idepth[yb, xb])
         out = cv2.add(img, cv2.multiply(a, cv2.subtract(sky, img)))
         if not with_depth:

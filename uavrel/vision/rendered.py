@@ -74,7 +74,8 @@ class RenderedFrontEnd:
         if cfg.blur_sigma_px > 0:
             img = cv2.GaussianBlur(img, (0, 0), cfg.blur_sigma_px)
         if cfg.noise_sigma > 0:
-            b = rng_for(self.seed, "camera-noise", uav_id, period).integers(0, 256, img.shape, dtype=np.uint8)
+            g = rng_for(self.seed, "camera-noise", uav_id, period)
+            b = np.frombuffer(g.bytes(img.size), np.uint8).reshape(img.shape)  # raw bytes: 4x cheaper than integers()
             noise = cv2.LUT(b, _NORMAL_LUT * np.float32(cfg.noise_sigma / gain))
             img = cv2.add(img, noise)
         return cv2.addWeighted(img, float(gain), img, 0.0, float(offset) + 0.0, dtype=cv2.CV_8U)
