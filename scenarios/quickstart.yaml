@@ -4,7 +4,9 @@
 # overlap (see paper-10.yaml). Images: uavrel sim scenarios/quickstart.yaml --save-images
 name: quickstart
 description: 10 UAVs in a 230 m box, sparse like the paper's Table I, rendered images + ORB.
-seed: 1
+# Seed 2: a formation whose common views connect every UAV (python tools/calibrate_edges.py
+# scenarios/quickstart.yaml --seeds 1 2 3 --observability: 4, 10, 10 of 10 determined).
+seed: 2
 n_uavs: 10
 formation:
   kind: random_box

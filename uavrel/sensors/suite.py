@@ -73,6 +73,7 @@ class SensorSuite:
         self.camera = camera_of(scenario)
         self._front_end: FrontEnd | None = None
         self._cv_cache: dict[tuple[int, int, int], CommonView | None] = {}
+        self._own_cache: dict[tuple[int, int], OwnMeasurements] = {}
 
     @property
     def front_end(self) -> FrontEnd:
@@ -81,6 +82,14 @@ class SensorSuite:
         return self._front_end
 
     def own(self, uav: int, period: int = 0) -> OwnMeasurements:
+        """What ``uav`` measures in ``period`` (cached: a rendered image costs tens of ms, and
+        ``uavrel sim --compare`` runs every configuration on the same measurements)."""
+        key = (uav, period)
+        if key not in self._own_cache:
+            self._own_cache[key] = self._measure(uav, period)
+        return self._own_cache[key]
+
+    def _measure(self, uav: int, period: int) -> OwnMeasurements:
         s = self.scenario
         poses = self.world.poses(period)
         positions = {i: T.t for i, T in poses.items()}
