@@ -79,3 +79,21 @@ def test_rendering_is_deterministic(front_end) -> None:
     fa, fb = front_end.features(4, T, 2), front_end.features(4, T, 2)
     assert np.array_equal(fa.keypoints_px, fb.keypoints_px) and np.array_equal(fa.descriptors, fb.descriptors)
     assert len(fa) > 0.8 * front_end.extractor.n_features
+
+
+def test_batched_small_faces_match_drawing_every_face_alone(small_config, camera, monkeypatch) -> None:
+    """The vectorised z-buffer of small faces (and painter's order of tiny ones) gives the image of
+    z-buffering every face one by one, up to pixels two tiny faces share."""
+    import uavrel.vision.render as render_mod
+
+    scene = scene_for(small_config, 3)
+    T = Pose(R_from_ypr(0.9, 0.0, 0.0), np.array([-60.0, 40.0, 70.0]))
+    img, depth = Renderer(scene, camera, small_config).render(T)
+    monkeypatch.setattr(render_mod, "_SMALL_FACE_PX", 0)
+    monkeypatch.setattr(render_mod, "_TINY_FACE_PX", 0)
+    img1, depth1 = Renderer(scene, camera, small_config).render(T)
+    assert np.array_equal(np.isfinite(depth1), np.isfinite(depth))
+    fin = np.isfinite(depth)
+    # 1/z of a face is one weighted sum either way, in float64 (batched) or float32 (one by one).
+    assert np.mean(np.abs(depth1[fin] - depth[fin]) > 1e-5 * depth[fin]) < 1e-3
+    assert np.mean(np.abs(img1.astype(int) - img.astype(int)) > 2) < 5e-3
