@@ -79,6 +79,15 @@ class Renderer:
         up = cv2.resize(a, (a.shape[1] * st, a.shape[0] * st), interpolation=cv2.INTER_LINEAR)
         return up[st : st + self.camera.height - r0c * st, st : st + self.camera.width]
 
+    def _up_rows(self, a: np.ndarray, R0: int, R1: int) -> np.ndarray:
+        """Full-resolution rows R0..R1 (all columns) of :meth:`_up` of the coarse grid ``a``, resizing only
+        the coarse rows they need; equal to the same rows of the full upsampling (whole coarse rows, an
+        integer scale: the same bilinear coefficients)."""
+        st = self.step
+        rc0, rc1 = max(R0 // st - 1, 0), min(R1 // st + 3, a.shape[0])
+        up = cv2.resize(a[rc0:rc1], (a.shape[1] * st, (rc1 - rc0) * st), interpolation=cv2.INTER_LINEAR)
+        return up[st + R0 - rc0 * st : st + R1 - rc0 * st, st : st + self.camera.width]
+
     # ------------------------------------------------------------------ ground
 
     def _coarse(self, R: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -141,8 +150,9 @@ class Renderer:
         return (a, b, c0, c1) if b > a and c1 > c0 else None
 
     def _rect(self, uc: np.ndarray, vc: np.ndarray, cell: np.ndarray, k: int, tiles) -> tuple | None:
-        """Level-k texel rectangle (x0, y0, x1, y1, inclusive) that the pixels of ``cell`` sample, and the
-        set of (unwrapped) tile indices within it that they reach.
+        """Level-k texel rectangle (x0, y0, x1, y1, inclusive) that the pixels of ``cell`` sample, the set
+        of (unwrapped) tile indices within it that they reach, and whether it is the whole period
+        sampled with a wrapping border (a view spanning more than one period at this level).
 
         A pixel's level, weight and position interpolate its cell's corners, so the corners of the
         cells (those that hit the ground) plus two texels for bilinear reach bound what it samples."""
@@ -161,12 +171,20 @@ class Renderer:
         u, v = uc[sel] * sc + (0.5 * sc - 0.5), vc[sel] * sc + (0.5 * sc - 0.5)
         x0, x1 = int(np.floor(u.min())) - 2, int(np.floor(u.max())) + 3
         y0, y1 = int(np.floor(v.min())) - 2, int(np.floor(v.max())) + 3
-        # Never more than one period plus the bilinear reach (a view wider than the scene repeats it).
-        lim = (period_px >> k) + 4
-        x1, y1 = min(x1, x0 + lim), min(y1, y0 + lim)
+        P = period_px >> k
+        n = tiles.tile_px(k)
+        T = tiles.tiles_per_side(k)
+        if x1 - x0 + 1 > P or y1 - y0 + 1 > P:
+            # The view spans more than a period at this level (a wide view of the small detail period,
+            # or the horizon at coarse levels): sample the whole period with a wrapping border.
+            grid = np.zeros((T, T), bool)
+            for du in (-2.0, 2.0):
+                for dv in (-2.0, 2.0):
+                    grid[(np.floor((v + dv) / n).astype(np.int64) % T), (np.floor((u + du) / n).astype(np.int64) % T)] = True
+            ti, tj = np.nonzero(grid)
+            return 0, 0, P - 1, P - 1, frozenset(zip(ti.tolist(), tj.tolist())), True
         # The tiles this level really samples: those holding a sample's texel ± 2 (a coarse cell spans
         # a few texels of its own level, a tile 128), so a wide view does not paint its whole bounding box.
-        n = tiles.tile_px(k)
         tx0, ty0 = x0 // n, y0 // n
         grid = np.zeros((y1 // n - ty0 + 1, x1 // n - tx0 + 1), bool)
         uu = np.floor(np.clip(np.concatenate([u - 2.0, u + 2.0]), x0, x1) / n).astype(np.int64) - tx0
@@ -176,14 +194,14 @@ class Renderer:
             for b in (0, m):
                 grid[vv[b : b + m], uu[a : a + m]] = True
         ti, tj = np.nonzero(grid)
-        return x0, y0, x1, y1, frozenset(zip((ti + ty0).tolist(), (tj + tx0).tolist()))
+        return x0, y0, x1, y1, frozenset(zip((ti + ty0).tolist(), (tj + tx0).tolist())), False
 
     @staticmethod
     def _paint(tiles, rects: list) -> None:
         for k, rect in enumerate(rects):
             if rect is not None:
                 T = tiles.tiles_per_side(k)
-                for i, j in rect[4]:
+                for i, j in rect[4]:  # (unwrapped, or wrapped in whole-period mode)
                     tiles.tile(k, i % T, j % T)
 
     def paint_tiles(self, T_wb: Pose) -> int:
@@ -194,21 +212,25 @@ class Renderer:
         self._ground(np.asarray(T_wc.R, float), np.asarray(T_wc.t, float).copy(), paint_only=True)
         return len(self.scene.ground.tiles) + len(self.scene.detail.tiles) - before
 
-    def _pyramid(self, tiles, mx0: np.ndarray, my0: np.ndarray, lvl: np.ndarray,
-                 bands: list[tuple[int, int] | None], rects: list) -> np.ndarray:
-        """Trilinear sample of a tiled pyramid at level-0 texel coordinates; ``lvl`` already clipped to the
-        levels. Each level is sampled from a mosaic of just the tiles its rectangle needs."""
+    def _pyramid(self, tiles, mx0: np.ndarray, my0: np.ndarray, lvl_c: np.ndarray, row0: int,
+                 bands: list[tuple[int, int, int, int] | None], rects: list) -> np.ndarray:
+        """Trilinear sample of a tiled pyramid at level-0 texel coordinates (arrays starting at full row
+        ``row0``). Level k's weight max(0, 1 - |lvl - k|) is taken on the coarse grid (``lvl_c`` already
+        clipped to the levels) and upsampled over its band only — still a partition of unity. Each level
+        is sampled from a mosaic of just the tiles its rectangle needs."""
         out = np.zeros(mx0.shape, np.float32)
         for k, (band, rect) in enumerate(zip(bands, rects)):
             if band is None or rect is None:
                 continue
             r0, r1, c0, c1 = band
-            w = cv2.max(cv2.subtract(1.0, cv2.absdiff(lvl[r0:r1, c0:c1], float(k))), 0.0)
-            tex, ox, oy = tiles.mosaic(k, *rect)
+            w_c = np.maximum(1.0 - np.abs(lvl_c - np.float32(k)), 0.0).astype(np.float32)
+            w = self._up_rows(w_c, row0 + r0, row0 + r1)[:, c0:c1]
+            tex, ox, oy = tiles.mosaic(k, *rect[:5])
             sc = 1.0 / 2**k
             mx = cv2.addWeighted(mx0[r0:r1, c0:c1], sc, mx0[r0:r1, c0:c1], 0.0, 0.5 * sc - 0.5 - ox)
             my = cv2.addWeighted(my0[r0:r1, c0:c1], sc, my0[r0:r1, c0:c1], 0.0, 0.5 * sc - 0.5 - oy)
-            t = cv2.remap(tex, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+            border = cv2.BORDER_WRAP if rect[5] else cv2.BORDER_REPLICATE  # whole period: coordinates wrap
+            t = cv2.remap(tex, mx, my, cv2.INTER_LINEAR, borderMode=border)
             cv2.add(out[r0:r1, c0:c1], cv2.multiply(t, w, dtype=cv2.CV_32F), dst=out[r0:r1, c0:c1])
         return out
 
@@ -242,7 +264,6 @@ class Renderer:
         mx0, my0 = self._up(uc, r0c), self._up(vc, r0c)
         nl = self.scene.n_levels
         lvl_cc = np.clip(lvl_c, 0.0, nl - 1.0)
-        lvl = self._up(lvl_cc, r0c)
         # Full rows influenced by coarse row i: [(i - 1.5)·st, (i + 0.5)·st) -> per-level row bands.
         cells = self._cells(lvl_cc)
         cell_k = [cells(k) for k in range(nl)]
@@ -251,7 +272,7 @@ class Renderer:
         if paint_only:
             self._paint(self.scene.ground, rects)
         else:
-            img[r0:] = self._pyramid(self.scene.ground, mx0, my0, lvl, bands, rects)
+            img[r0:] = self._pyramid(self.scene.ground, mx0, my0, lvl_cc, r0, bands, rects)
         rows_d = np.nonzero((wd_c > 0).any(axis=1))[0]
         if rows_d.size:
             rdc = max(r0c, int(rows_d[0]) - 1)
@@ -266,7 +287,6 @@ class Renderer:
             n_det = self._n_det
             off = np.mod((cr + self.scene.detail_period_m / 2) / td, n_det) - 0.5
             nd = self.scene.n_detail_levels
-            lvl_d = np.clip(lvl[a:] + np.float32(np.log2(tau / td)), 0.0, nd - 1.0)
             # Per-level row bands as for the ground texture (the fine level is often not needed at all).
             lvl_dc = np.clip(lvl_cc + np.float32(np.log2(tau / td)), 0.0, nd - 1.0)
             udc = np.where(hit_c, (ca * dx_c - sa * dy_c) / td + float(off[0]), float(off[0])).astype(np.float32)
@@ -278,7 +298,7 @@ class Renderer:
             if paint_only:
                 self._paint(self.scene.detail, rects_d)
                 return img, idepth
-            det = self._pyramid(self.scene.detail, ux, uy, lvl_d, [self._band(cell_d[k], rd0) for k in range(nd)],
+            det = self._pyramid(self.scene.detail, ux, uy, lvl_dc, rd0, [self._band(cell_d[k], rd0) for k in range(nd)],
                                 rects_d)
             cv2.add(img[rd0:], cv2.multiply(cv2.subtract(det, 128.0), wd), dst=img[rd0:])
         return img, idepth
@@ -452,11 +472,11 @@ class Renderer:
         xa, ya = min(f[2][0] for f in faces), min(f[2][1] for f in faces)
         xb, yb = max(f[2][2] for f in faces), max(f[2][3] for f in faces)
         sub = ids[ya:yb, xa:xb]
-        sub[:] = -1
+        sub[:] = 0
         for k, p16, _ in faces:
-            cv2.fillConvexPoly(ids, p16, int(k), cv2.LINE_8, 4)
-        yy, xx = np.nonzero(sub >= 0)
-        k = sub[yy, xx]
+            cv2.fillConvexPoly(ids, p16, int(k) + 1, cv2.LINE_8, 4)  # 0 = no face
+        yy, xx = np.nonzero(sub)
+        k = sub[yy, xx] - 1
         y, x = yy + ya, xx + xa
         iz = (iz_coef[k, 0] * self.X[x] + iz_coef[k, 1] * self.Y[y] + iz_coef[k, 2]).astype(np.float32)
         ok = (iz > idepth[y, x]) & (iz < self._inv_near)
