@@ -15,7 +15,7 @@ seed: 1
 n_uavs: 5
 formation:
   kind: random_box
-  box_m: [110, 110]
+  box_m: [120, 120]
   altitude_m: [110, 130]
   min_separation_m: 20
   heading_spread_deg: 30
