@@ -26,8 +26,9 @@ has tiles of TILE_PX² texels (fewer at the coarsest levels, where one tile is t
 period), so a tile of level L is TILE_PX·τ_L metres wide and a view needs a few tens of
 tiles per level whatever its range.
 
-Memory: a tile is 16 KB; one view touches ~100-200 of them (ground and detail); the
-whole period at every level would be ~30 MB (22 MB ground, 12 MB detail).
+Memory: a tile is 16 KB; one view paints ~100-300 of them (2-5 MB, ~1 s on first sight of an
+area) — only the tiles its pixels reach, not their bounding box; the whole period at every level
+would be 22 MB of ground and 1.3 MB of detail (the defaults), bounded however long a run flies.
 """
 
 from __future__ import annotations
