@@ -247,14 +247,16 @@ def test_variant_names_and_overrides():
 
 
 def test_cells_variant_survives_packet_loss():
-    """Lost cup/cdown packets: the root compares like with like (counts) and the run still ends."""
-    ex = _executor("cells+polish", ("network.loss=0.1", "n_uavs=10"))
+    """Lost cup/cdown packets: the root compares like with like (counts), steps only from complete
+    sums, and its global stopping rule still fires before the round limit."""
+    ex = _executor("cells+polish", ("network.loss=0.1", "n_uavs=10", "estimation.max_rounds=40"))
     ex.run_iterations()
     rec = ex.record
     drops = [e for e in rec.events if e["ev"] == "drop" and e.get("type") in ("cup", "cdown")]
     assert drops, "the test needs lost sync packets"
     assert rec.sync and all(np.isfinite(d["cost"]) for d in rec.sync)
     assert all(n.stopped for n in ex.nodes.values() if n.pose is not None)
+    assert rec.sync[-1]["stop"] and max(n.iteration for n in ex.nodes.values()) < 40
     from uavrel.metrics import accuracy
     truth = ex.suite.world.poses_uav1(0)
     ids = [i for i in rec.states if not ex.nodes[i].guess]

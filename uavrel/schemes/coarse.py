@@ -315,7 +315,8 @@ class CoarseController:
     or moves more than ``max_step_m``; no step is sent once the stop rule has fired.
 
     Stop rule: the global cost's relative decrease per cycle stays below ``stop_tol`` for
-    ``patience`` consecutive cycles (after at least ``min_cycles``).
+    ``patience`` consecutive cycles (after at least ``min_cycles``), each cycle compared with the
+    last one that summed the same number of UAVs (see ``decide``).
     """
 
     coarse: bool = True
@@ -327,6 +328,7 @@ class CoarseController:
     max_step_m: float = 20.0
     cand: Step | None = None        # the inverse of the step in force, pending its test
     costs: list[float] = field(default_factory=list)
+    counts: list[int] = field(default_factory=list)   # UAVs summed into each cycle's cost
     accepted: int = 0               # steps kept
     rejected: int = 0               # steps undone
     _flat: int = 0
@@ -344,14 +346,21 @@ class CoarseController:
                 self.accepted += 1
                 self.lam = max(self.lam / 3.0, 1e-9)
         cost = float(base.cost)
-        prev = self.costs[-1] if self.costs else None
+        n = s.n_cand if accept else s.n
+        # Like with like: a lost cup packet drops its subtree's cost from the sum, so a cycle is
+        # judged against the last one that summed as many UAVs; with no such cycle it gives no
+        # verdict (neither flat nor moving). Comparing any two cycles, a loss looked like a fall
+        # and a recovery like a rise, and under 10% loss the rule never fired.
+        prev = next((c for c, k in zip(reversed(self.costs), reversed(self.counts)) if k == n), None)
         self.costs.append(cost)
-        if prev is not None and (prev - cost) <= self.stop_tol * max(cost, 1e-12):
-            self._flat += 1
-        else:
-            self._flat = 0
+        self.counts.append(n)
+        if prev is not None:
+            self._flat = self._flat + 1 if (prev - cost) <= self.stop_tol * max(cost, 1e-12) else 0
         stop = len(self.costs) >= self.min_cycles and self._flat >= self.patience
-        xi = self.step(base) if self.coarse and base.full and not stop else None
+        # a step only from a complete sum: a lost subtree leaves its cells' H and g partial, and
+        # steps from such sums raised the cost (quickstart, 10% loss: 27 -> 81 in one cycle)
+        complete = n >= max(self.counts)
+        xi = self.step(base) if self.coarse and base.full and complete and not stop else None
         self.cand = None if xi is None else inverse_step(xi)
         return Decision(accept, xi, stop, cost)
 

@@ -220,8 +220,9 @@ def reference_decision(cp: CompiledProblem, states: dict[int, Pose], cand: Step 
                        coarse: bool = True) -> Decision:
     """The root's decision computed in memory from one global problem (tests compare with it)."""
     a = coarse_system(cp, states, cells, grid, coarse)
-    s = CoarseSums(1, a)
+    n = len(cells)      # every mover reported (the controller compares cycles by this count)
+    s = CoarseSums(n, a)
     if cand is not None:
         moved = shifted(states, cp.ids[: cp.n_free], cand, cells, grid)
-        s = CoarseSums(1, a, 1, coarse_system(cp, moved, cells, grid, coarse))
+        s = CoarseSums(n, a, n, coarse_system(cp, moved, cells, grid, coarse))
     return ctrl.decide(s)
