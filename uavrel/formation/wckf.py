@@ -59,6 +59,13 @@ Choices the paper leaves open (ours, stated here):
   default) 1.145 (run 1), ARAP 1.348 / 1.260; R55 s5 old 5.04 / 4.85, default 4.78 (run 1),
   ARAP 5.81 / 5.60; R45 s1 (run 0) old 3.55, default 3.33, ARAP 4.50; R45 s5 (run 0) old
   7.81, default 8.15 (worse), ARAP 10.35, EKF 8.93.
+- Measured with these defaults (``uavrel formation bench tracking --runs 5``, seed 2018, 100
+  slots; Table III average error, m, WCKF / ARAP / EKF / SDP, improvement over the best
+  baseline; slots 50-100 in brackets): R55 s1 1.19 / 1.26 / 2.44 / 1.45, +5.7 % (+5.5 %);
+  R55 s5 4.72 / 5.47 / 5.82 / 7.80, +13.6 % (+14.8 %); R45 s1 3.69 / 4.66 / 24.95 / 5.21,
+  +20.8 % (+26.9 %); R45 s5 8.08 / 10.34 / 11.48 / 16.09, +21.9 % (+24.6 %). Before these
+  changes: -1.8, +11.8, +17.7, +24.7 % (R45 s5 was better before: 7.78 m, as on seed 99).
+  The paper reports 21.6-35.9 % (28-48 %); its filter knows the controls (below).
 - Control input (``step(..., controls=)``, ekf module doc). With the benchmark's known
   accelerations both filters predict manoeuvres (the prediction from the true past states
   improves from 4.4 to 0.8 m); the WCS solution is then aligned onto A mu, not A mu + B u: a

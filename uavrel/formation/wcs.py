@@ -57,7 +57,14 @@ the certified rigid sets within +-0.08 m of each other in every setting. ARAP fr
 AAAP start does not gain from stopping early (same sweep: R40 45.9/46.1/45.8/45.1,
 51.6/50.7/50.0/49.1, 50.3/51.1/51.9/52.9; R50 48.7/49.5/50.3/50.2, 47.9/47.1/46.5/46.9,
 51.1/50.6/50.5/49.7), so it keeps the reference code's 40. The WCKF warm-starts WCS from its
-prediction and keeps 40 (``WckfConfig.wcs``; its figures were measured so).
+prediction and keeps 40 (``WckfConfig.wcs``; its figures were measured so). On the
+benchmark seed 2018 (``uavrel formation bench static --runs 50 --radii 40,50``) h = 10 gives
+WCS all-node errors 39.96/39.89/40.30 (R40) and 37.08/38.04/40.03 m (R50), below ARAP, SDP
+and EKF in all six settings; at R50 s1 (first 19 topologies) against h = 40: all nodes 35.2
+against 35.7 m, but every rigid set 1.84 against 1.73 m (ARAP 1.61): the early stop costs a
+little on the localisable part there. Runtime (``bench runtime --runs 5``, fastest of 3
+interleaved runs): WCS 0.07/0.12/0.33/0.58 s against ARAP 0.07/0.14/0.39/0.62 s at
+n = 50/100/200/400.
 """
 
 from __future__ import annotations
