@@ -47,8 +47,7 @@ from uavrel.net.keys import Keys  # noqa: E402
 from uavrel.net.zenoh_bus import Bus, BusConfig, BusError, Event, open_bus  # noqa: E402
 from uavrel.scenario import Scenario, ScenarioError, load_scenario, scenario_to_yaml  # noqa: E402
 from uavrel.schemes.node import Phase, PhaseReport  # noqa: E402
-from uavrel.schemes.schedule import Planner  # noqa: E402
-from uavrel.sim import sync_cycles  # noqa: E402
+from uavrel.sim import make_planner  # noqa: E402
 from uavrel.trace import TraceWriter, log_path, trace_path  # noqa: E402
 from uavrel.world.truth import World  # noqa: E402
 
@@ -79,9 +78,7 @@ class Scheduler:
         world = World(scenario)
         self.ids = world.ids
         self.comm = world.comm_neighbours(0)
-        self.planner = Planner(scenario.estimation.scheme if scenario.estimation.scheme != "centralized" else "parallel",
-                               self.ids, self.comm, scenario.network, scenario.time.compute_scale,
-                               scenario.estimation.max_rounds, sync=sync_cycles(scenario))
+        self.planner = make_planner(scenario, self.ids, self.comm)
         self.scenario_yaml = scenario_to_yaml(scenario)
         self.registered: dict[int, dict] = {}
         self.ready: set[int] = set()

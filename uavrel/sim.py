@@ -52,6 +52,14 @@ def sync_cycles(s: Scenario) -> bool:
     return s.estimation.scheme != "centralized" and (s.estimation.coarse or s.estimation.stop == "global")
 
 
+def make_planner(s: Scenario, ids: list[int], comm: dict[int, set[int]], scheme: str | None = None) -> Planner:
+    """The planner of a run, as the in-process executor and the scheduler process both build it
+    (centralized runs LTI under the parallel schedule)."""
+    scheme = scheme or s.estimation.scheme
+    return Planner("parallel" if scheme == "centralized" else scheme, ids, comm, s.network, s.time.compute_scale,
+                   s.estimation.max_rounds, sync=sync_cycles(s))
+
+
 def node_config(s: Scenario) -> NodeConfig:
     """Node settings from the scenario (PBM priors: prior_sigma_scale x the sensor sigmas)."""
     e = s.estimation
@@ -117,9 +125,7 @@ class InProcessExecutor:
         self.nodes = {i: make_node(scenario, self.suite, own[i], model=self.model) for i in self.ids}
         self.comm = world.comm_neighbours(period)
         self.link = LinkModel(scenario.network, scenario.seed, {i: p.t for i, p in world.poses(period).items()})
-        plan_scheme = "parallel" if self.scheme == "centralized" else self.scheme
-        self.planner = Planner(plan_scheme, self.ids, self.comm, scenario.network, scenario.time.compute_scale,
-                               scenario.estimation.max_rounds, sync=sync_cycles(scenario))
+        self.planner = make_planner(scenario, self.ids, self.comm, self.scheme)
         self.seq = {i: 0 for i in self.ids}
         self.record = RunRecord(self.scheme, self.model)
 
