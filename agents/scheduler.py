@@ -39,7 +39,7 @@ import msgpack  # noqa: E402
 
 from agents import ctrl  # noqa: E402
 from agents.lifecycle import (  # noqa: E402
-    EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_NOT_CONVERGED, EXIT_OK, EXIT_USAGE, ParentWatch, StopFlag, agent_parser,
+    EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, ParentWatch, StopFlag, agent_parser,
     setup_logging,
 )
 from uavrel.clock import wall_time_s  # noqa: E402

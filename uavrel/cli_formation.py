@@ -8,7 +8,6 @@ resumable: rerunning with the same --out skips trials already on disk.
 
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import replace
 from pathlib import Path

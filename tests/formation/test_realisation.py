@@ -8,7 +8,7 @@ import pytest
 from uavrel.formation.align import align, node_errors
 from uavrel.formation.arap import arap
 from uavrel.formation.mds import classical_mds, complete_local
-from uavrel.formation.rangegraph import RangeGraph, measure_ranges
+from uavrel.formation.rangegraph import measure_ranges
 from uavrel.formation.sdp import sdp
 from uavrel.formation.stress import smacof, stress
 from uavrel.formation.stitch import StitchConfig

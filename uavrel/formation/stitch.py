@@ -78,7 +78,7 @@ def _terms(components: list[Component], n: int | None = None) -> _Terms:
     # c_kv = sum_{terms of k at v} +-w dq (+ where v = a, - where v = b), because
     # S_k = sum_t w dq_t (p_a - p_b)^T = sum_v c_kv p_v^T and the global right-hand side at v
     # is sum_k R_k c_kv. An LMCC offers all its pairs, so this has far fewer rows than terms.
-    T, K = len(t.a), len(components)
+    K = len(components)
     wdq = t.w[:, None] * t.dq
     key = np.concatenate([t.k * n + t.a, t.k * n + t.b])
     uniq, inv = np.unique(key, return_inverse=True)

@@ -89,7 +89,6 @@ Choices the paper leaves open (ours, stated here):
 
 from __future__ import annotations
 
-from collections import deque
 from dataclasses import dataclass, field, replace
 from typing import Mapping, Sequence
 
