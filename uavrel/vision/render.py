@@ -125,14 +125,27 @@ class Renderer:
         return m[:-1, :-1] | m[1:, :-1] | m[:-1, 1:] | m[1:, 1:]
 
     def _cells(self, lvl_c: np.ndarray, weight_c: np.ndarray | None = None):
-        """A function k -> coarse cells where pyramid level k can carry weight: corner levels reaching
-        into (k-1, k+1), some corner hitting the ground (and, for the detail, some with detail weight)."""
+        """(cells, samples): ``cells(k)`` -> coarse cells where pyramid level k can carry weight (corner
+        levels reaching into (k-1, k+1), some corner hitting the ground and, for the detail, some with
+        detail weight); ``samples`` = (flat indices of the ground-hitting corner samples of any such
+        cell, and per sample the level interval (lo, hi) of its adjacent cells), so that a sample is a
+        corner of a level-k cell exactly when lo < k + 1 and hi > k - 1 (every adjacent cell's
+        [min, max] holds the sample's own level, so the union of their intervals is one interval)."""
         cmin = np.minimum(np.minimum(lvl_c[:-1, :-1], lvl_c[1:, :-1]), np.minimum(lvl_c[:-1, 1:], lvl_c[1:, 1:]))
         cmax = np.maximum(np.maximum(lvl_c[:-1, :-1], lvl_c[1:, :-1]), np.maximum(lvl_c[:-1, 1:], lvl_c[1:, 1:]))
         base = self._any4(self._hit_c)
         if weight_c is not None:
             base &= self._any4(weight_c > 0)
-        return lambda k: base & (cmax > k - 1) & (cmin < k + 1)
+        big = np.float32(1e9)
+        cmin_b, cmax_b = np.where(base, cmin, big), np.where(base, cmax, -big)
+        lo = np.full(lvl_c.shape, big, np.float32)
+        hi = np.full(lvl_c.shape, -big, np.float32)
+        for sl in ((slice(None, -1), slice(None, -1)), (slice(1, None), slice(None, -1)),
+                   (slice(None, -1), slice(1, None)), (slice(1, None), slice(1, None))):
+            np.minimum(lo[sl], cmin_b, out=lo[sl])
+            np.maximum(hi[sl], cmax_b, out=hi[sl])
+        idx = np.flatnonzero(self._hit_c & (lo <= hi))
+        return (lambda k: base & (cmax > k - 1) & (cmin < k + 1)), (idx, lo.ravel()[idx], hi.ravel()[idx])
 
     def _band(self, cell: np.ndarray, r0: int) -> tuple[int, int, int, int] | None:
         """Pixel rectangle (rows relative to ``r0``: a, b; columns c0, c1) covering the given coarse cells."""
@@ -149,26 +162,22 @@ class Renderer:
         a = max(a, 0)
         return (a, b, c0, c1) if b > a and c1 > c0 else None
 
-    def _rect(self, uc: np.ndarray, vc: np.ndarray, cell: np.ndarray, k: int, tiles) -> tuple | None:
-        """Level-k texel rectangle (x0, y0, x1, y1, inclusive) that the pixels of ``cell`` sample, the set
-        of (unwrapped) tile indices within it that they reach, and whether it is the whole period
+    def _rect(self, uc: np.ndarray, vc: np.ndarray, samples: tuple, k: int, tiles) -> tuple | None:
+        """Level-k texel rectangle (x0, y0, x1, y1, inclusive) that the pixels of the level-k cells sample,
+        the set of (unwrapped) tile indices within it that they reach, and whether it is the whole period
         sampled with a wrapping border (a view spanning more than one period at this level).
 
         A pixel's level, weight and position interpolate its cell's corners, so the corners of the
-        cells (those that hit the ground) plus two texels for bilinear reach bound what it samples."""
-        if not cell.any():
+        cells (those that hit the ground; ``samples`` from :meth:`_cells`) plus two texels for bilinear
+        reach bound what it samples."""
+        idx, lo, hi = samples
+        m = (lo < np.float32(k + 1)) & (hi > np.float32(k - 1))
+        if not m.any():
             return None
-        sel = np.zeros_like(self._hit_c)
-        sel[:-1, :-1] |= cell
-        sel[1:, :-1] |= cell
-        sel[:-1, 1:] |= cell
-        sel[1:, 1:] |= cell
-        sel &= self._hit_c
-        if not sel.any():
-            return None
+        sel = idx[m]
         period_px = tiles.period_px
         sc = 1.0 / 2**k
-        u, v = uc[sel] * sc + (0.5 * sc - 0.5), vc[sel] * sc + (0.5 * sc - 0.5)
+        u, v = uc.ravel()[sel] * sc + (0.5 * sc - 0.5), vc.ravel()[sel] * sc + (0.5 * sc - 0.5)
         x0, x1 = int(np.floor(u.min())) - 2, int(np.floor(u.max())) + 3
         y0, y1 = int(np.floor(v.min())) - 2, int(np.floor(v.max())) + 3
         P = period_px >> k
@@ -177,23 +186,12 @@ class Renderer:
         if x1 - x0 + 1 > P or y1 - y0 + 1 > P:
             # The view spans more than a period at this level (a wide view of the small detail period,
             # or the horizon at coarse levels): sample the whole period with a wrapping border.
-            grid = np.zeros((T, T), bool)
-            for du in (-2.0, 2.0):
-                for dv in (-2.0, 2.0):
-                    grid[(np.floor((v + dv) / n).astype(np.int64) % T), (np.floor((u + du) / n).astype(np.int64) % T)] = True
-            ti, tj = np.nonzero(grid)
+            ti, tj = _reach_tiles(u, v, n, 0, 0, T, T, wrap=True)
             return 0, 0, P - 1, P - 1, frozenset(zip(ti.tolist(), tj.tolist())), True
         # The tiles this level really samples: those holding a sample's texel ± 2 (a coarse cell spans
         # a few texels of its own level, a tile 128), so a wide view does not paint its whole bounding box.
         tx0, ty0 = x0 // n, y0 // n
-        grid = np.zeros((y1 // n - ty0 + 1, x1 // n - tx0 + 1), bool)
-        uu = np.floor(np.clip(np.concatenate([u - 2.0, u + 2.0]), x0, x1) / n).astype(np.int64) - tx0
-        vv = np.floor(np.clip(np.concatenate([v - 2.0, v + 2.0]), y0, y1) / n).astype(np.int64) - ty0
-        m = len(u)
-        for a in (0, m):  # the four corners (u ± 2, v ± 2) of each sample's bilinear reach
-            for b in (0, m):
-                grid[vv[b : b + m], uu[a : a + m]] = True
-        ti, tj = np.nonzero(grid)
+        ti, tj = _reach_tiles(u, v, n, tx0, ty0, x1 // n - tx0 + 1, y1 // n - ty0 + 1)
         return x0, y0, x1, y1, frozenset(zip((ti + ty0).tolist(), (tj + tx0).tolist())), False
 
     @staticmethod
@@ -265,10 +263,10 @@ class Renderer:
         nl = self.scene.n_levels
         lvl_cc = np.clip(lvl_c, 0.0, nl - 1.0)
         # Full rows influenced by coarse row i: [(i - 1.5)·st, (i + 0.5)·st) -> per-level row bands.
-        cells = self._cells(lvl_cc)
+        cells, samples = self._cells(lvl_cc)
         cell_k = [cells(k) for k in range(nl)]
         bands = [self._band(cell_k[k], r0) for k in range(nl)]
-        rects = [self._rect(uc, vc, cell_k[k], k, self.scene.ground) for k in range(nl)]
+        rects = [self._rect(uc, vc, samples, k, self.scene.ground) for k in range(nl)]
         if paint_only:
             self._paint(self.scene.ground, rects)
         else:
@@ -292,9 +290,9 @@ class Renderer:
             udc = np.where(hit_c, (ca * dx_c - sa * dy_c) / td + float(off[0]), float(off[0])).astype(np.float32)
             vdc = np.where(hit_c, (sa * dx_c + ca * dy_c) / td + float(off[1]), float(off[1])).astype(np.float32)
             ux, uy = self._up(udc, rdc), self._up(vdc, rdc)
-            cells_d = self._cells(lvl_dc, wd_c)
+            cells_d, samples_d = self._cells(lvl_dc, wd_c)
             cell_d = [cells_d(k) for k in range(nd)]
-            rects_d = [self._rect(udc, vdc, cell_d[k], k, self.scene.detail) for k in range(nd)]
+            rects_d = [self._rect(udc, vdc, samples_d, k, self.scene.detail) for k in range(nd)]
             if paint_only:
                 self._paint(self.scene.detail, rects_d)
                 return img, idepth
@@ -603,3 +601,28 @@ def _clip_near(pts: np.ndarray, near: float) -> np.ndarray:
             t = (near - p[2]) / (q[2] - p[2])
             out.append(p + t * (q - p))
     return np.array(out) if out else np.zeros((0, 3))
+
+
+def _reach_tiles(u: np.ndarray, v: np.ndarray, n: int, tx0: int, ty0: int, gw: int, gh: int,
+                 wrap: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Tiles (rows, cols relative to ty0, tx0) of side ``n`` texels holding some sample's texel ± 2 (the
+    four corners of its bilinear reach) on a gh x gw tile grid; with ``wrap`` the grid is the whole
+    period and the indices wrap. Most samples lie in one tile with their whole reach, so only those
+    near a tile edge mark the other corners."""
+    ua = np.floor((u - 2.0) / n).astype(np.int32) - tx0
+    ub = np.floor((u + 2.0) / n).astype(np.int32) - tx0
+    va = np.floor((v - 2.0) / n).astype(np.int32) - ty0
+    vb = np.floor((v + 2.0) / n).astype(np.int32) - ty0
+    if wrap:
+        ua %= gw; ub %= gw; va %= gh; vb %= gh
+    grid = np.zeros(gh * gw, bool)
+    va *= gw
+    vb *= gw
+    grid[va + ua] = True
+    edge = np.flatnonzero((ua != ub) | (va != vb))
+    if edge.size:
+        ua, ub, va, vb = ua[edge], ub[edge], va[edge], vb[edge]
+        grid[va + ub] = True
+        grid[vb + ua] = True
+        grid[vb + ub] = True
+    return np.divmod(np.flatnonzero(grid), gw)
