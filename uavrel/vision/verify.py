@@ -49,6 +49,8 @@ log = logging.getLogger(__name__)
 RANSAC_SEED = 12345
 #: ORB-SLAM chi-square thresholds (95%) for 1 and 2 degrees of freedom, and the score cap.
 _CHI2_1DOF, _CHI2_2DOF = 3.841, 5.991
+#: Candidate poses closer than this (deg; directions within 4x this) are refined once.
+_DUPLICATE_DEG = 0.5
 
 _METHODS = {"ransac": cv2.RANSAC, "magsac": cv2.USAC_MAGSAC, "lmeds": cv2.LMEDS, "usac_fast": cv2.USAC_FAST,
             "usac_default": cv2.USAC_DEFAULT, "usac_accurate": cv2.USAC_ACCURATE, "usac_prosac": cv2.USAC_PROSAC}
@@ -120,10 +122,14 @@ def _homog(x: np.ndarray) -> np.ndarray:
     return out
 
 
+#: ±1 per bit (most significant first, as np.unpackbits) of every byte value.
+_SIGN_LUT = np.unpackbits(np.arange(256, dtype=np.uint8)[:, None], axis=1).astype(np.float32) * 2.0 - 1.0
+
+
 def _signs(desc: np.ndarray) -> np.ndarray:
-    """Binary descriptors (n, B) uint8 -> (n, 8B) float32 of ±1 per bit."""
-    bits = np.unpackbits(np.ascontiguousarray(desc, dtype=np.uint8), axis=1).astype(np.float32)
-    return bits * np.float32(2.0) - np.float32(1.0)
+    """Binary descriptors (n, B) uint8 -> (n, 8B) float32 of ±1 per bit (one table lookup per byte)."""
+    d = np.ascontiguousarray(desc, dtype=np.uint8)
+    return np.take(_SIGN_LUT, d.ravel(), axis=0).reshape(d.shape[0], 8 * d.shape[1])
 
 
 def match(feat_i: Features, feat_j: Features, ratio: float = 0.9, cross_check: bool = False,
@@ -510,21 +516,31 @@ def _verify(p_i: np.ndarray, p_j: np.ndarray, x_i: np.ndarray, x_j: np.ndarray, 
         debug.score_ratio_h = r_h
     max_err = 4.0 * thr / f_px
     # Candidates: the E decomposition passing cheirality, and every physically valid H decomposition.
+    # With up-vector hints, decompositions whose rotation does not map up_ci onto up_cj are dropped
+    # before their cheirality checks (x_j = R x_i + t, so up_cj = R up_ci for the true rotation): the
+    # hint resolves E's twisted pair and H's planar two-fold ambiguity, so cheirality only picks the
+    # sign of t among what remains.
+    fits = None if ups is None else (lambda R: _gravity_ok(R, ups, p.max_gravity_error_deg))
     cands: list[tuple[np.ndarray, np.ndarray, str]] = []
-    R_e, t_e, good_e, _ = _pose_from_e(Ek, x_i, x_j, ok_e, max_err)
+    R_e, t_e, good_e, _ = _pose_from_e(Ek, x_i, x_j, ok_e, max_err, fits)
     if R_e is not None and good_e.sum() >= 5:
         cands.append((R_e, t_e, "E"))
     if H is not None:
-        for R_h, t_h, _, _ in _pose_from_h(H, K, x_i, x_j, ok_h, max_err) or []:
+        for R_h, t_h, _, _ in _pose_from_h(H, K, x_i, x_j, ok_h, max_err, fits) or []:
             cands.append((R_h, t_h, "H"))
-    if ups is not None:
-        # x_j = R x_i + t, so up_cj = R up_ci for the true rotation.
-        cands = [c for c in cands if np.degrees(np.arccos(np.clip((c[0] @ ups[0]) @ ups[1], -1, 1)))
-                 <= p.max_gravity_error_deg]
     if not cands:
         return _reject(debug, "no decomposition with points in front of both cameras (and gravity-consistent)")
     # ORB-SLAM model selection: the chosen model's inliers carry the refinement and the scores.
     model = "H" if r_h > p.homography_ratio and H is not None else "E"
+    # E and H often yield the same pose: refine one of each such pair (the chosen model's), since
+    # refinement takes both to the same epipolar fit.
+    cands.sort(key=lambda c: c[2] != model)
+    uniq: list[tuple[np.ndarray, np.ndarray, str]] = []
+    for c in cands:
+        if not any(_angle_deg(c[0], u[0]) < _DUPLICATE_DEG and np.degrees(np.arccos(np.clip(c[1] @ u[1], -1, 1)))
+                   < 4 * _DUPLICATE_DEG for u in uniq):
+            uniq.append(c)
+    cands = uniq
     support = ok_h if model == "H" else ok_e
     if support.sum() < min_inliers:
         return _reject(debug, f"{int(support.sum())} {model} inliers < {min_inliers}")
@@ -540,7 +556,7 @@ def _verify(p_i: np.ndarray, p_j: np.ndarray, x_i: np.ndarray, x_j: np.ndarray, 
             own = np.abs(_residuals_px(R, t, x_i, x_j, f_px)) < cap
             if own.sum() >= 5:
                 R, t = _refine(R, t, x_i[own], x_j[own], f_px)
-        if ups is not None and np.degrees(np.arccos(np.clip((R @ ups[0]) @ ups[1], -1, 1))) > p.max_gravity_error_deg:
+        if ups is not None and not _gravity_ok(R, ups, p.max_gravity_error_deg):
             continue
         good, par = _triangulate_check(R, t, x_i, x_j, max_err)
         # Competition score over *all* matches: truncated Sampson error, cheirality failures at the cap.
@@ -595,32 +611,46 @@ def _verify(p_i: np.ndarray, p_j: np.ndarray, x_i: np.ndarray, x_j: np.ndarray, 
     return RelPoseCam(R_ci_cj, t_dir / np.linalg.norm(t_dir), n_in, n, model, s_rot, s_dir)
 
 
-def _pose_from_e(E: np.ndarray, x_i: np.ndarray, x_j: np.ndarray, ok: np.ndarray, max_err: float):
-    """The decomposition of E with most inliers in front of both cameras."""
+def _gravity_ok(R: np.ndarray, ups: tuple[np.ndarray, np.ndarray], max_deg: float) -> bool:
+    """Whether x_j = R x_i maps up_ci onto up_cj within ``max_deg``."""
+    return bool(np.degrees(np.arccos(np.clip((R @ ups[0]) @ ups[1], -1, 1))) <= max_deg)
+
+
+def _pose_from_e(E: np.ndarray, x_i: np.ndarray, x_j: np.ndarray, ok: np.ndarray, max_err: float, fits=None):
+    """The decomposition of E with most inliers in front of both cameras (among the rotations
+    ``fits`` accepts, when given)."""
     if ok.sum() < 5:
         return None, None, np.zeros(len(x_i), bool), np.zeros(len(x_i))
     R1, R2, t = cv2.decomposeEssentialMat(E)
     best = None
     xi_s, xj_s = x_i[ok], x_j[ok]  # only the model's support can vote
     for R in (R1, R2):
+        if fits is not None and not fits(R):
+            continue
         for tt in (t.ravel(), -t.ravel()):
             g_s, par_s = _triangulate_check(R, tt, xi_s, xj_s, max_err)
             if best is None or g_s.sum() > best[2].sum():
                 best = (R, tt, g_s, par_s)
+    if best is None:
+        return None, None, np.zeros(len(x_i), bool), np.zeros(len(x_i))
     R, tt, g_s, par_s = best
     good, par = np.zeros(len(x_i), bool), np.zeros(len(x_i))
     good[ok], par[ok] = g_s, par_s
     return R, tt, good, par
 
 
-def _pose_from_h(H: np.ndarray, K: np.ndarray, x_i: np.ndarray, x_j: np.ndarray, ok: np.ndarray, max_err: float):
-    """Physically valid decompositions of H (ORB-SLAM style): most good triangulations, ambiguity kept."""
+def _pose_from_h(H: np.ndarray, K: np.ndarray, x_i: np.ndarray, x_j: np.ndarray, ok: np.ndarray, max_err: float,
+                 fits=None):
+    """Physically valid decompositions of H (ORB-SLAM style): most good triangulations, ambiguity kept
+    (among the rotations ``fits`` accepts, when given)."""
     try:
         n_sol, Rs, ts, _ = cv2.decomposeHomographyMat(H, K)
     except cv2.error:
         return None
     scored = []
     for R, t in zip(Rs, ts):
+        if fits is not None and not fits(R):
+            continue
         tt = t.ravel()
         if np.linalg.norm(tt) < 1e-9:
             continue
