@@ -210,27 +210,43 @@ class Renderer:
         self._ground(np.asarray(T_wc.R, float), np.asarray(T_wc.t, float).copy(), paint_only=True)
         return len(self.scene.ground.tiles) + len(self.scene.detail.tiles) - before
 
-    def _pyramid(self, tiles, mx0: np.ndarray, my0: np.ndarray, lvl_c: np.ndarray, row0: int,
-                 bands: list[tuple[int, int, int, int] | None], rects: list) -> np.ndarray:
-        """Trilinear sample of a tiled pyramid at level-0 texel coordinates (arrays starting at full row
-        ``row0``). Level k's weight max(0, 1 - |lvl - k|) is taken on the coarse grid (``lvl_c`` already
-        clipped to the levels) and upsampled over its band only — still a partition of unity. Each level
-        is sampled from a mosaic of just the tiles its rectangle needs."""
-        out = np.zeros(mx0.shape, np.float32)
+    def _pyramid(self, tiles, out: np.ndarray, uc: np.ndarray, vc: np.ndarray, lvl_c: np.ndarray, row0: int,
+                 bands: list[tuple[int, int, int, int] | None], rects: list, gain_c: np.ndarray | None = None,
+                 offset: float = 0.0) -> None:
+        """Add to ``out`` (full rows from ``row0``) the trilinear sample of a tiled pyramid, times the
+        gain ``gain_c`` (coarse grid; 1 without), of texels minus ``offset``. Level k's weight
+        max(0, 1 - |lvl - k|) · gain and its texel coordinates (from the level-0 ones ``uc``, ``vc``) are
+        taken on the coarse grid (``lvl_c`` already clipped to the levels) and upsampled over its band
+        only — still a partition of unity. Each level is sampled from a mosaic of just the tiles its
+        rectangle needs; a band whose weight is exactly 1 (a level clipped to the end of the pyramid)
+        is added without the multiply."""
+        st = self.step
         for k, (band, rect) in enumerate(zip(bands, rects)):
             if band is None or rect is None:
                 continue
             r0, r1, c0, c1 = band
+            R0, R1 = row0 + r0, row0 + r1
             w_c = np.maximum(1.0 - np.abs(lvl_c - np.float32(k)), 0.0).astype(np.float32)
-            w = self._up_rows(w_c, row0 + r0, row0 + r1)[:, c0:c1]
+            if gain_c is not None:
+                w_c *= gain_c
+            # The coarse samples the band's upsampled pixels interpolate (as _up_rows reads them).
+            rc0, cc0 = max(R0 // st - 1, 0), max(c0 // st - 1, 0)
+            ones = bool((w_c[rc0 : R1 // st + 3, cc0 : c1 // st + 3] == 1.0).all())
             tex, ox, oy = tiles.mosaic(k, *rect[:5])
-            sc = 1.0 / 2**k
-            mx = cv2.addWeighted(mx0[r0:r1, c0:c1], sc, mx0[r0:r1, c0:c1], 0.0, 0.5 * sc - 0.5 - ox)
-            my = cv2.addWeighted(my0[r0:r1, c0:c1], sc, my0[r0:r1, c0:c1], 0.0, 0.5 * sc - 0.5 - oy)
+            if offset:
+                tex = cv2.subtract(tex, offset, dtype=cv2.CV_32F)
+            sc = np.float32(1.0 / 2**k)
+            mx = self._up_rows(uc * sc + np.float32(0.5 * sc - 0.5 - ox), R0, R1)[:, c0:c1]
+            my = self._up_rows(vc * sc + np.float32(0.5 * sc - 0.5 - oy), R0, R1)[:, c0:c1]
             border = cv2.BORDER_WRAP if rect[5] else cv2.BORDER_REPLICATE  # whole period: coordinates wrap
             t = cv2.remap(tex, mx, my, cv2.INTER_LINEAR, borderMode=border)
-            cv2.add(out[r0:r1, c0:c1], cv2.multiply(t, w, dtype=cv2.CV_32F), dst=out[r0:r1, c0:c1])
-        return out
+            o = out[r0:r1, c0:c1]
+            if ones:
+                cv2.add(o, t, dst=o, dtype=cv2.CV_32F)
+            elif t.dtype == np.float32:
+                cv2.accumulateProduct(t, self._up_rows(w_c, R0, R1)[:, c0:c1], o)
+            else:
+                cv2.add(o, cv2.multiply(t, self._up_rows(w_c, R0, R1)[:, c0:c1], dtype=cv2.CV_32F), dst=o)
 
     def _ground(self, R: np.ndarray, c: np.ndarray, paint_only: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """Ground image and *inverse* depth (1/z, 0 = sky): z-tests of the boxes compare 1/z, which
@@ -259,7 +275,6 @@ class Renderer:
         cx0, cy0 = float((c[0] + S / 2) / tau - 0.5), float((c[1] + S / 2) / tau - 0.5)
         uc = np.where(hit_c, dx_c / tau + cx0, cx0).astype(np.float32)
         vc = np.where(hit_c, dy_c / tau + cy0, cy0).astype(np.float32)
-        mx0, my0 = self._up(uc, r0c), self._up(vc, r0c)
         nl = self.scene.n_levels
         lvl_cc = np.clip(lvl_c, 0.0, nl - 1.0)
         # Full rows influenced by coarse row i: [(i - 1.5)·st, (i + 0.5)·st) -> per-level row bands.
@@ -270,35 +285,31 @@ class Renderer:
         if paint_only:
             self._paint(self.scene.ground, rects)
         else:
-            img[r0:] = self._pyramid(self.scene.ground, mx0, my0, lvl_cc, r0, bands, rects)
+            self._pyramid(self.scene.ground, img[r0:], uc, vc, lvl_cc, r0, bands, rects)
         rows_d = np.nonzero((wd_c > 0).any(axis=1))[0]
         if rows_d.size:
             rdc = max(r0c, int(rows_d[0]) - 1)
             rd0 = rdc * st
-            a = rd0 - r0
-            wd = self._up(wd_c, rdc)
             td = self.scene.detail_texel_m
             ca, sa = np.cos(DETAIL_ANGLE_RAD), np.sin(DETAIL_ANGLE_RAD)
             # Detail coords of world (x, y) rotated by the detail angle; constant part reduced mod the period.
-            Ra = np.array([[ca, -sa], [sa, ca]]) @ R[:2]
             cr = np.array([[ca, -sa], [sa, ca]]) @ c[:2]
-            n_det = self._n_det
-            off = np.mod((cr + self.scene.detail_period_m / 2) / td, n_det) - 0.5
+            off = np.mod((cr + self.scene.detail_period_m / 2) / td, self._n_det) - 0.5
             nd = self.scene.n_detail_levels
             # Per-level row bands as for the ground texture (the fine level is often not needed at all).
             lvl_dc = np.clip(lvl_cc + np.float32(np.log2(tau / td)), 0.0, nd - 1.0)
             udc = np.where(hit_c, (ca * dx_c - sa * dy_c) / td + float(off[0]), float(off[0])).astype(np.float32)
             vdc = np.where(hit_c, (sa * dx_c + ca * dy_c) / td + float(off[1]), float(off[1])).astype(np.float32)
-            ux, uy = self._up(udc, rdc), self._up(vdc, rdc)
             cells_d, samples_d = self._cells(lvl_dc, wd_c)
             cell_d = [cells_d(k) for k in range(nd)]
             rects_d = [self._rect(udc, vdc, samples_d, k, self.scene.detail) for k in range(nd)]
             if paint_only:
                 self._paint(self.scene.detail, rects_d)
                 return img, idepth
-            det = self._pyramid(self.scene.detail, ux, uy, lvl_dc, rd0, [self._band(cell_d[k], rd0) for k in range(nd)],
-                                rects_d)
-            cv2.add(img[rd0:], cv2.multiply(cv2.subtract(det, 128.0), wd), dst=img[rd0:])
+            # The detail is zero-mean about 128: its texels minus 128, weighted by the detail weight
+            # (folded into the level weights on the coarse grid), are added to the ground.
+            self._pyramid(self.scene.detail, img[rd0:], udc, vdc, lvl_dc, rd0,
+                          [self._band(cell_d[k], rd0) for k in range(nd)], rects_d, gain_c=wd_c, offset=128.0)
         return img, idepth
 
     # ------------------------------------------------------------------ boxes
