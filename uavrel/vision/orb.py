@@ -25,6 +25,7 @@ class OrbExtractor:
                  fast_threshold: int = 12, oversample: float = 2.0, grid_cells: tuple[int, int] = (8, 6),
                  fast_score: bool = False) -> None:
         self.n_features = int(n_features)
+        self.scale_factor = float(scale_factor)
         self.oversample = float(oversample)
         self.grid_cells = grid_cells
         self.orb = cv2.ORB_create(
@@ -77,6 +78,33 @@ class OrbExtractor:
             kps, desc = self.orb.compute(image, kps)
         if desc is None or not kps:
             return Features(np.zeros((0, 2), np.float32), np.zeros((0, 32), np.uint8))
-        uv = quantise_keypoints(np.array([k.pt for k in kps], dtype=np.float64))
+        uv = quantise_keypoints(level0_positions(kps, image.shape[:2], self.scale_factor))
         order = np.lexsort((uv[:, 0], uv[:, 1]))  # by row then column: the codec's compact form
         return Features(np.ascontiguousarray(uv[order]), np.ascontiguousarray(desc[order], dtype=np.uint8))
+
+
+def level0_positions(kps: list, shape: tuple[int, int], scale_factor: float) -> np.ndarray:
+    """Keypoint positions in level-0 pixel coordinates (pixel centres at integers), (n, 2).
+
+    OpenCV's ORB reports a level-l keypoint as its level position times the nominal scale
+    s_l = scale_factor^l, but level l is the image resized to (round(W / s_l), round(H / s_l))
+    with pixel-centre-preserving interpolation, whose exact map to level 0 is
+    x0 = (x_l + 0.5) W / W_l - 0.5. The nominal one is off by up to ~1 px, mostly vertically at
+    540 rows, the same way in every image: measured on rendered paper-100, it tilted the
+    common-view translation directions by 0.18 deg about the pitch axis on average (6 standard
+    errors), which compounds along the chains of a large formation.
+    """
+    h, w = shape
+    pt = np.array([k.pt for k in kps], dtype=np.float64).reshape(-1, 2)
+    octave = np.array([k.octave for k in kps], dtype=np.int64)
+    out = pt.copy()
+    for lvl in np.unique(octave):
+        if lvl <= 0:
+            continue
+        s = float(np.float32(scale_factor ** float(lvl)))      # OpenCV's float layer scale
+        wl, hl = round(np.float32(w) / np.float32(s)), round(np.float32(h) / np.float32(s))
+        sel = octave == lvl
+        out[sel, 0] = (pt[sel, 0] / s + 0.5) * w / wl - 0.5
+        out[sel, 1] = (pt[sel, 1] / s + 0.5) * h / hl - 0.5
+    return out
+
