@@ -238,7 +238,14 @@ class Renderer:
             sc = np.float32(1.0 / 2**k)
             mx = self._up_rows(uc * sc + np.float32(0.5 * sc - 0.5 - ox), R0, R1)[:, c0:c1]
             my = self._up_rows(vc * sc + np.float32(0.5 * sc - 0.5 - oy), R0, R1)[:, c0:c1]
-            border = cv2.BORDER_WRAP if rect[5] else cv2.BORDER_REPLICATE  # whole period: coordinates wrap
+            if rect[5]:
+                # Whole period: coordinates reduced into it (exact for a power-of-two period), since
+                # cv2.remap takes its ~5x slower border path for every pixel outside the source; the
+                # wrapping border still serves the last texel column / row.
+                P = np.float32(tex.shape[1])
+                for m in (mx, my):
+                    m -= np.floor(m * (np.float32(1.0) / P)) * P
+            border = cv2.BORDER_WRAP if rect[5] else cv2.BORDER_REPLICATE
             t = cv2.remap(tex, mx, my, cv2.INTER_LINEAR, borderMode=border)
             o = out[r0:r1, c0:c1]
             if ones:
