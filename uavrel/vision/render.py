@@ -456,7 +456,7 @@ class Renderer:
         for k, p16, (x0, y0, x1, y1) in faces:
             mask = self._mask_buf(y1 - y0, x1 - x0)
             cv2.fillConvexPoly(mask, p16 - np.int32(16) * np.array([x0, y0], np.int32), 1, cv2.LINE_8, 4)
-            yy, xx = np.nonzero(mask)
+            yy, xx = _nonzero(mask)
             ys.append(yy + y0); xs.append(xx + x0); ks.append(np.full(len(yy), k))
         y, x, k = np.concatenate(ys), np.concatenate(xs), np.concatenate(ks)
         iz = (iz_coef[k, 0] * self.X[x] + iz_coef[k, 1] * self.Y[y] + iz_coef[k, 2]).astype(np.float32)
@@ -491,7 +491,7 @@ class Renderer:
         sub[:] = 0
         for k, p16, _ in faces:
             cv2.fillConvexPoly(ids, p16, int(k) + 1, cv2.LINE_8, 4)  # 0 = no face
-        yy, xx = np.nonzero(sub)
+        yy, xx = _nonzero((sub > 0).view(np.uint8))
         k = sub[yy, xx] - 1
         y, x = yy + ya, xx + xa
         iz = (iz_coef[k, 0] * self.X[x] + iz_coef[k, 1] * self.Y[y] + iz_coef[k, 2]).astype(np.float32)
@@ -539,7 +539,7 @@ class Renderer:
                                       flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REFLECT)
             np.copyto(sub, cv2.addWeighted(tex, shade, tex, 0.0, offset, dtype=cv2.CV_32F), where=vis)
         np.copyto(sub_i, iz, where=vis)
-        yy, xx = np.nonzero(vis)
+        yy, xx = _nonzero(vis.view(np.uint8))
         self._box_px.append((yy + y0, xx + x0))
 
     def _mask_buf(self, h: int, w: int) -> np.ndarray:
@@ -592,6 +592,16 @@ class Renderer:
         """(image uint8 (H, W), depth float32 (H, W) camera z in m, inf = sky) of a UAV at T_wb."""
         out, depth = self.render_float(T_wb)
         return cv2.addWeighted(out, 1.0, out, 0.0, 0.0, dtype=cv2.CV_8U), depth
+
+
+def _nonzero(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(rows, cols) of the non-zero pixels of a uint8 mask in row-major order, as np.nonzero, by
+    cv2.findNonZero (a tenth of np.nonzero's time on a sparse image-sized int array)."""
+    pts = cv2.findNonZero(mask)
+    if pts is None:
+        return np.zeros(0, np.intp), np.zeros(0, np.intp)
+    pts = pts.reshape(-1, 2)
+    return pts[:, 1].astype(np.intp), pts[:, 0].astype(np.intp)
 
 
 def _remap_points(tex: np.ndarray, u: np.ndarray, v: np.ndarray, border: int) -> np.ndarray:
