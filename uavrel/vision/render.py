@@ -407,9 +407,11 @@ class Renderer:
         order = np.argsort(-np.linalg.norm(pc[idx[bi]], axis=1), kind="stable")  # far boxes first (only for ties)
         small: list[tuple[int, np.ndarray, tuple[int, int, int, int]]] = []  # (face, corners, pixel box)
         tiny: list[tuple[int, np.ndarray, tuple[int, int, int, int]]] = []
-        for k in order[(good & on_screen & np.isfinite(iz_coef).all(axis=1))[order]]:
-            if front_all[k]:
-                uv, box = uv_all[k], (bx0[k], by0[k], bx1[k], by1[k])
+        cand = order[(good & on_screen & np.isfinite(iz_coef).all(axis=1))[order]]
+        boxes = np.stack([bx0, by0, bx1, by1], 1)[cand].tolist()  # Python ints: cheap per-face access
+        for k, in_front, box in zip(cand.tolist(), front_all[cand].tolist(), boxes):
+            if in_front:
+                uv, box = uv_all[k], tuple(box)
                 p16 = p16_all[k]
             else:
                 uv, box = self._clipped(qc[k])
@@ -431,21 +433,25 @@ class Renderer:
     def _shade(self, faces: list, k: np.ndarray, x: np.ndarray, y: np.ndarray, Hm: np.ndarray, lvl: np.ndarray,
                shade: np.ndarray, offset: np.ndarray) -> np.ndarray:
         """Grey values of face pixels: faces under 64 px flat-shaded (texture would alias), others from the atlas."""
-        val = np.empty(len(k), np.float32)
-        box_px = np.zeros(len(shade), np.int64)
-        for f, _, (x0, y0, x1, y1) in faces:
-            box_px[f] = (x1 - x0) * (y1 - y0)
-        flat_shaded = box_px[k] <= 64
-        val[flat_shaded] = (shade[k[flat_shaded]] * 120.0 + offset[k[flat_shaded]]).astype(np.float32)
-        for lv in np.unique(lvl[k[~flat_shaded]]):
-            sel = ~flat_shaded & (lvl[k] == lv)
-            H = Hm[k[sel]]
+        # Per face: -1 = flat-shaded, else its atlas level; then one gather per pixel.
+        cls = np.full(len(shade), -1, np.int64)
+        fidx = np.fromiter((f[0] for f in faces), np.int64, len(faces))
+        box = np.array([f[2] for f in faces], np.int64).reshape(-1, 4)
+        cls[fidx] = np.where((box[:, 2] - box[:, 0]) * (box[:, 3] - box[:, 1]) <= 64, -1, lvl[fidx])
+        shade32, offset32 = shade.astype(np.float32), offset.astype(np.float32)
+        ck = cls[k]
+        val = (shade32[k] * np.float32(120.0) + offset32[k])  # flat shading; textured pixels overwritten
+        H9 = Hm.reshape(-1, 9)
+        for lv in np.nonzero(np.bincount(ck + 1, minlength=5)[1:])[0]:
+            sel = np.flatnonzero(ck == lv)
+            ks = k[sel]
+            H = np.take(H9, ks, axis=0)
             xf, yf = x[sel].astype(np.float64), y[sel].astype(np.float64)
-            den = H[:, 2, 0] * xf + H[:, 2, 1] * yf + H[:, 2, 2]
-            mu = ((H[:, 0, 0] * xf + H[:, 0, 1] * yf + H[:, 0, 2]) / den).astype(np.float32).reshape(1, -1)
-            mv = ((H[:, 1, 0] * xf + H[:, 1, 1] * yf + H[:, 1, 2]) / den).astype(np.float32).reshape(1, -1)
-            tex = _remap_points(self.scene.facade[int(lv)], mu.ravel(), mv.ravel(), cv2.BORDER_REFLECT)
-            val[sel] = tex * shade[k[sel]].astype(np.float32) + offset[k[sel]].astype(np.float32)
+            den = H[:, 6] * xf + H[:, 7] * yf + H[:, 8]
+            mu = ((H[:, 0] * xf + H[:, 1] * yf + H[:, 2]) / den).astype(np.float32)
+            mv = ((H[:, 3] * xf + H[:, 4] * yf + H[:, 5]) / den).astype(np.float32)
+            tex = _remap_points(self.scene.facade[int(lv)], mu, mv, cv2.BORDER_REFLECT)
+            val[sel] = tex * shade32[ks] + offset32[ks]
         return val
 
     def _small_faces(self, img: np.ndarray, idepth: np.ndarray, faces: list, Hm: np.ndarray, iz_coef: np.ndarray,
