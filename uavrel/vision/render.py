@@ -79,13 +79,17 @@ class Renderer:
         up = cv2.resize(a, (a.shape[1] * st, a.shape[0] * st), interpolation=cv2.INTER_LINEAR)
         return up[st : st + self.camera.height - r0c * st, st : st + self.camera.width]
 
-    def _up_rows(self, a: np.ndarray, R0: int, R1: int) -> np.ndarray:
-        """Full-resolution rows R0..R1 (all columns) of :meth:`_up` of the coarse grid ``a``, resizing only
-        the coarse rows they need; equal to the same rows of the full upsampling (whole coarse rows, an
-        integer scale: the same bilinear coefficients)."""
+    def _rows_for(self, R0: int, R1: int, n: int) -> tuple[int, int]:
+        """The coarse rows rc0..rc1 that full-resolution rows R0..R1 interpolate (of a grid of n rows)."""
         st = self.step
-        rc0, rc1 = max(R0 // st - 1, 0), min(R1 // st + 3, a.shape[0])
-        up = cv2.resize(a[rc0:rc1], (a.shape[1] * st, (rc1 - rc0) * st), interpolation=cv2.INTER_LINEAR)
+        return max(R0 // st - 1, 0), min(R1 // st + 3, n)
+
+    def _up_block(self, block: np.ndarray, rc0: int, R0: int, R1: int) -> np.ndarray:
+        """Full-resolution rows R0..R1 (all columns) of :meth:`_up` of a coarse grid whose rows rc0.. (from
+        :meth:`_rows_for`) are ``block``: equal to the same rows of the full upsampling (whole coarse rows,
+        an integer scale: the same bilinear coefficients), at the cost of the rows needed only."""
+        st = self.step
+        up = cv2.resize(block, (block.shape[1] * st, block.shape[0] * st), interpolation=cv2.INTER_LINEAR)
         return up[st + R0 - rc0 * st : st + R1 - rc0 * st, st : st + self.camera.width]
 
     # ------------------------------------------------------------------ ground
@@ -226,18 +230,19 @@ class Renderer:
                 continue
             r0, r1, c0, c1 = band
             R0, R1 = row0 + r0, row0 + r1
-            w_c = np.maximum(1.0 - np.abs(lvl_c - np.float32(k)), 0.0).astype(np.float32)
+            # Only the coarse rows the band interpolates.
+            rc0, rc1 = self._rows_for(R0, R1, lvl_c.shape[0])
+            w_c = np.maximum(1.0 - np.abs(lvl_c[rc0:rc1] - np.float32(k)), 0.0).astype(np.float32)
             if gain_c is not None:
-                w_c *= gain_c
-            # The coarse samples the band's upsampled pixels interpolate (as _up_rows reads them).
-            rc0, cc0 = max(R0 // st - 1, 0), max(c0 // st - 1, 0)
-            ones = bool((w_c[rc0 : R1 // st + 3, cc0 : c1 // st + 3] == 1.0).all())
+                w_c *= gain_c[rc0:rc1]
+            cc0 = max(c0 // st - 1, 0)
+            ones = bool((w_c[:, cc0 : c1 // st + 3] == 1.0).all())
             tex, ox, oy = tiles.mosaic(k, *rect[:5])
             if offset:
                 tex = cv2.subtract(tex, offset, dtype=cv2.CV_32F)
             sc = np.float32(1.0 / 2**k)
-            mx = self._up_rows(uc * sc + np.float32(0.5 * sc - 0.5 - ox), R0, R1)[:, c0:c1]
-            my = self._up_rows(vc * sc + np.float32(0.5 * sc - 0.5 - oy), R0, R1)[:, c0:c1]
+            mx = self._up_block(uc[rc0:rc1] * sc + np.float32(0.5 * sc - 0.5 - ox), rc0, R0, R1)[:, c0:c1]
+            my = self._up_block(vc[rc0:rc1] * sc + np.float32(0.5 * sc - 0.5 - oy), rc0, R0, R1)[:, c0:c1]
             if rect[5]:
                 # Whole period: coordinates reduced into it (exact for a power-of-two period), since
                 # cv2.remap takes its ~5x slower border path for every pixel outside the source; the
@@ -251,9 +256,9 @@ class Renderer:
             if ones:
                 cv2.add(o, t, dst=o, dtype=cv2.CV_32F)
             elif t.dtype == np.float32:
-                cv2.accumulateProduct(t, self._up_rows(w_c, R0, R1)[:, c0:c1], o)
+                cv2.accumulateProduct(t, self._up_block(w_c, rc0, R0, R1)[:, c0:c1], o)
             else:
-                cv2.add(o, cv2.multiply(t, self._up_rows(w_c, R0, R1)[:, c0:c1], dtype=cv2.CV_32F), dst=o)
+                cv2.add(o, cv2.multiply(t, self._up_block(w_c, rc0, R0, R1)[:, c0:c1], dtype=cv2.CV_32F), dst=o)
 
     def _ground(self, R: np.ndarray, c: np.ndarray, paint_only: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """Ground image and *inverse* depth (1/z, 0 = sky): z-tests of the boxes compare 1/z, which
@@ -576,17 +581,24 @@ class Renderer:
         img, idepth = self._ground(R, c)
         self._box_px: list[tuple[np.ndarray, np.ndarray]] = []  # (rows, cols) the boxes drew
         self._boxes(img, idepth, R, c)
-        # Haze and sky vary slowly over the ground: computed on the coarse grid (range from its 1/z)
-        # and upsampled like the depth; pixels the boxes changed get their exact haze below.
+        # Haze and sky vary slowly over the ground: out = img (1 - a) + a sky, with (1 - a) and a sky
+        # computed on the coarse grid (range from its 1/z) and upsampled like the depth; pixels the
+        # boxes changed get their exact haze (and sky colour, from their ray) below.
         with np.errstate(divide="ignore"):
             a_c = self._haze_weight(np.where(self._w_c > 0, self.c_norm / np.maximum(self._w_c, 1e-12), np.inf))
         sky_c = (np.maximum(self._dz_c / self.c_norm, 0.0) * (SKY_ZENITH - SKY_HORIZON) + SKY_HORIZON).astype(np.float32)
-        a, sky = self._up(a_c), self._up(sky_c)
+        keep, out = self._up(np.float32(1.0) - a_c), self._up(a_c * sky_c)
         if self._box_px:
             yb = np.concatenate([p[0] for p in self._box_px])
             xb = np.concatenate([p[1] for p in self._box_px])
-            a[yb, xb] = self._haze_weight(self.norm_d[yb, xb] / idepth[yb, xb])
-        out = cv2.add(img, cv2.multiply(a, cv2.subtract(sky, img)))
+            nd = self.norm_d[yb, xb]
+            a_b = self._haze_weight(nd / idepth[yb, xb])
+            Rf = R.astype(np.float32)
+            dz = Rf[2, 0] * self.X[xb] + Rf[2, 1] * self.Y[yb] + Rf[2, 2]
+            sky_b = np.maximum(dz / nd, 0.0) * np.float32(SKY_ZENITH - SKY_HORIZON) + np.float32(SKY_HORIZON)
+            keep[yb, xb] = np.float32(1.0) - a_b
+            out[yb, xb] = a_b * sky_b
+        cv2.accumulateProduct(img, keep, out)
         if not with_depth:
             return out, None
         with np.errstate(divide="ignore"):
