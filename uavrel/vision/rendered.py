@@ -76,8 +76,9 @@ class RenderedFrontEnd:
         if cfg.noise_sigma > 0:
             g = rng_for(self.seed, "camera-noise", uav_id, period)
             b = np.frombuffer(g.bytes(img.size), np.uint8).reshape(img.shape)  # raw bytes: 4x cheaper than integers()
-            noise = cv2.LUT(b, _NORMAL_LUT * np.float32(cfg.noise_sigma / gain))
-            img = cv2.add(img, noise)
+            noise = cv2.LUT(b, _NORMAL_LUT * np.float32(cfg.noise_sigma))
+            # gain * img + noise + offset, quantised in one pass (noise after the gain: sensor read noise)
+            return cv2.addWeighted(img, float(gain), noise, 1.0, float(offset) + 0.0, dtype=cv2.CV_8U)
         return cv2.addWeighted(img, float(gain), img, 0.0, float(offset) + 0.0, dtype=cv2.CV_8U)
 
     def render(self, uav_id: int, T_wb: Pose, period: int, *, with_depth: bool = False):
