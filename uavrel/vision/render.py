@@ -21,6 +21,15 @@ still depth-tested against the ground and the larger faces. The z-buffer holds
 is one weighted sum. Haze fades everything to the sky colour at ``far_m``, so the far
 cut-off (which differs per camera) never shows as an edge.
 
+Cost (the bands and shortcuts that keep a 960x540 view near 30-40 ms of one core; figures in
+docs/VISION.md): each level's weight and texel coordinates are upsampled from the coarse grid over
+that level's row band only (each pixel lies in about two ground bands); a band whose weight is
+exactly 1 skips the multiply; the detail layer is a float mosaic of texels minus 128 with its fade
+folded into the level weights (one accumulate per level); a level sampled as a whole period has its
+coordinates reduced into the period first, since ``cv2.remap`` takes a ~5x slower border path for
+every pixel outside its source; the tiles a level needs come from per-sample level intervals
+computed once per layer; face pixels are listed with ``cv2.findNonZero``.
+
 Depth values are camera-frame z (m); ``inf`` marks sky. Image convention: pixel (u, v)
 has its centre at integer coordinates, matching :meth:`uavrel.camera.Camera.project`.
 """

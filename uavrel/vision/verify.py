@@ -17,7 +17,10 @@ Pipeline (as mature monocular SLAM initialisers do, e.g. ORB-SLAM):
    from all matches;
 3. the chosen model's pose with a cheirality check (points in front of both cameras);
    for a homography, the decomposition whose triangulated points pass it best, with
-   the two-fold planar ambiguity resolved against the E pose;
+   the two-fold planar ambiguity resolved against the E pose. With up-vector hints
+   (each UAV's IMU attitude), decompositions that do not map one camera's up onto the
+   other's are dropped before their cheirality checks, and E and H poses within
+   0.5 deg of each other are refined once;
 4. rejection of poses it cannot trust: too few inliers (``min_inliers``), too small
    an inlier fraction, too little parallax (translation direction undefined), H
    and E both fitting well yet disagreeing about the rotation, or (rendered front
