@@ -119,3 +119,24 @@ def test_yaw_search_calls_a_flat_cost_ambiguous() -> None:
     ctx = _yaw_ctx({2: 50.0}, {2: np.zeros(3)})
     _, determined = _best_yaw(ctx, lambda R: t)
     assert not determined
+
+
+def test_common_view_to_a_position_only_neighbour_pins_the_yaw() -> None:
+    """Seen by a trusted UAV (position known, yaw free) with a common view to a neighbour whose
+    position is trusted but whose rotation is not: the edge's direction fixes my yaw."""
+    from uavrel.graph.measurements import CommonView
+    from uavrel.lie import rot_z
+    from uavrel.schemes.lti import InitContext, _best_yaw
+    cam = camera_of(parse_scenario({}))
+    yaw = np.radians(-63.0)
+    me, other = np.array([10.0, 5.0, 0.0]), np.array([60.0, 40.0, 3.0])
+    R_me, R_other = rot_z(yaw), rot_z(np.radians(140.0))
+    d = float(np.linalg.norm(other - me))
+    for i, j in ((9, 4), (4, 9)):     # I am the edge's i end, then its j end
+        Ri, ti, Rj, tj = (R_me, me, R_other, other) if i == 9 else (R_other, other, R_me, me)
+        e = CommonView(i, j, Ri.T @ Rj, Ri.T @ (tj - ti) / d, d, np.radians(0.3), np.radians(0.5), 0.1, 80)
+        ctx = InitContext(me=9, poses={4: Pose(np.eye(3), other)}, ranges={4: Range(4, 9, d, 0.1)},
+                          my_detections={}, their_detections={}, common_views={4: e}, camera=cam,
+                          rot_ok=frozenset())               # 4's rotation is not to be used
+        pose, determined = _best_yaw(ctx, lambda R: me)
+        assert determined and geodesic_deg(pose.R, R_me) < 0.05, (i, j)

@@ -85,6 +85,9 @@ def _cost(ctx: InitContext, R: np.ndarray, t: np.ndarray) -> float:
     for k, det in ctx.their_detections.items():
         if _rot_usable(ctx, k):
             c += _reproj(ctx.camera, ctx.poses[k], t, det)
+    for k, e in ctx.common_views.items():
+        if k in ctx.poses and not _rot_usable(ctx, k):
+            c += _direction_chi2(e, ctx.me, R, t, ctx.poses[k].t)
     if ctx.detection_range_m > 0:
         # Negative evidence: an initialised UAV that would be in my image but that I did not
         # detect (or that would see me but did not) makes this placement unlikely.
@@ -94,6 +97,30 @@ def _cost(ctx: InitContext, R: np.ndarray, t: np.ndarray) -> float:
             if k not in ctx.their_detections and _rot_usable(ctx, k) and _would_see(ctx, Tk, t):
                 c += ctx.miss_penalty
     return c
+
+
+#: Angular floor (rad) of a common-view direction to an anchor known by position only: its LTI
+#: position carries about a metre of error at 50-100 m.
+_DIRECTION_FLOOR_RAD = np.radians(1.0)
+
+
+def _direction_chi2(e: CommonView, me: int, R: np.ndarray, t: np.ndarray, t_k: np.ndarray) -> float:
+    """Whitened squared angle between a common view's direction to k and the placed one.
+
+    A neighbour whose yaw LTI could not pin down still has a trusted position (seen by a trusted
+    UAV), and the edge gives the direction to it in my body frame (directly if I am its i end,
+    through R_ij if I am its j end), so it pins my yaw although its own rotation is unknown.
+    """
+    if e.i == me:
+        u, sig = e.t_dir_ij, e.sigma_dir_rad
+    else:                    # t_me - t_k = d R_k t_dir and R_k = R_me R_ij^T
+        u, sig = -(e.R_ij.T @ e.t_dir_ij), float(np.hypot(e.sigma_dir_rad, e.sigma_rot_rad))
+    d = R.T @ (t_k - t)
+    n = float(np.linalg.norm(d))
+    if n < 1e-6:
+        return 1e6
+    ang = float(np.arccos(np.clip(float(u @ d) / n / float(np.linalg.norm(u)), -1.0, 1.0)))
+    return (ang / float(np.hypot(sig, _DIRECTION_FLOOR_RAD))) ** 2
 
 
 def _rot_usable(ctx: InitContext, k: int) -> bool:
