@@ -284,8 +284,8 @@ class Renderer:
         r0c = max(0, int(rows_c[0]) - 1)
         r0 = r0c * st
         w = self._up(w_c, r0c)
-        hit = w > np.float32(1.0 / (self.cfg.far_m * 1.05))
-        np.copyto(idepth[r0:], w, where=hit)
+        # 1/z where it exceeds the far cut-off, 0 (sky) elsewhere: w itself or 0, in one thresholding pass.
+        cv2.threshold(w, float(np.float32(1.0 / (self.cfg.far_m * 1.05))), 0.0, cv2.THRESH_TOZERO, dst=idepth[r0:])
         S, tau = self.scene.size_m, self.scene.texel_m
         # Level-0 texel coordinates m = (c + s d + S/2)/tau - 0.5 on the coarse grid (misses: the camera's
         # own position), bilinearly upsampled: over a 4-px cell the perspective curvature of m is a few
