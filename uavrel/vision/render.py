@@ -257,8 +257,12 @@ class Renderer:
                 # cv2.remap takes its ~5x slower border path for every pixel outside the source; the
                 # wrapping border still serves the last texel column / row.
                 P = np.float32(tex.shape[1])
+                q = np.empty_like(mx)
                 for m in (mx, my):
-                    m -= np.floor(m * (np.float32(1.0) / P)) * P
+                    np.multiply(m, np.float32(1.0) / P, out=q)
+                    np.floor(q, out=q)
+                    q *= P
+                    m -= q
             border = cv2.BORDER_WRAP if rect[5] else cv2.BORDER_REPLICATE
             t = cv2.remap(tex, mx, my, cv2.INTER_LINEAR, borderMode=border)
             o = out[r0:r1, c0:c1]
