@@ -12,9 +12,14 @@ errors.
 Each pair is verified as deployed (with the UAVs' IMU up vectors as gravity hints, the
 scenario default) and, from the same features, without hints; times are of the first.
 
-Pairs are generated here (the scenario module's formations will replace them):
-UAV i uniform in a 1000 m box at 20-120 m altitude, UAV j 10-100 m away horizontally
-(±20 m in altitude), heading within ±30° of i's, roll/pitch within ±3°.
+Pairs are generated here by default: UAV i uniform in a 1000 m box at 20-120 m altitude,
+UAV j 10-100 m away horizontally (±20 m in altitude), heading within ±30° of i's, roll/pitch
+within ±3°. With ``--scenario FILE`` they are instead random radio-neighbour pairs (within the
+scenario's communication range) of that scenario's formations over ``--scenario-seeds`` seeds,
+seen with its camera (intrinsics and mounting; ``--fx``/``--pitch-down`` are then ignored):
+
+    OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 python tools/bench_vision.py --pairs 200 \
+        --scenario scenarios/paper-20.yaml --scenario-seeds 10
 """
 
 from __future__ import annotations
@@ -53,6 +58,25 @@ def _pairs(n: int, rng: np.random.Generator) -> list[tuple[Pose, Pose]]:
     return out
 
 
+def _scenario_pairs(path: str, seeds: int, n: int,
+                    rng: np.random.Generator) -> tuple[list[tuple[Pose, Pose]], Camera, float]:
+    """n random radio-neighbour pairs of a scenario's formations (seeds 1..seeds), its camera
+    and its camera's pitch (deg)."""
+    from uavrel.scenario import load_scenario
+    from uavrel.sensors.suite import camera_of
+    from uavrel.world.truth import World
+    pool: list[tuple[Pose, Pose]] = []
+    cam = None
+    for seed in range(1, seeds + 1):
+        s = load_scenario(path, [f"seed={seed}"])
+        cam = camera_of(s)
+        world = World(s)
+        poses, comm = world.poses(0), world.comm_neighbours(0)
+        pool += [(poses[i], poses[j]) for i in sorted(comm) for j in sorted(comm[i]) if i < j]
+    pick = rng.choice(len(pool), size=min(n, len(pool)), replace=False)
+    return [pool[k] for k in pick], cam, s.sensors.camera.pitch_down_deg
+
+
 def _noisy(v: np.ndarray, rng: np.random.Generator, sigma_deg: float) -> np.ndarray:
     from uavrel.lie import so3_exp
     return so3_exp(np.radians(sigma_deg) * rng.standard_normal(3)) @ v
@@ -76,11 +100,18 @@ def bench_rendered(args: argparse.Namespace) -> None:
     cfg = RenderedConfig(n_features=args.features, ratio=args.ratio, ransac_pool_ratio=args.pool_ratio,
                          cv_threads=args.cv_threads)
     cam = Camera(args.fx, args.fx, 480.0, 270.0, 960, 540, mounting(args.pitch_down))
+    rng = np.random.default_rng(args.seed + 1)
+    if args.scenario:
+        pairs, cam, args.pitch_down = _scenario_pairs(args.scenario, args.scenario_seeds, args.pairs, rng)
+        args.fx = cam.fx
+        print(f"pairs: {len(pairs)} radio-neighbour pairs of {args.scenario}, seeds 1-{args.scenario_seeds}")
+    else:
+        pairs = _pairs(args.pairs, rng)
+    args.pairs = len(pairs)
     t0 = time.perf_counter()
     fe = RenderedFrontEnd(cam, cfg, args.seed)
     t_scene = time.perf_counter() - t0
     params = VerifyParams.from_config(cfg)
-    rng = np.random.default_rng(args.seed + 1)
     rng_imu = np.random.default_rng(args.seed + 2)
     # The deployed configuration first (scenario default: gravity_hint on, each UAV's IMU up
     # vector travels with its features); the same pairs without hints beside it.
@@ -94,7 +125,6 @@ def bench_rendered(args: argparse.Namespace) -> None:
     rows: dict[str, list] = {name: [] for name, _ in variants}
     c_render, c_orb, c_ver = [], [], []
     sizes, raws, nfeat = [], [], []
-    pairs = _pairs(args.pairs, rng)
 
     def paint(k: int) -> None:
         # The first view of an area paints the scene tiles it needs (a UAV does so as it flies into
@@ -286,6 +316,8 @@ def main() -> None:
     ap.add_argument("--ratio", type=float, default=RenderedConfig().ratio, help="Lowe ratio of the rendered pairs")
     ap.add_argument("--pool-ratio", type=float, default=RenderedConfig().ransac_pool_ratio,
                     help="Lowe ratio below which matches feed RANSAC's hypotheses")
+    ap.add_argument("--scenario", help="draw the pairs from this scenario's formations (radio neighbours) and camera")
+    ap.add_argument("--scenario-seeds", type=int, default=10, help="with --scenario: formations of seeds 1..N")
     ap.add_argument("--skip-real", action="store_true")
     ap.add_argument("--gravity", choices=("both", "on", "off"), default="both",
                     help="verify with up-vector hints (true attitude + 0.5 deg noise), without, or both (timed: the first)")
