@@ -15,6 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.optimize import minimize_scalar
 
 from uavrel.camera import Camera
 from uavrel.graph.measurements import CommonView, Detection, Range
@@ -163,7 +164,7 @@ def _best_yaw(ctx: InitContext, position_of_yaw) -> tuple[Pose, bool]:
     basins = [k for k in range(n) if costs[k] <= costs[k - 1] and costs[k] <= costs[(k + 1) % n]]
     basins = sorted(basins, key=lambda k: costs[k])[:_MAX_BASINS]
     step = _YAW_GRID[1] - _YAW_GRID[0]
-    refined = [_refine_yaw(cost, _YAW_GRID[k], step) for k in basins]
+    refined = [_refine_yaw(cost, _YAW_GRID[k], costs[k], step) for k in basins]
     c_best, y_best = min(refined)
     # plausible: refined basin bottoms and grid yaws (upper bounds of their basins) near the
     # best -- the grid term keeps a flat cost (negative evidence only) ambiguous
@@ -175,23 +176,12 @@ def _best_yaw(ctx: InitContext, position_of_yaw) -> tuple[Pose, bool]:
     return Pose(R, position_of_yaw(R)), determined
 
 
-def _refine_yaw(cost, yaw0: float, step: float) -> tuple[float, float]:
-    """(cost, yaw) at the bottom of the basin around grid yaw ``yaw0`` (golden-section search
-    over one grid step either side, to 0.01 deg)."""
-    lo, hi = yaw0 - step, yaw0 + step
-    g = (np.sqrt(5.0) - 1.0) / 2.0
-    a, b = hi - g * (hi - lo), lo + g * (hi - lo)
-    ca, cb = cost(a), cost(b)
-    while hi - lo > np.radians(0.01):
-        if ca <= cb:
-            hi, b, cb = b, a, ca
-            a = hi - g * (hi - lo)
-            ca = cost(a)
-        else:
-            lo, a, ca = a, b, cb
-            b = lo + g * (hi - lo)
-            cb = cost(b)
-    return min((ca, a), (cb, b), (cost(yaw0), yaw0))
+def _refine_yaw(cost, yaw0: float, c0: float, step: float) -> tuple[float, float]:
+    """(cost, yaw) at the bottom of the basin around grid yaw ``yaw0`` (cost ``c0``): bounded
+    Brent search over one grid step either side, to 0.01 deg."""
+    r = minimize_scalar(cost, bounds=(yaw0 - step, yaw0 + step), method="bounded",
+                        options={"xatol": np.radians(0.01)})
+    return min((float(r.fun), float(r.x)), (c0, yaw0))
 
 
 def try_initialise(ctx: InitContext, order: list[int], final: bool = False) -> InitResult | None:
