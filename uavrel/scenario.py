@@ -146,6 +146,9 @@ class EstimationConfig(_Strict):
         "align", description="root-less PBM patch: undo its rigid motion (align) or trust the priors alone")
     local_lm_iterations: int = Field(3, ge=1, description="LM iterations per local solve (warm-started)")
     local_cost_rel_tol: float = Field(1e-6, gt=0.0, description="a local solve stops below this relative gain")
+    members: Literal["full", "position"] = Field(
+        "position", description="who iterates: UAVs LTI placed with a pinned yaw (full), or also those with a "
+                                "pinned position and an ambiguous yaw (position; the centralized problem holds them)")
     robust: Literal["none", "huber", "cauchy"] = Field(
         "huber", description="robust loss on every factor (LTI guesses and stray edges cannot drag the rest)")
     # beyond the paper (issue 5, uavrel/schemes/variants.py); the defaults are the paper's schemes

@@ -38,7 +38,7 @@ def stop_reason(n: Node, max_rounds: int) -> str:
         return "uninitialised"
     if n.guess:
         return "lti_guess"
-    if n.trust != 0:
+    if not n.member:
         return "lti_yaw_ambiguous"
     if n.iteration >= max_rounds:
         return "round_limit"
@@ -72,6 +72,7 @@ def node_config(s: Scenario) -> NodeConfig:
         robust=None if e.robust == "none" else e.robust, pbm_gauge=e.pbm_gauge,
         coarse=e.coarse, coarse_cell_m=e.coarse_cell_m, global_stop=e.stop == "global", global_stop_tol=e.global_stop_tol,
         global_stop_patience=e.global_stop_patience, relax=e.relax, momentum=e.momentum, polish=e.polish,
+        members=e.members,
         detection_range_m=s.sensors.detection.range_m if s.sensors.detection.enabled else 0.0,
         miss_penalty=-2.0 * math.log(max(s.sensors.detection.miss_rate, 1e-3)),
     )

@@ -107,6 +107,7 @@ class NodeConfig:
     relax: float = 1.0                # over-relaxation of the local step (1: the paper's step)
     momentum: float = 0.0             # heavy-ball weight of the previous local step (0: off)
     polish: bool = False              # PBM: finish each step with an NBM solve of the own pose (see iterate)
+    members: str = "position"         # who iterates: "full" (pinned yaw only) | "position" (also pinned position)
 
     @property
     def sync(self) -> bool:
@@ -136,6 +137,7 @@ class Node:
         self.init_sent = False
         self.init_pose: Pose | None = None     # the pose this node's Init_cmd announced
         self.late = False                 # yaw resolved after LTI (_resolve_late): neighbours do not know
+        self.announced_trust: int | None = None   # the trust its Init_cmd carried (what neighbours know)
         self.trust = TRUST_FULL           # how LTI placed this node (see messages.InitCmd)
         self.rot_untrusted: set[int] = set()   # neighbours whose yaw LTI could not pin down
         self._guess_msgs: dict[int, InitCmd] = {}
@@ -168,6 +170,7 @@ class Node:
         own_ranges = tuple(sorted(self.ranges.values(), key=lambda r: (r.i, r.j)))
         own_dets = tuple(self.my_detections[k] for k in sorted(self.my_detections))
         self.init_pose = self.pose
+        self.announced_trust = self.trust
         return InitCmd(self.uav, self.pose, self.layer, own_ranges, own_dets, self.features, self.trust)
 
     @property
@@ -256,9 +259,24 @@ class Node:
             self.pose = self._refine_init(res.pose)
             self.init_method = res.method if res.yaw_determined else f"{res.method}-yaw-guess"
             self.trust = trust
-            if trust != TRUST_FULL:
+            if not self.member:
                 self.stopped = True     # keeps LTI's placement; observability flags it
 
+    @property
+    def member(self) -> bool:
+        """This node iterates and its neighbours build it into their graphs (see NodeConfig.members)."""
+        return self.is_root or self.trust == TRUST_FULL or (
+            self.trust == TRUST_POSITION and self.cfg.members == "position")
+
+    @property
+    def announced_member(self) -> bool:
+        """Its neighbours count it as a member (they only know the trust its Init_cmd carried)."""
+        return self.is_root or self.announced_trust == TRUST_FULL or (
+            self.announced_trust == TRUST_POSITION and self.cfg.members == "position")
+
+    def is_member(self, j: int) -> bool:
+        """Neighbour j iterates, as its Init_cmd told (a guess never does)."""
+        return j in self.heard and (j not in self.rot_untrusted or self.cfg.members == "position")
 
     def _resolve_late(self) -> None:
         """Retry a yaw LTI had to guess, now that every Init_cmd that will come has come.
@@ -267,8 +285,9 @@ class Node:
         by the end of LTI most of its neighbours are placed, and their positions, detections
         and common views may pin its yaw down (measured on a 100-UAV lattice: guessed yaws
         up to 100 deg off). Only a yaw the trusted anchors now determine is taken; the node
-        then iterates as a trusted one. Its neighbours built their graphs without it (they
-        cannot know without another message), so it uses their states and gives none.
+        then iterates as a trusted one. Unless its Init_cmd already made it a member
+        (``announced_member``), its neighbours built their graphs without it (they cannot know
+        without another message), so it uses their states and gives none (``late``).
         """
         ctx = self._context()
         order = [j for j in self.heard_order if j in ctx.poses]
@@ -279,7 +298,7 @@ class Node:
         self.init_method = f"{self.init_method}>late-{res.method}"
         self.trust = TRUST_FULL
         self.stopped = False
-        self.late = True
+        self.late = not self.announced_member
 
     def _refine_init(self, pose: Pose) -> Pose:
         """Polish the LTI placement with every edge to the initialised neighbours heard so far.
@@ -310,10 +329,11 @@ class Node:
             self._try_init(final=True)
         elif self.trust != TRUST_FULL and not self.is_root:
             self._resolve_late()
-        # Only neighbours LTI placed with a pinned yaw take part in the iterations: a node with
-        # an ambiguous yaw is a free rotation inside every patch that holds it, and PBM patches
-        # then drag their determined members along (measured in docs/ARCHITECTURE.md).
-        cands = set(self.heard) - self.rot_untrusted
+        # Who takes part (NodeConfig.members): never LTI's guesses (their positions came through
+        # a guessed yaw; inside PBM patches they dragged their determined members along,
+        # docs/ARCHITECTURE.md). A yaw-ambiguous UAV with a pinned position does by default: the
+        # centralized problem holds it, and its ranges and detections pin its neighbours too.
+        cands = {j for j in self.heard if self.is_member(j)}
         # common-view edges among neighbours (PBM): this node holds both feature sets
         if self.cfg.model == "pbm":
             nb = sorted(cands)

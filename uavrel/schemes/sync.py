@@ -40,7 +40,7 @@ from uavrel.schemes.coarse import (
     shifted,
     unpack_step,
 )
-from uavrel.schemes.messages import TRUST_FULL, CoarseDown, CoarseUp
+from uavrel.schemes.messages import CoarseDown, CoarseUp
 
 SYNC_UP = "coarse_up"
 SYNC_DOWN = "coarse_down"
@@ -70,7 +70,7 @@ class SyncNode:
     def mover(self) -> bool:
         """This UAV iterates, so the coarse step moves it (the root and LTI's unsure ones do not)."""
         n = self.node
-        return n.initialised and not n.is_root and n.trust == TRUST_FULL and not n.late
+        return n.initialised and not n.is_root and n.announced_member
 
     def cell(self, j: int) -> Cell:
         """The cell of UAV j: of the position its Init_cmd announced (every UAV agrees)."""
@@ -85,7 +85,7 @@ class SyncNode:
 
     def _movers_heard(self) -> set[int]:
         n = self.node
-        return {j for j in n.heard if j not in n.rot_untrusted and j != n.cfg.root}
+        return {j for j in n.heard if n.is_member(j) and j != n.cfg.root}
 
     def parent(self) -> int | None:
         """Lowest-id UAV whose Init_cmd announced the layer above this one."""
