@@ -19,6 +19,7 @@ from uavrel.graph.problem import Problem, compile_problem
 from uavrel.lie import Pose
 from uavrel.scenario import load_scenario
 from uavrel.schemes.coarse import (
+    HIST,
     CellGrid,
     CoarseController,
     CoarseSums,
@@ -26,8 +27,12 @@ from uavrel.schemes.coarse import (
     apply_coarse,
     coarse_basis,
     coarse_system,
+    history_increment,
+    history_matrix,
     inverse_step,
     pack_step,
+    right_moved,
+    round_increment,
     unpack_step,
 )
 from uavrel.schemes.sync import SYNC_DOWN, SYNC_UP, reference_decision
@@ -93,6 +98,31 @@ def test_coarse_basis_is_the_derivative_of_the_step():
     assert np.allclose(d, coarse_basis(p, pivot) @ xi, atol=1e-10)
 
 
+def test_history_part_commutes_with_the_cells_and_its_basis_is_the_derivative():
+    """The history part (a right factor) and a cell correction (a left one) commute, so a step of
+    both is undone exactly in any order; and coarse_system's HIST columns are its derivative."""
+    rng = np.random.default_rng(8)
+    p = Pose(apply_coarse(Pose.identity(), rng.normal(size=6), np.zeros(3)).R, rng.normal(size=3) * 50)
+    prev = Pose(apply_coarse(p, rng.normal(size=6) * 0.01, np.zeros(3)).R, p.t - rng.normal(size=3))
+    inc = round_increment(prev, p)
+    assert np.allclose(right_moved(prev, history_increment(history_matrix([inc]), np.eye(6)[0])).t, p.t)
+    D = history_matrix([inc, rng.normal(size=6) * 0.1])
+    h = history_increment(D, rng.normal(size=6))
+    xi, pivot = rng.normal(size=6) * [0.2, 0.2, 0.2, 5, 5, 5], rng.normal(size=3) * 80
+    a = right_moved(apply_coarse(p, xi, pivot), h)
+    b = apply_coarse(right_moved(p, h), xi, pivot)
+    assert np.allclose(a.R, b.R, atol=1e-12) and np.allclose(a.t, b.t, atol=1e-9)
+    back = apply_coarse(right_moved(a, h.inverse()), inverse_step({(0, 0): xi})[(0, 0)], pivot)
+    assert np.allclose(back.R, p.R, atol=1e-12) and np.allclose(back.t, p.t, atol=1e-9)
+    # derivative: the HIST block of B maps alpha to the solver's [dtheta (right), dt] at p
+    from uavrel.lie import so3_log
+    alpha = rng.normal(size=6) * 1e-6
+    q = right_moved(p, history_increment(D, alpha))
+    d = np.concatenate([so3_log(p.R.T @ q.R), q.t - p.t])
+    assert np.allclose(d, np.vstack([D[:3], p.R @ D[3:]]) @ alpha, atol=1e-10)
+    assert HIST < (-1000, 0)        # sorted before any geometric cell
+
+
 def test_sparse_system_and_step_round_trip_and_reject_garbage():
     rng = np.random.default_rng(5)
     s = System(3.5, True)
@@ -119,9 +149,9 @@ def test_sparse_system_and_step_round_trip_and_reject_garbage():
         unpack_step((2.0, 0.0, 0.0, *[0.0] * 6))
 
 
-@pytest.mark.parametrize("cell_m", [0.0, 60.0])
-def test_convergecast_delivers_the_exact_global_step(cell_m):
-    ex = _executor("coarse", (f"estimation.coarse_cell_m={cell_m}",))
+@pytest.mark.parametrize("cell_m,history", [(0.0, 0), (60.0, 0), (60.0, 6)])
+def test_convergecast_delivers_the_exact_global_step(cell_m, history):
+    ex = _executor("coarse", (f"estimation.coarse_cell_m={cell_m}", f"estimation.coarse_history={history}"))
     cp, movers = _global_problem(ex)
     root = ex.nodes[1]
     # turn and shift the movers off their LTI placement so the coarse steps have work to do
@@ -137,10 +167,15 @@ def test_convergecast_delivers_the_exact_global_step(cell_m):
         ref_ctrl = copy.deepcopy(root.sync.ctrl)
         cells = {i: ex.nodes[i].sync.cell(i) for i in movers}
         grid = CellGrid(cell_m)
-        ref = reference_decision(cp, states, root.sync.cand, ref_ctrl, cells, grid)
+        # each mover's own record of its round increments (its neighbours keep the same copies)
+        hist = {i: history_matrix(ex.nodes[i].sync._incs.get(i, ())) for i in movers} if history else None
+        if history and checked:
+            assert any(np.any(D) for D in hist.values())      # the later cycles carry increments
+        ref = reference_decision(cp, states, root.sync.cand, ref_ctrl, cells, grid, hist=hist,
+                                 cand_right=root.sync.cand_right)
         got = root.sync.acc
         assert got.n == len(movers)
-        want = coarse_system(cp, states, cells, grid)
+        want = coarse_system(cp, states, cells, grid, hist=hist)
         assert got.at_x.cost == pytest.approx(want.cost, rel=1e-9)
         assert got.at_x.g.keys() == want.g.keys() and set(got.at_x.H) >= set(want.H)
         # float32 on the radio: partial sums rounded at every hop

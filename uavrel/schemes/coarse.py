@@ -28,7 +28,7 @@ pure maths on poses and compiled problems.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -37,7 +37,7 @@ from uavrel.graph.problem import CompiledProblem
 from uavrel.graph.solver import (
     _cost_weights,  # the solver's robust cost and IRLS weights, reused as is
 )
-from uavrel.lie import Pose, hat, so3_exp
+from uavrel.lie import Pose, hat, so3_exp, so3_log
 
 COARSE_DIM = 6                         # per cell: rotation w (3), translation tau (3)
 _IU = np.triu_indices(COARSE_DIM)
@@ -45,6 +45,11 @@ _NU = len(_IU[0])                      # 21: upper triangle of a diagonal block
 
 Cell = tuple[int, int]
 Step = dict[Cell, np.ndarray]          # the coarse step: one 6-vector per cell
+
+#: The pseudo-cell of the *history* directions (``coarse_history``): its 6 parameters weight
+#: each moving UAV's last :data:`COARSE_DIM` round increments (a subspace acceleration of the
+#: local iterations across rounds, Anderson/GMRES-like). Sorted before every geometric cell.
+HIST: Cell = (-(1 << 20), 0)
 
 
 def _f32(v) -> list[float]:
@@ -85,8 +90,38 @@ def apply_coarse(pose: Pose, xi: np.ndarray, pivot: np.ndarray) -> Pose:
 
 
 def inverse_step(xi: Step) -> Step:
-    """The step that undoes ``xi`` exactly (same pivots): [-w, -Exp(-w) tau] per cell."""
-    return {c: np.concatenate([-v[:3], -(so3_exp(-v[:3]) @ v[3:])]) for c, v in xi.items()}
+    """The step that undoes ``xi``'s cell corrections exactly (same pivots): [-w, -Exp(-w) tau]
+    per cell. A history entry is not invertible from its weights alone (the increments it scales
+    change every round); its exact inverse is kept per UAV (:func:`history_increment`)."""
+    return {c: np.concatenate([-v[:3], -(so3_exp(-v[:3]) @ v[3:])]) for c, v in xi.items() if c != HIST}
+
+
+# ----------------------------------------------------------------------------- history directions
+def round_increment(prev: Pose, now: Pose) -> np.ndarray:
+    """A UAV's motion over one round as a body-frame increment ``[log(R_p^T R_n), R_p^T (t_n - t_p)]``.
+
+    Body frame because right multiplication commutes with the cells' corrections (a left
+    multiplication), so a step of both is exact in any order and so is its undo."""
+    return np.concatenate([so3_log(prev.R.T @ now.R), prev.R.T @ (now.t - prev.t)])
+
+
+def history_matrix(incs: Sequence[np.ndarray]) -> np.ndarray:
+    """The 6 x COARSE_DIM basis of one UAV: its increments as columns, newest first, zero-padded."""
+    D = np.zeros((6, COARSE_DIM))
+    for k, v in enumerate(list(incs)[:COARSE_DIM]):
+        D[:, k] = v
+    return D
+
+
+def history_increment(D: np.ndarray, alpha: np.ndarray) -> Pose:
+    """The right factor ``h = (Exp(w), tau_b)`` with ``[w, tau_b] = D alpha``: pose <- pose * h."""
+    d = D @ np.asarray(alpha, dtype=float)
+    return Pose(so3_exp(d[:3]), d[3:])
+
+
+def right_moved(pose: Pose, h: Pose) -> Pose:
+    """``pose * h`` (the history part of a step)."""
+    return Pose(pose.R @ h.R, pose.t + pose.R @ h.t)
 
 
 # ----------------------------------------------------------------------------- sparse systems
@@ -221,11 +256,12 @@ def unpack_step(v: Iterable[float]) -> Step:
 
 
 def coarse_system(cp: CompiledProblem, states: Mapping[int, Pose], cells: Mapping[int, Cell], grid: CellGrid,
-                  with_grad: bool = True) -> System:
+                  with_grad: bool = True, hist: Mapping[int, np.ndarray] | None = None) -> System:
     """The :class:`System` of ``cp``'s factors in the coarse parameters, at ``states``.
 
     ``cp``'s free ids are the UAVs the coarse step moves (each by its cell's correction, from
-    ``cells``); its fixed ids (the root) do not move.
+    ``cells``); its fixed ids (the root) do not move. ``hist``: each free UAV's history basis
+    (:func:`history_matrix`; missing: zero), adding the :data:`HIST` pseudo-cell.
     """
     blocks = cp.with_priors(())
     R, t = cp.gather(states)
@@ -239,12 +275,17 @@ def coarse_system(cp: CompiledProblem, states: Mapping[int, Pose], cells: Mappin
     h, g = cp.assemble(blocks, ev, w)
     H = cp.h_matrix(h)
     free = cp.ids[: cp.n_free]
-    mine = sorted({cells[i] for i in free})
+    mine = sorted({cells[i] for i in free} | ({HIST} if hist is not None else set()))
     ix = {c: n for n, c in enumerate(mine)}
     B = np.zeros((6 * len(free), COARSE_DIM * len(mine)))
     for k, i in enumerate(free):
         c = ix[cells[i]]
         B[6 * k: 6 * k + 6, 6 * c: 6 * c + 6] = coarse_basis(states[i], grid.pivot(cells[i]))
+        if hist is not None and i in hist:
+            # d(pose * h(alpha)) / d alpha at 0: rotation (right) D_w, translation (world) R D_tau
+            h = 6 * ix[HIST]
+            B[6 * k: 6 * k + 3, h: h + COARSE_DIM] = hist[i][:3]
+            B[6 * k + 3: 6 * k + 6, h: h + COARSE_DIM] = states[i].R @ hist[i][3:]
     Hc = B.T @ (H @ B)
     gc = B.T @ g
     for a, ca in enumerate(mine):
@@ -257,13 +298,15 @@ def coarse_system(cp: CompiledProblem, states: Mapping[int, Pose], cells: Mappin
 
 
 def shifted(states: Mapping[int, Pose], movers: Iterable[int], xi: Step, cells: Mapping[int, Cell],
-            grid: CellGrid) -> dict[int, Pose]:
+            grid: CellGrid, right: Mapping[int, Pose] | None = None) -> dict[int, Pose]:
     """States with the coarse step applied to ``movers`` (the others, and cells the step does
-    not name, unchanged)."""
+    not name, unchanged); ``right``: the history part per UAV (right factors), if any."""
     out = dict(states)
     for i in movers:
         if i in out and cells.get(i) in xi:
             out[i] = apply_coarse(out[i], xi[cells[i]], grid.pivot(cells[i]))
+        if right is not None and i in out and i in right:
+            out[i] = right_moved(out[i], right[i])
     return out
 
 
@@ -312,7 +355,8 @@ class CoarseController:
     when that gives the lower global cost (same states, same edges), and takes the next step from
     the system at the states it kept. Damping: Marquardt's ``H + lam diag(H)``, lam /3 when a
     step is kept, x4 when undone; the step is scaled so no cell turns more than ``max_step_rad``
-    or moves more than ``max_step_m``; no step is sent once the stop rule has fired.
+    or moves more than ``max_step_m`` and no history weight exceeds ``max_history_weight``; no
+    step is sent once the stop rule has fired.
 
     Stop rule: the global cost's relative decrease per cycle stays below ``stop_tol`` for
     ``patience`` consecutive cycles (after at least ``min_cycles``), each cycle compared with the
@@ -326,6 +370,7 @@ class CoarseController:
     lam: float = 1e-3
     max_step_rad: float = 0.05
     max_step_m: float = 20.0
+    max_history_weight: float = 100.0   # |alpha| of a history direction (rounds of extrapolation)
     cand: Step | None = None        # the inverse of the step in force, pending its test
     costs: list[float] = field(default_factory=list)
     counts: list[int] = field(default_factory=list)   # UAVs summed into each cycle's cost
@@ -378,7 +423,10 @@ class CoarseController:
         except np.linalg.LinAlgError:
             return None
         x = x.reshape(-1, COARSE_DIM)
-        scale = max(1.0, np.abs(np.linalg.norm(x[:, :3], axis=1)).max() / self.max_step_rad,
-                    np.linalg.norm(x[:, 3:], axis=1).max() / self.max_step_m)
+        geo = np.array([c != HIST for c in cells])
+        scale = max(1.0, np.abs(x[~geo]).max(initial=0.0) / self.max_history_weight)
+        if geo.any():
+            scale = max(scale, np.linalg.norm(x[geo, :3], axis=1).max() / self.max_step_rad,
+                        np.linalg.norm(x[geo, 3:], axis=1).max() / self.max_step_m)
         x = x / scale
         return {c: np.array(_f32(x[n])) for n, c in enumerate(cells)}

@@ -20,12 +20,15 @@ own pose *and* to its cached copies of its iterating neighbours, so no state nee
 
 from __future__ import annotations
 
+from collections import deque
+
 import numpy as np
 
 from uavrel.graph.measurements import MeasurementSet
 from uavrel.graph.problem import CompiledProblem, Problem, compile_problem
 from uavrel.lie import Pose
 from uavrel.schemes.coarse import (
+    HIST,
     Cell,
     CellGrid,
     CoarseController,
@@ -35,8 +38,12 @@ from uavrel.schemes.coarse import (
     System,
     apply_coarse,
     coarse_system,
+    history_increment,
+    history_matrix,
     inverse_step,
     pack_step,
+    right_moved,
+    round_increment,
     shifted,
     unpack_step,
 )
@@ -64,6 +71,11 @@ class SyncNode:
         self.decisions: list[dict] = []            # root only: one record per cycle
         self._cp: CompiledProblem | None = None
         self._built = False
+        # history directions (coarse_history > 0): each tracked UAV's last round increments
+        self.history = node.cfg.coarse_history if coarse else 0
+        self._incs: dict[int, deque] = {}
+        self._snap: dict[int, Pose] = {}           # tracked poses when the last cycle ended
+        self.cand_right: dict[int, Pose] | None = None   # exact undo of the step's history part
 
     # ---------------------------------------------------------------- who is who
     @property
@@ -86,6 +98,26 @@ class SyncNode:
     def _movers_heard(self) -> set[int]:
         n = self.node
         return {j for j in n.heard if n.is_member(j) and j != n.cfg.root}
+
+    def _tracked(self) -> dict[int, Pose]:
+        """The poses a coarse step moves here: this UAV's (if it moves) and its copies of movers."""
+        n = self.node
+        out = {j: n.nb_states[j] for j in self._movers_heard()}
+        if self.mover:
+            out[n.uav] = n.pose
+        return out
+
+    def _record_round(self) -> None:
+        """Start of a cycle: push each tracked UAV's motion since the last cycle ended."""
+        for j, pose in self._tracked().items():
+            if j in self._snap:
+                self._incs.setdefault(j, deque(maxlen=self.history)).appendleft(
+                    round_increment(self._snap[j], pose))
+
+    def _basis(self, ids) -> dict[int, np.ndarray] | None:
+        if not self.history:
+            return None
+        return {j: history_matrix(self._incs.get(j, ())) for j in ids}
 
     def parent(self) -> int | None:
         """Lowest-id UAV whose Init_cmd announced the layer above this one."""
@@ -135,10 +167,12 @@ class SyncNode:
         states[n.uav] = n.pose
         free = cp.ids[: cp.n_free]
         cells = self._cells_of(free)
-        a = coarse_system(cp, states, cells, self.grid, self.coarse)
+        hist = self._basis(free)
+        a = coarse_system(cp, states, cells, self.grid, self.coarse, hist)
         if cand is None:
             return CoarseSums(1, a)
-        b = coarse_system(cp, shifted(states, free, cand, cells, self.grid), cells, self.grid, self.coarse)
+        b = coarse_system(cp, shifted(states, free, cand, cells, self.grid, self.cand_right), cells, self.grid,
+                          self.coarse, hist)
         return CoarseSums(1, a, 1, b)
 
     # --------------------------------------------------------------- the phases
@@ -149,7 +183,11 @@ class SyncNode:
             self.cycle += 1
             self.acc = CoarseSums(0, System(0.0, self.coarse))
             self.down = None
+            if self.history:
+                self._record_round()
         elif kind not in SYNC_KINDS:
+            if self._in_cycle and self.history:
+                self._snap = self._tracked()     # after the decision: the next round starts here
             self._in_cycle = False
 
     def begin(self, kind: str, active: bool):
@@ -193,36 +231,46 @@ class SyncNode:
     def _apply(self, d: CoarseDown) -> None:
         n = self.node
         if d.accept and self.cand is not None:
-            self._move_all(self.cand)            # undo last cycle's step
-        self.cand = None
+            self._move_all(self.cand, self.cand_right)     # undo last cycle's step
+        self.cand, self.cand_right = None, None
         if d.xi is not None:
             xi = unpack_step(d.xi)
-            self._move_all(xi)                   # the new step, at once
-            self.cand = inverse_step(xi)         # pending its test next cycle
+            right = None
+            if HIST in xi and self.history:
+                right = {j: history_increment(D, xi[HIST]) for j, D in self._basis(self._tracked()).items()}
+            self._move_all(xi, right)                      # the new step, at once
+            self.cand = inverse_step(xi)                   # pending its test next cycle
+            self.cand_right = None if right is None else {j: h.inverse() for j, h in right.items()}
         if d.stop:
             n.stopped = True
 
-    def _move_all(self, step: Step) -> None:
-        """Apply a coarse step to this UAV (if it moves) and to its copies of moving neighbours."""
+    def _move_all(self, step: Step, right: dict[int, Pose] | None = None) -> None:
+        """Apply a coarse step to this UAV (if it moves) and to its copies of moving neighbours:
+        its cell correction (left) and its history part ``right[j]`` (right factor; they commute)."""
         n = self.node
         if self.mover:
-            n.pose = self._moved(n.uav, n.pose, step)
+            n.pose = self._moved(n.uav, n.pose, step, right)
         for j in self._movers_heard():
-            n.nb_states[j] = self._moved(j, n.nb_states[j], step)
+            n.nb_states[j] = self._moved(j, n.nb_states[j], step, right)
 
-    def _moved(self, j: int, pose: Pose, step: Step) -> Pose:
+    def _moved(self, j: int, pose: Pose, step: Step, right: dict[int, Pose] | None = None) -> Pose:
         xi = step.get(self.cell(j))
-        return pose if xi is None else apply_coarse(pose, xi, self.grid.pivot(self.cell(j)))
+        if xi is not None:
+            pose = apply_coarse(pose, xi, self.grid.pivot(self.cell(j)))
+        if right is not None and j in right:
+            pose = right_moved(pose, right[j])
+        return pose
 
 
 def reference_decision(cp: CompiledProblem, states: dict[int, Pose], cand: Step | None,
                        ctrl: CoarseController, cells: dict[int, Cell], grid: CellGrid,
-                       coarse: bool = True) -> Decision:
+                       coarse: bool = True, hist: dict[int, np.ndarray] | None = None,
+                       cand_right: dict[int, Pose] | None = None) -> Decision:
     """The root's decision computed in memory from one global problem (tests compare with it)."""
-    a = coarse_system(cp, states, cells, grid, coarse)
+    a = coarse_system(cp, states, cells, grid, coarse, hist)
     n = len(cells)      # every mover reported (the controller compares cycles by this count)
     s = CoarseSums(n, a)
     if cand is not None:
-        moved = shifted(states, cp.ids[: cp.n_free], cand, cells, grid)
-        s = CoarseSums(n, a, n, coarse_system(cp, moved, cells, grid, coarse))
+        moved = shifted(states, cp.ids[: cp.n_free], cand, cells, grid, cand_right)
+        s = CoarseSums(n, a, n, coarse_system(cp, moved, cells, grid, coarse, hist))
     return ctrl.decide(s)

@@ -30,6 +30,8 @@ GSTOP = {"stop": "global", "global_stop_tol": 1e-3}    # tolerance measured in t
 #: Coarse cell size (m): twice the UWB range, so a cell holds a few hops of UAVs. Measured on
 #: lattice-100 (coarse+polish, 60 rounds): 150 m cost 163.4, 200 m 163.7, one cell 425 (optimum 154).
 CELL_M = 200.0
+#: Rounds of history the coarse step weights (coarse_history).
+HISTORY = 6
 
 VARIANTS: dict[str, dict] = {
     "coarse": {"coarse": True, **GSTOP},
@@ -38,6 +40,7 @@ VARIANTS: dict[str, dict] = {
     "coarse+polish": {"coarse": True, **GSTOP, "polish": True},
     "cells": {"coarse": True, "coarse_cell_m": CELL_M, **GSTOP},
     "cells+polish": {"coarse": True, "coarse_cell_m": CELL_M, **GSTOP, "polish": True},
+    "cells+hist+polish": {"coarse": True, "coarse_cell_m": CELL_M, "coarse_history": HISTORY, **GSTOP, "polish": True},
     "relax": {"relax": RELAX},
     "momentum": {"momentum": MOMENTUM},
     "coarse+relax": {"coarse": True, **GSTOP, "relax": RELAX},
