@@ -149,9 +149,10 @@ def test_sparse_system_and_step_round_trip_and_reject_garbage():
         unpack_step((2.0, 0.0, 0.0, *[0.0] * 6))
 
 
-@pytest.mark.parametrize("cell_m,history", [(0.0, 0), (60.0, 0), (60.0, 6)])
-def test_convergecast_delivers_the_exact_global_step(cell_m, history):
-    ex = _executor("coarse", (f"estimation.coarse_cell_m={cell_m}", f"estimation.coarse_history={history}"))
+@pytest.mark.parametrize("cell_m,history,shift", [(0.0, 0, False), (60.0, 0, False), (60.0, 6, True)])
+def test_convergecast_delivers_the_exact_global_step(cell_m, history, shift):
+    ex = _executor("coarse", (f"estimation.coarse_cell_m={cell_m}", f"estimation.coarse_history={history}",
+                              f"estimation.coarse_shift={str(shift).lower()}"))
     cp, movers = _global_problem(ex)
     root = ex.nodes[1]
     # turn and shift the movers off their LTI placement so the coarse steps have work to do
@@ -165,14 +166,17 @@ def test_convergecast_delivers_the_exact_global_step(cell_m, history):
         states = {i: ex.nodes[i].pose for i in movers}
         states[1] = Pose.identity()
         ref_ctrl = copy.deepcopy(root.sync.ctrl)
-        cells = {i: ex.nodes[i].sync.cell(i) for i in movers}
-        grid = CellGrid(cell_m)
+        grid = root.sync.grid                  # this cycle's (staggered on odd cycles with shift)
+        assert grid == CellGrid(cell_m, cell_m / 2 if shift and root.sync.cycle % 2 else 0.0)
+        cells = {i: ex.nodes[i].sync.cell(i, grid) for i in movers}
+        cg = root.sync.cand_grid
+        cand_cells = None if cg is None else ({i: ex.nodes[i].sync.cell(i, cg) for i in movers}, cg)
         # each mover's own record of its round increments (its neighbours keep the same copies)
         hist = {i: history_matrix(ex.nodes[i].sync._incs.get(i, ())) for i in movers} if history else None
         if history and checked:
             assert any(np.any(D) for D in hist.values())      # the later cycles carry increments
         ref = reference_decision(cp, states, root.sync.cand, ref_ctrl, cells, grid, hist=hist,
-                                 cand_right=root.sync.cand_right)
+                                 cand_right=root.sync.cand_right, cand_cells=cand_cells)
         got = root.sync.acc
         assert got.n == len(movers)
         want = coarse_system(cp, states, cells, grid, hist=hist)
@@ -190,7 +194,14 @@ def test_convergecast_delivers_the_exact_global_step(cell_m, history):
         assert d.accept == ref.accept and d.stop == ref.stop
         got_xi = unpack_step(d.xi)
         assert got_xi.keys() == ref.xi.keys()
-        assert all(np.allclose(got_xi[c], ref.xi[c], rtol=1e-4, atol=1e-7) for c in ref.xi)
+        assert all(np.allclose(got_xi[c], ref.xi[c], rtol=1e-4, atol=1e-7) for c in ref.xi if c != HIST)
+        if history:
+            # the history weights of nearly parallel increments are ill-conditioned (the radio's
+            # float32 moves them), the motion they give each UAV is not
+            for i in movers:
+                want_m, got_m = hist[i] @ ref.xi[HIST], hist[i] @ got_xi[HIST]
+                assert np.allclose(got_m, want_m, rtol=1e-3, atol=1e-4 * max(np.abs(want_m).max(), 1e-9)), \
+                    (i, got_m, want_m)
         # the broadcast reaches every mover with the same candidate
         phase = _step_until(ex, lambda ph: ph.kind not in (SYNC_UP, SYNC_DOWN))
         undo = inverse_step(got_xi)
@@ -246,7 +257,7 @@ def test_a_step_that_raises_the_cost_is_rejected_and_nobody_moves():
     assert all(np.linalg.norm(v[:3]) <= 0.05 + 1e-12 for v in new.values())
 
 
-@pytest.mark.parametrize("variant", ["coarse+polish", "gstop"])
+@pytest.mark.parametrize("variant", ["coarse+polish", "gstop", "fine+hist+polish"])
 def test_variants_are_deterministic_and_send_at_most_two_sync_packets_per_cycle(variant):
     runs = []
     for _ in range(2):
@@ -281,10 +292,11 @@ def test_variant_names_and_overrides():
         with_variant(s, "nope")
 
 
-def test_cells_variant_survives_packet_loss():
+@pytest.mark.parametrize("variant", ["cells+polish", "fine+hist+polish"])
+def test_cells_variant_survives_packet_loss(variant):
     """Lost cup/cdown packets: the root compares like with like (counts), steps only from complete
     sums, and its global stopping rule still fires before the round limit."""
-    ex = _executor("cells+polish", ("network.loss=0.1", "n_uavs=10", "estimation.max_rounds=40"))
+    ex = _executor(variant, ("network.loss=0.1", "n_uavs=10", "estimation.max_rounds=40"))
     ex.run_iterations()
     rec = ex.record
     drops = [e for e in rec.events if e["ev"] == "drop" and e.get("type") in ("cup", "cdown")]

@@ -156,6 +156,8 @@ class EstimationConfig(_Strict):
                                             "correction per cell (convergecast + broadcast over the BFS tree)")
     coarse_cell_m: float = Field(0.0, ge=0.0, description="coarse cells: squares of this size (m) in UAV 1's "
                                                            "horizontal plane; 0: one cell, the whole formation")
+    coarse_shift: bool = Field(False, description="coarse cells: alternate cycles on a grid staggered by half "
+                                                  "a cell (a soft cluster cut by one grid lies in a cell of the other)")
     coarse_history: int = Field(0, ge=0, le=6, description="coarse step: also weight each UAV's last this many "
                                                             "round increments (acceleration across rounds; 0: off)")
     stop: Literal["local", "global"] = Field(

@@ -71,6 +71,7 @@ def node_config(s: Scenario) -> NodeConfig:
         lm=LMParams(max_iterations=e.local_lm_iterations, cost_rel_tol=e.local_cost_rel_tol, step_tol=1e-9),
         robust=None if e.robust == "none" else e.robust, pbm_gauge=e.pbm_gauge,
         coarse=e.coarse, coarse_cell_m=e.coarse_cell_m, coarse_history=e.coarse_history,
+        coarse_shift=e.coarse_shift,
         global_stop=e.stop == "global", global_stop_tol=e.global_stop_tol,
         global_stop_patience=e.global_stop_patience, relax=e.relax, momentum=e.momentum, polish=e.polish,
         members=e.members,

@@ -60,17 +60,21 @@ def _f32(v) -> list[float]:
 
 @dataclass(frozen=True)
 class CellGrid:
-    """Square cells of ``cell_m`` metres in UAV 1's horizontal plane, centred on UAV 1."""
+    """Square cells of ``cell_m`` metres in UAV 1's horizontal plane, centred on UAV 1 (shifted by
+    ``offset_m`` along both axes: the staggered grid of ``coarse_shift``)."""
 
     cell_m: float = 0.0                # 0: a single cell (the formation as a whole)
+    offset_m: float = 0.0
 
     def cell(self, t: np.ndarray) -> Cell:
         if self.cell_m <= 0.0:
             return (0, 0)
-        return (math.floor(t[0] / self.cell_m + 0.5), math.floor(t[1] / self.cell_m + 0.5))
+        o = self.offset_m
+        return (math.floor((t[0] - o) / self.cell_m + 0.5), math.floor((t[1] - o) / self.cell_m + 0.5))
 
     def pivot(self, c: Cell) -> np.ndarray:
-        return np.array([c[0] * self.cell_m, c[1] * self.cell_m, 0.0])
+        o = self.offset_m if self.cell_m > 0.0 else 0.0
+        return np.array([c[0] * self.cell_m + o, c[1] * self.cell_m + o, 0.0])
 
 
 def coarse_basis(pose: Pose, pivot: np.ndarray) -> np.ndarray:

@@ -101,6 +101,7 @@ class NodeConfig:
     # beyond the paper (issue 5; uavrel/schemes/variants.py): all off by default
     coarse: bool = False              # two-level correction once per round (schemes/coarse.py)
     coarse_cell_m: float = 0.0        # ... its cells (m); 0: one cell, the formation as a whole
+    coarse_shift: bool = False        # ... alternate cycles on a grid staggered by half a cell
     coarse_history: int = 0           # ... plus weights on each UAV's last rounds' increments (0: off; <= 6)
     global_stop: bool = False         # the root's rule on the global cost replaces the per-node rule
     global_stop_tol: float = 1e-4     # relative decrease of the global cost per round

@@ -65,8 +65,12 @@ class SyncNode:
         self.acc: CoarseSums | None = None
         self.down: CoarseDown | None = None
         self.cand: Step | None = None              # the inverse of the step in force, pending its test
-        self.grid = CellGrid(node.cfg.coarse_cell_m)
-        self._cells: dict[int, Cell] = {}
+        m = node.cfg.coarse_cell_m
+        # coarse_shift: cycles alternate between the grid and one staggered by half a cell, so a
+        # soft cluster cut by one grid's boundary lies inside a cell of the other
+        self.grids = [CellGrid(m)] + ([CellGrid(m, m / 2)] if node.cfg.coarse_shift and m > 0 else [])
+        self.cand_grid: CellGrid | None = None     # the grid the step in force was taken in
+        self._cells: dict[tuple[CellGrid, int], Cell] = {}
         self.ctrl = (controller or CoarseController(coarse=coarse)) if node.is_root else None
         self.decisions: list[dict] = []            # root only: one record per cycle
         self._cp: CompiledProblem | None = None
@@ -84,16 +88,22 @@ class SyncNode:
         n = self.node
         return n.initialised and not n.is_root and n.announced_member
 
-    def cell(self, j: int) -> Cell:
+    @property
+    def grid(self) -> CellGrid:
+        """This cycle's grid (every UAV counts the same cycles)."""
+        return self.grids[self.cycle % len(self.grids)]
+
+    def cell(self, j: int, grid: CellGrid | None = None) -> Cell:
         """The cell of UAV j: of the position its Init_cmd announced (every UAV agrees)."""
-        if j not in self._cells:
+        grid = grid or self.grid
+        if (grid, j) not in self._cells:
             n = self.node
             pose = n.init_pose if j == n.uav else n.heard[j].pose
-            self._cells[j] = self.grid.cell(pose.t if pose is not None else np.zeros(3))
-        return self._cells[j]
+            self._cells[(grid, j)] = grid.cell(pose.t if pose is not None else np.zeros(3))
+        return self._cells[(grid, j)]
 
-    def _cells_of(self, ids) -> dict[int, Cell]:
-        return {j: self.cell(j) for j in ids}
+    def _cells_of(self, ids, grid: CellGrid | None = None) -> dict[int, Cell]:
+        return {j: self.cell(j, grid) for j in ids}
 
     def _movers_heard(self) -> set[int]:
         n = self.node
@@ -171,8 +181,9 @@ class SyncNode:
         a = coarse_system(cp, states, cells, self.grid, self.coarse, hist)
         if cand is None:
             return CoarseSums(1, a)
-        b = coarse_system(cp, shifted(states, free, cand, cells, self.grid, self.cand_right), cells, self.grid,
-                          self.coarse, hist)
+        cg = self.cand_grid or self.grid
+        moved = shifted(states, free, cand, self._cells_of(free, cg), cg, self.cand_right)
+        b = coarse_system(cp, moved, cells, self.grid, self.coarse, hist)
         return CoarseSums(1, a, 1, b)
 
     # --------------------------------------------------------------- the phases
@@ -231,8 +242,8 @@ class SyncNode:
     def _apply(self, d: CoarseDown) -> None:
         n = self.node
         if d.accept and self.cand is not None:
-            self._move_all(self.cand, self.cand_right)     # undo last cycle's step
-        self.cand, self.cand_right = None, None
+            self._move_all(self.cand, self.cand_right, self.cand_grid)     # undo last cycle's step
+        self.cand, self.cand_right, self.cand_grid = None, None, None
         if d.xi is not None:
             xi = unpack_step(d.xi)
             right = None
@@ -240,23 +251,27 @@ class SyncNode:
                 right = {j: history_increment(D, xi[HIST]) for j, D in self._basis(self._tracked()).items()}
             self._move_all(xi, right)                      # the new step, at once
             self.cand = inverse_step(xi)                   # pending its test next cycle
+            self.cand_grid = self.grid
             self.cand_right = None if right is None else {j: h.inverse() for j, h in right.items()}
         if d.stop:
             n.stopped = True
 
-    def _move_all(self, step: Step, right: dict[int, Pose] | None = None) -> None:
+    def _move_all(self, step: Step, right: dict[int, Pose] | None = None, grid: CellGrid | None = None) -> None:
         """Apply a coarse step to this UAV (if it moves) and to its copies of moving neighbours:
-        its cell correction (left) and its history part ``right[j]`` (right factor; they commute)."""
+        its cell correction (left, cells of ``grid``) and its history part ``right[j]`` (right
+        factor; they commute)."""
         n = self.node
         if self.mover:
-            n.pose = self._moved(n.uav, n.pose, step, right)
+            n.pose = self._moved(n.uav, n.pose, step, right, grid)
         for j in self._movers_heard():
-            n.nb_states[j] = self._moved(j, n.nb_states[j], step, right)
+            n.nb_states[j] = self._moved(j, n.nb_states[j], step, right, grid)
 
-    def _moved(self, j: int, pose: Pose, step: Step, right: dict[int, Pose] | None = None) -> Pose:
-        xi = step.get(self.cell(j))
+    def _moved(self, j: int, pose: Pose, step: Step, right: dict[int, Pose] | None = None,
+               grid: CellGrid | None = None) -> Pose:
+        grid = grid or self.grid
+        xi = step.get(self.cell(j, grid))
         if xi is not None:
-            pose = apply_coarse(pose, xi, self.grid.pivot(self.cell(j)))
+            pose = apply_coarse(pose, xi, grid.pivot(self.cell(j, grid)))
         if right is not None and j in right:
             pose = right_moved(pose, right[j])
         return pose
@@ -265,12 +280,15 @@ class SyncNode:
 def reference_decision(cp: CompiledProblem, states: dict[int, Pose], cand: Step | None,
                        ctrl: CoarseController, cells: dict[int, Cell], grid: CellGrid,
                        coarse: bool = True, hist: dict[int, np.ndarray] | None = None,
-                       cand_right: dict[int, Pose] | None = None) -> Decision:
-    """The root's decision computed in memory from one global problem (tests compare with it)."""
+                       cand_right: dict[int, Pose] | None = None,
+                       cand_cells: tuple[dict[int, Cell], CellGrid] | None = None) -> Decision:
+    """The root's decision computed in memory from one global problem (tests compare with it).
+    ``cand_cells``: the cells and grid the pending step was taken in (default: this cycle's)."""
     a = coarse_system(cp, states, cells, grid, coarse, hist)
     n = len(cells)      # every mover reported (the controller compares cycles by this count)
     s = CoarseSums(n, a)
     if cand is not None:
-        moved = shifted(states, cp.ids[: cp.n_free], cand, cells, grid, cand_right)
+        cc, cg = cand_cells or (cells, grid)
+        moved = shifted(states, cp.ids[: cp.n_free], cand, cc, cg, cand_right)
         s = CoarseSums(n, a, n, coarse_system(cp, moved, cells, grid, coarse, hist))
     return ctrl.decide(s)

@@ -10,6 +10,10 @@ variant is ``<scheme>-<model>-<variant>`` (DESIGN.md "Run directory").
   whole formation;
 * ``cells``   -- the same with one rigid correction per cell of :data:`CELL_M` metres (the
   aggregation coarse space that removes LTI's hop-by-hop drift on deep formations);
+* ``cells+hist+polish`` -- ``cells+polish`` whose coarse step also weights each UAV's last
+  :data:`HISTORY` round increments (acceleration across rounds, in the same packets);
+* ``fine+hist+polish`` -- the same on cells of :data:`FINE_CELL_M` metres, cycles alternating
+  with the grid staggered by half a cell: the variant that meets issue 5 on every seed measured;
 * ``gstop``   -- the global stopping rule alone (same convergecast, the cost only);
 * ``polish`` -- PBM with every local step finished by an NBM solve of the own pose (NBM's fixed
   point, the centralized optimum; no extra packets), alone and on top of ``coarse``;
@@ -30,6 +34,11 @@ GSTOP = {"stop": "global", "global_stop_tol": 1e-3}    # tolerance measured in t
 #: Coarse cell size (m): twice the UWB range, so a cell holds a few hops of UAVs. Measured on
 #: lattice-100 (coarse+polish, 60 rounds): 150 m cost 163.4, 200 m 163.7, one cell 425 (optimum 154).
 CELL_M = 200.0
+#: The fine grid: cells of one UWB range, alternating with the grid staggered by half a cell. A
+#: soft cluster hanging off the formation by a hinge UAV (paper-20 seed 3: seven UAVs 1.5 m off
+#: the optimum, cost 0.11 above it) is cut by any 200 m grid, so its cells cannot move it without
+#: stretching the stiff ranges at the hinge. Measured with tools/bench_coarse.py (README figures).
+FINE_CELL_M = 100.0
 #: Rounds of history the coarse step weights (coarse_history).
 HISTORY = 6
 
@@ -41,6 +50,8 @@ VARIANTS: dict[str, dict] = {
     "cells": {"coarse": True, "coarse_cell_m": CELL_M, **GSTOP},
     "cells+polish": {"coarse": True, "coarse_cell_m": CELL_M, **GSTOP, "polish": True},
     "cells+hist+polish": {"coarse": True, "coarse_cell_m": CELL_M, "coarse_history": HISTORY, **GSTOP, "polish": True},
+    "fine+hist+polish": {"coarse": True, "coarse_cell_m": FINE_CELL_M, "coarse_shift": True,
+                         "coarse_history": HISTORY, **GSTOP, "polish": True},
     "relax": {"relax": RELAX},
     "momentum": {"momentum": MOMENTUM},
     "coarse+relax": {"coarse": True, **GSTOP, "relax": RELAX},
