@@ -64,9 +64,10 @@ def test_swarm_equals_sim_full_quickstart(tmp_path):
 
 def test_swarm_equals_sim_coarse_variant(tmp_path):
     """The two-level correction (cup / cdown radio messages, sync phases) runs the same in both,
-    with several coarse cells (60 m at quickstart's scale)."""
+    with several coarse cells (60 m at quickstart's scale), the staggered grid and the history
+    directions."""
     from uavrel.schemes.variants import variant_overrides
-    extra = REDUCED + [a for o in [*variant_overrides("cells+polish"), "estimation.coarse_cell_m=60"]
+    extra = REDUCED + [a for o in [*variant_overrides("fine+hist+polish"), "estimation.coarse_cell_m=60"]
                        for a in ("--set", o)]
     label = "ripple-coarse"
     procs = {("sim", label): start(["sim", str(QUICKSTART), "--scheme", "ripple", "--out",

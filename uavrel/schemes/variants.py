@@ -59,7 +59,7 @@ VARIANTS: dict[str, dict] = {
 }
 
 #: The variants ``--compare --variants`` runs on every iteration scheme (the rest on RIPPLE only).
-ALL_SCHEMES_VARIANTS = ("cells+polish",)
+ALL_SCHEMES_VARIANTS = ("fine+hist+polish",)
 
 
 def variant_overrides(name: str) -> list[str]:
