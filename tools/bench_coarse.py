@@ -26,7 +26,7 @@ from uavrel.scenario import load_scenario  # noqa: E402
 
 WELL_ROT_DEG, WELL_POS_M = 5.0, 5.0
 
-VARIANTS = (None, "coarse", "coarse+polish", "cells", "cells+polish", "polish")
+VARIANTS = (None, "coarse", "coarse+polish", "cells", "cells+polish", "cells+hist+polish", "fine+hist+polish", "polish")
 
 
 def main() -> None:

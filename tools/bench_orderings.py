@@ -1,0 +1,73 @@
+"""The 2023 paper's orderings (issue 2), per seed and on the mean over seeds.
+
+    OPENBLAS_NUM_THREADS=1 python tools/bench_orderings.py scenarios/paper-20.yaml --seeds 1 2 3 4
+    OPENBLAS_NUM_THREADS=1 python tools/bench_orderings.py scenarios/paper-100.yaml --seeds 1
+
+For each seed: the centralized RMSE (over the determined UAVs), PBM+RIPPLE's RMSE as a ratio to
+it (paper: 1.42-1.44x, criterion <= 1.5x), PBM's against NBM's translation RMSE under each scheme
+(criterion: PBM below), and NBM's translation RMSE at the virtual time PBM stopped (the
+comparison at equal time), RIPPLE's iteration virtual time as a ratio to parallel's (<= 1.2) and
+to sequential's (<= 0.3), and the iteration packets per UAV of RIPPLE and parallel (RIPPLE below).
+Virtual times come from measured CPU time: run it on a quiet machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+
+import numpy as np  # noqa: E402
+
+from uavrel.experiment import Config, Experiment  # noqa: E402
+from uavrel.scenario import load_scenario  # noqa: E402
+
+SCHEMES = ("sequential", "parallel", "ripple")
+
+
+def rmse_at(summary: dict, iter_ms: float) -> float:
+    """Translation RMSE of a run after ``iter_ms`` of iteration-phase virtual time (its last round
+    record not after it; LTI's time differs a little between runs, so it is taken off)."""
+    lti = summary["lti_virtual_time_ms"]
+    rows = [r for r in summary["per_round"] if r["virtual_time_ms"] - lti <= iter_ms]
+    return (rows[-1] if rows else summary["per_round"][0])["rmse_t_m"]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("scenario")
+    ap.add_argument("--seeds", type=int, nargs="+", default=[1])
+    a = ap.parse_args()
+    print("seed  cent t/R (m/deg)   RIPPLE-PBM x cent t/R   PBM | NBM | NBM@PBM-stop t (m): "
+          "seq / par / ripple        RIPPLE/par  RIPPLE/seq   pk/UAV RIPPLE par")
+    rows = []
+    for seed in a.seeds:
+        exp = Experiment(load_scenario(a.scenario, [f"seed={seed}"]))
+        _, c = exp.run(Config("centralized", "pbm"))
+        r = {(s, m): exp.run(Config(s, m))[1] for s in SCHEMES for m in ("nbm", "pbm")}
+        rp = r["ripple", "pbm"]
+        vt = {s: r[s, "pbm"]["iteration_virtual_time_ms"] for s in SCHEMES}
+        pk = {s: r[s, "pbm"]["packets"]["iteration_per_uav_mean"] for s in SCHEMES}
+        pbm = {s: r[s, "pbm"]["rmse_t_m"] for s in SCHEMES}
+        nbm = {s: r[s, "nbm"]["rmse_t_m"] for s in SCHEMES}
+        same_t = {s: rmse_at(r[s, "nbm"], vt[s]) for s in SCHEMES}
+        row = dict(xt=rp["rmse_t_m"] / c["rmse_t_m"], xr=rp["rmse_r_deg"] / c["rmse_r_deg"],
+                   rpar=vt["ripple"] / vt["parallel"], rseq=vt["ripple"] / vt["sequential"],
+                   pkr=pk["ripple"], pkp=pk["parallel"], **{f"p_{s}": pbm[s] for s in SCHEMES},
+                   **{f"n_{s}": nbm[s] for s in SCHEMES}, **{f"e_{s}": same_t[s] for s in SCHEMES})
+        rows.append(row)
+        tri = "  ".join(f"{pbm[s]:.3f}|{nbm[s]:.3f}|{same_t[s]:.3f}" for s in SCHEMES)
+        print(f"{seed:4d}  {c['rmse_t_m']:6.3f} / {c['rmse_r_deg']:5.3f}      {row['xt']:5.2f} / {row['xr']:4.2f}"
+              f"          {tri}   {row['rpar']:9.2f}  {row['rseq']:10.2f}   {pk['ripple']:6.2f} {pk['parallel']:5.2f}",
+              flush=True)
+    if len(rows) > 1:
+        m = {k: float(np.mean([row[k] for row in rows])) for k in rows[0]}
+        tri = "  ".join(f"{m[f'p_{s}']:.3f}|{m[f'n_{s}']:.3f}|{m[f'e_{s}']:.3f}" for s in SCHEMES)
+        print(f"mean                      {m['xt']:5.2f} / {m['xr']:4.2f}          {tri}   {m['rpar']:9.2f}"
+              f"  {m['rseq']:10.2f}   {m['pkr']:6.2f} {m['pkp']:5.2f}")
+
+
+if __name__ == "__main__":
+    main()
