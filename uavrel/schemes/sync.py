@@ -5,17 +5,21 @@ The planner (:mod:`uavrel.schemes.schedule`) ends each round with a *sync cycle*
 * ``coarse_up`` phases, deepest layer first (D, D-1, ..., 2): every initialised UAV of that
   layer sends one :class:`CoarseUp` with its subtree's sums, addressed to its parent -- the
   lowest-id UAV whose Init_cmd said layer ``L - 1`` (the tree LTI built; no extra traffic to
-  learn it). UAVs that do not iterate (LTI's guesses and yaw-ambiguous UAVs) relay with zero
-  contribution, so every subtree reaches the root;
+  learn it). UAVs that are not members (LTI's guesses, and with ``members=full`` its
+  yaw-ambiguous UAVs) and late-resolved ones relay with zero contribution, so every subtree
+  reaches the root;
 * ``coarse_down`` phases, layer 1 first: the root decides (:class:`CoarseController`) and
   broadcasts :class:`CoarseDown`; every UAV of the next layers re-broadcasts the first copy it
   heard (any upper neighbour's copy is the same decision, which also covers a lost packet).
 
 So a UAV sends at most two packets per cycle (one up, one down). What travels up is either
 the global cost alone (global stopping rule) or the cost with the coarse normal equations
-(sparse in cells: 6 gradient numbers per cell, 21 or 36 per Hessian block), at the current
-states and, when a step is in force, at the states with it undone (:mod:`uavrel.schemes.coarse`). Every UAV applies an accepted step to its
-own pose *and* to its cached copies of its iterating neighbours, so no state needs resending.
+(sparse in cells: 6 gradient numbers per cell, 21 or 36 per Hessian block; the history
+directions are one more 6-parameter pseudo-cell), at the current states and, when a step is in
+force, at the states with it undone (:mod:`uavrel.schemes.coarse`). Every UAV applies an
+accepted step to its own pose *and* to its cached copies of its iterating neighbours, so no
+state needs resending; for the history directions each UAV also keeps every tracked UAV's last
+round increments (its own and its copies').
 """
 
 from __future__ import annotations
@@ -84,7 +88,8 @@ class SyncNode:
     # ---------------------------------------------------------------- who is who
     @property
     def mover(self) -> bool:
-        """This UAV iterates, so the coarse step moves it (the root and LTI's unsure ones do not)."""
+        """Its neighbours count it as iterating, so the coarse step moves it (not the root, not LTI's
+        guesses, not a UAV resolved late, which its neighbours do not know as a member)."""
         n = self.node
         return n.initialised and not n.is_root and n.announced_member
 
