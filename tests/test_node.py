@@ -1,0 +1,57 @@
+"""Who takes part in the iterations (schemes/node.py, ``estimation.members``).
+
+quickstart seed 1 has both kinds of unsure UAV after LTI: two placed by position only (seen by a
+trusted UAV, yaw ambiguous: trust POSITION) and four last-resort guesses (trust NONE).
+"""
+
+from __future__ import annotations
+
+import pytest
+from swarm_helpers import QUICKSTART
+
+from uavrel.scenario import load_scenario
+from uavrel.schemes.messages import TRUST_NONE, TRUST_POSITION
+from uavrel.sim import InProcessExecutor, stop_reason
+
+
+def _after_lti(members: str) -> InProcessExecutor:
+    s = load_scenario(QUICKSTART, ["seed=1", f"estimation.members={members}"])
+    ex = InProcessExecutor(s)
+    ex.run_lti()
+    for n in ex.nodes.values():
+        n._finalise_graph()
+    return ex
+
+
+@pytest.fixture(scope="module")
+def runs() -> dict[str, InProcessExecutor]:
+    return {m: _after_lti(m) for m in ("position", "full")}
+
+
+def _in_graphs(ex: InProcessExecutor, j: int) -> bool:
+    return any(n.graph is not None and j in n.graph.neighbours for i, n in ex.nodes.items() if i != j)
+
+
+def test_position_trusted_uavs_iterate_and_enter_their_neighbours_graphs(runs):
+    on, off = runs["position"], runs["full"]
+    pos = [i for i, n in on.nodes.items() if n.trust == TRUST_POSITION]
+    assert pos, "the scenario needs position-trusted UAVs"
+    for i in pos:
+        n = on.nodes[i]
+        assert n.member and not n.stopped
+        assert _in_graphs(on, i), i
+        assert i in on.planner.running()
+    for i in pos:            # members=full: they keep LTI's placement, nobody builds on them
+        n = off.nodes[i]
+        if n.trust == TRUST_POSITION:            # (unless resolved late, then FULL and late)
+            assert not n.member and n.stopped and stop_reason(n, 60) == "lti_yaw_ambiguous"
+        assert not _in_graphs(off, i), i
+
+
+def test_guesses_never_iterate_nor_enter_graphs(runs):
+    for ex in runs.values():
+        guesses = [i for i, n in ex.nodes.items() if n.trust == TRUST_NONE]
+        assert guesses
+        for i in guesses:
+            assert ex.nodes[i].stopped and not _in_graphs(ex, i), i
+            assert stop_reason(ex.nodes[i], 60) == "lti_guess"
