@@ -72,7 +72,10 @@ def print_compare(results: dict[str, dict]) -> None:
     t = Table(title="schemes and models on identical measurements (RMSE over determined nodes)")
     for col in ("method", "tE (m)", "RE (deg)", "geo (deg)", "×cent t", "×cent R", "to cent t (m)", "rounds",
                 "virtual (ms)", "iter virt (ms)", "init pk/UAV", "iter pk/UAV", "sync pk/UAV", "iter B/UAV", "conv"):
-        t.add_column(col, justify="right" if col != "method" else "left")
+        if col == "method":     # the method names a variant: never cut it
+            t.add_column(col, justify="left", no_wrap=True, min_width=max(map(len, results)))
+        else:
+            t.add_column(col, justify="right")
     for name, s in results.items():
         rt = _ratio(s["rmse_t_m"], c["rmse_t_m"] if c else None)
         rr = _ratio(s["rmse_r_deg"], c["rmse_r_deg"] if c else None)
