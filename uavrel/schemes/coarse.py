@@ -317,7 +317,7 @@ def shifted(states: Mapping[int, Pose], movers: Iterable[int], xi: Step, cells: 
 @dataclass
 class CoarseSums:
     """Partial sums over a subtree: at the current states (``at_x``) and, when a candidate
-    step is pending, at the states moved by it (``at_cand``); ``n`` / ``n_cand`` count the
+    step is pending, the cost at the states moved by it (``at_cand``); ``n`` / ``n_cand`` count the
     UAVs that contributed to each, so the root compares like with like when packets are lost."""
 
     n: int
@@ -357,7 +357,10 @@ class CoarseController:
     *candidate*, and in cycle k+1 sends its owned cost at its current states x and at x with the
     step undone, in the same packet; the root undoes the step (``accept`` the candidate) exactly
     when that gives the lower global cost (same states, same edges), and takes the next step from
-    the system at the states it kept. Damping: Marquardt's ``H + lam diag(H)``, lam /3 when a
+    the system at the current states when it keeps the step. With the step undone only its cost is
+    known (the undone states' normal equations would double every packet: measured on paper-100,
+    the convergecast's air time dominates the iteration time), so that cycle takes no new step;
+    the next cycle starts from the undone states with four times the damping. Damping: Marquardt's ``H + lam diag(H)``, lam /3 when a
     step is kept, x4 when undone; the step is scaled so no cell turns more than ``max_step_rad``
     or moves more than ``max_step_m`` and no history weight exceeds ``max_history_weight``; no
     step is sent once the stop rule has fired.
@@ -386,8 +389,7 @@ class CoarseController:
         accept = False
         base = s.at_x
         if self.cand is not None:
-            if (s.at_cand is not None and s.n_cand == s.n and s.at_cand.full == s.at_x.full
-                    and s.at_cand.cost < s.at_x.cost):
+            if s.at_cand is not None and s.n_cand == s.n and s.at_cand.cost < s.at_x.cost:
                 accept, base = True, s.at_cand          # undoing the step is better
                 self.rejected += 1
                 self.lam = min(self.lam * 4.0, 1e9)

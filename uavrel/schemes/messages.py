@@ -50,8 +50,9 @@ class StateRefresh:
 class CoarseUp:
     """Convergecast of the two-level correction (:mod:`uavrel.schemes.sync`): the sender's
     subtree sums, addressed to its parent in the BFS tree (every neighbour hears it; only the
-    parent adds it). ``at_x`` / ``at_cand``: packed (cost[, g, H]) at the current states and at
-    the states moved by the pending candidate step; ``n`` / ``n_cand``: UAVs summed in each."""
+    parent adds it). ``at_x`` / ``at_cand``: packed (cost[, g, H]) at the current states and
+    the cost at the states moved by the pending candidate step; ``n`` / ``n_cand``: UAVs summed
+    in each."""
 
     src: int
     cycle: int

@@ -16,7 +16,7 @@ So a UAV sends at most two packets per cycle (one up, one down). What travels up
 the global cost alone (global stopping rule) or the cost with the coarse normal equations
 (sparse in cells: 6 gradient numbers per cell, 21 or 36 per Hessian block; the history
 directions are one more 6-parameter pseudo-cell), at the current states and, when a step is in
-force, at the states with it undone (:mod:`uavrel.schemes.coarse`). Every UAV applies an
+force, the cost alone at the states with it undone (:mod:`uavrel.schemes.coarse`). Every UAV applies an
 accepted step to its own pose *and* to its cached copies of its iterating neighbours, so no
 state needs resending; for the history directions each UAV also keeps every tracked UAV's last
 round increments (its own and its copies').
@@ -176,7 +176,7 @@ class SyncNode:
         cp = self._owned()
         cand = self.cand
         if cp is None:
-            return CoarseSums(1, zero(), 1 if cand is not None else 0, zero() if cand is not None else None)
+            return CoarseSums(1, zero(), 1 if cand is not None else 0, System(0.0) if cand is not None else None)
         n = self.node
         states = {j: (Pose.identity() if j == n.cfg.root else n.nb_states[j]) for j in cp.ids if j != n.uav}
         states[n.uav] = n.pose
@@ -188,8 +188,7 @@ class SyncNode:
             return CoarseSums(1, a)
         cg = self.cand_grid or self.grid
         moved = shifted(states, free, cand, self._cells_of(free, cg), cg, self.cand_right)
-        b = coarse_system(cp, moved, cells, self.grid, self.coarse, hist)
-        return CoarseSums(1, a, 1, b)
+        return CoarseSums(1, a, 1, coarse_system(cp, moved, cells, self.grid, with_grad=False))
 
     # --------------------------------------------------------------- the phases
     def on_phase(self, kind: str) -> None:
@@ -295,5 +294,5 @@ def reference_decision(cp: CompiledProblem, states: dict[int, Pose], cand: Step 
     if cand is not None:
         cc, cg = cand_cells or (cells, grid)
         moved = shifted(states, cp.ids[: cp.n_free], cand, cc, cg, cand_right)
-        s = CoarseSums(n, a, n, coarse_system(cp, moved, cells, grid, coarse, hist))
+        s = CoarseSums(n, a, n, coarse_system(cp, moved, cells, grid, with_grad=False))
     return ctrl.decide(s)
