@@ -308,4 +308,4 @@ def test_cells_variant_survives_packet_loss(variant):
     truth = ex.suite.world.poses_uav1(0)
     ids = [i for i in rec.states if not ex.nodes[i].guess]
     acc = accuracy(rec.states, truth, ids)
-    assert acc.rmse_t_m < 3.0 and acc.rmse_r_deg < 2.0     # lossless: 1.17 m / 0.85 deg on these UAVs
+    assert acc.rmse_t_m < 3.0 and acc.rmse_r_deg < 2.0     # lossless: about 0.81 m / 0.52 deg on these UAVs
