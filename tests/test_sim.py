@@ -72,3 +72,12 @@ def test_observability_flags_a_node_with_ranges_only() -> None:
     p, _ = centralized_problem(s, exp.suite, set(truth))
     obs = analyse(compile_problem(p), p.free, truth)
     assert set(obs.rotation_undetermined) == set(p.free)      # ranges say nothing about rotations
+
+
+def test_well_determined_is_the_determined_set_within_tighter_limits() -> None:
+    from uavrel.observability import WELL_POS_STD_M, WELL_ROT_STD_DEG, Observability
+    obs = Observability((4,), (), {2: 1.0, 3: 7.0, 4: 90.0, 5: 2.0}, {2: 1.0, 3: 1.0, 4: 1.0, 5: 40.0})
+    assert obs.determined([2, 3, 4, 5]) == [2, 3, 5]
+    assert WELL_ROT_STD_DEG < 7.0 and WELL_POS_STD_M < 40.0
+    assert obs.well_determined([2, 3, 4, 5]) == [2]
+    assert obs.to_dict()["well_pos_std_m"] == WELL_POS_STD_M

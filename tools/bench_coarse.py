@@ -7,9 +7,9 @@ Per seed and configuration: translation / rotation RMSE as a ratio to the centra
 (over the determined nodes), distance to the centralized solution, rounds, iteration-phase
 packets and bytes per UAV (sync = the convergecast/broadcast share), iteration virtual time,
 and the iteration virtual time at which both ratios first reached 1.10 (per-round records).
-``xt_w xR_w``: the same ratios over the *well-determined* UAVs only (marginal std at the truth
-at most 5 deg and 5 m; the summary's "determined" allows 30 deg / 50 m, and a few UAVs near that
-limit can dominate either RMSE), with their count.
+``xt_w xR_w``: the same ratios over the *well-determined* UAVs only (``Observability.well_determined``:
+marginal std at the truth at most 5 deg and 5 m; the summary's "determined" allows 30 deg / 50 m,
+and a few UAVs near that limit can dominate either RMSE), with their count.
 """
 
 from __future__ import annotations
@@ -23,8 +23,6 @@ for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
 from uavrel.experiment import Config, Experiment  # noqa: E402
 from uavrel.metrics import accuracy  # noqa: E402
 from uavrel.scenario import load_scenario  # noqa: E402
-
-WELL_ROT_DEG, WELL_POS_M = 5.0, 5.0
 
 VARIANTS = (None, "coarse", "coarse+polish", "cells", "cells+polish", "cells+hist+polish", "fine+hist+polish", "polish")
 
@@ -42,8 +40,7 @@ def main() -> None:
         exp = Experiment(s)
         crec, c = exp.run(Config("centralized", "pbm"))
         obs = exp.observability()
-        well = [i for i in obs.determined(sorted(crec.states))
-                if obs.rot_std_deg.get(i, 0.0) <= WELL_ROT_DEG and obs.pos_std_m.get(i, 0.0) <= WELL_POS_M]
+        well = obs.well_determined(sorted(crec.states))
         cw = accuracy(crec.states, exp.truth, well)
         print(f"{seed:4d} centralized   t {c['rmse_t_m']:.3f} m  R {c['rmse_r_deg']:.3f} deg  "
               f"determined {c['n_determined']}/{c['n_uavs']}  well-determined {len(well)}: "

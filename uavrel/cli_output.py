@@ -45,6 +45,9 @@ def print_summary(s: dict) -> None:
         ("translation RMSE (m), determined nodes", _f(s["rmse_t_m"])),
         ("rotation RMSE eq.15 (deg)", _f(s["rmse_r_deg"])),
         ("rotation RMSE geodesic (deg)", _f(s["rmse_r_geodesic_deg"])),
+        ("translation / rotation RMSE, well-determined nodes (n)",
+         f"{_f(s['rmse_well_determined']['rmse_t_m'])} / {_f(s['rmse_well_determined']['rmse_r_deg'])} "
+         f"({s['rmse_well_determined']['n']})") if "rmse_well_determined" in s else None,
         ("translation RMSE (m), all nodes", _f(s["rmse_all"]["rmse_t_m"])),
         ("rotation RMSE (deg), all nodes", _f(s["rmse_all"]["rmse_r_deg"])),
         ("determined / initialised / all", f"{s['n_determined']} / {s['n_initialised']} / {s['n_uavs']}"),
@@ -59,7 +62,8 @@ def print_summary(s: dict) -> None:
         d = s["distance_to_centralized"]
         rows.append(("distance to centralized: t (m) / R (deg)", f"{_f(d['rmse_t_m'], 4)} / {_f(d['rmse_r_deg'], 4)}"))
     for r in rows:
-        t.add_row(*r)
+        if r is not None:
+            t.add_row(*r)
     console.print(t)
 
 

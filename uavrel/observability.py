@@ -25,6 +25,12 @@ from uavrel.lie import Pose
 #: ranges and vision edges across a 100-UAV formation give honest stds of several metres.
 MAX_ROT_STD_DEG = 30.0
 MAX_POS_STD_M = 50.0
+#: ... and *well* determined below these. Between the two limits a node's error is dominated by
+#: the measurement noise along its soft directions (paper-100 seed 3: the centralized optimum is
+#: 16.6 m from the truth over the 55 determined UAVs, 1.06 m over the 42 well-determined ones),
+#: so summaries report both.
+WELL_ROT_STD_DEG = 5.0
+WELL_POS_STD_M = 5.0
 
 
 @dataclass(frozen=True)
@@ -38,6 +44,12 @@ class Observability:
         bad = set(self.rotation_undetermined) | set(self.position_undetermined)
         return [i for i in ids if i not in bad]
 
+    def well_determined(self, ids) -> list[int]:
+        """Determined, with marginal stds within :data:`WELL_ROT_STD_DEG` / :data:`WELL_POS_STD_M`."""
+        rot, pos = self.rot_std_deg or {}, self.pos_std_m or {}
+        return [i for i in self.determined(ids)
+                if rot.get(i, 0.0) <= WELL_ROT_STD_DEG and pos.get(i, 0.0) <= WELL_POS_STD_M]
+
     def to_dict(self) -> dict:
         return {"rotation_undetermined": list(self.rotation_undetermined),
                 "position_undetermined": list(self.position_undetermined),
@@ -45,7 +57,8 @@ class Observability:
                 "n_position_undetermined": len(self.position_undetermined),
                 "rot_std_deg": {str(k): v for k, v in (self.rot_std_deg or {}).items()},
                 "pos_std_m": {str(k): v for k, v in (self.pos_std_m or {}).items()},
-                "max_rot_std_deg": MAX_ROT_STD_DEG, "max_pos_std_m": MAX_POS_STD_M}
+                "max_rot_std_deg": MAX_ROT_STD_DEG, "max_pos_std_m": MAX_POS_STD_M,
+                "well_rot_std_deg": WELL_ROT_STD_DEG, "well_pos_std_m": WELL_POS_STD_M}
 
 
 def analyse(cp: CompiledProblem, free: tuple[int, ...], states: Mapping[int, Pose],

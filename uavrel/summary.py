@@ -81,7 +81,7 @@ def build_summary(*, scheme: str, model: str, variant: str | None, n_uavs: int, 
                   virtual_ms: float, lti_virtual_ms: float, wall_s: float, observability: dict,
                   layers: Mapping[int, int], init_methods: Mapping[int, str], stop_reasons: Mapping[int, str],
                   centralized: Mapping[int, Pose] | None = None, executor: str = "sim",
-                  sync: list[dict] | None = None) -> dict:
+                  sync: list[dict] | None = None, well_determined: list[int] | None = None) -> dict:
     """The summary dict written to summary.json."""
     est_ids = [i for i in states]
     acc_all = accuracy(states, truth, est_ids)
@@ -95,6 +95,8 @@ def build_summary(*, scheme: str, model: str, variant: str | None, n_uavs: int, 
         "rmse_r_geodesic_deg": acc_det.rmse_r_geodesic_deg,
         "rmse_all": acc_all.to_dict(), "rmse_determined": acc_det.to_dict(),
         "rmse_lti": accuracy(lti_states, truth, determined).to_dict(),
+        "rmse_well_determined": accuracy(states, truth, well_determined if well_determined is not None
+                                         else determined).to_dict(),
         "virtual_time_ms": virtual_ms, "lti_virtual_time_ms": lti_virtual_ms,
         "iteration_virtual_time_ms": virtual_ms - lti_virtual_ms, "wall_time_s": wall_s,
         "packets": packets, "bytes": nbytes, "drops": drops_by_cause(events),
