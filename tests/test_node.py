@@ -6,6 +6,7 @@ trusted UAV, yaw ambiguous: trust POSITION) and four last-resort guesses (trust 
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 from swarm_helpers import QUICKSTART
 
@@ -55,3 +56,22 @@ def test_guesses_never_iterate_nor_enter_graphs(runs):
         for i in guesses:
             assert ex.nodes[i].stopped and not _in_graphs(ex, i), i
             assert stop_reason(ex.nodes[i], 60) == "lti_guess"
+
+
+def test_lti_refine_off_keeps_the_papers_placement():
+    """estimation.lti_refine=false skips the polish of each placement: same UAVs placed, same
+    single Init_cmd each, different (unpolished) poses."""
+    from uavrel.metrics import accuracy
+    out = {}
+    for refine in ("true", "false"):
+        ex = InProcessExecutor(load_scenario(QUICKSTART, [f"estimation.lti_refine={refine}"]))
+        ex.run_lti()
+        sent = [e for e in ex.record.events if e["ev"] == "sent" and e["type"] == "init"]
+        assert sorted(e["uav"] for e in sent) == sorted(ex.record.lti_states)
+        out[refine] = ex
+    a, b = out["true"].record.lti_states, out["false"].record.lti_states
+    assert set(a) == set(b)
+    assert any(not np.allclose(a[i].t, b[i].t) for i in a)
+    truth = out["true"].suite.world.poses_uav1(0)
+    ids = sorted(a)
+    assert accuracy(a, truth, ids).rmse_t_m < accuracy(b, truth, ids).rmse_t_m    # the polish helps

@@ -2,6 +2,7 @@
 
     OPENBLAS_NUM_THREADS=1 python tools/bench_orderings.py scenarios/paper-20.yaml --seeds 1 2 3 4
     OPENBLAS_NUM_THREADS=1 python tools/bench_orderings.py scenarios/paper-100.yaml --seeds 1
+    ... --set estimation.lti_refine=false     (LTI's placement as the paper gives it)
 
 For each seed: the centralized RMSE (over the determined UAVs), PBM+RIPPLE's RMSE as a ratio to
 it (paper: 1.42-1.44x, criterion <= 1.5x), PBM's against NBM's translation RMSE under each scheme
@@ -39,12 +40,14 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("scenario")
     ap.add_argument("--seeds", type=int, nargs="+", default=[1])
+    ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                    help="scenario override, as for uavrel sim (repeatable)")
     a = ap.parse_args()
     print("seed  cent t/R (m/deg)   RIPPLE-PBM x cent t/R   PBM | NBM | NBM@PBM-stop t (m): "
           "seq / par / ripple        RIPPLE/par  RIPPLE/seq   pk/UAV RIPPLE par")
     rows = []
     for seed in a.seeds:
-        exp = Experiment(load_scenario(a.scenario, [f"seed={seed}"]))
+        exp = Experiment(load_scenario(a.scenario, [*a.overrides, f"seed={seed}"]))
         _, c = exp.run(Config("centralized", "pbm"))
         r = {(s, m): exp.run(Config(s, m))[1] for s in SCHEMES for m in ("nbm", "pbm")}
         rp = r["ripple", "pbm"]

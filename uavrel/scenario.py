@@ -146,6 +146,8 @@ class EstimationConfig(_Strict):
         "align", description="root-less PBM patch: undo its rigid motion (align) or trust the priors alone")
     local_lm_iterations: int = Field(3, ge=1, description="LM iterations per local solve (warm-started)")
     local_cost_rel_tol: float = Field(1e-6, gt=0.0, description="a local solve stops below this relative gain")
+    lti_refine: bool = Field(True, description="polish each LTI placement with every edge to the neighbours "
+                                               "heard (no extra traffic); false: the paper's eq. 10 placement")
     members: Literal["full", "position"] = Field(
         "position", description="who iterates: UAVs LTI placed with a pinned yaw (full), or also those with a "
                                 "pinned position and an ambiguous yaw (position; the centralized problem holds them)")

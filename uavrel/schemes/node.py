@@ -109,6 +109,7 @@ class NodeConfig:
     relax: float = 1.0                # over-relaxation of the local step (1: the paper's step)
     momentum: float = 0.0             # heavy-ball weight of the previous local step (0: off)
     polish: bool = False              # PBM: finish each step with an NBM solve of the own pose (see iterate)
+    lti_refine: bool = True           # polish each LTI placement with all edges heard (_refine_init)
     members: str = "position"         # who iterates: "full" (pinned yaw only) | "position" (also pinned position)
 
     @property
@@ -308,7 +309,12 @@ class Node:
         The single-edge placement of eq. 10 chains the noise of one edge per hop; a short
         solve of this node alone against all its initialised neighbours (held fixed) uses
         every range, detection and common view it already has, at no extra communication.
+        ``lti_refine=False`` skips it: the paper's placement as it stands (tools/bench_orderings.py
+        shows why the option exists: from that poorer start the paper's PBM-below-NBM ordering
+        holds on paper-20, from the refined one it does not).
         """
+        if not self.cfg.lti_refine:
+            return pose
         # anchors whose yaw was guessed would pull this placement towards their error
         heard = set(self.heard) - self.rot_untrusted
         ms = self.known.touching(self.uav, heard)
