@@ -21,8 +21,11 @@ The coarse normal equations are a sum over edges, so each UAV contributes the bl
 ``B^T J^T W J B`` and ``B^T J^T W r`` of the edges it *owns* (edge (i, j) among the iterating
 UAVs and the root is owned by max(i, j); every edge once) plus their cost, as a sparse
 :class:`System` keyed by cells. These sums travel up the BFS tree and are added at the root
-(:mod:`uavrel.schemes.sync`), which decides with :class:`CoarseController`. Everything here is
-pure maths on poses and compiled problems.
+(:mod:`uavrel.schemes.sync`), which decides with :class:`CoarseController`. Two additions
+(issue 5, measured in docs/ARCHITECTURE.md): the grid may alternate by cycle with one staggered
+by half a cell (``CellGrid.offset_m``), and a :data:`HIST` pseudo-cell may weight each UAV's last
+round increments (right factors, which commute with the cells' left corrections). Everything
+here is pure maths on poses and compiled problems.
 """
 
 from __future__ import annotations
@@ -360,8 +363,8 @@ class CoarseController:
     the system at the current states when it keeps the step. With the step undone only its cost is
     known (the undone states' normal equations would double every packet: measured on paper-100,
     the convergecast's air time dominates the iteration time), so that cycle takes no new step;
-    the next cycle starts from the undone states with four times the damping. Damping: Marquardt's ``H + lam diag(H)``, lam /3 when a
-    step is kept, x4 when undone; the step is scaled so no cell turns more than ``max_step_rad``
+    the next cycle starts from the undone states with four times the damping. Damping:
+    Marquardt's ``H + lam diag(H)``, lam /3 when a step is kept, x4 when undone; the step is scaled so no cell turns more than ``max_step_rad``
     or moves more than ``max_step_m`` and no history weight exceeds ``max_history_weight``; no
     step is sent once the stop rule has fired.
 
