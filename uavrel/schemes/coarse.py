@@ -364,9 +364,9 @@ class CoarseController:
     known (the undone states' normal equations would double every packet: measured on paper-100,
     the convergecast's air time dominates the iteration time), so that cycle takes no new step;
     the next cycle starts from the undone states with four times the damping. Damping:
-    Marquardt's ``H + lam diag(H)``, lam /3 when a step is kept, x4 when undone; the step is scaled so no cell turns more than ``max_step_rad``
-    or moves more than ``max_step_m`` and no history weight exceeds ``max_history_weight``; no
-    step is sent once the stop rule has fired.
+    Marquardt's ``H + lam diag(H)``, lam /3 when a step is kept, x4 when undone; the step is
+    scaled so no cell turns more than ``max_step_rad`` or moves more than ``max_step_m`` and no
+    history weight exceeds ``max_history_weight``; no step is sent once the stop rule has fired.
 
     Stop rule: the global cost's relative decrease per cycle stays below ``stop_tol`` for
     ``patience`` consecutive cycles (after at least ``min_cycles``), each cycle compared with the
