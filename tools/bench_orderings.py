@@ -9,7 +9,8 @@ it (paper: 1.42-1.44x, criterion <= 1.5x), PBM's against NBM's translation RMSE 
 (criterion: PBM below), and NBM's translation RMSE at the virtual time PBM stopped (the
 comparison at equal time), RIPPLE's iteration virtual time as a ratio to parallel's (<= 1.2) and
 to sequential's (<= 0.3), and the iteration packets per UAV of RIPPLE and parallel (RIPPLE below).
-Virtual times come from measured CPU time: run it on a quiet machine.
+Virtual times come from measured CPU time: run it on a quiet machine, and with ``--repeat 5``
+for medians (a ratio near a threshold moved by +-25% between single runs on paper-100).
 """
 
 from __future__ import annotations
@@ -40,6 +41,9 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("scenario")
     ap.add_argument("--seeds", type=int, nargs="+", default=[1])
+    ap.add_argument("--repeat", type=int, default=1,
+                    help="run each PBM scheme this many times and take the median virtual time "
+                         "(states and packets repeat exactly; CPU-time-based times do not)")
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                     help="scenario override, as for uavrel sim (repeatable)")
     a = ap.parse_args()
@@ -51,7 +55,9 @@ def main() -> None:
         _, c = exp.run(Config("centralized", "pbm"))
         r = {(s, m): exp.run(Config(s, m))[1] for s in SCHEMES for m in ("nbm", "pbm")}
         rp = r["ripple", "pbm"]
-        vt = {s: r[s, "pbm"]["iteration_virtual_time_ms"] for s in SCHEMES}
+        vt = {s: float(np.median([r[s, "pbm"]["iteration_virtual_time_ms"]] + [
+            exp.run(Config(s, "pbm"))[1]["iteration_virtual_time_ms"] for _ in range(a.repeat - 1)]))
+            for s in SCHEMES}
         pk = {s: r[s, "pbm"]["packets"]["iteration_per_uav_mean"] for s in SCHEMES}
         pbm = {s: r[s, "pbm"]["rmse_t_m"] for s in SCHEMES}
         nbm = {s: r[s, "nbm"]["rmse_t_m"] for s in SCHEMES}
