@@ -31,7 +31,6 @@ from uavrel.schemes.coarse import (
     history_matrix,
     inverse_step,
     pack_step,
-    right_moved,
     round_increment,
     unpack_step,
 )
@@ -105,19 +104,19 @@ def test_history_part_commutes_with_the_cells_and_its_basis_is_the_derivative():
     p = Pose(apply_coarse(Pose.identity(), rng.normal(size=6), np.zeros(3)).R, rng.normal(size=3) * 50)
     prev = Pose(apply_coarse(p, rng.normal(size=6) * 0.01, np.zeros(3)).R, p.t - rng.normal(size=3))
     inc = round_increment(prev, p)
-    assert np.allclose(right_moved(prev, history_increment(history_matrix([inc]), np.eye(6)[0])).t, p.t)
+    assert np.allclose(prev.compose(history_increment(history_matrix([inc]), np.eye(6)[0])).t, p.t)
     D = history_matrix([inc, rng.normal(size=6) * 0.1])
     h = history_increment(D, rng.normal(size=6))
     xi, pivot = rng.normal(size=6) * [0.2, 0.2, 0.2, 5, 5, 5], rng.normal(size=3) * 80
-    a = right_moved(apply_coarse(p, xi, pivot), h)
-    b = apply_coarse(right_moved(p, h), xi, pivot)
+    a = apply_coarse(p, xi, pivot).compose(h)
+    b = apply_coarse(p.compose(h), xi, pivot)
     assert np.allclose(a.R, b.R, atol=1e-12) and np.allclose(a.t, b.t, atol=1e-9)
-    back = apply_coarse(right_moved(a, h.inverse()), inverse_step({(0, 0): xi})[(0, 0)], pivot)
+    back = apply_coarse(a.compose(h.inverse()), inverse_step({(0, 0): xi})[(0, 0)], pivot)
     assert np.allclose(back.R, p.R, atol=1e-12) and np.allclose(back.t, p.t, atol=1e-9)
     # derivative: the HIST block of B maps alpha to the solver's [dtheta (right), dt] at p
     from uavrel.lie import so3_log
     alpha = rng.normal(size=6) * 1e-6
-    q = right_moved(p, history_increment(D, alpha))
+    q = p.compose(history_increment(D, alpha))
     d = np.concatenate([so3_log(p.R.T @ q.R), q.t - p.t])
     assert np.allclose(d, np.vstack([D[:3], p.R @ D[3:]]) @ alpha, atol=1e-10)
     assert HIST < (-1000, 0)        # sorted before any geometric cell

@@ -109,7 +109,8 @@ def round_increment(prev: Pose, now: Pose) -> np.ndarray:
 
     Body frame because right multiplication commutes with the cells' corrections (a left
     multiplication), so a step of both is exact in any order and so is its undo."""
-    return np.concatenate([so3_log(prev.R.T @ now.R), prev.R.T @ (now.t - prev.t)])
+    d = prev.inverse().compose(now)
+    return np.concatenate([so3_log(d.R), d.t])
 
 
 def history_matrix(incs: Sequence[np.ndarray]) -> np.ndarray:
@@ -121,14 +122,9 @@ def history_matrix(incs: Sequence[np.ndarray]) -> np.ndarray:
 
 
 def history_increment(D: np.ndarray, alpha: np.ndarray) -> Pose:
-    """The right factor ``h = (Exp(w), tau_b)`` with ``[w, tau_b] = D alpha``: pose <- pose * h."""
+    """The right factor ``h = (Exp(w), tau_b)`` with ``[w, tau_b] = D alpha``: pose <- pose.compose(h)."""
     d = D @ np.asarray(alpha, dtype=float)
     return Pose(so3_exp(d[:3]), d[3:])
-
-
-def right_moved(pose: Pose, h: Pose) -> Pose:
-    """``pose * h`` (the history part of a step)."""
-    return Pose(pose.R @ h.R, pose.t + pose.R @ h.t)
 
 
 # ----------------------------------------------------------------------------- sparse systems
@@ -313,7 +309,7 @@ def shifted(states: Mapping[int, Pose], movers: Iterable[int], xi: Step, cells: 
         if i in out and cells.get(i) in xi:
             out[i] = apply_coarse(out[i], xi[cells[i]], grid.pivot(cells[i]))
         if right is not None and i in out and i in right:
-            out[i] = right_moved(out[i], right[i])
+            out[i] = out[i].compose(right[i])
     return out
 
 

@@ -46,7 +46,6 @@ from uavrel.schemes.coarse import (
     history_matrix,
     inverse_step,
     pack_step,
-    right_moved,
     round_increment,
     shifted,
     unpack_step,
@@ -277,7 +276,7 @@ class SyncNode:
         if xi is not None:
             pose = apply_coarse(pose, xi, grid.pivot(self.cell(j, grid)))
         if right is not None and j in right:
-            pose = right_moved(pose, right[j])
+            pose = pose.compose(right[j])
         return pose
 
 
