@@ -265,21 +265,23 @@ class Node:
             if not self.member:
                 self.stopped = True     # keeps LTI's placement; observability flags it
 
+    def _member_trust(self, trust: int | None) -> bool:
+        """A UAV placed with this trust iterates and enters its neighbours' graphs (NodeConfig.members)."""
+        return trust == TRUST_FULL or (trust == TRUST_POSITION and self.cfg.members == "position")
+
     @property
     def member(self) -> bool:
-        """This node iterates and its neighbours build it into their graphs (see NodeConfig.members)."""
-        return self.is_root or self.trust == TRUST_FULL or (
-            self.trust == TRUST_POSITION and self.cfg.members == "position")
+        """This node iterates and its neighbours build it into their graphs."""
+        return self.is_root or self._member_trust(self.trust)
 
     @property
     def announced_member(self) -> bool:
         """Its neighbours count it as a member (they only know the trust its Init_cmd carried)."""
-        return self.is_root or self.announced_trust == TRUST_FULL or (
-            self.announced_trust == TRUST_POSITION and self.cfg.members == "position")
+        return self.is_root or self._member_trust(self.announced_trust)
 
     def is_member(self, j: int) -> bool:
-        """Neighbour j iterates, as its Init_cmd told (a guess never does)."""
-        return j in self.heard and (j not in self.rot_untrusted or self.cfg.members == "position")
+        """Neighbour j iterates, as its Init_cmd told (a guess is never in ``heard``)."""
+        return j in self.heard and self._member_trust(self.heard[j].trust)
 
     def _resolve_late(self) -> None:
         """Retry a yaw LTI had to guess, now that every Init_cmd that will come has come.
