@@ -22,22 +22,25 @@ for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
 
 from uavrel.experiment import Config, Experiment  # noqa: E402
 from uavrel.metrics import accuracy  # noqa: E402
-from uavrel.scenario import load_scenario  # noqa: E402
+from uavrel.schemes.variants import VARIANTS  # noqa: E402
 
-VARIANTS = (None, "coarse", "coarse+polish", "cells", "cells+polish", "cells+hist+polish", "fine+hist+polish", "polish")
+from _scenarios import load_seeds  # noqa: E402  (tools/, beside this script)
+
+DEFAULT_VARIANTS = (None, "coarse", "coarse+polish", "cells", "cells+polish", "cells+hist+polish", "fine+hist+polish", "polish")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("scenario")
     ap.add_argument("--seeds", type=int, nargs="+", default=[1])
-    ap.add_argument("--variants", nargs="+", default=[v or "none" for v in VARIANTS])
+    ap.add_argument("--variants", nargs="+", default=[v or "none" for v in DEFAULT_VARIANTS],
+                    choices=["none", *VARIANTS])
     a = ap.parse_args()
+    scenarios = load_seeds(a.scenario, a.seeds)
     print("seed variant          xt    xR   dc_t(m) dc_R(deg) rounds iter_pk/UAV sync_pk/UAV iter_B/UAV "
           "iter_vt(ms) vt_to_1.10(ms)  xt_w  xR_w (n_w)")
     for seed in a.seeds:
-        s = load_scenario(a.scenario, [f"seed={seed}"])
-        exp = Experiment(s)
+        exp = Experiment(scenarios[seed])
         crec, c = exp.run(Config("centralized", "pbm"))
         obs = exp.observability()
         well = obs.well_determined(sorted(crec.states))

@@ -24,7 +24,8 @@ for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
 import numpy as np  # noqa: E402
 
 from uavrel.experiment import Config, Experiment  # noqa: E402
-from uavrel.scenario import load_scenario  # noqa: E402
+
+from _scenarios import load_seeds  # noqa: E402  (tools/, beside this script)
 
 SCHEMES = ("sequential", "parallel", "ripple")
 
@@ -47,11 +48,12 @@ def main() -> None:
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                     help="scenario override, as for uavrel sim (repeatable)")
     a = ap.parse_args()
+    scenarios = load_seeds(a.scenario, a.seeds, a.overrides)
     print("seed  cent t/R (m/deg)   RIPPLE-PBM x cent t/R   PBM | NBM | NBM@PBM-stop t (m): "
           "seq / par / ripple        RIPPLE/par  RIPPLE/seq   pk/UAV RIPPLE par")
     rows = []
     for seed in a.seeds:
-        exp = Experiment(load_scenario(a.scenario, [*a.overrides, f"seed={seed}"]))
+        exp = Experiment(scenarios[seed])
         _, c = exp.run(Config("centralized", "pbm"))
         r = {(s, m): exp.run(Config(s, m))[1] for s in SCHEMES for m in ("nbm", "pbm")}
         rp = r["ripple", "pbm"]
