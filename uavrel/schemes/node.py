@@ -311,9 +311,9 @@ class Node:
         The single-edge placement of eq. 10 chains the noise of one edge per hop; a short
         solve of this node alone against all its initialised neighbours (held fixed) uses
         every range, detection and common view it already has, at no extra communication.
-        ``lti_refine=False`` skips it: the paper's placement as it stands (tools/bench_orderings.py
-        shows why the option exists: from that poorer start the paper's PBM-below-NBM ordering
-        holds on paper-20, from the refined one it does not).
+        ``lti_refine=False`` skips it: the paper's placement as it stands. From that poorer start
+        the paper's PBM-below-NBM ordering holds on paper-20 in 11 of 12 seed/scheme pairs, from
+        the refined one in 7 (tools/bench_orderings.py, docs/ARCHITECTURE.md).
         """
         if not self.cfg.lti_refine:
             return pose
