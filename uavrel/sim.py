@@ -20,7 +20,7 @@ from uavrel.lie import Pose
 from uavrel.net.codec import decode, encode
 from uavrel.net.link import LinkModel
 from uavrel.scenario import Scenario
-from uavrel.schemes.node import Node, NodeConfig, Phase, PhaseReport
+from uavrel.schemes.node import LTI_KINDS, Node, NodeConfig, Phase, PhaseReport
 from uavrel.schemes.schedule import Planner
 from uavrel.sensors.suite import OwnMeasurements, SensorSuite
 
@@ -177,7 +177,7 @@ class InProcessExecutor:
     def run_lti(self) -> None:
         while self.planner.in_lti:
             phase = self.planner.next_phase()
-            if phase is None or phase.kind not in ("lti", "lti_force", "lti_guess"):
+            if phase is None or phase.kind not in LTI_KINDS:
                 self._pending = phase
                 break
             self._phase(phase)

@@ -41,12 +41,18 @@ from uavrel.sensors.frontend import Features
 CommonViewFn = Callable[[int, Features | None, int, Features | None, float | None], CommonView | None]
 
 
+LTI_GRAPH = "lti_graph"
+#: The initialisation phases (schedule.py): LTI proper, its forced and guessing rounds, and the
+#: local-graph build that closes it.
+LTI_KINDS = ("lti", "lti_force", "lti_guess", LTI_GRAPH)
+
+
 @dataclass(frozen=True)
 class Phase:
     """One phase of the run, as the planner (scheduler) announces it."""
 
     index: int
-    kind: str                      # "lti" | "lti_force" | "lti_guess" | "iterate" | "coarse_up" | "coarse_down"
+    kind: str                      # one of LTI_KINDS | "iterate" | "coarse_up" | "coarse_down"
     active: tuple[int, ...]
     slots: dict[int, int] = field(default_factory=dict)
 
@@ -432,10 +438,10 @@ class Node:
                 if self.initialised and not self.init_sent:
                     msg = self.init_message()
                     self.init_sent = True
-            else:
+            elif phase.kind == "iterate":
                 msg = self.iterate()
-        elif phase.kind == "iterate":
-            self._finalise_graph()
+        if phase.kind in (LTI_GRAPH, "iterate"):
+            self._finalise_graph()      # a no-op once built; "iterate" keeps a node that missed lti_graph going
         self._last_compute_s = self.cpu() - t0
         return msg
 

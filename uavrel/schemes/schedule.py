@@ -6,7 +6,13 @@ runs it too, which is what makes the two executors agree.
 * LTI phases: every node that is initialised and has not yet sent its Init_cmd transmits.
   When none remains but some node still waits, an "lti_force" phase (no transmission) lets
   waiting nodes with a visual link take their best yaw; if that places nobody, an
-  "lti_guess" phase lets the rest guess from ranges; LTI ends when that changes nothing.
+  "lti_guess" phase lets the rest guess from ranges. When that changes nothing, a last
+  "lti_graph" phase (no transmission) has every node build its local graph -- retry a guessed
+  yaw, match its neighbours' features pairwise (PBM), compile the problem -- which the paper
+  puts in the initialisation phase. Charged there, it costs every scheme the same; built
+  lazily at a node's first iteration, it cost parallel its slowest node's build in the first
+  iteration phase while RIPPLE's and sequential's idle nodes built theirs uncharged (paper-20
+  seed 1: the slowest PBM build took about 60 ms against a 5 ms iteration step).
 * Iteration phases, by scheme (DESIGN.md "TDMA and RIPPLE parity"):
   sequential -- one node at a time, by id; parallel -- every node;
   RIPPLE -- phase k activates the layers L <= k with L = k (mod 2): {1}, {2}, {1,3}, ...
@@ -28,7 +34,7 @@ from collections.abc import Mapping
 from uavrel.net.link import air_time_ms
 from uavrel.net.tdma import assign_slots
 from uavrel.scenario import NetworkConfig
-from uavrel.schemes.node import Phase, PhaseReport
+from uavrel.schemes.node import LTI_GRAPH, Phase, PhaseReport
 from uavrel.schemes.sync import SYNC_DOWN, SYNC_UP
 
 
@@ -58,6 +64,7 @@ class Planner:
         self.seq_last = 0
         self.in_lti = True
         self._forced = 0
+        self._graph_built = False
         self.virtual_ms = 0.0
         self.lti_virtual_ms = 0.0
         self.dead: set[int] = set()
@@ -100,6 +107,9 @@ class Planner:
                 # nobody, let the rest guess from ranges alone ("lti_guess").
                 self._forced += 1
                 return self._make("lti_force" if self._forced == 1 else "lti_guess", [])
+            if not self._graph_built:
+                self._graph_built = True
+                return self._make(LTI_GRAPH, [i for i in self._alive() if i in self.reports])
             self.in_lti = False
             self.lti_virtual_ms = self.virtual_ms
         return self._next_iteration()
