@@ -264,7 +264,8 @@ class Scheduler:
                          senders=sorted(self.heard), collisions=len(self.coll), duration_ms=dur,
                          virtual_ms=self.planner.virtual_ms, wall_ms=(wall_time_s() - t0) * 1e3,
                          running=len(self.planner.running()), stopped=stopped, alive=len(self._live(self.ids)),
-                         round=max((r.iteration for r in reports.values()), default=0))
+                         round=max((r.iteration for r in reports.values()), default=0),
+                         **self.planner.last_breakdown())
 
     # ----------------------------------------------------------------------- run
     def run(self) -> int:

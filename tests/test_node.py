@@ -18,9 +18,7 @@ from uavrel.sim import InProcessExecutor, stop_reason
 def _after_lti(members: str) -> InProcessExecutor:
     s = load_scenario(QUICKSTART, ["seed=1", f"estimation.members={members}"])
     ex = InProcessExecutor(s)
-    ex.run_lti()
-    for n in ex.nodes.values():
-        n._finalise_graph()
+    ex.run_lti()              # its last phase (lti_graph) builds every local graph
     return ex
 
 
@@ -75,3 +73,18 @@ def test_lti_refine_off_keeps_the_papers_placement():
     truth = out["true"].suite.world.poses_uav1(0)
     ids = sorted(a)
     assert accuracy(a, truth, ids).rmse_t_m < accuracy(b, truth, ids).rmse_t_m    # the polish helps
+
+
+def test_lti_ends_with_one_graph_phase_that_builds_every_local_graph(runs):
+    """The build belongs to initialisation (schedule.py): charged there, every scheme pays it
+    alike; built at a node's first iteration, it was charged to parallel alone."""
+    ex = runs["position"]
+    kinds = [p["kind"] for p in ex.planner.phases]
+    assert kinds.count("lti_graph") == 1 and kinds[-1] == "lti_graph"
+    graph_phase = ex.planner.phases[-1]
+    assert graph_phase["active"] == len(ex.nodes) and graph_phase["air_ms"] == 0.0
+    assert graph_phase["compute_ms"] > 0.0
+    assert ex.planner.lti_virtual_ms == graph_phase["virtual_ms"]
+    assert all(n.graph is not None or n.stopped for n in ex.nodes.values())
+    members = [n for n in ex.nodes.values() if n.member and not n.is_root]
+    assert members and all(n.graph is not None and n._compiled is not None for n in members)

@@ -8,7 +8,11 @@ For each seed: the centralized RMSE (over the determined UAVs), PBM+RIPPLE's RMS
 it (paper: 1.42-1.44x, criterion <= 1.5x), PBM's against NBM's translation RMSE under each scheme
 (criterion: PBM below), and NBM's translation RMSE at the virtual time PBM stopped (the
 comparison at equal time), RIPPLE's iteration virtual time as a ratio to parallel's (<= 1.2) and
-to sequential's (<= 0.3), and the iteration packets per UAV of RIPPLE and parallel (RIPPLE below).
+to sequential's (<= 0.3), and the iteration packets per UAV of RIPPLE and parallel (RIPPLE below);
+then, per PBM scheme, its iteration phases and rounds and how its virtual time splits into
+compute (the slowest active node's CPU time, summed over phases) and air time (TDMA slots and
+latency): RIPPLE spends two phases per round plus the layers' wavefront, so it is at most as
+fast as parallel only where air time dominates or it needs far fewer rounds.
 Virtual times come from measured CPU time: run it on a quiet machine, and with ``--repeat 5``
 for medians (a ratio near a threshold moved by +-25% between single runs on paper-100).
 """
@@ -24,6 +28,7 @@ for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
 import numpy as np  # noqa: E402
 
 from uavrel.experiment import Config, Experiment  # noqa: E402
+from uavrel.schemes.node import LTI_KINDS  # noqa: E402
 
 from _scenarios import load_seeds  # noqa: E402  (tools/, beside this script)
 
@@ -36,6 +41,13 @@ def rmse_at(summary: dict, iter_ms: float) -> float:
     lti = summary["lti_virtual_time_ms"]
     rows = [r for r in summary["per_round"] if r["virtual_time_ms"] - lti <= iter_ms]
     return (rows[-1] if rows else summary["per_round"][0])["rmse_t_m"]
+
+
+def time_split(rec) -> tuple[int, float, float]:
+    """Iteration phases of a run (iterate and sync phases), and their summed compute and air
+    time (ms): the two parts of the virtual clock whose balance decides the time orderings."""
+    ph = [e for e in rec.events if e["ev"] == "phase" and e["kind"] not in LTI_KINDS]
+    return len(ph), sum(e["compute_ms"] for e in ph), sum(e["air_ms"] for e in ph)
 
 
 def main() -> None:
@@ -55,7 +67,8 @@ def main() -> None:
     for seed in a.seeds:
         exp = Experiment(scenarios[seed])
         _, c = exp.run(Config("centralized", "pbm"))
-        r = {(s, m): exp.run(Config(s, m))[1] for s in SCHEMES for m in ("nbm", "pbm")}
+        runs = {(s, m): exp.run(Config(s, m)) for s in SCHEMES for m in ("nbm", "pbm")}
+        r = {k: v[1] for k, v in runs.items()}
         rp = r["ripple", "pbm"]
         vt = {s: float(np.median([r[s, "pbm"]["iteration_virtual_time_ms"]] + [
             exp.run(Config(s, "pbm"))[1]["iteration_virtual_time_ms"] for _ in range(a.repeat - 1)]))
@@ -73,6 +86,12 @@ def main() -> None:
         print(f"{seed:4d}  {c['rmse_t_m']:6.3f} / {c['rmse_r_deg']:5.3f}      {row['xt']:5.2f} / {row['xr']:4.2f}"
               f"          {tri}   {row['rpar']:9.2f}  {row['rseq']:10.2f}   {pk['ripple']:6.2f} {pk['parallel']:5.2f}",
               flush=True)
+        parts = []
+        for s in SCHEMES:
+            n, comp, air = time_split(runs[s, "pbm"][0])
+            parts.append(f"{s} {n} phases / {r[s, 'pbm']['rounds']} rounds, compute {comp:.0f} + air {air:.0f} ms")
+        split = ";  ".join(parts)
+        print(f"      PBM {split}", flush=True)
     if len(rows) > 1:
         m = {k: float(np.mean([row[k] for row in rows])) for k in rows[0]}
         tri = "  ".join(f"{m[f'p_{s}']:.3f}|{m[f'n_{s}']:.3f}|{m[f'e_{s}']:.3f}" for s in SCHEMES)

@@ -161,7 +161,8 @@ class InProcessExecutor:
         reports = {i: self.nodes[i].end_phase(phase, inbox[i]) for i in self.ids}
         dur = self.planner.on_reports(phase, reports)
         ev.append({"ev": "phase", "phase": phase.index, "kind": phase.kind, "active": list(phase.active),
-                   "slots": phase.n_slots, "duration_ms": dur, "virtual_ms": self.planner.virtual_ms})
+                   "slots": phase.n_slots, "duration_ms": dur, "virtual_ms": self.planner.virtual_ms,
+                   **self.planner.last_breakdown()})
         for i, r in reports.items():
             n = self.nodes[i]
             if n.pose is not None and (i in phase.active or phase.kind == "lti"):

@@ -166,6 +166,12 @@ class Planner:
         self.phase_index += 1
         return Phase(self.phase_index, kind, tuple(active), assign_slots(active, self.comm))
 
+    def last_breakdown(self) -> dict[str, float]:
+        """Where the last recorded phase's virtual time went (traced with every phase: compute
+        against air time decides the schemes' time orderings, tools/bench_orderings.py)."""
+        p = self.phases[-1]
+        return {k: p[k] for k in ("compute_ms", "air_ms", "recv_ms")}
+
     def on_reports(self, phase: Phase, reports: Mapping[int, PhaseReport]) -> float:
         """Record the phase's reports; advance and return the phase's virtual duration (ms)."""
         for i, r in reports.items():
@@ -182,5 +188,6 @@ class Planner:
         self.virtual_ms += dur
         self.phases.append({"phase": phase.index, "kind": phase.kind, "active": len(phase.active),
                             "slots": phase.n_slots, "slot_ms": slot_ms, "duration_ms": dur,
-                            "virtual_ms": self.virtual_ms})
+                            "virtual_ms": self.virtual_ms, "compute_ms": compute_ms, "air_ms": air_ms,
+                            "recv_ms": recv_ms})
         return dur
