@@ -28,6 +28,30 @@ def test_tdma_no_two_nodes_within_two_hops_share_a_slot() -> None:
     assert max(assign_slots([1, 4, 7], _line(9)).values()) + 1 < max(assign_slots(range(1, 10), _line(9)).values()) + 1
 
 
+def test_tdma_collisions_count_only_at_receivers_that_need_the_message() -> None:
+    line = _line(5)                              # 1 - 2 - 3 - 4 - 5
+    assert assign_slots([1, 3], line)[1] != assign_slots([1, 3], line)[3]       # collide at 2
+    apart = assign_slots([1, 3], line, receivers={1, 3, 4, 5})                   # 2 has stopped
+    assert apart[1] == apart[3]
+    assert len(set(assign_slots([3, 5], line, receivers={4}).values())) == 2     # both reach 4
+    assert len(set(assign_slots([3, 5], line, receivers={2}).values())) == 1     # 4 does not listen
+    # half duplex: radio neighbours conflict if either needs the other's message
+    assert len(set(assign_slots([4, 5], line, receivers={5}).values())) == 2
+    assert len(set(assign_slots([4, 5], line, receivers={1}).values())) == 1
+
+
+def test_planner_iteration_slots_ignore_uavs_that_no_longer_iterate() -> None:
+    p = Planner("parallel", [1, 2, 3, 4, 5], _line(5), NetworkConfig())
+    p.in_lti = False
+    p.reports = {i: _report(i, i) for i in range(1, 6)}
+    p.reports[1] = _report(1, 1, stopped=True)
+    p.reports[3] = _report(3, 3, stopped=True)
+    ph = p.next_phase()
+    assert ph.active == (2, 4, 5)
+    assert ph.slots[2] == ph.slots[4]            # they meet only at 3, which has stopped
+    assert ph.slots[4] != ph.slots[5]
+
+
 def _report(i: int, layer: int, stopped: bool = False) -> PhaseReport:
     return PhaseReport(i, 0, 0.001, 0.0, 100, True, False, layer, stopped, 1, 1.0)
 

@@ -23,6 +23,8 @@ runs it too, which is what makes the two executors agree.
   deepest first (that layer's initialised UAVs send to their parents), then a ``coarse_down``
   phase per layer from 1 to D-1 (that layer's UAVs with a deeper radio neighbour re-broadcast
   the root's decision).
+* TDMA slots: a colouring of the transmitters in which none collide at a UAV that needs their
+  message (net/tdma.py); in a plain run's iteration phases only the running UAVs need them.
 * Virtual time of a phase = the slowest active node's compute + n_slots x slot length
   (air time of the largest message + guard) + one latency + the slowest receiver's processing.
 """
@@ -164,7 +166,11 @@ class Planner:
 
     def _make(self, kind: str, active: list[int]) -> Phase:
         self.phase_index += 1
-        return Phase(self.phase_index, kind, tuple(active), assign_slots(active, self.comm))
+        # An iteration phase's StateRefresh matters only to UAVs still iterating: a collision at a
+        # stopped UAV or at one that never iterates (LTI's guesses) loses nothing (net/tdma.py).
+        # Sync runs keep every UAV as a receiver (conservative; issue 5's figures were measured so).
+        receivers = set(self.running()) if kind == "iterate" and not self.sync else None
+        return Phase(self.phase_index, kind, tuple(active), assign_slots(active, self.comm, receivers))
 
     def last_breakdown(self) -> dict[str, float]:
         """Where the last recorded phase's virtual time went (traced with every phase: compute
