@@ -170,7 +170,8 @@ class Planner:
         # stopped UAV or at one that never iterates (LTI's guesses) loses nothing (net/tdma.py).
         # Sync runs keep every UAV as a receiver (conservative; issue 5's figures were measured so).
         receivers = set(self.running()) if kind == "iterate" and not self.sync else None
-        return Phase(self.phase_index, kind, tuple(active), assign_slots(active, self.comm, receivers))
+        slots = {} if kind == LTI_GRAPH else assign_slots(active, self.comm, receivers)   # lti_graph: no radio
+        return Phase(self.phase_index, kind, tuple(active), slots)
 
     def last_breakdown(self) -> dict[str, float]:
         """Where the last recorded phase's virtual time went (traced with every phase: compute
