@@ -440,8 +440,8 @@ class Node:
                     self.init_sent = True
             elif phase.kind == "iterate":
                 msg = self.iterate()
-        if phase.kind in (LTI_GRAPH, "iterate"):
-            self._finalise_graph()      # a no-op once built; "iterate" keeps a node that missed lti_graph going
+        if phase.kind == LTI_GRAPH:
+            self._finalise_graph()      # every node at once; iterate() builds it too if called first
         self._last_compute_s = self.cpu() - t0
         return msg
 

@@ -147,7 +147,10 @@ class Planner:
                 boundary = self.iter_phase % 2 == 0
             if active:
                 self._round_done = self._round_done or (self.sync and boundary)
-                return self._make("iterate", active)
+                # A StateRefresh matters only to UAVs still iterating: a collision at a stopped UAV
+                # or at one that never iterates (LTI's guesses) loses nothing (net/tdma.py). Sync
+                # runs keep every UAV a receiver (conservative; issue 5's figures were measured so).
+                return self._make("iterate", active, None if self.sync else set(running))
 
     def _sync_cycle(self) -> list[tuple[str, list[int]]]:
         """The phases of one convergecast + broadcast over the BFS tree (see the module doc)."""
@@ -164,12 +167,9 @@ class Planner:
                                           and any(tree.get(j, 0) > L for j in self.comm.get(i, ())))))
         return [(k, a) for k, a in out if a]
 
-    def _make(self, kind: str, active: list[int]) -> Phase:
+    def _make(self, kind: str, active: list[int], receivers: set[int] | None = None) -> Phase:
+        """The phase, with TDMA slots for its transmitters (``receivers``: see net/tdma.py)."""
         self.phase_index += 1
-        # An iteration phase's StateRefresh matters only to UAVs still iterating: a collision at a
-        # stopped UAV or at one that never iterates (LTI's guesses) loses nothing (net/tdma.py).
-        # Sync runs keep every UAV as a receiver (conservative; issue 5's figures were measured so).
-        receivers = set(self.running()) if kind == "iterate" and not self.sync else None
         slots = {} if kind == LTI_GRAPH else assign_slots(active, self.comm, receivers)   # lti_graph: no radio
         return Phase(self.phase_index, kind, tuple(active), slots)
 
