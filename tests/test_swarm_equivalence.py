@@ -1,10 +1,10 @@
 """The wire must not change the maths: `uavrel swarm up` == `uavrel sim` (DESIGN.md).
 
-Same scenario, seed and scheme -> the same final states (1e-6 m, 1e-6 rad) and the same
-radio packet counts, for RIPPLE, parallel and sequential. A reduced quickstart (fewer
-UAVs, fewer rounds) keeps CI time low; the three swarms run at the same time on this
-host, which also shows that concurrent swarms do not interfere. The full quickstart is
-the slow variant.
+Same scenario, seed and scheme -> the same final states (1e-6 m, 1e-6 rad), the same
+radio packet counts and the same (modelled) virtual times, for RIPPLE, parallel and
+sequential. A reduced quickstart (fewer UAVs, fewer rounds) keeps CI time low; the three
+swarms run at the same time on this host, which also shows that concurrent swarms do not
+interfere. The full quickstart is the slow variant.
 """
 
 from __future__ import annotations
@@ -43,6 +43,9 @@ def _check(tmp_path, results, scheme):
     assert dt <= 1e-6 and dr <= 1e-6, (scheme, dt, dr)
     assert a["packets"] == b["packets"] and a["bytes"] == b["bytes"]
     assert (a["rounds"], a["converged"]) == (b["rounds"], b["converged"])
+    # the modelled compute clock charges the same steps the same time in both (uavrel/workmeter.py)
+    for k in ("lti_virtual_time_ms", "iteration_virtual_time_ms"):
+        assert a[k] == pytest.approx(b[k], rel=1e-9), (scheme, k, a[k], b[k])
     s1, v1 = _packets(tmp_path / f"sim-{scheme}")
     s2, v2 = _packets(tmp_path / f"swarm-{scheme}")
     assert s1 == s2 and v1 == v2 and len(s1) > 0

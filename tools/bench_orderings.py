@@ -10,11 +10,13 @@ it (paper: 1.42-1.44x, criterion <= 1.5x), PBM's against NBM's translation RMSE 
 comparison at equal time), RIPPLE's iteration virtual time as a ratio to parallel's (<= 1.2) and
 to sequential's (<= 0.3), and the iteration packets per UAV of RIPPLE and parallel (RIPPLE below);
 then, per PBM scheme, its iteration phases and rounds and how its virtual time splits into
-compute (the slowest active node's CPU time, summed over phases) and air time (TDMA slots and
+compute (the slowest active node's compute time, summed over phases) and air time (TDMA slots and
 latency): RIPPLE spends two phases per round plus the layers' wavefront, so it is at most as
 fast as parallel only where air time dominates or it needs far fewer rounds.
-Virtual times come from measured CPU time: run it on a quiet machine, and with ``--repeat 5``
-for medians (a ratio near a threshold moved by +-25% between single runs on paper-100).
+Virtual times use the scenario's compute clock: modelled by default (uavrel/workmeter.py), so
+every figure repeats exactly; with ``--set time.compute=measured`` they come from measured CPU
+time -- run that on a quiet machine with ``--repeat 5`` for medians (a ratio near a threshold
+moved by +-25% between single runs on paper-100).
 """
 
 from __future__ import annotations
@@ -56,7 +58,8 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, nargs="+", default=[1])
     ap.add_argument("--repeat", type=int, default=1,
                     help="run each PBM scheme this many times and take the median virtual time "
-                         "(states and packets repeat exactly; CPU-time-based times do not)")
+                         "(for time.compute=measured: states, packets and modelled times repeat "
+                         "exactly, measured CPU times do not)")
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                     help="scenario override, as for uavrel sim (repeatable)")
     a = ap.parse_args()

@@ -1,7 +1,8 @@
 """The only module that reads the host's clocks.
 
-CPU time of a node step is what the virtual clock charges for computation (DESIGN.md,
-"Time"); wall time is traced beside it. Injected as functions so tests can fake them.
+CPU time of a node step is what the virtual clock charges for computation under
+``time.compute: measured`` (DESIGN.md, "Time"; the default modelled clock is
+uavrel/workmeter.py); wall time is traced beside it. Injected as functions so tests can fake them.
 """
 
 from __future__ import annotations

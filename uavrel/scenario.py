@@ -181,7 +181,10 @@ class TrackerConfig(_Strict):
 
 
 class TimeConfig(_Strict):
-    compute_scale: float = Field(1.0, gt=0.0, description="multiplies measured CPU time (slower onboard computers)")
+    compute: Literal["modelled", "measured"] = Field(
+        "modelled", description="what a node step is charged: the modelled cost of its counted operations "
+        "(deterministic; uavrel/workmeter.py) or its measured CPU time")
+    compute_scale: float = Field(1.0, gt=0.0, description="multiplies the charged compute time (slower onboard computers)")
 
 
 class Scenario(_Strict):

@@ -12,7 +12,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from uavrel.clock import CpuClock, cpu_time_s, wall_time_ns
+from uavrel.clock import CpuClock, wall_time_ns
 from uavrel.graph.measurements import MeasurementSet
 from uavrel.graph.problem import Problem, compile_problem
 from uavrel.graph.solver import LMParams, LMResult, solve
@@ -23,6 +23,7 @@ from uavrel.scenario import Scenario
 from uavrel.schemes.node import LTI_KINDS, Node, NodeConfig, Phase, PhaseReport
 from uavrel.schemes.schedule import Planner
 from uavrel.sensors.suite import OwnMeasurements, SensorSuite
+from uavrel.workmeter import compute_clock
 
 ProgressFn = Callable[[dict], None]
 
@@ -80,9 +81,11 @@ def node_config(s: Scenario) -> NodeConfig:
     )
 
 
-def make_node(s: Scenario, suite: SensorSuite, own: OwnMeasurements, cpu: CpuClock = cpu_time_s,
+def make_node(s: Scenario, suite: SensorSuite, own: OwnMeasurements, cpu: CpuClock | None = None,
               model: str | None = None) -> Node:
-    """The estimator of one UAV, exactly as a swarm agent builds it."""
+    """The estimator of one UAV, exactly as a swarm agent builds it (``cpu``: the compute clock;
+    default the scenario's, ``time.compute``)."""
+    cpu = cpu or compute_clock(s.time.compute)
     cfg = node_config(s)
     if model is not None:
         cfg = NodeConfig(**{**cfg.__dict__, "model": model})
@@ -213,13 +216,14 @@ class InProcessExecutor:
     def run(self) -> RunRecord:
         self.run_lti()
         if self.scheme == "centralized":
-            t0 = cpu_time_s()
+            clock = compute_clock(self.s.time.compute)
+            t0 = clock()
             # LTI's last-resort guesses (trust NONE) are left out here as in the distributed
             # schemes: started from a guess tens of metres off, the joint solve of a 100-UAV
             # formation diverged (docs/ARCHITECTURE.md); they keep their LTI placement.
             placed = {i: p for i, p in self.record.lti_states.items() if not self.nodes[i].guess}
             res = centralized_solve(self.s, self.suite, placed, self.period)
-            dt = cpu_time_s() - t0
+            dt = clock() - t0
             self.record.centralized = res
             self.record.states = {**self.record.lti_states, **res.states}
             self.record.virtual_ms = self.planner.virtual_ms + dt * 1e3 * self.s.time.compute_scale

@@ -25,6 +25,7 @@ from uavrel.camera import Camera
 from uavrel.graph import factors as F
 from uavrel.graph.measurements import MeasurementSet, PosePrior
 from uavrel.lie import Pose
+from uavrel.workmeter import charge
 
 #: Largest number of degrees of freedom solved with dense linear algebra (see tools/bench_solver.py).
 DENSE_MAX_DOF = 300
@@ -158,6 +159,9 @@ class CompiledProblem:
     # -- evaluation ---------------------------------------------------------------------
     def evaluate(self, blocks: list[Block], R: np.ndarray, t: np.ndarray, jac: bool):
         """Per block (r (m,k), J (m,k,6a) or None)."""
+        charge("eval")
+        charge("eval_block", len(blocks))
+        charge("eval_factor", sum(b.m for b in blocks))
         out = []
         for b in blocks:
             if b.ib is None:
@@ -170,6 +174,8 @@ class CompiledProblem:
 
     def assemble(self, blocks: list[Block], evals, weights: list[np.ndarray | None]):
         """H = J^T W J (dense array or CSC data vector) and g = J^T W r."""
+        charge("assemble")
+        charge("assemble_factor", sum(b.m for b in blocks))
         hv, gv = [], []
         for (r, J), w in zip(evals, weights):
             Jw = J if w is None else J * w[:, None, None]
@@ -252,6 +258,8 @@ def compile_problem(p: Problem, dense_max_dof: int = DENSE_MAX_DOF) -> CompiledP
     for b in all_blocks:
         b.cols = _block_columns(b.ia, b.ib, n_free)
     cp = CompiledProblem(p, ids, n_free, blocks, prior_block, dense, 0)
+    charge("compile")
+    charge("compile_factor", sum(b.m for b in all_blocks))
     if dense:
         cp.h_size = D * D
         for b in all_blocks:

@@ -28,6 +28,7 @@ import scipy.sparse.linalg as spla
 from uavrel.graph.measurements import PosePrior
 from uavrel.graph.problem import Block, CompiledProblem
 from uavrel.lie import Pose, so3_exp
+from uavrel.workmeter import charge
 
 log = logging.getLogger(__name__)
 
@@ -147,6 +148,8 @@ def information_matrix(cp: CompiledProblem, states: Mapping[int, Pose], priors: 
 def _solve_damped(cp: CompiledProblem, h: np.ndarray, g: np.ndarray, lam: float, diag_min: float) -> tuple[np.ndarray, np.ndarray] | None:
     """Solve (H + lam D) x = -g; returns (x, D) or None if the factorisation fails."""
     if cp.dense:
+        charge("dense_solve")
+        charge("dense_dof3", cp.dof ** 3 / 1000.0)
         d = np.maximum(np.diagonal(h), diag_min)
         A = h + np.diag(lam * d)
         try:
@@ -154,6 +157,8 @@ def _solve_damped(cp: CompiledProblem, h: np.ndarray, g: np.ndarray, lam: float,
         except np.linalg.LinAlgError:
             return None
         return sla.cho_solve(c, -g, check_finite=False), d
+    charge("sparse_solve")
+    charge("sparse_nnz", cp.h_size / 1000.0)
     d = np.maximum(h[cp.diag_pos], diag_min)
     data = h.copy()
     data[cp.diag_pos] += lam * d
@@ -178,6 +183,7 @@ def solve(
 
     Returns only the free ids in ``result.states``.
     """
+    charge("lm_solve")
     blocks = cp.with_priors(priors)
     R, t = cp.gather(states)
     nf = cp.n_free

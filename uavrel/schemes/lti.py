@@ -20,6 +20,7 @@ from scipy.optimize import minimize_scalar
 from uavrel.camera import Camera
 from uavrel.graph.measurements import CommonView, Detection, Range
 from uavrel.lie import Pose, rot_z
+from uavrel.workmeter import charge
 
 _YAW_GRID = np.radians(np.arange(0.0, 360.0, 2.0))
 #: Yaws within this whitened cost of the best are plausible (chi-square, 3 sigma in 1-D).
@@ -75,6 +76,9 @@ def _camera_ray_point(camera: Camera, T: Pose, u_px: tuple[float, float], d_m: f
 
 def _cost(ctx: InitContext, R: np.ndarray, t: np.ndarray) -> float:
     """Whitened squared error of every constraint to initialised neighbours."""
+    charge("lti_cost")
+    charge("lti_term", len(ctx.ranges) + len(ctx.my_detections) + len(ctx.their_detections) + len(ctx.common_views)
+           + (2 * len(ctx.poses) if ctx.detection_range_m > 0 else 0))
     c = 0.0
     me = Pose(R, t)
     for k, r in ctx.ranges.items():

@@ -36,6 +36,7 @@ from uavrel.schemes.coarse import CoarseController
 from uavrel.schemes.sync import SYNC_KINDS, SyncNode
 from uavrel.schemes.variants import relax_step
 from uavrel.sensors.frontend import Features
+from uavrel.workmeter import charge
 
 #: (i, feat_i, j, feat_j, d_ij) -> the verified common-view edge or None.
 CommonViewFn = Callable[[int, Features | None, int, Features | None, float | None], CommonView | None]
@@ -65,8 +66,8 @@ class Phase:
 class PhaseReport:
     uav: int
     phase: int
-    begin_s: float                 # CPU time of the phase's computation (before transmitting)
-    end_s: float                   # CPU time spent absorbing the delivered messages
+    begin_s: float                 # compute time of the phase's computation (before transmitting)
+    end_s: float                   # compute time spent absorbing the delivered messages
     sent_bytes: int                # size of the radio message it sent (0 if none)
     initialised: bool
     pending_init: bool             # initialised but Init_cmd not yet sent
@@ -363,6 +364,7 @@ class Node:
                         self._add(("c", e.i, e.j), e, self.known.common_views)
         for e in self.common_views.values():
             self._add(("c", e.i, e.j), e, self.known.common_views)
+        charge("graph_build")
         neighbours = observation_neighbours(self.uav, self.known, cands)
         self.graph = build_local_graph(self.uav, self.cfg.model, neighbours, self.known, self.cfg.root)
         if self.graph.free and self.initialised:
@@ -427,6 +429,7 @@ class Node:
     def begin_phase(self, phase: Phase) -> Message | None:
         """Compute if active; return the message to transmit in this node's slot."""
         t0 = self.cpu()
+        charge("node_step")
         msg: Message | None = None
         if self.sync is not None and phase.kind not in SYNC_KINDS:
             self.sync.on_phase(phase.kind)     # a sync cycle ends with the next other phase
@@ -452,6 +455,7 @@ class Node:
     def end_phase(self, phase: Phase, inbox: list[Message]) -> PhaseReport:
         """Absorb delivered messages (sorted by sender) and report."""
         t0 = self.cpu()
+        charge("absorb_msg", len(inbox))
         for msg in sorted(inbox, key=lambda m: m.src):
             if isinstance(msg, InitCmd):
                 self._absorb_init(msg)

@@ -3,7 +3,8 @@
 :class:`SensorSuite` is what both executors use: a UAV agent asks only for its own
 measurements (:meth:`own`); the reference executor and the centralized baseline also ask
 for the whole set (:meth:`all_measurements`). Common-view edges are computed from the
-two feature sets alone, so any node holding both computes the same edge (cached here).
+two feature sets alone, so any node holding both computes the same edge (cached here;
+the modelled compute clock charges the asking node for every reuse, uavrel/workmeter.py).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 
+from uavrel import workmeter
 from uavrel.camera import Camera, mounting
 from uavrel.lie import Pose, so3_exp
 from uavrel.rng import rng_for
@@ -72,7 +74,8 @@ class SensorSuite:
         self.world = world or World(scenario)
         self.camera = camera_of(scenario)
         self._front_end: FrontEnd | None = None
-        self._cv_cache: dict[tuple[int, int, int], CommonView | None] = {}
+        # edge and the operations computing it took (charged again on every reuse, uavrel/workmeter.py)
+        self._cv_cache: dict[tuple[int, int, int], tuple[CommonView | None, dict[str, float]]] = {}
         self._own_cache: dict[tuple[int, int], OwnMeasurements] = {}
 
     @property
@@ -109,12 +112,15 @@ class SensorSuite:
         if i > j:
             i, j, feat_i, feat_j = j, i, feat_j, feat_i
         key = (period, i, j)
-        if key not in self._cv_cache:
-            cfg = self.scenario.sensors.common_view
-            self._cv_cache[key] = common_view_edge(
-                i, feat_i, j, feat_j, d_m, self.scenario.sensors.uwb.sigma_m, self.camera, cfg
-            )
-        return self._cv_cache[key]
+        if key in self._cv_cache:
+            edge, ops = self._cv_cache[key]
+            workmeter.recharge(ops)      # the asking node computes it itself (modelled clock)
+            return edge
+        before = workmeter.counts()
+        cfg = self.scenario.sensors.common_view
+        edge = common_view_edge(i, feat_i, j, feat_j, d_m, self.scenario.sensors.uwb.sigma_m, self.camera, cfg)
+        self._cv_cache[key] = (edge, workmeter.since(before))
+        return edge
 
     def all_measurements(self, period: int = 0) -> tuple[MeasurementSet, dict[int, OwnMeasurements]]:
         """Every measurement of the period, and each UAV's own share."""

@@ -45,6 +45,7 @@ import numpy as np
 
 from uavrel.lie import hat, so3_exp, so3_log
 from uavrel.sensors.frontend import Features
+from uavrel.workmeter import charge
 
 log = logging.getLogger(__name__)
 
@@ -148,6 +149,8 @@ def match_ratios(feat_i: Features, feat_j: Features, ratio: float = 0.9, cross_c
                  max_hamming: int = 80) -> tuple[np.ndarray, np.ndarray]:
     """:func:`match`, plus each match's Lowe ratio d1/d2 (the distinctiveness RANSAC samples by)."""
     empty = (np.zeros((0, 2), dtype=int), np.zeros(0))
+    charge("match")
+    charge("match_mpair", len(feat_i) * len(feat_j) / 1e6)
     if len(feat_i) < 2 or len(feat_j) < 2:
         return empty
     # Hamming distances of all pairs as one float32 matrix product of the ±1 bit vectors:
@@ -345,6 +348,8 @@ def _refine(R: np.ndarray, t: np.ndarray, x_i: np.ndarray, x_j: np.ndarray, f_px
     hi = _homog(x_i)
     hj = _homog(x_j)
     for _ in range(iterations):
+        charge("refine_step")
+        charge("refine_point", len(hi))
         r, J, b1, b2 = _sampson_jacobian(R, t, hi, hj, f_px)
         w = np.where(np.abs(r) <= 1.0, 1.0, 1.0 / np.maximum(np.abs(r), 1e-12))
         A = J.T @ (J * w[:, None]) + 1e-9 * np.eye(5)
@@ -485,6 +490,9 @@ def _verify(p_i: np.ndarray, p_j: np.ndarray, x_i: np.ndarray, x_j: np.ndarray, 
             ups: tuple[np.ndarray, np.ndarray] | None) -> RelPoseCam | None:
     """E and H hypotheses from the ``pool`` matches, then model choice, refinement and checks on all matches."""
     n = len(p_i)
+    charge("verify")
+    charge("verify_match", n)
+    charge("ransac_point", int(pool.sum()))
     if debug is not None:
         debug.ambiguity_z = float("nan")
     thr = p.ransac_threshold_px
