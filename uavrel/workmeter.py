@@ -1,14 +1,14 @@
 """Operation counts, and the modelled compute clock built on them.
 
 Why: the virtual clock charges each node step its compute time (DESIGN.md, "Time"). Measured
-CPU time of a 3-5 ms step moves by 5-25% between runs on this 2-core host (caches, frequency,
-the other processes), and a phase costs its *slowest* active node, so run-to-run noise decided
-whether a time ordering held (issue 2: RIPPLE/parallel on paper-20 seed 1 read 1.10 in one run,
-1.22 as the median of three). The standards ask that a scenario and its seed reproduce every
+CPU time of the same 3-5 ms local solve moved by -26% to +44% between identical runs on this
+2-core host (caches, frequency, the other processes), and a phase costs its *slowest* active
+node, so run-to-run noise decided whether a time ordering held (issue 2: RIPPLE/parallel on
+paper-20 seed 1 read 1.10 in one run, 1.22 as the median of three). The standards ask that a scenario and its seed reproduce every
 measurement, virtual times included. So by default (``time.compute: modelled``) a node step is
 charged the cost of the operations it performed -- LM evaluations, assemblies and factorisations
-with their sizes, LTI's yaw-search evaluations, feature matching with its pair counts, RANSAC
-passes -- priced per unit by :data:`COST_US`, a least-squares fit of measured CPU time on this
+with their sizes, LTI's yaw-search evaluations, feature matching and geometric verification --
+priced per unit by :data:`COST_US`, a least-squares fit of measured CPU time on this
 machine (``python tools/calibrate_compute.py``, which prints the fit and the time orderings under
 both clocks). ``time.compute: measured`` keeps DESIGN.md's measured CPU time.
 
