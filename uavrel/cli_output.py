@@ -51,7 +51,8 @@ def print_summary(s: dict) -> None:
         ("translation RMSE (m), all nodes", _f(s["rmse_all"]["rmse_t_m"])),
         ("rotation RMSE (deg), all nodes", _f(s["rmse_all"]["rmse_r_deg"])),
         ("determined / initialised / all", f"{s['n_determined']} / {s['n_initialised']} / {s['n_uavs']}"),
-        ("virtual time (ms): total / LTI", f"{_f(s['virtual_time_ms'], 1)} / {_f(s['lti_virtual_time_ms'], 1)}"),
+        (f"virtual time (ms, {s.get('compute_clock', 'measured')} compute): total / LTI",
+         f"{_f(s['virtual_time_ms'], 1)} / {_f(s['lti_virtual_time_ms'], 1)}"),
         ("wall time (s)", _f(s["wall_time_s"], 2)),
         ("packets per UAV: init / iteration", f"{_f(s['packets']['init_per_uav_mean'], 2)} / {_f(s['packets']['iteration_per_uav_mean'], 2)}"),
         ("bytes per UAV: init / iteration", f"{_f(s['bytes']['init_per_uav_mean'], 0)} / {_f(s['bytes']['iteration_per_uav_mean'], 0)}"),
@@ -73,7 +74,9 @@ def _ratio(a: float, b: float | None) -> float:
 
 def print_compare(results: dict[str, dict]) -> None:
     c = results.get("centralized")
-    t = Table(title="schemes and models on identical measurements (RMSE over determined nodes)")
+    clock = next(iter(results.values()), {}).get("compute_clock", "measured")
+    t = Table(title=f"schemes and models on identical measurements (RMSE over determined nodes; "
+                    f"virtual times from {clock} compute)")
     for col in ("method", "tE (m)", "RE (deg)", "geo (deg)", "×cent t", "×cent R", "to cent t (m)", "rounds",
                 "virtual (ms)", "iter virt (ms)", "init pk/UAV", "iter pk/UAV", "sync pk/UAV", "iter B/UAV", "conv"):
         if col == "method":     # the method names a variant: never cut it

@@ -113,7 +113,7 @@ class Experiment:
             lti_virtual_ms=rec.lti_virtual_ms, wall_s=rec.wall_s, observability=obs.to_dict(),
             layers=rec.layers, init_methods=rec.init_methods, stop_reasons=rec.stop_reasons,
             centralized=None if cfg.scheme == "centralized" else central, executor=executor, sync=rec.sync,
-            well_determined=obs.well_determined(determined),
+            well_determined=obs.well_determined(determined), compute_clock=self.s.time.compute,
         )
 
     def write(self, run: Path, rec: RunRecord, summary: dict) -> None:

@@ -81,7 +81,8 @@ def build_summary(*, scheme: str, model: str, variant: str | None, n_uavs: int, 
                   virtual_ms: float, lti_virtual_ms: float, wall_s: float, observability: dict,
                   layers: Mapping[int, int], init_methods: Mapping[int, str], stop_reasons: Mapping[int, str],
                   centralized: Mapping[int, Pose] | None = None, executor: str = "sim",
-                  sync: list[dict] | None = None, well_determined: list[int] | None = None) -> dict:
+                  sync: list[dict] | None = None, well_determined: list[int] | None = None,
+                  compute_clock: str = "modelled") -> dict:
     """The summary dict written to summary.json."""
     est_ids = [i for i in states]
     acc_all = accuracy(states, truth, est_ids)
@@ -98,7 +99,8 @@ def build_summary(*, scheme: str, model: str, variant: str | None, n_uavs: int, 
         "rmse_well_determined": accuracy(states, truth, well_determined if well_determined is not None
                                          else determined).to_dict(),
         "virtual_time_ms": virtual_ms, "lti_virtual_time_ms": lti_virtual_ms,
-        "iteration_virtual_time_ms": virtual_ms - lti_virtual_ms, "wall_time_s": wall_s,
+        "iteration_virtual_time_ms": virtual_ms - lti_virtual_ms, "compute_clock": compute_clock,
+        "wall_time_s": wall_s,
         "packets": packets, "bytes": nbytes, "drops": drops_by_cause(events),
         "per_round": per_round(events, truth, lti_states, determined),
         "edges": dict(edges), "observability": observability,
