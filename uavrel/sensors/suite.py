@@ -14,7 +14,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-
 from uavrel import workmeter
 from uavrel.camera import Camera, mounting
 from uavrel.lie import Pose, so3_exp
