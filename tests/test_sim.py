@@ -81,3 +81,22 @@ def test_well_determined_is_the_determined_set_within_tighter_limits() -> None:
     assert WELL_ROT_STD_DEG < 7.0 and WELL_POS_STD_M < 40.0
     assert obs.well_determined([2, 3, 4, 5]) == [2]
     assert obs.to_dict()["well_pos_std_m"] == WELL_POS_STD_M
+
+
+def test_stop_patience_needs_consecutive_settled_rounds() -> None:
+    """With stop_patience=2 a node stops only after two rounds in a row whose local-objective
+    change was under the threshold (the paper's rule, patience 1, stops at the first)."""
+    tol = 1e-3
+    s = load_scenario(SCEN / "quickstart.yaml", [f"estimation.stop_rel_tol={tol}", "estimation.stop_patience=2"])
+    rec = InProcessExecutor(s, scheme="parallel").run()
+    assert rec.converged
+    costs: dict[int, list[float]] = {}
+    for e in rec.events:
+        if e["ev"] == "state" and e["kind"] == "iterate":
+            costs.setdefault(e["uav"], []).append(e["cost"])
+    stopped = [i for i, r in rec.stop_reasons.items() if r == "threshold"]
+    assert stopped
+    for i in stopped:
+        c = costs[i]
+        assert len(c) >= 3
+        assert all(abs(a - b) <= tol * b + s.estimation.stop_abs_tol for a, b in zip(c[-3:-1], c[-2:])), (i, c)

@@ -141,6 +141,8 @@ class EstimationConfig(_Strict):
     stop_rel_tol: float = Field(1e-3, gt=0.0, description="a node stops when |dF| <= stop_rel_tol F + stop_abs_tol")
     stop_abs_tol: float = Field(1e-8, ge=0.0, description="... of its local objective F (cost units: half chi-square)")
     min_rounds: int = Field(2, ge=1, description="no node stops before this many iterations")
+    stop_patience: int = Field(1, ge=1, description="a node stops after this many consecutive settled rounds "
+                               "(1: the paper's rule; 2 ignores a single small change of an oscillating node)")
     prior_sigma_scale: float = Field(10.0, gt=0.0, description="PBM priors on neighbours: this many sensor sigmas")
     pbm_gauge: Literal["align", "priors"] = Field(
         "align", description="root-less PBM patch: undo its rigid motion (align) or trust the priors alone")

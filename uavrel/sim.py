@@ -66,7 +66,7 @@ def node_config(s: Scenario) -> NodeConfig:
     e = s.estimation
     return NodeConfig(
         model=e.model, root=1, max_rounds=e.max_rounds, stop_rel_tol=e.stop_rel_tol, stop_abs_tol=e.stop_abs_tol,
-        min_rounds=e.min_rounds,
+        min_rounds=e.min_rounds, stop_patience=e.stop_patience,
         prior_sigma_rot_rad=math.radians(s.sensors.common_view.sigma_rot_deg) * e.prior_sigma_scale,
         prior_sigma_t_m=s.sensors.uwb.sigma_m * e.prior_sigma_scale,
         lm=LMParams(max_iterations=e.local_lm_iterations, cost_rel_tol=e.local_cost_rel_tol, step_tol=1e-9),

@@ -98,6 +98,7 @@ class NodeConfig:
     stop_rel_tol: float = 1e-3
     stop_abs_tol: float = 1e-8
     min_rounds: int = 2
+    stop_patience: int = 1              # consecutive settled rounds before stopping (1: the paper's rule)
     prior_sigma_rot_rad: float = 0.17
     prior_sigma_t_m: float = 1.0
     lm: LMParams = LMParams()
@@ -157,6 +158,7 @@ class Node:
         self.common_views: dict[int, CommonView] = {}
         self.iteration = 0
         self.cost: float | None = None
+        self._settled = 0                 # consecutive rounds whose objective change was under the threshold
         self.stopped = self.is_root       # the root's state is fixed: it never iterates
         self.graph: LocalGraph | None = None
         self._compiled = None
@@ -401,8 +403,10 @@ class Node:
                                                     self._last_step)
         prev, self.cost = self.cost, res.cost
         self.iteration += 1
-        if prev is not None and self.iteration >= self.cfg.min_rounds and not self.cfg.global_stop:
-            if objective_settled(prev, res.cost, self.cfg.stop_rel_tol, self.cfg.stop_abs_tol):
+        if prev is not None and not self.cfg.global_stop:
+            settled = objective_settled(prev, res.cost, self.cfg.stop_rel_tol, self.cfg.stop_abs_tol)
+            self._settled = self._settled + 1 if settled else 0
+            if self.iteration >= self.cfg.min_rounds and self._settled >= self.cfg.stop_patience:
                 self.stopped = True
         if self.iteration >= self.cfg.max_rounds:
             self.stopped = True
