@@ -354,7 +354,7 @@ class UavAgent:
         report = self.node.end_phase(st.phase, inbox)
         n = self.node
         rec = {"uav": self.me, "phase": st.phase.index, "kind": st.phase.kind, "active": self.me in st.phase.active,
-               "iteration": report.iteration, "cost": report.cost, "begin_ms": report.begin_s * 1e3,
+               "iteration": report.iteration, "cost": report.cost, "begin_ms": report.begin_s * 1e3, "cpu_ms": report.cpu_s * 1e3,
                "end_ms": report.end_s * 1e3, "stopped": report.stopped, "layer": report.layer,
                "initialised": report.initialised, "vms": st.vms}
         if n.pose is not None and (rec["active"] or st.phase.kind == "lti"):

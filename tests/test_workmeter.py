@@ -61,5 +61,8 @@ def test_modelled_virtual_times_repeat_exactly_run_to_run(quickstart) -> None:
     vb = [e["virtual_ms"] for e in b.events if e["ev"] == "phase"]
     assert len(va) == len(vb) > 0 and va[-1] > 0
     assert va == pytest.approx(vb, rel=1e-9)
-    comp = [e["compute_ms"] for e in a.events if e["ev"] == "phase" and e["kind"] == "iterate"]
-    assert min(comp) > 0       # every iteration phase is charged its local solves
+    it = [e for e in a.events if e["ev"] == "phase" and e["kind"] == "iterate"]
+    assert min(e["compute_ms"] for e in it) > 0     # every iteration phase is charged its local solves
+    # ... and the measured CPU time is traced beside the charged one, per phase and per node step
+    assert min(e["cpu_ms"] for e in it) > 0
+    assert all(e["cpu_ms"] > 0 for e in a.events if e["ev"] == "state" and e["kind"] == "iterate")

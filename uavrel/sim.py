@@ -170,7 +170,7 @@ class InProcessExecutor:
             n = self.nodes[i]
             if n.pose is not None and (i in phase.active or phase.kind == "lti"):
                 ev.append({"ev": "state", "uav": i, "phase": phase.index, "kind": phase.kind,
-                           "iteration": r.iteration, "cost": r.cost, "begin_ms": r.begin_s * 1e3,
+                           "iteration": r.iteration, "cost": r.cost, "begin_ms": r.begin_s * 1e3, "cpu_ms": r.cpu_s * 1e3,
                            "end_ms": r.end_s * 1e3, "stopped": r.stopped, "layer": r.layer, **n.pose.to_dict()})
         if self.progress:
             self.progress({"phase": phase.index, "kind": phase.kind, "virtual_ms": self.planner.virtual_ms,

@@ -75,6 +75,7 @@ class PhaseReport:
     stopped: bool
     iteration: int
     cost: float | None
+    cpu_s: float = 0.0             # measured thread CPU time of both parts (traced beside the charged time)
 
 
 def objective_settled(prev: float, cost: float, rel_tol: float, abs_tol: float) -> bool:
@@ -163,6 +164,7 @@ class Node:
         self.graph: LocalGraph | None = None
         self._compiled = None
         self._last_compute_s = 0.0
+        self._last_cpu_s = 0.0            # measured CPU time of begin_phase (traced only)
         self._sent_bytes = 0
         self._last_step: np.ndarray | None = None     # momentum: previous local step (tangent)
         self._polish_cp = None
@@ -432,7 +434,7 @@ class Node:
     # ---------------------------------------------------------------- phases
     def begin_phase(self, phase: Phase) -> Message | None:
         """Compute if active; return the message to transmit in this node's slot."""
-        t0 = self.cpu()
+        t0, c0 = self.cpu(), cpu_time_s()
         charge("node_step")
         msg: Message | None = None
         if self.sync is not None and phase.kind not in SYNC_KINDS:
@@ -450,6 +452,7 @@ class Node:
         if phase.kind == LTI_GRAPH:
             self._finalise_graph()      # every node at once; iterate() builds it too if called first
         self._last_compute_s = self.cpu() - t0
+        self._last_cpu_s = cpu_time_s() - c0
         return msg
 
     def note_sent(self, n_bytes: int) -> None:
@@ -458,7 +461,7 @@ class Node:
 
     def end_phase(self, phase: Phase, inbox: list[Message]) -> PhaseReport:
         """Absorb delivered messages (sorted by sender) and report."""
-        t0 = self.cpu()
+        t0, c0 = self.cpu(), cpu_time_s()
         charge("absorb_msg", len(inbox))
         for msg in sorted(inbox, key=lambda m: m.src):
             if isinstance(msg, InitCmd):
@@ -470,11 +473,12 @@ class Node:
         if phase.kind in ("lti", "lti_force", "lti_guess"):
             self._try_init(final={"lti": 0, "lti_force": 1, "lti_guess": 2}[phase.kind])
         end_s = self.cpu() - t0
+        cpu_s = self._last_cpu_s + cpu_time_s() - c0
         sent, self._sent_bytes = self._sent_bytes, 0
-        begin_s, self._last_compute_s = self._last_compute_s, 0.0
+        begin_s, self._last_compute_s, self._last_cpu_s = self._last_compute_s, 0.0, 0.0
         return PhaseReport(
             self.uav, phase.index, begin_s, end_s, sent, self.initialised, self.initialised and not self.init_sent,
-            self.layer, self.stopped, self.iteration, self.cost,
+            self.layer, self.stopped, self.iteration, self.cost, cpu_s,
         )
 
 

@@ -177,7 +177,7 @@ class Planner:
         """Where the last recorded phase's virtual time went (traced with every phase: compute
         against air time decides the schemes' time orderings, tools/bench_orderings.py)."""
         p = self.phases[-1]
-        return {k: p[k] for k in ("compute_ms", "air_ms", "recv_ms")}
+        return {k: p[k] for k in ("compute_ms", "air_ms", "recv_ms", "cpu_ms")}
 
     def on_reports(self, phase: Phase, reports: Mapping[int, PhaseReport]) -> float:
         """Record the phase's reports; advance and return the phase's virtual duration (ms)."""
@@ -192,9 +192,12 @@ class Planner:
         # Slots follow each other back to back; the last message lands one latency later.
         air_ms = phase.n_slots * slot_ms + self.net.latency_ms if sent else 0.0
         dur = compute_ms + air_ms + recv_ms
+        # the slowest active node's measured CPU time, traced beside the charged compute time (the two
+        # are the same clock under time.compute=measured; uavrel/workmeter.py)
+        cpu_ms = max((r.cpu_s for r in act), default=0.0) * 1e3
         self.virtual_ms += dur
         self.phases.append({"phase": phase.index, "kind": phase.kind, "active": len(phase.active),
                             "slots": phase.n_slots, "slot_ms": slot_ms, "duration_ms": dur,
                             "virtual_ms": self.virtual_ms, "compute_ms": compute_ms, "air_ms": air_ms,
-                            "recv_ms": recv_ms})
+                            "recv_ms": recv_ms, "cpu_ms": cpu_ms})
         return dur
