@@ -85,3 +85,20 @@ def test_coarse_messages_round_trip_and_malformed_sums_are_rejected() -> None:
         decode(encode(broken, 1, 2, 0, 0, 0))
     with pytest.raises(CodecError, match="coarse step"):
         decode(encode(CoarseDown(1, 3, False, (2.0, 0.0, 0.0, 1.0), False), 1, 2, 0, 0, 0))
+
+
+def test_frame_and_fixes_round_trip_and_malformed_ones_are_rejected() -> None:
+    import dataclasses
+
+    import msgpack
+
+    from uavrel.schemes.messages import TRUST_FRAME
+    m = dataclasses.replace(_init(), trust=TRUST_FRAME, frame=(7, 1.5, -2.0, 110.0), fixes=((7, 0.25), (12, -1.0)))
+    got = decode(encode(m, 1, 2, 0, 0, 0)).msg
+    assert got.trust == TRUST_FRAME and got.frame == m.frame and got.fixes == m.fixes
+    assert decode(encode(_init(), 1, 2, 0, 0, 0)).msg.frame is None       # absent: an ordinary Init_cmd
+    env = msgpack.unpackb(encode(m, 1, 2, 0, 0, 0), raw=False)
+    for key, bad in (("F", [7, 1.0]), ("F", ["7", 1.0, 2.0, 3.0]), ("X", [[7, float("nan")]]), ("X", [[7]])):
+        body = dict(env["body"], **{key: bad})
+        with pytest.raises(CodecError, match="frame"):
+            decode(msgpack.packb({**env, "body": body}, use_bin_type=True))

@@ -75,7 +75,7 @@ def node_config(s: Scenario) -> NodeConfig:
         coarse_shift=e.coarse_shift,
         global_stop=e.stop == "global", global_stop_tol=e.global_stop_tol,
         global_stop_patience=e.global_stop_patience, relax=e.relax, momentum=e.momentum, polish=e.polish,
-        members=e.members, lti_refine=e.lti_refine,
+        members=e.members, lti_refine=e.lti_refine, lti_frames=e.lti_frames,
         detection_range_m=s.sensors.detection.range_m if s.sensors.detection.enabled else 0.0,
         miss_penalty=-2.0 * math.log(max(s.sensors.detection.miss_rate, 1e-3)),
     )

@@ -21,7 +21,7 @@ import numpy as np
 from uavrel.graph.measurements import Detection, Range
 from uavrel.lie import Pose, R_from_quat, quat_from_R
 from uavrel.schemes.coarse import System, unpack_step
-from uavrel.schemes.messages import CoarseDown, CoarseUp, InitCmd, Message, StateRefresh
+from uavrel.schemes.messages import TRUST_LEVELS, CoarseDown, CoarseUp, InitCmd, Message, StateRefresh
 from uavrel.vision.codec import decode_features, encode_features
 
 VERSION = 1
@@ -71,6 +71,8 @@ def _body(msg: Message) -> dict:
         "u": [[m.i, m.j, m.u_px[0], m.u_px[1], m.sigma_px] for m in msg.detections],
         "z": encode_features(msg.features) if msg.features is not None else None,
         **({"T": msg.trust} if msg.trust else {}),
+        **({"F": list(msg.frame)} if msg.frame is not None else {}),
+        **({"X": [list(f) for f in msg.fixes]} if msg.fixes else {}),
     }
 
 
@@ -159,9 +161,19 @@ def _decode_body(kind: str, src: int, b: object) -> Message:
     except ValueError as exc:
         raise CodecError(str(exc)) from None
     trust = b.get("T", 0)
-    if not isinstance(trust, int) or isinstance(trust, bool) or trust not in (0, 1, 2):
+    if not isinstance(trust, int) or isinstance(trust, bool) or trust not in TRUST_LEVELS:
         raise CodecError("bad trust level")
-    return InitCmd(src, _pose_in(b.get("x")), layer, tuple(ranges), tuple(dets), feats, trust)
+    frame = b.get("F")
+    if frame is not None:
+        if not (_ints(frame, 4) and isinstance(frame[0], int) and all(_num(x) for x in frame[1:])):
+            raise CodecError("bad frame")
+        frame = (frame[0], float(frame[1]), float(frame[2]), float(frame[3]))
+    fixes = []
+    for f in b.get("X") or []:
+        if not (_ints(f, 2) and isinstance(f[0], int) and _num(f[1])):
+            raise CodecError("bad frame fix")
+        fixes.append((f[0], float(f[1])))
+    return InitCmd(src, _pose_in(b.get("x")), layer, tuple(ranges), tuple(dets), feats, trust, frame, tuple(fixes))
 
 
 def decode(data: bytes, key: bytes | None = None) -> Envelope:

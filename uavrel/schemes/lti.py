@@ -149,7 +149,70 @@ def _reproj(camera: Camera, T_obs: Pose, p: np.ndarray, det: Detection) -> float
 
 
 def _best_yaw(ctx: InitContext, position_of_yaw) -> tuple[Pose, bool]:
-    """Yaw by a 1-D search; also whether the constraints pin it down (one clear minimum).
+    """Yaw by a 1-D search (:func:`_best_angle`), the position following from it."""
+    def pose_of(yaw: float) -> tuple[np.ndarray, np.ndarray]:
+        R = rot_z(yaw)
+        return R, position_of_yaw(R)
+
+    _, pose, ok = _best_angle(ctx, pose_of)
+    return pose, ok
+
+
+def rotate_about(pose: Pose, pivot: np.ndarray, psi: float) -> Pose:
+    """``pose`` turned by ``psi`` about the vertical through ``pivot`` (UAV 1's frame)."""
+    Rz = rot_z(psi)
+    return Pose(Rz @ pose.R, pivot + Rz @ (pose.t - pivot))
+
+
+def resolve_frame(ctx: InitContext, nominal: Pose, pivot: np.ndarray) -> tuple[float, Pose, bool]:
+    """The rotation of a LTI frame (module doc of :mod:`uavrel.schemes.node`, "frames") that best
+    fits this node's constraints to placed neighbours, its pose so turned, and whether the
+    constraints pin the rotation down: the 1-D search of :func:`_best_angle` over the frame's one
+    unknown instead of the node's own yaw."""
+    def pose_of(psi: float) -> tuple[np.ndarray, np.ndarray]:
+        p = rotate_about(nominal, pivot, psi)
+        return p.R, p.t
+
+    return _best_angle(ctx, pose_of)
+
+
+#: Position sigma (m) of a member implied across a common-view edge against its own frame's
+#: placement: the edge's direction error at 50-100 m plus the frames' LTI chains.
+_FRAME_PAIR_SIGMA_M = 3.0
+#: Worst whitened misfit at which two frames' placements are taken as consistent.
+_FRAME_PAIR_MAX_CHI2 = 27.0
+
+
+def fix_two_frames(me: int, mine: Pose, my_pivot: np.ndarray, other: int, theirs: Pose, their_pivot: np.ndarray,
+                   e: CommonView) -> tuple[float, float, bool]:
+    """The rotations of two LTI frames that a common-view edge between a member of each makes
+    consistent, and whether the edge pins them down.
+
+    Frames turn about different pivots, so for my frame's rotation psi the edge implies the
+    other member's pose, whose yaw gives the other frame's rotation and whose position must
+    then be where that rotation puts the member: the misfit is a function of psi alone, searched
+    as LTI searches a yaw."""
+    ctx = InitContext(other, {}, {}, {}, {}, {}, None)     # only ``me`` and ``poses`` are read
+
+    def implied(psi: float) -> tuple[Pose, float]:
+        T = rotate_about(mine, my_pivot, psi)
+        P = _from_common_view(InitContext(**{**ctx.__dict__, "poses": {me: T}}), me, e)
+        M = P.R @ theirs.R.T
+        return P, float(np.arctan2(M[1, 0], M[0, 0]))
+
+    def misfit(psi: float) -> float:
+        charge("lti_cost")          # priced as one placement-cost evaluation
+        P, psi_o = implied(psi)
+        pred = rotate_about(theirs, their_pivot, psi_o)
+        return float(np.sum((P.t - pred.t) ** 2)) / _FRAME_PAIR_SIGMA_M ** 2
+
+    psi, c, ok = _search_angle(misfit)
+    return psi, implied(psi)[1], ok and c <= _FRAME_PAIR_MAX_CHI2
+
+
+def _best_angle(ctx: InitContext, pose_of) -> tuple[float, Pose, bool]:
+    """An angle (a yaw, or a frame's rotation: ``pose_of(angle) -> (R, t)``) by a 1-D search; also
+    whether the constraints pin it down (one clear minimum).
 
     The cost is sharp: a UWB sigma of 0.1 m at a 100 m lever makes a 2-degree grid step worth
     ~1000 in chi-square, so grid values say little about how deep each basin is (measured on
@@ -158,9 +221,14 @@ def _best_yaw(ctx: InitContext, position_of_yaw) -> tuple[Pose, bool]:
     ambiguity test called the yaw determined). So every grid local minimum is refined on its
     own, and the ambiguity test compares the refined basin minima.
     """
+    angle, _, ok = _search_angle(lambda a: _cost(ctx, *pose_of(a)))
+    return angle, Pose(*pose_of(angle)), ok
+
+
+def _search_angle(cost_fn) -> tuple[float, float, bool]:
+    """(angle, cost, determined) of a 1-D search over a full turn (see :func:`_best_angle`)."""
     def cost(yaw: float) -> float:
-        R = rot_z(yaw)
-        c = _cost(ctx, R, position_of_yaw(R))
+        c = cost_fn(yaw)
         return c if np.isfinite(c) else 1e300
 
     costs = np.array([cost(y) for y in _YAW_GRID])
@@ -176,8 +244,7 @@ def _best_yaw(ctx: InitContext, position_of_yaw) -> tuple[Pose, bool]:
     plausible += list(_YAW_GRID[costs <= c_best + _AMBIGUITY_CHI2])
     spread = np.abs(np.angle(np.exp(1j * (np.array(plausible) - y_best))))
     determined = bool(np.max(spread) <= np.radians(_MAX_YAW_SPREAD_DEG))
-    R = rot_z(y_best)
-    return Pose(R, position_of_yaw(R)), determined
+    return float(y_best), float(c_best), determined
 
 
 def _refine_yaw(cost, yaw0: float, c0: float, step: float) -> tuple[float, float]:

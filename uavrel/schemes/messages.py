@@ -22,6 +22,10 @@ from uavrel.sensors.frontend import Features
 TRUST_FULL = 0        # pose pinned by its measurements to trusted anchors
 TRUST_POSITION = 1    # position pinned, yaw ambiguous: LTI anchors only its position; it iterates
 TRUST_NONE = 2        # a last-resort guess: counted and heard, never built upon
+#: placed in a LTI frame (schemes/node.py, "frames"): pose known up to one rotation about the vertical
+#: through the frame's pivot; built upon only by receivers that know the frame's rotation (``fixes``)
+TRUST_FRAME = 3
+TRUST_LEVELS = (TRUST_FULL, TRUST_POSITION, TRUST_NONE, TRUST_FRAME)
 
 
 @dataclass(frozen=True)
@@ -32,7 +36,9 @@ class InitCmd:
     ranges: tuple[Range, ...]
     detections: tuple[Detection, ...]
     features: Features | None
-    trust: int = 0           # TRUST_FULL | TRUST_POSITION | TRUST_NONE (how LTI placed the sender)
+    trust: int = 0           # one of TRUST_LEVELS (how LTI placed the sender)
+    frame: tuple[int, float, float, float] | None = None   # TRUST_FRAME: (frame root, pivot x, y, z)
+    fixes: tuple[tuple[int, float], ...] = ()   # frame rotations the sender knows: (frame root, rad)
 
     kind = "init"
 

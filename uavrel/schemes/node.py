@@ -17,7 +17,7 @@ the injected CPU clock.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -28,9 +28,11 @@ from uavrel.graph.measurements import CommonView, Detection, MeasurementSet, Pos
 from uavrel.graph.problem import Problem, compile_problem
 from uavrel.graph.solver import LMParams, solve
 from uavrel.lie import Pose, project_so3
-from uavrel.schemes.lti import InitContext, try_initialise, trilaterate
+from uavrel.schemes.lti import (
+    InitContext, fix_two_frames, resolve_frame, rotate_about, try_initialise, trilaterate,
+)
 from uavrel.schemes.messages import (
-    TRUST_FULL, TRUST_NONE, TRUST_POSITION, CoarseDown, CoarseUp, InitCmd, Message, StateRefresh,
+    TRUST_FRAME, TRUST_FULL, TRUST_NONE, TRUST_POSITION, CoarseDown, CoarseUp, InitCmd, Message, StateRefresh,
 )
 from uavrel.schemes.coarse import CoarseController
 from uavrel.schemes.sync import SYNC_KINDS, SyncNode
@@ -119,6 +121,7 @@ class NodeConfig:
     momentum: float = 0.0             # heavy-ball weight of the previous local step (0: off)
     polish: bool = False              # PBM: finish each step with an NBM solve of the own pose (see iterate)
     lti_refine: bool = True           # polish each LTI placement with all edges heard (_refine_init)
+    lti_frames: bool = False          # place forced UAVs' descendants in a frame LTI can fix later (see Node)
     members: str = "position"         # who iterates: "full" (pinned yaw only) | "position" (also pinned position)
 
     @property
@@ -153,6 +156,13 @@ class Node:
         self.trust = TRUST_FULL           # how LTI placed this node (see messages.InitCmd)
         self.rot_untrusted: set[int] = set()   # neighbours whose yaw LTI could not pin down
         self._guess_msgs: dict[int, InitCmd] = {}
+        # LTI frames (estimation.lti_frames; see _try_frame): this node's frame if it is placed in one
+        # (root, pivot), the frame rotations it knows, and the Init_cmds (and common views) of UAVs
+        # placed in frames it cannot yet turn into UAV 1's
+        self.frame: tuple[int, np.ndarray] | None = None
+        self.fixes: dict[int, float] = {}
+        self._frame_msgs: dict[int, InitCmd] = {}
+        self._frame_cvs: dict[int, CommonView | None] = {}
         self.heard: dict[int, InitCmd] = {}
         self.heard_order: list[int] = []
         self.nb_states: dict[int, Pose] = {}
@@ -185,11 +195,14 @@ class Node:
         own_dets = tuple(self.my_detections[k] for k in sorted(self.my_detections))
         self.init_pose = self.pose
         self.announced_trust = self.trust
-        return InitCmd(self.uav, self.pose, self.layer, own_ranges, own_dets, self.features, self.trust)
+        frame = None if self.frame is None else (self.frame[0], *(float(x) for x in self.frame[1]))
+        return InitCmd(self.uav, self.pose, self.layer, own_ranges, own_dets, self.features, self.trust,
+                       frame, tuple(sorted(self.fixes.items())))
 
     @property
     def guess(self) -> bool:
-        return self.trust == TRUST_NONE
+        """Not estimated: a last-resort guess, or placed in a frame whose rotation it never learnt."""
+        return self.trust in (TRUST_NONE, TRUST_FRAME)
 
     def _absorb_init(self, msg: InitCmd) -> None:
         j = msg.src
@@ -197,6 +210,17 @@ class Node:
             return
         if not self.is_root and (self.layer is None or msg.layer + 1 < self.layer):
             self.layer = msg.layer + 1      # hop count: one more than the smallest layer heard
+        if msg.fixes:
+            self._learn_fixes(msg.fixes)
+        if msg.trust == TRUST_FRAME and msg.frame is not None:
+            if msg.frame[0] not in self.fixes:
+                self._guess_msgs[j] = msg       # a guess, unless its frame's rotation becomes known
+                self._frame_msgs[j] = msg
+                if self.cfg.lti_frames:
+                    self._frame_cvs[j] = self.cv_fn(self.uav, self.features, j, msg.features,
+                                                    self._range_between(self.uav, j))
+                return
+            msg = self._fixed(msg)
         if msg.trust == TRUST_NONE:
             self._guess_msgs[j] = msg       # counted and heard, never built upon
             return
@@ -209,9 +233,127 @@ class Node:
             self._add(("r", r.i, r.j), r, self.known.ranges)
         for d in msg.detections:
             self._add(("d", d.i, d.j), d, self.known.detections)
-        e = self.cv_fn(self.uav, self.features, j, msg.features, self._range_between(self.uav, j))
+        if j in self._frame_cvs:
+            e = self._frame_cvs.pop(j)          # computed when it arrived in its frame
+        else:
+            e = self.cv_fn(self.uav, self.features, j, msg.features, self._range_between(self.uav, j))
         if e is not None:
             self.common_views[j] = e
+
+    # ------------------------------------------------------------ LTI frames
+    def _fixed(self, msg: InitCmd) -> InitCmd:
+        """A frame member's Init_cmd turned into UAV 1's frame by the frame's known rotation."""
+        root, *pivot = msg.frame
+        pose = rotate_about(msg.pose, np.array(pivot), self.fixes[root])
+        return replace(msg, pose=pose, trust=TRUST_FULL, frame=None)
+
+    def _learn_fixes(self, fixes) -> None:
+        """Frame rotations heard (first learnt wins): held frame members become anchors, and a node
+        in such a frame turns itself into UAV 1's frame."""
+        new = False
+        for root, psi in fixes:
+            if root not in self.fixes:
+                self.fixes[root] = float(psi)
+                new = True
+        if not new:
+            return
+        for j in sorted(self._frame_msgs):
+            m = self._frame_msgs[j]
+            if m.frame[0] in self.fixes:
+                del self._frame_msgs[j], self._guess_msgs[j]
+                self._absorb_init(self._fixed(m))
+        if self.frame is not None and self.frame[0] in self.fixes and self.pose is not None:
+            self.pose = rotate_about(self.pose, self.frame[1], self.fixes[self.frame[0]])
+            self.frame = None
+            self.trust = TRUST_FULL
+            self.init_method = f"{self.init_method}>fixed"
+            self.stopped = not self.member
+
+    def _seek_fixes(self) -> None:
+        """Find a frame's rotation from this node's side, once placed (``estimation.lti_frames``).
+
+        In a frame itself, from the placed UAVs heard since (their constraints to this node, the
+        frame's rotation the one unknown); placed in UAV 1's frame, from each held frame member
+        that shares a measurement with this node (the member's pose as a function of its
+        frame's rotation against this node's own). A rotation found here rides on this node's
+        Init_cmd if that is still to be sent, and turns the frame's members into anchors."""
+        if self.frame is not None:
+            full = self._context()
+            if full.poses:
+                psi, _, ok = resolve_frame(full, self.pose, self.frame[1])
+                if ok:
+                    self._learn_fixes([(self.frame[0], psi)])
+                    return
+            # a common view with a member of another frame turning about another pivot fixes both
+            root, pivot = self.frame
+            for j in sorted(self._frame_msgs):
+                m, e = self._frame_msgs[j], self._frame_cvs.get(j)
+                if e is None or m.frame[0] == root or np.linalg.norm(np.array(m.frame[1:]) - pivot) < 1.0:
+                    continue
+                psi, psi_j, ok = fix_two_frames(self.uav, self.pose, pivot, j, m.pose, np.array(m.frame[1:]), e)
+                if ok:
+                    self._learn_fixes([(root, psi), (m.frame[0], psi_j)])
+                    return
+            return
+        if self.trust != TRUST_FULL or self.pose is None:
+            return
+        me = {self.uav: self.pose}
+        for j in sorted(self._frame_msgs):
+            m = self._frame_msgs.get(j)
+            if m is None or m.frame[0] in self.fixes:
+                continue
+            e = self._frame_cvs.get(j)
+            ctx = InitContext(
+                j, me, {r.i if r.j == j else r.j: r for r in m.ranges if self.uav in (r.i, r.j)},
+                {d.j: d for d in m.detections if d.j == self.uav},
+                {self.uav: d for d in self.my_detections.values() if d.j == j},
+                {self.uav: e} if e is not None else {}, self.camera, None, 0.0, self.cfg.miss_penalty)
+            if not (ctx.ranges and (ctx.my_detections or ctx.their_detections or ctx.common_views)):
+                continue        # a range alone leaves two turns of the frame
+            psi, _, ok = resolve_frame(ctx, m.pose, np.array(m.frame[1:]))
+            if ok:
+                self._learn_fixes([(m.frame[0], psi)])
+
+    def _frame_context(self, members: list[int]) -> InitContext:
+        """What this node knows of one frame's members, their poses as the frame has them."""
+        poses = {j: self._frame_msgs[j].pose for j in members}
+        their = {j: d for j in members for d in self._frame_msgs[j].detections if d.j == self.uav}
+        cvs = {j: e for j, e in self._frame_cvs.items() if j in poses and e is not None}
+        return InitContext(self.uav, poses, self.ranges, self.my_detections, their, cvs, self.camera, None,
+                           self.cfg.detection_range_m, self.cfg.miss_penalty)
+
+    def _try_frame(self, full: InitContext) -> bool:
+        """Place this node in a frame (``estimation.lti_frames``, beyond the paper).
+
+        LTI forces a yaw on a UAV that nothing pins down (one anchor, seen, nothing else: every yaw
+        costs the same). Its descendants are then right relative to it and wrong by the same one
+        unknown: a rotation about the vertical through its anchor. Declared as a frame (root,
+        pivot) instead of a guess, they are placed in it; the first descendant with its own link
+        to placed UAVs finds the rotation by a 1-D search over it, becomes placed itself, and
+        carries the rotation in its Init_cmd (no extra message), so every later receiver turns
+        that frame's members into anchors (paper-100 seed 1: the 73 guesses descend mostly from five
+        forced UAVs; docs/ARCHITECTURE.md). Returns whether this node was placed.
+        """
+        by_root: dict[int, list[int]] = {}
+        for j in sorted(self._frame_msgs):
+            by_root.setdefault(self._frame_msgs[j].frame[0], []).append(j)
+        for root, members in sorted(by_root.items()):
+            res = try_initialise(self._frame_context(members), members, final=False)
+            if res is None or not res.yaw_determined:
+                continue
+            pivot = np.array(self._frame_msgs[members[0]].frame[1:])
+            if full.poses:
+                psi, pose, ok = resolve_frame(full, res.pose, pivot)
+                if ok:
+                    self._learn_fixes([(root, psi)])
+                    self.pose = self._refine_init(pose)
+                    self.init_method, self.trust = f"{res.method}-frame-fix", TRUST_FULL
+                    return True
+            self.pose, self.frame, self.trust = res.pose, (root, pivot), TRUST_FRAME
+            self.init_method = f"{res.method}-in-frame"
+            self.stopped = True
+            return True
+        return False
 
     def _add(self, key: tuple, m, lst: list) -> None:
         if key not in self._known_keys:
@@ -245,7 +387,8 @@ class Node:
         or trilaterated; NONE for anything else (its position came through a guessed yaw).
         Only FULL nodes anchor rotations for others and take part in the iterations.
         """
-        if self.initialised or not (self.heard or (final >= 2 and self._guess_msgs)):
+        frames = self.cfg.lti_frames and bool(self._frame_msgs)
+        if self.initialised or not (self.heard or frames or (final >= 2 and self._guess_msgs)):
             return
         full = self._context()
         # anchors: FULL ones for everything, POSITION ones (seen by a trusted node, yaw
@@ -254,6 +397,15 @@ class Node:
         order = [j for j in self.heard_order if j in full.poses]
         res = try_initialise(ctx, order, final=final >= 1) if order else None
         trust = TRUST_FULL
+        if frames and (res is None or not res.yaw_determined) and self._try_frame(full):
+            return
+        if self.cfg.lti_frames and final == 1 and res is not None and not res.yaw_determined \
+                and res.method == "sees" and len(full.poses) == 1:
+            # one anchor, seen, nothing else: every yaw fits equally, so a frame rooted here that
+            # turns about that anchor (with more anchors the turn would break their constraints)
+            self.pose, self.frame, self.trust = res.pose, (self.uav, full.poses[res.helper].t.copy()), TRUST_FRAME
+            self.init_method, self.stopped = "sees-frame-root", True
+            return
         if res is not None and not res.yaw_determined:
             trust = TRUST_POSITION if res.method == "seen_by" else TRUST_NONE
         if res is None and final >= 2:
@@ -313,6 +465,7 @@ class Node:
         self.pose = self._refine_init(res.pose)
         self.init_method = f"{self.init_method}>late-{res.method}"
         self.trust = TRUST_FULL
+        self.frame = None
         self.stopped = False
         self.late = not self.announced_member
 
@@ -472,6 +625,8 @@ class Node:
                 self.sync.absorb(msg)
         if phase.kind in ("lti", "lti_force", "lti_guess"):
             self._try_init(final={"lti": 0, "lti_force": 1, "lti_guess": 2}[phase.kind])
+            if self.cfg.lti_frames and self.initialised and (self._frame_msgs or self.frame is not None):
+                self._seek_fixes()
         end_s = self.cpu() - t0
         cpu_s = self._last_cpu_s + cpu_time_s() - c0
         sent, self._sent_bytes = self._sent_bytes, 0
