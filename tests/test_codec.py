@@ -97,6 +97,11 @@ def test_frame_and_fixes_round_trip_and_malformed_ones_are_rejected() -> None:
     got = decode(encode(m, 1, 2, 0, 0, 0)).msg
     assert got.trust == TRUST_FRAME and got.frame == m.frame and got.fixes == m.fixes
     assert decode(encode(_init(), 1, 2, 0, 0, 0)).msg.frame is None       # absent: an ordinary Init_cmd
+    from uavrel.schemes.messages import FrameFix
+    fx = decode(encode(FrameFix(5, ((7, 0.25),)), 1, 2, 0, 0, 0)).msg
+    assert isinstance(fx, FrameFix) and fx.src == 5 and fx.fixes == ((7, 0.25),)
+    with pytest.raises(CodecError, match="frame fix"):
+        decode(encode(FrameFix(5, ()), 1, 2, 0, 0, 0))
     env = msgpack.unpackb(encode(m, 1, 2, 0, 0, 0), raw=False)
     for key, bad in (("F", [7, 1.0]), ("F", ["7", 1.0, 2.0, 3.0]), ("X", [[7, float("nan")]]), ("X", [[7]])):
         body = dict(env["body"], **{key: bad})

@@ -200,3 +200,16 @@ def test_a_frame_forced_on_one_anchor_is_fixed_by_a_descendant_and_told_back() -
     n2.end_phase(Phase(4, "lti", (3,), {3: 0}), [m3])
     assert n2.trust == TRUST_FULL and not n2.guess and n2.init_method == "sees-frame-root>fixed"
     assert np.linalg.norm(n2.pose.t - T[2].t) < 0.5 and geodesic_deg(n2.pose.R, T[2].R) < 1.0
+
+    # UAV 2 learnt the rotation after its Init_cmd went out: it tells it once, in an lti_fix phase,
+    # and a UAV that held its frame Init_cmd turns it into an anchor
+    from uavrel.schemes.messages import FrameFix
+    assert n2.pending_fix and not n3.pending_fix
+    fx = n2.begin_phase(Phase(5, "lti_fix", (2,), {2: 0}))
+    assert isinstance(fx, FrameFix) and dict(fx.fixes) == {2: n3.fixes[2]} and not n2.pending_fix
+    T[5] = Pose(R_from_ypr(0.0, 0, 0), np.array([-100.0, 40.0, 0.0]))
+    n5 = Node(5, [rng(2, 5)], [], None, cam, cfg, cv)
+    n5.end_phase(Phase(3, "lti", (2,), {2: 0}), [m2])
+    assert 2 not in n5.heard and not n5.initialised
+    n5.end_phase(Phase(5, "lti_fix", (2,), {2: 0}), [fx])
+    assert n5.is_member(2) and np.linalg.norm(n5.heard[2].pose.t - T[2].t) < 0.5

@@ -86,3 +86,16 @@ def test_stopping_rule_fires_on_an_exact_fit_and_on_small_relative_changes() -> 
     assert not any(objective_settled(a, b, 1e-3, 0.0) for a, b in zip(costs, costs[1:]))
     assert settled.index(True) == 5          # from 1e-8 to 1e-9: |dF| = 9e-9
     assert objective_settled(35.50, 35.48, 1e-3, 1e-8) and not objective_settled(35.6, 35.5, 1e-3, 1e-8)
+
+
+def test_planner_lets_uavs_tell_frame_rotations_learnt_after_their_init_cmd() -> None:
+    """estimation.lti_frames: when no Init_cmd is pending, UAVs that learnt a frame rotation after
+    sending theirs get an lti_fix phase (slots as for Init_cmds); then LTI closes as before."""
+    from dataclasses import replace
+    p = Planner("ripple", [1, 2, 3], _line(3), NetworkConfig())
+    p.reports = {i: _report(i, i) for i in (1, 2, 3)}
+    p.reports[3] = replace(p.reports[3], pending_fix=True)
+    ph = p.next_phase()
+    assert ph.kind == "lti_fix" and ph.active == (3,) and ph.n_slots == 1
+    p.reports[3] = replace(p.reports[3], pending_fix=False)
+    assert p.next_phase().kind == "lti_graph"

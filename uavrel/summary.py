@@ -13,14 +13,15 @@ from collections.abc import Iterable, Mapping
 from uavrel.lie import Pose
 from uavrel.metrics import accuracy, distance_between
 
-PHASE_OF_TYPE = {"init": "init", "state": "iteration", "cup": "iteration", "cdown": "iteration"}
+PHASE_OF_TYPE = {"init": "init", "state": "iteration", "cup": "iteration", "cdown": "iteration", "fix": "fix"}
 SYNC_TYPES = ("cup", "cdown")     # the once-per-round convergecast / broadcast (schemes/sync.py)
 
 
 def packet_counts(events: Iterable[dict], n_uavs: int) -> tuple[dict, dict]:
-    """Radio packets and bytes sent, per phase of the algorithm (init vs iteration)."""
-    pk = {"init": 0, "iteration": 0, "sync": 0}
-    by = {"init": 0, "iteration": 0, "sync": 0}
+    """Radio packets and bytes sent, per phase of the algorithm (init vs iteration; LTI frame fixes,
+    estimation.lti_frames, apart from the Init_cmds)."""
+    pk = {"init": 0, "iteration": 0, "sync": 0, "fix": 0}
+    by = {"init": 0, "iteration": 0, "sync": 0, "fix": 0}
     for e in events:
         if e["ev"] == "sent" and e["type"] in PHASE_OF_TYPE:
             k = PHASE_OF_TYPE[e["type"]]
@@ -32,7 +33,8 @@ def packet_counts(events: Iterable[dict], n_uavs: int) -> tuple[dict, dict]:
     def out(d: dict) -> dict:
         return {"init_total": d["init"], "iteration_total": d["iteration"],
                 "init_per_uav_mean": d["init"] / n_uavs, "iteration_per_uav_mean": d["iteration"] / n_uavs,
-                "sync_total": d["sync"], "sync_per_uav_mean": d["sync"] / n_uavs}
+                "sync_total": d["sync"], "sync_per_uav_mean": d["sync"] / n_uavs,
+                "fix_total": d["fix"], "fix_per_uav_mean": d["fix"] / n_uavs}
     return out(pk), out(by)
 
 

@@ -1,6 +1,7 @@
 """The radio envelope: one msgpack map per message, validated on decode.
 
-Envelope keys: ``v`` (version), ``type`` ("init" | "state" | "cup" | "cdown"), ``src``, ``seq``, ``phase``,
+Envelope keys: ``v`` (version), ``type`` ("init" | "state" | "cup" | "cdown" | "fix"), ``src``, ``seq``,
+``phase``,
 ``slot``, ``tv_ns`` (virtual send time), ``tw_ns`` (wall send time), ``body``, and ``tag``
 (HMAC-SHA256 over the rest, when the run has a key). Both executors pass every radio
 message through :func:`encode` and :func:`decode`, so the receiver's copy of a state is
@@ -21,7 +22,7 @@ import numpy as np
 from uavrel.graph.measurements import Detection, Range
 from uavrel.lie import Pose, R_from_quat, quat_from_R
 from uavrel.schemes.coarse import System, unpack_step
-from uavrel.schemes.messages import TRUST_LEVELS, CoarseDown, CoarseUp, InitCmd, Message, StateRefresh
+from uavrel.schemes.messages import TRUST_LEVELS, CoarseDown, CoarseUp, FrameFix, InitCmd, Message, StateRefresh
 from uavrel.vision.codec import decode_features, encode_features
 
 VERSION = 1
@@ -57,6 +58,8 @@ def _pose_in(v: object) -> Pose:
 def _body(msg: Message) -> dict:
     if isinstance(msg, StateRefresh):
         return {"it": msg.iteration, "x": _pose_out(msg.pose)}
+    if isinstance(msg, FrameFix):
+        return {"X": [list(f) for f in msg.fixes]}
     if isinstance(msg, CoarseUp):
         b = {"c": msg.cycle, "p": msg.parent, "n": msg.n, "a": _coarse_out(msg.at_x)}
         if msg.at_cand is not None:
@@ -141,6 +144,11 @@ def _decode_body(kind: str, src: int, b: object) -> Message:
         if not isinstance(it, int):
             raise CodecError("bad iteration")
         return StateRefresh(src, it, _pose_in(b.get("x")))
+    if kind == "fix":
+        fixes = _fixes_in(b.get("X"))
+        if not fixes:
+            raise CodecError("bad frame fix: none")
+        return FrameFix(src, fixes)
     if kind != "init":
         raise CodecError(f"unknown type {kind!r}")
     layer = b.get("L")
@@ -168,12 +176,22 @@ def _decode_body(kind: str, src: int, b: object) -> Message:
         if not (_ints(frame, 4) and isinstance(frame[0], int) and all(_num(x) for x in frame[1:])):
             raise CodecError("bad frame")
         frame = (frame[0], float(frame[1]), float(frame[2]), float(frame[3]))
+    return InitCmd(src, _pose_in(b.get("x")), layer, tuple(ranges), tuple(dets), feats, trust, frame,
+                   _fixes_in(b.get("X")))
+
+
+def _fixes_in(v: object) -> tuple[tuple[int, float], ...]:
+    """LTI frame rotations: [[frame root, rad], ...] (absent: none)."""
+    if v is None:
+        return ()
+    if not isinstance(v, list):
+        raise CodecError("bad frame fix")
     fixes = []
-    for f in b.get("X") or []:
-        if not (_ints(f, 2) and isinstance(f[0], int) and _num(f[1])):
+    for f in v:
+        if not (_ints(f, 2) and isinstance(f[0], int) and not isinstance(f[0], bool) and _num(f[1])):
             raise CodecError("bad frame fix")
         fixes.append((f[0], float(f[1])))
-    return InitCmd(src, _pose_in(b.get("x")), layer, tuple(ranges), tuple(dets), feats, trust, frame, tuple(fixes))
+    return tuple(fixes)
 
 
 def decode(data: bytes, key: bytes | None = None) -> Envelope:

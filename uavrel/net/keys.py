@@ -23,7 +23,8 @@ import re
 from dataclasses import dataclass
 
 ROOT = "uavrel"
-RADIO_KINDS = ("init", "state", "cup", "cdown")   # cup / cdown: two-level correction (schemes/sync.py)
+#: cup / cdown: two-level correction (schemes/sync.py); fix: LTI frame rotations (estimation.lti_frames)
+RADIO_KINDS = ("init", "state", "cup", "cdown", "fix")
 _RUN_RE = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
 
 

@@ -85,4 +85,16 @@ class CoarseDown:
     kind = "cdown"
 
 
-Message = InitCmd | StateRefresh | CoarseUp | CoarseDown
+@dataclass(frozen=True)
+class FrameFix:
+    """Beyond the paper (``estimation.lti_frames``; schemes/node.py ``Node._try_frame``): the LTI
+    frame rotations the sender learnt after its Init_cmd went out, sent once per new rotation so
+    that the rest of a frame learns it too."""
+
+    src: int
+    fixes: tuple[tuple[int, float], ...]
+
+    kind = "fix"
+
+
+Message = InitCmd | StateRefresh | CoarseUp | CoarseDown | FrameFix

@@ -32,7 +32,8 @@ from uavrel.schemes.lti import (
     InitContext, fix_two_frames, resolve_frame, rotate_about, try_initialise, trilaterate,
 )
 from uavrel.schemes.messages import (
-    TRUST_FRAME, TRUST_FULL, TRUST_NONE, TRUST_POSITION, CoarseDown, CoarseUp, InitCmd, Message, StateRefresh,
+    TRUST_FRAME, TRUST_FULL, TRUST_NONE, TRUST_POSITION, CoarseDown, CoarseUp, FrameFix, InitCmd, Message,
+    StateRefresh,
 )
 from uavrel.schemes.coarse import CoarseController
 from uavrel.schemes.sync import SYNC_KINDS, SyncNode
@@ -45,9 +46,11 @@ CommonViewFn = Callable[[int, Features | None, int, Features | None, float | Non
 
 
 LTI_GRAPH = "lti_graph"
-#: The initialisation phases (schedule.py): LTI proper, its forced and guessing rounds, and the
-#: local-graph build that closes it.
-LTI_KINDS = ("lti", "lti_force", "lti_guess", LTI_GRAPH)
+#: FrameFix broadcasts (estimation.lti_frames): UAVs that learnt a frame rotation after their Init_cmd.
+LTI_FIX = "lti_fix"
+#: The initialisation phases (schedule.py): LTI proper, its forced and guessing rounds, the frame
+#: fixes, and the local-graph build that closes it.
+LTI_KINDS = ("lti", "lti_force", "lti_guess", LTI_FIX, LTI_GRAPH)
 
 
 @dataclass(frozen=True)
@@ -78,6 +81,7 @@ class PhaseReport:
     iteration: int
     cost: float | None
     cpu_s: float = 0.0             # measured thread CPU time of both parts (traced beside the charged time)
+    pending_fix: bool = False      # knows a frame rotation it has not yet told (estimation.lti_frames)
 
 
 def objective_settled(prev: float, cost: float, rel_tol: float, abs_tol: float) -> bool:
@@ -163,6 +167,7 @@ class Node:
         self.fixes: dict[int, float] = {}
         self._frame_msgs: dict[int, InitCmd] = {}
         self._frame_cvs: dict[int, CommonView | None] = {}
+        self._told: set[int] = set()      # frame rotations its Init_cmd or a FrameFix carried
         self.heard: dict[int, InitCmd] = {}
         self.heard_order: list[int] = []
         self.nb_states: dict[int, Pose] = {}
@@ -196,8 +201,14 @@ class Node:
         self.init_pose = self.pose
         self.announced_trust = self.trust
         frame = None if self.frame is None else (self.frame[0], *(float(x) for x in self.frame[1]))
+        self._told |= set(self.fixes)
         return InitCmd(self.uav, self.pose, self.layer, own_ranges, own_dets, self.features, self.trust,
                        frame, tuple(sorted(self.fixes.items())))
+
+    @property
+    def pending_fix(self) -> bool:
+        """Sent its Init_cmd, and has since learnt a frame rotation it has not told."""
+        return self.cfg.lti_frames and self.init_sent and bool(set(self.fixes) - self._told)
 
     @property
     def guess(self) -> bool:
@@ -602,6 +613,9 @@ class Node:
                     self.init_sent = True
             elif phase.kind == "iterate":
                 msg = self.iterate()
+            elif phase.kind == LTI_FIX and self.pending_fix:
+                msg = FrameFix(self.uav, tuple(sorted(self.fixes.items())))
+                self._told |= set(self.fixes)
         if phase.kind == LTI_GRAPH:
             self._finalise_graph()      # every node at once; iterate() builds it too if called first
         self._last_compute_s = self.cpu() - t0
@@ -623,8 +637,10 @@ class Node:
                 self.nb_states[msg.src] = msg.pose
             elif isinstance(msg, (CoarseUp, CoarseDown)) and self.sync is not None:
                 self.sync.absorb(msg)
-        if phase.kind in ("lti", "lti_force", "lti_guess"):
-            self._try_init(final={"lti": 0, "lti_force": 1, "lti_guess": 2}[phase.kind])
+            elif isinstance(msg, FrameFix) and self.cfg.lti_frames:
+                self._learn_fixes(msg.fixes)
+        if phase.kind in ("lti", "lti_force", "lti_guess", LTI_FIX):
+            self._try_init(final={"lti": 0, "lti_force": 1, "lti_guess": 2, LTI_FIX: 0}[phase.kind])
             if self.cfg.lti_frames and self.initialised and (self._frame_msgs or self.frame is not None):
                 self._seek_fixes()
         end_s = self.cpu() - t0
@@ -633,7 +649,7 @@ class Node:
         begin_s, self._last_compute_s, self._last_cpu_s = self._last_compute_s, 0.0, 0.0
         return PhaseReport(
             self.uav, phase.index, begin_s, end_s, sent, self.initialised, self.initialised and not self.init_sent,
-            self.layer, self.stopped, self.iteration, self.cost, cpu_s,
+            self.layer, self.stopped, self.iteration, self.cost, cpu_s, self.pending_fix,
         )
 
 

@@ -36,7 +36,7 @@ from collections.abc import Mapping
 from uavrel.net.link import air_time_ms
 from uavrel.net.tdma import assign_slots
 from uavrel.scenario import NetworkConfig
-from uavrel.schemes.node import LTI_GRAPH, Phase, PhaseReport
+from uavrel.schemes.node import LTI_FIX, LTI_GRAPH, Phase, PhaseReport
 from uavrel.schemes.sync import SYNC_DOWN, SYNC_UP
 
 
@@ -102,6 +102,9 @@ class Planner:
             if active:
                 self._forced = 0
                 return self._make("lti", active)
+            fixers = [i for i in self._alive() if i in self.reports and self.reports[i].pending_fix]
+            if fixers:      # frame rotations learnt after Init_cmds went out (estimation.lti_frames)
+                return self._make(LTI_FIX, fixers)
             stuck = [i for i in self._alive() if i in self.reports and not self.reports[i].initialised]
             if stuck and self._forced < 2:
                 # Delayed initialisation found no more helpful message. First let waiting nodes
