@@ -82,3 +82,19 @@ def test_swarm_equals_sim_coarse_variant(tmp_path):
     a = summary(tmp_path / f"sim-{label}")
     assert a["packets"]["sync_total"] > 0 and a["sync"] == summary(tmp_path / f"swarm-{label}")["sync"]
     assert max(d["cells"] for d in a["sync"]["decisions"]) > 1
+
+
+def test_swarm_equals_sim_with_lti_frames(tmp_path):
+    """LTI frames (estimation.lti_frames) over the wire: on quickstart seed 6 UAV 8 sees one anchor
+    and nothing else, roots a frame, and has it fixed; the FrameFix flood ('fix' radio packets)
+    runs the same in both executors."""
+    extra = ["--seed", "6", "--set", "estimation.lti_frames=true"]
+    label = "ripple-frames"
+    procs = {("sim", label): start(["sim", str(QUICKSTART), "--out", str(tmp_path / f"sim-{label}"), "-q", *extra]),
+             ("swarm", label): start(["swarm", "up", str(QUICKSTART), "--out", str(tmp_path / f"swarm-{label}"),
+                                      "-q", *extra])}
+    results = {k: finish(p, 240) for k, p in procs.items()}
+    _check(tmp_path, results, label)
+    a = summary(tmp_path / f"sim-{label}")
+    assert a["packets"]["fix_total"] > 0 and a["packets"]["init_per_uav_mean"] == 1.0
+    assert any("frame-root>fixed" in m for m in a["init_methods"].values())
