@@ -9,6 +9,9 @@
 #   python tools/calibrate_edges.py scenarios/paper-100.yaml
 # The synthetic-landmark front end runs the same geometry with
 #   --set sensors.common_view.front_end=synthetic
+# LTI places only UAV 1's common-view component here (seed 1: 27 of 100 determined); beyond the
+# paper, --set estimation.lti_frames=true lets LTI fix the forced UAVs' frames (seed 1: 75;
+# docs/ARCHITECTURE.md, "Known limit").
 name: paper-100
 description: 100 UAVs, paper section VI-A sensors, rendered images + ORB, Table I sparsity.
 seed: 1
