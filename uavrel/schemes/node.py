@@ -315,7 +315,7 @@ class Node:
                 continue
             e = self._frame_cvs.get(j)
             ctx = InitContext(
-                j, me, {r.i if r.j == j else r.j: r for r in m.ranges if self.uav in (r.i, r.j)},
+                j, me, {self.uav: r for r in m.ranges if {r.i, r.j} == {j, self.uav}},
                 {d.j: d for d in m.detections if d.j == self.uav},
                 {self.uav: d for d in self.my_detections.values() if d.j == j},
                 {self.uav: e} if e is not None else {}, self.camera, None, 0.0, self.cfg.miss_penalty)
@@ -340,10 +340,11 @@ class Node:
         costs the same). Its descendants are then right relative to it and wrong by the same one
         unknown: a rotation about the vertical through its anchor. Declared as a frame (root,
         pivot) instead of a guess, they are placed in it; the first descendant with its own link
-        to placed UAVs finds the rotation by a 1-D search over it, becomes placed itself, and
-        carries the rotation in its Init_cmd (no extra message), so every later receiver turns
-        that frame's members into anchors (paper-100 seed 1: the 73 guesses descend mostly from five
-        forced UAVs; docs/ARCHITECTURE.md). Returns whether this node was placed.
+        to placed UAVs finds the rotation by a 1-D search over it (or :meth:`_seek_fixes` does,
+        later), becomes placed itself, and carries the rotation in its Init_cmd; a UAV that
+        learns it after its Init_cmd went out tells it once in a FrameFix. Every receiver turns
+        that frame's members into anchors (paper-100 seed 1: determined 27 -> 75;
+        docs/ARCHITECTURE.md). Returns whether this node was placed.
         """
         by_root: dict[int, list[int]] = {}
         for j in sorted(self._frame_msgs):
