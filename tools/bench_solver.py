@@ -160,8 +160,9 @@ def perturbed(truth: dict[int, Pose], seed: int, rot_rad: float, t_m: float) -> 
 def _timed(fn, repeat: int) -> tuple[float, float, object]:
     """Best wall time and best CPU time (s) over ``repeat`` runs, and the last result.
 
-    CPU time is what DESIGN.md's virtual clock charges a node, and what stays meaningful when
-    other processes load the host; wall time is printed beside it."""
+    CPU time is what DESIGN.md's virtual clock charges a node (``time.compute: measured``; the
+    default modelled clock is fitted to it, tools/calibrate_compute.py), and what stays
+    meaningful when other processes load the host; wall time is printed beside it."""
     best_w, best_c, out = float("inf"), float("inf"), None
     for _ in range(repeat):
         t0, c0 = time.perf_counter(), time.process_time()
