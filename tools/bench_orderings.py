@@ -94,7 +94,7 @@ def main() -> None:
             n, comp, air = time_split(runs[s, "pbm"][0])
             parts.append(f"{s} {n} phases / {r[s, 'pbm']['rounds']} rounds, compute {comp:.0f} + air {air:.0f} ms")
         split = ";  ".join(parts)
-        print(f"      PBM {split}", flush=True)
+        print(f"      PBM {split};  determined {rp['n_determined']} of {rp['n_uavs']} UAVs", flush=True)
     if len(rows) > 1:
         m = {k: float(np.mean([row[k] for row in rows])) for k in rows[0]}
         tri = "  ".join(f"{m[f'p_{s}']:.3f}|{m[f'n_{s}']:.3f}|{m[f'e_{s}']:.3f}" for s in SCHEMES)
