@@ -19,7 +19,7 @@ from scipy.optimize import minimize_scalar
 
 from uavrel.camera import Camera
 from uavrel.graph.measurements import CommonView, Detection, Range
-from uavrel.lie import Pose, rot_z
+from uavrel.lie import Pose, rot_z, ypr_from_R
 from uavrel.workmeter import charge
 
 _YAW_GRID = np.radians(np.arange(0.0, 360.0, 2.0))
@@ -56,8 +56,12 @@ class InitResult:
 
 
 def _from_common_view(ctx: InitContext, j: int, e: CommonView) -> Pose:
-    Tj = ctx.poses[j]
-    if e.i == ctx.me:        # e: R_me^T R_j, t_j - t_me = d R_me t_dir
+    return _across(ctx.me, ctx.poses[j], e)
+
+
+def _across(me: int, Tj: Pose, e: CommonView) -> Pose:
+    """Pose of ``me`` from the other end's pose ``Tj`` and their common-view edge (eq. 10, corrected)."""
+    if e.i == me:            # e: R_me^T R_j, t_j - t_me = d R_me t_dir
         R = Tj.R @ e.R_ij.T
         return Pose(R, Tj.t - e.d_m * (R @ e.t_dir_ij))
     R = Tj.R @ e.R_ij        # e.i == j: R_j^T R_me, t_me - t_j = d R_j t_dir
@@ -192,13 +196,9 @@ def fix_two_frames(me: int, mine: Pose, my_pivot: np.ndarray, other: int, theirs
     other member's pose, whose yaw gives the other frame's rotation and whose position must
     then be where that rotation puts the member: the misfit is a function of psi alone, searched
     as LTI searches a yaw."""
-    ctx = InitContext(other, {}, {}, {}, {}, {}, None)     # only ``me`` and ``poses`` are read
-
     def implied(psi: float) -> tuple[Pose, float]:
-        T = rotate_about(mine, my_pivot, psi)
-        P = _from_common_view(InitContext(**{**ctx.__dict__, "poses": {me: T}}), me, e)
-        M = P.R @ theirs.R.T
-        return P, float(np.arctan2(M[1, 0], M[0, 0]))
+        P = _across(other, rotate_about(mine, my_pivot, psi), e)
+        return P, float(ypr_from_R(P.R @ theirs.R.T)[0])
 
     def misfit(psi: float) -> float:
         charge("lti_cost")          # priced as one placement-cost evaluation

@@ -168,6 +168,10 @@ class Node:
         self._frame_msgs: dict[int, InitCmd] = {}
         self._frame_cvs: dict[int, CommonView | None] = {}
         self._told: set[int] = set()      # frame rotations its Init_cmd or a FrameFix carried
+        # searches _seek_fixes already ran, so an unchanged one is not rerun each LTI phase: the
+        # placed anchors it last tried its own frame against, and (own frame or None, member) pairs
+        self._sought_anchors: frozenset[int] = frozenset()
+        self._sought: set[tuple[int | None, int]] = set()
         self.heard: dict[int, InitCmd] = {}
         self.heard_order: list[int] = []
         self.nb_states: dict[int, Pose] = {}
@@ -290,7 +294,8 @@ class Node:
         Init_cmd if that is still to be sent, and turns the frame's members into anchors."""
         if self.frame is not None:
             full = self._context()
-            if full.poses:
+            if full.poses and frozenset(full.poses) != self._sought_anchors:
+                self._sought_anchors = frozenset(full.poses)
                 psi, _, ok = resolve_frame(full, self.pose, self.frame[1])
                 if ok:
                     self._learn_fixes([(self.frame[0], psi)])
@@ -299,8 +304,10 @@ class Node:
             root, pivot = self.frame
             for j in sorted(self._frame_msgs):
                 m, e = self._frame_msgs[j], self._frame_cvs.get(j)
-                if e is None or m.frame[0] == root or np.linalg.norm(np.array(m.frame[1:]) - pivot) < 1.0:
+                if e is None or m.frame[0] == root or np.linalg.norm(np.array(m.frame[1:]) - pivot) < 1.0 \
+                        or (root, j) in self._sought:
                     continue
+                self._sought.add((root, j))
                 psi, psi_j, ok = fix_two_frames(self.uav, self.pose, pivot, j, m.pose, np.array(m.frame[1:]), e)
                 if ok:
                     self._learn_fixes([(root, psi), (m.frame[0], psi_j)])
@@ -311,8 +318,9 @@ class Node:
         me = {self.uav: self.pose}
         for j in sorted(self._frame_msgs):
             m = self._frame_msgs.get(j)
-            if m is None or m.frame[0] in self.fixes:
+            if m is None or m.frame[0] in self.fixes or (None, j) in self._sought:
                 continue
+            self._sought.add((None, j))
             e = self._frame_cvs.get(j)
             ctx = InitContext(
                 j, me, {self.uav: r for r in m.ranges if {r.i, r.j} == {j, self.uav}},
