@@ -40,7 +40,7 @@ def packet_counts(events: Iterable[dict], n_uavs: int) -> tuple[dict, dict]:
 
 def per_uav_packets(events: Iterable[dict]) -> dict[int, dict[str, int]]:
     """Packets sent per UAV per phase (paper Fig. 12)."""
-    out: dict[int, dict[str, int]] = defaultdict(lambda: {"init": 0, "iteration": 0})
+    out: dict[int, dict[str, int]] = defaultdict(lambda: dict.fromkeys(PHASE_OF_TYPE.values(), 0))
     for e in events:
         if e["ev"] == "sent" and e["type"] in PHASE_OF_TYPE:
             out[e["uav"]][PHASE_OF_TYPE[e["type"]]] += 1
