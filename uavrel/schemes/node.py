@@ -11,7 +11,8 @@ In every phase each node is called twice:
 
 The in-process executor calls these in a loop; the swarm agent calls the same methods
 between Zenoh messages. Nothing here touches processes, sockets or clocks other than
-the injected CPU clock.
+the injected compute clock (modelled by default, uavrel/workmeter.py) and the thread CPU
+clock, read only for the trace (``PhaseReport.cpu_s``).
 """
 
 from __future__ import annotations
