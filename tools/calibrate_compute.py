@@ -78,12 +78,16 @@ def size_probes(exp: Experiment, samples: list, repeats: int = 3) -> None:
                 rec()
 
 
-def modelled_times(s, cost_us: dict[str, float]) -> dict[str, float]:
+def modelled_experiment(s) -> Experiment:
+    """The scenario under the modelled clock (its sensors, rendered images included, built once)."""
+    return Experiment(s.model_copy(update={"time": s.time.model_copy(update={"compute": "modelled"})}))
+
+
+def modelled_times(exp: Experiment, cost_us: dict[str, float]) -> dict[str, float]:
     """PBM iteration virtual time per scheme under the modelled clock priced by ``cost_us``."""
     saved = dict(workmeter.COST_US)
     workmeter.COST_US.update(cost_us)
     try:
-        exp = Experiment(s.model_copy(update={"time": s.time.model_copy(update={"compute": "modelled"})}))
         return {sc: exp.run(Config(sc, "pbm"))[1]["iteration_virtual_time_ms"] for sc in SCHEMES}
     finally:
         workmeter.COST_US.update(saved)
@@ -141,8 +145,9 @@ def main() -> None:
     for s, seed, vt in measured:
         print(f"{s.name} seed {seed}")
         print(f"  measured CPU time           {ratios(vt)}")
-        print(f"  model, fitted in this run   {ratios(modelled_times(s, fitted))}")
-        print(f"  model, committed COST_US    {ratios(modelled_times(s, {}))}", flush=True)
+        exp = modelled_experiment(s)
+        print(f"  model, fitted in this run   {ratios(modelled_times(exp, fitted))}")
+        print(f"  model, committed COST_US    {ratios(modelled_times(exp, {}))}", flush=True)
     print("\nCOST_US = {")
     for k, c in zip(KINDS, coef):
         used = X[:, KINDS.index(k)].sum()
