@@ -1,9 +1,14 @@
 from __future__ import annotations
 
+from pathlib import Path
+
+import pytest
+
+from uavrel.net.link import air_time_ms
 from uavrel.net.tdma import assign_slots, two_hop_conflicts
 from uavrel.scenario import NetworkConfig
 from uavrel.schemes.node import PhaseReport
-from uavrel.schemes.schedule import Planner, ripple_layers
+from uavrel.schemes.schedule import Planner, retime_ms, ripple_layers
 
 
 def test_ripple_active_layer_sets() -> None:
@@ -99,3 +104,27 @@ def test_planner_lets_uavs_tell_frame_rotations_learnt_after_their_init_cmd() ->
     assert ph.kind == "lti_fix" and ph.active == (3,) and ph.n_slots == 1
     p.reports[3] = replace(p.reports[3], pending_fix=False)
     assert p.next_phase().kind == "lti_graph"
+
+
+def test_retiming_a_run_on_another_radio_and_computer_equals_rerunning_it() -> None:
+    """retime_ms is exact: bitrate, latency, guard and compute speed change a run's time, nothing
+    else. It fails if any decision of a run (slots, drops, stopping) came to depend on the clock."""
+    from uavrel.scenario import load_scenario
+    from uavrel.sim import InProcessExecutor
+
+    base = ["network.loss=0.1"]
+    other = base + ["network.bitrate_bps=2.5e5", "network.latency_ms=3", "network.guard_ms=0.05",
+                    "time.compute_scale=2"]
+    path = Path(__file__).resolve().parents[1] / "scenarios" / "quickstart.yaml"
+    a_s, b_s = (load_scenario(path, o) for o in (base, other))
+    for scheme in ("ripple", "parallel"):
+        a, b = (InProcessExecutor(s, scheme=scheme).run() for s in (a_s, b_s))
+        assert a.states.keys() == b.states.keys()
+        assert all(a.states[i].to_dict() == b.states[i].to_dict() for i in a.states)
+        ph = [e for e in a.events if e["ev"] == "phase"]
+        assert retime_ms(ph, a_s.network) == pytest.approx(a.virtual_ms, rel=1e-12)
+        # The envelope carries the virtual send time as a msgpack integer, whose width (up to 8
+        # bytes more) follows the clock: that is the only byte count that can differ.
+        width = sum(p["slots"] * air_time_ms(8, b_s.network.bitrate_bps) for p in ph)
+        assert retime_ms(ph, b_s.network, compute_factor=2.0) == pytest.approx(b.virtual_ms, abs=width)
+        assert b.virtual_ms > 1.5 * a.virtual_ms

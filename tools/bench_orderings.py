@@ -12,7 +12,9 @@ to sequential's (<= 0.3), and the iteration packets per UAV of RIPPLE and parall
 then, per PBM scheme, its iteration phases and rounds and how its virtual time splits into
 compute (the slowest active node's compute time, summed over phases) and air time (TDMA slots and
 latency): RIPPLE spends two phases per round plus the layers' wavefront, so it is at most as
-fast as parallel only where air time dominates or it needs far fewer rounds.
+fast as parallel only where air time dominates or it needs far fewer rounds. The "air-only"
+RIPPLE/parallel ratio is that of air time alone, from the same runs: the ratio an infinitely
+fast onboard computer would see (compute time does not change the states).
 Virtual times use the scenario's compute clock: modelled by default (uavrel/workmeter.py), so
 every figure repeats exactly; with ``--set time.compute=measured`` they come from measured CPU
 time -- run that on a quiet machine with ``--repeat 5`` for medians (a ratio near a threshold
@@ -89,17 +91,21 @@ def main() -> None:
         print(f"{seed:4d}  {c['rmse_t_m']:6.3f} / {c['rmse_r_deg']:5.3f}      {row['xt']:5.2f} / {row['xr']:4.2f}"
               f"          {tri}   {row['rpar']:9.2f}  {row['rseq']:10.2f}   {pk['ripple']:6.2f} {pk['parallel']:5.2f}",
               flush=True)
-        parts = []
+        parts, air_ms = [], {}
         for s in SCHEMES:
-            n, comp, air = time_split(runs[s, "pbm"][0])
-            parts.append(f"{s} {n} phases / {r[s, 'pbm']['rounds']} rounds, compute {comp:.0f} + air {air:.0f} ms")
+            n, comp, air_ms[s] = time_split(runs[s, "pbm"][0])
+            parts.append(f"{s} {n} phases / {r[s, 'pbm']['rounds']} rounds, compute {comp:.0f} + air {air_ms[s]:.0f} ms")
         split = ";  ".join(parts)
-        print(f"      PBM {split};  determined {rp['n_determined']} of {rp['n_uavs']} UAVs", flush=True)
+        # The same runs with compute taken off the clock (states do not depend on it): what the
+        # ratio would be on an infinitely fast onboard computer, where only TDMA slots and latency count.
+        row["rpar_air"] = air_ms["ripple"] / air_ms["parallel"]
+        print(f"      PBM {split};  air-only RIPPLE/par {row['rpar_air']:.2f};  "
+              f"determined {rp['n_determined']} of {rp['n_uavs']} UAVs", flush=True)
     if len(rows) > 1:
         m = {k: float(np.mean([row[k] for row in rows])) for k in rows[0]}
         tri = "  ".join(f"{m[f'p_{s}']:.3f}|{m[f'n_{s}']:.3f}|{m[f'e_{s}']:.3f}" for s in SCHEMES)
         print(f"mean                      {m['xt']:5.2f} / {m['xr']:4.2f}          {tri}   {m['rpar']:9.2f}"
-              f"  {m['rseq']:10.2f}   {m['pkr']:6.2f} {m['pkp']:5.2f}")
+              f"  {m['rseq']:10.2f}   {m['pkr']:6.2f} {m['pkp']:5.2f}   (air-only RIPPLE/par {m['rpar_air']:.2f})")
 
 
 if __name__ == "__main__":

@@ -40,6 +40,33 @@ from uavrel.schemes.node import LTI_FIX, LTI_GRAPH, Phase, PhaseReport
 from uavrel.schemes.sync import SYNC_DOWN, SYNC_UP
 
 
+def slot_length_ms(max_bytes: int, net: NetworkConfig) -> float:
+    """One TDMA slot: the air time of the phase's largest message plus the guard."""
+    return air_time_ms(max_bytes, net.bitrate_bps) + net.guard_ms
+
+
+def phase_air_ms(n_slots: int, max_bytes: int, n_sent: int, net: NetworkConfig) -> float:
+    """A phase's air time: its slots back to back, and the last message lands one latency later
+    (nothing when no active node transmitted)."""
+    return n_slots * slot_length_ms(max_bytes, net) + net.latency_ms if n_sent else 0.0
+
+
+def retime_ms(phases: list[dict], net: NetworkConfig, compute_factor: float = 1.0) -> float:
+    """The virtual time ``phases`` (the planner's phase records, or a run's phase events) would
+    have taken on another radio (``net``) and with compute ``compute_factor`` times as costly.
+
+    Exact but for a few bytes, not an estimate: nothing in a run depends on the clock -- phases,
+    TDMA slots, drops and stopping are decided per phase -- so bitrate, latency, guard and compute
+    speed change only the time. The one exception is the envelope's virtual send time, a msgpack
+    integer whose width (1 to 9 bytes) follows the clock, so a message of the rerun can be up to
+    8 bytes longer or shorter (tests/test_schedule.py checks both against reruns). This is what lets one set
+    of runs say where on the radio/compute plane one scheme overtakes another
+    (tools/ripple_crossover.py).
+    """
+    return sum(compute_factor * (p["compute_ms"] + p["recv_ms"])
+               + phase_air_ms(p["slots"], p["max_bytes"], p["n_sent"], net) for p in phases)
+
+
 def ripple_layers(k: int, max_layer: int) -> set[int]:
     """Active layers of RIPPLE phase k (1-based)."""
     return {L for L in range(1, min(k, max_layer) + 1) if (k - L) % 2 == 0}
@@ -180,7 +207,7 @@ class Planner:
         """Where the last recorded phase's virtual time went (traced with every phase: compute
         against air time decides the schemes' time orderings, tools/bench_orderings.py)."""
         p = self.phases[-1]
-        return {k: p[k] for k in ("compute_ms", "air_ms", "recv_ms", "cpu_ms")}
+        return {k: p[k] for k in ("compute_ms", "air_ms", "recv_ms", "cpu_ms", "max_bytes", "n_sent")}
 
     def on_reports(self, phase: Phase, reports: Mapping[int, PhaseReport]) -> float:
         """Record the phase's reports; advance and return the phase's virtual duration (ms)."""
@@ -190,17 +217,17 @@ class Planner:
         compute_ms = max((r.begin_s for r in act), default=0.0) * 1e3 * self.compute_scale
         recv_ms = max((r.end_s for r in reports.values()), default=0.0) * 1e3 * self.compute_scale
         max_bytes = max((r.sent_bytes for r in act), default=0)
-        slot_ms = air_time_ms(max_bytes, self.net.bitrate_bps) + self.net.guard_ms
-        sent = [r for r in act if r.sent_bytes > 0]
-        # Slots follow each other back to back; the last message lands one latency later.
-        air_ms = phase.n_slots * slot_ms + self.net.latency_ms if sent else 0.0
+        n_sent = sum(1 for r in act if r.sent_bytes > 0)
+        slot_ms = slot_length_ms(max_bytes, self.net)
+        air_ms = phase_air_ms(phase.n_slots, max_bytes, n_sent, self.net)
         dur = compute_ms + air_ms + recv_ms
         # the slowest active node's measured CPU time, traced beside the charged compute time (the two
         # are the same clock under time.compute=measured; uavrel/workmeter.py)
         cpu_ms = max((r.cpu_s for r in act), default=0.0) * 1e3
         self.virtual_ms += dur
         self.phases.append({"phase": phase.index, "kind": phase.kind, "active": len(phase.active),
-                            "slots": phase.n_slots, "slot_ms": slot_ms, "duration_ms": dur,
+                            "slots": phase.n_slots, "slot_ms": slot_ms, "max_bytes": max_bytes,
+                            "n_sent": n_sent, "duration_ms": dur,
                             "virtual_ms": self.virtual_ms, "compute_ms": compute_ms, "air_ms": air_ms,
                             "recv_ms": recv_ms, "cpu_ms": cpu_ms})
         return dur
