@@ -162,4 +162,9 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    # ``python -m uavrel.cli`` runs this file as __main__, a second copy beside the uavrel.cli
+    # that the command modules import: their UserError would not be this copy's, and a user's
+    # mistake would print a traceback. Run the imported module's main instead.
+    from uavrel.cli import main as _main
+
+    _main()

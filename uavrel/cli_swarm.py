@@ -151,7 +151,7 @@ def agent(
 
 
 def report(
-    run_dir: Annotated[Path, typer.Argument(help="a run directory of `uavrel sim` or `uavrel swarm up`")],
+    run_dir: Annotated[Path, typer.Argument(help="a run directory of `uavrel sim` (also --compare) or `uavrel swarm up`")],
     no_plots: Annotated[bool, typer.Option("--no-plots", help="tables only")] = False,
 ) -> None:
     """Tables of packets, bytes, latencies, drops and convergence; PNG plots in RUN_DIR/report/."""
@@ -168,8 +168,8 @@ def report(
     con = Console()
     for t in rep.tables:
         rt = Table(title=t.title)
-        for c in t.columns:
-            rt.add_column(c, justify="right")
+        for k, c in enumerate(t.columns):    # the first column names the row: never cut it
+            rt.add_column(c, justify="left", no_wrap=True) if k == 0 else rt.add_column(c, justify="right")
         for r in t.rows:
             rt.add_row(*[str(x) for x in r])
         con.print(rt)

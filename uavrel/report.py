@@ -7,7 +7,9 @@ Reads any run directory (``uavrel sim`` or ``uavrel swarm up``): ``summary.json`
 * per-message latency: wall (swarm only: receive time minus the envelope's wall send
   time, one host clock) and virtual (link latency + air time);
 * drops by cause; control-plane traffic, kept apart from the radio cost;
-* the convergence curve (RMSE per round with virtual time).
+* the convergence curve (RMSE per round with virtual time);
+* for a ``--compare`` directory: every configuration side by side, and their convergence
+  against virtual time on one plot (``convergence_compare.png``, Fig. 9).
 
 Plots go to ``RUN_DIR/report/``: ``convergence.png``, ``packets_per_uav.png``,
 ``topology.png`` (truth coloured by layer, the estimate beside it) and
@@ -215,11 +217,86 @@ def _plots(run: Path, summary: dict, truth: dict, events: list[dict]) -> list[Pa
     return paths
 
 
+def load_compare(run: Path) -> dict[str, dict]:
+    """The summaries of a ``uavrel sim --compare`` directory, by configuration name."""
+    try:
+        results = json.loads((Path(run) / "compare.json").read_text())
+    except ValueError as exc:
+        raise ReportError(f"{run}: unreadable compare.json ({exc})") from None
+    if not isinstance(results, dict) or not all(isinstance(v, dict) for v in results.values()):
+        raise ReportError(f"{run}: compare.json is not a mapping of configuration name to summary")
+    return results
+
+
+def compare_tables(results: dict[str, dict]) -> list[Table]:
+    """One row per configuration: accuracy, time and radio cost side by side (Table II)."""
+    t = Table("schemes and models on identical measurements (RMSE over determined UAVs)",
+              ["method", "tE (m)", "RE (deg)", "rounds", "iter virt (ms)", "iter pk/UAV", "conv"])
+    for name, s in results.items():
+        t.rows.append([name, f"{s['rmse_t_m']:.4f}", f"{s['rmse_r_deg']:.4f}", s["rounds"],
+                       f"{s['iteration_virtual_time_ms']:.1f}", f"{s['packets']['iteration_per_uav_mean']:.2f}",
+                       s["converged"]])
+    return [t]
+
+
+def _compare_plot(run: Path, results: dict[str, dict]) -> Path:
+    """RMSE against iteration-phase virtual time for every configuration (paper Fig. 9): where a
+    scheme gets to, and when it stops, on one clock. Each line ends at the run's stop (marker)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = run / "report"
+    out.mkdir(exist_ok=True)
+    fig, ax = plt.subplots(1, 2, figsize=(12, 4.5))
+    colours = {"sequential": "C0", "parallel": "C1", "ripple": "C2"}
+    lti = next((s.get("rmse_lti") for s in results.values() if s.get("rmse_lti")), None)
+    for k, (name, s) in enumerate(results.items()):
+        if s["scheme"] == "centralized":
+            for a, key in zip(ax, ("rmse_t_m", "rmse_r_deg")):
+                a.axhline(s[key], color="k", ls="--", lw=1,
+                          label=f"centralized ({s['iteration_virtual_time_ms']:.0f} ms after LTI)")
+            continue
+        rows = [r for r in s.get("per_round", []) if r["virtual_time_ms"] > s["lti_virtual_time_ms"]]
+        if not rows:
+            continue
+        x = [r["virtual_time_ms"] - s["lti_virtual_time_ms"] for r in rows]
+        style = dict(color=colours.get(s["scheme"], f"C{3 + k % 7}"), ls="-" if s["model"] == "pbm" else ":",
+                     marker="o", ms=3, markevery=[len(x) - 1], label=name)
+        ax[0].plot(x, [r["rmse_t_m"] for r in rows], **style)
+        ax[1].plot(x, [r["rmse_r_deg"] for r in rows], **style)
+    for a, key, unit in ((ax[0], "rmse_t_m", "translation RMSE (m)"), (ax[1], "rmse_r_deg", "rotation RMSE (deg)")):
+        if lti:
+            a.axhline(lti[key], color="grey", ls=":", lw=1, label="LTI start")
+        a.set(xscale="log", xlabel="iteration virtual time (ms)", ylabel=unit)
+    ax[0].set_title("convergence against virtual time (Fig. 9)")
+    ax[1].legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    path = out / "convergence_compare.png"
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
 def make_report(run_dir: Path, plots: bool = True) -> Report:
-    """Tables (returned) and PNG plots (written to RUN_DIR/report/)."""
+    """Tables (returned) and PNG plots (written to RUN_DIR/report/).
+
+    A ``uavrel sim --compare`` directory gets the side-by-side table and the schemes'
+    convergence against virtual time on one plot; each configuration's own directory inside
+    it can be reported on by itself.
+    """
     run = Path(run_dir)
     if not run.is_dir():
         raise ReportError(f"{run}: no such run directory")
+    if not (run / "summary.json").exists() and (run / "compare.json").exists():
+        results = load_compare(run)
+        try:
+            tables = compare_tables(results)
+            paths = [_compare_plot(run, results)] if plots else []
+        except (KeyError, TypeError) as exc:
+            raise ReportError(f"{run}: compare.json lacks a field the report needs ({exc})") from None
+        return Report(run, tables, paths)
     summary, truth, events = load(run)
     try:
         tables = build_tables(summary, events)
