@@ -106,6 +106,10 @@ def main() -> None:
         tri = "  ".join(f"{m[f'p_{s}']:.3f}|{m[f'n_{s}']:.3f}|{m[f'e_{s}']:.3f}" for s in SCHEMES)
         print(f"mean                      {m['xt']:5.2f} / {m['xr']:4.2f}          {tri}   {m['rpar']:9.2f}"
               f"  {m['rseq']:10.2f}   {m['pkr']:6.2f} {m['pkp']:5.2f}   (air-only RIPPLE/par {m['rpar_air']:.2f})")
+        below = ", ".join(f"{s} {sum(row[f'p_{s}'] < row[f'n_{s}'] for row in rows)}" for s in SCHEMES)
+        print(f"seeds (of {len(rows)}) on which PBM's translation RMSE is below NBM's: {below}; "
+              f"RIPPLE/par <= 1.2 on {sum(row['rpar'] <= 1.2 for row in rows)}, "
+              f"RIPPLE/seq <= 0.3 on {sum(row['rseq'] <= 0.3 for row in rows)}")
 
 
 if __name__ == "__main__":
