@@ -13,23 +13,62 @@ import numpy as np
 
 from uavrel.lie import Pose, geodesic_deg
 from uavrel.rundir import read_traces
+from uavrel.trace import read_trace
 
 ENV = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 QUICKSTART = Path(__file__).resolve().parents[1] / "scenarios" / "quickstart.yaml"
 
 
-def start(args: list[str]) -> subprocess.Popen:
-    """Start ``python -m uavrel.cli ARGS`` in its own process group."""
+def start(args: list[str], sigint_ignored: bool = False) -> subprocess.Popen:
+    """Start ``python -m uavrel.cli ARGS`` in its own process group (``sigint_ignored``: with
+    SIGINT ignored from the start, as a non-interactive shell starts its ``&`` jobs)."""
+    pre = (lambda: signal.signal(signal.SIGINT, signal.SIG_IGN)) if sigint_ignored else None
     return subprocess.Popen([sys.executable, "-m", "uavrel.cli", *args], env=ENV, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+                            stderr=subprocess.PIPE, text=True, start_new_session=True, preexec_fn=pre)
 
 
-def finish(p: subprocess.Popen, timeout_s: float = 120.0) -> subprocess.CompletedProcess:
-    """Wait for a process of :func:`start`; its group is killed on timeout."""
+def run_pids(run: Path) -> dict[str, int]:
+    """The PIDs a launcher recorded for ``run``: its agents (the scheduler's register events) and
+    its scheduler (sched.json). Empty while nothing is recorded yet."""
+    out: dict[str, int] = {}
+    trace = run / "trace" / "scheduler.jsonl"
+    if trace.exists():
+        out.update({f"uav-{e['uav']:03d}": e["pid"] for e in read_trace(trace) if e.get("ev") == "register"})
+    try:
+        out["scheduler"] = json.loads((run / "sched.json").read_text())["pid"]
+    except (FileNotFoundError, ValueError, KeyError):
+        pass
+    return out
+
+
+def kill_run(p: subprocess.Popen, run: Path | None = None) -> None:
+    """SIGKILL a launcher of :func:`start` and every child it recorded for ``run`` that still
+    lives. Children run in their own sessions, so killing the launcher's group alone leaves them
+    orphaned when a test fails before the launcher has stopped them (a SIGSTOPped agent, say)."""
+    if p.poll() is None:
+        os.killpg(p.pid, signal.SIGKILL)
+    for pid in (run_pids(run) if run is not None else {}).values():
+        if pid_alive(pid) and _is_ours(pid):
+            os.kill(pid, signal.SIGKILL)
+
+
+def _is_ours(pid: int) -> bool:
+    """The PID still runs one of our programs (not a stranger that reused the number)."""
+    try:
+        with open(f"/proc/{pid}/cmdline", "rb") as f:
+            cmd = f.read()
+    except FileNotFoundError:
+        return False
+    return b"agents." in cmd or b"uavrel" in cmd
+
+
+def finish(p: subprocess.Popen, timeout_s: float = 120.0, run: Path | None = None) -> subprocess.CompletedProcess:
+    """Wait for a process of :func:`start`; on timeout it and the children recorded for ``run``
+    are killed."""
     try:
         out, err = p.communicate(timeout=timeout_s)
     except subprocess.TimeoutExpired:
-        os.killpg(p.pid, signal.SIGKILL)
+        kill_run(p, run)
         out, err = p.communicate()
         raise AssertionError(f"{' '.join(p.args)} timed out\n{out}\n{err}") from None
     return subprocess.CompletedProcess(p.args, p.returncode, out, err)

@@ -16,7 +16,9 @@ import subprocess
 import sys
 import time
 
-from swarm_helpers import ENV, QUICKSTART, events, finish, pid_alive, start, summary
+import pytest
+
+from swarm_helpers import ENV, QUICKSTART, events, finish, kill_run, pid_alive, run_pids, start, summary
 
 from uavrel.rng import uniform_for
 from uavrel.scenario import load_scenario
@@ -52,11 +54,6 @@ def _wait_for(pred, timeout_s, what):
     raise AssertionError(f"timed out waiting for {what}")
 
 
-def _pids(run):
-    ev = _sched_events(run)
-    pids = {f"uav-{e['uav']:03d}": e["pid"] for e in ev if e["ev"] == "register"}
-    pids["scheduler"] = json.loads((run / "sched.json").read_text())["pid"]
-    return pids
 
 
 def test_kill_loss_and_garbage(tmp_path):
@@ -71,14 +68,13 @@ def test_kill_loss_and_garbage(tmp_path):
         garbage = subprocess.Popen([sys.executable, "-c", GARBAGE, run_id, loc], env=ENV, start_new_session=True)
         _wait_for(lambda: any(e["ev"] == "phase" and e["kind"] == "iterate" for e in _sched_events(run)), 60,
                   "the first iteration phase")
-        pids = _pids(run)
+        pids = run_pids(run)
         victim = 7
         os.kill(pids[f"uav-{victim:03d}"], signal.SIGKILL)
         assert garbage.wait(timeout=60) == 0
-        res = finish(launcher, 180)
+        res = finish(launcher, 180, run)
     finally:
-        if launcher.poll() is None:
-            os.killpg(launcher.pid, signal.SIGKILL)
+        kill_run(launcher, run)
     assert res.returncode == 0, res.stdout + res.stderr
     s = summary(run)
     assert s["converged"] and s["swarm"]["dead"] == [victim]
@@ -129,25 +125,37 @@ def sc_ids(sc):
     return range(1, sc.n_uavs + 1)
 
 
-def test_ctrl_c_stops_every_child_within_5s(tmp_path):
+@pytest.mark.parametrize("inherited", ["default", "ignored"])
+def test_ctrl_c_stops_every_child_within_5s(tmp_path, inherited):
     """Ctrl-C mid-run, with one agent frozen (SIGSTOP) so the run cannot end by itself and the
-    stop has to escalate to SIGKILL for that one: every child is gone within 5 s."""
+    stop has to escalate to SIGKILL for that one: every child is gone within 5 s. Also where the
+    launcher started with SIGINT ignored (a script's `&` job): it left the swarm running then."""
     run = tmp_path / "run"
-    launcher = start(["swarm", "up", str(QUICKSTART), "--out", str(run), "-q", "--set", "n_uavs=6"])
+    launcher = start(["swarm", "up", str(QUICKSTART), "--out", str(run), "-q", "--set", "n_uavs=6"],
+                     sigint_ignored=inherited == "ignored")
     frozen = 3
     try:
         _wait_for(lambda: any(e["ev"] == "phase" for e in _sched_events(run)), 90, "the first phase")
-        pids = _pids(run)
+        pids = run_pids(run)
         os.kill(pids[f"uav-{frozen:03d}"], signal.SIGSTOP)
         time.sleep(0.3)
         t0 = time.monotonic()
         os.killpg(launcher.pid, signal.SIGINT)        # what Ctrl-C does to the foreground group
-        _wait_for(lambda: not any(pid_alive(p) for p in pids.values()), 6, "all children gone")
+        try:
+            _wait_for(lambda: not any(pid_alive(p) for p in pids.values()), 6, "all children gone")
+        except AssertionError:
+            # say where the launcher was: its stacks (faulthandler on SIGUSR1) and its output
+            alive = [n for n, p in pids.items() if pid_alive(p)]
+            os.kill(launcher.pid, signal.SIGUSR1)
+            time.sleep(1.0)
+            kill_run(launcher, run)
+            out, err = launcher.communicate(timeout=20)
+            raise AssertionError(f"children alive 6 s after Ctrl-C: {alive}\nlauncher stdout:\n{out}\n"
+                                 f"launcher stderr:\n{err}") from None
         gone_s = time.monotonic() - t0
-        res = finish(launcher, 20)
+        res = finish(launcher, 20, run)
     finally:
-        if launcher.poll() is None:
-            os.killpg(launcher.pid, signal.SIGKILL)
+        kill_run(launcher, run)
     assert gone_s < 5.0
     assert res.returncode == 130, res.stderr
     procs = json.loads((run / "processes.json").read_text())

@@ -21,7 +21,7 @@ import time
 
 import pytest
 
-from swarm_helpers import ENV, QUICKSTART, finish, start, state_gap, summary, uavrel
+from swarm_helpers import ENV, QUICKSTART, finish, kill_run, start, state_gap, summary, uavrel
 
 pytestmark = pytest.mark.netns
 
@@ -102,6 +102,7 @@ def test_two_hosts_over_veth_converge_like_one(tmp_path, netns):
                 except subprocess.TimeoutExpired:
                     os.killpg(p.pid, signal.SIGKILL)
                     p.wait(5)
+        kill_run(launcher, run)      # its local agents, should it have died before stopping them
     assert res.returncode == 0, res.stdout + res.stderr
     ref = tmp_path / "sim"
     r = uavrel(["sim", str(QUICKSTART), "--out", str(ref), "-q", *ARGS])

@@ -19,6 +19,7 @@ space prefix) and its own router port.
 
 from __future__ import annotations
 
+import faulthandler
 import json
 import logging
 import os
@@ -201,13 +202,24 @@ def run_swarm(scenario: Scenario, o: SwarmOptions, progress: ProgressFn | None =
     write_inputs(o.run_dir, scenario, [(0, 0.0, exp.truth)], ms, exp.suite.camera)
     ids = list(o.local_uavs) if o.local_uavs is not None else list(range(1, scenario.n_uavs + 1))
     timeout_s = o.timeout_s or (120.0 + 4.0 * scenario.n_uavs)
-    old_term = signal.signal(signal.SIGTERM, _raise_interrupt)
+    # `kill -USR1 <launcher pid>` prints every thread's stack to stderr: for a launcher that
+    # seems not to react (tests/test_swarm_faults.py asks for it when a stop times out).
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
+    # SIGINT and SIGTERM stop the swarm. SIGINT explicitly too: Python installs its
+    # KeyboardInterrupt handler only where SIGINT was not ignored at start, and a non-interactive
+    # shell ignores it in every `&` job (and so in all they start). The children run in their own
+    # sessions, so the launcher is the only one that can stop them: with SIGINT ignored, `kill
+    # -INT` left the swarm running (tests/test_swarm_faults.py). Both are restored on return
+    # (None: a handler from outside Python, so the default goes back).
+    entry_int, old_term = (signal.getsignal(x) or signal.SIG_DFL for x in (signal.SIGINT, signal.SIGTERM))
     t0 = wall_time_s()
     code, msg = EXIT_OK, ""
     sup = Supervisor()
     spawn_s = 0.0
     try:
         try:
+            signal.signal(signal.SIGINT, _raise_interrupt)
+            signal.signal(signal.SIGTERM, _raise_interrupt)
             sched = sup.start(scheduler_spec(o, run_id, scenario.n_uavs))
             locs = wait_locators(o.run_dir / LOCATOR_FILE, sched)
             spawn_t0 = wall_time_s()
@@ -223,12 +235,12 @@ def run_swarm(scenario: Scenario, o: SwarmOptions, progress: ProgressFn | None =
             code, msg = exc.code, str(exc)
     finally:
         # a second Ctrl-C must not cut the stop short and leave orphans
-        old_int = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
         try:
             rcs = sup.stop_all(o.stop_total_s)
         finally:
-            signal.signal(signal.SIGINT, old_int)
+            signal.signal(signal.SIGINT, entry_int)
             signal.signal(signal.SIGTERM, old_term)
     wall_s = wall_time_s() - t0
     (o.run_dir / "processes.json").write_text(json.dumps(
