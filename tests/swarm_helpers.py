@@ -37,7 +37,7 @@ def run_pids(run: Path) -> dict[str, int]:
     try:
         out["scheduler"] = json.loads((run / "sched.json").read_text())["pid"]
     except (FileNotFoundError, ValueError, KeyError):
-        pass
+        return out        # the scheduler has not written sched.json yet (or is mid-write)
     return out
 
 

@@ -54,8 +54,6 @@ def _wait_for(pred, timeout_s, what):
     raise AssertionError(f"timed out waiting for {what}")
 
 
-
-
 def test_kill_loss_and_garbage(tmp_path):
     run = tmp_path / "run"
     args = ["swarm", "up", str(QUICKSTART), "--out", str(run), "-q", "--set", "network.loss=0.1",

@@ -8,6 +8,9 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from uavrel.report import Table as ReportTable, compare_table
+from uavrel.report import fmt as _f
+
 console = Console(width=None if Console().is_terminal else 200)
 
 
@@ -30,10 +33,6 @@ def progress_display(enabled: bool = True):
                                     f"running {d['running']:>3}/{d['n']} virtual {d['virtual_ms']:9.1f} ms")
 
         yield cb
-
-
-def _f(x: float, nd: int = 3) -> str:
-    return "-" if x is None or x != x else f"{x:.{nd}f}"
 
 
 def print_summary(s: dict) -> None:
@@ -68,28 +67,18 @@ def print_summary(s: dict) -> None:
     console.print(t)
 
 
-def _ratio(a: float, b: float | None) -> float:
-    return a / b if b else float("nan")
+def print_table(t: ReportTable) -> None:
+    """One of the report's tables; its first column names the row and is never cut."""
+    rt = Table(title=t.title)
+    for k, col in enumerate(t.columns):
+        if k == 0:
+            rt.add_column(col, justify="left", no_wrap=True, min_width=max((len(str(r[0])) for r in t.rows), default=0))
+        else:
+            rt.add_column(col, justify="right")
+    for r in t.rows:
+        rt.add_row(*[str(x) for x in r])
+    console.print(rt)
 
 
 def print_compare(results: dict[str, dict]) -> None:
-    c = results.get("centralized")
-    clock = next(iter(results.values()), {}).get("compute_clock", "measured")
-    t = Table(title=f"schemes and models on identical measurements (RMSE over determined nodes; "
-                    f"virtual times from {clock} compute)")
-    for col in ("method", "tE (m)", "RE (deg)", "geo (deg)", "×cent t", "×cent R", "to cent t (m)", "rounds",
-                "virtual (ms)", "iter virt (ms)", "init pk/UAV", "iter pk/UAV", "sync pk/UAV", "iter B/UAV", "conv"):
-        if col == "method":     # the method names a variant: never cut it
-            t.add_column(col, justify="left", no_wrap=True, min_width=max(map(len, results)))
-        else:
-            t.add_column(col, justify="right")
-    for name, s in results.items():
-        rt = _ratio(s["rmse_t_m"], c["rmse_t_m"] if c else None)
-        rr = _ratio(s["rmse_r_deg"], c["rmse_r_deg"] if c else None)
-        dc = s.get("distance_to_centralized", {}).get("rmse_t_m", 0.0)
-        t.add_row(name, _f(s["rmse_t_m"]), _f(s["rmse_r_deg"]), _f(s["rmse_r_geodesic_deg"]), _f(rt, 2), _f(rr, 2),
-                  _f(dc, 3), str(s["rounds"]), _f(s["virtual_time_ms"], 1), _f(s["iteration_virtual_time_ms"], 1),
-                  _f(s["packets"]["init_per_uav_mean"], 2), _f(s["packets"]["iteration_per_uav_mean"], 2),
-                  _f(s["packets"].get("sync_per_uav_mean", 0.0), 2),
-                  _f(s["bytes"]["iteration_per_uav_mean"], 0), "yes" if s["converged"] else "no")
-    console.print(t)
+    print_table(compare_table(results))

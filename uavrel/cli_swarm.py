@@ -158,21 +158,14 @@ def report(
     from uavrel.cli import UserError
     from uavrel.report import ReportError, make_report
 
-    from rich.console import Console
-    from rich.table import Table
+    from uavrel.cli_output import print_table
 
     try:
         rep = make_report(run_dir, plots=not no_plots)
     except ReportError as exc:
         raise UserError(str(exc)) from None
-    con = Console()
     for t in rep.tables:
-        rt = Table(title=t.title)
-        for k, c in enumerate(t.columns):    # the first column names the row: never cut it
-            rt.add_column(c, justify="left", no_wrap=True) if k == 0 else rt.add_column(c, justify="right")
-        for r in t.rows:
-            rt.add_row(*[str(x) for x in r])
-        con.print(rt)
+        print_table(t)
     for p in rep.plots:
         typer.echo(f"plot: {p}")
 

@@ -228,15 +228,30 @@ def load_compare(run: Path) -> dict[str, dict]:
     return results
 
 
-def compare_tables(results: dict[str, dict]) -> list[Table]:
-    """One row per configuration: accuracy, time and radio cost side by side (Table II)."""
-    t = Table("schemes and models on identical measurements (RMSE over determined UAVs)",
-              ["method", "tE (m)", "RE (deg)", "rounds", "iter virt (ms)", "iter pk/UAV", "conv"])
+def fmt(x: float | None, nd: int = 3) -> str:
+    """A figure for a table: ``nd`` decimals, "-" for none or NaN."""
+    return "-" if x is None or x != x else f"{x:.{nd}f}"
+
+
+def compare_table(results: dict[str, dict]) -> Table:
+    """One row per configuration: accuracy, rounds, time and radio cost side by side (Table II).
+    ``uavrel sim --compare`` prints it, and ``uavrel report`` on the directory it wrote."""
+    c = results.get("centralized")
+    clock = next(iter(results.values()), {}).get("compute_clock", "measured")
+    t = Table(f"schemes and models on identical measurements (RMSE over determined UAVs; virtual times "
+              f"from {clock} compute)",
+              ["method", "tE (m)", "RE (deg)", "rounds", "iter virt (ms)", "geo (deg)", "×cent t", "×cent R",
+               "to cent t (m)", "virtual (ms)", "init pk/UAV", "iter pk/UAV", "sync pk/UAV", "iter B/UAV", "conv"])
     for name, s in results.items():
-        t.rows.append([name, f"{s['rmse_t_m']:.4f}", f"{s['rmse_r_deg']:.4f}", s["rounds"],
-                       f"{s['iteration_virtual_time_ms']:.1f}", f"{s['packets']['iteration_per_uav_mean']:.2f}",
-                       s["converged"]])
-    return [t]
+        rt = s["rmse_t_m"] / c["rmse_t_m"] if c and c["rmse_t_m"] else None
+        rr = s["rmse_r_deg"] / c["rmse_r_deg"] if c and c["rmse_r_deg"] else None
+        dc = s.get("distance_to_centralized", {}).get("rmse_t_m", 0.0)
+        t.rows.append([name, fmt(s["rmse_t_m"]), fmt(s["rmse_r_deg"]), s["rounds"], fmt(s["iteration_virtual_time_ms"], 1),
+                       fmt(s["rmse_r_geodesic_deg"]), fmt(rt, 2), fmt(rr, 2), fmt(dc, 3), fmt(s["virtual_time_ms"], 1),
+                       fmt(s["packets"]["init_per_uav_mean"], 2), fmt(s["packets"]["iteration_per_uav_mean"], 2),
+                       fmt(s["packets"].get("sync_per_uav_mean", 0.0), 2), fmt(s["bytes"]["iteration_per_uav_mean"], 0),
+                       "yes" if s["converged"] else "no"])
+    return t
 
 
 def _compare_plot(run: Path, results: dict[str, dict]) -> Path:
@@ -292,7 +307,7 @@ def make_report(run_dir: Path, plots: bool = True) -> Report:
     if not (run / "summary.json").exists() and (run / "compare.json").exists():
         results = load_compare(run)
         try:
-            tables = compare_tables(results)
+            tables = [compare_table(results)]
             paths = [_compare_plot(run, results)] if plots else []
         except (KeyError, TypeError) as exc:
             raise ReportError(f"{run}: compare.json lacks a field the report needs ({exc})") from None
