@@ -1,29 +1,40 @@
-# Section VI-A of the 2023 paper with 5 UAVs: UWB range 100 m with Gaussian noise, a
-# front-mounted 960x540 camera at 10 Hz, and the rendered front end: every UAV renders its
-# own view of the procedural scene and runs ORB on it (N_c = 1000); a common-view edge exists
-# only where two real images match and verify with more than 15 inliers.
-# ORB does not match across large viewpoint changes, so the swarm flies a common heading
-# (+-30 deg) at 110-130 m, and the camera is wide (fx 220, 131 deg horizontal) and pitched
-# 30 deg down: neighbours see the same ground and the UAVs ahead of them. The box gives about
-# 4 UWB neighbours per UAV (Table I sparsity); check with
-#   python tools/calibrate_edges.py scenarios/paper-5.yaml
+# Section VI-A of the 2023 paper with 5 UAVs, in a regime where the measurements determine every
+# UAV. The paper gives: UWB range 100 m with Gaussian noise, a front-mounted 960x540 camera at
+# 10 Hz, ORB features (N_c = 1000), a common-view edge only above 15 matches. The rest is ours,
+# each choice physically plausible:
+# - Formation flight: a grid (25 m spacing, 5 m jitter) at 110-130 m holding one heading
+#   (+-10 deg), rather than UAVs strewn over a box: neighbours see the same ground, and the UAVs
+#   ahead of them.
+# - UWB ranging is scheduled: each UAV polls its 3 nearest UAVs (a pair is ranged when either
+#   polls the other; about 3.7 ranges per UAV, Table I's sparsity) within the radio's 100 m.
+#   Two-way ranging costs air time per exchange, so a UAV ranging at the camera rate polls a
+#   few partners, not everyone in range (sensors.uwb.partners).
+# - A common lens: fx 480 is a 90 deg horizontal (59 deg vertical) field of view, pitched 20 deg
+#   down so the image holds both the ground ahead and UAVs at about the same altitude.
+# - Detection up to 50 m: a 1 m airframe (a 900 mm-class multirotor with propellers) is 10 px
+#   wide there at fx 480; 2 px centre noise, 5 % misses.
+# - RIPPLE's layers are hops over the measurement neighbours (section V-B3's N(i)), so a compact
+#   formation still has several layers although every UAV hears every other over the radio.
+# Edge counts against Table I and how many UAVs the measurements determine:
+#   python tools/calibrate_edges.py scenarios/paper-5.yaml --seeds 1 2 3 4 --observability
+# The sparse formation (unit-disk ranging over a wide box) is scenarios/sparse-{20,100}.yaml.
 # The synthetic-landmark front end runs the same geometry with
 #   --set sensors.common_view.front_end=synthetic
 name: paper-5
-description: 5 UAVs, paper section VI-A sensors, rendered images + ORB, Table I sparsity.
+description: 5 UAVs in formation flight, paper section VI-A sensors, rendered images + ORB, every UAV determined.
 seed: 1
 n_uavs: 5
 formation:
-  kind: random_box
-  box_m: [120, 120]
+  kind: grid
+  spacing_m: 25
+  jitter_m: 5
   altitude_m: [110, 130]
-  min_separation_m: 20
-  heading_spread_deg: 30
+  heading_spread_deg: 10
   tilt_spread_deg: 2
 sensors:
-  uwb: {range_m: 100, sigma_m: 0.1}
-  camera: {width: 960, height: 540, fx: 220, fy: 220, pitch_down_deg: 30, rate_hz: 10}
-  detection: {range_m: 100, sigma_px: 2.0, miss_rate: 0.05}
+  uwb: {range_m: 100, sigma_m: 0.1, partners: 3}
+  camera: {width: 960, height: 540, fx: 480, fy: 480, pitch_down_deg: 20, rate_hz: 10}
+  detection: {range_m: 50, sigma_px: 2.0, miss_rate: 0.05}
   common_view:
     front_end: rendered
     n_features: 1000

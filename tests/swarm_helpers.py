@@ -17,6 +17,7 @@ from uavrel.trace import read_trace
 
 ENV = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 QUICKSTART = Path(__file__).resolve().parents[1] / "scenarios" / "quickstart.yaml"
+SCENARIOS = QUICKSTART.parent
 
 
 def start(args: list[str], sigint_ignored: bool = False) -> subprocess.Popen:

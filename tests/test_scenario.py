@@ -20,7 +20,7 @@ def write(tmp_path: Path, text: str) -> Path:
 
 
 @pytest.mark.parametrize("name", ["quickstart", "synthetic-quickstart", "paper-5", "paper-10", "paper-20", "paper-100",
-                                  "lattice-100"])
+                                  "sparse-20", "sparse-100", "lattice-100"])
 def test_shipped_scenarios_validate(name: str) -> None:
     s = load_scenario(SCENARIOS / f"{name}.yaml")
     assert s.sensors.uwb.range_m == 100 and s.sensors.camera.width == 960 and s.sensors.camera.height == 540

@@ -27,6 +27,19 @@ def test_uwb_is_symmetric_seeded_and_range_limited() -> None:
     assert [r.j for r in ranges_of(s.sensors.uwb, 1, 0, 1, pos)] == [2]
 
 
+def test_uwb_partners_poll_the_nearest_and_stay_symmetric() -> None:
+    s = parse_scenario({**BASE, "sensors": {**BASE["sensors"], "uwb": {"partners": 2}}})
+    # a line at 10 m steps and a straggler at 95 m: each UAV polls its two nearest, and is ranged by
+    pos = {i: np.array([10.0 * (i - 1), 0.0, 0.0]) for i in range(1, 6)}
+    pos[5] = np.array([95.0, 0.0, 0.0])
+    got = {i: sorted(r.j if r.i == i else r.i for r in ranges_of(s.sensors.uwb, 1, 0, i, pos)) for i in pos}
+    # whoever polls it (3 polls 2 and 4, and 1, 2, 4, 5 poll 3)
+    assert got[1] == [2, 3] and got[3] == [1, 2, 4, 5] and got[5] == [3, 4]
+    assert all(i in got[j] for i in got for j in got[i])                       # symmetric
+    everyone = parse_scenario(BASE).sensors.uwb
+    assert len(ranges_of(everyone, 1, 0, 1, pos)) == 4 > len(got[1])
+
+
 def test_detection_projects_the_centre_into_the_image() -> None:
     s = parse_scenario({**BASE, "sensors": {**BASE["sensors"], "detection": {"miss_rate": 0.0, "sigma_px": 1e-6}}})
     cam = SensorSuite(s).camera

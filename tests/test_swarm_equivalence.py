@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import pytest
 
-from swarm_helpers import QUICKSTART, events, finish, start, state_gap, summary
+from swarm_helpers import QUICKSTART, SCENARIOS, events, finish, start, state_gap, summary
 
 REDUCED = ["--set", "n_uavs=7", "--set", "estimation.max_rounds=15"]
 SCHEMES = ["ripple", "parallel", "sequential"]
@@ -98,3 +98,16 @@ def test_swarm_equals_sim_with_lti_frames(tmp_path):
     a = summary(tmp_path / f"sim-{label}")
     assert a["packets"]["fix_total"] > 0 and a["packets"]["init_per_uav_mean"] == 1.0
     assert any("frame-root>fixed" in m for m in a["init_methods"].values())
+
+
+def test_swarm_equals_sim_in_the_paper_regime(tmp_path):
+    """paper-5: formation flight, scheduled UWB partners and RIPPLE layers over the measurement
+    neighbours (every UAV hears every other over the radio) -- the same in both executors."""
+    label = "ripple-paper5"
+    scen = str(SCENARIOS / "paper-5.yaml")
+    procs = {("sim", label): start(["sim", scen, "--out", str(tmp_path / f"sim-{label}"), "-q"]),
+             ("swarm", label): start(["swarm", "up", scen, "--out", str(tmp_path / f"swarm-{label}"), "-q"])}
+    results = {k: finish(p, 240) for k, p in procs.items()}
+    _check(tmp_path, results, label)
+    a = summary(tmp_path / f"sim-{label}")
+    assert a["n_determined"] == a["n_uavs"] == 5

@@ -24,7 +24,7 @@ SMALL = [
 ]
 
 
-@pytest.mark.parametrize("name", ["quickstart", "paper-5", "paper-10", "paper-20", "paper-100"])
+@pytest.mark.parametrize("name", ["quickstart", "paper-5", "paper-10", "paper-20", "paper-100", "sparse-20", "sparse-100"])
 def test_shipped_rendered_scenarios_load(name: str) -> None:
     s = load_scenario(SCEN / f"{name}.yaml")
     assert s.sensors.common_view.front_end == "rendered"

@@ -153,6 +153,8 @@ class Node:
         self.is_root = uav == cfg.root
         self.pose: Pose | None = Pose.identity() if self.is_root else None
         self.layer: int | None = 1 if self.is_root else None
+        self._linked_layer: int | None = None    # smallest hop heard from a measurement neighbour
+        self._radio_layer: int | None = None     # ... from any radio neighbour (fallback)
         self.init_method: str | None = "root" if self.is_root else None
         self.init_sent = False
         self.init_pose: Pose | None = None     # the pose this node's Init_cmd announced
@@ -220,12 +222,26 @@ class Node:
         """Not estimated: a last-resort guess, or placed in a frame whose rotation it never learnt."""
         return self.trust in (TRUST_NONE, TRUST_FRAME)
 
+    def _learn_layer(self, msg: InitCmd) -> None:
+        """Hop count from UAV 1 over the neighbour graph N(i) of the paper's RIPPLE (section V-B3):
+        one more than the smallest layer among the Init_cmd senders this node shares a measurement
+        with (a range, or a detection either way; a common view needs a range). A sender heard
+        over the radio without such a link counts only while no linked one has been heard, so a
+        node always has a layer; where every radio neighbour is also ranged, the two agree."""
+        j, hop = msg.src, msg.layer + 1
+        linked = j in self.ranges or j in self.my_detections or any(d.j == self.uav for d in msg.detections)
+        if linked:
+            self._linked_layer = hop if self._linked_layer is None else min(self._linked_layer, hop)
+        else:
+            self._radio_layer = hop if self._radio_layer is None else min(self._radio_layer, hop)
+        self.layer = self._linked_layer if self._linked_layer is not None else self._radio_layer
+
     def _absorb_init(self, msg: InitCmd) -> None:
         j = msg.src
         if j in self.heard or j == self.uav or j in self._guess_msgs:
             return
-        if not self.is_root and (self.layer is None or msg.layer + 1 < self.layer):
-            self.layer = msg.layer + 1      # hop count: one more than the smallest layer heard
+        if not self.is_root:
+            self._learn_layer(msg)
         if msg.fixes:
             self._learn_fixes(msg.fixes)
         if msg.trust == TRUST_FRAME and msg.frame is not None:
