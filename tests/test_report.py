@@ -29,9 +29,15 @@ def test_compare_directory_gets_the_side_by_side_table_and_one_convergence_plot(
     rep = make_report(compare_dir)
     (table,) = rep.tables
     assert [row[0] for row in table.rows] == list(results)
+    # the first figures: the error over all UAVs, then the determined and well-determined ones
+    n = results["ripple-pbm"]["n_uavs"]
+    assert table.columns[1].startswith(f"all {n} UAVs") and table.columns[2].startswith("determined")
+    assert table.columns[3].startswith("well-det.")
     ripple = next(row for row in table.rows if row[0] == "ripple-pbm")
-    assert ripple[3] == results["ripple-pbm"]["rounds"]
-    assert float(ripple[4]) == pytest.approx(results["ripple-pbm"]["iteration_virtual_time_ms"], abs=0.05)
+    a = results["ripple-pbm"]["rmse_all"]
+    assert [float(x) for x in ripple[1].split("/")] == pytest.approx([a["rmse_t_m"], a["rmse_r_deg"]], rel=0.01)
+    assert ripple[4] == results["ripple-pbm"]["rounds"]
+    assert float(ripple[5]) == pytest.approx(results["ripple-pbm"]["iteration_virtual_time_ms"], abs=0.05)
     (plot,) = rep.plots
     assert plot == compare_dir / "report" / "convergence_compare.png"
     assert plot.stat().st_size > 10_000
@@ -66,3 +72,54 @@ def test_a_bad_directory_is_one_line_and_exit_2(tmp_path: Path) -> None:
     (bad / "compare.json").write_text(json.dumps({"ripple-pbm": {"scheme": "ripple"}}))
     with pytest.raises(ReportError, match="lacks a field"):
         make_report(bad)
+
+
+@pytest.fixture(scope="module")
+def undetermined_run(tmp_path_factory) -> tuple[Path, str]:
+    """quickstart without common views, centralized: some UAVs are not determined (seconds)."""
+    out = tmp_path_factory.mktemp("und") / "run"
+    r = CliRunner().invoke(app, ["sim", str(SCEN / "quickstart.yaml"), "--scheme", "centralized",
+                                 "--set", "sensors.common_view.enabled=false", "--out", str(out), "-q"])
+    assert r.exit_code == 0, r.output
+    return out, r.output
+
+
+def _headline_order(text: str, n: int) -> list[int]:
+    return [text.index(k) for k in (f"error over all {n} UAVs", "error over the determined UAVs (",
+                                    "error over the well-determined UAVs (")]
+
+
+def test_the_error_over_all_uavs_comes_first_and_each_undetermined_uav_is_named(undetermined_run) -> None:
+    out, text = undetermined_run
+    s = json.loads((out / "summary.json").read_text())
+    n = s["n_uavs"]
+    assert s["n_determined"] < n
+    for key in ("rmse_all", "rmse_determined", "rmse_well_determined", "n_determined"):
+        assert key in s
+    # the all-UAV line is the table's first row, then determined (n) and well-determined (n)
+    first_row = next(line for line in text.splitlines() if "│" in line and "figure" not in line)
+    assert f"error over all {n} UAVs" in first_row and f"{s['rmse_all']['rmse_t_m']:.3f} m" in first_row
+    order = _headline_order(text, n)
+    assert order == sorted(order) and order[-1] < text.index("converged")
+    assert f"error over the determined UAVs ({s['n_determined']})" in text
+    # a warning and one line per undetermined UAV under the table
+    und = s["undetermined"]
+    assert len(und) == n - s["n_determined"]
+    assert {"uav", "reason", "pos_std_m", "rot_std_deg", "n_ranges", "n_detections", "n_common_views"} <= set(und[0])
+    assert f"error over all {n} UAVs includes them" in text
+    warning = text.index("warning: ")
+    for u in und:
+        assert u["reason"].startswith(f"UAV {u['uav']}: ") and "not pinned" in u["reason"]
+        assert u["n_common_views"] == 0
+        assert text.index(f"UAV {u['uav']}: ") > warning
+
+
+def test_report_prints_the_same_headline_and_undetermined_lines(undetermined_run) -> None:
+    out, _ = undetermined_run
+    r = CliRunner().invoke(app, ["report", str(out), "--no-plots"])
+    assert r.exit_code == 0, r.output
+    s = json.loads((out / "summary.json").read_text())
+    order = _headline_order(r.output, s["n_uavs"])
+    assert order == sorted(order) and order[-1] < r.output.index("radio packets")
+    for u in s["undetermined"]:
+        assert f"UAV {u['uav']}: " in r.output

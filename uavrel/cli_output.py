@@ -4,11 +4,14 @@ from __future__ import annotations
 
 from contextlib import contextmanager
 
+from rich import box
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.padding import Padding
 from rich.table import Table
+from rich.text import Text
 
-from uavrel.report import Table as ReportTable, compare_table
+from uavrel.report import Table as ReportTable, accuracy_rows, compare_table, coverage_notes
 from uavrel.report import fmt as _f
 
 console = Console(width=None if Console().is_terminal else 200)
@@ -35,21 +38,24 @@ def progress_display(enabled: bool = True):
         yield cb
 
 
+def print_notes(lines: list[str]) -> None:
+    """Lines under a table; a wrapped line keeps its indent."""
+    for line in lines:
+        body = line.lstrip(" ")
+        console.print(Padding(Text(body), (0, 0, 0, len(line) - len(body)), expand=False), highlight=False)
+
+
 def print_summary(s: dict) -> None:
+    """A run's figures: the error over all UAVs first, then the determined and well-determined
+    ones with their counts; under the table, the UAVs the measurements do not determine and why."""
     t = Table(title=f"{s['scheme']} {s['model'] if s['scheme'] != 'centralized' else ''} — {s['n_uavs']} UAVs, seed {s['seed']}")
     t.add_column("figure")
     t.add_column("value", justify="right")
     rows = [
-        ("converged", str(s["converged"])), ("rounds", str(s["rounds"])),
-        ("translation RMSE (m), determined nodes", _f(s["rmse_t_m"])),
-        ("rotation RMSE eq.15 (deg)", _f(s["rmse_r_deg"])),
-        ("rotation RMSE geodesic (deg)", _f(s["rmse_r_geodesic_deg"])),
-        ("translation / rotation RMSE, well-determined nodes (n)",
-         f"{_f(s['rmse_well_determined']['rmse_t_m'])} / {_f(s['rmse_well_determined']['rmse_r_deg'])} "
-         f"({s['rmse_well_determined']['n']})") if "rmse_well_determined" in s else None,
-        ("translation RMSE (m), all nodes", _f(s["rmse_all"]["rmse_t_m"])),
-        ("rotation RMSE (deg), all nodes", _f(s["rmse_all"]["rmse_r_deg"])),
+        *[tuple(r) for r in accuracy_rows(s)],
+        ("rotation RMSE geodesic (deg), determined UAVs", _f(s["rmse_r_geodesic_deg"])),
         ("determined / initialised / all", f"{s['n_determined']} / {s['n_initialised']} / {s['n_uavs']}"),
+        ("converged", str(s["converged"])), ("rounds", str(s["rounds"])),
         (f"virtual time (ms, {s.get('compute_clock', 'measured')} compute): total / LTI",
          f"{_f(s['virtual_time_ms'], 1)} / {_f(s['lti_virtual_time_ms'], 1)}"),
         ("wall time (s)", _f(s["wall_time_s"], 2)),
@@ -62,14 +68,15 @@ def print_summary(s: dict) -> None:
         d = s["distance_to_centralized"]
         rows.append(("distance to centralized: t (m) / R (deg)", f"{_f(d['rmse_t_m'], 4)} / {_f(d['rmse_r_deg'], 4)}"))
     for r in rows:
-        if r is not None:
-            t.add_row(*r)
+        t.add_row(*r)
     console.print(t)
+    print_notes(coverage_notes(s))
 
 
 def print_table(t: ReportTable) -> None:
-    """One of the report's tables; its first column names the row and is never cut."""
-    rt = Table(title=t.title)
+    """One of the report's tables (its first column names the row and is never cut), then its notes."""
+    kw = {"box": box.SIMPLE_HEAD, "show_edge": False, "padding": (0, 0, 0, 1)} if t.compact else {}
+    rt = Table(title=t.title, **kw)
     for k, col in enumerate(t.columns):
         if k == 0:
             rt.add_column(col, justify="left", no_wrap=True, min_width=max((len(str(r[0])) for r in t.rows), default=0))
@@ -78,6 +85,7 @@ def print_table(t: ReportTable) -> None:
     for r in t.rows:
         rt.add_row(*[str(x) for x in r])
     console.print(rt)
+    print_notes(t.notes)
 
 
 def print_compare(results: dict[str, dict]) -> None:

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from uavrel.clock import wall_time_s
+from uavrel.coverage import explain_undetermined
 from uavrel.graph.problem import compile_problem
 from uavrel.lie import Pose
 from uavrel.observability import Observability, analyse
@@ -106,7 +107,7 @@ class Experiment:
         # RMSEs "over the determined nodes": determined by the measurements and estimated (LTI's
         # last-resort guesses keep their guess in every scheme and are counted in rmse_all only)
         determined = [i for i in obs.determined(sorted(rec.states)) if i not in self.centralized().guesses]
-        return build_summary(
+        summary = build_summary(
             scheme=cfg.scheme, model=cfg.model, variant=cfg.variant, n_uavs=self.s.n_uavs, seed=self.s.seed,
             converged=rec.converged, events=rec.events, states=rec.states, lti_states=rec.lti_states,
             truth=self.truth, determined=determined, edges=rec.edges, virtual_ms=rec.virtual_ms,
@@ -114,7 +115,14 @@ class Experiment:
             layers=rec.layers, init_methods=rec.init_methods, stop_reasons=rec.stop_reasons,
             centralized=None if cfg.scheme == "centralized" else central, executor=executor, sync=rec.sync,
             well_determined=obs.well_determined(determined), compute_clock=self.s.time.compute,
+            time_accounting=self.s.time.accounting,
         )
+        # every UAV outside the determined set, with the measurement it lacks (uavrel/coverage.py)
+        ms, _ = self.suite.all_measurements(0)
+        summary["undetermined"] = explain_undetermined(
+            ms, range(1, self.s.n_uavs + 1), determined, obs, init_methods=rec.init_methods,
+            estimated=set(rec.states), guesses=self.centralized().guesses)
+        return summary
 
     def write(self, run: Path, rec: RunRecord, summary: dict) -> None:
         ms, _ = self.suite.all_measurements(0)

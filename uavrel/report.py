@@ -38,6 +38,8 @@ class Table:
     title: str
     columns: list[str]
     rows: list[list] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)     # lines printed under the table
+    compact: bool = False                               # no vertical rules (a wide table)
 
 
 @dataclass
@@ -79,6 +81,77 @@ def load(run: Path) -> tuple[dict, dict, list[dict]]:
     except ValueError as exc:
         raise ReportError(f"{run}: unreadable summary.json / truth.json ({exc})") from None
     return summary, truth, _events(run)
+
+
+def fmt(x: float | None, nd: int = 3) -> str:
+    """A figure for a table: ``nd`` decimals, "-" for none or NaN."""
+    return "-" if x is None or x != x else f"{x:.{nd}f}"
+
+
+def fmt3(x: float | None) -> str:
+    """About three significant figures without an exponent: 25.1, 1.23, 0.900, 0.051, 412."""
+    if x is None or x != x:
+        return "-"
+    if x == 0:
+        return "0"
+    a = abs(x)
+    return f"{x:.0f}" if a >= 100 else f"{x:.1f}" if a >= 10 else f"{x:.2f}" if a >= 1 else f"{x:.3f}"
+
+
+def _acc(s: dict, key: str) -> dict:
+    """One of the summary's RMSE groups; ``rmse_determined`` falls back to the top-level figures."""
+    if key in s:
+        return s[key]
+    if key == "rmse_determined":
+        return {"n": s.get("n_determined"), "rmse_t_m": s["rmse_t_m"], "rmse_r_deg": s["rmse_r_deg"],
+                "rmse_r_geodesic_deg": s.get("rmse_r_geodesic_deg")}
+    return {}
+
+
+def all_uavs_label(s: dict) -> str:
+    """``"all 20 UAVs"``, or ``"all 18 estimated UAVs (of 20)"`` when some have no estimate."""
+    n_all, n = _acc(s, "rmse_all").get("n", s["n_uavs"]), s["n_uavs"]
+    return f"all {n} UAVs" if n_all == n else f"all {n_all} estimated UAVs (of {n})"
+
+
+def accuracy_rows(s: dict) -> list[list[str]]:
+    """The headline of a run: the error over all UAVs first, then over the determined and the
+    well-determined ones with their counts (translation m / rotation deg, eq. 14-15)."""
+    def tr(a: dict) -> str:
+        return f"{fmt(a.get('rmse_t_m'))} m / {fmt(a.get('rmse_r_deg'))}°" if a else "-"
+    det, well = _acc(s, "rmse_determined"), _acc(s, "rmse_well_determined")
+    rows = [[f"error over {all_uavs_label(s)} (RMSE t / R)", tr(_acc(s, "rmse_all"))],
+            [f"error over the determined UAVs ({det.get('n', s.get('n_determined'))})", tr(det)]]
+    if well:
+        rows.append([f"error over the well-determined UAVs ({well.get('n')})", tr(well)])
+    return rows
+
+
+#: Undetermined UAVs listed by name under a table; the rest are counted.
+MAX_UNDETERMINED_LINES = 10
+
+
+def coverage_notes(s: dict, cap: int = MAX_UNDETERMINED_LINES) -> list[str]:
+    """Under the headline: a warning when some UAVs are not determined, and one line per such
+    UAV naming the measurement it lacks (summary key ``undetermined``, uavrel/coverage.py)."""
+    n, n_det = int(s["n_uavs"]), int(s.get("n_determined", s["n_uavs"]))
+    if n_det >= n:
+        return []
+    n_est = int(_acc(s, "rmse_all").get("n", n))
+    k = n_est - n_det                      # the undetermined ones with an estimate
+    them = "them" if k == n - n_det else f"the {k} of them with an estimate"
+    lines = [f"warning: {n - n_det} of {n} UAVs are not determined by the measurements; the error over "
+             f"{all_uavs_label(s)} includes {them}"]
+    und = s.get("undetermined")
+    if und is None:
+        return lines
+    lines += [f"  {u['reason']}" for u in und[:cap]]
+    if len(und) > cap:
+        lines.append(f"  ... and {len(und) - cap} more (summary.json: undetermined)")
+    if und:
+        lines.append("  (a rotation is pinned by a common view with a determined UAV or detections of 2; "
+                     "a position by a common view, a detection and a range, or ranges to 3)")
+    return lines
 
 
 def build_tables(summary: dict, events: list[dict]) -> list[Table]:
@@ -127,11 +200,13 @@ def build_tables(summary: dict, events: list[dict]) -> list[Table]:
                    [[r["round"], r.get("phase", "-"), f"{r['rmse_t_m']:.4f}", f"{r['rmse_r_deg']:.4f}",
                      f"{r['virtual_time_ms']:.1f}"] for r in summary.get("per_round", [])])
     t_sum = Table("run", ["figure", "value"], [
+        *accuracy_rows(summary),
+        ["determined / initialised / all", f"{summary.get('n_determined', '-')} / "
+                                           f"{summary.get('n_initialised', '-')} / {summary['n_uavs']}"],
         ["executor / scheme / model", f"{summary.get('executor')} / {summary['scheme']} / {summary['model']}"],
         ["converged / rounds", f"{summary['converged']} / {summary['rounds']}"],
-        ["rmse_t (m) / rmse_r (deg)", f"{summary['rmse_t_m']:.4f} / {summary['rmse_r_deg']:.4f}"],
         ["virtual time (ms) / wall (s)", f"{summary['virtual_time_ms']:.1f} / {summary['wall_time_s']:.2f}"],
-    ])
+    ], notes=coverage_notes(summary))
     tr = summary.get("tracker")
     if tr and "mean_error_m" in tr:
         # the range-only formation estimate (2018 paper, WCKF) beside the 6-DOF one above
@@ -228,29 +303,55 @@ def load_compare(run: Path) -> dict[str, dict]:
     return results
 
 
-def fmt(x: float | None, nd: int = 3) -> str:
-    """A figure for a table: ``nd`` decimals, "-" for none or NaN."""
-    return "-" if x is None or x != x else f"{x:.{nd}f}"
+def _pair(a: dict) -> str:
+    """translation / rotation RMSE in one cell."""
+    return f"{fmt3(a.get('rmse_t_m'))}/{fmt3(a.get('rmse_r_deg'))}" if a else "-"
 
 
 def compare_table(results: dict[str, dict]) -> Table:
     """One row per configuration: accuracy, rounds, time and radio cost side by side (Table II).
+    The first figures are the RMSE over all UAVs, then over the determined and the well-determined
+    ones (their counts in the header, or in the cells where the configurations differ).
     ``uavrel sim --compare`` prints it, and ``uavrel report`` on the directory it wrote."""
     c = results.get("centralized")
-    clock = next(iter(results.values()), {}).get("compute_clock", "measured")
-    t = Table(f"schemes and models on identical measurements (RMSE over determined UAVs; virtual times "
-              f"from {clock} compute)",
-              ["method", "tE (m)", "RE (deg)", "rounds", "iter virt (ms)", "geo (deg)", "×cent t", "×cent R",
-               "to cent t (m)", "virtual (ms)", "init pk/UAV", "iter pk/UAV", "sync pk/UAV", "iter B/UAV", "conv"])
+    first = next(iter(results.values()), {})
+    clock = first.get("compute_clock", "measured")
+    lti = {round(s.get("lti_virtual_time_ms", 0.0), 1) for s in results.values()}
+    groups = [("rmse_all", "all", "UAVs"), ("rmse_determined", "determined", ""),
+              ("rmse_well_determined", "well-det.", "")]
+    counts = {key: {_acc(s, key).get("n") for s in results.values()} for key, _, _ in groups}
+    heads = []
+    for key, label, unit in groups:
+        n = counts[key]
+        if len(n) > 1:
+            label = f"{label} (n)"
+        elif n and n != {None}:
+            label = f"{label} {next(iter(n))}{' ' + unit if unit else ''}"
+        heads.append(f"{label}\nt m/R°")
+    sync = any(s["packets"].get("sync_per_uav_mean", 0.0) for s in results.values())
+    lti_text = (f"LTI {min(lti):.1f} ms" + (f" to {max(lti):.1f} ms" if len(lti) > 1 else "") + "; ") if lti else ""
+    t = Table(f"schemes and models on identical measurements: RMSE translation (m) / rotation (deg, eq. 15); "
+              f"virtual times after LTI ({lti_text}{clock} compute)",
+              ["method", *heads, "rounds", "iter\nvirt ms", "×cent\nt/R", "to cent\nt m",
+               "pk/UAV\ninit/iter", *(["sync\npk/UAV"] if sync else []), "iter\nB/UAV", "conv"],
+              compact=True)
     for name, s in results.items():
         rt = s["rmse_t_m"] / c["rmse_t_m"] if c and c["rmse_t_m"] else None
         rr = s["rmse_r_deg"] / c["rmse_r_deg"] if c and c["rmse_r_deg"] else None
         dc = s.get("distance_to_centralized", {}).get("rmse_t_m", 0.0)
-        t.rows.append([name, fmt(s["rmse_t_m"]), fmt(s["rmse_r_deg"]), s["rounds"], fmt(s["iteration_virtual_time_ms"], 1),
-                       fmt(s["rmse_r_geodesic_deg"]), fmt(rt, 2), fmt(rr, 2), fmt(dc, 3), fmt(s["virtual_time_ms"], 1),
-                       fmt(s["packets"]["init_per_uav_mean"], 2), fmt(s["packets"]["iteration_per_uav_mean"], 2),
-                       fmt(s["packets"].get("sync_per_uav_mean", 0.0), 2), fmt(s["bytes"]["iteration_per_uav_mean"], 0),
-                       "yes" if s["converged"] else "no"])
+        accs = []
+        for key, _, _ in groups:
+            a = _acc(s, key)
+            accs.append(_pair(a) + ("" if len(counts[key]) == 1 else f" ({a.get('n')})"))
+        pk = s["packets"]
+        row = [name, *accs, s["rounds"], fmt(s["iteration_virtual_time_ms"], 1),
+               f"{fmt(rt, 2)}/{fmt(rr, 2)}", fmt3(dc),
+               f"{fmt(pk['init_per_uav_mean'], 2)}/{fmt3(pk['iteration_per_uav_mean'])}",
+               *([fmt(pk.get("sync_per_uav_mean", 0.0), 2)] if sync else []),
+               fmt(s["bytes"]["iteration_per_uav_mean"], 0), "yes" if s["converged"] else "no"]
+        t.rows.append(row)
+    # the measurements are the same for every configuration: the reference run's undetermined UAVs
+    t.notes = coverage_notes(c or first) if results else []
     return t
 
 
