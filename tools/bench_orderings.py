@@ -8,7 +8,10 @@ For each seed: the centralized RMSE (over the determined UAVs), PBM+RIPPLE's RMS
 it (paper: 1.42-1.44x, criterion <= 1.5x), PBM's against NBM's translation RMSE under each scheme
 (criterion: PBM below), and NBM's translation RMSE at the virtual time PBM stopped (the
 comparison at equal time), RIPPLE's iteration virtual time as a ratio to parallel's (<= 1.2) and
-to sequential's (<= 0.3), and the iteration packets per UAV of RIPPLE and parallel (RIPPLE below);
+to sequential's (<= 0.3), the same two ratios under the paper's time accounting (section V-C,
+uavrel/schemes/paper_time.py: Δ·s per parallel phase, Δ_L·s per RIPPLE phase, every node every
+sequential round; from the same runs, whichever ``time.accounting`` heads the summaries), and the
+iteration packets per UAV of RIPPLE and parallel (RIPPLE below);
 then, per PBM scheme, its iteration phases and rounds and how its virtual time splits into
 compute (the slowest active node's compute time, summed over phases) and air time (TDMA slots and
 latency): RIPPLE spends two phases per round plus the layers' wavefront, so it is at most as
@@ -67,7 +70,7 @@ def main() -> None:
     a = ap.parse_args()
     scenarios = load_seeds(a.scenario, a.seeds, a.overrides)
     print("seed  cent t/R (m/deg)   RIPPLE-PBM x cent t/R   PBM | NBM | NBM@PBM-stop t (m): "
-          "seq / par / ripple        RIPPLE/par  RIPPLE/seq   pk/UAV RIPPLE par")
+          "seq / par / ripple        RIPPLE/par  RIPPLE/seq  (paper: /par  /seq)   pk/UAV RIPPLE par")
     rows = []
     for seed in a.seeds:
         exp = Experiment(scenarios[seed])
@@ -75,21 +78,25 @@ def main() -> None:
         runs = {(s, m): exp.run(Config(s, m)) for s in SCHEMES for m in ("nbm", "pbm")}
         r = {k: v[1] for k, v in runs.items()}
         rp = r["ripple", "pbm"]
-        vt = {s: float(np.median([r[s, "pbm"]["iteration_virtual_time_ms"]] + [
-            exp.run(Config(s, "pbm"))[1]["iteration_virtual_time_ms"] for _ in range(a.repeat - 1)]))
-            for s in SCHEMES}
+        again = {s: [exp.run(Config(s, "pbm"))[1] for _ in range(a.repeat - 1)] for s in SCHEMES}
+        vt = {s: float(np.median([x["iteration_virtual_time_ms"] for x in [r[s, "pbm"], *again[s]]]))
+              for s in SCHEMES}
+        vt_paper = {s: float(np.median([x["iteration_virtual_time_paper_ms"] for x in [r[s, "pbm"], *again[s]]]))
+                    for s in SCHEMES}
         pk = {s: r[s, "pbm"]["packets"]["iteration_per_uav_mean"] for s in SCHEMES}
         pbm = {s: r[s, "pbm"]["rmse_t_m"] for s in SCHEMES}
         nbm = {s: r[s, "nbm"]["rmse_t_m"] for s in SCHEMES}
         same_t = {s: rmse_at(r[s, "nbm"], vt[s]) for s in SCHEMES}
         row = dict(xt=rp["rmse_t_m"] / c["rmse_t_m"], xr=rp["rmse_r_deg"] / c["rmse_r_deg"],
                    rpar=vt["ripple"] / vt["parallel"], rseq=vt["ripple"] / vt["sequential"],
+                   ppar=vt_paper["ripple"] / vt_paper["parallel"], pseq=vt_paper["ripple"] / vt_paper["sequential"],
                    pkr=pk["ripple"], pkp=pk["parallel"], **{f"p_{s}": pbm[s] for s in SCHEMES},
                    **{f"n_{s}": nbm[s] for s in SCHEMES}, **{f"e_{s}": same_t[s] for s in SCHEMES})
         rows.append(row)
         tri = "  ".join(f"{pbm[s]:.3f}|{nbm[s]:.3f}|{same_t[s]:.3f}" for s in SCHEMES)
         print(f"{seed:4d}  {c['rmse_t_m']:6.3f} / {c['rmse_r_deg']:5.3f}      {row['xt']:5.2f} / {row['xr']:4.2f}"
-              f"          {tri}   {row['rpar']:9.2f}  {row['rseq']:10.2f}   {pk['ripple']:6.2f} {pk['parallel']:5.2f}",
+              f"          {tri}   {row['rpar']:9.2f}  {row['rseq']:10.2f}  {row['ppar']:12.2f} {row['pseq']:5.2f}"
+              f"   {pk['ripple']:6.2f} {pk['parallel']:5.2f}",
               flush=True)
         parts, air_ms = [], {}
         for s in SCHEMES:
@@ -105,11 +112,14 @@ def main() -> None:
         m = {k: float(np.mean([row[k] for row in rows])) for k in rows[0]}
         tri = "  ".join(f"{m[f'p_{s}']:.3f}|{m[f'n_{s}']:.3f}|{m[f'e_{s}']:.3f}" for s in SCHEMES)
         print(f"mean                      {m['xt']:5.2f} / {m['xr']:4.2f}          {tri}   {m['rpar']:9.2f}"
-              f"  {m['rseq']:10.2f}   {m['pkr']:6.2f} {m['pkp']:5.2f}   (air-only RIPPLE/par {m['rpar_air']:.2f})")
+              f"  {m['rseq']:10.2f}  {m['ppar']:12.2f} {m['pseq']:5.2f}   {m['pkr']:6.2f} {m['pkp']:5.2f}"
+              f"   (air-only RIPPLE/par {m['rpar_air']:.2f})")
         below = ", ".join(f"{s} {sum(row[f'p_{s}'] < row[f'n_{s}'] for row in rows)}" for s in SCHEMES)
         print(f"seeds (of {len(rows)}) on which PBM's translation RMSE is below NBM's: {below}; "
               f"RIPPLE/par <= 1.2 on {sum(row['rpar'] <= 1.2 for row in rows)}, "
-              f"RIPPLE/seq <= 0.3 on {sum(row['rseq'] <= 0.3 for row in rows)}")
+              f"RIPPLE/seq <= 0.3 on {sum(row['rseq'] <= 0.3 for row in rows)}; under the paper's accounting "
+              f"RIPPLE/par <= 1.2 on {sum(row['ppar'] <= 1.2 for row in rows)}, "
+              f"RIPPLE/seq <= 0.3 on {sum(row['pseq'] <= 0.3 for row in rows)}")
 
 
 if __name__ == "__main__":

@@ -190,6 +190,11 @@ class TimeConfig(_Strict):
         "modelled", description="what a node step is charged: the modelled cost of its counted operations "
         "(deterministic; uavrel/workmeter.py) or its measured CPU time")
     compute_scale: float = Field(1.0, gt=0.0, description="multiplies the charged compute time (slower onboard computers)")
+    accounting: Literal["physical", "paper"] = Field(
+        "physical", description="which clock gives the headline virtual times: 'physical' (a phase costs "
+        "its two-hop TDMA colouring's slots; stopped nodes are skipped) or 'paper' (section V-C: d + Δ·s "
+        "per parallel phase, d + Δ_L·s per RIPPLE phase, N·(d + s) per sequential round with every node "
+        "charged; uavrel/schemes/paper_time.py); every summary records both")
 
 
 class Scenario(_Strict):

@@ -12,6 +12,7 @@ from collections.abc import Iterable, Mapping
 
 from uavrel.lie import Pose
 from uavrel.metrics import accuracy, distance_between
+from uavrel.schemes.paper_time import paper_clock
 
 PHASE_OF_TYPE = {"init": "init", "state": "iteration", "cup": "iteration", "cdown": "iteration", "fix": "fix"}
 SYNC_TYPES = ("cup", "cdown")     # the once-per-round convergecast / broadcast (schemes/sync.py)
@@ -56,10 +57,12 @@ def drops_by_cause(events: Iterable[dict]) -> dict[str, int]:
 
 
 def per_round(events: list[dict], truth: Mapping[int, Pose], lti_states: Mapping[int, Pose],
-              ids: Iterable[int] | None = None) -> list[dict]:
-    """RMSE after each round: the states after the last phase in which the round count was reached."""
+              ids: Iterable[int] | None = None, clock: Mapping[int, float] | None = None) -> list[dict]:
+    """RMSE after each round: the states after the last phase in which the round count was reached
+    (its virtual time from ``clock``, phase index -> ms, default the phase records' physical clock)."""
     states = dict(lti_states)
     vt: dict[int, float] = {e["phase"]: e["virtual_ms"] for e in events if e["ev"] == "phase"}
+    vt.update(clock or {})
     by_phase: dict[int, list[dict]] = defaultdict(list)
     for e in events:
         if e["ev"] == "state" and e["kind"] == "iterate":
@@ -84,13 +87,26 @@ def build_summary(*, scheme: str, model: str, variant: str | None, n_uavs: int, 
                   layers: Mapping[int, int], init_methods: Mapping[int, str], stop_reasons: Mapping[int, str],
                   centralized: Mapping[int, Pose] | None = None, executor: str = "sim",
                   sync: list[dict] | None = None, well_determined: list[int] | None = None,
-                  compute_clock: str = "modelled") -> dict:
-    """The summary dict written to summary.json."""
+                  compute_clock: str = "modelled", time_accounting: str = "physical") -> dict:
+    """The summary dict written to summary.json.
+
+    Iteration time is recorded under both accountings (``iteration_virtual_time_physical_ms``,
+    ``iteration_virtual_time_paper_ms``: schemes/paper_time.py); ``time_accounting`` says which
+    one the headline virtual times and the per-round times use. LTI is charged physically in both;
+    a centralized run's paper time is its physical time (it has no iteration phases).
+    """
     est_ids = [i for i in states]
     acc_all = accuracy(states, truth, est_ids)
     acc_det = accuracy(states, truth, determined)
     packets, nbytes = packet_counts(events, n_uavs)
     rounds = max((e["iteration"] for e in events if e["ev"] == "state"), default=0)
+    physical_ms = virtual_ms - lti_virtual_ms
+    paper = {} if scheme == "centralized" else paper_clock(events, scheme)
+    paper_ms = physical_ms if scheme == "centralized" else (paper[max(paper)] if paper else 0.0)
+    if time_accounting not in ("physical", "paper"):
+        raise ValueError(f"unknown time accounting {time_accounting!r}")
+    iter_ms = paper_ms if time_accounting == "paper" else physical_ms
+    round_clock = {ph: lti_virtual_ms + t for ph, t in paper.items()} if time_accounting == "paper" else None
     summary = {
         "executor": executor, "scheme": scheme, "model": model, "variant": variant, "n_uavs": n_uavs,
         "seed": seed, "converged": converged, "rounds": rounds,
@@ -100,11 +116,14 @@ def build_summary(*, scheme: str, model: str, variant: str | None, n_uavs: int, 
         "rmse_lti": accuracy(lti_states, truth, determined).to_dict(),
         "rmse_well_determined": accuracy(states, truth, well_determined if well_determined is not None
                                          else determined).to_dict(),
-        "virtual_time_ms": virtual_ms, "lti_virtual_time_ms": lti_virtual_ms,
-        "iteration_virtual_time_ms": virtual_ms - lti_virtual_ms, "compute_clock": compute_clock,
+        "virtual_time_ms": lti_virtual_ms + paper_ms if time_accounting == "paper" else virtual_ms,
+        "lti_virtual_time_ms": lti_virtual_ms,
+        "iteration_virtual_time_ms": iter_ms, "time_accounting": time_accounting,
+        "iteration_virtual_time_physical_ms": physical_ms, "iteration_virtual_time_paper_ms": paper_ms,
+        "compute_clock": compute_clock,
         "wall_time_s": wall_s,
         "packets": packets, "bytes": nbytes, "drops": drops_by_cause(events),
-        "per_round": per_round(events, truth, lti_states, determined),
+        "per_round": per_round(events, truth, lti_states, determined, round_clock),
         "edges": dict(edges), "observability": observability,
         "n_initialised": len(states), "n_determined": len(determined),
         "layers": {str(k): v for k, v in sorted(layers.items())}, "n_layers": max(layers.values(), default=0),

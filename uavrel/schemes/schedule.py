@@ -27,11 +27,14 @@ runs it too, which is what makes the two executors agree.
   message (net/tdma.py); in a plain run's iteration phases only the running UAVs need them.
 * Virtual time of a phase = the slowest active node's compute + n_slots x slot length
   (air time of the largest message + guard) + one latency + the slowest receiver's processing.
+  Each phase record also carries what the paper's accounting (section V-C,
+  :mod:`uavrel.schemes.paper_time`) needs: the largest degree and same-layer degree of the radio
+  graph among the active nodes, the slot length and the latency charged.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 
 from uavrel.net.link import air_time_ms
 from uavrel.net.tdma import assign_slots
@@ -65,6 +68,19 @@ def retime_ms(phases: list[dict], net: NetworkConfig, compute_factor: float = 1.
     """
     return sum(compute_factor * (p["compute_ms"] + p["recv_ms"])
                + phase_air_ms(p["slots"], p["max_bytes"], p["n_sent"], net) for p in phases)
+
+
+def active_degrees(active: Iterable[int], comm: Mapping[int, set[int]],
+                   layers: Mapping[int, int]) -> tuple[int, int]:
+    """The radio graph among a phase's active nodes: its largest degree (the paper's Δ, section
+    V-C, when the active nodes are all the running ones) and the largest number of same-layer
+    neighbours (Δ_L). Traced with every phase, so that the paper's time accounting
+    (:mod:`uavrel.schemes.paper_time`) needs nothing but a run's phase records."""
+    act = set(active)
+    nbrs = {i: set(comm.get(i, ())) & act for i in act}
+    same = {i: sum(1 for j in nb if layers.get(i) is not None and layers.get(j) == layers.get(i))
+            for i, nb in nbrs.items()}
+    return max(map(len, nbrs.values()), default=0), max(same.values(), default=0)
 
 
 def ripple_layers(k: int, max_layer: int) -> set[int]:
@@ -207,7 +223,8 @@ class Planner:
         """Where the last recorded phase's virtual time went (traced with every phase: compute
         against air time decides the schemes' time orderings, tools/bench_orderings.py)."""
         p = self.phases[-1]
-        return {k: p[k] for k in ("compute_ms", "air_ms", "recv_ms", "cpu_ms", "max_bytes", "n_sent")}
+        return {k: p[k] for k in ("compute_ms", "air_ms", "recv_ms", "cpu_ms", "max_bytes", "n_sent",
+                                  "slot_ms", "latency_ms", "max_degree", "max_layer_degree")}
 
     def on_reports(self, phase: Phase, reports: Mapping[int, PhaseReport]) -> float:
         """Record the phase's reports; advance and return the phase's virtual duration (ms)."""
@@ -225,9 +242,12 @@ class Planner:
         # are the same clock under time.compute=measured; uavrel/workmeter.py)
         cpu_ms = max((r.cpu_s for r in act), default=0.0) * 1e3
         self.virtual_ms += dur
+        max_degree, max_layer_degree = active_degrees(phase.active, self.comm, self.layers())
         self.phases.append({"phase": phase.index, "kind": phase.kind, "active": len(phase.active),
                             "slots": phase.n_slots, "slot_ms": slot_ms, "max_bytes": max_bytes,
                             "n_sent": n_sent, "duration_ms": dur,
                             "virtual_ms": self.virtual_ms, "compute_ms": compute_ms, "air_ms": air_ms,
-                            "recv_ms": recv_ms, "cpu_ms": cpu_ms})
+                            "recv_ms": recv_ms, "cpu_ms": cpu_ms, "max_degree": max_degree,
+                            "max_layer_degree": max_layer_degree,
+                            "latency_ms": self.net.latency_ms if n_sent else 0.0})
         return dur
