@@ -2,9 +2,10 @@
 # UAV. The paper gives: UWB range 100 m with Gaussian noise, a front-mounted 960x540 camera at
 # 10 Hz, ORB features (N_c = 1000), a common-view edge only above 15 matches. The rest is ours,
 # each choice physically plausible:
-# - Formation flight: a grid (25 m spacing, 5 m jitter) at 110-130 m holding one heading
-#   (+-10 deg), rather than UAVs strewn over a box: neighbours see the same ground, and the UAVs
-#   ahead of them.
+# - Formation flight: staggered rows (a triangular lattice, 25 m between neighbours, 5 m jitter)
+#   at 110-130 m holding one heading (+-10 deg), rather than UAVs strewn over a box: neighbours
+#   see the same ground and the UAVs ahead of them, and the ranged triangles are rigid where a
+#   square grid's squares shear (kind: grid measures 2x the error at 100 UAVs).
 # - UWB ranging is scheduled: each UAV polls its 3 nearest UAVs (a pair is ranged when either
 #   polls the other; about 3.7 ranges per UAV, Table I's sparsity) within the radio's 100 m.
 #   Two-way ranging costs air time per exchange, so a UAV ranging at the camera rate polls a
@@ -25,7 +26,7 @@ description: 100 UAVs in formation flight, paper section VI-A sensors, rendered 
 seed: 1
 n_uavs: 100
 formation:
-  kind: grid
+  kind: staggered
   spacing_m: 25
   jitter_m: 5
   altitude_m: [110, 130]

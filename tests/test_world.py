@@ -8,13 +8,26 @@ from uavrel.world.truth import World
 
 
 def test_formations_are_deterministic_and_respect_separation() -> None:
-    for kind in ("random_box", "grid", "line"):
+    for kind in ("random_box", "grid", "staggered", "line"):
         s = parse_scenario({"n_uavs": 12, "formation": {"kind": kind, "box_m": [250, 250]}})
         a, b = World(s).positions(), World(s).positions()
         assert np.array_equal(a, b)
     s = parse_scenario({"n_uavs": 12, "formation": {"min_separation_m": 30, "box_m": [250, 250]}})
     d = World(s).distance_matrix()
     assert np.min(d[np.triu_indices(12, 1)]) >= 30
+
+
+def test_staggered_rows_form_a_triangular_lattice() -> None:
+    """Without jitter every interior UAV has six neighbours at the spacing (a square grid: four)."""
+    s = parse_scenario({"n_uavs": 25, "formation": {"kind": "staggered", "spacing_m": 25, "jitter_m": 0,
+                                                     "altitude_m": [120, 120]}})
+    d = World(s).distance_matrix()
+    near = (np.abs(d - 25.0) < 1e-6).sum(axis=1)
+    assert near.max() == 6
+    assert np.min(d[np.triu_indices(25, 1)]) > 25.0 - 1e-6
+    grid = parse_scenario({"n_uavs": 25, "formation": {"kind": "grid", "spacing_m": 25, "jitter_m": 0,
+                                                        "altitude_m": [120, 120]}})
+    assert (np.abs(World(grid).distance_matrix() - 25.0) < 1e-6).sum(axis=1).max() == 4
 
 
 def test_radio_graph_is_connected_and_seed_changes_world() -> None:

@@ -28,12 +28,12 @@ class _Strict(BaseModel):
 class FormationConfig(_Strict):
     """Initial placement of the UAVs (world frame: x east, y north, z up, ground at z = 0)."""
 
-    kind: Literal["random_box", "grid", "line"] = "random_box"
+    kind: Literal["random_box", "grid", "staggered", "line"] = "random_box"
     box_m: tuple[float, float] = Field((400.0, 400.0), description="horizontal extent x, y of the box (m)")
     altitude_m: tuple[float, float] = Field((40.0, 80.0), description="altitude range (m)")
     min_separation_m: float = Field(20.0, ge=0.0)
-    spacing_m: float = Field(60.0, gt=0.0, description="grid / line spacing (m)")
-    jitter_m: float = Field(8.0, ge=0.0, description="grid / line position jitter (m)")
+    spacing_m: float = Field(60.0, gt=0.0, description="grid / staggered / line spacing (m)")
+    jitter_m: float = Field(8.0, ge=0.0, description="grid / staggered / line position jitter (m)")
     heading_deg: float = Field(0.0, description="mean yaw, counter-clockwise from +x (deg)")
     heading_spread_deg: float = Field(30.0, ge=0.0, le=180.0, description="yaw uniform in mean ± spread (deg)")
     tilt_spread_deg: float = Field(2.0, ge=0.0, le=30.0, description="roll and pitch uniform in ± spread (deg)")
@@ -55,6 +55,8 @@ class UwbConfig(_Strict):
     enabled: bool = True
     range_m: float = Field(100.0, gt=0.0)
     sigma_m: float = Field(0.1, gt=0.0)
+    partners: int = Field(0, ge=0, description="two-way ranging schedule: each UAV polls its this many nearest "
+                          "UAVs within range_m (a pair is ranged if either polls the other); 0: every UAV in range")
 
 
 class CameraConfig(_Strict):

@@ -43,6 +43,20 @@ def _grid(cfg: FormationConfig, n: int, rng: np.random.Generator) -> np.ndarray:
     return p + rng.normal(0.0, cfg.jitter_m, size=p.shape) * np.array([1.0, 1.0, 0.0])
 
 
+def _staggered(cfg: FormationConfig, n: int, rng: np.random.Generator) -> np.ndarray:
+    """Rows offset by half a spacing, sqrt(3)/2 spacing apart: a triangular lattice, every UAV
+    ``spacing_m`` from six neighbours. Unlike the square grid, whose squares shear freely when
+    only neighbours along rows and columns range, its triangles are rigid."""
+    cols = int(np.ceil(np.sqrt(n)))
+    idx = np.arange(n)
+    row, col = idx // cols, idx % cols
+    xy = np.stack([col + 0.5 * (row % 2), row * np.sqrt(3.0) / 2.0], axis=1) * cfg.spacing_m
+    xy = xy - xy.mean(axis=0)
+    z = rng.uniform(*cfg.altitude_m, size=n)
+    p = np.column_stack([xy, z])
+    return p + rng.normal(0.0, cfg.jitter_m, size=p.shape) * np.array([1.0, 1.0, 0.0])
+
+
 def _line(cfg: FormationConfig, n: int, rng: np.random.Generator) -> np.ndarray:
     x = (np.arange(n) - (n - 1) / 2) * cfg.spacing_m
     y = rng.normal(0.0, cfg.jitter_m, size=n)
@@ -50,7 +64,7 @@ def _line(cfg: FormationConfig, n: int, rng: np.random.Generator) -> np.ndarray:
     return np.column_stack([x, y, z])
 
 
-_GENERATORS = {"random_box": _random_box, "grid": _grid, "line": _line}
+_GENERATORS = {"random_box": _random_box, "grid": _grid, "staggered": _staggered, "line": _line}
 
 
 def _connected(p: np.ndarray, radius_m: float) -> bool:
