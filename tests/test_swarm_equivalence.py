@@ -44,7 +44,8 @@ def _check(tmp_path, results, scheme):
     assert a["packets"] == b["packets"] and a["bytes"] == b["bytes"]
     assert (a["rounds"], a["converged"]) == (b["rounds"], b["converged"])
     # the modelled compute clock charges the same steps the same time in both (uavrel/workmeter.py)
-    for k in ("lti_virtual_time_ms", "iteration_virtual_time_ms"):
+    for k in ("lti_virtual_time_ms", "iteration_virtual_time_ms", "iteration_virtual_time_physical_ms",
+              "iteration_virtual_time_paper_ms"):
         assert a[k] == pytest.approx(b[k], rel=1e-9), (scheme, k, a[k], b[k])
     s1, v1 = _packets(tmp_path / f"sim-{scheme}")
     s2, v2 = _packets(tmp_path / f"swarm-{scheme}")

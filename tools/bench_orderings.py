@@ -21,7 +21,7 @@ fast onboard computer would see (compute time does not change the states).
 Virtual times use the scenario's compute clock: modelled by default (uavrel/workmeter.py), so
 every figure repeats exactly; with ``--set time.compute=measured`` they come from measured CPU
 time -- run that on a quiet machine with ``--repeat 5`` for medians (a ratio near a threshold
-moved by +-25% between single runs on paper-100).
+moved by +-25% between single runs on sparse-100).
 """
 
 from __future__ import annotations

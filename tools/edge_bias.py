@@ -8,7 +8,7 @@ UWB ranges between nearly coplanar UAVs cannot see). Per seed: the edges' rotati
 log(R_true^T R_meas) and direction error (true x measured unit direction), both in degrees in
 UAV i's body axes (x forward, y left, z up), as mean, standard deviation and standard error.
 A mean several standard errors from zero is a bias (measured this way: the nominal ORB pyramid
-coordinates tilted the directions 0.18 deg about y on rendered paper-100, 6 s.e.; after the
+coordinates tilted the directions 0.18 deg about y on rendered sparse-100, 6 s.e.; after the
 fix every mean is within about 2 s.e.).
 """
 

@@ -58,6 +58,9 @@ def print_summary(s: dict) -> None:
         ("converged", str(s["converged"])), ("rounds", str(s["rounds"])),
         (f"virtual time (ms, {s.get('compute_clock', 'measured')} compute): total / LTI",
          f"{_f(s['virtual_time_ms'], 1)} / {_f(s['lti_virtual_time_ms'], 1)}"),
+        *([("iteration time (ms): physical clock / paper V-C accounting",
+            f"{_f(s['iteration_virtual_time_physical_ms'], 1)} / {_f(s['iteration_virtual_time_paper_ms'], 1)}")]
+          if "iteration_virtual_time_paper_ms" in s else []),
         ("wall time (s)", _f(s["wall_time_s"], 2)),
         ("packets per UAV: init / iteration", f"{_f(s['packets']['init_per_uav_mean'], 2)} / {_f(s['packets']['iteration_per_uav_mean'], 2)}"),
         ("bytes per UAV: init / iteration", f"{_f(s['bytes']['init_per_uav_mean'], 0)} / {_f(s['bytes']['iteration_per_uav_mean'], 0)}"),

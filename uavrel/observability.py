@@ -26,7 +26,7 @@ from uavrel.lie import Pose
 MAX_ROT_STD_DEG = 30.0
 MAX_POS_STD_M = 50.0
 #: ... and *well* determined below these. Between the two limits a node's error is dominated by
-#: the measurement noise along its soft directions (paper-100 seed 3: the centralized optimum is
+#: the measurement noise along its soft directions (sparse-100 seed 3: the centralized optimum is
 #: 16.6 m from the truth over the 55 determined UAVs, 1.06 m over the 42 well-determined ones),
 #: so summaries report both.
 WELL_ROT_STD_DEG = 5.0

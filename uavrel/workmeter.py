@@ -4,7 +4,7 @@ Why: the virtual clock charges each node step its compute time (DESIGN.md, "Time
 CPU time of the same 3-5 ms local solve moved by -26% to +44% between identical runs on this
 2-core host (caches, frequency, the other processes), and a phase costs its *slowest* active
 node, so run-to-run noise decided whether a time ordering held (issue 2: RIPPLE/parallel on
-paper-20 seed 1 read 1.10 in one run, 1.22 as the median of three). The standards ask that a scenario and its seed reproduce every
+sparse-20 seed 1 read 1.10 in one run, 1.22 as the median of three). The standards ask that a scenario and its seed reproduce every
 measurement, virtual times included. So by default (``time.compute: modelled``) a node step is
 charged the cost of the operations it performed -- LM evaluations, assemblies and factorisations
 with their sizes, LTI's yaw-search evaluations, feature matching and geometric verification --
@@ -24,8 +24,8 @@ from collections import defaultdict
 from uavrel.clock import CpuClock, cpu_time_s
 
 #: Microseconds per unit of each counted operation: the non-negative least-squares fit of
-#: ``python tools/calibrate_compute.py scenarios/paper-10.yaml scenarios/paper-20.yaml
-#: scenarios/paper-100.yaml --seeds 1 2`` on the 2-core development machine (260k node steps of
+#: ``python tools/calibrate_compute.py scenarios/sparse-20.yaml
+#: scenarios/sparse-100.yaml --seeds 1 2`` and a 10-UAV sparse box, on the 2-core development machine (260k node steps of
 #: every scheme and model plus whole-formation solves; R^2 0.996, modelled total 79.7 s against
 #: 80.0 s measured). Zeros: the fit found no cost beyond the operation's other counts (the
 #: counters stay, so a refit on other hardware can use them). Refit after changing hot code.

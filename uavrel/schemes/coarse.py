@@ -357,7 +357,7 @@ class CoarseController:
     step undone, in the same packet; the root undoes the step (``accept`` the candidate) exactly
     when that gives the lower global cost (same states, same edges), and takes the next step from
     the system at the current states when it keeps the step. With the step undone only its cost is
-    known (the undone states' normal equations would double every packet: measured on paper-100,
+    known (the undone states' normal equations would double every packet: measured on sparse-100,
     the convergecast's air time dominates the iteration time), so that cycle takes no new step;
     the next cycle starts from the undone states with four times the damping. Damping:
     Marquardt's ``H + lam diag(H)``, lam /3 when a step is kept, x4 when undone; the step is

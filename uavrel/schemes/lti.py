@@ -216,7 +216,7 @@ def _best_angle(ctx: InitContext, pose_of) -> tuple[float, Pose, bool]:
 
     The cost is sharp: a UWB sigma of 0.1 m at a 100 m lever makes a 2-degree grid step worth
     ~1000 in chi-square, so grid values say little about how deep each basin is (measured on
-    paper-100: the true basin's best grid yaw cost 98, a wrong basin 150 deg away won after the
+    sparse-100: the true basin's best grid yaw cost 98, a wrong basin 150 deg away won after the
     fine search of the grid's best alone, and the node landed 150 m off while the grid-based
     ambiguity test called the yaw determined). So every grid local minimum is refined on its
     own, and the ambiguity test compares the refined basin minima.

@@ -90,9 +90,9 @@ def objective_settled(prev: float, cost: float, rel_tol: float, abs_tol: float) 
 
     Relative (``rel_tol``) plus an absolute floor (``abs_tol``, cost units) at numerical zero:
     a node whose local graph it fits exactly sees its cost shrink tenfold each round for ever,
-    a relative change of 0.9 (measured on paper-20: such a node ran every scheme to the round
+    a relative change of 0.9 (measured on sparse-20: such a node ran every scheme to the round
     limit). The floor sits at numerical zero so that it decides only for such nodes; a larger
-    one starts to trade accuracy for time (paper-20 PBM+RIPPLE: 0.974 m at 1e-8, 0.982 m at
+    one starts to trade accuracy for time (sparse-20 PBM+RIPPLE: 0.974 m at 1e-8, 0.982 m at
     1e-4, 1.041 m at 1e-2).
     """
     return abs(prev - cost) <= rel_tol * cost + abs_tol
@@ -368,7 +368,7 @@ class Node:
         to placed UAVs finds the rotation by a 1-D search over it (or :meth:`_seek_fixes` does,
         later), becomes placed itself, and carries the rotation in its Init_cmd; a UAV that
         learns it after its Init_cmd went out tells it once in a FrameFix. Every receiver turns
-        that frame's members into anchors (paper-100 seed 1: determined 27 -> 75;
+        that frame's members into anchors (sparse-100 seed 1: determined 27 -> 75;
         docs/ARCHITECTURE.md). Returns whether this node was placed.
         """
         by_root: dict[int, list[int]] = {}
@@ -513,7 +513,7 @@ class Node:
         solve of this node alone against all its initialised neighbours (held fixed) uses
         every range, detection and common view it already has, at no extra communication.
         ``lti_refine=False`` skips it: the paper's placement as it stands. From that poorer start
-        the paper's PBM-below-NBM ordering holds on paper-20 in 11 of 12 seed/scheme pairs, from
+        the paper's PBM-below-NBM ordering holds on sparse-20 in 11 of 12 seed/scheme pairs, from
         the refined one in 7 (tools/bench_orderings.py, docs/ARCHITECTURE.md).
         """
         if not self.cfg.lti_refine:

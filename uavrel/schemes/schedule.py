@@ -11,7 +11,7 @@ runs it too, which is what makes the two executors agree.
   yaw, match its neighbours' features pairwise (PBM), compile the problem -- which the paper
   puts in the initialisation phase. Charged there, it costs every scheme the same; built
   lazily at a node's first iteration, it cost parallel its slowest node's build in the first
-  iteration phase while RIPPLE's and sequential's idle nodes built theirs uncharged (paper-20
+  iteration phase while RIPPLE's and sequential's idle nodes built theirs uncharged (sparse-20
   seed 1: the slowest PBM build took about 60 ms against a 5 ms iteration step).
 * Iteration phases, by scheme (DESIGN.md "TDMA and RIPPLE parity"):
   sequential -- one node at a time, by id; parallel -- every node;

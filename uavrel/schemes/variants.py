@@ -35,7 +35,7 @@ GSTOP = {"stop": "global", "global_stop_tol": 1e-3}    # tolerance measured in t
 #: lattice-100 (coarse+polish, 60 rounds): 150 m cost 163.4, 200 m 163.7, one cell 425 (optimum 154).
 CELL_M = 200.0
 #: The fine grid: cells of one UWB range, alternating with the grid staggered by half a cell. A
-#: soft cluster hanging off the formation by a hinge UAV (paper-20 seed 3: seven UAVs 1.5 m off
+#: soft cluster hanging off the formation by a hinge UAV (sparse-20 seed 3: seven UAVs 1.5 m off
 #: the optimum, cost 0.11 above it) is cut by any 200 m grid, so its cells cannot move it without
 #: stretching the stiff ranges at the hinge. Measured with tools/bench_coarse.py (README figures).
 FINE_CELL_M = 100.0

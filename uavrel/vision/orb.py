@@ -90,7 +90,7 @@ def level0_positions(kps: list, shape: tuple[int, int], scale_factor: float) -> 
     s_l = scale_factor^l, but level l is the image resized to (round(W / s_l), round(H / s_l))
     with pixel-centre-preserving interpolation, whose exact map to level 0 is
     x0 = (x_l + 0.5) W / W_l - 0.5. The nominal one is off by up to ~1 px, mostly vertically at
-    540 rows, the same way in every image: measured on rendered paper-100, it tilted the
+    540 rows, the same way in every image: measured on rendered sparse-100, it tilted the
     common-view translation directions by 0.18 deg about the pitch axis on average (6 standard
     errors), which compounds along the chains of a large formation.
     """
