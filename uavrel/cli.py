@@ -35,6 +35,8 @@ from uavrel.cli_vision import app as vision_app  # noqa: E402
 app.add_typer(vision_app, name="vision")  # vision relpose
 from uavrel.cli_formation import app as formation_app  # noqa: E402
 app.add_typer(formation_app, name="formation")  # formation bench static|tracking|runtime
+from uavrel.cli_paper import app as paper_app  # noqa: E402
+app.add_typer(paper_app, name="paper")  # paper table1|table2|fig9|fig12
 
 
 class UserError(Exception):
