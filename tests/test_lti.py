@@ -20,7 +20,9 @@ def test_one_init_packet_per_initialised_node_and_layers_are_hop_counts(quicksta
         per[e["uav"]] = per.get(e["uav"], 0) + 1
     init = {i for i, n in ex.nodes.items() if n.initialised}
     assert set(per) == init and all(v == 1 for v in per.values())
-    # layers: hop counts from UAV 1 over the radio links to initialised nodes
+    # layers: hop counts from UAV 1 over the links to initialised nodes (quickstart ranges every
+    # radio neighbour, so measurement hops and radio hops agree; tests/test_paper_scenarios.py
+    # has a swarm where they differ)
     import networkx as nx
     g = nx.Graph([(i, j) for i in init for j in ex.comm[i] if j in init])
     hops = nx.single_source_shortest_path_length(g, 1)

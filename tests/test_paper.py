@@ -153,6 +153,11 @@ def test_update_docs_replaces_its_own_section_only(tmp_path: Path) -> None:
     text = doc.read_text()
     assert "second" in text and "first" not in text and "edges" in text
     assert text.index("## table1") < text.index("## table2")      # the paper's order
+    png = tmp_path / "out" / "fig9.png"
+    png.parent.mkdir()
+    png.write_bytes(b"\x89PNG")
+    update_docs(PaperResult("fig9", [20], [1], [], "## fig9\n", 0, 0, figure=png), doc)
+    assert (tmp_path / "fig9.png").read_bytes() == b"\x89PNG" and "![fig9](fig9.png)" in doc.read_text()
 
 
 def test_several_values_after_one_option_are_parsed() -> None:

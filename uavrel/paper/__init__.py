@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import re
+import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -156,7 +157,15 @@ def update_docs(res: PaperResult, path: Path) -> Path:
     path = Path(path)
     text = path.read_text() if path.exists() else DOCS_HEADER
     begin, end = _markers(res.experiment)
-    section = f"{begin}\n{res.markdown.rstrip()}\n{end}"
+    body = res.markdown.rstrip()
+    if res.figure is not None and Path(res.figure).exists():
+        # the document shows the figure it describes: a copy beside it, committed with it
+        dest = path.parent / Path(res.figure).name
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        if Path(res.figure).resolve() != dest.resolve():
+            shutil.copyfile(res.figure, dest)
+        body += f"\n\n![{res.experiment}]({dest.name})"
+    section = f"{begin}\n{body}\n{end}"
     pat = re.compile(re.escape(begin) + r".*?" + re.escape(end), re.S)
     if pat.search(text):
         text = pat.sub(lambda _m: section, text)
