@@ -9,6 +9,8 @@ range is still one symmetric measurement known to both ends.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from uavrel.graph.measurements import Range
@@ -25,19 +27,29 @@ def measure_range(cfg: UwbConfig, seed: int, period: int, i: int, j: int, true_d
     return Range(a, b, float(max(0.0, true_d_m + noise)), cfg.sigma_m)
 
 
-def _polled(cfg: UwbConfig, uav: int, positions: dict[int, np.ndarray]) -> set[int]:
-    """The partners ``uav`` polls: every UAV within range, or its ``cfg.partners`` nearest (ties by id)."""
-    by_distance = sorted((float(np.linalg.norm(positions[uav] - p)), j) for j, p in positions.items() if j != uav)
-    in_range = [j for d, j in by_distance if d <= cfg.range_m]
-    return set(in_range if cfg.partners == 0 else in_range[: cfg.partners])
+@lru_cache(maxsize=8)
+def _polls(partners: int, range_m: float, p_bytes: bytes, n: int) -> frozenset[tuple[int, int]]:
+    """(poller, polled) index pairs of a formation: each UAV's ``partners`` nearest within range
+    (stable sort: ties go to the lower index). Cached: every UAV of a period asks for the same."""
+    p = np.frombuffer(p_bytes).reshape(n, 3)
+    d = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=2)
+    np.fill_diagonal(d, np.inf)
+    d[d > range_m] = np.inf
+    order = np.argsort(d, axis=1, kind="stable")[:, :partners]
+    return frozenset((a, int(b)) for a in range(n) for b in order[a] if np.isfinite(d[a, b]))
 
 
 def ranging_pairs(cfg: UwbConfig, uav: int, positions: dict[int, np.ndarray]) -> set[int]:
-    """Every UAV that ranges with ``uav``: those it polls and those that poll it."""
-    mine = _polled(cfg, uav, positions)
+    """Every UAV that ranges with ``uav``: every UAV in range, or with ``cfg.partners = k`` those
+    it polls (its k nearest in range) and those that poll it."""
+    ids = sorted(positions)
+    p = np.array([positions[j] for j in ids], dtype=float)
+    me = ids.index(uav)
     if cfg.partners == 0:
-        return mine
-    return mine | {j for j in positions if j != uav and j not in mine and uav in _polled(cfg, j, positions)}
+        d = np.linalg.norm(p - p[me], axis=1)
+        return {ids[k] for k in np.flatnonzero(d <= cfg.range_m) if k != me}
+    polls = _polls(cfg.partners, float(cfg.range_m), p.tobytes(), len(ids))
+    return {ids[b] for a, b in polls if a == me} | {ids[a] for a, b in polls if b == me}
 
 
 def ranges_of(cfg: UwbConfig, seed: int, period: int, uav: int, positions: dict[int, np.ndarray]) -> list[Range]:
