@@ -28,6 +28,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
+import hashlib  # noqa: E402
 import json  # noqa: E402
 import logging  # noqa: E402
 import sys  # noqa: E402
@@ -35,14 +36,13 @@ from collections import Counter  # noqa: E402
 from collections.abc import Callable  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-import msgpack  # noqa: E402
-
 from agents import ctrl  # noqa: E402
 from agents.lifecycle import (  # noqa: E402
     EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, ParentWatch, StopFlag, agent_parser,
     setup_logging,
 )
 from uavrel.clock import wall_time_s  # noqa: E402
+from uavrel.net.codec import CodecError, peek  # noqa: E402
 from uavrel.net.keys import Keys  # noqa: E402
 from uavrel.net.zenoh_bus import Bus, BusConfig, BusError, Event, open_bus  # noqa: E402
 from uavrel.scenario import Scenario, ScenarioError, load_scenario, scenario_to_yaml  # noqa: E402
@@ -87,11 +87,12 @@ class Scheduler:
         self.counts: Counter[str] = Counter()
         # per-phase state
         self.phase: Phase | None = None
-        self.begun: dict[int, dict] = {}
+        self.begun: dict[int, ctrl.Begun] = {}
         self.reports: dict[int, PhaseReport] = {}
         self.open_slot: int | None = None
         self.heard: dict[int, int] = {}
         self.coll: list[tuple[int, int]] = []
+        self.seen: set[bytes] = set()      # digests of the radio envelopes heard in this phase
 
     # ------------------------------------------------------------------ plumbing
     def declare(self) -> None:
@@ -125,6 +126,22 @@ class Scheduler:
         return True
 
     def _dispatch(self, ev: Event) -> None:
+        """One event; nothing a peer sends ends the scheduler: a malformed message is counted by
+        cause and dropped, and a handler's unexpected exception is logged, counted and survived."""
+        try:
+            self._dispatch_one(ev)
+        except SchedulerError:
+            raise
+        except Exception as exc:   # the boundary: a bug a packet can reach must not end the run
+            log.exception("handling %s on %s", ev.kind, ev.key)
+            self._malformed("internal_error", ev, f"{type(exc).__name__}: {exc}")
+
+    def _malformed(self, cause: str, ev: Event, detail: object) -> None:
+        self.counts[cause] += 1
+        self.trace.write("drop", cause=cause, key=str(ev.key)[:200], bytes=len(ev.payload or b""),
+                         detail=str(detail)[:200])
+
+    def _dispatch_one(self, ev: Event) -> None:
         if ev.kind == "alive":
             self._on_alive(ev)
         elif ev.kind == "query":
@@ -140,22 +157,22 @@ class Scheduler:
     def _on_query(self, ev: Event) -> None:
         try:
             m = ctrl.unpack(ev.payload)
-            uav = int(m["uav"])
-        except (ctrl.CtrlError, KeyError, TypeError, ValueError):
-            self.counts["bad_query"] += 1
+            q = ctrl.query_from(m)
+        except ctrl.CtrlError as exc:
+            self._malformed("bad_query", ev, exc)
             Bus.reply(ev, self.keys.sched_register, ctrl.pack("error", ok=False, error="malformed request"))
             return
-        op = m["op"]
+        op, uav = q.op, q.uav
         self.counts[f"rx_{op}"] += 1
         if uav not in self.ids:
             rep = ctrl.pack(op, ok=False, error=f"UAV id {uav} is not in this run (1..{len(self.ids)})")
         elif op == "register":
             prev = self.registered.get(uav)
-            if prev is not None and prev.get("pid") != m.get("pid") and uav in self.alive:
+            if prev is not None and prev.get("pid") != q.pid and uav in self.alive:
                 rep = ctrl.pack(op, ok=False, error=f"UAV {uav} is already registered (pid {prev.get('pid')})")
             else:
-                self.registered[uav] = {"pid": m.get("pid"), "host": m.get("host")}
-                self.trace.write("register", uav=uav, pid=m.get("pid"), host=m.get("host"))
+                self.registered[uav] = {"pid": q.pid, "host": q.host}
+                self.trace.write("register", uav=uav, pid=q.pid, host=q.host)
                 rep = ctrl.pack(op, ok=True, scenario=self.scenario_yaml, n=len(self.ids))
         elif op == "ready":
             self.ready.add(uav)
@@ -189,40 +206,46 @@ class Scheduler:
         uav, what = self.keys.parse_uav_ctrl(ev.key) or (0, "")
         self.counts["rx_bytes"] += len(ev.payload)
         try:
-            m = ctrl.unpack(ev.payload)
-            idx = int(m["i"])
-        except (ctrl.CtrlError, KeyError, TypeError, ValueError):
-            self.counts["bad_ctrl"] += 1
+            sender, idx, body = ctrl.uav_msg_from(ctrl.unpack(ev.payload), what)
+        except ctrl.CtrlError as exc:
+            self._malformed("bad_ctrl", ev, exc)
             return
-        self.counts[f"rx_{m['op']}"] += 1
-        if self.phase is None or idx != self.phase.index or uav in self.dead or m.get("uav") != uav:
+        self.counts[f"rx_{what}"] += 1
+        if self.phase is None or idx != self.phase.index or uav in self.dead or sender != uav:
             self.counts["late_ctrl"] += 1
             return
         if what == "begun":
-            self.begun[uav] = m
-        elif what == "report":
-            try:
-                self.reports[uav] = ctrl.report_from(m)
-            except ctrl.CtrlError:
-                self.counts["bad_ctrl"] += 1
+            self.begun[uav] = body
+        else:
+            self.reports[uav] = body
 
     def _on_radio(self, ev: Event) -> None:
         """MAC timing: a radio message counts only if heard while its sender's slot is open."""
         src, _kind = self.keys.parse_radio(ev.key) or (0, "")
         try:
-            env = msgpack.unpackb(ev.payload, raw=False, strict_map_key=False)
-            seq, idx = int(env["seq"]), int(env["phase"])
-        except Exception:  # garbage on the radio plane: the agents count it too
-            self.counts["radio_malformed"] += 1
+            _src, seq, idx = peek(ev.payload)
+        except CodecError as exc:   # garbage on the radio plane: the agents count it too
+            self._malformed("radio_malformed", ev, exc)
             return
         ph = self.phase
+        digest = hashlib.sha256(ev.payload).digest()
+        if ph is not None and idx == ph.index:
+            if digest in self.seen:
+                # a byte-identical repeat (replay) of an envelope already heard in this phase: not a
+                # second transmission, so no collision; receivers keep their first copy
+                self.counts["radio_duplicate"] += 1
+                self.trace.write("duplicate", src=src, seq=seq, phase=idx)
+                return
+            self.seen.add(digest)
+        begun = self.begun.get(src)
         expected = (ph is not None and idx == ph.index and self.open_slot is not None
-                    and ph.slots.get(src) == self.open_slot and self.begun.get(src, {}).get("send")
+                    and ph.slots.get(src) == self.open_slot and begun is not None and begun.send
                     and src not in self.heard)
         if expected:
             self.heard[src] = seq
         else:
-            self.coll.append((src, seq))
+            if ph is not None and idx == ph.index and src in ph.slots and len(self.coll) < ctrl.MAX_ITEMS:
+                self.coll.append((src, seq))      # only this phase's collisions matter to receivers
             self.counts["collisions"] += 1
             self.trace.write("collision", src=src, seq=seq, phase=idx, open_slot=self.open_slot)
 
@@ -237,12 +260,12 @@ class Scheduler:
                     self._drop(i, f"silent ({what} timeout)")
 
     def run_phase(self, phase: Phase) -> None:
-        self.phase, self.begun, self.reports, self.heard, self.coll = phase, {}, {}, {}, []
+        self.phase, self.begun, self.reports, self.heard, self.coll, self.seen = phase, {}, {}, {}, [], set()
         vms = self.planner.virtual_ms
         t0 = wall_time_s()
         self._cmd("phase", **ctrl.phase_fields(phase, vms))
         self._await_all("begun", self._live(phase.active), self.begun)
-        senders = {i for i, m in self.begun.items() if m.get("send") and i not in self.dead}
+        senders = {i for i, b in self.begun.items() if b.send and i not in self.dead}
         for slot in range(phase.n_slots):
             members = [i for i in senders if phase.slots.get(i) == slot]
             if not members:

@@ -26,6 +26,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")   # before numpy is imported
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
+import hashlib  # noqa: E402
 import logging  # noqa: E402
 import resource  # noqa: E402
 import socket  # noqa: E402
@@ -59,11 +60,26 @@ class AgentError(RuntimeError):
     """The agent cannot go on; the message is one line."""
 
 
+class _Refused(Exception):
+    """A well-formed control message the agent does not act on (``cause``: how it is counted)."""
+
+    def __init__(self, cause: str, detail: str) -> None:
+        super().__init__(detail)
+        self.cause = cause
+
+
+#: A phase command is accepted only for the next phase index (a jump, ``phase i = 1e9``, is refused).
+PHASE_WINDOW = 1
+#: Copies kept per sender and phase (distinct envelopes; a flood past this is dropped as ``flood``).
+MAX_COPIES = 4
+
+
 @dataclass
 class _Rx:
     env: Envelope
     n_bytes: int
     rx_wall_ns: int
+    digest: bytes = b""
 
 
 @dataclass
@@ -128,11 +144,12 @@ class UavAgent:
             for raw in self.bus.query(self.keys.sched_register, payload, timeout_s=1.0):
                 self.ctrl_tx[op] += 1
                 try:
-                    rep = ctrl.unpack(raw)
-                except ctrl.CtrlError:
+                    rep = ctrl.reply_from(ctrl.unpack(raw), op)
+                except ctrl.CtrlError as exc:
+                    self._ctrl_drop("ctrl_malformed", f"{op} reply: {exc}", len(raw))
                     continue
                 if not rep.get("ok"):
-                    raise AgentError(f"scheduler refused {op}: {rep.get('error', 'no reason given')}")
+                    raise AgentError(f"scheduler refused {op}: {rep['error']}")
                 self.trace.write("ctrl", dir="rx", op=f"{op}_ack", bytes=len(raw))
                 return rep
             if wall_time_s() > deadline:
@@ -161,7 +178,7 @@ class UavAgent:
         reg = self._query("register", self.o.register_timeout_s)
         try:
             self.scenario = parse_scenario(yaml.safe_load(reg["scenario"]), "scenario from the scheduler")
-        except (ScenarioError, KeyError, yaml.YAMLError) as exc:
+        except Exception as exc:   # ScenarioError, yaml.YAMLError, or a YAML document that is not a map
             raise AgentError(f"bad scenario from the scheduler: {exc}") from None
         if self.me not in range(1, self.scenario.n_uavs + 1):
             raise AgentError(f"UAV id {self.me} is not in this run (1..{self.scenario.n_uavs})")
@@ -200,6 +217,24 @@ class UavAgent:
             self._try_finish_phase()
 
     def _dispatch(self, ev: Event) -> int | None:
+        """One event; nothing a peer sends ends the agent: a malformed message is counted by cause
+        and dropped, and a handler's unexpected exception is logged, counted and survived."""
+        try:
+            return self._dispatch_one(ev)
+        except AgentError:
+            raise
+        except Exception as exc:   # the boundary: a bug a packet can reach must not end the agent
+            log.exception("handling %s on %s", ev.kind, ev.key)
+            self._ctrl_drop("internal_error", f"{type(exc).__name__}: {exc}", len(ev.payload or b""),
+                            key=str(ev.key)[:200])
+            return None
+
+    def _ctrl_drop(self, cause: str, detail: object, n_bytes: int, **extra) -> None:
+        """A control message (or other non-radio event) dropped: counted and traced as a ``drop``."""
+        self.drops[cause] += 1
+        self.trace.write("drop", uav=self.me, cause=cause, detail=str(detail)[:200], bytes=n_bytes, **extra)
+
+    def _dispatch_one(self, ev: Event) -> int | None:
         if ev.kind == "alive":
             self._on_alive(ev)
             return None
@@ -220,35 +255,35 @@ class UavAgent:
     def _on_cmd(self, ev: Event) -> int | None:
         try:
             m = ctrl.unpack(ev.payload)
+            op, val = ctrl.sched_cmd_from(m)
         except ctrl.CtrlError as exc:
-            self.drops["ctrl_malformed"] += 1
-            self.trace.write("ctrl_drop", uav=self.me, cause=str(exc), bytes=len(ev.payload))
+            self._ctrl_drop("ctrl_malformed", exc, len(ev.payload))
             return None
-        op = m["op"]
         self.ctrl_rx[op] += 1
-        self.trace.write("ctrl", dir="rx", op=op, bytes=len(ev.payload), phase=m.get("i"))
+        idx = val[0].index if op == "phase" else val[0] if op in ("grant", "close") else None
+        self.trace.write("ctrl", dir="rx", op=op, bytes=len(ev.payload), phase=idx)
         try:
             if op == "phase":
-                self._on_phase(m)
+                self._on_phase(*val)
             elif op == "grant":
-                self._on_grant(m)
+                self._on_grant(*val)
             elif op == "close":
-                self._on_close(m)
-            elif op == "drop" and m.get("uav") == self.me:
+                self._on_close(*val)
+            elif op == "drop" and val[0] == self.me:
                 self.trace.write("exit", uav=self.me, reason="dropped by the scheduler")
                 return EXIT_DROPPED
             elif op == "stop":
-                self._finish(m)
+                self._finish(val)
                 return EXIT_OK
-        except (ctrl.CtrlError, KeyError, TypeError, ValueError) as exc:
-            self.drops["ctrl_malformed"] += 1
-            self.trace.write("ctrl_drop", uav=self.me, cause=f"{op}: {exc}", bytes=len(ev.payload))
+        except _Refused as exc:
+            self._ctrl_drop(exc.cause, f"{op}: {exc}", len(ev.payload), phase=idx)
         return None
 
-    def _on_phase(self, m: dict) -> None:
-        phase, vms = ctrl.phase_from(m)
+    def _on_phase(self, phase: Phase, vms: float) -> None:
         if phase.index <= self.last_phase:
-            raise ctrl.CtrlError(f"phase {phase.index} again")
+            raise _Refused("ctrl_old_phase", f"phase {phase.index} again (at {self.last_phase})")
+        if phase.index > self.last_phase + PHASE_WINDOW:
+            raise _Refused("ctrl_phase_jump", f"phase {phase.index} jumps from {self.last_phase}")
         assert self.node is not None
         self.cur = st = _PhaseState(phase, vms)
         self.last_phase = phase.index
@@ -269,23 +304,24 @@ class UavAgent:
             for ev, env in self.future.pop(k):
                 self._drop(ev, env, "stale")
 
-    def _on_grant(self, m: dict) -> None:
+    def _on_grant(self, i: int, slot: int) -> None:
         st = self.cur
-        if st is None or int(m["i"]) != st.phase.index:
-            raise ctrl.CtrlError("grant for another phase")
-        if st.pending is None or int(m["slot"]) != st.phase.slots.get(self.me, 0):
+        if st is None or i != st.phase.index:
+            raise _Refused("ctrl_other_phase", "grant for another phase")
+        if st.pending is None or slot != st.phase.slots.get(self.me, 0):
             return
         data, st.pending = st.pending, None
         self.bus.put(self.keys.radio(self.me, st.pending_kind), data)
         self.trace.write("sent", uav=self.me, type=st.pending_kind, seq=st.sent_seq, phase=st.phase.index,
                          slot=st.phase.slots.get(self.me, 0), bytes=len(data), tv_ms=st.vms)
 
-    def _on_close(self, m: dict) -> None:
+    def _on_close(self, i: int, sent: dict[int, int], coll: set[tuple[int, int]]) -> None:
         st = self.cur
-        if st is None or int(m["i"]) != st.phase.index:
-            raise ctrl.CtrlError("close for another phase")
-        st.close = {"sent": {int(k): int(v) for k, v in dict(m["sent"]).items()},
-                    "coll": {(int(a), int(b)) for a, b in m.get("coll", [])}}
+        if st is None or i != st.phase.index:
+            raise _Refused("ctrl_other_phase", "close for another phase")
+        if st.close is not None:
+            raise _Refused("ctrl_duplicate", "second close for this phase")
+        st.close = {"sent": sent, "coll": coll}
         st.close_deadline_s = wall_time_s() + self.o.missing_wait_s
 
     # ------------------------------------------------------------------- radio
@@ -298,6 +334,10 @@ class UavAgent:
         src, kind = parsed
         if src == self.me:
             return       # our own transmission, delivered back by the local session
+        if self.scenario is not None and not 1 <= src <= self.scenario.n_uavs:
+            self.drops["unknown_src"] += 1
+            self.trace.write("drop", uav=self.me, cause="unknown_src", key=ev.key[:200], bytes=len(ev.payload))
+            return
         try:
             env = decode(ev.payload)
         except CodecError as exc:
@@ -310,7 +350,11 @@ class UavAgent:
             return
         if self.cur is None or env.phase > self.cur.phase.index:
             if env.phase <= self.last_phase + 1 and env.phase > 0:
-                self.future.setdefault(env.phase, []).append((ev, env))   # phase announcement still on its way
+                early = self.future.setdefault(env.phase, [])      # phase announcement still on its way
+                if sum(1 for _, e in early if e.msg.src == src) >= MAX_COPIES:
+                    self._drop(ev, env, "flood")
+                else:
+                    early.append((ev, env))
             else:
                 self._drop(ev, env, "bad_phase")
             return
@@ -322,10 +366,17 @@ class UavAgent:
     def _store(self, ev: Event, env: Envelope) -> None:
         assert self.cur is not None
         lst = self.cur.rx.setdefault(env.msg.src, [])
-        if any(r.env.seq == env.seq for r in lst):
-            self._drop(ev, env, "duplicate")
+        digest = hashlib.sha256(ev.payload).digest()
+        same = [r for r in lst if r.env.seq == env.seq]
+        if same:
+            # keep the first copy: a byte-identical repeat is a duplicate (replay), anything else with
+            # the same seq a conflicting copy (the scheduler judges the collision)
+            self._drop(ev, env, "duplicate" if any(r.digest == digest for r in same) else "conflicting_copy")
             return
-        lst.append(_Rx(env, len(ev.payload), ev.rx_wall_ns))
+        if len(lst) >= MAX_COPIES:
+            self._drop(ev, env, "flood")
+            return
+        lst.append(_Rx(env, len(ev.payload), ev.rx_wall_ns, digest))
 
     def _drop(self, ev: Event | None, env: Envelope, cause: str, n_bytes: int | None = None) -> None:
         self.drops[cause] += 1
@@ -380,7 +431,7 @@ class UavAgent:
                          lat_wall_ms=(r.rx_wall_ns - env.tw_ns) / 1e6)
         return env.msg
 
-    def _finish(self, m: dict) -> None:
+    def _finish(self, reason: str | None) -> None:
         n = self.node
         assert n is not None
         n._finalise_graph()       # as the reference executor does before reading final states
@@ -390,7 +441,7 @@ class UavAgent:
         self.trace.write("final", uav=self.me, pose=n.pose.to_dict() if n.pose is not None else None,
                          iteration=n.iteration, layer=n.layer, init_method=n.init_method, stop_reason=reason,
                          edges=edges, drops=dict(self.drops), ctrl_rx=dict(self.ctrl_rx), ctrl_tx=dict(self.ctrl_tx),
-                         overflow=self.bus.overflow, stop=m.get("reason"),
+                         overflow=self.bus.overflow, stop=reason,
                          sync=n.sync.decisions if n.sync is not None else [],
                          peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)
 

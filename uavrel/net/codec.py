@@ -6,7 +6,10 @@ Envelope keys: ``v`` (version), ``type`` ("init" | "state" | "cup" | "cdown" | "
 (HMAC-SHA256 over the rest, when the run has a key). Both executors pass every radio
 message through :func:`encode` and :func:`decode`, so the receiver's copy of a state is
 bit-identical in the in-process executor and in the swarm, and byte counts are real.
-Anything malformed raises :class:`CodecError`; callers count and drop it.
+Anything malformed raises :class:`CodecError` (a :class:`Malformed`, the one exception type
+every decoder of the wire raises, also ``agents.ctrl``); callers count and drop it. Decoding
+checks every field's type, range and finiteness, refuses envelopes over
+:data:`MAX_ENVELOPE_BYTES` and caps the decompressed feature blob (``uavrel.vision.codec``).
 """
 
 from __future__ import annotations
@@ -26,9 +29,21 @@ from uavrel.schemes.messages import TRUST_LEVELS, CoarseDown, CoarseUp, FrameFix
 from uavrel.vision.codec import decode_features, encode_features
 
 VERSION = 1
+#: Largest envelope accepted (an Init_cmd with the codec's maximum of features is ~2.4 MB).
+MAX_ENVELOPE_BYTES = 4 << 20
+#: Integers on the wire: ids, counters, slots, times in ns (non-negative, int64).
+MAX_INT = (1 << 63) - 1
+#: Largest coordinate of a position on the wire (m).
+MAX_POSITION_M = 1e7
+#: UAV ids (senders, range and detection ends, frame roots).
+MAX_ID = (1 << 31) - 1
 
 
-class CodecError(ValueError):
+class Malformed(ValueError):
+    """Bytes from the wire that are not a valid uavrel message (radio or control)."""
+
+
+class CodecError(Malformed):
     """Bytes that are not a valid uavrel radio envelope."""
 
 
@@ -47,7 +62,8 @@ def _pose_out(p: Pose) -> list[float]:
 
 
 def _pose_in(v: object) -> Pose:
-    if not isinstance(v, list) or len(v) != 7 or not all(isinstance(x, (int, float)) and math.isfinite(x) for x in v):
+    if (not isinstance(v, list) or len(v) != 7 or not all(_num(x) for x in v)
+            or not all(abs(x) <= MAX_POSITION_M for x in v[:3]) or not all(abs(x) <= 2.0 for x in v[3:])):
         raise CodecError("bad pose")
     q = np.asarray(v[3:], dtype=float)
     if not 0.5 < np.linalg.norm(q) < 1.5:
@@ -96,6 +112,28 @@ def _num(x: object) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
 
+def _pos(x: object) -> bool:
+    """A finite number > 0 (a standard deviation)."""
+    return _num(x) and x > 0
+
+
+def _int(x: object, lo: int = 0, hi: int = MAX_INT) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool) and lo <= x <= hi
+
+
+def _id(x: object) -> bool:
+    return _int(x, 1, MAX_ID)
+
+
+def _list(v: object, what: str) -> list:
+    """An optional list field (absent or nil: empty)."""
+    if v is None:
+        return []
+    if not isinstance(v, list):
+        raise CodecError(f"bad {what}: not a list")
+    return v
+
+
 def _coarse_out(v: tuple[float, ...]) -> list:
     """A coarse vector on the wire: its head (cost or count) as a float, the rest as one
     little-endian float32 blob (the senders rounded them to float32 already, so this is exact)."""
@@ -116,7 +154,7 @@ def _coarse_floats(v: object, parse, what: str) -> tuple[float, ...]:
 
 
 def _count(v: object, what: str) -> int:
-    if not isinstance(v, int) or isinstance(v, bool) or v < 0:
+    if not _int(v):
         raise CodecError(f"bad {what}")
     return v
 
@@ -141,7 +179,7 @@ def _decode_body(kind: str, src: int, b: object) -> Message:
         return _decode_coarse(kind, src, b)
     if kind == "state":
         it = b.get("it")
-        if not isinstance(it, int):
+        if not _int(it):
             raise CodecError("bad iteration")
         return StateRefresh(src, it, _pose_in(b.get("x")))
     if kind == "fix":
@@ -150,17 +188,17 @@ def _decode_body(kind: str, src: int, b: object) -> Message:
             raise CodecError("bad frame fix: none")
         return FrameFix(src, fixes)
     if kind != "init":
-        raise CodecError(f"unknown type {kind!r}")
+        raise CodecError(f"unknown type {kind[:20]!r}")
     layer = b.get("L")
-    if not isinstance(layer, int) or layer < 1:
+    if not _int(layer, 1, MAX_ID):
         raise CodecError("bad layer")
     ranges, dets = [], []
-    for r in b.get("d") or []:
-        if not (_ints(r, 4) and isinstance(r[0], int) and isinstance(r[1], int) and _num(r[2]) and _num(r[3])):
+    for r in _list(b.get("d"), "ranges"):
+        if not (_ints(r, 4) and _id(r[0]) and _id(r[1]) and _num(r[2]) and _pos(r[3])):
             raise CodecError("bad range")
         ranges.append(Range(r[0], r[1], float(r[2]), float(r[3])))
-    for m in b.get("u") or []:
-        if not (_ints(m, 5) and isinstance(m[0], int) and isinstance(m[1], int) and all(_num(x) for x in m[2:])):
+    for m in _list(b.get("u"), "detections"):
+        if not (_ints(m, 5) and _id(m[0]) and _id(m[1]) and _num(m[2]) and _num(m[3]) and _pos(m[4])):
             raise CodecError("bad detection")
         dets.append(Detection(m[0], m[1], (float(m[2]), float(m[3])), float(m[4])))
     z = b.get("z")
@@ -169,11 +207,11 @@ def _decode_body(kind: str, src: int, b: object) -> Message:
     except ValueError as exc:
         raise CodecError(str(exc)) from None
     trust = b.get("T", 0)
-    if not isinstance(trust, int) or isinstance(trust, bool) or trust not in TRUST_LEVELS:
+    if not _int(trust) or trust not in TRUST_LEVELS:
         raise CodecError("bad trust level")
     frame = b.get("F")
     if frame is not None:
-        if not (_ints(frame, 4) and isinstance(frame[0], int) and all(_num(x) for x in frame[1:])):
+        if not (_ints(frame, 4) and _id(frame[0]) and all(_num(x) for x in frame[1:])):
             raise CodecError("bad frame")
         frame = (frame[0], float(frame[1]), float(frame[2]), float(frame[3]))
     return InitCmd(src, _pose_in(b.get("x")), layer, tuple(ranges), tuple(dets), feats, trust, frame,
@@ -188,30 +226,54 @@ def _fixes_in(v: object) -> tuple[tuple[int, float], ...]:
         raise CodecError("bad frame fix")
     fixes = []
     for f in v:
-        if not (_ints(f, 2) and isinstance(f[0], int) and not isinstance(f[0], bool) and _num(f[1])):
+        if not (_ints(f, 2) and _id(f[0]) and _num(f[1])):
             raise CodecError("bad frame fix")
         fixes.append((f[0], float(f[1])))
     return tuple(fixes)
 
 
-def decode(data: bytes, key: bytes | None = None) -> Envelope:
-    """Envelope bytes -> :class:`Envelope`; raises :class:`CodecError` on anything malformed."""
+_HEADER = ("src", "seq", "phase", "slot", "tv_ns", "tw_ns")
+
+
+def _unpack(data: object, key: bytes | None) -> dict:
+    """Envelope bytes -> the checked header map (body not yet looked at)."""
+    if not isinstance(data, (bytes, bytearray, memoryview)):
+        raise CodecError("not bytes")
+    if len(data) > MAX_ENVELOPE_BYTES:
+        raise CodecError(f"envelope too large ({len(data)} bytes > {MAX_ENVELOPE_BYTES})")
     try:
         env = msgpack.unpackb(data, raw=False, strict_map_key=False)
     except Exception as exc:  # msgpack raises several exception types on garbage
         raise CodecError(f"not msgpack: {type(exc).__name__}") from None
-    if not isinstance(env, dict) or env.get("v") != VERSION:
+    if not isinstance(env, dict) or env.get("v") != VERSION or isinstance(env.get("v"), bool):
         raise CodecError("not a uavrel envelope")
     if key is not None:
         tag = env.pop("tag", None)
-        want = hmac.new(key, msgpack.packb(env, use_bin_type=True), hashlib.sha256).digest()
+        try:
+            want = hmac.new(key, msgpack.packb(env, use_bin_type=True), hashlib.sha256).digest()
+        except Exception as exc:   # a map msgpack cannot re-pack (e.g. a float key): not ours
+            raise CodecError(f"not a uavrel envelope: {type(exc).__name__}") from None
         if not isinstance(tag, bytes) or not hmac.compare_digest(tag, want):
             raise CodecError("bad authentication tag")
-    for k in ("src", "seq", "phase", "slot", "tv_ns", "tw_ns"):
-        if not isinstance(env.get(k), int) or isinstance(env.get(k), bool):
+    for k in _HEADER:
+        if not _int(env.get(k)):
             raise CodecError(f"bad {k}")
-    kind = env.get("type")
-    if not isinstance(kind, str):
+    if not _id(env["src"]):
+        raise CodecError("bad src")
+    if not isinstance(env.get("type"), str):
         raise CodecError("bad type")
-    msg = _decode_body(kind, env["src"], env.get("body"))
+    return env
+
+
+def peek(data: bytes, key: bytes | None = None) -> tuple[int, int, int]:
+    """Envelope bytes -> (src, seq, phase), the header checked as :func:`decode` does and the body
+    not decoded (the scheduler's MAC needs no more); raises :class:`CodecError`."""
+    env = _unpack(data, key)
+    return env["src"], env["seq"], env["phase"]
+
+
+def decode(data: bytes, key: bytes | None = None) -> Envelope:
+    """Envelope bytes -> :class:`Envelope`; raises :class:`CodecError` on anything malformed."""
+    env = _unpack(data, key)
+    msg = _decode_body(env["type"], env["src"], env.get("body"))
     return Envelope(msg, env["seq"], env["phase"], env["slot"], env["tv_ns"], env["tw_ns"])

@@ -12,7 +12,10 @@ iteration.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+
+import numpy as np
 
 from uavrel.graph.measurements import Detection, Range
 from uavrel.lie import Pose
@@ -98,3 +101,53 @@ class FrameFix:
 
 
 Message = InitCmd | StateRefresh | CoarseUp | CoarseDown | FrameFix
+
+
+def _finite(*xs: object) -> bool:
+    return all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in xs)
+
+
+def _uid(x: object) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool) and x >= 1
+
+
+def _count(x: object) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool) and x >= 0
+
+
+def check_message(m: object) -> None:
+    """Raise ValueError unless ``m`` is a well-formed radio message: ids >= 1, counters >= 0, every
+    number finite, standard deviations > 0, a trust level of :data:`TRUST_LEVELS`. What the codec
+    guarantees of every message it decodes (tests/test_fuzz_wire.py holds it to that)."""
+    def need(ok: bool, what: str) -> None:
+        if not ok:
+            raise ValueError(f"bad {what}")
+
+    need(isinstance(m, (InitCmd, StateRefresh, CoarseUp, CoarseDown, FrameFix)), "message type")
+    need(_uid(m.src), "src")
+    if isinstance(m, (InitCmd, StateRefresh)):
+        need(isinstance(m.pose, Pose) and np.all(np.isfinite(m.pose.R)) and np.all(np.isfinite(m.pose.t)), "pose")
+    if isinstance(m, StateRefresh):
+        need(_count(m.iteration), "iteration")
+    if isinstance(m, (CoarseUp, CoarseDown)):
+        need(_count(m.cycle), "cycle")
+        vecs = [m.at_x, m.at_cand] if isinstance(m, CoarseUp) else [m.xi]
+        need(all(v is None or (isinstance(v, tuple) and _finite(*v)) for v in vecs), "coarse vector")
+    if isinstance(m, CoarseUp):
+        need(_count(m.parent) and _count(m.n) and _count(m.n_cand), "coarse counts")
+    if isinstance(m, CoarseDown):
+        need(isinstance(m.accept, bool) and isinstance(m.stop, bool), "coarse decision")
+    if isinstance(m, (InitCmd, FrameFix)):
+        need(all(_uid(r) and _finite(a) for r, a in m.fixes), "frame fixes")
+    if isinstance(m, FrameFix):
+        need(len(m.fixes) > 0, "frame fixes")
+    if isinstance(m, InitCmd):
+        need(_uid(m.layer), "layer")
+        need(all(_uid(r.i) and _uid(r.j) and _finite(r.d_m, r.sigma_m) and r.sigma_m > 0 for r in m.ranges), "range")
+        need(all(_uid(d.i) and _uid(d.j) and _finite(*d.u_px, d.sigma_px) and d.sigma_px > 0 for d in m.detections),
+             "detection")
+        need(m.trust in TRUST_LEVELS and not isinstance(m.trust, bool), "trust level")
+        need(m.frame is None or (_uid(m.frame[0]) and _finite(*m.frame[1:])), "frame")
+        f = m.features
+        need(f is None or (f.keypoints_px.shape == (len(f.descriptors), 2) and np.all(np.isfinite(f.keypoints_px))),
+             "features")

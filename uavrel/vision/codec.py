@@ -13,7 +13,10 @@ Wire format ``F2``::
 
 An optional gravity vector (flag bit 4, 3 float32 after the header) rides along.
 The round trip is exact for features on the grid, in their order. Malformed input
-raises ValueError, never anything else.
+raises ValueError, never anything else. Decoding is capped: at most :data:`MAX_FEATURES`
+features, and each zlib block is inflated only up to what ``n`` features can hold (keypoints:
+5 bytes each sorted, 4 unsorted; descriptors: 32), so a compression bomb is refused after
+inflating at most that much.
 """
 
 from __future__ import annotations
@@ -32,6 +35,22 @@ _UP = 4          # a gravity vector (3 float32, body frame) follows the header
 _UP_FMT = struct.Struct("<3f")
 _HDR = struct.Struct("<2sBII")
 _MAX_Q = 65535
+#: Most features one blob may carry (encode and decode).
+MAX_FEATURES = 1 << 16
+_KP_SORTED_MAX = 5        # bytes per keypoint, sorted: a row delta <= 65535 is <= 3 varint bytes, u is 2
+_KP_PLAIN = 4
+_DESC = 32
+
+
+def _inflate(data: bytes, limit: int, what: str) -> bytes:
+    """zlib-decompress at most ``limit`` bytes; more (a bomb) or a truncated stream is refused."""
+    d = zlib.decompressobj()
+    out = d.decompress(data, limit + 1)
+    if len(out) > limit or d.unconsumed_tail:
+        raise ValueError(f"{what} inflates past its cap ({limit} bytes)")
+    if not d.eof:
+        raise ValueError(f"corrupt feature blob: truncated {what}")
+    return out
 
 
 def _varint_encode(vals: np.ndarray) -> bytes:
@@ -69,6 +88,8 @@ def encode_features(f: Features) -> bytes:
         raise ValueError("keypoints outside the encodable range [0, 8191.875] px")
     q = q.astype(np.int64).reshape(-1, 2)
     n = len(q)
+    if n > MAX_FEATURES:
+        raise ValueError(f"more than {MAX_FEATURES} features")
     desc = np.ascontiguousarray(f.descriptors, dtype=np.uint8).reshape(n, 32).tobytes()
     flags = 0
     order = np.lexsort((q[:, 0], q[:, 1]))
@@ -109,13 +130,14 @@ def decode_features(blob: bytes) -> Features:
         if not np.all(np.isfinite(up)):
             raise ValueError("bad gravity vector")
         start += _UP_FMT.size
-    if n > 1_000_000 or start + len_kp > len(blob):
+    if n > MAX_FEATURES or start + len_kp > len(blob):
         raise ValueError("feature blob header inconsistent")
     try:
-        kp = zlib.decompress(blob[start : start + len_kp])
+        kp = _inflate(blob[start : start + len_kp], (_KP_SORTED_MAX if flags & _SORTED else _KP_PLAIN) * n,
+                      "keypoint block")
         desc = blob[start + len_kp :]
         if flags & _DESC_ZLIB:
-            desc = zlib.decompress(desc)
+            desc = _inflate(desc, _DESC * n, "descriptor block")
     except zlib.error as exc:
         raise ValueError(f"corrupt feature blob: {exc}") from exc
     if len(desc) != 32 * n:
