@@ -29,6 +29,8 @@ def agent_parser(prog: str, description: str, run_dir_required: bool = False,
         p.add_argument("--run-dir", type=Path, required=True)
     else:
         p.add_argument("--run-dir", type=Path, default=Path("."), help="where trace/ and logs/ go")
+    p.add_argument("--credentials", type=Path, default=None,
+                   help="this process's credentials file (default RUN_DIR/auth/<name>.json, written by the launcher)")
     if client:
         p.add_argument("--connect", action="append", default=[], help="Zenoh endpoint of the router (repeatable)")
         p.add_argument("--mode", default="client", choices=["client", "peer"])

@@ -4,6 +4,13 @@ On a second host (or network namespace) it links to the scheduler's router and s
 that host's agents on loopback (ZENOH.md section 11: one router per host, routers linked,
 UAVs clients of their local router). It writes its real locators to ``--locator-file``
 and runs until SIGINT / SIGTERM or until its parent is gone.
+
+With ``--credentials RUN/auth/router.json`` (a copy of the run's ``auth/`` directory on
+that host) it authenticates to the scheduler's router as user ``router``, requires the
+run's user-password pairs from its own clients and enforces the run's access-control
+policy on them (uavrel/net/auth.py); the scheduler's router, named by its fixed Zenoh id,
+is its trusted upstream. Without ``--credentials`` it is an open router (benchmarks only:
+the scheduler's router refuses it).
 """
 
 from __future__ import annotations
@@ -15,6 +22,7 @@ import sys
 from pathlib import Path
 
 from agents.lifecycle import EXIT_OK, EXIT_USAGE, ParentWatch, StopFlag
+from uavrel.net import auth
 from uavrel.net.zenoh_bus import BusConfig, BusError, open_bus
 
 
@@ -23,13 +31,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--listen", action="append", default=[], help="default tcp/127.0.0.1:0")
     p.add_argument("--connect", action="append", default=[], help="the scheduler's router (repeatable)")
     p.add_argument("--locator-file", type=Path, default=None)
+    p.add_argument("--credentials", type=Path, default=None, help="the run's auth/router.json")
     p.add_argument("--no-parent-watch", action="store_true")
     a = p.parse_args(argv)
     stop = StopFlag().install()
     parent = ParentWatch(not a.no_parent_watch)
     try:
+        fields = auth.bus_fields(auth.load(a.credentials), "router") if a.credentials is not None else {}
+        fields.pop("mac_key", None)       # a router only relays: it neither signs nor verifies
         bus = open_bus(BusConfig("router", listen=tuple(a.listen or ["tcp/127.0.0.1:0"]), connect=tuple(a.connect),
-                                 adminspace=True), attempts=3)
+                                 adminspace=True, **fields), attempts=3)
     except (BusError, ValueError) as exc:
         sys.stderr.write(f"error: {exc}\n")
         return EXIT_USAGE

@@ -20,6 +20,7 @@ from typing import Any
 import zenoh
 
 from uavrel.clock import sleep_s, wall_time_ns
+from uavrel.net import auth
 
 log = logging.getLogger(__name__)
 
@@ -46,6 +47,11 @@ class BusConfig:
     adminspace: bool = False                   # routers: needed to read back the real listen locator
     scouting_delay_ms: int = 100               # a router's open waits this long (default 500)
     connect_timeout_ms: int | None = None
+    # authentication and access control (uavrel/net/auth.py, docs/RUNTIME.md "Threat model")
+    usrpwd: str | None = None                  # JSON of transport/auth/usrpwd: {user, password[, dictionary_file]}
+    access_control: str | None = None          # JSON of a router's access_control
+    zid: str | None = None                     # a fixed Zenoh id (the scheduler's, named by other hosts' ACLs)
+    mac_key: bytes | None = field(default=None, repr=False)   # sign every put/query/reply; drop what fails
 
     def __post_init__(self) -> None:
         if self.mode not in ("client", "router", "peer"):
@@ -69,6 +75,12 @@ def make_config(cfg: BusConfig) -> zenoh.Config:
         c.insert_json5("adminspace/enabled", "true")
     if cfg.connect_timeout_ms is not None:
         c.insert_json5("connect/timeout_ms", str(int(cfg.connect_timeout_ms)))
+    if cfg.zid is not None:
+        c.insert_json5("id", json.dumps(cfg.zid))
+    if cfg.usrpwd is not None:
+        c.insert_json5("transport/auth/usrpwd", cfg.usrpwd)
+    if cfg.access_control is not None:
+        c.insert_json5("access_control", cfg.access_control)
     # reliable delivery of BLOCK puts under CPU contention (ZENOH.md section 8/10)
     c.insert_json5("transport/link/tx/queue/congestion_control/drop/wait_before_drop", "20000")
     return c
@@ -84,15 +96,20 @@ class Event:
     alive: bool = True        # for "alive": PUT (True) or DELETE (False)
     rx_wall_ns: int = 0
     query: Any = field(default=None, repr=False)
+    reply_key: bytes | None = field(default=None, repr=False)   # for "query": sign the reply with it
 
 
 class Bus:
     """One Zenoh session and the declarations of one process, feeding one bounded inbox."""
 
-    def __init__(self, session: zenoh.Session, inbox_size: int = 100_000) -> None:
+    def __init__(self, session: zenoh.Session, inbox_size: int = 100_000, mac_key: bytes | None = None) -> None:
         self.session = session
         self.inbox: queue.Queue[Event] = queue.Queue(maxsize=inbox_size)
         self.overflow = 0
+        #: with a run key, every put, query and reply carries auth.tag in its attachment and
+        #: whatever arrives without a valid one is dropped here and counted
+        self.mac_key = mac_key
+        self.unauthenticated = 0
         self._entities: list[Any] = []
         self._publishers: dict[str, Any] = {}
         self._closed = False
@@ -104,16 +121,33 @@ class Bus:
         except queue.Full:
             self.overflow += 1
 
+    def _authentic(self, key: str, payload: bytes, attachment: Any) -> bool:
+        if self.mac_key is None:
+            return True
+        if auth.tag_ok(self.mac_key, key, payload, attachment.to_bytes() if attachment is not None else None):
+            return True
+        self.unauthenticated += 1
+        return False
+
+    def _tag(self, key: str, payload: bytes) -> bytes | None:
+        return auth.tag(self.mac_key, key, payload) if self.mac_key is not None else None
+
     def _on_sample(self, s: zenoh.Sample) -> None:
         if s.kind == zenoh.SampleKind.PUT:
-            self._push(Event("sample", str(s.key_expr), s.payload.to_bytes(), rx_wall_ns=wall_time_ns()))
+            key, payload = str(s.key_expr), s.payload.to_bytes()
+            if self._authentic(key, payload, s.attachment):
+                self._push(Event("sample", key, payload, rx_wall_ns=wall_time_ns()))
 
     def _on_alive(self, s: zenoh.Sample) -> None:
         self._push(Event("alive", str(s.key_expr), alive=s.kind == zenoh.SampleKind.PUT, rx_wall_ns=wall_time_ns()))
 
     def _on_query(self, q: zenoh.Query) -> None:
         payload = q.payload.to_bytes() if q.payload is not None else b""
-        self._push(Event("query", str(q.key_expr), payload, rx_wall_ns=wall_time_ns(), query=q))
+        key = str(q.key_expr)
+        if self._authentic(key, payload, q.attachment):
+            self._push(Event("query", key, payload, rx_wall_ns=wall_time_ns(), query=q, reply_key=self.mac_key))
+        else:
+            q.__exit__()       # finish it at once: no answer for an unauthenticated query
 
     # ------------------------------------------------------------------ declarations
     def subscribe(self, keyexpr: str) -> None:
@@ -144,21 +178,24 @@ class Bus:
                 express=express,
             )
             self._publishers[key] = pub
-        pub.put(payload)
+        pub.put(payload, attachment=self._tag(key, payload))
 
     def query(self, key: str, payload: bytes, timeout_s: float = 2.0) -> list[bytes]:
         """Ask the queryable(s) on ``key``; the replies' payloads (possibly none)."""
         out = []
-        for r in self.session.get(key, payload=payload, timeout=timeout_s):
+        for r in self.session.get(key, payload=payload, attachment=self._tag(key, payload), timeout=timeout_s):
             if r.ok is not None:
-                out.append(r.ok.payload.to_bytes())
+                data = r.ok.payload.to_bytes()
+                if self._authentic(str(r.ok.key_expr), data, r.ok.attachment):
+                    out.append(data)
         return out
 
     @staticmethod
     def reply(ev: Event, key: str, payload: bytes) -> None:
         """Answer a query event on the concrete ``key`` and finish it."""
+        tag = auth.tag(ev.reply_key, key, payload) if ev.reply_key is not None else None
         with ev.query as q:
-            q.reply(key, payload)
+            q.reply(key, payload, attachment=tag)
 
     def recv(self, timeout_s: float | None) -> Event | None:
         try:
@@ -219,7 +256,7 @@ def open_bus(cfg: BusConfig, attempts: int = 50, retry_s: float = 0.1) -> Bus:
     last: Exception | None = None
     for _ in range(max(1, attempts)):
         try:
-            return Bus(zenoh.open(conf))
+            return Bus(zenoh.open(conf), mac_key=cfg.mac_key)
         except Exception as exc:  # zenoh.ZError; the router may not listen yet
             last = exc
             sleep_s(retry_s)
