@@ -270,8 +270,11 @@ _garbage = st.recursive(_leaf, lambda c: st.one_of(st.lists(c, max_size=4),
 
 
 def _paths(obj, path=()):
-    """Every (container path, key) in a decoded msgpack structure."""
+    """Every (container path, key) in a decoded msgpack structure, down to depth 16 (deeper nesting
+    is garbage already; the decoders still get all of it)."""
     out = []
+    if len(path) >= 16:
+        return out
     if isinstance(obj, dict):
         for k, v in obj.items():
             out.append((path, k))

@@ -208,14 +208,14 @@ def test_a_replayed_envelope_is_a_duplicate_not_a_collision(sched) -> None:
 
 # ------------------------------------------------------------------ end to end
 def _injector(run: Path):
-    """A second Zenoh session on the run's router (with the scheduler's credentials when the run
-    has them: uavrel.net.auth)."""
+    """A second Zenoh session on the run's router; with UAV 3's credentials when the run has them
+    (uavrel.net.auth: a compromised UAV), whose puts on the scheduler's key the ACL may then refuse."""
     from uavrel.net.zenoh_bus import BusConfig, open_bus
     loc = json.loads((run / "sched.json").read_text())
     extra = {}
     if (run / "auth").exists():
         from uavrel.net import auth
-        extra = auth.bus_fields(auth.find(run, auth.SCHED_USER, None), "scheduler")
+        extra = auth.bus_fields(auth.find(run, 3), "client")
     return loc["run_id"], open_bus(BusConfig("client", connect=tuple(loc["locators"][:1]), **extra), attempts=20)
 
 
@@ -253,4 +253,5 @@ def test_injected_phase_inf_leaves_every_agent_alive(tmp_path) -> None:
     assert set(procs["returncodes"].values()) == {0}, procs["returncodes"]     # every agent exited 0
     s = summary(run)
     assert s["converged"] and not s["swarm"]["dead"]
-    assert s["drops"].get("ctrl_malformed", 0) + s["drops"].get("ctrl_phase_jump", 0) >= 1
+    if not (run / "auth").exists():      # without an ACL the packets reached every agent
+        assert s["drops"].get("ctrl_malformed", 0) >= 10 and s["drops"].get("ctrl_phase_jump", 0) >= 10
