@@ -85,6 +85,7 @@ class Scheduler:
         self.alive: set[int] = set()
         self.dead: set[int] = set()
         self.counts: Counter[str] = Counter()
+        self._told: set[tuple[int, int | None]] = set()   # (dropped UAV, phase) told again
         # per-phase state
         self.phase: Phase | None = None
         self.begun: dict[int, ctrl.Begun] = {}
@@ -189,10 +190,22 @@ class Scheduler:
         uav = int(who)
         if ev.alive:
             self.alive.add(uav)
+            if uav in self.dead:
+                self._tell_dropped(uav)     # back after its drop (frozen past its lease): tell it
             return
         self.alive.discard(uav)
         if uav in self.ready and uav not in self.dead and self.phase is not None:
             self._drop(uav, "died")
+
+    def _tell_dropped(self, uav: int) -> None:
+        """Repeat ``drop`` to a dropped UAV that is heard again (once per phase): it missed the first
+        one (frozen, its session gone), and it must exit rather than follow the run as a ghost."""
+        key = (uav, self.phase.index if self.phase else None)
+        if key in self._told:
+            return
+        self._told.add(key)
+        self.trace.write("ghost", uav=uav, phase=key[1])
+        self._cmd("drop", uav=uav, cause="dropped earlier")
 
     def _drop(self, uav: int, cause: str) -> None:
         self.dead.add(uav)
@@ -211,7 +224,11 @@ class Scheduler:
             self._malformed("bad_ctrl", ev, exc)
             return
         self.counts[f"rx_{what}"] += 1
-        if self.phase is None or idx != self.phase.index or uav in self.dead or sender != uav:
+        if uav in self.dead and sender == uav:
+            self.counts["late_ctrl"] += 1
+            self._tell_dropped(uav)
+            return
+        if self.phase is None or idx != self.phase.index or sender != uav:
             self.counts["late_ctrl"] += 1
             return
         if what == "begun":
@@ -345,7 +362,12 @@ def main(argv: list[str] | None = None) -> int:
     except (ScenarioError, BusError, ValueError) as exc:
         sys.stderr.write(f"error: {exc}\n")
         return EXIT_USAGE
-    trace = TraceWriter(trace_path(a.run_dir, "scheduler"))
+    try:
+        trace = TraceWriter(trace_path(a.run_dir, "scheduler"))
+    except OSError as exc:
+        bus.close()
+        sys.stderr.write(f"scheduler: cannot open its trace: {exc}\n")
+        return EXIT_FAILURE
     try:
         sched = Scheduler(scenario, keys, bus, trace, stop, a.register_timeout, a.phase_timeout,
                           watch_parent=not a.no_parent_watch)
@@ -359,6 +381,9 @@ def main(argv: list[str] | None = None) -> int:
         trace.write("sched_error", error=str(exc))
         sys.stderr.write(f"scheduler: {exc}\n")
         return EXIT_INTERRUPTED if stop else EXIT_FAILURE
+    except OSError as exc:      # its trace or sched.json on a full disk: one line, no traceback
+        sys.stderr.write(f"scheduler: {exc}\n")
+        return EXIT_FAILURE
     finally:
         bus.close()
         trace.close()

@@ -489,6 +489,9 @@ def main(argv: list[str] | None = None) -> int:
             agent.trace.write("exit", uav=a.uav, reason=str(exc))
         sys.stderr.write(f"uav {a.uav}: {exc}\n")
         return EXIT_FAILURE if not stop else EXIT_INTERRUPTED
+    except OSError as exc:      # its trace on a full disk (uavrel.trace.TraceError), ...: one line
+        sys.stderr.write(f"uav {a.uav}: {exc}\n")
+        return EXIT_FAILURE
     finally:
         bus.close()
         if agent is not None:

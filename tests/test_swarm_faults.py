@@ -165,3 +165,45 @@ def test_ctrl_c_stops_every_child_within_5s(tmp_path, inherited):
             continue
         recs = [json.loads(x) for x in (run / "trace" / f"uav-{i:03d}.jsonl").read_text().splitlines()]
         assert recs[-1]["ev"] == "exit" and recs[-1]["reason"] == "signal", recs[-1]
+
+
+def _procs_of(run):
+    """PIDs of every live process whose command line names ``run`` (recorded or not: a child lost
+    between its spawn and its record is found too)."""
+    out = []
+    needle = str(run).encode()
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            with open(f"/proc/{d}/cmdline", "rb") as f:
+                cmd = f.read()
+        except OSError:
+            continue
+        if needle in cmd and pid_alive(int(d)):
+            out.append(int(d))
+    return out
+
+
+def test_ctrl_c_during_spawn_stops_every_child(tmp_path):
+    """Ctrl-C while agents are still being spawned: it left one UAV running (5 of 5 tries) and said
+    "every child process stopped". Several tries at different moments of the spawn."""
+    for k, delay in enumerate((0.0, 0.05, 0.15, 0.3)):
+        run = tmp_path / f"run{k}"
+        launcher = start(["swarm", "up", str(QUICKSTART), "--out", str(run), "-q", "--set", "n_uavs=10"])
+        try:
+            _wait_for(lambda: (run / "sched.json").exists(), 60, "the scheduler to listen")
+            time.sleep(delay)
+            os.killpg(launcher.pid, signal.SIGINT)
+            res = finish(launcher, 30, run)
+            left = _procs_of(run)
+        finally:
+            for pid in _procs_of(run):
+                os.kill(pid, signal.SIGKILL)
+            kill_run(launcher, run)
+        assert left == [], f"try {k} (+{delay} s): children left running: {left}\n{res.stderr}"
+        assert res.returncode == 130, res.stderr
+        assert "interrupted: every child process stopped" in res.stderr
+        procs = json.loads((run / "processes.json").read_text())
+        assert all(rc is not None for rc in procs["returncodes"].values())
+        assert not any(pid_alive(p) for p in procs["pids"].values())

@@ -133,7 +133,7 @@ def sim(
         typer.echo(_save_images(s, run, exp.suite).note)
     typer.echo(f"run directory: {run}")
     if not compare and not results[configs[0].name]["converged"]:
-        typer.echo("did not converge: some nodes hit the round limit (estimation.max_rounds)", err=True)
+        typer.echo(results[configs[0].name].get("verdict") or "did not converge", err=True)
         raise typer.Exit(1)
 
 

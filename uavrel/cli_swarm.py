@@ -1,8 +1,10 @@
 """CLI commands of the real-process runtime: ``swarm up``, ``swarm router``, ``agent``, ``report``.
 
 Mounted on the main app by :func:`register` (one line in :mod:`uavrel.cli`).
-Exit codes: 0 converged, 1 did not converge, 2 bad input, 3 a process failed or hung,
-130 interrupted.
+Exit codes (docs/RUNTIME.md "Verdict and exit codes"): 0 converged (a quorum of UAVs alive with an
+estimate, every alive one stopped by the rule), 1 did not converge, 2 bad input (also a run
+directory that is taken or not empty), 3 a runtime fault (a process failed or hung, the quorum
+lost to crashed / dropped UAVs, too little free space, a write failed), 130 interrupted.
 """
 
 from __future__ import annotations
@@ -80,6 +82,31 @@ def _ids(spec: str | None, n: int) -> tuple[int, ...] | None:
     return tuple(sorted(set(out)))
 
 
+def _claim_run_dir(out: Path | None, name: str) -> Path:
+    """The run directory, claimed atomically (uavrel.rundir.claim_run_dir): ``--out``, or a new
+    ``runs/<name>-<time>[-k]``. Taken or not empty: one line, exit 2."""
+    from datetime import datetime
+
+    from uavrel.cli import UserError
+    from uavrel.rundir import RunDirError, claim_run_dir
+
+    if out is not None:
+        try:
+            return claim_run_dir(out)
+        except RunDirError as exc:
+            raise UserError(str(exc)) from None
+    stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+    for k in range(1, 1000):
+        cand = Path("runs") / (f"{name}-{stamp}" if k == 1 else f"{name}-{stamp}-{k}")
+        if cand.exists():
+            continue
+        try:
+            return claim_run_dir(cand)
+        except RunDirError:
+            continue          # another launcher took it between the check and the claim
+    raise UserError(f"no free run directory name under runs/ for {name}-{stamp}")
+
+
 @swarm_app.command("up")
 def swarm_up(
     scenario: Annotated[Path, typer.Argument(help="scenario YAML file")],
@@ -93,9 +120,10 @@ def swarm_up(
     listen: Annotated[Optional[list[str]], typer.Option(help="extra scheduler listen endpoint for other hosts, e.g. tcp/10.0.0.1:7447")] = None,
     local: Annotated[Optional[str], typer.Option(help="start only these UAV ids here (others join with `uavrel agent`), e.g. 1-5")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no live progress")] = False,
+    lease_ms: Annotated[Optional[int], typer.Option(help="Zenoh session lease (ms): a UAV frozen this long loses its token and is dropped (default Zenoh's, 10 s)")] = None,
 ) -> None:
     """Start the scheduler and one process per UAV, wait, write summary.json, print the results."""
-    from uavrel.cli import UserError, _load, _new_run_dir, scheme_overrides
+    from uavrel.cli import UserError, _load, scheme_overrides
     from uavrel.cli_output import print_summary
     from uavrel.swarm import SwarmOptions, run_swarm
 
@@ -104,9 +132,10 @@ def swarm_up(
         raise UserError("the swarm runs distributed schemes only (sequential, parallel, ripple); "
                         "use `uavrel sim --scheme centralized`")
     local_ids = _ids(local, s.n_uavs)
-    run = _new_run_dir(out, f"{s.name}-swarm-{s.estimation.scheme}-{s.estimation.model}")
+    run = _claim_run_dir(out, f"{s.name}-swarm-{s.estimation.scheme}-{s.estimation.model}")
     opts = SwarmOptions(run_dir=run.resolve(), timeout_s=timeout, phase_timeout_s=phase_timeout,
-                        sched_listen=("tcp/127.0.0.1:0", *(listen or [])), local_uavs=local_ids)
+                        sched_listen=("tcp/127.0.0.1:0", *(listen or [])), local_uavs=local_ids,
+                        lease_ms=lease_ms)
     with _Progress(s.n_uavs, enabled=not quiet and sys.stderr.isatty()) as prog:
         code, summary, msg = run_swarm(s, opts, progress=prog)
     if summary is not None:

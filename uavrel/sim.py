@@ -31,6 +31,38 @@ ProgressFn = Callable[[dict], None]
 CONVERGED_STOPS = ("root", "threshold", "nothing_to_solve", "uninitialised", "lti_guess", "lti_yaw_ambiguous")
 
 
+#: Stop reasons of a UAV that holds an estimate of its own (LTI placed it, not as a guess) and so
+#: counts towards the quorum; "died" / "dropped" are a swarm's crashed and dropped UAVs.
+ESTIMATED_STOPS = ("root", "threshold", "nothing_to_solve", "round_limit", "running")
+LOST_STOPS = ("died", "dropped", "no_final_record")
+
+
+def quorum_needed(n_uavs: int) -> int:
+    """More than half of the UAVs (docs/RUNTIME.md, "Verdict and exit codes")."""
+    return n_uavs // 2 + 1
+
+
+def verdict(stop_reasons: dict[int, str], n_uavs: int) -> tuple[bool, str]:
+    """The run's verdict, the same rule in both executors: converged only when a quorum (more than
+    half of the ``n_uavs``) is alive to the end and holds an estimate of its own, and every alive UAV
+    stopped by the rule (:data:`CONVERGED_STOPS`). Returns (converged, one line saying why not)."""
+    alive = {i: r for i, r in stop_reasons.items() if r not in LOST_STOPS}
+    lost = sorted(i for i in stop_reasons if i not in alive) + \
+        [i for i in range(1, n_uavs + 1) if i not in stop_reasons]
+    estimated = [i for i, r in alive.items() if r in ESTIMATED_STOPS]
+    need = quorum_needed(n_uavs)
+    if len(estimated) < need:
+        why = f"no quorum: {len(estimated)} of {n_uavs} UAVs alive with an estimate, {need} needed"
+        if lost:
+            why += f" ({len(lost)} crashed or dropped: {', '.join(map(str, lost[:10]))})"
+        return False, why
+    running = sorted(i for i, r in alive.items() if r not in CONVERGED_STOPS)
+    if running:
+        return False, (f"did not converge: {len(running)} UAV(s) did not stop by the rule "
+                       f"(round limit or still running): {', '.join(map(str, running[:10]))}")
+    return True, ""
+
+
 def stop_reason(n: Node, max_rounds: int) -> str:
     """Why a node ended (the same rule in both executors); see :data:`CONVERGED_STOPS`."""
     if n.is_root:
@@ -109,6 +141,7 @@ class RunRecord:
     lti_virtual_ms: float = 0.0
     wall_s: float = 0.0
     converged: bool = False
+    verdict: str = ""                                   # why not converged (sim.verdict), one line
     stop_reasons: dict[int, str] = field(default_factory=dict)
     centralized: LMResult | None = None
     sync: list[dict] = field(default_factory=list)      # the root's sync-cycle decisions
@@ -209,7 +242,7 @@ class InProcessExecutor:
         rec.virtual_ms = self.planner.virtual_ms
         rec.edges = mean_edges(self.nodes)
         rec.stop_reasons = {i: stop_reason(n, self.s.estimation.max_rounds) for i, n in self.nodes.items()}
-        rec.converged = all(r in CONVERGED_STOPS for r in rec.stop_reasons.values())
+        rec.converged, rec.verdict = verdict(rec.stop_reasons, len(self.ids))
         root = self.nodes.get(1)
         rec.sync = list(root.sync.decisions) if root is not None and root.sync is not None else []
 

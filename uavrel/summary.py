@@ -131,6 +131,17 @@ def build_summary(*, scheme: str, model: str, variant: str | None, n_uavs: int, 
         "stop_reasons": {str(k): v for k, v in sorted(stop_reasons.items())},
         "states": {str(k): v.to_dict() for k, v in sorted(states.items())},
     }
+    if scheme != "centralized":
+        # who the verdict left out (docs/RUNTIME.md "Verdict and exit codes"): crashed and dropped
+        # UAVs (a swarm's), and the quorum of UAVs alive to the end with an estimate of their own
+        from uavrel.sim import ESTIMATED_STOPS, LOST_STOPS, quorum_needed, verdict
+
+        summary["crashed"] = sorted(i for i, r in stop_reasons.items() if r in ("died", "no_final_record"))
+        summary["dropped"] = sorted(i for i, r in stop_reasons.items() if r == "dropped")
+        have = sorted(i for i, r in stop_reasons.items() if r in ESTIMATED_STOPS and r not in LOST_STOPS)
+        summary["quorum"] = {"needed": quorum_needed(n_uavs), "alive_estimated": len(have),
+                             "met": len(have) >= quorum_needed(n_uavs)}
+        summary["verdict"] = "converged" if converged else (verdict(stop_reasons, n_uavs)[1] or "did not converge")
     if sync:
         # the root's decisions, one per sync cycle (schemes/sync.py): global cost, accept, stop
         summary["sync"] = {"cycles": len(sync), "accepted": sum(1 for d in sync if d["accept"]),

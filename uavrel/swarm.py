@@ -24,9 +24,11 @@ import json
 import logging
 import os
 import secrets
+import shutil
 import signal
 import sys
 from collections.abc import Callable
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -38,9 +40,8 @@ from uavrel.net.zenoh_bus import SMALL_RUNTIME
 from uavrel.scenario import Scenario
 import numpy as np
 
-from uavrel.sim import CONVERGED_STOPS as OK_STOPS  # one rule for both executors
-from uavrel.sim import RunRecord
-from uavrel.trace import log_path, read_trace, trace_path
+from uavrel.sim import RunRecord, verdict  # one rule for both executors
+from uavrel.trace import atomic_write_text, log_path, read_trace, trace_path
 
 log = logging.getLogger(__name__)
 
@@ -187,19 +188,63 @@ class _Interrupt(Exception):
     """SIGINT / SIGTERM turned into an exception, so the launcher's cleanup runs."""
 
 
-def _raise_interrupt(signum: int, _frame: object) -> None:
-    raise _Interrupt(signal.Signals(signum).name)
+class _Signals:
+    """SIGINT / SIGTERM -> :class:`_Interrupt`, raised once, and never between starting a child and
+    recording it: inside :meth:`held` the signal is only noted and raised on leaving. (Raised inside
+    ``Popen``, which waits for the child's exec, it lost a child already running: Ctrl-C during
+    the spawn left one UAV behind.)"""
+
+    def __init__(self) -> None:
+        self.hold = 0
+        self.pending: str | None = None
+        self.raised = False
+
+    def handler(self, signum: int, _frame: object) -> None:
+        if self.raised:
+            return                      # the stop is under way
+        name = signal.Signals(signum).name
+        if self.hold:
+            self.pending = self.pending or name
+            return
+        self.raised = True
+        raise _Interrupt(name)
+
+    @contextmanager
+    def held(self):
+        self.hold += 1
+        try:
+            yield
+        finally:
+            self.hold -= 1
+            if not self.hold and self.pending and not self.raised:
+                self.raised = True
+                raise _Interrupt(self.pending)
+
+
+def _disk_note(run_dir: Path) -> str:
+    """" (no space left ...)" when the run directory's file system is (nearly) full."""
+    try:
+        free = shutil.disk_usage(run_dir).free
+    except OSError:
+        return ""
+    return f" (no space left on the file system of {run_dir}: {free // 1024} kB free)" if free < 2**20 else ""
 
 
 def run_swarm(scenario: Scenario, o: SwarmOptions, progress: ProgressFn | None = None) -> tuple[int, dict | None, str]:
     """Run one swarm to the end. Returns (exit code, summary or None, message)."""
     from uavrel.experiment import Config, Experiment
-    from uavrel.rundir import write_inputs, write_summary
+    from uavrel.rundir import RunDirError, check_free_space, write_inputs, write_summary
 
     run_id = o.run_id or new_run_id(scenario.name)
     exp = Experiment(scenario)
     ms, _ = exp.suite.all_measurements(0)
-    write_inputs(o.run_dir, scenario, [(0, 0.0, exp.truth)], ms, exp.suite.camera)
+    try:
+        check_free_space(o.run_dir, scenario.n_uavs)
+        write_inputs(o.run_dir, scenario, [(0, 0.0, exp.truth)], ms, exp.suite.camera)
+    except RunDirError as exc:
+        return EXIT_FAILURE, None, f"error: {exc}"
+    except OSError as exc:
+        return EXIT_FAILURE, None, f"error: cannot write the run directory {o.run_dir}: {exc.strerror or exc}"
     ids = list(o.local_uavs) if o.local_uavs is not None else list(range(1, scenario.n_uavs + 1))
     timeout_s = o.timeout_s or (120.0 + 4.0 * scenario.n_uavs)
     # `kill -USR1 <launcher pid>` prints every thread's stack to stderr: for a launcher that
@@ -215,17 +260,23 @@ def run_swarm(scenario: Scenario, o: SwarmOptions, progress: ProgressFn | None =
     t0 = wall_time_s()
     code, msg = EXIT_OK, ""
     sup = Supervisor()
+    sigs = _Signals()
     spawn_s = 0.0
     try:
         try:
-            signal.signal(signal.SIGINT, _raise_interrupt)
-            signal.signal(signal.SIGTERM, _raise_interrupt)
-            sched = sup.start(scheduler_spec(o, run_id, scenario.n_uavs))
+            signal.signal(signal.SIGINT, sigs.handler)
+            signal.signal(signal.SIGTERM, sigs.handler)
+            with sigs.held():
+                sched = sup.start(scheduler_spec(o, run_id, scenario.n_uavs))
             locs = wait_locators(o.run_dir / LOCATOR_FILE, sched)
             spawn_t0 = wall_time_s()
-            agents = [sup.start(agent_spec(o, run_id, i, loopback_locators(locs))) for i in ids]
+            agents = []
+            for i in ids:
+                with sigs.held():       # a child is recorded before a Ctrl-C can unwind the spawn
+                    agents.append(sup.start(agent_spec(o, run_id, i, loopback_locators(locs))))
             if scenario.tracker.enabled:
-                sup.start(tracker_spec(o, run_id, loopback_locators(locs), scenario))
+                with sigs.held():
+                    sup.start(tracker_spec(o, run_id, loopback_locators(locs), scenario))
             spawn_s = wall_time_s() - spawn_t0
             _monitor(sup, sched, agents, o.run_dir, t0 + timeout_s, progress)
             sup.wait(agents, 10.0)
@@ -233,6 +284,8 @@ def run_swarm(scenario: Scenario, o: SwarmOptions, progress: ProgressFn | None =
             code, msg = EXIT_INTERRUPTED, "interrupted: every child process stopped"
         except SwarmError as exc:
             code, msg = exc.code, str(exc)
+        except OSError as exc:          # a child's log file or the spawn itself (ENOSPC, EMFILE)
+            code, msg = EXIT_FAILURE, f"cannot start the swarm: {exc.strerror or exc}{_disk_note(o.run_dir)}"
     finally:
         # a second Ctrl-C must not cut the stop short and leave orphans
         signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -243,12 +296,34 @@ def run_swarm(scenario: Scenario, o: SwarmOptions, progress: ProgressFn | None =
             signal.signal(signal.SIGINT, entry_int)
             signal.signal(signal.SIGTERM, old_term)
     wall_s = wall_time_s() - t0
-    (o.run_dir / "processes.json").write_text(json.dumps(
-        {"run_id": run_id, "returncodes": rcs,
-         "stopped_by_launcher": {c.spec.name: c.stop_signal for c in sup.children if c.stop_signal}}, indent=1))
+    left = [c.spec.name for c in sup.children if c.poll() is None]
+    if left:        # say so rather than claim a clean stop (pids in processes.json)
+        code = code if code != EXIT_OK else EXIT_FAILURE
+        msg = (msg.split(":")[0] + ": " if code == EXIT_INTERRUPTED else (msg + "; " if msg else "")) + \
+            f"{len(left)} child process(es) still running after the stop: {', '.join(left[:10])}"
+    try:
+        atomic_write_text(o.run_dir / "processes.json", json.dumps(
+            {"run_id": run_id, "returncodes": rcs, "pids": {c.spec.name: c.pid for c in sup.children},
+             "stopped_by_launcher": {c.spec.name: c.stop_signal for c in sup.children if c.stop_signal}}, indent=1))
+    except OSError as exc:
+        return EXIT_FAILURE, None, (msg + "; " if msg else "") + \
+            f"cannot write {o.run_dir / 'processes.json'}: {exc.strerror or exc}"
     if code != EXIT_OK:
         return code, None, msg
-    rec, extra = merge_traces(o.run_dir, scenario, wall_s)
+    try:
+        alive_at_end = {int(c.spec.name[4:]) for c in sup.children if c.stop_signal and c.spec.name.startswith("uav-")}
+        return _summarise(exp, scenario, o, rec_args=(wall_s, spawn_s, run_id, rcs, alive_at_end))
+    except OSError as exc:
+        return EXIT_FAILURE, None, f"cannot write the summary to {o.run_dir}: {exc.strerror or exc}"
+
+
+def _summarise(exp, scenario: Scenario, o: SwarmOptions, rec_args: tuple) -> tuple[int, dict | None, str]:
+    """summary.json from the merged traces, and the exit code of the verdict."""
+    from uavrel.experiment import Config
+    from uavrel.rundir import write_summary
+
+    wall_s, spawn_s, run_id, rcs, alive_at_end = rec_args
+    rec, extra = merge_traces(o.run_dir, scenario, wall_s, alive_at_end)
     cfg = Config(scenario.estimation.scheme, scenario.estimation.model)
     central = exp.centralized().states if o.compare_reference else None
     summary = exp.summarise(cfg, rec, central, executor="swarm")
@@ -261,7 +336,10 @@ def run_swarm(scenario: Scenario, o: SwarmOptions, progress: ProgressFn | None =
     if bad:
         return EXIT_FAILURE, summary, f"processes failed: {bad}"
     if not summary["converged"]:
-        return EXIT_NOT_CONVERGED, summary, "did not converge: some nodes hit the round limit"
+        # lost to crashed / dropped processes: a runtime fault (3); else the estimator's verdict (1)
+        lost = summary.get("crashed", []) + summary.get("dropped", [])
+        fault = lost and not summary.get("quorum", {}).get("met", True)
+        return (EXIT_FAILURE if fault else EXIT_NOT_CONVERGED), summary, rec.verdict or "did not converge"
     return EXIT_OK, summary, ""
 
 
@@ -281,13 +359,13 @@ def _monitor(sup: Supervisor, sched: Child, agents: list[Child], run_dir: Path, 
                 if progress is not None:
                     progress(ev)
             if rc != 0:
-                raise SwarmError(f"the scheduler exited with code {rc}: {_last_error(run_dir)}")
+                raise SwarmError(f"the scheduler exited with code {rc}: {_last_error(run_dir)}{_disk_note(run_dir)}")
             return
         if not started:
             for c in agents:
                 if c.poll() not in (None, 0):
                     raise SwarmError(f"{c.spec.name} exited with code {c.poll()} before the run started; "
-                                     f"see {c.spec.log_path}")
+                                     f"see {c.spec.log_path}{_disk_note(run_dir)}")
         if wall_time_s() > deadline_s:
             hung = [c.spec.name for c in sup.running()]
             raise SwarmError(f"the run did not finish in time; still running: {', '.join(hung[:10])}")
@@ -303,12 +381,18 @@ def _last_error(run_dir: Path) -> str:
     return f"see {log_path(run_dir, 'scheduler')}"
 
 
-def merge_traces(run_dir: Path, scenario: Scenario, wall_s: float) -> tuple[RunRecord, dict]:
-    """The per-process traces as the reference executor's :class:`RunRecord` (plus swarm extras)."""
+def merge_traces(run_dir: Path, scenario: Scenario, wall_s: float,
+                 alive_at_end: set[int] | frozenset[int] = frozenset()) -> tuple[RunRecord, dict]:
+    """The per-process traces as the reference executor's :class:`RunRecord` (plus swarm extras);
+    ``alive_at_end``: UAVs whose process the launcher had to stop after the run (so not crashed)."""
     rec = RunRecord(scenario.estimation.scheme, scenario.estimation.model)
     sched = list(read_trace(trace_path(run_dir, "scheduler")))
     stop = next((e for e in sched if e["ev"] == "stop"), {})
     dead = sorted({e["uav"] for e in sched if e["ev"] == "dead"})
+    dead_cause: dict[int, tuple[str, int]] = {}
+    for e in sched:
+        if e["ev"] == "dead":
+            dead_cause.setdefault(e["uav"], (str(e.get("cause")), int(e.get("w_ns", 0))))
     rec.events = [e for e in sched if e["ev"] == "phase"]
     edges_sum: dict[str, float] = {"distance": 0.0, "detection": 0.0, "common_view": 0.0}
     n_edges = 0
@@ -322,8 +406,16 @@ def merge_traces(run_dir: Path, scenario: Scenario, wall_s: float) -> tuple[RunR
             if e["ev"] == "state" and e["kind"] in ("lti", "lti_force"):
                 rec.lti_states[i] = Pose.from_dict(e)
         fin = next((e for e in reversed(evs) if e["ev"] == "final"), None)
-        if fin is None:
-            rec.stop_reasons[i] = "died" if i in dead else "no_final_record"
+        if fin is None or i in dead:
+            # removed from the schedule: "dropped" when the scheduler dropped it for silence, or the
+            # process lived on after its drop (a UAV frozen past its lease that came back: it traced
+            # on, was told, or the launcher had to stop it), else "died" (crashed)
+            if i in dead:
+                cause, t_dead = dead_cause[i]
+                lived_on = any(e.get("w_ns", 0) > t_dead for e in evs) or i in alive_at_end
+                rec.stop_reasons[i] = "dropped" if cause != "died" or lived_on else "died"
+            else:
+                rec.stop_reasons[i] = "no_final_record"
             last = next((e for e in reversed(evs) if e["ev"] == "state"), None)
             if last is not None:
                 rec.states[i] = Pose.from_dict(last)
@@ -346,8 +438,10 @@ def merge_traces(run_dir: Path, scenario: Scenario, wall_s: float) -> tuple[RunR
     rec.virtual_ms = float(stop.get("virtual_ms", 0.0))
     rec.lti_virtual_ms = float(stop.get("lti_virtual_ms", 0.0))
     rec.wall_s = wall_s
-    alive = [i for i in rec.stop_reasons if i not in dead]
-    rec.converged = bool(stop) and all(rec.stop_reasons[i] in OK_STOPS for i in alive)
+    # the quorum rule of both executors (uavrel.sim.verdict); and the scheduler must have stopped the run
+    rec.converged, rec.verdict = verdict(rec.stop_reasons, scenario.n_uavs)
+    if not stop:
+        rec.converged, rec.verdict = False, "the scheduler did not stop the run"
     extra = {"dead": dead, "agent_drops": drops, "phases": stop.get("phases"),
              "ctrl_counts": stop.get("counts", {}), "run_wall_s": stop.get("run_wall_s")}
     return rec, extra

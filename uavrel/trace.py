@@ -1,8 +1,11 @@
 """JSONL traces: one file per process, one JSON object per line, flushed per line.
 
-Each line is written with a single ``write`` of a complete line on an unbuffered file,
-so a process killed with SIGKILL leaves every line it wrote intact (the kernel holds
-them) and at most nothing of the line it was writing. Readers skip a torn last line.
+Each line is written whole or not at all: ``write`` calls on an ``O_APPEND`` descriptor
+until the complete line is in (a short write is continued), and a write that fails part
+way (ENOSPC, EIO) cuts the file back to the end of the previous line and raises
+:class:`TraceError` (one line for the user); the writer then drops further records. A
+process killed with SIGKILL leaves every line it wrote intact (the kernel holds them).
+Readers skip a torn or garbled line all the same.
 
 Names come from here, and match :mod:`uavrel.rundir` (the reference executor): the
 scheduler traces to ``trace/scheduler.jsonl``, UAV 3 to ``trace/uav-003.jsonl`` (its log
@@ -11,6 +14,7 @@ goes to ``logs/uav-003.log``).
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 from collections.abc import Iterator
@@ -41,6 +45,41 @@ def _default(o: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
+class TraceError(OSError):
+    """A trace line could not be written (no space left, I/O error): one line for the user."""
+
+
+def write_all(fd: int, data: bytes) -> None:
+    """Write all of ``data`` to ``fd``, continuing after short writes (OSError if it cannot)."""
+    view = memoryview(data)
+    while view:
+        n = os.write(fd, view)
+        if n <= 0:
+            raise OSError(errno.EIO, "write returned 0 bytes")
+        view = view[n:]
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """``path`` gets ``text`` whole or keeps what it had: a temporary file beside it, fsynced, then
+    renamed over it (a full disk leaves no 0-byte file; the temporary one is removed)."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        try:
+            write_all(fd, text.encode())
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+
+
 class TraceWriter:
     """Append-only JSONL writer; every record gets ``ev`` and the wall time ``w_ns``."""
 
@@ -55,7 +94,22 @@ class TraceWriter:
             return
         rec = {"ev": ev, "w_ns": wall_time_ns(), **fields}
         line = (json.dumps(rec, default=_default, separators=(",", ":")) + "\n").encode()
-        os.write(self._fd, line)
+        try:
+            n = os.write(self._fd, line)
+            if n != len(line):          # short write: the rest, or cut the torn line back out
+                start = os.lseek(self._fd, 0, os.SEEK_END) - max(n, 0)
+                try:
+                    write_all(self._fd, line[max(n, 0):])
+                except OSError:
+                    os.ftruncate(self._fd, max(start, 0))
+                    raise
+        except OSError as exc:
+            fd, self._fd = self._fd, None       # no further records: the next might fit and mislead
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+            raise TraceError(exc.errno, f"cannot write {self.path}: {exc.strerror or exc}") from None
         self.lines += 1
 
     def close(self) -> None:
