@@ -43,6 +43,7 @@ from agents.lifecycle import (  # noqa: E402
 )
 from uavrel.clock import wall_time_s  # noqa: E402
 from uavrel.net.codec import CodecError, peek  # noqa: E402
+from uavrel.net import auth  # noqa: E402
 from uavrel.net.keys import Keys  # noqa: E402
 from uavrel.net.zenoh_bus import Bus, BusConfig, BusError, Event, open_bus  # noqa: E402
 from uavrel.scenario import Scenario, ScenarioError, load_scenario, scenario_to_yaml  # noqa: E402
@@ -94,6 +95,9 @@ class Scheduler:
         self.heard: dict[int, int] = {}
         self.coll: list[tuple[int, int]] = []
         self.seen: set[bytes] = set()      # digests of the radio envelopes heard in this phase
+        #: the scheduler's credentials (UAV keys: proof of registration); None only in unit tests
+        self.creds: auth.Credentials | None = None
+        self._nonces: set[bytes] = set()
 
     # ------------------------------------------------------------------ plumbing
     def declare(self) -> None:
@@ -155,6 +159,19 @@ class Scheduler:
             self.counts["foreign"] += 1
 
     # ------------------------------------------------------------- registration
+    def _proof_error(self, m: dict, uav: int, op: str, pid: int | None) -> str | None:
+        """Why a register / ready request for ``uav`` is not UAV ``uav``'s own (None: it is):
+        it must carry auth.register_proof made with UAV ``uav``'s key, and a fresh nonce."""
+        if self.creds is None:
+            return None
+        nonce = m.get("nonce")
+        why = auth.check_register(self.creds, uav, op, pid, nonce, m.get("proof"))
+        if why is None and nonce in self._nonces:
+            why = "replayed request"
+        if why is None:
+            self._nonces.add(nonce)
+        return why
+
     def _on_query(self, ev: Event) -> None:
         try:
             m = ctrl.unpack(ev.payload)
@@ -165,8 +182,13 @@ class Scheduler:
             return
         op, uav = q.op, q.uav
         self.counts[f"rx_{op}"] += 1
+        why = self._proof_error(m, uav, op, q.pid) if uav in self.ids else None
         if uav not in self.ids:
             rep = ctrl.pack(op, ok=False, error=f"UAV id {uav} is not in this run (1..{len(self.ids)})")
+        elif why is not None:
+            self.counts["bad_proof"] += 1
+            self.trace.write("refused", uav=uav, op=op, why=why)
+            rep = ctrl.pack(op, ok=False, error=f"refused: {why}")
         elif op == "register":
             prev = self.registered.get(uav)
             if prev is not None and prev.get("pid") != q.pid and uav in self.alive:
@@ -243,6 +265,11 @@ class Scheduler:
             _src, seq, idx = peek(ev.payload)
         except CodecError as exc:   # garbage on the radio plane: the agents count it too
             self._malformed("radio_malformed", ev, exc)
+            return
+        if _src != src:
+            # an envelope that claims another sender than its key: every receiver drops it as
+            # spoofed, so it must not mark the real sender's message as a collision either
+            self._malformed("radio_spoofed", ev, f"src {_src} on the key of {src}")
             return
         ph = self.phase
         digest = hashlib.sha256(ev.payload).digest()
@@ -356,8 +383,11 @@ def main(argv: list[str] | None = None) -> int:
     try:
         keys = Keys(a.run_id)
         scenario = load_scenario(a.scenario or a.run_dir / "scenario.yaml")
+        creds = auth.find(a.run_dir, auth.SCHED_USER, a.credentials)
+        if creds.run_id != a.run_id:
+            raise auth.AuthError(f"credentials of run {creds.run_id!r}, not {a.run_id!r}")
         cfg = BusConfig("router", listen=tuple(a.listen or ["tcp/127.0.0.1:0"]), connect=tuple(a.connect),
-                        lease_ms=a.lease_ms, adminspace=True)
+                        lease_ms=a.lease_ms, adminspace=True, **auth.bus_fields(creds, "scheduler"))
         bus = open_bus(cfg, attempts=3)
     except (ScenarioError, BusError, ValueError) as exc:
         sys.stderr.write(f"error: {exc}\n")
@@ -371,6 +401,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         sched = Scheduler(scenario, keys, bus, trace, stop, a.register_timeout, a.phase_timeout,
                           watch_parent=not a.no_parent_watch)
+        sched.creds = creds
         sched.declare()
         locs = bus.locators()
         if not locs:

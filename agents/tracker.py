@@ -51,6 +51,7 @@ from uavrel.formation.ekf import TRACKING_SIGMA_A_MPS2, tracking_kf  # noqa: E40
 from uavrel.formation.wckf import WCKFTracker, WckfConfig  # noqa: E402
 from uavrel.net.codec import CodecError, Envelope, decode  # noqa: E402
 from uavrel.net.keys import Keys, check_run_id  # noqa: E402
+from uavrel.net import auth  # noqa: E402
 from uavrel.net.zenoh_bus import Bus, BusConfig, BusError, Event, open_bus  # noqa: E402
 from uavrel.trace import TraceWriter, log_path, trace_path  # noqa: E402
 
@@ -247,7 +248,10 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USAGE
     try:
         check_run_id(a.run_id)
-        bus = open_bus(BusConfig(a.mode, connect=tuple(a.connect)), attempts=100)
+        creds = auth.find(a.run_dir, auth.TRACKER_USER, a.credentials)
+        if creds.run_id != a.run_id:
+            raise auth.AuthError(f"credentials of run {creds.run_id!r}, not {a.run_id!r}")
+        bus = open_bus(BusConfig(a.mode, connect=tuple(a.connect), **auth.bus_fields(creds)), attempts=100)
     except ValueError as exc:
         sys.stderr.write(f"error: {exc}\n")
         return EXIT_USAGE

@@ -29,6 +29,7 @@ import argparse  # noqa: E402
 import hashlib  # noqa: E402
 import logging  # noqa: E402
 import resource  # noqa: E402
+import secrets  # noqa: E402
 import socket  # noqa: E402
 import sys  # noqa: E402
 from collections import Counter  # noqa: E402
@@ -44,6 +45,7 @@ from agents.lifecycle import (  # noqa: E402
 )
 from uavrel.clock import wall_time_ns, wall_time_s  # noqa: E402
 from uavrel.net.codec import CodecError, Envelope, decode, encode  # noqa: E402
+from uavrel.net import auth  # noqa: E402
 from uavrel.net.keys import Keys, check_run_id  # noqa: E402
 from uavrel.net.link import LinkModel  # noqa: E402
 from uavrel.net.zenoh_bus import Bus, BusConfig, BusError, Event, open_bus  # noqa: E402
@@ -103,6 +105,7 @@ class AgentOptions:
     missing_wait_s: float = 5.0          # how long to wait for a radio message the scheduler saw
     sched_lost_s: float = 10.0           # exit if the scheduler's token stays gone this long
     watch_parent: bool = True
+    uav_key: bytes | None = field(default=None, repr=False)   # proves registration as this UAV
 
 
 class UavAgent:
@@ -138,9 +141,9 @@ class UavAgent:
 
     def _query(self, op: str, timeout_s: float) -> dict:
         """Ask the scheduler (retrying until it answers): registration and readiness."""
-        payload = ctrl.pack(op, uav=self.me, pid=os.getpid(), host=socket.gethostname())
         deadline = wall_time_s() + timeout_s
         while not self.stop:
+            payload = self._query_payload(op)      # a fresh nonce per attempt: retries are no replays
             for raw in self.bus.query(self.keys.sched_register, payload, timeout_s=1.0):
                 self.ctrl_tx[op] += 1
                 try:
@@ -156,6 +159,14 @@ class UavAgent:
                 raise AgentError(f"no scheduler answered on {self.keys.sched_register} within {timeout_s:.0f} s")
             self._drain_nonblocking()
         raise AgentError("interrupted")
+
+    def _query_payload(self, op: str) -> bytes:
+        pid, proof = os.getpid(), {}
+        if self.o.uav_key is not None:
+            nonce = secrets.token_bytes(16)
+            proof = {"nonce": nonce, "proof": auth.register_proof(self.o.uav_key, self.o.run_id, self.me, op, pid,
+                                                                    nonce)}
+        return ctrl.pack(op, uav=self.me, pid=pid, host=socket.gethostname(), **proof)
 
     def _drain_nonblocking(self) -> None:
         """Handle what arrived while waiting for a query (liveliness only at that stage)."""
@@ -469,9 +480,13 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USAGE
     try:
         check_run_id(a.run_id)
-        cfg = BusConfig(a.mode, connect=tuple(a.connect), lease_ms=a.lease_ms)
+        creds = auth.find(a.run_dir, a.uav, a.credentials)
+        if creds.run_id != a.run_id or creds.uav != a.uav:
+            raise auth.AuthError(f"{creds.path} holds the credentials of UAV {creds.uav} of run {creds.run_id!r}, "
+                                 f"not of UAV {a.uav} of {a.run_id!r}")
+        cfg = BusConfig(a.mode, connect=tuple(a.connect), lease_ms=a.lease_ms, **auth.bus_fields(creds))
         opts = AgentOptions(a.uav, a.run_id, a.run_dir, register_timeout_s=a.register_timeout,
-                            watch_parent=not a.no_parent_watch)
+                            watch_parent=not a.no_parent_watch, uav_key=creds.uav_key)
         bus = open_bus(cfg, attempts=100)
     except ValueError as exc:      # KeyspaceError, BusConfig's BusError is a RuntimeError
         sys.stderr.write(f"error: {exc}\n")

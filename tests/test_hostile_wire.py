@@ -55,7 +55,7 @@ class FakeQuery:
     def __exit__(self, *exc) -> None:
         return None
 
-    def reply(self, _key: str, payload: bytes) -> None:
+    def reply(self, _key: str, payload: bytes, attachment: bytes | None = None) -> None:
         self.replies.append(payload)
 
 

@@ -27,9 +27,11 @@ from uavrel.world.truth import World
 
 GARBAGE = r"""
 import sys, os, time
+from uavrel.net import auth
 from uavrel.net.zenoh_bus import BusConfig, open_bus
 run, loc = sys.argv[1], sys.argv[2]
-with open_bus(BusConfig("client", connect=(loc,))) as b:
+# an authenticated peer with the widest rights an agent can get (a relaying router's) and the run key
+with open_bus(BusConfig("client", connect=(loc,), **auth.bus_fields(auth.load(sys.argv[3])))) as b:
     for k in range(150):
         b.put(f"uavrel/{run}/radio/{2 + k % 8}/state", os.urandom(40 + k))
         b.put(f"uavrel/{run}/radio/{2 + k % 8}/init", b"\x85\xa1v\x01" + os.urandom(20))
@@ -63,7 +65,8 @@ def test_kill_loss_and_garbage(tmp_path):
         _wait_for(lambda: any(e["ev"] == "all_ready" for e in _sched_events(run)), 90, "all agents ready")
         run_id = json.loads((run / "sched.json").read_text())["run_id"]
         loc = [x for x in json.loads((run / "sched.json").read_text())["locators"] if "127.0.0.1" in x][0]
-        garbage = subprocess.Popen([sys.executable, "-c", GARBAGE, run_id, loc], env=ENV, start_new_session=True)
+        garbage = subprocess.Popen([sys.executable, "-c", GARBAGE, run_id, loc,
+                                    str(run / "auth" / "router.json")], env=ENV, start_new_session=True)
         _wait_for(lambda: any(e["ev"] == "phase" and e["kind"] == "iterate" for e in _sched_events(run)), 60,
                   "the first iteration phase")
         pids = run_pids(run)

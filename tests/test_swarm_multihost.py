@@ -80,7 +80,8 @@ def test_two_hosts_over_veth_converge_like_one(tmp_path, netns):
         far = [x for x in info["locators"] if host_ip in x]
         assert far, info
         router = subprocess.Popen(["ip", "netns", "exec", ns, sys.executable, "-m", "agents.router", "--connect",
-                                   far[0], "--locator-file", str(tmp_path / "router-b.json"), "--no-parent-watch"],
+                                   far[0], "--locator-file", str(tmp_path / "router-b.json"), "--no-parent-watch",
+                                   "--credentials", str(run / "auth" / "router.json")],
                                   env=ENV, start_new_session=True)
         remote.append(router)
         rinfo = _wait_file(tmp_path / "router-b.json", 30, [router])

@@ -153,12 +153,14 @@ def swarm_up(
 def swarm_router(
     connect: Annotated[list[str], typer.Option(help="the scheduler's router endpoint, e.g. tcp/10.0.0.1:7447")],
     listen: Annotated[Optional[list[str]], typer.Option(help="where this host's agents connect (default tcp/127.0.0.1:0)")] = None,
+    credentials: Annotated[Path, typer.Option(help="the run's auth/router.json (copy RUN/auth/ from the first host)")] = ...,
     locator_file: Annotated[Optional[Path], typer.Option(help="write the real locators here")] = None,
 ) -> None:
     """A router for a second host: links to the scheduler's router, serves local agents."""
     from agents.router import main as router_main
 
     argv = [a for c in connect for a in ("--connect", c)] + [a for li in (listen or []) for a in ("--listen", li)]
+    argv += ["--credentials", str(credentials)]
     if locator_file is not None:
         argv += ["--locator-file", str(locator_file)]
     raise typer.Exit(router_main(argv + ["--no-parent-watch"]))
@@ -169,11 +171,14 @@ def agent(
     uav: Annotated[int, typer.Option(help="this UAV's id (1..N)")],
     connect: Annotated[list[str], typer.Option(help="Zenoh endpoint of a router of the run (repeatable)")],
     run_dir: Annotated[Path, typer.Option(help="where this agent's trace/ and logs/ go")] = Path("."),
+    credentials: Annotated[Optional[Path], typer.Option(help="this UAV's credentials (default RUN_DIR/auth/uav-NNN.json)")] = None,
 ) -> None:
     """Start one UAV by hand against a run (e.g. on another host)."""
     from agents.uav import main as agent_main
 
     argv = ["--run-id", run_id, "--uav", str(uav), "--run-dir", str(run_dir), "--no-parent-watch"]
+    if credentials is not None:
+        argv += ["--credentials", str(credentials)]
     for c in connect:
         argv += ["--connect", c]
     raise typer.Exit(agent_main(argv))

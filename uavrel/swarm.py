@@ -36,6 +36,7 @@ from agents.lifecycle import EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_NOT_CONVERGED,
 from agents.procs import Child, ProcSpec, Supervisor
 from uavrel.clock import sleep_s, wall_time_s
 from uavrel.lie import Pose
+from uavrel.net import auth
 from uavrel.net.zenoh_bus import SMALL_RUNTIME
 from uavrel.scenario import Scenario
 import numpy as np
@@ -86,6 +87,7 @@ def child_env(extra: dict[str, str] | None = None) -> dict[str, str]:
 
 def scheduler_spec(o: SwarmOptions, run_id: str, n: int) -> ProcSpec:
     argv = [o.python, "-m", "agents.scheduler", "--run-dir", str(o.run_dir), "--run-id", run_id,
+            "--credentials", str(o.run_dir / auth.AUTH_DIR / auth.cred_name(auth.SCHED_USER)),
             "--phase-timeout", str(o.phase_timeout_s),
             "--register-timeout", str(o.register_timeout_s or 60.0 + 1.0 * n)]
     for ep in o.sched_listen:
@@ -98,7 +100,8 @@ def scheduler_spec(o: SwarmOptions, run_id: str, n: int) -> ProcSpec:
 
 
 def agent_spec(o: SwarmOptions, run_id: str, uav: int, locators: list[str]) -> ProcSpec:
-    argv = [o.python, "-m", "agents.uav", "--run-id", run_id, "--uav", str(uav), "--run-dir", str(o.run_dir)]
+    argv = [o.python, "-m", "agents.uav", "--run-id", run_id, "--uav", str(uav), "--run-dir", str(o.run_dir),
+            "--credentials", str(o.run_dir / auth.AUTH_DIR / auth.cred_name(uav))]
     for loc in locators:
         argv += ["--connect", loc]
     if o.lease_ms:
@@ -109,6 +112,7 @@ def agent_spec(o: SwarmOptions, run_id: str, uav: int, locators: list[str]) -> P
 def tracker_spec(o: SwarmOptions, run_id: str, locators: list[str], scenario: Scenario) -> ProcSpec:
     """The read-only WCKF tracker (agents/tracker.py), fed by the UWB ranges of the Init_cmds."""
     argv = [o.python, "-m", "agents.tracker", "--run-id", run_id, "--run-dir", str(o.run_dir),
+            "--credentials", str(o.run_dir / auth.AUTH_DIR / auth.cred_name(auth.TRACKER_USER)),
             "--range-sigma", str(scenario.sensors.uwb.sigma_m), "--sigma-a", str(scenario.tracker.sigma_a_mps2)]
     for loc in locators:
         argv += ["--connect", loc]
@@ -241,6 +245,10 @@ def run_swarm(scenario: Scenario, o: SwarmOptions, progress: ProgressFn | None =
     try:
         check_free_space(o.run_dir, scenario.n_uavs)
         write_inputs(o.run_dir, scenario, [(0, 0.0, exp.truth)], ms, exp.suite.camera)
+        # fresh credentials for every principal, owner-only, before any child exists (net/auth.py)
+        auth.generate(o.run_dir, run_id, scenario.n_uavs)
+    except auth.AuthError as exc:
+        return EXIT_FAILURE, None, f"error: {exc}"
     except RunDirError as exc:
         return EXIT_FAILURE, None, f"error: {exc}"
     except OSError as exc:
