@@ -49,7 +49,7 @@ from uavrel.net.zenoh_bus import Bus, BusConfig, BusError, Event, open_bus  # no
 from uavrel.scenario import Scenario, ScenarioError, load_scenario, scenario_to_yaml  # noqa: E402
 from uavrel.schemes.node import Phase, PhaseReport  # noqa: E402
 from uavrel.sim import make_planner  # noqa: E402
-from uavrel.trace import TraceWriter, log_path, trace_path  # noqa: E402
+from uavrel.trace import TraceError, TraceWriter, log_path, trace_path  # noqa: E402
 from uavrel.world.truth import World  # noqa: E402
 
 log = logging.getLogger("agents.scheduler")
@@ -135,7 +135,7 @@ class Scheduler:
         cause and dropped, and a handler's unexpected exception is logged, counted and survived."""
         try:
             self._dispatch_one(ev)
-        except SchedulerError:
+        except (SchedulerError, TraceError):    # a full disk is a fault of this host, not a malformed packet
             raise
         except Exception as exc:   # the boundary: a bug a packet can reach must not end the run
             log.exception("handling %s on %s", ev.kind, ev.key)

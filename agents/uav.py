@@ -53,7 +53,7 @@ from uavrel.scenario import ScenarioError, parse_scenario  # noqa: E402
 from uavrel.schemes.node import Node, Phase  # noqa: E402
 from uavrel.sensors.suite import SensorSuite  # noqa: E402
 from uavrel.sim import stop_reason, make_node, mean_edges  # noqa: E402
-from uavrel.trace import TraceWriter, log_path, trace_path  # noqa: E402
+from uavrel.trace import TraceError, TraceWriter, log_path, trace_path  # noqa: E402
 
 log = logging.getLogger("agents.uav")
 
@@ -232,7 +232,7 @@ class UavAgent:
         and dropped, and a handler's unexpected exception is logged, counted and survived."""
         try:
             return self._dispatch_one(ev)
-        except AgentError:
+        except (AgentError, TraceError):    # a full disk is a fault of this host, not a malformed packet
             raise
         except Exception as exc:   # the boundary: a bug a packet can reach must not end the agent
             log.exception("handling %s on %s", ev.kind, ev.key)
