@@ -7,6 +7,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -106,3 +107,20 @@ def pid_alive(pid: int) -> bool:
             return f.read().split(") ", 1)[1][0] != "Z"
     except (FileNotFoundError, IndexError):
         return False
+
+
+def sched_events(run: Path) -> list[dict]:
+    """The scheduler's trace records so far (none before it has written any)."""
+    p = run / "trace" / "scheduler.jsonl"
+    return list(read_trace(p)) if p.exists() else []
+
+
+def wait_for(pred, timeout_s: float, what: str):
+    """Poll ``pred`` until it returns something truthy (returned), or fail the test after ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        v = pred()
+        if v:
+            return v
+        time.sleep(0.05)
+    raise AssertionError(f"timed out waiting for {what}")

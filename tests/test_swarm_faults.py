@@ -18,11 +18,11 @@ import time
 
 import pytest
 
-from swarm_helpers import ENV, QUICKSTART, events, finish, kill_run, pid_alive, run_pids, start, summary
+from swarm_helpers import (ENV, QUICKSTART, events, finish, kill_run, pid_alive, run_pids, sched_events, start, summary,
+                           wait_for)
 
 from uavrel.rng import uniform_for
 from uavrel.scenario import load_scenario
-from uavrel.trace import read_trace
 from uavrel.world.truth import World
 
 GARBAGE = r"""
@@ -41,33 +41,18 @@ with open_bus(BusConfig("client", connect=(loc,), **auth.bus_fields(auth.load(sy
 """
 
 
-def _sched_events(run):
-    p = run / "trace" / "scheduler.jsonl"
-    return list(read_trace(p)) if p.exists() else []
-
-
-def _wait_for(pred, timeout_s, what):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        v = pred()
-        if v:
-            return v
-        time.sleep(0.05)
-    raise AssertionError(f"timed out waiting for {what}")
-
-
 def test_kill_loss_and_garbage(tmp_path):
     run = tmp_path / "run"
     args = ["swarm", "up", str(QUICKSTART), "--out", str(run), "-q", "--set", "network.loss=0.1",
             "--set", "estimation.stop_rel_tol=1e-5", "--phase-timeout", "20"]
     launcher = start(args)
     try:
-        _wait_for(lambda: any(e["ev"] == "all_ready" for e in _sched_events(run)), 90, "all agents ready")
+        wait_for(lambda: any(e["ev"] == "all_ready" for e in sched_events(run)), 90, "all agents ready")
         run_id = json.loads((run / "sched.json").read_text())["run_id"]
         loc = [x for x in json.loads((run / "sched.json").read_text())["locators"] if "127.0.0.1" in x][0]
         garbage = subprocess.Popen([sys.executable, "-c", GARBAGE, run_id, loc,
                                     str(run / "auth" / "router.json")], env=ENV, start_new_session=True)
-        _wait_for(lambda: any(e["ev"] == "phase" and e["kind"] == "iterate" for e in _sched_events(run)), 60,
+        wait_for(lambda: any(e["ev"] == "phase" and e["kind"] == "iterate" for e in sched_events(run)), 60,
                   "the first iteration phase")
         pids = run_pids(run)
         victim = 7
@@ -81,7 +66,7 @@ def test_kill_loss_and_garbage(tmp_path):
     assert s["converged"] and s["swarm"]["dead"] == [victim]
     assert s["stop_reasons"][str(victim)] == "died"
     # the scheduler reported it
-    assert any(e["ev"] == "dead" and e["uav"] == victim for e in _sched_events(run))
+    assert any(e["ev"] == "dead" and e["uav"] == victim for e in sched_events(run))
     # the dead agent's trace: every line intact, up to the kill, no final record
     lines = (run / "trace" / f"uav-{victim:03d}.jsonl").read_bytes().split(b"\n")
     recs = [json.loads(x) for x in lines if x]
@@ -97,7 +82,7 @@ def test_kill_loss_and_garbage(tmp_path):
     sc = load_scenario(run / "scenario.yaml")
     comm = World(sc).comm_neighbours(0)
     evs = events(run)
-    dead_phase = min(e["phase"] for e in _sched_events(run) if e["ev"] == "dead")
+    dead_phase = min(e["phase"] for e in sched_events(run) if e["ev"] == "dead")
     got = {}
     for e in evs:
         if e["ev"] in ("recv", "drop") and "seq" in e and e.get("phase") is not None and "src" in e:
@@ -136,14 +121,14 @@ def test_ctrl_c_stops_every_child_within_5s(tmp_path, inherited):
                      sigint_ignored=inherited == "ignored")
     frozen = 3
     try:
-        _wait_for(lambda: any(e["ev"] == "phase" for e in _sched_events(run)), 90, "the first phase")
+        wait_for(lambda: any(e["ev"] == "phase" for e in sched_events(run)), 90, "the first phase")
         pids = run_pids(run)
         os.kill(pids[f"uav-{frozen:03d}"], signal.SIGSTOP)
         time.sleep(0.3)
         t0 = time.monotonic()
         os.killpg(launcher.pid, signal.SIGINT)        # what Ctrl-C does to the foreground group
         try:
-            _wait_for(lambda: not any(pid_alive(p) for p in pids.values()), 6, "all children gone")
+            wait_for(lambda: not any(pid_alive(p) for p in pids.values()), 6, "all children gone")
         except AssertionError:
             # say where the launcher was: its stacks (faulthandler on SIGUSR1) and its output
             alive = [n for n, p in pids.items() if pid_alive(p)]
@@ -195,7 +180,7 @@ def test_ctrl_c_during_spawn_stops_every_child(tmp_path):
         run = tmp_path / f"run{k}"
         launcher = start(["swarm", "up", str(QUICKSTART), "--out", str(run), "-q", "--set", "n_uavs=10"])
         try:
-            _wait_for(lambda: (run / "sched.json").exists(), 60, "the scheduler to listen")
+            wait_for(lambda: (run / "sched.json").exists(), 60, "the scheduler to listen")
             time.sleep(delay)
             os.killpg(launcher.pid, signal.SIGINT)
             res = finish(launcher, 30, run)

@@ -10,26 +10,11 @@ from __future__ import annotations
 import json
 import os
 import signal
-import time
 
-from swarm_helpers import QUICKSTART, SCENARIOS, finish, kill_run, pid_alive, run_pids, start, summary, uavrel
+from swarm_helpers import (QUICKSTART, SCENARIOS, finish, kill_run, pid_alive, run_pids, sched_events, start, summary,
+                           uavrel, wait_for)
 
 from uavrel.trace import read_trace
-
-
-def _sched_events(run):
-    p = run / "trace" / "scheduler.jsonl"
-    return list(read_trace(p)) if p.exists() else []
-
-
-def _wait_for(pred, timeout_s, what):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        v = pred()
-        if v:
-            return v
-        time.sleep(0.05)
-    raise AssertionError(f"timed out waiting for {what}")
 
 
 def test_verdict_rule():
@@ -69,7 +54,7 @@ def test_swarm_most_agents_killed_is_not_converged(tmp_path):
     launcher = start(["swarm", "up", str(QUICKSTART), "--out", str(run), "-q", "--set", "n_uavs=6",
                       "--set", "estimation.stop_rel_tol=1e-6", "--set", "estimation.min_rounds=8"])
     try:
-        _wait_for(lambda: any(e["ev"] == "phase" and e["kind"] == "iterate" for e in _sched_events(run)), 90,
+        wait_for(lambda: any(e["ev"] == "phase" and e["kind"] == "iterate" for e in sched_events(run)), 90,
                   "the first iteration phase")
         pids = run_pids(run)
         for i in range(2, 7):
@@ -95,12 +80,12 @@ def test_swarm_frozen_past_lease_is_told_it_was_dropped(tmp_path):
                       "--phase-timeout", "20", "--set", "n_uavs=6", "--set", "estimation.stop_rel_tol=1e-6",
                       "--set", "estimation.min_rounds=30"])
     try:
-        _wait_for(lambda: any(e["ev"] == "phase" and e["kind"] == "iterate" for e in _sched_events(run)), 90,
+        wait_for(lambda: any(e["ev"] == "phase" and e["kind"] == "iterate" for e in sched_events(run)), 90,
                   "the first iteration phase")
         pid = run_pids(run)[f"uav-{victim:03d}"]
         os.kill(pid, signal.SIGSTOP)
         try:
-            _wait_for(lambda: any(e["ev"] == "dead" and e["uav"] == victim for e in _sched_events(run)), 30,
+            wait_for(lambda: any(e["ev"] == "dead" and e["uav"] == victim for e in sched_events(run)), 30,
                       "the scheduler to drop the frozen UAV")
         finally:
             os.kill(pid, signal.SIGCONT)
