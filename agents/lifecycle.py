@@ -77,8 +77,12 @@ def setup_logging(level: str, log_file: Path | None = None) -> None:
     """Process entry points configure logging (library code never does)."""
     handlers: list[logging.Handler] = [logging.StreamHandler(sys.stderr)]
     if log_file is not None:
-        Path(log_file).parent.mkdir(parents=True, exist_ok=True)
-        handlers = [logging.FileHandler(log_file)]
+        try:
+            Path(log_file).parent.mkdir(parents=True, exist_ok=True)
+            handlers = [logging.FileHandler(log_file)]
+        except OSError as exc:     # a full disk or a read-only run dir: the process still reports its
+            # fault in one line where it happens (its trace), so logging goes to stderr instead
+            sys.stderr.write(f"warning: cannot open the log {log_file} ({exc.strerror or exc}); logging to stderr\n")
     logging.basicConfig(level=getattr(logging, level.upper(), logging.INFO), handlers=handlers,
                         format="%(asctime)s %(process)d %(name)s %(levelname)s %(message)s")
 
