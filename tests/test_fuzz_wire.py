@@ -16,6 +16,7 @@ with random seeds (``FUZZ_PER_FAMILY=N`` changes that figure; an hour is ~20 M m
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import os
@@ -318,10 +319,9 @@ def mutate(c: _Draws, bases: list[bytes]) -> bytes:
             parent[k] = [parent[k]] if c.int(0, 1) else {"x": parent[k]}
         elif isinstance(parent, list):
             parent.append(parent[k])
-    try:
+    # a mutation msgpack cannot pack (e.g. an int too large) leaves ``data`` the unmutated base
+    with contextlib.suppress(ValueError, OverflowError, TypeError):
         data = msgpack.packb(obj, use_bin_type=True)
-    except (ValueError, OverflowError, TypeError):   # not packable (e.g. an int too large): keep the base
-        pass
     cut = c.pick(_CUTS)
     if cut == "truncate" and data:
         data = data[:c.int(0, len(data) - 1)]

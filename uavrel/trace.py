@@ -14,6 +14,7 @@ goes to ``logs/uav-003.log``).
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import json
 import os
@@ -73,10 +74,8 @@ def atomic_write_text(path: Path, text: str) -> None:
             os.close(fd)
         os.replace(tmp, path)
     except BaseException:
-        try:
+        with contextlib.suppress(OSError):      # the temporary file may never have been created
             os.unlink(tmp)
-        except OSError:
-            pass
         raise
 
 
@@ -105,10 +104,8 @@ class TraceWriter:
                     raise
         except OSError as exc:
             fd, self._fd = self._fd, None       # no further records: the next might fit and mislead
-            try:
+            with contextlib.suppress(OSError):  # the write error is the one to report
                 os.close(fd)
-            except OSError:
-                pass
             raise TraceError(exc.errno, f"cannot write {self.path}: {exc.strerror or exc}") from None
         self.lines += 1
 

@@ -28,15 +28,22 @@ def measure_range(cfg: UwbConfig, seed: int, period: int, i: int, j: int, true_d
 
 
 @lru_cache(maxsize=8)
-def _polls(partners: int, range_m: float, p_bytes: bytes, n: int) -> frozenset[tuple[int, int]]:
-    """(poller, polled) index pairs of a formation: each UAV's ``partners`` nearest within range
-    (stable sort: ties go to the lower index). Cached: every UAV of a period asks for the same."""
+def _partner_table(partners: int, range_m: float, p_bytes: bytes, n: int) -> tuple[frozenset[int], ...]:
+    """Per UAV index, the indices it ranges with: those it polls (its ``partners`` nearest within
+    range; stable sort, so ties go to the lower index) and those that poll it. Computed once per
+    formation: every UAV of a period asks for its own row."""
     p = np.frombuffer(p_bytes).reshape(n, 3)
     d = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=2)
     np.fill_diagonal(d, np.inf)
     d[d > range_m] = np.inf
     order = np.argsort(d, axis=1, kind="stable")[:, :partners]
-    return frozenset((a, int(b)) for a in range(n) for b in order[a] if np.isfinite(d[a, b]))
+    table: list[set[int]] = [set() for _ in range(n)]
+    for a in range(n):
+        for b in order[a]:
+            if np.isfinite(d[a, b]):
+                table[a].add(int(b))
+                table[int(b)].add(a)
+    return tuple(frozenset(t) for t in table)
 
 
 def ranging_pairs(cfg: UwbConfig, uav: int, positions: dict[int, np.ndarray]) -> set[int]:
@@ -48,8 +55,7 @@ def ranging_pairs(cfg: UwbConfig, uav: int, positions: dict[int, np.ndarray]) ->
     if cfg.partners == 0:
         d = np.linalg.norm(p - p[me], axis=1)
         return {ids[k] for k in np.flatnonzero(d <= cfg.range_m) if k != me}
-    polls = _polls(cfg.partners, float(cfg.range_m), p.tobytes(), len(ids))
-    return {ids[b] for a, b in polls if a == me} | {ids[a] for a, b in polls if b == me}
+    return {ids[b] for b in _partner_table(cfg.partners, float(cfg.range_m), p.tobytes(), len(ids))[me]}
 
 
 def ranges_of(cfg: UwbConfig, seed: int, period: int, uav: int, positions: dict[int, np.ndarray]) -> list[Range]:
