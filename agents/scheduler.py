@@ -262,14 +262,14 @@ class Scheduler:
         """MAC timing: a radio message counts only if heard while its sender's slot is open."""
         src, _kind = self.keys.parse_radio(ev.key) or (0, "")
         try:
-            _src, seq, idx = peek(ev.payload)
+            claimed, seq, idx = peek(ev.payload)
         except CodecError as exc:   # garbage on the radio plane: the agents count it too
             self._malformed("radio_malformed", ev, exc)
             return
-        if _src != src:
+        if claimed != src:
             # an envelope that claims another sender than its key: every receiver drops it as
             # spoofed, so it must not mark the real sender's message as a collision either
-            self._malformed("radio_spoofed", ev, f"src {_src} on the key of {src}")
+            self._malformed("radio_spoofed", ev, f"src {claimed} on the key of {src}")
             return
         ph = self.phase
         digest = hashlib.sha256(ev.payload).digest()
@@ -383,9 +383,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         keys = Keys(a.run_id)
         scenario = load_scenario(a.scenario or a.run_dir / "scenario.yaml")
-        creds = auth.find(a.run_dir, auth.SCHED_USER, a.credentials)
-        if creds.run_id != a.run_id:
-            raise auth.AuthError(f"credentials of run {creds.run_id!r}, not {a.run_id!r}")
+        creds = auth.find(a.run_dir, auth.SCHED_USER, a.credentials, run_id=a.run_id)
         cfg = BusConfig("router", listen=tuple(a.listen or ["tcp/127.0.0.1:0"]), connect=tuple(a.connect),
                         lease_ms=a.lease_ms, adminspace=True, **auth.bus_fields(creds, "scheduler"))
         bus = open_bus(cfg, attempts=3)

@@ -248,9 +248,7 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USAGE
     try:
         check_run_id(a.run_id)
-        creds = auth.find(a.run_dir, auth.TRACKER_USER, a.credentials)
-        if creds.run_id != a.run_id:
-            raise auth.AuthError(f"credentials of run {creds.run_id!r}, not {a.run_id!r}")
+        creds = auth.find(a.run_dir, auth.TRACKER_USER, a.credentials, run_id=a.run_id)
         bus = open_bus(BusConfig(a.mode, connect=tuple(a.connect), **auth.bus_fields(creds)), attempts=100)
     except ValueError as exc:
         sys.stderr.write(f"error: {exc}\n")

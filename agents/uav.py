@@ -49,7 +49,7 @@ from uavrel.net import auth  # noqa: E402
 from uavrel.net.keys import Keys, check_run_id  # noqa: E402
 from uavrel.net.link import LinkModel  # noqa: E402
 from uavrel.net.zenoh_bus import Bus, BusConfig, BusError, Event, open_bus  # noqa: E402
-from uavrel.scenario import ScenarioError, parse_scenario  # noqa: E402
+from uavrel.scenario import parse_scenario  # noqa: E402
 from uavrel.schemes.node import Node, Phase  # noqa: E402
 from uavrel.sensors.suite import SensorSuite  # noqa: E402
 from uavrel.sim import stop_reason, make_node, mean_edges  # noqa: E402
@@ -480,10 +480,7 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USAGE
     try:
         check_run_id(a.run_id)
-        creds = auth.find(a.run_dir, a.uav, a.credentials)
-        if creds.run_id != a.run_id or creds.uav != a.uav:
-            raise auth.AuthError(f"{creds.path} holds the credentials of UAV {creds.uav} of run {creds.run_id!r}, "
-                                 f"not of UAV {a.uav} of {a.run_id!r}")
+        creds = auth.find(a.run_dir, a.uav, a.credentials, run_id=a.run_id)
         cfg = BusConfig(a.mode, connect=tuple(a.connect), lease_ms=a.lease_ms, **auth.bus_fields(creds))
         opts = AgentOptions(a.uav, a.run_id, a.run_dir, register_timeout_s=a.register_timeout,
                             watch_parent=not a.no_parent_watch, uav_key=creds.uav_key)

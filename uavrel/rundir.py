@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -47,9 +48,8 @@ def claim_run_dir(out: Path) -> Path:
     except OSError as exc:
         raise RunDirError(f"--out {out}: cannot create ({exc.strerror})") from None
     try:
-        write_all(fd, f"{os.getpid()}\n".encode())
-    except OSError:
-        pass          # the claim is the file's existence; its content is a courtesy
+        with contextlib.suppress(OSError):      # the claim is the file's existence; its content a courtesy
+            write_all(fd, f"{os.getpid()}\n".encode())
     finally:
         os.close(fd)
     return out

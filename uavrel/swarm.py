@@ -236,8 +236,8 @@ def _disk_note(run_dir: Path) -> str:
 
 def run_swarm(scenario: Scenario, o: SwarmOptions, progress: ProgressFn | None = None) -> tuple[int, dict | None, str]:
     """Run one swarm to the end. Returns (exit code, summary or None, message)."""
-    from uavrel.experiment import Config, Experiment
-    from uavrel.rundir import RunDirError, check_free_space, write_inputs, write_summary
+    from uavrel.experiment import Experiment
+    from uavrel.rundir import RunDirError, check_free_space, write_inputs
 
     run_id = o.run_id or new_run_id(scenario.name)
     exp = Experiment(scenario)
@@ -247,9 +247,7 @@ def run_swarm(scenario: Scenario, o: SwarmOptions, progress: ProgressFn | None =
         write_inputs(o.run_dir, scenario, [(0, 0.0, exp.truth)], ms, exp.suite.camera)
         # fresh credentials for every principal, owner-only, before any child exists (net/auth.py)
         auth.generate(o.run_dir, run_id, scenario.n_uavs)
-    except auth.AuthError as exc:
-        return EXIT_FAILURE, None, f"error: {exc}"
-    except RunDirError as exc:
+    except (auth.AuthError, RunDirError) as exc:
         return EXIT_FAILURE, None, f"error: {exc}"
     except OSError as exc:
         return EXIT_FAILURE, None, f"error: cannot write the run directory {o.run_dir}: {exc.strerror or exc}"
@@ -289,7 +287,7 @@ def run_swarm(scenario: Scenario, o: SwarmOptions, progress: ProgressFn | None =
             _monitor(sup, sched, agents, o.run_dir, t0 + timeout_s, progress)
             sup.wait(agents, 10.0)
         except (KeyboardInterrupt, _Interrupt):
-            code, msg = EXIT_INTERRUPTED, "interrupted: every child process stopped"
+            code, msg = EXIT_INTERRUPTED, "interrupted"
         except SwarmError as exc:
             code, msg = exc.code, str(exc)
         except OSError as exc:          # a child's log file or the spawn itself (ENOSPC, EMFILE)
@@ -307,8 +305,10 @@ def run_swarm(scenario: Scenario, o: SwarmOptions, progress: ProgressFn | None =
     left = [c.spec.name for c in sup.children if c.poll() is None]
     if left:        # say so rather than claim a clean stop (pids in processes.json)
         code = code if code != EXIT_OK else EXIT_FAILURE
-        msg = (msg.split(":")[0] + ": " if code == EXIT_INTERRUPTED else (msg + "; " if msg else "")) + \
-            f"{len(left)} child process(es) still running after the stop: {', '.join(left[:10])}"
+        stopped = f"{len(left)} child process(es) still running after the stop: {', '.join(left[:10])}"
+    else:
+        stopped = "every child process stopped" if code == EXIT_INTERRUPTED else ""
+    msg = (": " if code == EXIT_INTERRUPTED else "; ").join(m for m in (msg, stopped) if m)
     try:
         atomic_write_text(o.run_dir / "processes.json", json.dumps(
             {"run_id": run_id, "returncodes": rcs, "pids": {c.spec.name: c.pid for c in sup.children},
@@ -320,17 +320,18 @@ def run_swarm(scenario: Scenario, o: SwarmOptions, progress: ProgressFn | None =
         return code, None, msg
     try:
         alive_at_end = {int(c.spec.name[4:]) for c in sup.children if c.stop_signal and c.spec.name.startswith("uav-")}
-        return _summarise(exp, scenario, o, rec_args=(wall_s, spawn_s, run_id, rcs, alive_at_end))
+        return _summarise(exp, scenario, o, wall_s=wall_s, spawn_s=spawn_s, run_id=run_id, rcs=rcs,
+                          alive_at_end=alive_at_end)
     except OSError as exc:
         return EXIT_FAILURE, None, f"cannot write the summary to {o.run_dir}: {exc.strerror or exc}"
 
 
-def _summarise(exp, scenario: Scenario, o: SwarmOptions, rec_args: tuple) -> tuple[int, dict | None, str]:
+def _summarise(exp, scenario: Scenario, o: SwarmOptions, *, wall_s: float, spawn_s: float, run_id: str,
+               rcs: dict[str, int | None], alive_at_end: set[int]) -> tuple[int, dict | None, str]:
     """summary.json from the merged traces, and the exit code of the verdict."""
     from uavrel.experiment import Config
     from uavrel.rundir import write_summary
 
-    wall_s, spawn_s, run_id, rcs, alive_at_end = rec_args
     rec, extra = merge_traces(o.run_dir, scenario, wall_s, alive_at_end)
     cfg = Config(scenario.estimation.scheme, scenario.estimation.model)
     central = exp.centralized().states if o.compare_reference else None

@@ -62,6 +62,11 @@ def test_generate_owner_only_fresh_and_separate(tmp_path):
         auth.load(d / "uav-001.json")
     with pytest.raises(auth.AuthError, match="no credentials file"):
         auth.find(tmp_path, 9)
+    assert auth.find(tmp_path, 2, run_id=RUN).uav == 2
+    with pytest.raises(auth.AuthError, match="not of UAV 2"):
+        auth.find(tmp_path, 2, d / "uav-003.json", run_id=RUN)          # another UAV's file
+    with pytest.raises(auth.AuthError, match="not of 'other-run'"):
+        auth.find(tmp_path, auth.SCHED_USER, run_id="other-run")       # another run's file
 
 
 def test_acl_gives_each_uav_only_its_own_keys():

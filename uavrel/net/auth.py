@@ -168,9 +168,16 @@ def load(path: Path) -> Credentials:
         raise AuthError(f"bad credentials file {path}: {type(exc).__name__}: {exc}") from None
 
 
-def find(run_dir: Path, who: int | str, explicit: Path | None = None) -> Credentials:
-    """``explicit`` if given, else ``run_dir/auth/<who>.json``."""
-    return load(explicit if explicit is not None else Path(run_dir) / AUTH_DIR / cred_name(who))
+def find(run_dir: Path, who: int | str, explicit: Path | None = None, run_id: str | None = None) -> Credentials:
+    """``explicit`` if given, else ``run_dir/auth/<who>.json``; with ``run_id``, refused unless the
+    file is this run's and, for a UAV id, that UAV's (a copied or mistyped file fails here, in one
+    line, rather than as a refused session later)."""
+    c = load(explicit if explicit is not None else Path(run_dir) / AUTH_DIR / cred_name(who))
+    if run_id is not None and (c.run_id != run_id or (isinstance(who, int) and c.uav != who)):
+        whose = f"UAV {c.uav} of run {c.run_id!r}" if c.uav is not None else f"run {c.run_id!r}"
+        wanted = f"UAV {who} of {run_id!r}" if isinstance(who, int) else f"{run_id!r}"
+        raise AuthError(f"{c.path} holds the credentials of {whose}, not of {wanted}")
+    return c
 
 
 # ------------------------------------------------------------------ Zenoh config
