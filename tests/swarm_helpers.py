@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from uavrel.faults import our_process_alive
 from uavrel.lie import Pose, geodesic_deg
 from uavrel.rundir import read_traces
 from uavrel.trace import read_trace
@@ -50,18 +51,8 @@ def kill_run(p: subprocess.Popen, run: Path | None = None) -> None:
     if p.poll() is None:
         os.killpg(p.pid, signal.SIGKILL)
     for pid in (run_pids(run) if run is not None else {}).values():
-        if pid_alive(pid) and _is_ours(pid):
+        if our_process_alive(pid):
             os.kill(pid, signal.SIGKILL)
-
-
-def _is_ours(pid: int) -> bool:
-    """The PID still runs one of our programs (not a stranger that reused the number)."""
-    try:
-        with open(f"/proc/{pid}/cmdline", "rb") as f:
-            cmd = f.read()
-    except FileNotFoundError:
-        return False
-    return b"agents." in cmd or b"uavrel" in cmd
 
 
 def finish(p: subprocess.Popen, timeout_s: float = 120.0, run: Path | None = None) -> subprocess.CompletedProcess:

@@ -22,9 +22,9 @@ from pathlib import Path
 
 import pytest
 
-from swarm_helpers import QUICKSTART, _is_ours, finish, kill_run, pid_alive, run_pids, sched_events, start
+from swarm_helpers import QUICKSTART, finish, kill_run, pid_alive, run_pids, sched_events, start
 
-from uavrel.faults import Fault, check_run, fault_schedule, loss_stats, scenario_overrides
+from uavrel.faults import Fault, check_run, fault_schedule, loss_stats, our_process_alive, scenario_overrides
 from uavrel.scenario import load_scenario, scenario_to_yaml
 from uavrel.world.truth import World
 
@@ -66,7 +66,7 @@ def run_with_faults(seed: int, out: Path) -> tuple[list[Fault], int, str]:
                         os.kill(stopped.pop(f.uav), signal.SIGCONT)
                     done[id(f)] = replace(done[id(f)], resumed_ns=time.time_ns())
                 continue
-            if launcher.poll() is not None or not (pid_alive(pid) and _is_ours(pid)):
+            if launcher.poll() is not None or not our_process_alive(pid):
                 continue                  # the run is over (or that UAV is gone): not applied
             os.kill(pid, signal.SIGKILL if action == "kill" else signal.SIGSTOP)
             done[id(f)] = replace(f, applied_ns=time.time_ns())

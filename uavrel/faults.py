@@ -100,7 +100,7 @@ def _read(path: Path) -> list[dict]:
     return list(read_trace(path)) if path.exists() else []
 
 
-def _pid_alive(pid: int) -> bool:
+def our_process_alive(pid: int) -> bool:
     """``pid`` runs (not a zombie) one of our programs (not a stranger that reused the number)."""
     try:
         with open(f"/proc/{pid}/stat") as f:
@@ -230,7 +230,7 @@ def check_run(run_dir: Path, faults: list[Fault], exit_code: int | None = None,
         try:
             procs = json.loads((run / "processes.json").read_text())
             for name, pid in sorted(procs.get("pids", {}).items()):
-                if _pid_alive(int(pid)):
+                if our_process_alive(int(pid)):
                     out.append(f"orphan: {name} (pid {pid}) still runs after the launcher exited")
         except (FileNotFoundError, ValueError):
             out.append("no readable processes.json")
