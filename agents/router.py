@@ -21,7 +21,7 @@ import os
 import sys
 from pathlib import Path
 
-from agents.lifecycle import EXIT_OK, EXIT_USAGE, ParentWatch, StopFlag
+from uavrel.runtime.lifecycle import EXIT_OK, EXIT_USAGE, ParentWatch, StopFlag
 from uavrel.net import auth
 from uavrel.net.zenoh_bus import BusConfig, BusError, open_bus
 

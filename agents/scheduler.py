@@ -1,360 +1,44 @@
 """The scheduler service: ``python -m agents.scheduler --run-dir D --run-id R``.
 
-It is the run's Zenoh router (listening on a port the OS picks; the real locator is
-read back from the admin space and written to ``D/sched.json``), the synchronised
-clock and the TDMA MAC of the emulated radio. It runs the same
-:class:`~uavrel.schemes.schedule.Planner` as the reference executor:
-
-1. waits until every UAV has registered (it answers with the resolved scenario) and
-   reported ready;
-2. per phase: announces it (index, kind, active nodes, TDMA slots from the two-hop
-   colouring, virtual start time); waits for every active node's ``begun``; grants the
-   slots that have a transmitter one after the other, each until the scheduler itself
-   has heard that slot's radio messages (a radio message heard while its sender's slot
-   is not open is a collision that no receiver gets); sends ``close`` (who transmitted,
-   which were collisions); waits for every node's report; advances the virtual clock;
-3. stops the run when the planner has no next phase (every node converged or hit the
-   round limit).
-
-A UAV whose liveliness token disappears, or that stays silent past the phase timeout,
-is reported, dropped from the schedule (:meth:`Planner.drop`) and the others go on.
+The process around :class:`uavrel.runtime.scheduler.Scheduler` (the phase protocol, the TDMA
+MAC and the clock, docs/RUNTIME.md): it is the run's Zenoh router, listening on a port the OS
+picks; the real locator is read back from the admin space and written to ``D/sched.json``, which
+the launcher polls. Signals and a vanished launcher stop it (no orphans).
 """
 
 from __future__ import annotations
 
-import os
+from uavrel.runtime.lifecycle import pin_blas_threads
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-os.environ.setdefault("OMP_NUM_THREADS", "1")
+pin_blas_threads()        # before numpy is imported
 
 import argparse  # noqa: E402
-import hashlib  # noqa: E402
 import json  # noqa: E402
-import logging  # noqa: E402
+import os  # noqa: E402
 import sys  # noqa: E402
-from collections import Counter  # noqa: E402
-from collections.abc import Callable  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from agents import ctrl  # noqa: E402
-from agents.lifecycle import (  # noqa: E402
-    EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, ParentWatch, StopFlag, agent_parser,
-    setup_logging,
-)
-from uavrel.clock import wall_time_s  # noqa: E402
-from uavrel.net.codec import CodecError, peek  # noqa: E402
 from uavrel.net import auth  # noqa: E402
 from uavrel.net.keys import Keys  # noqa: E402
-from uavrel.net.zenoh_bus import Bus, BusConfig, BusError, Event, open_bus  # noqa: E402
-from uavrel.scenario import Scenario, ScenarioError, load_scenario, scenario_to_yaml  # noqa: E402
-from uavrel.schemes.node import Phase, PhaseReport  # noqa: E402
-from uavrel.sim import make_planner  # noqa: E402
-from uavrel.trace import TraceError, TraceWriter, log_path, trace_path  # noqa: E402
-from uavrel.world.truth import World  # noqa: E402
-
-log = logging.getLogger("agents.scheduler")
+from uavrel.net.zenoh_bus import BusConfig, BusError, open_bus  # noqa: E402
+from uavrel.runtime.lifecycle import (  # noqa: E402
+    EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_USAGE, ParentWatch, StopFlag, agent_parser, setup_logging,
+)
+from uavrel.runtime.scheduler import Scheduler, SchedulerError  # noqa: E402
+from uavrel.scenario import ScenarioError, load_scenario  # noqa: E402
+from uavrel.trace import TraceWriter, log_path, trace_path  # noqa: E402
 
 LOCATOR_FILE = "sched.json"
 
 
-class SchedulerError(RuntimeError):
-    """The run cannot go on; one line for the user."""
-
-
-class Scheduler:
-    """Registration, phases, slot grants, liveliness, stop."""
-
-    def __init__(self, scenario: Scenario, keys: Keys, bus: Bus, trace: TraceWriter, stop: StopFlag,
-                 register_timeout_s: float = 120.0, phase_timeout_s: float = 60.0, drain_timeout_s: float = 10.0,
-                 watch_parent: bool = True) -> None:
-        self.s = scenario
-        self.keys = keys
-        self.bus = bus
-        self.trace = trace
-        self.stop = stop
-        self.register_timeout_s = register_timeout_s
-        self.phase_timeout_s = phase_timeout_s
-        self.drain_timeout_s = drain_timeout_s
-        self.parent = ParentWatch(watch_parent)
-        world = World(scenario)
-        self.ids = world.ids
-        self.comm = world.comm_neighbours(0)
-        self.planner = make_planner(scenario, self.ids, self.comm)
-        self.scenario_yaml = scenario_to_yaml(scenario)
-        self.registered: dict[int, dict] = {}
-        self.ready: set[int] = set()
-        self.alive: set[int] = set()
-        self.dead: set[int] = set()
-        self.counts: Counter[str] = Counter()
-        self._told: set[tuple[int, int | None]] = set()   # (dropped UAV, phase) told again
-        # per-phase state
-        self.phase: Phase | None = None
-        self.begun: dict[int, ctrl.Begun] = {}
-        self.reports: dict[int, PhaseReport] = {}
-        self.open_slot: int | None = None
-        self.heard: dict[int, int] = {}
-        self.coll: list[tuple[int, int]] = []
-        self.seen: set[bytes] = set()      # digests of the radio envelopes heard in this phase
-        #: the scheduler's credentials (UAV keys: proof of registration); None only in unit tests
-        self.creds: auth.Credentials | None = None
-        self._nonces: set[bytes] = set()
-
-    # ------------------------------------------------------------------ plumbing
-    def declare(self) -> None:
-        k = self.keys
-        self.bus.subscribe(k.uav_ctrl_all)
-        self.bus.subscribe(k.radio_all)
-        self.bus.subscribe_liveliness(k.alive_all)
-        self.bus.declare_queryable(k.sched_register)
-        self.bus.declare_token(k.alive("sched"))
-
-    def _cmd(self, op: str, **fields) -> None:
-        data = ctrl.pack(op, **fields)
-        self.bus.put(self.keys.sched_cmd, data)
-        self.counts[f"tx_{op}"] += 1
-        self.counts["tx_bytes"] += len(data)
-
-    def _wait(self, done: Callable[[], bool], timeout_s: float) -> bool:
-        """Handle events until ``done()`` or the timeout; False on timeout."""
-        deadline = wall_time_s() + timeout_s
-        while not done():
-            if self.stop:
-                raise SchedulerError(f"interrupted ({self.stop.signal or 'stop'})")
-            if self.parent.orphaned():
-                raise SchedulerError("the launcher is gone")
-            left = deadline - wall_time_s()
-            if left <= 0:
-                return False
-            ev = self.bus.recv(min(left, 0.05))
-            if ev is not None:
-                self._dispatch(ev)
-        return True
-
-    def _dispatch(self, ev: Event) -> None:
-        """One event; nothing a peer sends ends the scheduler: a malformed message is counted by
-        cause and dropped, and a handler's unexpected exception is logged, counted and survived."""
-        try:
-            self._dispatch_one(ev)
-        except (SchedulerError, TraceError):    # a full disk is a fault of this host, not a malformed packet
-            raise
-        except Exception as exc:   # the boundary: a bug a packet can reach must not end the run
-            log.exception("handling %s on %s", ev.kind, ev.key)
-            self._malformed("internal_error", ev, f"{type(exc).__name__}: {exc}")
-
-    def _malformed(self, cause: str, ev: Event, detail: object) -> None:
-        self.counts[cause] += 1
-        self.trace.write("drop", cause=cause, key=str(ev.key)[:200], bytes=len(ev.payload or b""),
-                         detail=str(detail)[:200])
-
-    def _dispatch_one(self, ev: Event) -> None:
-        if ev.kind == "alive":
-            self._on_alive(ev)
-        elif ev.kind == "query":
-            self._on_query(ev)
-        elif self.keys.parse_uav_ctrl(ev.key) is not None:
-            self._on_uav_ctrl(ev)
-        elif self.keys.parse_radio(ev.key) is not None:
-            self._on_radio(ev)
-        else:
-            self.counts["foreign"] += 1
-
-    # ------------------------------------------------------------- registration
-    def _proof_error(self, m: dict, uav: int, op: str, pid: int | None) -> str | None:
-        """Why a register / ready request for ``uav`` is not UAV ``uav``'s own (None: it is):
-        it must carry auth.register_proof made with UAV ``uav``'s key, and a fresh nonce."""
-        if self.creds is None:
-            return None
-        nonce = m.get("nonce")
-        why = auth.check_register(self.creds, uav, op, pid, nonce, m.get("proof"))
-        if why is None and nonce in self._nonces:
-            why = "replayed request"
-        if why is None:
-            self._nonces.add(nonce)
-        return why
-
-    def _on_query(self, ev: Event) -> None:
-        try:
-            m = ctrl.unpack(ev.payload)
-            q = ctrl.query_from(m)
-        except ctrl.CtrlError as exc:
-            self._malformed("bad_query", ev, exc)
-            Bus.reply(ev, self.keys.sched_register, ctrl.pack("error", ok=False, error="malformed request"))
-            return
-        op, uav = q.op, q.uav
-        self.counts[f"rx_{op}"] += 1
-        why = self._proof_error(m, uav, op, q.pid) if uav in self.ids else None
-        if uav not in self.ids:
-            rep = ctrl.pack(op, ok=False, error=f"UAV id {uav} is not in this run (1..{len(self.ids)})")
-        elif why is not None:
-            self.counts["bad_proof"] += 1
-            self.trace.write("refused", uav=uav, op=op, why=why)
-            rep = ctrl.pack(op, ok=False, error=f"refused: {why}")
-        elif op == "register":
-            prev = self.registered.get(uav)
-            if prev is not None and prev.get("pid") != q.pid and uav in self.alive:
-                rep = ctrl.pack(op, ok=False, error=f"UAV {uav} is already registered (pid {prev.get('pid')})")
-            else:
-                self.registered[uav] = {"pid": q.pid, "host": q.host}
-                self.trace.write("register", uav=uav, pid=q.pid, host=q.host)
-                rep = ctrl.pack(op, ok=True, scenario=self.scenario_yaml, n=len(self.ids))
-        elif op == "ready":
-            self.ready.add(uav)
-            self.trace.write("agent_ready", uav=uav)
-            rep = ctrl.pack(op, ok=True)
-        else:
-            rep = ctrl.pack(op, ok=False, error=f"unknown request {op!r}")
-        Bus.reply(ev, self.keys.sched_register, rep)
-
-    def _on_alive(self, ev: Event) -> None:
-        who = self.keys.parse_alive(ev.key)
-        if who is None or not who.isdigit():
-            return
-        uav = int(who)
-        if ev.alive:
-            self.alive.add(uav)
-            if uav in self.dead:
-                self._tell_dropped(uav)     # back after its drop (frozen past its lease): tell it
-            return
-        self.alive.discard(uav)
-        if uav in self.ready and uav not in self.dead and self.phase is not None:
-            self._drop(uav, "died")
-
-    def _tell_dropped(self, uav: int) -> None:
-        """Repeat ``drop`` to a dropped UAV that is heard again (once per phase): it missed the first
-        one (frozen, its session gone), and it must exit rather than follow the run as a ghost."""
-        key = (uav, self.phase.index if self.phase else None)
-        if key in self._told:
-            return
-        self._told.add(key)
-        self.trace.write("ghost", uav=uav, phase=key[1])
-        self._cmd("drop", uav=uav, cause="dropped earlier")
-
-    def _drop(self, uav: int, cause: str) -> None:
-        self.dead.add(uav)
-        self.planner.drop(uav)
-        self.trace.write("dead", uav=uav, cause=cause, phase=self.phase.index if self.phase else None)
-        log.warning("UAV %d %s; dropped from the schedule", uav, cause)
-        self._cmd("drop", uav=uav, cause=cause)
-
-    # -------------------------------------------------------------------- phases
-    def _on_uav_ctrl(self, ev: Event) -> None:
-        uav, what = self.keys.parse_uav_ctrl(ev.key) or (0, "")
-        self.counts["rx_bytes"] += len(ev.payload)
-        try:
-            sender, idx, body = ctrl.uav_msg_from(ctrl.unpack(ev.payload), what)
-        except ctrl.CtrlError as exc:
-            self._malformed("bad_ctrl", ev, exc)
-            return
-        self.counts[f"rx_{what}"] += 1
-        if uav in self.dead and sender == uav:
-            self.counts["late_ctrl"] += 1
-            self._tell_dropped(uav)
-            return
-        if self.phase is None or idx != self.phase.index or sender != uav:
-            self.counts["late_ctrl"] += 1
-            return
-        if what == "begun":
-            self.begun[uav] = body
-        else:
-            self.reports[uav] = body
-
-    def _on_radio(self, ev: Event) -> None:
-        """MAC timing: a radio message counts only if heard while its sender's slot is open."""
-        src, _kind = self.keys.parse_radio(ev.key) or (0, "")
-        try:
-            claimed, seq, idx = peek(ev.payload)
-        except CodecError as exc:   # garbage on the radio plane: the agents count it too
-            self._malformed("radio_malformed", ev, exc)
-            return
-        if claimed != src:
-            # an envelope that claims another sender than its key: every receiver drops it as
-            # spoofed, so it must not mark the real sender's message as a collision either
-            self._malformed("radio_spoofed", ev, f"src {claimed} on the key of {src}")
-            return
-        ph = self.phase
-        digest = hashlib.sha256(ev.payload).digest()
-        if ph is not None and idx == ph.index:
-            if digest in self.seen:
-                # a byte-identical repeat (replay) of an envelope already heard in this phase: not a
-                # second transmission, so no collision; receivers keep their first copy
-                self.counts["radio_duplicate"] += 1
-                self.trace.write("duplicate", src=src, seq=seq, phase=idx)
-                return
-            self.seen.add(digest)
-        begun = self.begun.get(src)
-        expected = (ph is not None and idx == ph.index and self.open_slot is not None
-                    and ph.slots.get(src) == self.open_slot and begun is not None and begun.send
-                    and src not in self.heard)
-        if expected:
-            self.heard[src] = seq
-        else:
-            if ph is not None and idx == ph.index and src in ph.slots and len(self.coll) < ctrl.MAX_ITEMS:
-                self.coll.append((src, seq))      # only this phase's collisions matter to receivers
-            self.counts["collisions"] += 1
-            self.trace.write("collision", src=src, seq=seq, phase=idx, open_slot=self.open_slot)
-
-    def _live(self, ids) -> list[int]:
-        return [i for i in ids if i not in self.dead]
-
-    def _await_all(self, what: str, ids: list[int], have: dict) -> None:
-        ok = self._wait(lambda: all(i in have or i in self.dead for i in ids), self.phase_timeout_s)
-        if not ok:
-            for i in ids:
-                if i not in have and i not in self.dead:
-                    self._drop(i, f"silent ({what} timeout)")
-
-    def run_phase(self, phase: Phase) -> None:
-        self.phase, self.begun, self.reports, self.heard, self.coll, self.seen = phase, {}, {}, {}, [], set()
-        vms = self.planner.virtual_ms
-        t0 = wall_time_s()
-        self._cmd("phase", **ctrl.phase_fields(phase, vms))
-        self._await_all("begun", self._live(phase.active), self.begun)
-        senders = {i for i, b in self.begun.items() if b.send and i not in self.dead}
-        for slot in range(phase.n_slots):
-            members = [i for i in senders if phase.slots.get(i) == slot]
-            if not members:
-                continue
-            self.open_slot = slot
-            self._cmd("grant", i=phase.index, slot=slot)
-            ok = self._wait(lambda: all(i in self.heard or i in self.dead for i in members), self.phase_timeout_s)
-            if not ok:
-                for i in members:
-                    if i not in self.heard and i not in self.dead:
-                        self._drop(i, "silent (no transmission in its slot)")
-            self.open_slot = None
-        self._cmd("close", i=phase.index, sent=dict(self.heard), coll=[list(c) for c in self.coll])
-        self._await_all("report", self._live(self.ids), self.reports)
-        reports = {i: r for i, r in self.reports.items() if i not in self.dead}
-        dur = self.planner.on_reports(phase, reports)
-        stopped = sum(1 for r in reports.values() if r.stopped)
-        self.trace.write("phase", phase=phase.index, kind=phase.kind, active=list(phase.active), slots=phase.n_slots,
-                         senders=sorted(self.heard), collisions=len(self.coll), duration_ms=dur,
-                         virtual_ms=self.planner.virtual_ms, wall_ms=(wall_time_s() - t0) * 1e3,
-                         running=len(self.planner.running()), stopped=stopped, alive=len(self._live(self.ids)),
-                         round=max((r.iteration for r in reports.values()), default=0),
-                         **self.planner.last_breakdown())
-
-    # ----------------------------------------------------------------------- run
-    def run(self) -> int:
-        self.trace.write("sched_start", run=self.keys.run, n=len(self.ids), scheme=self.planner.scheme,
-                         pid=os.getpid(), zid=self.bus.zid())
-        t0 = wall_time_s()
-        if not self._wait(lambda: len(self.ready) == len(self.ids), self.register_timeout_s):
-            missing = sorted(set(self.ids) - self.ready)
-            raise SchedulerError(f"{len(missing)} UAV(s) never became ready: {missing[:20]}")
-        self.trace.write("all_ready", n=len(self.ids), wait_s=wall_time_s() - t0)
-        t1 = wall_time_s()
-        while (phase := self.planner.next_phase()) is not None:
-            self.run_phase(phase)
-        self.phase = None
-        self.trace.write("converged_check", running=self.planner.running(), dead=sorted(self.dead))
-        self._cmd("stop", reason="done")
-        self.trace.write("stop", virtual_ms=self.planner.virtual_ms, lti_virtual_ms=self.planner.lti_virtual_ms,
-                         phases=self.planner.phase_index, run_wall_s=wall_time_s() - t1, dead=sorted(self.dead),
-                         layers=self.planner.layers(), counts=dict(self.counts))
-        self._wait(lambda: not (self.alive - self.dead), self.drain_timeout_s)
-        self.trace.write("sched_end", lingering=sorted(self.alive - self.dead))
-        return EXIT_OK
+def checker(stop: StopFlag, parent: ParentWatch):
+    """What the scheduler checks while it waits: a signal, or the launcher gone (no orphans)."""
+    def check() -> None:
+        if stop:
+            raise SchedulerError(f"interrupted ({stop.signal or 'stop'})")
+        if parent.orphaned():
+            raise SchedulerError("the launcher is gone")
+    return check
 
 
 def write_locators(path: Path, locators: list[str], run_id: str) -> None:
@@ -397,8 +81,8 @@ def main(argv: list[str] | None = None) -> int:
         sys.stderr.write(f"scheduler: cannot open its trace: {exc}\n")
         return EXIT_FAILURE
     try:
-        sched = Scheduler(scenario, keys, bus, trace, stop, a.register_timeout, a.phase_timeout,
-                          watch_parent=not a.no_parent_watch)
+        sched = Scheduler(scenario, keys, bus, trace, a.register_timeout, a.phase_timeout,
+                          check=checker(stop, ParentWatch(not a.no_parent_watch)))
         sched.creds = creds
         sched.declare()
         locs = bus.locators()

@@ -42,8 +42,8 @@ from collections import Counter  # noqa: E402
 from dataclasses import dataclass, field  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from agents import ctrl  # noqa: E402
-from agents.lifecycle import (  # noqa: E402
+from uavrel.net import ctrl  # noqa: E402
+from uavrel.runtime.lifecycle import (  # noqa: E402
     EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, ParentWatch, StopFlag, agent_parser, setup_logging,
 )
 from uavrel.clock import wall_time_s  # noqa: E402
@@ -52,7 +52,8 @@ from uavrel.formation.wckf import WCKFTracker, WckfConfig  # noqa: E402
 from uavrel.net.codec import CodecError, Envelope, decode  # noqa: E402
 from uavrel.net.keys import Keys, check_run_id  # noqa: E402
 from uavrel.net import auth  # noqa: E402
-from uavrel.net.zenoh_bus import Bus, BusConfig, BusError, Event, open_bus  # noqa: E402
+from uavrel.net.bus import Bus, Event  # noqa: E402
+from uavrel.net.zenoh_bus import BusConfig, BusError, open_bus  # noqa: E402
 from uavrel.trace import TraceWriter, log_path, trace_path  # noqa: E402
 
 log = logging.getLogger("agents.tracker")

@@ -1,463 +1,53 @@
 """One UAV as its own OS process: ``python -m agents.uav --run-id R --uav 3 --connect tcp/...``.
 
-The agent opens its own Zenoh session (a client of the scheduler's router by default),
-declares its liveliness token, registers with the scheduler (which answers with the
-resolved scenario, so an agent on another host needs only the run id and an endpoint),
-computes its own measurements from the deterministic world, and then follows the
-scheduler's phases (docs/RUNTIME.md):
-
-``phase``  -> :meth:`Node.begin_phase`; ``begun`` (will it transmit) to the scheduler;
-``grant``  -> in its own TDMA slot, transmit the encoded radio message;
-``close``  -> once every radio message the scheduler saw in the phase is here, the
-              receiver-side link model decides delivery, :meth:`Node.end_phase` absorbs
-              what was delivered, and the ``report`` goes to the scheduler;
-``stop``   -> final state to the trace, close the session, exit 0.
-
-Every radio packet sent, received and dropped (with its cause) is traced, as is every
-phase's state, objective and compute time. Malformed or foreign bytes are counted and
-dropped, never fatal.
+The process around :class:`uavrel.runtime.agent.UavAgent` (the UAV's side of the phase
+protocol, docs/RUNTIME.md): it opens its own Zenoh session (a client of the scheduler's router
+by default) with the run's credentials, writes its trace file, and runs the agent's events until
+the agent is done, a signal arrives or the launcher is gone.
 """
 
 from __future__ import annotations
 
-import os
+from uavrel.runtime.lifecycle import pin_blas_threads
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")   # before numpy is imported
-os.environ.setdefault("OMP_NUM_THREADS", "1")
+pin_blas_threads()        # before numpy is imported
 
 import argparse  # noqa: E402
-import hashlib  # noqa: E402
 import logging  # noqa: E402
-import resource  # noqa: E402
-import secrets  # noqa: E402
-import socket  # noqa: E402
 import sys  # noqa: E402
-from collections import Counter  # noqa: E402
-from dataclasses import dataclass, field  # noqa: E402
-from pathlib import Path  # noqa: E402
 
-import yaml  # noqa: E402
-
-from agents import ctrl  # noqa: E402
-from agents.lifecycle import (  # noqa: E402
-    EXIT_DROPPED, EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, ParentWatch, StopFlag, agent_parser,
-    setup_logging,
-)
-from uavrel.clock import wall_time_ns, wall_time_s  # noqa: E402
-from uavrel.net.codec import CodecError, Envelope, decode, encode  # noqa: E402
 from uavrel.net import auth  # noqa: E402
-from uavrel.net.keys import Keys, check_run_id  # noqa: E402
-from uavrel.net.link import LinkModel  # noqa: E402
-from uavrel.net.zenoh_bus import Bus, BusConfig, BusError, Event, open_bus  # noqa: E402
-from uavrel.scenario import parse_scenario  # noqa: E402
-from uavrel.schemes.node import Node, Phase  # noqa: E402
-from uavrel.sensors.suite import SensorSuite  # noqa: E402
-from uavrel.sim import stop_reason, make_node, mean_edges  # noqa: E402
-from uavrel.trace import TraceError, TraceWriter, log_path, trace_path  # noqa: E402
+from uavrel.net.keys import check_run_id  # noqa: E402
+from uavrel.net.zenoh_bus import BusConfig, BusError, ZenohBus, open_bus  # noqa: E402
+from uavrel.runtime.agent import AgentError, AgentOptions, UavAgent  # noqa: E402
+from uavrel.runtime.lifecycle import (  # noqa: E402
+    EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_USAGE, ParentWatch, StopFlag, agent_parser, setup_logging,
+)
+from uavrel.trace import TraceWriter, log_path, trace_path  # noqa: E402
 
 log = logging.getLogger("agents.uav")
 
 
-class AgentError(RuntimeError):
-    """The agent cannot go on; the message is one line."""
-
-
-class _Refused(Exception):
-    """A well-formed control message the agent does not act on (``cause``: how it is counted)."""
-
-    def __init__(self, cause: str, detail: str) -> None:
-        super().__init__(detail)
-        self.cause = cause
-
-
-#: A phase command is accepted only for the next phase index (a jump, ``phase i = 1e9``, is refused).
-PHASE_WINDOW = 1
-#: Copies kept per sender and phase (distinct envelopes; a flood past this is dropped as ``flood``).
-MAX_COPIES = 4
-
-
-@dataclass
-class _Rx:
-    env: Envelope
-    n_bytes: int
-    rx_wall_ns: int
-    digest: bytes = b""
-
-
-@dataclass
-class _PhaseState:
-    phase: Phase
-    vms: float
-    pending: bytes | None = None          # encoded radio message waiting for the slot grant
-    pending_kind: str = ""
-    sent_seq: int | None = None
-    close: dict | None = None
-    close_deadline_s: float = 0.0
-    rx: dict[int, list[_Rx]] = field(default_factory=dict)
-
-
-@dataclass(frozen=True)
-class AgentOptions:
-    uav: int
-    run_id: str
-    trace_dir: Path
-    register_timeout_s: float = 120.0
-    missing_wait_s: float = 5.0          # how long to wait for a radio message the scheduler saw
-    sched_lost_s: float = 10.0           # exit if the scheduler's token stays gone this long
-    watch_parent: bool = True
-    uav_key: bytes | None = field(default=None, repr=False)   # proves registration as this UAV
-
-
-class UavAgent:
-    """The agent's event loop over one :class:`Bus`."""
-
-    def __init__(self, opts: AgentOptions, bus: Bus, stop: StopFlag) -> None:
-        self.o = opts
-        self.me = opts.uav
-        self.keys = Keys(opts.run_id)
-        self.bus = bus
-        self.stop = stop
-        self.parent = ParentWatch(opts.watch_parent)
-        self.trace = TraceWriter(trace_path(opts.trace_dir, self.me))
-        self.drops: Counter[str] = Counter()
-        self.ctrl_rx = Counter()
-        self.ctrl_tx = Counter()
-        self.seq = 0
-        self.cur: _PhaseState | None = None
-        self.last_phase = 0
-        self.future: dict[int, list[tuple[Event, Envelope]]] = {}
-        self.node: Node | None = None
-        self.scenario = None
-        self.link: LinkModel | None = None
-        self.sched_alive = False
-        self.sched_gone_since: float | None = None
-
-    # --------------------------------------------------------------- control plane
-    def _send_ctrl(self, what: str, op: str, **fields) -> None:
-        data = ctrl.pack(op, uav=self.me, **fields)
-        self.bus.put(self.keys.uav_ctrl(self.me, what), data)
-        self.ctrl_tx[op] += 1
-        self.trace.write("ctrl", dir="tx", op=op, bytes=len(data), phase=fields.get("i"))
-
-    def _query(self, op: str, timeout_s: float) -> dict:
-        """Ask the scheduler (retrying until it answers): registration and readiness."""
-        deadline = wall_time_s() + timeout_s
-        while not self.stop:
-            payload = self._query_payload(op)      # a fresh nonce per attempt: retries are no replays
-            for raw in self.bus.query(self.keys.sched_register, payload, timeout_s=1.0):
-                self.ctrl_tx[op] += 1
-                try:
-                    rep = ctrl.reply_from(ctrl.unpack(raw), op)
-                except ctrl.CtrlError as exc:
-                    self._ctrl_drop("ctrl_malformed", f"{op} reply: {exc}", len(raw))
-                    continue
-                if not rep.get("ok"):
-                    raise AgentError(f"scheduler refused {op}: {rep['error']}")
-                self.trace.write("ctrl", dir="rx", op=f"{op}_ack", bytes=len(raw))
-                return rep
-            if wall_time_s() > deadline:
-                raise AgentError(f"no scheduler answered on {self.keys.sched_register} within {timeout_s:.0f} s")
-            self._drain_nonblocking()
-        raise AgentError("interrupted")
-
-    def _query_payload(self, op: str) -> bytes:
-        pid, proof = os.getpid(), {}
-        if self.o.uav_key is not None:
-            nonce = secrets.token_bytes(16)
-            proof = {"nonce": nonce, "proof": auth.register_proof(self.o.uav_key, self.o.run_id, self.me, op, pid,
-                                                                    nonce)}
-        return ctrl.pack(op, uav=self.me, pid=pid, host=socket.gethostname(), **proof)
-
-    def _drain_nonblocking(self) -> None:
-        """Handle what arrived while waiting for a query (liveliness only at that stage)."""
-        while (ev := self.bus.recv(0.0)) is not None:
-            if ev.kind == "alive":
-                self._on_alive(ev)
-            else:
-                self._early.append(ev)
-
-    # ------------------------------------------------------------------- set-up
-    def setup(self) -> None:
-        k = self.keys
-        self._early: list[Event] = []
-        self.bus.subscribe(k.radio_all)
-        self.bus.subscribe(k.sched_cmd)
-        self.bus.subscribe_liveliness(k.alive("sched"))
-        self.bus.declare_token(k.alive(self.me))
-        self.trace.write("start", uav=self.me, pid=os.getpid(), run=k.run, host=socket.gethostname(),
-                         zid=self.bus.zid())
-        reg = self._query("register", self.o.register_timeout_s)
-        try:
-            self.scenario = parse_scenario(yaml.safe_load(reg["scenario"]), "scenario from the scheduler")
-        except Exception as exc:   # ScenarioError, yaml.YAMLError, or a YAML document that is not a map
-            raise AgentError(f"bad scenario from the scheduler: {exc}") from None
-        if self.me not in range(1, self.scenario.n_uavs + 1):
-            raise AgentError(f"UAV id {self.me} is not in this run (1..{self.scenario.n_uavs})")
-        t0 = wall_time_s()
-        suite = SensorSuite(self.scenario)
-        own = suite.own(self.me, 0)
-        self.node = make_node(self.scenario, suite, own)
-        self.suite = suite
-        poses = suite.world.poses(0)
-        self.link = LinkModel(self.scenario.network, self.scenario.seed, {i: p.t for i, p in poses.items()})
-        self.trace.write("ready", uav=self.me, setup_s=wall_time_s() - t0, ranges=len(own.ranges),
-                         detections=len(own.detections), features=len(own.features) if own.features else 0)
-        self._query("ready", self.o.register_timeout_s)
-
-    # --------------------------------------------------------------------- loop
-    def run(self) -> int:
-        self.setup()
-        for ev in self._early:
-            self._dispatch(ev)
-        self._early = []
-        while True:
-            if self.stop:
-                self.trace.write("exit", uav=self.me, reason="signal", signal=self.stop.signal)
-                return EXIT_INTERRUPTED
-            if self.parent.orphaned():
-                self.trace.write("exit", uav=self.me, reason="parent gone")
-                return EXIT_FAILURE
-            if self.sched_gone_since is not None and wall_time_s() - self.sched_gone_since > self.o.sched_lost_s:
-                self.trace.write("exit", uav=self.me, reason="scheduler gone")
-                return EXIT_FAILURE
-            ev = self.bus.recv(0.05)
-            if ev is not None:
-                rc = self._dispatch(ev)
-                if rc is not None:
-                    return rc
-            self._try_finish_phase()
-
-    def _dispatch(self, ev: Event) -> int | None:
-        """One event; nothing a peer sends ends the agent: a malformed message is counted by cause
-        and dropped, and a handler's unexpected exception is logged, counted and survived."""
-        try:
-            return self._dispatch_one(ev)
-        except (AgentError, TraceError):    # a full disk is a fault of this host, not a malformed packet
-            raise
-        except Exception as exc:   # the boundary: a bug a packet can reach must not end the agent
-            log.exception("handling %s on %s", ev.kind, ev.key)
-            self._ctrl_drop("internal_error", f"{type(exc).__name__}: {exc}", len(ev.payload or b""),
-                            key=str(ev.key)[:200])
-            return None
-
-    def _ctrl_drop(self, cause: str, detail: object, n_bytes: int, **extra) -> None:
-        """A control message (or other non-radio event) dropped: counted and traced as a ``drop``."""
-        self.drops[cause] += 1
-        self.trace.write("drop", uav=self.me, cause=cause, detail=str(detail)[:200], bytes=n_bytes, **extra)
-
-    def _dispatch_one(self, ev: Event) -> int | None:
-        if ev.kind == "alive":
-            self._on_alive(ev)
-            return None
-        if ev.key == self.keys.sched_cmd:
-            return self._on_cmd(ev)
-        self._on_radio(ev)
-        return None
-
-    def _on_alive(self, ev: Event) -> None:
-        if ev.alive:
-            self.sched_alive, self.sched_gone_since = True, None
-        else:
-            self.sched_alive = False
-            self.sched_gone_since = wall_time_s()
-            self.trace.write("sched_lost", uav=self.me)
-
-    # --------------------------------------------------------------- scheduler
-    def _on_cmd(self, ev: Event) -> int | None:
-        try:
-            m = ctrl.unpack(ev.payload)
-            op, val = ctrl.sched_cmd_from(m)
-        except ctrl.CtrlError as exc:
-            self._ctrl_drop("ctrl_malformed", exc, len(ev.payload))
-            return None
-        self.ctrl_rx[op] += 1
-        idx = val[0].index if op == "phase" else val[0] if op in ("grant", "close") else None
-        self.trace.write("ctrl", dir="rx", op=op, bytes=len(ev.payload), phase=idx)
-        try:
-            if op == "phase":
-                self._on_phase(*val)
-            elif op == "grant":
-                self._on_grant(*val)
-            elif op == "close":
-                self._on_close(*val)
-            elif op == "drop" and val[0] == self.me:
-                self.trace.write("exit", uav=self.me, reason="dropped by the scheduler")
-                return EXIT_DROPPED
-            elif op == "stop":
-                self._finish(val)
-                return EXIT_OK
-        except _Refused as exc:
-            self._ctrl_drop(exc.cause, f"{op}: {exc}", len(ev.payload), phase=idx)
-        return None
-
-    def _on_phase(self, phase: Phase, vms: float) -> None:
-        if phase.index <= self.last_phase:
-            raise _Refused("ctrl_old_phase", f"phase {phase.index} again (at {self.last_phase})")
-        if phase.index > self.last_phase + PHASE_WINDOW:
-            raise _Refused("ctrl_phase_jump", f"phase {phase.index} jumps from {self.last_phase}")
-        assert self.node is not None
-        self.cur = st = _PhaseState(phase, vms)
-        self.last_phase = phase.index
-        msg = self.node.begin_phase(phase)
-        if msg is not None:
-            self.seq += 1
-            st.pending = encode(msg, self.seq, phase.index, phase.slots.get(self.me, 0), int(vms * 1e6),
-                                wall_time_ns())
-            st.sent_seq = self.seq
-            st.pending_kind = msg.kind
-            self.node.note_sent(len(st.pending))
-        if self.me in phase.active:   # the scheduler waits for the active nodes only
-            self._send_ctrl("begun", "begun", i=phase.index, send=st.pending is not None,
-                            bytes=len(st.pending) if st.pending else 0, seq=st.sent_seq)
-        for ev, env in self.future.pop(phase.index, []):
-            self._store(ev, env)
-        for k in [k for k in self.future if k < phase.index]:
-            for ev, env in self.future.pop(k):
-                self._drop(ev, env, "stale")
-
-    def _on_grant(self, i: int, slot: int) -> None:
-        st = self.cur
-        if st is None or i != st.phase.index:
-            raise _Refused("ctrl_other_phase", "grant for another phase")
-        if st.pending is None or slot != st.phase.slots.get(self.me, 0):
-            return
-        data, st.pending = st.pending, None
-        self.bus.put(self.keys.radio(self.me, st.pending_kind), data)
-        self.trace.write("sent", uav=self.me, type=st.pending_kind, seq=st.sent_seq, phase=st.phase.index,
-                         slot=st.phase.slots.get(self.me, 0), bytes=len(data), tv_ms=st.vms)
-
-    def _on_close(self, i: int, sent: dict[int, int], coll: set[tuple[int, int]]) -> None:
-        st = self.cur
-        if st is None or i != st.phase.index:
-            raise _Refused("ctrl_other_phase", "close for another phase")
-        if st.close is not None:
-            raise _Refused("ctrl_duplicate", "second close for this phase")
-        st.close = {"sent": sent, "coll": coll}
-        st.close_deadline_s = wall_time_s() + self.o.missing_wait_s
-
-    # ------------------------------------------------------------------- radio
-    def _on_radio(self, ev: Event) -> None:
-        parsed = self.keys.parse_radio(ev.key)
-        if parsed is None:
-            self.drops["foreign_key"] += 1
-            self.trace.write("drop", uav=self.me, cause="foreign_key", key=ev.key, bytes=len(ev.payload))
-            return
-        src, kind = parsed
-        if src == self.me:
-            return       # our own transmission, delivered back by the local session
-        if self.scenario is not None and not 1 <= src <= self.scenario.n_uavs:
-            self.drops["unknown_src"] += 1
-            self.trace.write("drop", uav=self.me, cause="unknown_src", key=ev.key[:200], bytes=len(ev.payload))
-            return
-        try:
-            env = decode(ev.payload)
-        except CodecError as exc:
-            self.drops["malformed"] += 1
-            self.trace.write("drop", uav=self.me, src=src, type=kind, cause="malformed", detail=str(exc),
-                             bytes=len(ev.payload))
-            return
-        if env.msg.src != src or env.msg.kind != kind:
-            self._drop(ev, env, "spoofed")
-            return
-        if self.cur is None or env.phase > self.cur.phase.index:
-            if env.phase <= self.last_phase + 1 and env.phase > 0:
-                early = self.future.setdefault(env.phase, [])      # phase announcement still on its way
-                if sum(1 for _, e in early if e.msg.src == src) >= MAX_COPIES:
-                    self._drop(ev, env, "flood")
-                else:
-                    early.append((ev, env))
-            else:
-                self._drop(ev, env, "bad_phase")
-            return
-        if env.phase < self.cur.phase.index:
-            self._drop(ev, env, "stale")
-            return
-        self._store(ev, env)
-
-    def _store(self, ev: Event, env: Envelope) -> None:
-        assert self.cur is not None
-        lst = self.cur.rx.setdefault(env.msg.src, [])
-        digest = hashlib.sha256(ev.payload).digest()
-        same = [r for r in lst if r.env.seq == env.seq]
-        if same:
-            # keep the first copy: a byte-identical repeat is a duplicate (replay), anything else with
-            # the same seq a conflicting copy (the scheduler judges the collision)
-            self._drop(ev, env, "duplicate" if any(r.digest == digest for r in same) else "conflicting_copy")
-            return
-        if len(lst) >= MAX_COPIES:
-            self._drop(ev, env, "flood")
-            return
-        lst.append(_Rx(env, len(ev.payload), ev.rx_wall_ns, digest))
-
-    def _drop(self, ev: Event | None, env: Envelope, cause: str, n_bytes: int | None = None) -> None:
-        self.drops[cause] += 1
-        self.trace.write("drop", uav=self.me, src=env.msg.src, type=env.msg.kind, seq=env.seq, phase=env.phase,
-                         bytes=n_bytes if n_bytes is not None else (len(ev.payload) if ev else 0), cause=cause)
-
-    # -------------------------------------------------------------- end of phase
-    def _try_finish_phase(self) -> None:
-        st = self.cur
-        if st is None or st.close is None:
-            return
-        sent = st.close["sent"]
-        missing = [s for s, q in sent.items() if s != self.me and not any(r.env.seq == q for r in st.rx.get(s, []))]
-        if missing and wall_time_s() < st.close_deadline_s:
-            return
-        assert self.node is not None and self.link is not None
-        inbox = []
-        for src in sorted(st.rx):
-            for r in st.rx[src]:
-                inbox_msg = self._judge(st, r)
-                if inbox_msg is not None:
-                    inbox.append(inbox_msg)
-        for s in missing:
-            self.drops["transport"] += 1
-            self.trace.write("drop", uav=self.me, src=s, seq=sent[s], phase=st.phase.index, cause="transport")
-        report = self.node.end_phase(st.phase, inbox)
-        n = self.node
-        rec = {"uav": self.me, "phase": st.phase.index, "kind": st.phase.kind, "active": self.me in st.phase.active,
-               "iteration": report.iteration, "cost": report.cost, "begin_ms": report.begin_s * 1e3, "cpu_ms": report.cpu_s * 1e3,
-               "end_ms": report.end_s * 1e3, "stopped": report.stopped, "layer": report.layer,
-               "initialised": report.initialised, "vms": st.vms}
-        if n.pose is not None and (rec["active"] or st.phase.kind == "lti"):
-            # the same condition as the reference executor, so the two traces hold the same records
-            self.trace.write("state", **rec, **n.pose.to_dict())
-        self._send_ctrl("report", "report", i=st.phase.index, **ctrl.report_fields(report))
-        self.cur = None
-
-    def _judge(self, st: _PhaseState, r: _Rx):
-        """Collision check against the scheduler's record, then the link model."""
-        env, src = r.env, r.env.msg.src
-        assert st.close is not None and self.link is not None
-        if (src, env.seq) in st.close["coll"] or st.close["sent"].get(src) != env.seq \
-                or env.slot != st.phase.slots.get(src, -1):
-            self._drop(None, env, "collision", r.n_bytes)
-            return None
-        d = self.link.deliver(src, self.me, st.phase.index, r.n_bytes)
-        if not d.delivered:
-            self._drop(None, env, d.cause or "link", r.n_bytes)
-            return None
-        self.trace.write("recv", uav=self.me, src=src, type=env.msg.kind, seq=env.seq, phase=env.phase,
-                         bytes=r.n_bytes, delay_ms=d.delay_ms, tv_ms=env.tv_ns / 1e6 + d.delay_ms,
-                         lat_wall_ms=(r.rx_wall_ns - env.tw_ns) / 1e6)
-        return env.msg
-
-    def _finish(self, reason: str | None) -> None:
-        n = self.node
-        assert n is not None
-        n._finalise_graph()       # as the reference executor does before reading final states
-        edges = mean_edges({self.me: n})
-        max_rounds = self.scenario.estimation.max_rounds if self.scenario else 0
-        reason = stop_reason(n, max_rounds)
-        self.trace.write("final", uav=self.me, pose=n.pose.to_dict() if n.pose is not None else None,
-                         iteration=n.iteration, layer=n.layer, init_method=n.init_method, stop_reason=reason,
-                         edges=edges, drops=dict(self.drops), ctrl_rx=dict(self.ctrl_rx), ctrl_tx=dict(self.ctrl_tx),
-                         overflow=self.bus.overflow, stop=reason,
-                         sync=n.sync.decisions if n.sync is not None else [],
-                         peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)
-
-    def close(self) -> None:
-        self.trace.close()
+def serve(agent: UavAgent, bus: ZenohBus, stop: StopFlag, parent: ParentWatch) -> int:
+    """The process's loop: register, then every event from the session until the agent is done,
+    a signal arrives or the launcher is gone."""
+    agent.start()
+    agent.join()
+    for ev in agent.early:
+        if (rc := agent.handle(ev)) is not None:
+            return rc
+    agent.early = []
+    while True:
+        if stop:
+            agent.trace.write("exit", uav=agent.me, reason="signal", signal=stop.signal)
+            return EXIT_INTERRUPTED
+        if parent.orphaned():
+            agent.trace.write("exit", uav=agent.me, reason="parent gone")
+            return EXIT_FAILURE
+        ev = bus.recv(0.05)
+        rc = agent.handle(ev) if ev is not None else agent.poll()
+        if rc is not None:
+            return rc
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -482,8 +72,7 @@ def main(argv: list[str] | None = None) -> int:
         check_run_id(a.run_id)
         creds = auth.find(a.run_dir, a.uav, a.credentials, run_id=a.run_id)
         cfg = BusConfig(a.mode, connect=tuple(a.connect), lease_ms=a.lease_ms, **auth.bus_fields(creds))
-        opts = AgentOptions(a.uav, a.run_id, a.run_dir, register_timeout_s=a.register_timeout,
-                            watch_parent=not a.no_parent_watch, uav_key=creds.uav_key)
+        opts = AgentOptions(a.uav, a.run_id, register_timeout_s=a.register_timeout, uav_key=creds.uav_key)
         bus = open_bus(cfg, attempts=100)
     except ValueError as exc:      # KeyspaceError, BusConfig's BusError is a RuntimeError
         sys.stderr.write(f"error: {exc}\n")
@@ -493,8 +82,8 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_FAILURE
     agent = None
     try:
-        agent = UavAgent(opts, bus, stop)
-        return agent.run()
+        agent = UavAgent(opts, bus, TraceWriter(trace_path(a.run_dir, a.uav)), interrupted=lambda: bool(stop))
+        return serve(agent, bus, stop, ParentWatch(not a.no_parent_watch))
     except AgentError as exc:
         log.error("%s", exc)
         if agent is not None:

@@ -70,9 +70,9 @@ def _global_problem(ex: InProcessExecutor):
 
 def _step_until(ex: InProcessExecutor, pred):
     """Run phases until ``pred(phase)`` holds for the next phase; return it (not yet run)."""
-    phase = ex._pending
+    phase = ex.pending
     while phase is not None and not pred(phase):
-        ex._phase(phase)
+        ex.step(phase)
         phase = ex.planner.next_phase()
     return phase
 
@@ -187,8 +187,8 @@ def test_convergecast_delivers_the_exact_global_step(cell_m, history, shift):
         assert all(np.allclose(got.at_x.H[k], want.H.get(k, 0.0), rtol=1e-5, atol=1e-6 * scale) for k in got.at_x.H)
         if cell_m > 0:
             assert len(want.g) > 1        # the test exercises several cells
-        ex._phase(phase)
-        ex._pending = ex.planner.next_phase()
+        ex.step(phase)
+        ex.pending = ex.planner.next_phase()
         d = root.sync.down
         assert d.accept == ref.accept and d.stop == ref.stop
         got_xi = unpack_step(d.xi)
@@ -208,7 +208,7 @@ def test_convergecast_delivers_the_exact_global_step(cell_m, history, shift):
             cand = ex.nodes[i].sync.cand
             assert cand.keys() == undo.keys() and all(np.array_equal(cand[c], undo[c]) for c in cand), i
         checked += 1
-        ex._pending = phase
+        ex.pending = phase
     assert checked == 3
 
 
@@ -244,7 +244,7 @@ def test_a_step_that_raises_the_cost_is_rejected_and_nobody_moves():
         n.sync._move_all(bad)
         n.sync.cand = inverse_step(bad)
     ex.nodes[1].sync.ctrl.cand = inverse_step(bad)
-    ex._pending = phase
+    ex.pending = phase
     _step_until(ex, lambda ph: ph.kind not in (SYNC_UP, SYNC_DOWN))
     down = ex.nodes[1].sync.down
     assert down.accept is True

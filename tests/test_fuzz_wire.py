@@ -28,7 +28,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from agents import ctrl
+from uavrel.net import ctrl
 from uavrel.graph.measurements import Detection, Range
 from uavrel.lie import Pose, R_from_ypr
 from uavrel.net.codec import Malformed, decode, encode, peek

@@ -17,14 +17,13 @@ import msgpack
 import numpy as np
 import pytest
 
-from agents import ctrl
-from agents.lifecycle import StopFlag
-from agents.scheduler import Scheduler
-from agents.uav import AgentOptions, UavAgent
+from uavrel.net import ctrl
 from uavrel.lie import Pose, R_from_ypr
 from uavrel.net.codec import CodecError, decode, encode
 from uavrel.net.keys import Keys
-from uavrel.net.zenoh_bus import Event
+from uavrel.net.bus import Event
+from uavrel.runtime.agent import AgentOptions, UavAgent, _PhaseState
+from uavrel.runtime.scheduler import Scheduler
 from uavrel.schemes.messages import InitCmd, StateRefresh
 from uavrel.schemes.node import Phase
 from uavrel.trace import TraceWriter, read_trace
@@ -35,7 +34,7 @@ INF = float("inf")
 
 
 class FakeBus:
-    """What the handlers use of :class:`uavrel.net.zenoh_bus.Bus`: puts are recorded."""
+    """What the handlers use of a :class:`uavrel.net.bus.Bus`: puts are recorded."""
 
     def __init__(self) -> None:
         self.puts: list[tuple[str, bytes]] = []
@@ -43,6 +42,10 @@ class FakeBus:
 
     def put(self, key: str, payload: bytes, **_kw) -> None:
         self.puts.append((key, payload))
+
+    def reply(self, ev: Event, key: str, payload: bytes) -> None:
+        with ev.query as q:
+            q.reply(key, payload)
 
 
 class FakeQuery:
@@ -65,7 +68,7 @@ def _pose() -> Pose:
 
 @pytest.fixture
 def agent(tmp_path):
-    a = UavAgent(AgentOptions(3, RUN, tmp_path), FakeBus(), StopFlag())
+    a = UavAgent(AgentOptions(3, RUN), FakeBus(), TraceWriter(tmp_path / "trace" / "uav-003.jsonl"))
     yield a
     a.close()
 
@@ -73,7 +76,7 @@ def agent(tmp_path):
 @pytest.fixture
 def sched(tmp_path, quickstart):
     tw = TraceWriter(tmp_path / "trace" / "scheduler.jsonl")
-    s = Scheduler(quickstart, Keys(RUN), FakeBus(), tw, StopFlag(), watch_parent=False)
+    s = Scheduler(quickstart, Keys(RUN), FakeBus(), tw)
     yield s
     tw.close()
 
@@ -124,7 +127,6 @@ def test_agent_survives_garbage_radio_and_counts_it(agent) -> None:
 
 
 def test_agent_keeps_the_first_copy_of_a_replayed_envelope(agent) -> None:
-    from agents.uav import _PhaseState
     agent.cur = _PhaseState(Phase(1, "iterate", (4,), {4: 0}), 0.0)
     agent.last_phase = 1
     data = encode(StateRefresh(4, 1, _pose()), 7, 1, 0, 0, 0)

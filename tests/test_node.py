@@ -12,7 +12,8 @@ from swarm_helpers import QUICKSTART
 
 from uavrel.scenario import load_scenario
 from uavrel.schemes.messages import TRUST_NONE, TRUST_POSITION
-from uavrel.sim import InProcessExecutor, stop_reason
+from uavrel.schemes.assembly import stop_reason
+from uavrel.sim import InProcessExecutor
 
 
 def _after_lti(members: str) -> InProcessExecutor:

@@ -11,7 +11,8 @@ from uavrel.cli import app
 from uavrel.experiment import Experiment
 from uavrel.graph.problem import compile_problem
 from uavrel.scenario import load_scenario, parse_scenario
-from uavrel.sim import InProcessExecutor, centralized_problem, centralized_solve
+from uavrel.schemes.assembly import centralized_problem, centralized_solve
+from uavrel.sim import InProcessExecutor
 
 SCEN = Path(__file__).resolve().parents[1] / "scenarios"
 
@@ -58,7 +59,8 @@ def test_loss_is_traced_and_schemes_still_stop() -> None:
     s = load_scenario(SCEN / "quickstart.yaml", ["network.loss=0.1"])
     rec = InProcessExecutor(s).run()
     drops = [e for e in rec.events if e["ev"] == "drop"]
-    assert drops and all(e["cause"] == "loss" for e in drops)
+    # the link model's two causes, traced as a swarm's agents trace them
+    assert {e["cause"] for e in drops} == {"loss", "out_of_range"}
     assert all(r != "running" for r in rec.stop_reasons.values())
 
 

@@ -18,7 +18,7 @@ from uavrel.trace import read_trace
 
 
 def test_verdict_rule():
-    from uavrel.sim import verdict
+    from uavrel.verdict import verdict
 
     ok = {1: "root", 2: "threshold", 3: "threshold", 4: "lti_guess"}
     assert verdict(ok, 4) == (True, "")

@@ -31,7 +31,7 @@ from uavrel.experiment import Config, Experiment  # noqa: E402
 from uavrel.graph.problem import DENSE_MAX_DOF, compile_problem  # noqa: E402
 from uavrel.graph.solver import LMParams, solve  # noqa: E402
 from uavrel.lie import Pose, so3_exp  # noqa: E402
-from uavrel.sim import centralized_problem  # noqa: E402
+from uavrel.schemes.assembly import centralized_problem  # noqa: E402
 
 from _scenarios import load_seeds  # noqa: E402  (tools/, beside this script)
 

@@ -27,7 +27,7 @@ from uavrel.graph.problem import compile_problem  # noqa: E402
 from uavrel.observability import analyse  # noqa: E402
 from uavrel.scenario import ScenarioError, load_scenario  # noqa: E402
 from uavrel.sensors.suite import SensorSuite  # noqa: E402
-from uavrel.sim import centralized_problem  # noqa: E402
+from uavrel.schemes.assembly import centralized_problem  # noqa: E402
 
 #: Table I (NBM) targets and the accepted band (+-25% around the paper's ranges).
 BAND = {"distance": (4.0 * 0.75, 4.0 * 1.25), "detection": (2.5 * 0.75, 3.0 * 1.25),

@@ -22,7 +22,9 @@ from uavrel.rundir import write_inputs, write_summary, write_traces
 from uavrel.scenario import Scenario
 from uavrel.sensors.suite import SensorSuite
 from uavrel.schemes.variants import ALL_SCHEMES_VARIANTS, VARIANTS, with_variant
-from uavrel.sim import InProcessExecutor, RunRecord, centralized_problem
+from uavrel.runtime.record import RunRecord
+from uavrel.schemes.assembly import centralized_problem
+from uavrel.sim import InProcessExecutor
 from uavrel.summary import build_summary
 
 log = logging.getLogger(__name__)

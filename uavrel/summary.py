@@ -134,7 +134,7 @@ def build_summary(*, scheme: str, model: str, variant: str | None, n_uavs: int, 
     if scheme != "centralized":
         # who the verdict left out (docs/RUNTIME.md "Verdict and exit codes"): crashed and dropped
         # UAVs (a swarm's), and the quorum of UAVs alive to the end with an estimate of their own
-        from uavrel.sim import ESTIMATED_STOPS, LOST_STOPS, quorum_needed, verdict
+        from uavrel.verdict import ESTIMATED_STOPS, LOST_STOPS, quorum_needed, verdict
 
         summary["crashed"] = sorted(i for i, r in stop_reasons.items() if r in ("died", "no_final_record"))
         summary["dropped"] = sorted(i for i, r in stop_reasons.items() if r == "dropped")

@@ -32,8 +32,8 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from agents.lifecycle import EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_NOT_CONVERGED, EXIT_OK
-from agents.procs import Child, ProcSpec, Supervisor
+from uavrel.runtime.lifecycle import EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_NOT_CONVERGED, EXIT_OK
+from uavrel.runtime.procs import Child, ProcSpec, Supervisor
 from uavrel.clock import sleep_s, wall_time_s
 from uavrel.lie import Pose
 from uavrel.net import auth
@@ -41,7 +41,7 @@ from uavrel.net.zenoh_bus import SMALL_RUNTIME
 from uavrel.scenario import Scenario
 import numpy as np
 
-from uavrel.sim import RunRecord, verdict  # one rule for both executors
+from uavrel.runtime.record import RunRecord, run_record
 from uavrel.trace import atomic_write_text, log_path, read_trace, trace_path
 
 log = logging.getLogger(__name__)
@@ -392,65 +392,11 @@ def _last_error(run_dir: Path) -> str:
 
 def merge_traces(run_dir: Path, scenario: Scenario, wall_s: float,
                  alive_at_end: set[int] | frozenset[int] = frozenset()) -> tuple[RunRecord, dict]:
-    """The per-process traces as the reference executor's :class:`RunRecord` (plus swarm extras);
-    ``alive_at_end``: UAVs whose process the launcher had to stop after the run (so not crashed)."""
-    rec = RunRecord(scenario.estimation.scheme, scenario.estimation.model)
+    """The per-process trace files as the run record (:func:`uavrel.runtime.record.run_record`,
+    the same function ``uavrel sim`` uses on its in-memory traces)."""
     sched = list(read_trace(trace_path(run_dir, "scheduler")))
-    stop = next((e for e in sched if e["ev"] == "stop"), {})
-    dead = sorted({e["uav"] for e in sched if e["ev"] == "dead"})
-    dead_cause: dict[int, tuple[str, int]] = {}
-    for e in sched:
-        if e["ev"] == "dead":
-            dead_cause.setdefault(e["uav"], (str(e.get("cause")), int(e.get("w_ns", 0))))
-    rec.events = [e for e in sched if e["ev"] == "phase"]
-    edges_sum: dict[str, float] = {"distance": 0.0, "detection": 0.0, "common_view": 0.0}
-    n_edges = 0
-    drops: dict[str, int] = {}
-    finals = {}
+    uavs = {}
     for i in range(1, scenario.n_uavs + 1):
         p = trace_path(run_dir, i)
-        evs = list(read_trace(p)) if p.exists() else []
-        rec.events += [e for e in evs if e["ev"] in ("sent", "recv", "drop", "state")]
-        for e in evs:
-            if e["ev"] == "state" and e["kind"] in ("lti", "lti_force"):
-                rec.lti_states[i] = Pose.from_dict(e)
-        fin = next((e for e in reversed(evs) if e["ev"] == "final"), None)
-        if fin is None or i in dead:
-            # removed from the schedule: "dropped" when the scheduler dropped it for silence, or the
-            # process lived on after its drop (a UAV frozen past its lease that came back: it traced
-            # on, was told, or the launcher had to stop it), else "died" (crashed)
-            if i in dead:
-                cause, t_dead = dead_cause[i]
-                lived_on = any(e.get("w_ns", 0) > t_dead for e in evs) or i in alive_at_end
-                rec.stop_reasons[i] = "dropped" if cause != "died" or lived_on else "died"
-            else:
-                rec.stop_reasons[i] = "no_final_record"
-            last = next((e for e in reversed(evs) if e["ev"] == "state"), None)
-            if last is not None:
-                rec.states[i] = Pose.from_dict(last)
-            continue
-        finals[i] = fin
-        if fin["pose"] is not None:
-            rec.states[i] = Pose.from_dict(fin["pose"])
-        if fin["layer"] is not None:
-            rec.layers[i] = fin["layer"]
-        if fin["init_method"]:
-            rec.init_methods[i] = fin["init_method"]
-        rec.stop_reasons[i] = fin["stop_reason"]
-        rec.sync = fin.get("sync") or rec.sync      # the root's sync-cycle decisions (schemes/sync.py)
-        for k, v in fin["edges"].items():
-            edges_sum[k] = edges_sum.get(k, 0.0) + v
-        n_edges += 1
-        for k, v in fin["drops"].items():
-            drops[k] = drops.get(k, 0) + v
-    rec.edges = {k: v / max(n_edges, 1) for k, v in edges_sum.items()}
-    rec.virtual_ms = float(stop.get("virtual_ms", 0.0))
-    rec.lti_virtual_ms = float(stop.get("lti_virtual_ms", 0.0))
-    rec.wall_s = wall_s
-    # the quorum rule of both executors (uavrel.sim.verdict); and the scheduler must have stopped the run
-    rec.converged, rec.verdict = verdict(rec.stop_reasons, scenario.n_uavs)
-    if not stop:
-        rec.converged, rec.verdict = False, "the scheduler did not stop the run"
-    extra = {"dead": dead, "agent_drops": drops, "phases": stop.get("phases"),
-             "ctrl_counts": stop.get("counts", {}), "run_wall_s": stop.get("run_wall_s")}
-    return rec, extra
+        uavs[i] = list(read_trace(p)) if p.exists() else []
+    return run_record(scenario, sched, uavs, wall_s, alive_at_end)

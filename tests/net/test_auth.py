@@ -20,12 +20,12 @@ import numpy as np
 import pytest
 import zenoh
 
-from agents.lifecycle import StopFlag
 from uavrel.lie import Pose
 from uavrel.net import auth
 from uavrel.net.codec import encode
 from uavrel.net.keys import Keys
-from uavrel.net.zenoh_bus import BusConfig, BusError, Event, open_bus
+from uavrel.net.bus import Event
+from uavrel.net.zenoh_bus import BusConfig, BusError, open_bus
 from uavrel.schemes.messages import StateRefresh
 
 RUN = "authtest-1-abcdef"
@@ -192,15 +192,22 @@ class _FakeQuery:
         self.replies.append(msgpack.unpackb(payload))
 
 
+class _ReplyBus:
+    """The scheduler's replies go to the query's own ``reply`` (no session)."""
+
+    def reply(self, ev, key, payload):
+        ev.query.reply(key, payload)
+
+
 def _scheduler(tmp_path, creds):
-    from agents.scheduler import Scheduler
+    from uavrel.runtime.scheduler import Scheduler
     from uavrel.scenario import load_scenario
     from uavrel.trace import TraceWriter
 
     sc = load_scenario(ROOT / "scenarios" / "synthetic-quickstart.yaml")
     (tmp_path / "s").mkdir()
     run = auth.generate(tmp_path / "s", RUN, sc.n_uavs)
-    s = Scheduler(sc, Keys(RUN), None, TraceWriter(tmp_path / "sched.jsonl"), StopFlag(), watch_parent=False)
+    s = Scheduler(sc, Keys(RUN), _ReplyBus(), TraceWriter(tmp_path / "sched.jsonl"))
     s.creds = auth.load(run / "sched.json")
     return s, {i: auth.load(run / auth.cred_name(i)) for i in (3, 4)}
 
@@ -239,9 +246,10 @@ def test_scheduler_ignores_an_envelope_claiming_another_source(tmp_path, creds):
 
 
 def test_uav_drops_an_envelope_whose_source_is_not_its_key(tmp_path):
-    from agents.uav import AgentOptions, UavAgent
+    from uavrel.runtime.agent import AgentOptions, UavAgent
+    from uavrel.trace import TraceWriter
 
-    a = UavAgent(AgentOptions(2, RUN, tmp_path), None, StopFlag())
+    a = UavAgent(AgentOptions(2, RUN), None, TraceWriter(tmp_path / "uav-002.jsonl"))
     try:
         a._on_radio(Event("sample", Keys(RUN).radio(3, "state"), _envelope(src=4)))
         assert a.drops["spoofed"] == 1

@@ -7,7 +7,7 @@ Envelope keys: ``v`` (version), ``type`` ("init" | "state" | "cup" | "cdown" | "
 message through :func:`encode` and :func:`decode`, so the receiver's copy of a state is
 bit-identical in the in-process executor and in the swarm, and byte counts are real.
 Anything malformed raises :class:`CodecError` (a :class:`Malformed`, the one exception type
-every decoder of the wire raises, also ``agents.ctrl``); callers count and drop it. Decoding
+every decoder of the wire raises, also ``uavrel.net.ctrl``); callers count and drop it. Decoding
 checks every field's type, range and finiteness, refuses envelopes over
 :data:`MAX_ENVELOPE_BYTES` and caps the decompressed feature blob (``uavrel.vision.codec``).
 """

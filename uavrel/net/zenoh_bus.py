@@ -6,7 +6,8 @@ memory off, explicit endpoints (never the default ``tcp/[::]``), the session clo
 callbacks that do nothing but hand the sample to one bounded queue, so a slow consumer
 never blocks the session's receive path. Each process runs one loop over
 :meth:`Bus.recv`; everything it hears (samples, liveliness changes, queries) arrives
-there in arrival order with the local wall time of arrival.
+there in arrival order with the local wall time of arrival. It implements
+:class:`uavrel.net.bus.Bus`, as the in-memory :class:`uavrel.net.bus.MemoryBus` does.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import zenoh
 
 from uavrel.clock import sleep_s, wall_time_ns
 from uavrel.net import auth
+from uavrel.net.bus import Event
 
 log = logging.getLogger(__name__)
 
@@ -86,20 +88,7 @@ def make_config(cfg: BusConfig) -> zenoh.Config:
     return c
 
 
-@dataclass
-class Event:
-    """One thing the process heard."""
-
-    kind: str                 # "sample" | "alive" | "query"
-    key: str
-    payload: bytes = b""
-    alive: bool = True        # for "alive": PUT (True) or DELETE (False)
-    rx_wall_ns: int = 0
-    query: Any = field(default=None, repr=False)
-    reply_key: bytes | None = field(default=None, repr=False)   # for "query": sign the reply with it
-
-
-class Bus:
+class ZenohBus:
     """One Zenoh session and the declarations of one process, feeding one bounded inbox."""
 
     def __init__(self, session: zenoh.Session, inbox_size: int = 100_000, mac_key: bytes | None = None) -> None:
@@ -190,8 +179,7 @@ class Bus:
                     out.append(data)
         return out
 
-    @staticmethod
-    def reply(ev: Event, key: str, payload: bytes) -> None:
+    def reply(self, ev: Event, key: str, payload: bytes) -> None:
         """Answer a query event on the concrete ``key`` and finish it."""
         tag = auth.tag(ev.reply_key, key, payload) if ev.reply_key is not None else None
         with ev.query as q:
@@ -242,21 +230,21 @@ class Bus:
                 log.debug("publisher undeclare failed", exc_info=True)
         self.session.close()
 
-    def __enter__(self) -> "Bus":
+    def __enter__(self) -> "ZenohBus":
         return self
 
     def __exit__(self, *exc: object) -> None:
         self.close()
 
 
-def open_bus(cfg: BusConfig, attempts: int = 50, retry_s: float = 0.1) -> Bus:
+def open_bus(cfg: BusConfig, attempts: int = 50, retry_s: float = 0.1) -> ZenohBus:
     """Open a session, retrying while the router is not up yet (a client fails at once)."""
     zenoh.init_log_from_env_or("error")
     conf = make_config(cfg)
     last: Exception | None = None
     for _ in range(max(1, attempts)):
         try:
-            return Bus(zenoh.open(conf), mac_key=cfg.mac_key)
+            return ZenohBus(zenoh.open(conf), mac_key=cfg.mac_key)
         except Exception as exc:  # zenoh.ZError; the router may not listen yet
             last = exc
             sleep_s(retry_s)

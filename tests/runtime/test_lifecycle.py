@@ -5,7 +5,7 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
-from agents.lifecycle import setup_logging
+from uavrel.runtime.lifecycle import setup_logging
 
 
 def test_an_unopenable_log_file_falls_back_to_stderr(tmp_path: Path, capsys) -> None:

@@ -6,7 +6,7 @@ import os
 import sys
 import time
 
-from agents.procs import ProcSpec, Supervisor
+from uavrel.runtime.procs import ProcSpec, Supervisor
 
 STUBBORN = "import signal, time; signal.signal(signal.SIGINT, signal.SIG_IGN); signal.signal(signal.SIGTERM, signal.SIG_IGN); print('up', flush=True); time.sleep(60)"
 POLITE = "import time; print('up', flush=True); time.sleep(60)"
