@@ -90,7 +90,7 @@ class InProcessExecutor:
         self.comm = self.sched.comm          # radio neighbours (the unit-disk graph)
         self.traces: dict[int, MemoryTrace] = {}
         self.agents: dict[int, UavAgent] = {}
-        known = (self.sched.scenario_yaml, self.suite)
+        known = (self.sched.scenario_yaml, self.s, self.suite)
         for i in self.ids:
             bus = self.hub.bus(f"uav-{i}")
             tr = self.traces[i] = MemoryTrace(clock.ns)

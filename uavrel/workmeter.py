@@ -57,6 +57,9 @@ COST_US: dict[str, float] = {
 }
 
 _counts: defaultdict[str, float] = defaultdict(float)
+#: modelled_s() as of the last count, None once a count changed (every node asks at every phase
+#: boundary, mostly with nothing counted in between; the sum is recomputed the same way when due)
+_modelled: list[float | None] = [None]
 
 
 def charge(kind: str, n: float = 1.0) -> None:
@@ -64,6 +67,7 @@ def charge(kind: str, n: float = 1.0) -> None:
     if kind not in COST_US:
         raise KeyError(f"uncosted operation {kind!r}")
     _counts[kind] += n
+    _modelled[0] = None
 
 
 def counts() -> dict[str, float]:
@@ -82,11 +86,14 @@ def recharge(ops: dict[str, float]) -> None:
     running them in one process)."""
     for k, n in ops.items():
         _counts[k] += n
+    _modelled[0] = None
 
 
 def modelled_s() -> float:
     """Modelled compute seconds this process has spent so far (a :data:`~uavrel.clock.CpuClock`)."""
-    return 1e-6 * sum(c * _counts[k] for k, c in COST_US.items() if k in _counts)
+    if _modelled[0] is None:
+        _modelled[0] = 1e-6 * sum(c * _counts[k] for k, c in COST_US.items() if k in _counts)
+    return _modelled[0]
 
 
 def compute_clock(kind: str) -> CpuClock:

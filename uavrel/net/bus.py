@@ -47,6 +47,26 @@ class Event:
     memo: dict = field(default_factory=dict, repr=False, compare=False)
 
 
+def memo(ev: Event, name: str, parse: Callable[[bytes], object],
+         errors: type[Exception] | tuple[type[Exception], ...]) -> Any:
+    """``parse(ev.payload)``, computed once per event and name (its ``errors`` too, raised again):
+    what every receiver of one put reads from it is the same, so the in-memory hub's subscribers
+    share the work. ``parse`` must be pure and its result must not be changed by a receiver."""
+    got = ev.memo.get(name, _MISSING)
+    if got is _MISSING:
+        try:
+            got = parse(ev.payload)
+        except errors as exc:
+            got = exc
+        ev.memo[name] = got
+    if isinstance(got, errors):
+        raise got
+    return got
+
+
+_MISSING = object()
+
+
 class Bus(Protocol):
     """What an endpoint of the run can do; both implementations provide exactly this."""
 

@@ -34,7 +34,7 @@ import yaml
 
 from uavrel.clock import wall_time_s
 from uavrel.net import auth, ctrl
-from uavrel.net.bus import Bus, Event
+from uavrel.net.bus import Bus, Event, memo
 from uavrel.net.codec import CodecError, Envelope, decode, encode
 from uavrel.net.keys import Keys
 from uavrel.net.link import LinkModel
@@ -186,15 +186,15 @@ class UavAgent:
         self.trace.write("start", uav=self.me, pid=os.getpid(), run=k.run, host=socket.gethostname(),
                          zid=self.bus.zid())
 
-    def join(self, known: "tuple[str, SensorSuite] | None" = None) -> None:
+    def join(self, known: "tuple[str, Scenario, SensorSuite] | None" = None) -> None:
         """Register (the scheduler answers with the scenario), build the sensors and the estimator,
-        report ready. ``known``: a scenario's YAML and its already-built sensor suite, used when
-        the scheduler's scenario is exactly that one (one suite shared by every agent in memory)."""
+        report ready. ``known``: a scenario, its YAML and a sensor suite already built for its
+        world and sensors, used when the scheduler's scenario is exactly that one (in memory,
+        every agent of every configuration shares one suite and no agent parses YAML)."""
         reg = self._query("register", self.o.register_timeout_s)
         t0 = self.clock()
         if known is not None and reg["scenario"] == known[0]:
-            suite = known[1]
-            self.scenario = suite.scenario
+            self.scenario, suite = known[1], known[2]
         else:
             try:
                 self.scenario = parse_scenario(yaml.safe_load(reg["scenario"]), "scenario from the scheduler")
@@ -265,8 +265,7 @@ class UavAgent:
     # --------------------------------------------------------------- scheduler
     def _on_cmd(self, ev: Event) -> int | None:
         try:
-            m = ctrl.unpack(ev.payload)
-            op, val = ctrl.sched_cmd_from(m)
+            op, val = memo(ev, "cmd", lambda b: ctrl.sched_cmd_from(ctrl.unpack(b)), ctrl.CtrlError)
         except ctrl.CtrlError as exc:
             self._ctrl_drop("ctrl_malformed", exc, len(ev.payload))
             return None
@@ -377,7 +376,7 @@ class UavAgent:
     def _store(self, ev: Event, env: Envelope) -> None:
         assert self.cur is not None
         lst = self.cur.rx.setdefault(env.msg.src, [])
-        digest = hashlib.sha256(ev.payload).digest()
+        digest = payload_digest(ev)
         same = [r for r in lst if r.env.seq == env.seq]
         if same:
             # keep the first copy: a byte-identical repeat is a duplicate (replay), anything else with
@@ -463,18 +462,11 @@ class UavAgent:
         self.trace.close()
 
 
+def payload_digest(ev: Event) -> bytes:
+    """SHA-256 of the payload, once per event: a byte-identical copy is a replay."""
+    return memo(ev, "sha256", lambda b: hashlib.sha256(b).digest(), ())
+
+
 def decoded(ev: Event) -> Envelope:
-    """The radio envelope of ``ev``, decoded once per event (raises :class:`CodecError`): the
-    in-memory bus hands one event to every receiver, a Zenoh session one event to one."""
-    got = ev.memo.get("env")
-    if got is None:
-        try:
-            got = decode(ev.payload)
-        except CodecError as exc:
-            got = exc
-        ev.memo["env"] = got
-    if isinstance(got, CodecError):
-        raise got
-    return got
-
-
+    """The radio envelope of ``ev`` (raises :class:`CodecError`), decoded once per event."""
+    return memo(ev, "env", decode, CodecError)

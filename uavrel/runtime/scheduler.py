@@ -23,7 +23,6 @@ router of a swarm, ``uavrel sim`` over the in-memory bus (:mod:`uavrel.runtime.m
 
 from __future__ import annotations
 
-import hashlib
 import logging
 import os
 from collections import Counter
@@ -34,6 +33,7 @@ from uavrel.net import auth, ctrl
 from uavrel.net.bus import Bus, Event
 from uavrel.net.codec import CodecError, peek
 from uavrel.net.keys import Keys
+from uavrel.runtime.agent import payload_digest
 from uavrel.runtime.lifecycle import EXIT_OK
 from uavrel.runtime.tracing import Trace
 from uavrel.scenario import Scenario, scenario_to_yaml
@@ -263,7 +263,7 @@ class Scheduler:
             self._malformed("radio_spoofed", ev, f"src {claimed} on the key of {src}")
             return
         ph = self.phase
-        digest = hashlib.sha256(ev.payload).digest()
+        digest = payload_digest(ev)
         if ph is not None and idx == ph.index:
             if digest in self.seen:
                 # a byte-identical repeat (replay) of an envelope already heard in this phase: not a
@@ -287,8 +287,12 @@ class Scheduler:
     def _live(self, ids) -> list[int]:
         return [i for i in ids if i not in self.dead]
 
+    def _all_in(self, ids: list[int], have) -> bool:
+        """Is every UAV of ``ids`` in ``have`` or dead? (A count first: this runs after every event.)"""
+        return len(have) + len(self.dead) >= len(ids) and all(i in have or i in self.dead for i in ids)
+
     def _await_all(self, what: str, ids: list[int], have: dict) -> None:
-        ok = self._wait(lambda: all(i in have or i in self.dead for i in ids), self.phase_timeout_s)
+        ok = self._wait(lambda: self._all_in(ids, have), self.phase_timeout_s)
         if not ok:
             for i in ids:
                 if i not in have and i not in self.dead:
@@ -307,7 +311,7 @@ class Scheduler:
                 continue
             self.open_slot = slot
             self._cmd("grant", i=phase.index, slot=slot)
-            ok = self._wait(lambda: all(i in self.heard or i in self.dead for i in members), self.phase_timeout_s)
+            ok = self._wait(lambda: self._all_in(members, self.heard), self.phase_timeout_s)
             if not ok:
                 for i in members:
                     if i not in self.heard and i not in self.dead:

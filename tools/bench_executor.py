@@ -1,0 +1,58 @@
+"""Wall time of ``uavrel sim SCENARIO --compare`` on this checkout against another commit, side by side.
+
+Both trees run in turn (A B A B ...) with the same Python, so machine load hits both alike; the
+other commit is checked out into a temporary git worktree and run from there (its own ``uavrel``
+package comes first on ``sys.path``). Prints every run's wall time, the medians and the ratio::
+
+    .venv/bin/python tools/bench_executor.py --against HEAD~1 --scenario scenarios/paper-100.yaml --repeat 2
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run_once(tree: Path, scenario: Path, out: Path) -> float:
+    t0 = time.perf_counter()
+    r = subprocess.run([sys.executable, "-m", "uavrel.cli", "sim", str(scenario), "--compare", "-q", "--out", str(out)],
+                       cwd=tree, capture_output=True, text=True)
+    dt = time.perf_counter() - t0
+    if r.returncode not in (0, 1):
+        raise SystemExit(f"{tree}: uavrel sim exited {r.returncode}: {r.stderr.strip()[-500:]}")
+    return dt
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--against", default="HEAD~1", help="the other commit (default HEAD~1)")
+    p.add_argument("--scenario", type=Path, default=ROOT / "scenarios" / "paper-100.yaml")
+    p.add_argument("--repeat", type=int, default=2)
+    a = p.parse_args(argv)
+    with tempfile.TemporaryDirectory(prefix="uavrel-bench-") as tmp:
+        other = Path(tmp) / "other"
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", "-q", str(other), a.against], check=True)
+        try:
+            times: dict[str, list[float]] = {"this": [], a.against: []}
+            for k in range(a.repeat):
+                for name, tree in (("this", ROOT), (a.against, other)):
+                    dt = run_once(tree, a.scenario.resolve(), Path(tmp) / f"{name.replace('/', '_')}-{k}")
+                    times[name].append(dt)
+                    print(f"run {k + 1} {name:>10}: {dt:7.2f} s", flush=True)
+        finally:
+            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(other)], check=False)
+    med = {k: statistics.median(v) for k, v in times.items()}
+    print(f"median wall time: this {med['this']:.2f} s, {a.against} {med[a.against]:.2f} s, "
+          f"ratio this / {a.against} = {med['this'] / med[a.against]:.3f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
