@@ -8,7 +8,8 @@ from uavrel.net.link import air_time_ms
 from uavrel.net.tdma import assign_slots, two_hop_conflicts
 from uavrel.scenario import NetworkConfig
 from uavrel.schemes.node import PhaseReport
-from uavrel.schemes.schedule import Planner, retime_ms, ripple_layers
+from uavrel.schemes.orders import ripple_layers
+from uavrel.schemes.schedule import Planner, retime_ms
 
 
 def test_ripple_active_layer_sets() -> None:

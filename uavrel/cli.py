@@ -29,6 +29,7 @@ scenario_app = typer.Typer(no_args_is_help=True, help="Validate and inspect scen
 app.add_typer(scenario_app, name="scenario")
 
 # --- sub-apps (each group lives in its own module) ---
+from uavrel.cli_common import SetOpt, UserError, _load, scheme_overrides  # noqa: E402,F401
 from uavrel.cli_swarm import register as _register_swarm  # noqa: E402
 _register_swarm(app)  # swarm up / swarm router / agent / report
 from uavrel.cli_vision import app as vision_app  # noqa: E402
@@ -37,26 +38,6 @@ from uavrel.cli_formation import app as formation_app  # noqa: E402
 app.add_typer(formation_app, name="formation")  # formation bench static|tracking|runtime
 from uavrel.cli_paper import app as paper_app  # noqa: E402
 app.add_typer(paper_app, name="paper")  # paper table1|table2|fig9|fig12
-
-
-class UserError(Exception):
-    """A mistake of the user's, reported in one line with exit code 2."""
-
-
-SetOpt = Annotated[Optional[list[str]], typer.Option("--set", help="override a scenario field: KEY=VALUE (repeatable)")]
-
-
-def scheme_overrides(scheme: str | None, model: str | None) -> list[str]:
-    """--scheme / --model as scenario overrides (validated with the rest of the scenario)."""
-    return ([f"estimation.scheme={scheme}"] if scheme is not None else []) + (
-        [f"estimation.model={model}"] if model is not None else [])
-
-
-def _load(path: Path, seed: int | None, overrides: list[str] | None, extra: list[str] = ()):  # noqa: B006
-    ov = list(overrides or []) + list(extra)
-    if seed is not None:
-        ov.append(f"seed={seed}")
-    return load_scenario(path, ov)
 
 
 @scenario_app.command("validate")

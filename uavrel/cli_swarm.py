@@ -66,7 +66,7 @@ class _Progress:
 
 def _ids(spec: str | None, n: int) -> tuple[int, ...] | None:
     """``"1-5,8"`` -> (1, 2, 3, 4, 5, 8)."""
-    from uavrel.cli import UserError
+    from uavrel.cli_common import UserError
 
     if spec is None:
         return None
@@ -87,7 +87,7 @@ def _claim_run_dir(out: Path | None, name: str) -> Path:
     ``runs/<name>-<time>[-k]``. Taken or not empty: one line, exit 2."""
     from datetime import datetime
 
-    from uavrel.cli import UserError
+    from uavrel.cli_common import UserError
     from uavrel.rundir import RunDirError, claim_run_dir
 
     if out is not None:
@@ -123,7 +123,7 @@ def swarm_up(
     lease_ms: Annotated[Optional[int], typer.Option(help="Zenoh session lease (ms): a UAV frozen this long loses its token and is dropped (default Zenoh's, 10 s)")] = None,
 ) -> None:
     """Start the scheduler and one process per UAV, wait, write summary.json, print the results."""
-    from uavrel.cli import UserError, _load, scheme_overrides
+    from uavrel.cli_common import UserError, _load, scheme_overrides
     from uavrel.cli_output import print_summary
     from uavrel.swarm import SwarmOptions, run_swarm
 
@@ -149,6 +149,14 @@ def swarm_up(
     raise typer.Exit(code)
 
 
+def _run_process(module: str, argv: list[str]) -> int:
+    """Run a swarm process's entry point (``python -m agents.router`` / ``agents.uav``) in the
+    foreground, the same program the launcher spawns; its exit code."""
+    import subprocess
+
+    return subprocess.call([sys.executable, "-m", module, *argv])
+
+
 @swarm_app.command("router")
 def swarm_router(
     connect: Annotated[list[str], typer.Option(help="the scheduler's router endpoint, e.g. tcp/10.0.0.1:7447")],
@@ -157,13 +165,11 @@ def swarm_router(
     locator_file: Annotated[Optional[Path], typer.Option(help="write the real locators here")] = None,
 ) -> None:
     """A router for a second host: links to the scheduler's router, serves local agents."""
-    from agents.router import main as router_main
-
     argv = [a for c in connect for a in ("--connect", c)] + [a for li in (listen or []) for a in ("--listen", li)]
     argv += ["--credentials", str(credentials)]
     if locator_file is not None:
         argv += ["--locator-file", str(locator_file)]
-    raise typer.Exit(router_main(argv + ["--no-parent-watch"]))
+    raise typer.Exit(_run_process("agents.router", argv + ["--no-parent-watch"]))
 
 
 def agent(
@@ -174,14 +180,12 @@ def agent(
     credentials: Annotated[Optional[Path], typer.Option(help="this UAV's credentials (default RUN_DIR/auth/uav-NNN.json)")] = None,
 ) -> None:
     """Start one UAV by hand against a run (e.g. on another host)."""
-    from agents.uav import main as agent_main
-
     argv = ["--run-id", run_id, "--uav", str(uav), "--run-dir", str(run_dir), "--no-parent-watch"]
     if credentials is not None:
         argv += ["--credentials", str(credentials)]
     for c in connect:
         argv += ["--connect", c]
-    raise typer.Exit(agent_main(argv))
+    raise typer.Exit(_run_process("agents.uav", argv))
 
 
 def report(
@@ -189,7 +193,7 @@ def report(
     no_plots: Annotated[bool, typer.Option("--no-plots", help="tables only")] = False,
 ) -> None:
     """Tables of packets, bytes, latencies, drops and convergence; PNG plots in RUN_DIR/report/."""
-    from uavrel.cli import UserError
+    from uavrel.cli_common import UserError
     from uavrel.report import ReportError, make_report
 
     from uavrel.cli_output import print_table

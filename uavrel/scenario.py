@@ -12,8 +12,9 @@ from pathlib import Path
 from typing import Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from uavrel.schemes import orders
 from uavrel.vision.config import RenderedConfig
 
 
@@ -137,7 +138,8 @@ class NetworkConfig(_Strict):
 
 
 class EstimationConfig(_Strict):
-    scheme: Literal["ripple", "parallel", "sequential", "centralized"] = "ripple"
+    scheme: str = Field("ripple", description="centralized, or a registered iteration order: "
+                        "ripple | parallel | sequential (uavrel/schemes/orders.py)")
     model: Literal["pbm", "nbm"] = "pbm"
     max_rounds: int = Field(60, ge=1, description="per-node iteration limit")
     stop_rel_tol: float = Field(1e-3, gt=0.0, description="a node stops when |dF| <= stop_rel_tol F + stop_abs_tol")
@@ -178,6 +180,14 @@ class EstimationConfig(_Strict):
     momentum: float = Field(0.0, ge=0.0, lt=1.0, description="heavy-ball weight of the previous local step (0: off)")
     polish: bool = Field(False, description="PBM: finish each local step with an NBM solve of the own pose "
                                             "(NBM's fixed point, the centralized optimum; no extra packets)")
+
+    @field_validator("scheme")
+    @classmethod
+    def _known_scheme(cls, v: str) -> str:
+        known = ("centralized", *orders.names())
+        if v not in known:
+            raise ValueError(f"unknown scheme {v!r}; expected one of {', '.join(known)}")
+        return v
 
 
 class TrackerConfig(_Strict):

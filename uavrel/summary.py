@@ -12,7 +12,7 @@ from collections.abc import Iterable, Mapping
 
 from uavrel.lie import Pose
 from uavrel.metrics import accuracy, distance_between
-from uavrel.schemes.paper_time import paper_clock
+from uavrel.schemes.paper_time import PAPER_SCHEMES, paper_clock
 
 PHASE_OF_TYPE = {"init": "init", "state": "iteration", "cup": "iteration", "cdown": "iteration", "fix": "fix"}
 SYNC_TYPES = ("cup", "cdown")     # the once-per-round convergecast / broadcast (schemes/sync.py)
@@ -101,8 +101,11 @@ def build_summary(*, scheme: str, model: str, variant: str | None, n_uavs: int, 
     packets, nbytes = packet_counts(events, n_uavs)
     rounds = max((e["iteration"] for e in events if e["ev"] == "state"), default=0)
     physical_ms = virtual_ms - lti_virtual_ms
-    paper = {} if scheme == "centralized" else paper_clock(events, scheme)
-    paper_ms = physical_ms if scheme == "centralized" else (paper[max(paper)] if paper else 0.0)
+    # the paper's accounting (section V-C) exists for its three schemes; any other scheme (and
+    # the centralized baseline) is charged its physical clock under both accountings
+    accounted = scheme in PAPER_SCHEMES
+    paper = paper_clock(events, scheme) if accounted else {}
+    paper_ms = (paper[max(paper)] if paper else 0.0) if accounted else physical_ms
     if time_accounting not in ("physical", "paper"):
         raise ValueError(f"unknown time accounting {time_accounting!r}")
     iter_ms = paper_ms if time_accounting == "paper" else physical_ms

@@ -58,6 +58,10 @@ def _physical_ms(p: dict, net: NetworkConfig | None, compute_factor: float) -> f
     return _solve_ms(p, compute_factor) + _paper_air_ms(p, p["slots"], net)
 
 
+#: The schemes the paper's accounting is defined for.
+PAPER_SCHEMES = ("sequential", "parallel", "ripple")
+
+
 def phase_charges(phases: Iterable[dict], scheme: str, net: NetworkConfig | None = None,
                   compute_factor: float = 1.0) -> dict[int, float]:
     """The paper's charge (ms) of each iteration phase, by phase index (LTI phases left out), on
@@ -68,7 +72,7 @@ def phase_charges(phases: Iterable[dict], scheme: str, net: NetworkConfig | None
     active id does not grow); the nodes of N that a round skips, having stopped, are charged at
     the round's last phase.
     """
-    if scheme not in ("sequential", "parallel", "ripple"):
+    if scheme not in PAPER_SCHEMES:
         raise ValueError(f"no paper accounting for scheme {scheme!r}")
     its = sorted((p for p in phases if p.get("ev", "phase") == "phase" and p["kind"] not in LTI_KINDS),
                  key=lambda p: p["phase"])

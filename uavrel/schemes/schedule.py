@@ -13,8 +13,8 @@ runs it too, which is what makes the two executors agree.
   lazily at a node's first iteration, it cost parallel its slowest node's build in the first
   iteration phase while RIPPLE's and sequential's idle nodes built theirs uncharged (sparse-20
   seed 1: the slowest PBM build took about 60 ms against a 5 ms iteration step).
-* Iteration phases, by scheme (DESIGN.md "TDMA and RIPPLE parity"):
-  sequential -- one node at a time, by id; parallel -- every node;
+* Iteration phases, by the scheme's registered order (:mod:`uavrel.schemes.orders`; DESIGN.md
+  "TDMA and RIPPLE parity"): sequential -- one node at a time, by id; parallel -- every node;
   RIPPLE -- phase k activates the layers L <= k with L = k (mod 2): {1}, {2}, {1,3}, ...
   Stopped nodes are skipped; the run ends when every initialised node has stopped.
 * Sync cycles (``sync=True``: the two-level correction and/or the global stopping rule,
@@ -38,6 +38,7 @@ from collections.abc import Iterable, Mapping
 
 from uavrel.net.link import air_time_ms
 from uavrel.net.tdma import assign_slots
+from uavrel.schemes import orders
 from uavrel.scenario import NetworkConfig
 from uavrel.schemes.node import LTI_FIX, LTI_GRAPH, Phase, PhaseReport
 from uavrel.schemes.sync import SYNC_DOWN, SYNC_UP
@@ -83,20 +84,13 @@ def active_degrees(active: Iterable[int], comm: Mapping[int, set[int]],
     return max(map(len, nbrs.values()), default=0), max(same.values(), default=0)
 
 
-def ripple_layers(k: int, max_layer: int) -> set[int]:
-    """Active layers of RIPPLE phase k (1-based)."""
-    return {L for L in range(1, min(k, max_layer) + 1) if (k - L) % 2 == 0}
-
-
 class Planner:
     """Phase sequence, TDMA slots and virtual time for one run."""
 
-    SCHEMES = ("sequential", "parallel", "ripple")
-
     def __init__(self, scheme: str, ids: list[int], comm: Mapping[int, set[int]], net: NetworkConfig,
                  compute_scale: float = 1.0, max_rounds: int = 60, sync: bool = False) -> None:
-        if scheme not in self.SCHEMES:
-            raise ValueError(f"unknown scheme {scheme!r}; expected one of {', '.join(self.SCHEMES)}")
+        self.order = orders.get(scheme)          # ValueError for a scheme nobody registered
+        self._order_state: dict = {}
         self.scheme = scheme
         self.ids = sorted(ids)
         self.comm = comm
@@ -106,7 +100,6 @@ class Planner:
         self.reports: dict[int, PhaseReport] = {}
         self.phase_index = 0
         self.iter_phase = 0
-        self.seq_last = 0
         self.in_lti = True
         self._forced = 0
         self._graph_built = False
@@ -166,7 +159,7 @@ class Planner:
         limit = 2 * self.max_rounds + max(self.layers().values(), default=1) + 2
         while True:
             running = self.running()
-            if not running or self.iter_phase >= limit * (len(self.ids) if self.scheme == "sequential" else 1):
+            if not running or self.iter_phase >= limit * self.order.phases_per_round(len(self.ids)):
                 return None
             if self._sync_queue:
                 kind, active = self._sync_queue.pop(0)
@@ -178,19 +171,10 @@ class Planner:
                     self.sync_cycles += 1
                     continue
             self.iter_phase += 1
-            if self.scheme == "parallel":
-                active = running
-                boundary = True
-            elif self.scheme == "sequential":
-                later = [i for i in running if i > self.seq_last]
-                active = [later[0] if later else running[0]]
-                self.seq_last = active[0]
-                boundary = active[0] == running[-1]
-            else:
-                layers = self.layers()
-                on = ripple_layers(self.iter_phase, max(layers.values(), default=1))
-                active = [i for i in running if layers.get(i) in on]
-                boundary = self.iter_phase % 2 == 0
+            chosen = self.order.choose(self.iter_phase, running, self.layers(), self._order_state)
+            if chosen is None:
+                return None
+            active, boundary = list(chosen[0]), bool(chosen[1])
             if active:
                 self._round_done = self._round_done or (self.sync and boundary)
                 # A StateRefresh matters only to UAVs still iterating: a collision at a stopped UAV

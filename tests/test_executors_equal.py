@@ -1,0 +1,68 @@
+"""``uavrel sim`` and ``uavrel swarm up`` run one protocol (issue 19): every summary.json field but
+the wall times and the executor's name is equal, floats to 1e-9.
+
+CI: a reduced quickstart with 10 % loss, the three schemes at once; and a test-only scheme added
+from outside the package (tests/plugins/once_scheme.py, named in ``UAVREL_PLUGINS``) run by both.
+By hand (``-m slow``): paper-10, every scheme, model and variant.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+import swarm_helpers
+from swarm_helpers import QUICKSTART, SCENARIOS, finish, start, summary
+from summary_compare import summary_diff
+
+from uavrel.schemes.variants import VARIANTS
+
+REDUCED = ["--set", "n_uavs=7", "--set", "estimation.max_rounds=15"]
+PLUGINS = Path(__file__).resolve().parent / "plugins"
+
+
+def _both(tmp_path: Path, scenario: Path, runs: dict[str, list[str]], timeout_s: float = 300) -> None:
+    procs = {}
+    for name, args in runs.items():
+        procs[("sim", name)] = start(["sim", str(scenario), "--out", str(tmp_path / f"sim-{name}"), "-q", *args])
+        procs[("swarm", name)] = start(["swarm", "up", str(scenario), "--out", str(tmp_path / f"swarm-{name}"),
+                                        "-q", *args])
+    res = {k: finish(p, timeout_s) for k, p in procs.items()}
+    for name in runs:
+        r1, r2 = res[("sim", name)], res[("swarm", name)]
+        assert r1.returncode in (0, 1), r1.stderr
+        assert r2.returncode == r1.returncode, r2.stdout + r2.stderr
+        a, b = summary(tmp_path / f"sim-{name}"), summary(tmp_path / f"swarm-{name}")
+        assert b["executor"] == "swarm" and a["executor"] == "sim"
+        d = summary_diff(a, b)
+        assert not d, (name, d[:10])
+
+
+def test_every_field_equal_with_loss(tmp_path):
+    loss = [*REDUCED, "--set", "network.loss=0.1"]
+    _both(tmp_path, QUICKSTART, {s: ["--scheme", s, *loss] for s in ("ripple", "parallel", "sequential")})
+
+
+def test_a_scheme_added_from_outside_runs_in_both(tmp_path, monkeypatch):
+    env = {**swarm_helpers.ENV, "UAVREL_PLUGINS": "once_scheme",
+           "PYTHONPATH": os.pathsep.join(filter(None, [str(PLUGINS), os.environ.get("PYTHONPATH")]))}
+    monkeypatch.setattr(swarm_helpers, "ENV", env)
+    _both(tmp_path, QUICKSTART, {"once": ["--scheme", "once", *REDUCED]})
+    s = summary(tmp_path / "swarm-once")
+    # every node that iterates did so exactly once, one per phase, in id order
+    assert s["scheme"] == "once" and s["rounds"] == 1
+    it = [e for e in swarm_helpers.events(tmp_path / "swarm-once") if e["ev"] == "state" and e["kind"] == "iterate"]
+    assert [e["uav"] for e in sorted(it, key=lambda e: e["phase"])] == sorted(e["uav"] for e in it)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("model", ["pbm", "nbm"])
+def test_every_field_equal_on_paper_10(tmp_path, model):
+    runs = {s: ["--scheme", s, "--model", model] for s in ("ripple", "parallel", "sequential")}
+    if model == "pbm":       # the variants beyond the paper (schemes/variants.py), on RIPPLE
+        runs.update({f"ripple-{v}": ["--scheme", "ripple", *(x for k, val in fields.items()
+                                                             for x in ("--set", f"estimation.{k}={val}"))]
+                     for v, fields in VARIANTS.items()})
+    _both(tmp_path, SCENARIOS / "paper-10.yaml", runs, timeout_s=900)
