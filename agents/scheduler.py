@@ -8,7 +8,7 @@ the launcher polls. Signals and a vanished launcher stop it (no orphans).
 
 from __future__ import annotations
 
-from uavrel.runtime.lifecycle import pin_blas_threads
+from uavrel.blas import pin_blas_threads
 
 pin_blas_threads()        # before numpy is imported
 
@@ -26,9 +26,8 @@ from uavrel.runtime.lifecycle import (  # noqa: E402
 )
 from uavrel.runtime.scheduler import Scheduler, SchedulerError  # noqa: E402
 from uavrel.scenario import ScenarioError, load_scenario  # noqa: E402
-from uavrel.trace import TraceWriter, log_path, trace_path  # noqa: E402
-
-LOCATOR_FILE = "sched.json"
+from uavrel.names import LOCATOR_FILE, log_path, trace_path  # noqa: E402
+from uavrel.trace import TraceWriter  # noqa: E402
 
 
 def checker(stop: StopFlag, parent: ParentWatch):

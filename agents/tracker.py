@@ -31,8 +31,9 @@ from __future__ import annotations
 
 import os
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")   # before numpy is imported
-os.environ.setdefault("OMP_NUM_THREADS", "1")
+from uavrel.blas import pin_blas_threads  # noqa: E402
+
+pin_blas_threads()        # before numpy is imported
 
 import argparse  # noqa: E402
 import logging  # noqa: E402
@@ -54,7 +55,8 @@ from uavrel.net.keys import Keys, check_run_id  # noqa: E402
 from uavrel.net import auth  # noqa: E402
 from uavrel.net.bus import Bus, Event  # noqa: E402
 from uavrel.net.zenoh_bus import BusConfig, BusError, open_bus  # noqa: E402
-from uavrel.trace import TraceWriter, log_path, trace_path  # noqa: E402
+from uavrel.names import log_path, trace_path  # noqa: E402
+from uavrel.trace import TraceWriter  # noqa: E402
 
 log = logging.getLogger("agents.tracker")
 NAME = "tracker"

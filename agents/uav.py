@@ -8,7 +8,7 @@ the agent is done, a signal arrives or the launcher is gone.
 
 from __future__ import annotations
 
-from uavrel.runtime.lifecycle import pin_blas_threads
+from uavrel.blas import pin_blas_threads
 
 pin_blas_threads()        # before numpy is imported
 
@@ -23,7 +23,8 @@ from uavrel.runtime.agent import AgentError, AgentOptions, UavAgent  # noqa: E40
 from uavrel.runtime.lifecycle import (  # noqa: E402
     EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_USAGE, ParentWatch, StopFlag, agent_parser, setup_logging,
 )
-from uavrel.trace import TraceWriter, log_path, trace_path  # noqa: E402
+from uavrel.names import log_path, trace_path  # noqa: E402
+from uavrel.trace import TraceWriter  # noqa: E402
 
 log = logging.getLogger("agents.uav")
 

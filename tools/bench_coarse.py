@@ -17,8 +17,9 @@ from __future__ import annotations
 import argparse
 import os
 
-for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
-    os.environ.setdefault(_v, "1")
+from uavrel.blas import pin_blas_threads  # noqa: E402
+
+pin_blas_threads()
 
 from uavrel.experiment import Config, Experiment  # noqa: E402
 from uavrel.metrics import accuracy  # noqa: E402

@@ -15,8 +15,9 @@ from __future__ import annotations
 import os
 import sys
 
-for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
+from uavrel.blas import pin_blas_threads  # noqa: E402
+
+pin_blas_threads()
 
 from uavrel.cli_formation import app  # noqa: E402
 

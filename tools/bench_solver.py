@@ -21,8 +21,9 @@ from __future__ import annotations
 
 import os
 
-for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ[_v] = "1"
+from uavrel.blas import pin_blas_threads  # noqa: E402
+
+pin_blas_threads(force=True)
 
 import argparse  # noqa: E402
 import statistics  # noqa: E402

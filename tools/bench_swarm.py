@@ -20,10 +20,11 @@ import sys
 import tempfile
 from pathlib import Path
 
+from uavrel.blas import blas_env
 from uavrel.trace import read_trace
 
 ROOT = Path(__file__).resolve().parents[1]
-ENV = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
+ENV = {**os.environ, **blas_env()}
 
 
 def _cli(args: list[str], timeout_s: float) -> int:

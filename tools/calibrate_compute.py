@@ -18,8 +18,9 @@ from __future__ import annotations
 import argparse
 import os
 
-for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
-    os.environ.setdefault(_v, "1")
+from uavrel.blas import pin_blas_threads  # noqa: E402
+
+pin_blas_threads()
 
 import numpy as np  # noqa: E402
 from scipy.optimize import nnls  # noqa: E402

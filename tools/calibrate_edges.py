@@ -17,7 +17,9 @@ import argparse
 import os
 import sys
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+from uavrel.blas import pin_blas_threads  # noqa: E402
+
+pin_blas_threads()
 
 import networkx as nx  # noqa: E402
 import numpy as np  # noqa: E402

@@ -18,7 +18,9 @@ import argparse
 import os
 import sys
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+from uavrel.blas import pin_blas_threads  # noqa: E402
+
+pin_blas_threads()
 
 import numpy as np  # noqa: E402
 

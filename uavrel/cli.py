@@ -18,8 +18,9 @@ import typer
 
 # Small dense problems are many times slower with multithreaded BLAS (DESIGN.md); pin it
 # before numpy is imported anywhere below.
-for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_v, "1")
+from uavrel.blas import pin_blas_threads  # noqa: E402
+
+pin_blas_threads()
 
 from uavrel.scenario import ScenarioError, load_scenario, scenario_to_yaml  # noqa: E402
 

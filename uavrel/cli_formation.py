@@ -44,8 +44,9 @@ def _methods(text: str, allowed: tuple[str, ...]) -> tuple[str, ...]:
 
 
 def _pin_threads() -> None:
-    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ.setdefault(var, "1")
+    from uavrel.blas import pin_blas_threads
+
+    pin_blas_threads()
 
 
 def _progress(total: int, label: str):

@@ -13,6 +13,7 @@ from pathlib import Path
 from uavrel.camera import Camera
 from uavrel.graph.measurements import MeasurementSet
 from uavrel.lie import Pose
+from uavrel.names import SCHEDULER, proc_name
 from uavrel.scenario import Scenario, scenario_to_yaml
 from uavrel.trace import atomic_write_text, read_trace, write_all
 
@@ -86,7 +87,7 @@ def write_traces(run: Path, events: list[dict]) -> None:
     tdir.mkdir(parents=True, exist_ok=True)
     per: dict[str, list[dict]] = defaultdict(list)
     for e in events:
-        per["scheduler" if e["ev"] == "phase" else f"uav-{e['uav']:03d}"].append(e)
+        per[SCHEDULER if e["ev"] == "phase" else proc_name(e["uav"])].append(e)
     for name, evs in per.items():
         with open(tdir / f"{name}.jsonl", "w") as f:
             for e in evs:

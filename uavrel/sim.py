@@ -18,6 +18,7 @@ from collections.abc import Callable
 
 from uavrel.clock import wall_time_s
 from uavrel.net.bus import MemoryHub
+from uavrel.names import SCHEDULER, proc_name, trace_path
 from uavrel.net.keys import Keys
 from uavrel.runtime.agent import AgentOptions, UavAgent
 from uavrel.runtime.record import RunRecord, run_record
@@ -81,7 +82,7 @@ class InProcessExecutor:
         clock = self.hub.clock
         keys = Keys(MEMORY_RUN_ID)
         self.sched_trace = _ProgressTrace(clock.ns, len(self.ids), progress)
-        sbus = self.hub.bus("scheduler")
+        sbus = self.hub.bus(SCHEDULER)
         self.sched = Scheduler(self.s, keys, sbus, self.sched_trace, clock=clock, world=self.suite.world,
                                lti_only=self.scheme == "centralized")
         sbus.serve_queries(self.sched._dispatch)
@@ -92,7 +93,7 @@ class InProcessExecutor:
         self.agents: dict[int, UavAgent] = {}
         known = (self.sched.scenario_yaml, self.s, self.suite)
         for i in self.ids:
-            bus = self.hub.bus(f"uav-{i}")
+            bus = self.hub.bus(proc_name(i))
             tr = self.traces[i] = MemoryTrace(clock.ns)
             a = self.agents[i] = UavAgent(AgentOptions(i, MEMORY_RUN_ID), bus, tr, clock=clock)
             a.start()
@@ -175,8 +176,6 @@ class InProcessExecutor:
 
     def write_traces(self, run_dir) -> None:
         """The run's trace files, as a swarm's processes would have written them."""
-        from uavrel.trace import trace_path
-
-        self.sched_trace.dump(trace_path(run_dir, "scheduler"))
+        self.sched_trace.dump(trace_path(run_dir, SCHEDULER))
         for i, t in self.traces.items():
             t.dump(trace_path(run_dir, i))

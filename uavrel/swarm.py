@@ -35,18 +35,17 @@ from pathlib import Path
 from uavrel.runtime.lifecycle import EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_NOT_CONVERGED, EXIT_OK
 from uavrel.runtime.procs import Child, ProcSpec, Supervisor
 from uavrel.clock import sleep_s, wall_time_s
-from uavrel.lie import Pose
+from uavrel.blas import blas_env
 from uavrel.net import auth
 from uavrel.net.zenoh_bus import SMALL_RUNTIME
 from uavrel.scenario import Scenario
 import numpy as np
 
 from uavrel.runtime.record import RunRecord, run_record
-from uavrel.trace import atomic_write_text, log_path, read_trace, trace_path
+from uavrel.names import LOCATOR_FILE, SCHEDULER, TRACKER, log_path, out_path, proc_name, trace_path, uav_of
+from uavrel.trace import atomic_write_text, read_trace
 
 log = logging.getLogger(__name__)
-
-LOCATOR_FILE = "sched.json"
 
 
 class SwarmError(RuntimeError):
@@ -79,8 +78,7 @@ def new_run_id(name: str) -> str:
 
 
 def child_env(extra: dict[str, str] | None = None) -> dict[str, str]:
-    env = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
-           "PYTHONUNBUFFERED": "1", "ZENOH_RUNTIME": SMALL_RUNTIME}
+    env = {**blas_env(), "PYTHONUNBUFFERED": "1", "ZENOH_RUNTIME": SMALL_RUNTIME}
     env.update(extra or {})
     return env
 
@@ -96,7 +94,7 @@ def scheduler_spec(o: SwarmOptions, run_id: str, n: int) -> ProcSpec:
         argv += ["--lease-ms", str(o.lease_ms)]
     env = child_env(o.extra_env)
     env.pop("ZENOH_RUNTIME")      # the router keeps Zenoh's default pools
-    return ProcSpec("scheduler", tuple(argv), env, o.run_dir / "logs" / "scheduler.out")
+    return ProcSpec(SCHEDULER, tuple(argv), env, out_path(o.run_dir, SCHEDULER))
 
 
 def agent_spec(o: SwarmOptions, run_id: str, uav: int, locators: list[str]) -> ProcSpec:
@@ -106,7 +104,7 @@ def agent_spec(o: SwarmOptions, run_id: str, uav: int, locators: list[str]) -> P
         argv += ["--connect", loc]
     if o.lease_ms:
         argv += ["--lease-ms", str(o.lease_ms)]
-    return ProcSpec(f"uav-{uav:03d}", tuple(argv), child_env(o.extra_env), o.run_dir / "logs" / f"uav-{uav:03d}.out")
+    return ProcSpec(proc_name(uav), tuple(argv), child_env(o.extra_env), out_path(o.run_dir, uav))
 
 
 def tracker_spec(o: SwarmOptions, run_id: str, locators: list[str], scenario: Scenario) -> ProcSpec:
@@ -116,14 +114,14 @@ def tracker_spec(o: SwarmOptions, run_id: str, locators: list[str], scenario: Sc
             "--range-sigma", str(scenario.sensors.uwb.sigma_m), "--sigma-a", str(scenario.tracker.sigma_a_mps2)]
     for loc in locators:
         argv += ["--connect", loc]
-    return ProcSpec("tracker", tuple(argv), child_env(o.extra_env), o.run_dir / "logs" / "tracker.out")
+    return ProcSpec(TRACKER, tuple(argv), child_env(o.extra_env), out_path(o.run_dir, TRACKER))
 
 
 def tracker_summary(run_dir: Path, truth: dict) -> dict | None:
     """The tracker's last formation estimate against the truth (best O(3) alignment, as the 2018 paper)."""
     from uavrel.formation.align import node_errors
 
-    p = trace_path(run_dir, "tracker")
+    p = trace_path(run_dir, TRACKER)
     if not p.exists():
         return None
     forms = [e for e in read_trace(p) if e.get("ev") == "formation"]
@@ -319,7 +317,7 @@ def run_swarm(scenario: Scenario, o: SwarmOptions, progress: ProgressFn | None =
     if code != EXIT_OK:
         return code, None, msg
     try:
-        alive_at_end = {int(c.spec.name[4:]) for c in sup.children if c.stop_signal and c.spec.name.startswith("uav-")}
+        alive_at_end = {u for c in sup.children if c.stop_signal and (u := uav_of(c.spec.name)) is not None}
         return _summarise(exp, scenario, o, wall_s=wall_s, spawn_s=spawn_s, run_id=run_id, rcs=rcs,
                           alive_at_end=alive_at_end)
     except OSError as exc:
@@ -341,7 +339,7 @@ def _summarise(exp, scenario: Scenario, o: SwarmOptions, *, wall_s: float, spawn
         summary["tracker"] = tracker_summary(o.run_dir, exp.truth)
     write_summary(o.run_dir, summary)
     bad = {k: v for k, v in rcs.items() if v not in (0, None) and k.startswith("uav") and
-           k not in {f"uav-{u:03d}" for u in extra["dead"]}}
+           k not in {proc_name(u) for u in extra["dead"]}}
     if bad:
         return EXIT_FAILURE, summary, f"processes failed: {bad}"
     if not summary["converged"]:
@@ -354,7 +352,7 @@ def _summarise(exp, scenario: Scenario, o: SwarmOptions, *, wall_s: float, spawn
 
 def _monitor(sup: Supervisor, sched: Child, agents: list[Child], run_dir: Path, deadline_s: float,
              progress: ProgressFn | None) -> None:
-    tail = _Tail(trace_path(run_dir, "scheduler"))
+    tail = _Tail(trace_path(run_dir, SCHEDULER))
     started = False
     while True:
         for ev in tail.new():
@@ -382,7 +380,7 @@ def _monitor(sup: Supervisor, sched: Child, agents: list[Child], run_dir: Path, 
 
 
 def _last_error(run_dir: Path) -> str:
-    p = trace_path(run_dir, "scheduler")
+    p = trace_path(run_dir, SCHEDULER)
     if p.exists():
         errs = [e for e in read_trace(p) if e.get("ev") == "sched_error"]
         if errs:
@@ -394,7 +392,7 @@ def merge_traces(run_dir: Path, scenario: Scenario, wall_s: float,
                  alive_at_end: set[int] | frozenset[int] = frozenset()) -> tuple[RunRecord, dict]:
     """The per-process trace files as the run record (:func:`uavrel.runtime.record.run_record`,
     the same function ``uavrel sim`` uses on its in-memory traces)."""
-    sched = list(read_trace(trace_path(run_dir, "scheduler")))
+    sched = list(read_trace(trace_path(run_dir, SCHEDULER)))
     uavs = {}
     for i in range(1, scenario.n_uavs + 1):
         p = trace_path(run_dir, i)

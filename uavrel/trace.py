@@ -7,9 +7,8 @@ way (ENOSPC, EIO) cuts the file back to the end of the previous line and raises
 process killed with SIGKILL leaves every line it wrote intact (the kernel holds them).
 Readers skip a torn or garbled line all the same.
 
-Names come from here, and match :mod:`uavrel.rundir` (the reference executor): the
-scheduler traces to ``trace/scheduler.jsonl``, UAV 3 to ``trace/uav-003.jsonl`` (its log
-goes to ``logs/uav-003.log``).
+The files' names come from :mod:`uavrel.names`: the scheduler traces to
+``trace/scheduler.jsonl``, UAV 3 to ``trace/uav-003.jsonl``.
 """
 
 from __future__ import annotations
@@ -23,19 +22,6 @@ from pathlib import Path
 from typing import Any
 
 from uavrel.clock import wall_time_ns
-
-
-def proc_name(who: int | str) -> str:
-    """Process name of a UAV id (``uav-003``) or a service (``scheduler``)."""
-    return f"uav-{who:03d}" if isinstance(who, int) else str(who)
-
-
-def trace_path(run_dir: Path, who: int | str) -> Path:
-    return Path(run_dir) / "trace" / f"{proc_name(who)}.jsonl"
-
-
-def log_path(run_dir: Path, who: int | str) -> Path:
-    return Path(run_dir) / "logs" / f"{proc_name(who)}.log"
 
 
 def _default(o: Any) -> Any:

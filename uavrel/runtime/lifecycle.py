@@ -85,9 +85,3 @@ def setup_logging(level: str, log_file: Path | None = None) -> None:
             sys.stderr.write(f"warning: cannot open the log {log_file} ({exc.strerror or exc}); logging to stderr\n")
     logging.basicConfig(level=getattr(logging, level.upper(), logging.INFO), handlers=handlers,
                         format="%(asctime)s %(process)d %(name)s %(levelname)s %(message)s")
-
-
-def pin_blas_threads() -> None:
-    """One BLAS thread per process: 100 UAVs share 2 cores, and results stay bit-stable."""
-    for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ.setdefault(k, "1")
