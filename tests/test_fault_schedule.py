@@ -2,9 +2,11 @@
 
 ``uavrel.faults.fault_schedule(seed, ...)`` draws the faults (SIGKILL, SIGSTOP past the lease
 then SIGCONT, a loss burst realised as a ``network.loss`` override); the driver below applies
-them to a reduced quickstart swarm, by PID only (the scheduler's register records and sched.json,
-via ``swarm_helpers.run_pids``), and ``uavrel.faults.check_run`` checks what the run recorded: no
-message lost without a recorded cause, no false ``converged``, no orphan. CI runs 2 seeds; the
+them (``swarm_helpers.apply_faults``) to a reduced quickstart swarm, by PID only (the scheduler's
+register records and sched.json, via ``swarm_helpers.run_pids``), and
+``uavrel.faults.check_run`` checks what the run recorded: no message lost without a recorded
+cause, no false ``converged``, no orphan (checked before the clean-up ends whatever is left). CI
+runs 2 seeds; the
 slow test runs 20 (``.venv/bin/python -m pytest -m slow tests/test_fault_schedule.py -s``
 prints the counts). The checker itself is tested on hand-made traces.
 """
@@ -12,8 +14,6 @@ prints the counts). The checker itself is tested on hand-made traces.
 from __future__ import annotations
 
 import json
-import os
-import signal
 import subprocess
 import sys
 import time
@@ -22,9 +22,9 @@ from pathlib import Path
 
 import pytest
 
-from swarm_helpers import QUICKSTART, finish, kill_run, pid_alive, run_pids, sched_events, start
+from swarm_helpers import QUICKSTART, apply_faults, finish, kill_recorded, kill_run, run_pids, sched_events, start
 
-from uavrel.faults import Fault, check_run, fault_schedule, loss_stats, our_process_alive, scenario_overrides
+from uavrel.faults import Fault, check_run, fault_schedule, loss_stats, scenario_overrides
 from uavrel.scenario import load_scenario, scenario_to_yaml
 from uavrel.world.truth import World
 
@@ -41,46 +41,16 @@ def run_with_faults(seed: int, out: Path) -> tuple[list[Fault], int, str]:
     faults = fault_schedule(seed, N_UAVS, DURATION_S, lease_ms=LEASE_MS)
     launcher = start(["swarm", "up", str(QUICKSTART), "--out", str(out), "-q", *REDUCED, "--lease-ms",
                       str(LEASE_MS), "--phase-timeout", "20", *scenario_overrides(faults)])
-    applied: list[Fault] = [f for f in faults if f.kind == "loss"]
-    applied = [replace(f, applied_ns=time.time_ns()) for f in applied]
-    stopped: dict[int, int] = {}          # uav -> pid, SIGSTOPped and not yet resumed
     try:
         wait_for_ready(out, launcher)
-        t0 = time.monotonic()
-        pids = run_pids(out)
-        # (time, order, action, fault): a pause is a stop and, hold_s later, a cont
-        steps = []
-        for f in faults:
-            if f.kind in ("kill", "pause"):
-                steps.append((f.at_s, 0, f.kind, f))
-                if f.kind == "pause":
-                    steps.append((f.at_s + f.hold_s, 1, "cont", f))
-        steps.sort(key=lambda s: (s[0], s[1]))
-        done: dict[int, Fault] = {}
-        for at, _, action, f in steps:
-            time.sleep(max(0.0, t0 + at - time.monotonic()))
-            pid = pids[f"uav-{f.uav:03d}"]
-            if action == "cont":
-                if f.uav in stopped:
-                    if pid_alive(pid):
-                        os.kill(stopped.pop(f.uav), signal.SIGCONT)
-                    done[id(f)] = replace(done[id(f)], resumed_ns=time.time_ns())
-                continue
-            if launcher.poll() is not None or not our_process_alive(pid):
-                continue                  # the run is over (or that UAV is gone): not applied
-            os.kill(pid, signal.SIGKILL if action == "kill" else signal.SIGSTOP)
-            done[id(f)] = replace(f, applied_ns=time.time_ns())
-            if action == "pause":
-                stopped[f.uav] = pid
-        applied += list(done.values())
+        applied = apply_faults(faults, launcher, run_pids(out))
         res = finish(launcher, 120, out)
-    finally:
-        for pid in stopped.values():
-            if pid_alive(pid):
-                os.kill(pid, signal.SIGCONT)
+    except BaseException:
         kill_run(launcher, out)
-    time.sleep(0.2)                       # children reaped by the launcher, which has exited
-    return sorted(applied, key=lambda f: f.at_s), res.returncode, res.stderr
+        raise
+    # the launcher has stopped and reaped its children; whatever still runs is an orphan, which
+    # check_run must see before the caller's clean-up (kill_run) ends it
+    return applied, res.returncode, res.stderr
 
 
 def wait_for_ready(run: Path, launcher) -> None:
@@ -96,8 +66,11 @@ def wait_for_ready(run: Path, launcher) -> None:
 def one_seed(seed: int, tmp_path: Path) -> dict:
     run = tmp_path / f"seed{seed}"
     faults, rc, err = run_with_faults(seed, run)
+    try:
+        violations = check_run(run, faults, exit_code=rc)
+    finally:
+        kill_recorded(run)
     assert "Traceback" not in err, err
-    violations = check_run(run, faults, exit_code=rc)
     s = json.loads((run / "summary.json").read_text())
     return {"seed": seed, "rc": rc, "converged": s["converged"], "verdict": s.get("verdict"),
             "faults": [f.describe() + ("" if f.applied_ns else " (not applied: run over)") for f in faults],
