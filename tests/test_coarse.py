@@ -34,7 +34,8 @@ from uavrel.schemes.coarse import (
     round_increment,
     unpack_step,
 )
-from uavrel.schemes.sync import SYNC_DOWN, SYNC_UP, reference_decision
+from uavrel.schemes.schedule import SYNC_KINDS, PhaseKind
+from uavrel.schemes.sync import reference_decision
 from uavrel.schemes.variants import VARIANTS, variant_overrides, with_variant
 from uavrel.sensors.suite import SensorSuite
 from uavrel.sim import InProcessExecutor
@@ -160,7 +161,7 @@ def test_convergecast_delivers_the_exact_global_step(cell_m, history, shift):
         n.sync._move_all(off)
     checked = 0
     for _ in range(3):       # three cycles: the first has no candidate, the later ones test one
-        phase = _step_until(ex, lambda ph: ph.kind == SYNC_DOWN and 1 in ph.active)
+        phase = _step_until(ex, lambda ph: ph.kind == PhaseKind.COARSE_DOWN and 1 in ph.active)
         assert phase is not None
         states = {i: ex.nodes[i].pose for i in movers}
         states[1] = Pose.identity()
@@ -202,7 +203,7 @@ def test_convergecast_delivers_the_exact_global_step(cell_m, history, shift):
                 assert np.allclose(got_m, want_m, rtol=1e-3, atol=1e-4 * max(np.abs(want_m).max(), 1e-9)), \
                     (i, got_m, want_m)
         # the broadcast reaches every mover with the same candidate
-        phase = _step_until(ex, lambda ph: ph.kind not in (SYNC_UP, SYNC_DOWN))
+        phase = _step_until(ex, lambda ph: ph.kind not in SYNC_KINDS)
         undo = inverse_step(got_xi)
         for i in movers:
             cand = ex.nodes[i].sync.cand
@@ -237,7 +238,7 @@ def test_a_step_that_raises_the_cost_is_rejected_and_nobody_moves():
 
     # in a run: every UAV applies a large bad step (0.3 rad, 30 m); the next cycle undoes it
     ex = _executor("coarse")
-    phase = _step_until(ex, lambda ph: ph.kind == SYNC_UP)
+    phase = _step_until(ex, lambda ph: ph.kind == PhaseKind.COARSE_UP)
     bad = {(0, 0): np.array([0.3, 0.0, 0.0, 0.0, 30.0, 0.0])}
     before = {i: n.pose for i, n in ex.nodes.items() if n.pose is not None}
     for n in ex.nodes.values():
@@ -245,7 +246,7 @@ def test_a_step_that_raises_the_cost_is_rejected_and_nobody_moves():
         n.sync.cand = inverse_step(bad)
     ex.nodes[1].sync.ctrl.cand = inverse_step(bad)
     ex.pending = phase
-    _step_until(ex, lambda ph: ph.kind not in (SYNC_UP, SYNC_DOWN))
+    _step_until(ex, lambda ph: ph.kind not in SYNC_KINDS)
     down = ex.nodes[1].sync.down
     assert down.accept is True
     new = unpack_step(down.xi) if down.xi is not None else {}
@@ -275,7 +276,7 @@ def test_variants_are_deterministic_and_send_at_most_two_sync_packets_per_cycle(
     per_uav: dict[int, int] = {}
     for e in a.events:
         if e["ev"] == "sent" and e["type"] in ("cup", "cdown"):
-            assert sync_phases[e["phase"]] in (SYNC_UP, SYNC_DOWN)
+            assert sync_phases[e["phase"]] in SYNC_KINDS
             per_uav[e["uav"]] = per_uav.get(e["uav"], 0) + 1
     assert per_uav and max(per_uav.values()) <= 2 * len(cycles)
     assert a.converged and cycles[-1]["stop"]       # the global rule ended the run

@@ -36,7 +36,7 @@ from uavrel.schemes.coarse import System, pack_step
 from uavrel.schemes.messages import (
     TRUST_FRAME, CoarseDown, CoarseUp, FrameFix, InitCmd, StateRefresh, check_message,
 )
-from uavrel.schemes.node import Phase, PhaseReport
+from uavrel.schemes.schedule import Phase, PhaseReport
 from uavrel.sensors.frontend import Features, quantise_keypoints
 
 PER_FAMILY = 10_000

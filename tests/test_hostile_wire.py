@@ -25,7 +25,7 @@ from uavrel.net.bus import Event
 from uavrel.runtime.agent import AgentOptions, UavAgent, _PhaseState
 from uavrel.runtime.scheduler import Scheduler
 from uavrel.schemes.messages import InitCmd, StateRefresh
-from uavrel.schemes.node import Phase
+from uavrel.schemes.schedule import Phase
 from uavrel.trace import TraceWriter, read_trace
 from uavrel.vision.codec import _HDR
 
@@ -173,7 +173,7 @@ def test_scheduler_survives_malformed_uav_messages(sched, tmp_path) -> None:
     k = sched.keys
     sched.phase = Phase(1, "lti", (3,), {3: 0})
     sched._dispatch(Event("sample", k.uav_ctrl(3, "begun"), ctrl.pack("begun", uav=3, i=INF, send=True)))
-    r = ctrl.report_fields(__import__("uavrel.schemes.node", fromlist=["PhaseReport"]).PhaseReport(
+    r = ctrl.report_fields(__import__("uavrel.schemes.schedule", fromlist=["PhaseReport"]).PhaseReport(
         3, 1, 0.0, 0.0, 0, True, False, 1, False, 0, None))
     r["r"][3] = "0.5"                                      # end_s as a string
     sched._dispatch(Event("sample", k.uav_ctrl(3, "report"), ctrl.pack("report", uav=3, i=1, **r)))

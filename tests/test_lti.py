@@ -5,7 +5,9 @@ import numpy as np
 from uavrel.graph.measurements import Detection, Range
 from uavrel.lie import Pose, R_from_ypr, geodesic_deg
 from uavrel.schemes.messages import InitCmd
-from uavrel.schemes.node import Node, NodeConfig, Phase
+from uavrel.schemes.node import Node
+from uavrel.schemes.nodestate import NodeConfig
+from uavrel.schemes.schedule import Phase
 from uavrel.sensors.suite import camera_of
 from uavrel.scenario import parse_scenario
 from uavrel.sim import InProcessExecutor
@@ -83,7 +85,7 @@ def test_a_guess_is_heard_but_never_built_upon() -> None:
     assert not r.initialised
     r = node.end_phase(Phase(3, "lti_guess", ()), [])
     assert r.initialised and node.guess            # placed from a guess is a guess itself
-    node._finalise_graph()
+    node.close_lti()
     assert node.stopped and 3 not in node.graph.neighbours
 
 
@@ -193,11 +195,11 @@ def test_a_frame_forced_on_one_anchor_is_fixed_by_a_descendant_and_told_back() -
     n3.end_phase(Phase(3, "lti", (2, 4), {2: 0, 4: 1}), [m2, m4])
     assert n3.trust == TRUST_FULL and n3.init_method == "common_view-frame-fix"
     assert np.linalg.norm(n3.pose.t - T[3].t) < 0.5 and geodesic_deg(n3.pose.R, T[3].R) < 1.0
-    fixed2 = rotate_about(m2.pose, T[1].t, n3.fixes[2])
+    fixed2 = rotate_about(m2.pose, T[1].t, n3.placement.frames.fixes[2])
     assert np.linalg.norm(fixed2.t - T[2].t) < 0.5 and geodesic_deg(fixed2.R, T[2].R) < 1.0
-    assert n3.is_member(2)                                     # held frame member turned into an anchor
+    assert n3.neighbourhood.is_member(2)                                     # held frame member turned into an anchor
     m3 = n3.begin_phase(Phase(4, "lti", (3,), {3: 0}))
-    assert m3.trust == TRUST_FULL and dict(m3.fixes) == {2: n3.fixes[2]}
+    assert m3.trust == TRUST_FULL and dict(m3.fixes) == {2: n3.placement.frames.fixes[2]}
 
     n2.end_phase(Phase(4, "lti", (3,), {3: 0}), [m3])
     assert n2.trust == TRUST_FULL and not n2.guess and n2.init_method == "sees-frame-root>fixed"
@@ -208,10 +210,10 @@ def test_a_frame_forced_on_one_anchor_is_fixed_by_a_descendant_and_told_back() -
     from uavrel.schemes.messages import FrameFix
     assert n2.pending_fix and not n3.pending_fix
     fx = n2.begin_phase(Phase(5, "lti_fix", (2,), {2: 0}))
-    assert isinstance(fx, FrameFix) and dict(fx.fixes) == {2: n3.fixes[2]} and not n2.pending_fix
+    assert isinstance(fx, FrameFix) and dict(fx.fixes) == {2: n3.placement.frames.fixes[2]} and not n2.pending_fix
     T[5] = Pose(R_from_ypr(0.0, 0, 0), np.array([-100.0, 40.0, 0.0]))
     n5 = Node(5, [rng(2, 5)], [], None, cam, cfg, cv)
     n5.end_phase(Phase(3, "lti", (2,), {2: 0}), [m2])
     assert 2 not in n5.heard and not n5.initialised
     n5.end_phase(Phase(5, "lti_fix", (2,), {2: 0}), [fx])
-    assert n5.is_member(2) and np.linalg.norm(n5.heard[2].pose.t - T[2].t) < 0.5
+    assert n5.neighbourhood.is_member(2) and np.linalg.norm(n5.heard[2].pose.t - T[2].t) < 0.5

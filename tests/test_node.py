@@ -88,4 +88,4 @@ def test_lti_ends_with_one_graph_phase_that_builds_every_local_graph(runs):
     assert ex.planner.lti_virtual_ms == graph_phase["virtual_ms"]
     assert all(n.graph is not None or n.stopped for n in ex.nodes.values())
     members = [n for n in ex.nodes.values() if n.member and not n.is_root]
-    assert members and all(n.graph is not None and n._compiled is not None for n in members)
+    assert members and all(n.graph is not None and n.local.problem is not None for n in members)

@@ -7,9 +7,8 @@ from pathlib import Path
 import pytest
 
 from uavrel.scenario import NetworkConfig
-from uavrel.schemes.node import Phase, PhaseReport
 from uavrel.schemes.paper_time import paper_clock, paper_iteration_ms, phase_charges
-from uavrel.schemes.schedule import Planner, active_degrees
+from uavrel.schemes.schedule import Phase, PhaseReport, Planner, active_degrees
 
 # 125 bytes at 1 Mbit/s: 1.0 ms on air, so one slot (with the 0.2 ms guard) is s = 1.2 ms
 NET = NetworkConfig(bitrate_bps=1e6, guard_ms=0.2, latency_ms=1.0)

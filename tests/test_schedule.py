@@ -7,9 +7,8 @@ import pytest
 from uavrel.net.link import air_time_ms
 from uavrel.net.tdma import assign_slots, two_hop_conflicts
 from uavrel.scenario import NetworkConfig
-from uavrel.schemes.node import PhaseReport
 from uavrel.schemes.orders import ripple_layers
-from uavrel.schemes.schedule import Planner, retime_ms
+from uavrel.schemes.schedule import PhaseReport, Planner, retime_ms
 
 
 def test_ripple_active_layer_sets() -> None:
@@ -85,7 +84,7 @@ def test_planner_stops_when_all_stopped_and_skips_dead_nodes() -> None:
 
 
 def test_stopping_rule_fires_on_an_exact_fit_and_on_small_relative_changes() -> None:
-    from uavrel.schemes.node import objective_settled
+    from uavrel.schemes.iterator import objective_settled
     # an exactly fitted local graph: its cost shrinks tenfold per round; relative alone never fires
     costs = [1e-3 * 0.1 ** k for k in range(12)]
     settled = [objective_settled(a, b, 1e-3, 1e-8) for a, b in zip(costs, costs[1:])]

@@ -36,7 +36,7 @@ pin_blas_threads()
 import numpy as np  # noqa: E402
 
 from uavrel.experiment import Config, Experiment  # noqa: E402
-from uavrel.schemes.node import LTI_KINDS  # noqa: E402
+from uavrel.schemes.schedule import LTI_KINDS  # noqa: E402
 
 from _scenarios import load_seeds  # noqa: E402  (tools/, beside this script)
 

@@ -154,7 +154,7 @@ class EstimationConfig(_Strict):
     local_cost_rel_tol: float = Field(1e-6, gt=0.0, description="a local solve stops below this relative gain")
     lti_frames: bool = Field(False, description="beyond the paper: a UAV whose yaw nothing pins roots a frame "
                              "that its descendants join and the first with an independent link fixes "
-                             "(schemes/node.py Node._try_frame); off: it is a guess")
+                             "(schemes/frames.py); off: it is a guess")
     lti_refine: bool = Field(True, description="polish each LTI placement with every edge to the neighbours "
                                                "heard (no extra traffic); false: the paper's eq. 10 placement")
     members: Literal["full", "position"] = Field(

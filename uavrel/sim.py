@@ -26,8 +26,8 @@ from uavrel.runtime.scheduler import Scheduler
 from uavrel.runtime.tracing import MemoryTrace
 from uavrel.scenario import Scenario
 from uavrel.schemes.assembly import centralized_solve
-from uavrel.schemes.node import LTI_KINDS, Node, Phase
-from uavrel.schemes.schedule import Planner
+from uavrel.schemes.node import Node
+from uavrel.schemes.schedule import LTI_KINDS, Phase, Planner
 from uavrel.sensors.suite import SensorSuite
 from uavrel.workmeter import compute_clock
 

@@ -22,8 +22,7 @@ from typing import Any
 import msgpack
 
 from uavrel.net.codec import MAX_ID, MAX_INT, Malformed
-from uavrel.schemes.node import LTI_KINDS, Phase, PhaseReport
-from uavrel.schemes.sync import SYNC_KINDS
+from uavrel.schemes.schedule import LTI_KINDS, SYNC_KINDS, Phase, PhaseReport
 
 
 class CtrlError(Malformed):

@@ -100,14 +100,14 @@ def local_graphs(s: Scenario, suite: SensorSuite, model: str, progress: Callable
         return cv
 
     for i, n in ex.nodes.items():
-        n.cv_fn = timed(i, n.cv_fn)
+        n.neighbourhood.cv_fn = timed(i, n.neighbourhood.cv_fn)
     ex.run_lti()
     counts: list[dict[str, int]] = []
     build_ms: list[float] = []
     for i, n in ex.nodes.items():
         before = spent[i]
         t0 = clock()
-        n._finalise_graph()
+        n.close_lti()
         dt = clock() - t0 - (spent[i] - before)        # the common-view calls in it are in spent[i]
         if n.graph is None:
             continue

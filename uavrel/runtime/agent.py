@@ -42,7 +42,8 @@ from uavrel.runtime.lifecycle import EXIT_DROPPED, EXIT_FAILURE, EXIT_OK
 from uavrel.runtime.tracing import Trace
 from uavrel.scenario import Scenario, parse_scenario
 from uavrel.schemes.assembly import make_node, mean_edges, stop_reason
-from uavrel.schemes.node import LTI_KINDS, Node, Phase
+from uavrel.schemes.node import Node
+from uavrel.schemes.schedule import LTI_KINDS, Phase
 from uavrel.sensors.suite import SensorSuite
 from uavrel.trace import TraceError
 
@@ -446,7 +447,7 @@ class UavAgent:
     def _finish(self, reason: str | None) -> None:
         n = self.node
         assert n is not None
-        n._finalise_graph()       # every local graph is built before the final states are read
+        n.close_lti()       # every local graph is built before the final states are read
         edges = mean_edges({self.me: n}) if n.graph is not None else None
         max_rounds = self.scenario.estimation.max_rounds if self.scenario else 0
         reason = stop_reason(n, max_rounds)

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from uavrel.graph.solver import LMResult
 from uavrel.lie import Pose
 from uavrel.scenario import Scenario
-from uavrel.schemes.node import LTI_KINDS
+from uavrel.schemes.schedule import LTI_KINDS
 from uavrel.verdict import verdict
 
 

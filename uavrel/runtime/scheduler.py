@@ -38,7 +38,7 @@ from uavrel.runtime.lifecycle import EXIT_OK
 from uavrel.runtime.tracing import Trace
 from uavrel.scenario import Scenario, scenario_to_yaml
 from uavrel.schemes.assembly import make_planner
-from uavrel.schemes.node import LTI_KINDS, Phase, PhaseReport
+from uavrel.schemes.schedule import LTI_KINDS, Phase, PhaseReport
 from uavrel.trace import TraceError
 from uavrel.world.truth import World
 

@@ -15,7 +15,8 @@ from uavrel.graph.problem import Problem, compile_problem
 from uavrel.graph.solver import LMParams, LMResult, solve
 from uavrel.lie import Pose
 from uavrel.scenario import Scenario
-from uavrel.schemes.node import Node, NodeConfig
+from uavrel.schemes.node import Node
+from uavrel.schemes.nodestate import NodeConfig
 from uavrel.schemes.schedule import Planner
 from uavrel.sensors.suite import OwnMeasurements, SensorSuite
 from uavrel.workmeter import compute_clock
@@ -82,56 +83,12 @@ def stop_reason(n: Node, max_rounds: int) -> str:
     return "running"
 
 
-def sync_cycles(s: Scenario) -> bool:
-    """Does the planner end each round with a convergecast + broadcast (schemes/sync.py)?"""
-    return s.estimation.scheme != "centralized" and (s.estimation.coarse or s.estimation.stop == "global")
-
-
-def make_planner(s: Scenario, ids: list[int], comm: dict[int, set[int]], scheme: str | None = None) -> Planner:
-    """The planner of a run, as the in-process executor and the scheduler process both build it
-    (centralized runs LTI under the parallel schedule)."""
-    scheme = scheme or s.estimation.scheme
-    return Planner("parallel" if scheme == "centralized" else scheme, ids, comm, s.network, s.time.compute_scale,
-                   s.estimation.max_rounds, sync=sync_cycles(s))
-
-
-def node_config(s: Scenario) -> NodeConfig:
-    """Node settings from the scenario (PBM priors: prior_sigma_scale x the sensor sigmas)."""
-    e = s.estimation
-    return NodeConfig(
-        model=e.model, root=1, max_rounds=e.max_rounds, stop_rel_tol=e.stop_rel_tol, stop_abs_tol=e.stop_abs_tol,
-        min_rounds=e.min_rounds, stop_patience=e.stop_patience,
-        prior_sigma_rot_rad=math.radians(s.sensors.common_view.sigma_rot_deg) * e.prior_sigma_scale,
-        prior_sigma_t_m=s.sensors.uwb.sigma_m * e.prior_sigma_scale,
-        lm=LMParams(max_iterations=e.local_lm_iterations, cost_rel_tol=e.local_cost_rel_tol, step_tol=1e-9),
-        robust=None if e.robust == "none" else e.robust, pbm_gauge=e.pbm_gauge,
-        coarse=e.coarse, coarse_cell_m=e.coarse_cell_m, coarse_history=e.coarse_history,
-        coarse_shift=e.coarse_shift,
-        global_stop=e.stop == "global", global_stop_tol=e.global_stop_tol,
-        global_stop_patience=e.global_stop_patience, relax=e.relax, momentum=e.momentum, polish=e.polish,
-        members=e.members, lti_refine=e.lti_refine, lti_frames=e.lti_frames,
-        detection_range_m=s.sensors.detection.range_m if s.sensors.detection.enabled else 0.0,
-        miss_penalty=-2.0 * math.log(max(s.sensors.detection.miss_rate, 1e-3)),
-    )
-
-
-def make_node(s: Scenario, suite: SensorSuite, own: OwnMeasurements, cpu: CpuClock | None = None,
-              model: str | None = None) -> Node:
-    """The estimator of one UAV, exactly as a swarm agent builds it (``cpu``: the compute clock;
-    default the scenario's, ``time.compute``)."""
-    cpu = cpu or compute_clock(s.time.compute)
-    cfg = node_config(s)
-    if model is not None:
-        cfg = NodeConfig(**{**cfg.__dict__, "model": model})
-    return Node(own.uav, own.ranges, own.detections, own.features, suite.camera, cfg, suite.common_view, cpu)
-
-
 def mean_edges(nodes: dict[int, Node]) -> dict[str, float]:
     """Mean per-UAV local-graph edge counts by type (Table I)."""
     tot = {"distance": 0, "detection": 0, "common_view": 0}
     k = 0
     for n in nodes.values():
-        n._finalise_graph()
+        n.close_lti()
         if n.graph is None:
             continue
         for key, v in n.graph.edge_counts().items():

@@ -169,7 +169,7 @@ def rotate_about(pose: Pose, pivot: np.ndarray, psi: float) -> Pose:
 
 
 def resolve_frame(ctx: InitContext, nominal: Pose, pivot: np.ndarray) -> tuple[float, Pose, bool]:
-    """The rotation of a LTI frame (module doc of :mod:`uavrel.schemes.node`, "frames") that best
+    """The rotation of a LTI frame (:mod:`uavrel.schemes.frames`) that best
     fits this node's constraints to placed neighbours, its pose so turned, and whether the
     constraints pin the rotation down: the 1-D search of :func:`_best_angle` over the frame's one
     unknown instead of the node's own yaw."""
@@ -215,11 +215,10 @@ def _best_angle(ctx: InitContext, pose_of) -> tuple[float, Pose, bool]:
     whether the constraints pin it down (one clear minimum).
 
     The cost is sharp: a UWB sigma of 0.1 m at a 100 m lever makes a 2-degree grid step worth
-    ~1000 in chi-square, so grid values say little about how deep each basin is (measured on
-    sparse-100: the true basin's best grid yaw cost 98, a wrong basin 150 deg away won after the
-    fine search of the grid's best alone, and the node landed 150 m off while the grid-based
-    ambiguity test called the yaw determined). So every grid local minimum is refined on its
-    own, and the ambiguity test compares the refined basin minima.
+    ~1000 in chi-square, so grid values say little about how deep each basin is, and the fine
+    search of the grid's best alone can settle in the wrong basin (docs/ARCHITECTURE.md, "LTI yaw
+    search"). So every grid local minimum is refined on its own, and the ambiguity test compares
+    the refined basin minima.
     """
     angle, _, ok = _search_angle(lambda a: _cost(ctx, *pose_of(a)))
     return angle, Pose(*pose_of(angle)), ok

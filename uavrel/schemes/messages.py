@@ -25,7 +25,7 @@ from uavrel.sensors.frontend import Features
 TRUST_FULL = 0        # pose pinned by its measurements to trusted anchors
 TRUST_POSITION = 1    # position pinned, yaw ambiguous: LTI anchors only its position; it iterates
 TRUST_NONE = 2        # a last-resort guess: counted and heard, never built upon
-#: placed in a LTI frame (schemes/node.py, "frames"): pose known up to one rotation about the vertical
+#: placed in a LTI frame (schemes/frames.py): pose known up to one rotation about the vertical
 #: through the frame's pivot; built upon only by receivers that know the frame's rotation (``fixes``)
 TRUST_FRAME = 3
 TRUST_LEVELS = (TRUST_FULL, TRUST_POSITION, TRUST_NONE, TRUST_FRAME)
@@ -90,7 +90,7 @@ class CoarseDown:
 
 @dataclass(frozen=True)
 class FrameFix:
-    """Beyond the paper (``estimation.lti_frames``; schemes/node.py ``Node._try_frame``): the LTI
+    """Beyond the paper (``estimation.lti_frames``; schemes/frames.py): the LTI
     frame rotations the sender learnt after its Init_cmd went out, sent once per new rotation so
     that the rest of a frame learns it too."""
 

@@ -33,8 +33,7 @@ from __future__ import annotations
 from collections.abc import Iterable
 
 from uavrel.scenario import NetworkConfig
-from uavrel.schemes.node import LTI_KINDS
-from uavrel.schemes.schedule import slot_length_ms
+from uavrel.schemes.schedule import LTI_KINDS, slot_length_ms
 
 ITERATE = "iterate"
 

@@ -1,7 +1,9 @@
 """The planner: which nodes are active in each phase, their TDMA slots, and the virtual clock.
 
 The scheduler process of the swarm runs exactly this object; the in-process executor
-runs it too, which is what makes the two executors agree.
+runs it too, which is what makes the two executors agree. The planner's vocabulary is here as
+well: the phase kinds (:class:`PhaseKind`), the :class:`Phase` it announces and the
+:class:`PhaseReport` each node returns.
 
 * LTI phases: every node that is initialised and has not yet sent its Init_cmd transmits.
   When none remains but some node still waits, an "lti_force" phase (no transmission) lets
@@ -10,9 +12,8 @@ runs it too, which is what makes the two executors agree.
   "lti_graph" phase (no transmission) has every node build its local graph -- retry a guessed
   yaw, match its neighbours' features pairwise (PBM), compile the problem -- which the paper
   puts in the initialisation phase. Charged there, it costs every scheme the same; built
-  lazily at a node's first iteration, it cost parallel its slowest node's build in the first
-  iteration phase while RIPPLE's and sequential's idle nodes built theirs uncharged (sparse-20
-  seed 1: the slowest PBM build took about 60 ms against a 5 ms iteration step).
+  lazily at a node's first iteration, it would be charged to parallel's first iteration phase
+  while RIPPLE's and sequential's idle nodes built theirs uncharged.
 * Iteration phases, by the scheme's registered order (:mod:`uavrel.schemes.orders`; DESIGN.md
   "TDMA and RIPPLE parity"): sequential -- one node at a time, by id; parallel -- every node;
   RIPPLE -- phase k activates the layers L <= k with L = k (mod 2): {1}, {2}, {1,3}, ...
@@ -35,13 +36,70 @@ runs it too, which is what makes the two executors agree.
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from enum import StrEnum
 
 from uavrel.net.link import air_time_ms
 from uavrel.net.tdma import assign_slots
 from uavrel.schemes import orders
 from uavrel.scenario import NetworkConfig
-from uavrel.schemes.node import LTI_FIX, LTI_GRAPH, Phase, PhaseReport
-from uavrel.schemes.sync import SYNC_DOWN, SYNC_UP
+
+
+class PhaseKind(StrEnum):
+    """What a phase is for. The values are the strings the control plane and the traces carry."""
+
+    LTI = "lti"                    # Init_cmds: the initialised nodes that have not sent theirs
+    LTI_FORCE = "lti_force"        # no radio: waiting nodes with a visual link take their best yaw
+    LTI_GUESS = "lti_guess"        # no radio: the rest guess, from ranges if need be
+    LTI_FIX = "lti_fix"            # FrameFix broadcasts (estimation.lti_frames)
+    LTI_GRAPH = "lti_graph"        # no radio: every node builds its local graph; closes LTI
+    ITERATE = "iterate"            # local solves and StateRefresh_cmds, by the scheme's order
+    COARSE_UP = "coarse_up"        # a sync cycle's convergecast, one layer (schemes/sync.py)
+    COARSE_DOWN = "coarse_down"    # ... and its broadcast
+
+
+#: The initialisation phases: LTI proper, its forced and guessing rounds, the frame fixes, and the
+#: local-graph build that closes it.
+LTI_KINDS = (PhaseKind.LTI, PhaseKind.LTI_FORCE, PhaseKind.LTI_GUESS, PhaseKind.LTI_FIX, PhaseKind.LTI_GRAPH)
+#: The phases of a sync cycle (the convergecast up the BFS tree, then the broadcast down).
+SYNC_KINDS = (PhaseKind.COARSE_UP, PhaseKind.COARSE_DOWN)
+
+
+@dataclass(frozen=True)
+class Phase:
+    """One phase of the run, as the planner (scheduler) announces it. ``kind`` is turned into a
+    :class:`PhaseKind` (ValueError for any other string)."""
+
+    index: int
+    kind: PhaseKind
+    active: tuple[int, ...]
+    slots: dict[int, int] = field(default_factory=dict)   # transmitter -> TDMA slot
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "kind", PhaseKind(self.kind))
+
+    @property
+    def n_slots(self) -> int:
+        return (max(self.slots.values()) + 1) if self.slots else 0
+
+
+@dataclass(frozen=True)
+class PhaseReport:
+    """What one node tells the planner at the end of a phase."""
+
+    uav: int
+    phase: int
+    begin_s: float                 # compute time of the phase's computation (before transmitting)
+    end_s: float                   # compute time spent absorbing the delivered messages
+    sent_bytes: int                # size of the radio message it sent (0 if none)
+    initialised: bool
+    pending_init: bool             # initialised but Init_cmd not yet sent
+    layer: int | None
+    stopped: bool
+    iteration: int
+    cost: float | None
+    cpu_s: float = 0.0             # measured thread CPU time of both parts (traced beside the charged time)
+    pending_fix: bool = False      # knows a frame rotation it has not yet told (estimation.lti_frames)
 
 
 def slot_length_ms(max_bytes: int, net: NetworkConfig) -> float:
@@ -63,7 +121,7 @@ def retime_ms(phases: list[dict], net: NetworkConfig, compute_factor: float = 1.
     TDMA slots, drops and stopping are decided per phase -- so bitrate, latency, guard and compute
     speed change only the time. The one exception is the envelope's virtual send time, a msgpack
     integer whose width (1 to 9 bytes) follows the clock, so a message of the rerun can be up to
-    8 bytes longer or shorter (tests/test_schedule.py checks both against reruns). This is what lets one set
+    8 bytes longer or shorter (tests/schemes/test_schedule.py checks both against reruns). This is what lets one set
     of runs say where on the radio/compute plane one scheme overtakes another
     (tools/ripple_crossover.py).
     """
@@ -108,7 +166,7 @@ class Planner:
         self.dead: set[int] = set()
         self.phases: list[dict] = []
         self.sync = sync
-        self._sync_queue: list[tuple[str, list[int]]] = []
+        self._sync_queue: list[tuple[PhaseKind, list[int]]] = []
         self._round_done = False
         self.sync_cycles = 0
 
@@ -137,20 +195,20 @@ class Planner:
                 active = [i for i in self._alive() if i in self.reports and self.reports[i].pending_init]
             if active:
                 self._forced = 0
-                return self._make("lti", active)
+                return self._make(PhaseKind.LTI, active)
             fixers = [i for i in self._alive() if i in self.reports and self.reports[i].pending_fix]
             if fixers:      # frame rotations learnt after Init_cmds went out (estimation.lti_frames)
-                return self._make(LTI_FIX, fixers)
+                return self._make(PhaseKind.LTI_FIX, fixers)
             stuck = [i for i in self._alive() if i in self.reports and not self.reports[i].initialised]
             if stuck and self._forced < 2:
                 # Delayed initialisation found no more helpful message. First let waiting nodes
                 # with a visual link take their best yaw ("lti_force"); only if that places
                 # nobody, let the rest guess from ranges alone ("lti_guess").
                 self._forced += 1
-                return self._make("lti_force" if self._forced == 1 else "lti_guess", [])
+                return self._make(PhaseKind.LTI_FORCE if self._forced == 1 else PhaseKind.LTI_GUESS, [])
             if not self._graph_built:
                 self._graph_built = True
-                return self._make(LTI_GRAPH, [i for i in self._alive() if i in self.reports])
+                return self._make(PhaseKind.LTI_GRAPH, [i for i in self._alive() if i in self.reports])
             self.in_lti = False
             self.lti_virtual_ms = self.virtual_ms
         return self._next_iteration()
@@ -180,27 +238,28 @@ class Planner:
                 # A StateRefresh matters only to UAVs still iterating: a collision at a stopped UAV
                 # or at one that never iterates (LTI's guesses) loses nothing (net/tdma.py). Sync
                 # runs keep every UAV a receiver (conservative; issue 5's figures were measured so).
-                return self._make("iterate", active, None if self.sync else set(running))
+                return self._make(PhaseKind.ITERATE, active, None if self.sync else set(running))
 
-    def _sync_cycle(self) -> list[tuple[str, list[int]]]:
+    def _sync_cycle(self) -> list[tuple[PhaseKind, list[int]]]:
         """The phases of one convergecast + broadcast over the BFS tree (see the module doc)."""
         tree = {i: r.layer for i, r in self.reports.items()
                 if i not in self.dead and r.initialised and r.layer is not None}
         depth = max(tree.values(), default=1)
         if depth < 2:
             return []
-        out: list[tuple[str, list[int]]] = []
+        out: list[tuple[PhaseKind, list[int]]] = []
         for L in range(depth, 1, -1):
-            out.append((SYNC_UP, sorted(i for i, l in tree.items() if l == L)))
+            out.append((PhaseKind.COARSE_UP, sorted(i for i, l in tree.items() if l == L)))
         for L in range(1, depth):
-            out.append((SYNC_DOWN, sorted(i for i, l in tree.items() if l == L
+            out.append((PhaseKind.COARSE_DOWN, sorted(i for i, l in tree.items() if l == L
                                           and any(tree.get(j, 0) > L for j in self.comm.get(i, ())))))
         return [(k, a) for k, a in out if a]
 
-    def _make(self, kind: str, active: list[int], receivers: set[int] | None = None) -> Phase:
+    def _make(self, kind: PhaseKind, active: list[int], receivers: set[int] | None = None) -> Phase:
         """The phase, with TDMA slots for its transmitters (``receivers``: see net/tdma.py)."""
         self.phase_index += 1
-        slots = {} if kind == LTI_GRAPH else assign_slots(active, self.comm, receivers)   # lti_graph: no radio
+        # lti_graph: no radio
+        slots = {} if kind == PhaseKind.LTI_GRAPH else assign_slots(active, self.comm, receivers)
         return Phase(self.phase_index, kind, tuple(active), slots)
 
     def last_breakdown(self) -> dict[str, float]:

@@ -51,14 +51,12 @@ from uavrel.schemes.coarse import (
     unpack_step,
 )
 from uavrel.schemes.messages import CoarseDown, CoarseUp
-
-SYNC_UP = "coarse_up"
-SYNC_DOWN = "coarse_down"
-SYNC_KINDS = (SYNC_UP, SYNC_DOWN)
+from uavrel.schemes.schedule import SYNC_KINDS, PhaseKind
 
 
 class SyncNode:
-    """Per-UAV state of the sync cycles (``node`` is the owning :class:`~uavrel.schemes.node.Node`)."""
+    """Per-UAV state of the sync cycles (``node`` is the owning :class:`~uavrel.schemes.node.Node`:
+    its neighbourhood and estimate are what a coarse step moves)."""
 
     def __init__(self, node, coarse: bool, controller: CoarseController | None = None) -> None:
         self.node = node
@@ -102,7 +100,7 @@ class SyncNode:
         grid = grid or self.grid
         if (grid, j) not in self._cells:
             n = self.node
-            pose = n.init_pose if j == n.uav else n.heard[j].pose
+            pose = n.init_pose if j == n.uav else n.neighbourhood.heard[j].pose
             self._cells[(grid, j)] = grid.cell(pose.t if pose is not None else np.zeros(3))
         return self._cells[(grid, j)]
 
@@ -111,12 +109,13 @@ class SyncNode:
 
     def _movers_heard(self) -> set[int]:
         n = self.node
-        return {j for j in n.heard if n.is_member(j) and j != n.cfg.root}
+        nbhd = n.neighbourhood
+        return {j for j in nbhd.heard if nbhd.is_member(j) and j != n.cfg.root}
 
     def _tracked(self) -> dict[int, Pose]:
         """The poses a coarse step moves here: this UAV's (if it moves) and its copies of movers."""
         n = self.node
-        out = {j: n.nb_states[j] for j in self._movers_heard()}
+        out = {j: n.neighbourhood.states[j] for j in self._movers_heard()}
         if self.mover:
             out[n.uav] = n.pose
         return out
@@ -138,7 +137,7 @@ class SyncNode:
         n = self.node
         if n.layer is None or n.is_root:
             return None
-        ups = [j for j, m in {**n._guess_msgs, **n.heard}.items() if m.layer == n.layer - 1]
+        ups = [j for j, layer in n.neighbourhood.announced_layers().items() if layer == n.layer - 1]
         return min(ups) if ups else None
 
     def _owned(self) -> CompiledProblem | None:
@@ -147,14 +146,15 @@ class SyncNode:
             return self._cp
         self._built = True
         n = self.node
-        n._finalise_graph()
+        n.close_lti()
         if not self.mover:
             return None
+        nbhd = n.neighbourhood
         lower = {j for j in self._movers_heard() if j < n.uav}
         root = n.cfg.root
-        if root in n.heard:
+        if root in nbhd.heard:
             lower.add(root)
-        ms = n.known.touching(n.uav, lower)
+        ms = nbhd.known.touching(n.uav, lower)
         if not (ms.ranges or ms.detections or ms.common_views):
             return None
         ends = {e.i for e in ms.ranges + ms.detections + ms.common_views} | {
@@ -162,7 +162,7 @@ class SyncNode:
         free = (n.uav,) + tuple(sorted(ends - {n.uav, root}))
         self._cp = compile_problem(Problem(free=free, fixed=frozenset(ends & {root}),
                                            measurements=MeasurementSet(ms.ranges, ms.detections, ms.common_views),
-                                           camera=n.camera, robust=n.cfg.robust))
+                                           camera=nbhd.camera, robust=n.cfg.robust))
         return self._cp
 
     def own_sums(self) -> CoarseSums:
@@ -177,7 +177,7 @@ class SyncNode:
         if cp is None:
             return CoarseSums(1, zero(), 1 if cand is not None else 0, System(0.0) if cand is not None else None)
         n = self.node
-        states = {j: (Pose.identity() if j == n.cfg.root else n.nb_states[j]) for j in cp.ids if j != n.uav}
+        states = {j: (Pose.identity() if j == n.cfg.root else n.neighbourhood.states[j]) for j in cp.ids if j != n.uav}
         states[n.uav] = n.pose
         free = cp.ids[: cp.n_free]
         cells = self._cells_of(free)
@@ -190,9 +190,9 @@ class SyncNode:
         return CoarseSums(1, a, 1, coarse_system(cp, moved, cells, self.grid, with_grad=False))
 
     # --------------------------------------------------------------- the phases
-    def on_phase(self, kind: str) -> None:
+    def on_phase(self, kind: PhaseKind) -> None:
         """Every UAV sees every phase: a cycle starts with its first ``coarse_up`` phase."""
-        if kind == SYNC_UP and not self._in_cycle:
+        if kind == PhaseKind.COARSE_UP and not self._in_cycle:
             self._in_cycle = True
             self.cycle += 1
             self.acc = CoarseSums(0, System(0.0, self.coarse))
@@ -204,13 +204,13 @@ class SyncNode:
                 self._snap = self._tracked()     # after the decision: the next round starts here
             self._in_cycle = False
 
-    def begin(self, kind: str, active: bool):
+    def begin(self, kind: PhaseKind, active: bool):
         """The message to send in this sync phase (or None)."""
         self.on_phase(kind)
         if not active:
             return None
         n = self.node
-        if kind == SYNC_UP:
+        if kind == PhaseKind.COARSE_UP:
             p = self.parent()
             if p is None or self.acc is None:
                 return None
@@ -257,7 +257,7 @@ class SyncNode:
             self.cand_grid = self.grid
             self.cand_right = None if right is None else {j: h.inverse() for j, h in right.items()}
         if d.stop:
-            n.stopped = True
+            n.estimate.stopped = True
 
     def _move_all(self, step: Step, right: dict[int, Pose] | None = None, grid: CellGrid | None = None) -> None:
         """Apply a coarse step to this UAV (if it moves) and to its copies of moving neighbours:
@@ -265,9 +265,10 @@ class SyncNode:
         factor; they commute)."""
         n = self.node
         if self.mover:
-            n.pose = self._moved(n.uav, n.pose, step, right, grid)
+            n.estimate.pose = self._moved(n.uav, n.pose, step, right, grid)
+        states = n.neighbourhood.states
         for j in self._movers_heard():
-            n.nb_states[j] = self._moved(j, n.nb_states[j], step, right, grid)
+            states[j] = self._moved(j, states[j], step, right, grid)
 
     def _moved(self, j: int, pose: Pose, step: Step, right: dict[int, Pose] | None = None,
                grid: CellGrid | None = None) -> Pose:
