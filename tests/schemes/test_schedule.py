@@ -8,7 +8,7 @@ from uavrel.net.link import air_time_ms
 from uavrel.net.tdma import assign_slots, two_hop_conflicts
 from uavrel.scenario import NetworkConfig
 from uavrel.schemes.orders import ripple_layers
-from uavrel.schemes.schedule import PhaseReport, Planner, retime_ms
+from uavrel.schemes.schedule import LTI_KINDS, SYNC_KINDS, Phase, PhaseKind, Planner, retime_ms
 
 
 def test_ripple_active_layer_sets() -> None:
@@ -45,64 +45,79 @@ def test_tdma_collisions_count_only_at_receivers_that_need_the_message() -> None
     assert len(set(assign_slots([4, 5], line, receivers={1}).values())) == 1
 
 
-def test_planner_iteration_slots_ignore_uavs_that_no_longer_iterate() -> None:
-    p = Planner("parallel", [1, 2, 3, 4, 5], _line(5), NetworkConfig())
-    p.in_lti = False
-    p.reports = {i: _report(i, i) for i in range(1, 6)}
-    p.reports[1] = _report(1, 1, stopped=True)
-    p.reports[3] = _report(3, 3, stopped=True)
-    ph = p.next_phase()
-    assert ph.active == (2, 4, 5)
+def test_planner_iteration_slots_ignore_uavs_that_no_longer_iterate(planner_after_lti) -> None:
+    _, ph = planner_after_lti("parallel", _line(5), {i: i for i in range(1, 6)}, stopped={1, 3})
+    assert ph.kind == "iterate" and ph.active == (2, 4, 5)
     assert ph.slots[2] == ph.slots[4]            # they meet only at 3, which has stopped
     assert ph.slots[4] != ph.slots[5]
 
 
-def _report(i: int, layer: int, stopped: bool = False) -> PhaseReport:
-    return PhaseReport(i, 0, 0.001, 0.0, 100, True, False, layer, stopped, 1, 1.0)
-
-
-def test_planner_schemes_activate_the_right_nodes() -> None:
+def test_planner_schemes_activate_the_right_nodes(planner_after_lti) -> None:
     comm = _line(5)
     cases = {"parallel": [(2, 3, 4, 5)] * 3, "sequential": [(2,), (3,), (4,), (5,), (2,)],
              "ripple": [(2,), (3,), (2, 4), (3, 5), (2, 4)]}     # phase 1 (root only) is empty: skipped
     for scheme, expect in cases.items():
-        p = Planner(scheme, [1, 2, 3, 4, 5], comm, NetworkConfig())
-        p.in_lti = False
-        p.reports = {i: _report(i, i) for i in range(1, 6)}
-        p.reports[1] = _report(1, 1, stopped=True)
-        assert [p.next_phase().active for _ in expect] == expect, scheme
+        p, first = planner_after_lti(scheme, comm, {i: i for i in range(1, 6)}, stopped={1})
+        got = [first.active] + [p.next_phase().active for _ in expect[1:]]
+        assert got == expect, scheme
 
 
-def test_planner_stops_when_all_stopped_and_skips_dead_nodes() -> None:
-    p = Planner("parallel", [1, 2, 3], _line(3), NetworkConfig())
-    p.in_lti = False
-    p.reports = {1: _report(1, 1, True), 2: _report(2, 2), 3: _report(3, 3)}
-    p.drop(3)
-    assert p.next_phase().active == (2,)
-    p.reports[2] = _report(2, 2, True)
+def test_planner_stops_when_all_stopped_and_skips_dead_nodes(planner_after_lti, make_report) -> None:
+    p, ph = planner_after_lti("parallel", _line(3), {1: 1, 2: 2, 3: 3}, stopped={1}, dead={3})
+    assert ph.active == (2,)
+    p.on_reports(ph, {2: make_report(2, 2, stopped=True)})
     assert p.next_phase() is None
 
 
-def test_stopping_rule_fires_on_an_exact_fit_and_on_small_relative_changes() -> None:
-    from uavrel.schemes.iterator import objective_settled
-    # an exactly fitted local graph: its cost shrinks tenfold per round; relative alone never fires
-    costs = [1e-3 * 0.1 ** k for k in range(12)]
-    settled = [objective_settled(a, b, 1e-3, 1e-8) for a, b in zip(costs, costs[1:])]
-    assert not any(objective_settled(a, b, 1e-3, 0.0) for a, b in zip(costs, costs[1:]))
-    assert settled.index(True) == 5          # from 1e-8 to 1e-9: |dF| = 9e-9
-    assert objective_settled(35.50, 35.48, 1e-3, 1e-8) and not objective_settled(35.6, 35.5, 1e-3, 1e-8)
+def test_planner_closes_lti_with_one_graph_phase_without_radio(make_report) -> None:
+    """Every UAV placed and its Init_cmd sent, nobody waiting: LTI ends with one lti_graph phase for
+    every UAV, with no TDMA slots (no message is sent in it)."""
+    p = Planner("parallel", [1, 2, 3], _line(3), NetworkConfig())
+    ph = p.next_phase()
+    assert (ph.kind, ph.active) == ("lti", (1,))
+    p.on_reports(ph, {i: make_report(i, i, pending_init=i != 1) for i in (1, 2, 3)})
+    ph = p.next_phase()
+    assert (ph.kind, ph.active) == ("lti", (2, 3))
+    p.on_reports(ph, {i: make_report(i, i) for i in (1, 2, 3)})
+    ph = p.next_phase()
+    assert (ph.kind, ph.active, ph.n_slots) == ("lti_graph", (1, 2, 3), 0)
+    p.on_reports(ph, {i: make_report(i, i) for i in (1, 2, 3)})
+    assert p.in_lti and p.next_phase().kind == "iterate" and not p.in_lti
 
 
-def test_planner_lets_uavs_tell_frame_rotations_learnt_after_their_init_cmd() -> None:
+def test_planner_forces_then_lets_guess_the_uavs_still_waiting(make_report) -> None:
+    p = Planner("parallel", [1, 2], _line(2), NetworkConfig())
+    ph = p.next_phase()
+    waiting = {1: make_report(1, 1), 2: make_report(2, None, initialised=False)}
+    p.on_reports(ph, waiting)
+    ph = p.next_phase()
+    assert (ph.kind, ph.active) == ("lti_force", ())
+    p.on_reports(ph, waiting)
+    ph = p.next_phase()
+    assert (ph.kind, ph.active) == ("lti_guess", ())
+    p.on_reports(ph, waiting)
+    assert p.next_phase().kind == "lti_graph"     # twice in a row nobody placed: LTI closes
+
+
+def test_phase_kinds_are_the_strings_of_the_wire_and_the_traces() -> None:
+    assert [k.value for k in PhaseKind] == ["lti", "lti_force", "lti_guess", "lti_fix", "lti_graph", "iterate",
+                                            "coarse_up", "coarse_down"]
+    ph = Phase(3, "coarse_up", (2,))
+    assert ph.kind is PhaseKind.COARSE_UP and ph.kind == "coarse_up" and f"{ph.kind}" == "coarse_up"
+    assert set(LTI_KINDS) | set(SYNC_KINDS) | {PhaseKind.ITERATE} == set(PhaseKind)
+    with pytest.raises(ValueError):
+        Phase(1, "lti_nap", ())
+
+
+def test_planner_lets_uavs_tell_frame_rotations_learnt_after_their_init_cmd(make_report) -> None:
     """estimation.lti_frames: when no Init_cmd is pending, UAVs that learnt a frame rotation after
     sending theirs get an lti_fix phase (slots as for Init_cmds); then LTI closes as before."""
-    from dataclasses import replace
     p = Planner("ripple", [1, 2, 3], _line(3), NetworkConfig())
-    p.reports = {i: _report(i, i) for i in (1, 2, 3)}
-    p.reports[3] = replace(p.reports[3], pending_fix=True)
+    ph = p.next_phase()
+    p.on_reports(ph, {i: make_report(i, i, pending_fix=i == 3) for i in (1, 2, 3)})
     ph = p.next_phase()
     assert ph.kind == "lti_fix" and ph.active == (3,) and ph.n_slots == 1
-    p.reports[3] = replace(p.reports[3], pending_fix=False)
+    p.on_reports(ph, {3: make_report(3, 3)})
     assert p.next_phase().kind == "lti_graph"
 
 
@@ -115,7 +130,7 @@ def test_retiming_a_run_on_another_radio_and_computer_equals_rerunning_it() -> N
     base = ["network.loss=0.1"]
     other = base + ["network.bitrate_bps=2.5e5", "network.latency_ms=3", "network.guard_ms=0.05",
                     "time.compute_scale=2"]
-    path = Path(__file__).resolve().parents[1] / "scenarios" / "quickstart.yaml"
+    path = Path(__file__).resolve().parents[2] / "scenarios" / "quickstart.yaml"
     a_s, b_s = (load_scenario(path, o) for o in (base, other))
     for scheme in ("ripple", "parallel"):
         a, b = (InProcessExecutor(s, scheme=scheme).run() for s in (a_s, b_s))

@@ -8,7 +8,7 @@ import pytest
 
 from uavrel.scenario import NetworkConfig
 from uavrel.schemes.paper_time import paper_clock, paper_iteration_ms, phase_charges
-from uavrel.schemes.schedule import Phase, PhaseReport, Planner, active_degrees
+from uavrel.schemes.schedule import Phase, Planner, active_degrees
 
 # 125 bytes at 1 Mbit/s: 1.0 ms on air, so one slot (with the 0.2 ms guard) is s = 1.2 ms
 NET = NetworkConfig(bitrate_bps=1e6, guard_ms=0.2, latency_ms=1.0)
@@ -74,9 +74,9 @@ def test_sequential_charges_every_node_every_round_even_stopped() -> None:
         phase_charges(seq, "centralized", None)
 
 
-def test_planner_traces_the_degrees_of_each_phase() -> None:
+def test_planner_traces_the_degrees_of_each_phase(make_report) -> None:
     p = Planner("parallel", [1, 2, 3, 4], _line(4), NetworkConfig())
-    reports = {i: PhaseReport(i, 9, 0.001, 0.0, 100, True, False, i, False, 1, 1.0) for i in range(1, 5)}
+    reports = {i: make_report(i, i, phase=9) for i in range(1, 5)}
     p.on_reports(Phase(9, "iterate", (2, 3, 4), {2: 0, 3: 1, 4: 2}), reports)
     b = p.last_breakdown()
     assert (b["max_degree"], b["max_layer_degree"], b["latency_ms"]) == (2, 0, 1.0)
@@ -87,7 +87,7 @@ def test_sim_records_both_accountings_and_paper_sets_the_headline() -> None:
     from uavrel.experiment import Config, Experiment
     from uavrel.scenario import load_scenario
 
-    path = Path(__file__).resolve().parents[1] / "scenarios" / "synthetic-quickstart.yaml"
+    path = Path(__file__).resolve().parents[2] / "scenarios" / "synthetic-quickstart.yaml"
     keys = ("iteration_virtual_time_ms", "iteration_virtual_time_physical_ms", "iteration_virtual_time_paper_ms")
     out = {}
     for acc in ("physical", "paper"):

@@ -1,19 +1,73 @@
-"""Who takes part in the iterations (schemes/node.py, ``estimation.members``).
-
-quickstart seed 1 has both kinds of unsure UAV after LTI: two placed by position only (seen by a
-trusted UAV, yaw ambiguous: trust POSITION) and four last-resort guesses (trust NONE).
+"""The node (schemes/node.py): how it routes the planner's phases to LTI placement and the local
+iterator, on hand-built nodes; and who takes part in the iterations (``estimation.members``) on
+quickstart seed 1, which has both kinds of unsure UAV after LTI: two placed by position only
+(seen by a trusted UAV, yaw ambiguous: trust POSITION) and four last-resort guesses (trust NONE).
 """
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
-from swarm_helpers import QUICKSTART
 
-from uavrel.scenario import load_scenario
-from uavrel.schemes.messages import TRUST_NONE, TRUST_POSITION
+from uavrel.graph.measurements import CommonView, Range
+from uavrel.lie import Pose, R_from_ypr
+from uavrel.scenario import load_scenario, parse_scenario
 from uavrel.schemes.assembly import stop_reason
+from uavrel.schemes.messages import TRUST_NONE, TRUST_POSITION, InitCmd, StateRefresh
+from uavrel.schemes.node import Node
+from uavrel.schemes.nodestate import NodeConfig
+from uavrel.schemes.schedule import Phase
+from uavrel.sensors.suite import camera_of
 from uavrel.sim import InProcessExecutor
+
+QUICKSTART = Path(__file__).resolve().parents[2] / "scenarios" / "quickstart.yaml"
+
+
+CAM = camera_of(parse_scenario({"n_uavs": 2}))
+T2 = Pose(R_from_ypr(0.4, 0.01, -0.02), np.array([50.0, -20.0, 5.0]))
+R12 = Range(1, 2, float(np.linalg.norm(T2.t)), 0.1)
+
+
+def _pair(cfg: NodeConfig) -> tuple[Node, Node]:
+    """UAV 1 (the root) and UAV 2, with a perfect common view between them."""
+    e = CommonView(1, 2, T2.R, T2.t / R12.d_m, R12.d_m, 0.01, 0.01, 0.1, 100)
+    cv = lambda i, fi, j, fj, d: e  # noqa: E731
+    return Node(1, [R12], [], None, CAM, cfg, cv), Node(2, [R12], [], None, CAM, cfg, cv)
+
+
+def test_the_root_announces_once_and_never_iterates() -> None:
+    root, _ = _pair(NodeConfig())
+    msg = root.begin_phase(Phase(1, "lti", (1,), {1: 0}))
+    assert isinstance(msg, InitCmd) and msg.src == 1 and msg.layer == 1
+    r = root.end_phase(Phase(1, "lti", (1,), {1: 0}), [])
+    assert (r.initialised, r.pending_init, r.stopped, r.layer, r.iteration) == (True, False, True, 1, 0)
+    assert root.begin_phase(Phase(2, "lti", (1,), {1: 0})) is None
+    root.begin_phase(Phase(3, "lti_graph", (1, 2)))
+    assert root.graph is not None and root.begin_phase(Phase(4, "iterate", (1,), {1: 0})) is None
+
+
+def test_phases_route_to_placement_then_to_the_local_iterator() -> None:
+    root, n2 = _pair(NodeConfig(model="nbm"))
+    init1 = root.begin_phase(Phase(1, "lti", (1,), {1: 0}))
+    r = n2.end_phase(Phase(1, "lti", (1,), {1: 0}), [init1])
+    assert r.initialised and r.pending_init and r.layer == 2 and n2.init_method == "common_view"
+    msg = n2.begin_phase(Phase(2, "lti", (2,), {2: 0}))
+    n2.note_sent(321)
+    r = n2.end_phase(Phase(2, "lti", (2,), {2: 0}), [])
+    assert isinstance(msg, InitCmd) and r.sent_bytes == 321 and not r.pending_init and n2.init_pose is msg.pose
+    assert n2.graph is None
+    n2.begin_phase(Phase(3, "lti_graph", (1, 2)))          # closes LTI for every node, active or not
+    graph = n2.graph
+    n2.close_lti()
+    assert graph is not None and n2.graph is graph and graph.neighbours == (1,)
+    assert n2.begin_phase(Phase(4, "iterate", (3,), {3: 0})) is None       # not active
+    step = n2.begin_phase(Phase(5, "iterate", (2,), {2: 0}))
+    assert isinstance(step, StateRefresh) and step.iteration == n2.iteration == 1 and n2.cost is not None
+    moved = Pose(np.eye(3), np.array([1.0, 0.0, 0.0]))
+    n2.end_phase(Phase(6, "iterate", (1,), {1: 0}), [StateRefresh(1, 1, moved)])
+    assert n2.neighbourhood.states[1] is moved
 
 
 def _after_lti(members: str) -> InProcessExecutor:

@@ -1,3 +1,7 @@
+"""LTI (section IV-B): the geometry of one placement (schemes/lti.py) and placement through the
+node's phases (schedule, trust, layers); Placement on its own is in test_placement.py, frames in
+test_frames.py."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -156,64 +160,3 @@ def test_rotate_about_keeps_the_pivot_and_the_frame_rigid() -> None:
     rel, rel_r = a.inverse().compose(b), ra.inverse().compose(rb)     # relative poses unchanged
     assert np.allclose(rel.t, rel_r.t) and np.allclose(rel.R, rel_r.R)
     assert np.isclose(ra.t[2], a.t[2])                                 # a turn about the vertical
-
-
-def test_a_frame_forced_on_one_anchor_is_fixed_by_a_descendant_and_told_back() -> None:
-    """UAV 2 sees only UAV 1: LTI (lti_frames) roots a frame there instead of guessing. UAV 3 joins
-    the frame by a common view with 2, and its detection of the placed UAV 4 fixes the frame's
-    rotation; its Init_cmd carries the rotation, and UAV 2 turns itself into place on hearing it."""
-    from uavrel.graph.measurements import CommonView
-    from uavrel.schemes.lti import rotate_about
-    from uavrel.schemes.messages import TRUST_FRAME, TRUST_FULL
-    s = parse_scenario({"n_uavs": 4, "sensors": {"camera": {"fx": 300, "fy": 300, "pitch_down_deg": 0}}})
-    cam = camera_of(s)
-    T = {1: Pose.identity(), 2: Pose(R_from_ypr(0.2, 0, 0), np.array([-60.0, 10.0, 0.0])),
-         3: Pose(R_from_ypr(0.1, 0, 0), np.array([20.0, -30.0, 0.0])),
-         4: Pose(R_from_ypr(0.0, 0, 0), np.array([80.0, -40.0, 0.0]))}
-
-    def rng(a: int, b: int) -> Range:
-        return Range(min(a, b), max(a, b), float(np.linalg.norm(T[a].t - T[b].t)), 0.1)
-
-    def det(a: int, b: int) -> Detection:
-        uv = cam.project(cam.world_to_camera(T[a], T[b].t))[0]
-        return Detection(a, b, (float(uv[0]), float(uv[1])), 1.0)
-
-    d23 = rng(2, 3).d_m
-    e23 = CommonView(2, 3, T[2].R.T @ T[3].R, T[2].R.T @ (T[3].t - T[2].t) / d23, d23, 0.002, 0.002, 0.1, 200)
-    cv = lambda i, fi, j, fj, d: e23 if {i, j} == {2, 3} else None  # noqa: E731
-    cfg = NodeConfig(detection_range_m=0.0, lti_frames=True)
-    n2 = Node(2, [rng(1, 2), rng(2, 3)], [det(2, 1)], None, cam, cfg, cv)
-    n2.end_phase(Phase(1, "lti", (1,), {1: 0}), [InitCmd(1, T[1], 1, (rng(1, 2),), (), None)])
-    assert not n2.initialised                                # one anchor: it waits, as before
-    n2.end_phase(Phase(2, "lti_force", (), {}), [])
-    assert n2.trust == TRUST_FRAME and n2.guess and n2.init_method == "sees-frame-root"
-    m2 = n2.begin_phase(Phase(3, "lti", (2,), {2: 0}))
-    assert m2.trust == TRUST_FRAME and m2.frame[0] == 2 and np.allclose(m2.frame[1:], T[1].t)
-
-    n3 = Node(3, [rng(2, 3), rng(3, 4)], [det(3, 4)], None, cam, cfg, cv)
-    m4 = InitCmd(4, T[4], 2, (rng(3, 4),), (), None)
-    n3.end_phase(Phase(3, "lti", (2, 4), {2: 0, 4: 1}), [m2, m4])
-    assert n3.trust == TRUST_FULL and n3.init_method == "common_view-frame-fix"
-    assert np.linalg.norm(n3.pose.t - T[3].t) < 0.5 and geodesic_deg(n3.pose.R, T[3].R) < 1.0
-    fixed2 = rotate_about(m2.pose, T[1].t, n3.placement.frames.fixes[2])
-    assert np.linalg.norm(fixed2.t - T[2].t) < 0.5 and geodesic_deg(fixed2.R, T[2].R) < 1.0
-    assert n3.neighbourhood.is_member(2)                                     # held frame member turned into an anchor
-    m3 = n3.begin_phase(Phase(4, "lti", (3,), {3: 0}))
-    assert m3.trust == TRUST_FULL and dict(m3.fixes) == {2: n3.placement.frames.fixes[2]}
-
-    n2.end_phase(Phase(4, "lti", (3,), {3: 0}), [m3])
-    assert n2.trust == TRUST_FULL and not n2.guess and n2.init_method == "sees-frame-root>fixed"
-    assert np.linalg.norm(n2.pose.t - T[2].t) < 0.5 and geodesic_deg(n2.pose.R, T[2].R) < 1.0
-
-    # UAV 2 learnt the rotation after its Init_cmd went out: it tells it once, in an lti_fix phase,
-    # and a UAV that held its frame Init_cmd turns it into an anchor
-    from uavrel.schemes.messages import FrameFix
-    assert n2.pending_fix and not n3.pending_fix
-    fx = n2.begin_phase(Phase(5, "lti_fix", (2,), {2: 0}))
-    assert isinstance(fx, FrameFix) and dict(fx.fixes) == {2: n3.placement.frames.fixes[2]} and not n2.pending_fix
-    T[5] = Pose(R_from_ypr(0.0, 0, 0), np.array([-100.0, 40.0, 0.0]))
-    n5 = Node(5, [rng(2, 5)], [], None, cam, cfg, cv)
-    n5.end_phase(Phase(3, "lti", (2,), {2: 0}), [m2])
-    assert 2 not in n5.heard and not n5.initialised
-    n5.end_phase(Phase(5, "lti_fix", (2,), {2: 0}), [fx])
-    assert n5.neighbourhood.is_member(2) and np.linalg.norm(n5.heard[2].pose.t - T[2].t) < 0.5

@@ -10,10 +10,10 @@ Quickstart-sized (7 UAVs) so the file runs in seconds.
 from __future__ import annotations
 
 import copy
+from pathlib import Path
 
 import numpy as np
 import pytest
-from swarm_helpers import QUICKSTART
 
 from uavrel.graph.problem import Problem, compile_problem
 from uavrel.lie import Pose
@@ -40,6 +40,7 @@ from uavrel.schemes.variants import VARIANTS, variant_overrides, with_variant
 from uavrel.sensors.suite import SensorSuite
 from uavrel.sim import InProcessExecutor
 
+QUICKSTART = Path(__file__).resolve().parents[2] / "scenarios" / "quickstart.yaml"
 OV = ["n_uavs=7", "estimation.max_rounds=15"]
 
 
