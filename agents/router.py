@@ -32,6 +32,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--connect", action="append", default=[], help="the scheduler's router (repeatable)")
     p.add_argument("--locator-file", type=Path, default=None)
     p.add_argument("--credentials", type=Path, default=None, help="the run's auth/router.json")
+    p.add_argument("--lease-ms", type=int, default=None,
+                   help="Zenoh link lease (ms); use the run's --lease-ms, or a partition is noticed only "
+                        "after Zenoh's default 10 s (a router closes a link after the lease its peer declared)")
     p.add_argument("--no-parent-watch", action="store_true")
     a = p.parse_args(argv)
     stop = StopFlag().install()
@@ -40,7 +43,7 @@ def main(argv: list[str] | None = None) -> int:
         fields = auth.bus_fields(auth.load(a.credentials), "router") if a.credentials is not None else {}
         fields.pop("mac_key", None)       # a router only relays: it neither signs nor verifies
         bus = open_bus(BusConfig("router", listen=tuple(a.listen or ["tcp/127.0.0.1:0"]), connect=tuple(a.connect),
-                                 adminspace=True, **fields), attempts=3)
+                                 lease_ms=a.lease_ms, adminspace=True, **fields), attempts=3)
     except (BusError, ValueError) as exc:
         sys.stderr.write(f"error: {exc}\n")
         return EXIT_USAGE

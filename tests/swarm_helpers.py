@@ -12,12 +12,13 @@ from pathlib import Path
 
 import numpy as np
 
+from uavrel.blas import blas_env
 from uavrel.faults import our_process_alive
 from uavrel.lie import Pose, geodesic_deg
 from uavrel.rundir import read_traces
 from uavrel.trace import read_trace
 
-ENV = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+ENV = {**os.environ, **blas_env()}
 QUICKSTART = Path(__file__).resolve().parents[1] / "scenarios" / "quickstart.yaml"
 SCENARIOS = QUICKSTART.parent
 

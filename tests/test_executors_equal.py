@@ -43,6 +43,10 @@ def _both(tmp_path: Path, scenario: Path, runs: dict[str, list[str]], timeout_s:
 def test_every_field_equal_with_loss(tmp_path):
     loss = [*REDUCED, "--set", "network.loss=0.1"]
     _both(tmp_path, QUICKSTART, {s: ["--scheme", s, *loss] for s in ("ripple", "parallel", "sequential")})
+    # the wall-clock latency of a swarm's packet: receive (the bus's epoch stamp) minus send (the
+    # envelope's), a few milliseconds on one host
+    lat = [e["lat_wall_ms"] for e in swarm_helpers.events(tmp_path / "swarm-ripple") if e["ev"] == "recv"]
+    assert lat and all(-50.0 < x < 30_000.0 for x in lat), (min(lat), max(lat))
 
 
 def test_a_scheme_added_from_outside_runs_in_both(tmp_path, monkeypatch):

@@ -31,7 +31,7 @@ from hypothesis import strategies as st
 from uavrel.net import ctrl
 from uavrel.graph.measurements import Detection, Range
 from uavrel.lie import Pose, R_from_ypr
-from uavrel.net.codec import Malformed, decode, encode, peek
+from uavrel.net.codec import Envelope, Malformed, decode, encode, peek
 from uavrel.schemes.coarse import System, pack_step
 from uavrel.schemes.messages import (
     TRUST_FRAME, CoarseDown, CoarseUp, FrameFix, InitCmd, StateRefresh, check_message,
@@ -81,7 +81,7 @@ RADIO = {
               CoarseDown(1, 4, False, None, True)],
     "fix": [FrameFix(5, ((7, 0.25),)), FrameFix(9, ((7, 0.25), (12, -1.0)))],
 }
-RADIO_BYTES = {k: [encode(m, 1 + i, 2 + i, i, 10_000 * i, 20_000 * i) for i, m in enumerate(v)] for k, v in RADIO.items()}
+RADIO_BYTES = {k: [encode(Envelope(m, 1 + i, 2 + i, i, 10_000 * i, 20_000 * i)) for i, m in enumerate(v)] for k, v in RADIO.items()}
 
 _REPORT = PhaseReport(3, 5, 0.01, 0.002, 180, True, False, 2, False, 4, 12.5, 0.03, False)
 CTRL = {
@@ -122,7 +122,7 @@ def check_radio(data: bytes) -> None:
     except Malformed:
         return
     check_message(env.msg)
-    again = decode(encode(env.msg, env.seq, env.phase, env.slot, env.tv_ns, env.tw_ns))
+    again = decode(encode(env))
     assert type(again.msg) is type(env.msg) and again.msg.src == env.msg.src and again.seq == env.seq
     assert peek(data) == (env.msg.src, env.seq, env.phase)
 

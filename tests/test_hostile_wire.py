@@ -19,7 +19,7 @@ import pytest
 
 from uavrel.net import ctrl
 from uavrel.lie import Pose, R_from_ypr
-from uavrel.net.codec import CodecError, decode, encode
+from uavrel.net.codec import CodecError, Envelope, decode, encode
 from uavrel.net.keys import Keys
 from uavrel.net.bus import Event
 from uavrel.runtime.agent import AgentOptions, UavAgent, _PhaseState
@@ -129,7 +129,7 @@ def test_agent_survives_garbage_radio_and_counts_it(agent) -> None:
 def test_agent_keeps_the_first_copy_of_a_replayed_envelope(agent) -> None:
     agent.cur = _PhaseState(Phase(1, "iterate", (4,), {4: 0}), 0.0)
     agent.last_phase = 1
-    data = encode(StateRefresh(4, 1, _pose()), 7, 1, 0, 0, 0)
+    data = encode(Envelope(StateRefresh(4, 1, _pose()), 7, 1, 0, 0, 0))
     key = agent.keys.radio(4, "state")
     for _ in range(3):
         agent._dispatch(Event("sample", key, data))
@@ -139,7 +139,7 @@ def test_agent_keeps_the_first_copy_of_a_replayed_envelope(agent) -> None:
 # ------------------------------------------------------------------ codec
 def test_init_with_an_integer_where_a_list_goes_is_malformed() -> None:
     """Issue 15: such an init body killed 9 agents (TypeError in the codec)."""
-    env = msgpack.unpackb(encode(InitCmd(4, _pose(), 1, (), (), None), 1, 1, 0, 0, 0), raw=False)
+    env = msgpack.unpackb(encode(Envelope(InitCmd(4, _pose(), 1, (), (), None), 1, 1, 0, 0, 0)), raw=False)
     for key in ("d", "u", "X"):
         env["body"][key] = 5
         with pytest.raises(CodecError):
@@ -153,7 +153,7 @@ def test_compression_bomb_is_refused_without_inflating_it() -> None:
     chunk = bytes(1 << 20)
     kp = b"".join(c.compress(chunk) for _ in range(400)) + c.flush()    # 400 MB of keypoint block
     blob = _HDR.pack(b"F2", 0, 10, len(kp)) + kp + bytes(320)
-    env = msgpack.unpackb(encode(InitCmd(4, _pose(), 1, (), (), None), 1, 1, 0, 0, 0), raw=False)
+    env = msgpack.unpackb(encode(Envelope(InitCmd(4, _pose(), 1, (), (), None), 1, 1, 0, 0, 0)), raw=False)
     env["body"]["z"] = blob
     data = msgpack.packb(env, use_bin_type=True)
     assert len(data) < 1 << 20
@@ -199,11 +199,11 @@ def test_a_replayed_envelope_is_a_duplicate_not_a_collision(sched) -> None:
     sched.phase, sched.open_slot = Phase(2, "iterate", (4,), {4: 0}), 0
     sched.begun = {4: ctrl.Begun(4, 2, True, 100, 7)}
     key = sched.keys.radio(4, "state")
-    genuine = encode(StateRefresh(4, 1, _pose()), 7, 2, 0, 0, 0)
+    genuine = encode(Envelope(StateRefresh(4, 1, _pose()), 7, 2, 0, 0, 0))
     for _ in range(3):
         sched._dispatch(Event("sample", key, genuine))
     assert sched.heard == {4: 7} and sched.coll == [] and sched.counts["radio_duplicate"] == 2
-    other = encode(StateRefresh(4, 2, _pose()), 7, 2, 0, 0, 0)
+    other = encode(Envelope(StateRefresh(4, 2, _pose()), 7, 2, 0, 0, 0))
     sched._dispatch(Event("sample", key, other))
     assert sched.coll == [(4, 7)] and sched.counts["collisions"] == 1
 

@@ -44,7 +44,7 @@ sys.path.insert(0, str(ROOT))
 
 from uavrel.lie import Pose, so3_exp  # noqa: E402
 from uavrel.net import auth  # noqa: E402
-from uavrel.net.codec import decode, encode  # noqa: E402
+from uavrel.net.codec import Envelope, decode, encode  # noqa: E402
 from uavrel.net.keys import Keys  # noqa: E402
 from uavrel.net.link import LinkModel  # noqa: E402
 from uavrel.net.zenoh_bus import BusConfig, open_bus  # noqa: E402
@@ -141,7 +141,7 @@ def main() -> None:
             for k in range(a.n):
                 for b, ks in ((bus, keys), (abus, keys_auth))[::1 if k % 2 else -1]:   # either goes first
                     t0 = time.time_ns()
-                    data = encode(StateRefresh(1, k, pose), k + 1, k + 1, 0, 0, t0)
+                    data = encode(Envelope(StateRefresh(1, k, pose), k + 1, k + 1, 0, 0, t0))
                     b.put(ks.radio(1, "state"), data)
                     sizes.add(len(data))
                 t1 = time.time_ns()

@@ -163,12 +163,15 @@ def swarm_router(
     listen: Annotated[Optional[list[str]], typer.Option(help="where this host's agents connect (default tcp/127.0.0.1:0)")] = None,
     credentials: Annotated[Path, typer.Option(help="the run's auth/router.json (copy RUN/auth/ from the first host)")] = ...,
     locator_file: Annotated[Optional[Path], typer.Option(help="write the real locators here")] = None,
+    lease_ms: Annotated[Optional[int], typer.Option(help="Zenoh link lease (ms): the run's --lease-ms, so the scheduler notices a lost host as fast as a lost UAV")] = None,
 ) -> None:
     """A router for a second host: links to the scheduler's router, serves local agents."""
     argv = [a for c in connect for a in ("--connect", c)] + [a for li in (listen or []) for a in ("--listen", li)]
     argv += ["--credentials", str(credentials)]
     if locator_file is not None:
         argv += ["--locator-file", str(locator_file)]
+    if lease_ms is not None:
+        argv += ["--lease-ms", str(lease_ms)]
     raise typer.Exit(_run_process("agents.router", argv + ["--no-parent-watch"]))
 
 

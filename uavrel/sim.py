@@ -95,7 +95,7 @@ class InProcessExecutor:
         for i in self.ids:
             bus = self.hub.bus(proc_name(i))
             tr = self.traces[i] = MemoryTrace(clock.ns)
-            a = self.agents[i] = UavAgent(AgentOptions(i, MEMORY_RUN_ID), bus, tr, clock=clock)
+            a = self.agents[i] = UavAgent(AgentOptions(i, MEMORY_RUN_ID), bus, tr, clock=clock, clock_ns=clock.ns)
             a.start()
             a.join(known)
             bus.attach(a.handle)

@@ -10,7 +10,7 @@ from uavrel.formation.ekf import KfConfig
 from uavrel.formation.wckf import WckfConfig
 from uavrel.graph.measurements import Range
 from uavrel.lie import Pose
-from uavrel.net.codec import decode, encode
+from uavrel.net.codec import Envelope, decode, encode
 from uavrel.schemes.messages import InitCmd
 from uavrel.trace import read_trace
 
@@ -19,15 +19,15 @@ def _env(src: int, X: np.ndarray, phase: int, rng, ids, sigma=0.05):
     rs = tuple(Range(ids[src], ids[j], float(np.linalg.norm(X[src] - X[j]) + rng.normal(0, sigma)), sigma)
                for j in range(len(X)) if j != src)
     msg = InitCmd(ids[src], Pose(np.eye(3), np.zeros(3)), 1, rs, (), None)
-    return decode(encode(msg, seq=phase, phase=phase, slot=src, tv_ns=int(phase * 1e9), tw_ns=0))
+    return decode(encode(Envelope(msg,phase,phase,src,int(phase * 1e9),0)))
 
 
 def test_phase_ranges_average_both_ends():
     pr = PhaseRanges()
-    pr.add(decode(encode(InitCmd(1, Pose(np.eye(3), np.zeros(3)), 1, (Range(1, 2, 10.0, 0.1),), (), None),
-                         1, 1, 0, 5, 0)))
-    pr.add(decode(encode(InitCmd(2, Pose(np.eye(3), np.zeros(3)), 1, (Range(2, 1, 12.0, 0.1),), (), None),
-                         1, 1, 1, 7, 0)))
+    pr.add(decode(encode(Envelope(InitCmd(1, Pose(np.eye(3), np.zeros(3)), 1, (Range(1, 2, 10.0, 0.1),), (), None),
+                         1, 1, 0, 5, 0))))
+    pr.add(decode(encode(Envelope(InitCmd(2, Pose(np.eye(3), np.zeros(3)), 1, (Range(2, 1, 12.0, 0.1),), (), None),
+                         1, 1, 1, 7, 0))))
     assert pr.triples() == [(1, 2, 11.0)] and pr.tv_ns == 7
 
 

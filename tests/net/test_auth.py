@@ -22,7 +22,7 @@ import zenoh
 
 from uavrel.lie import Pose
 from uavrel.net import auth
-from uavrel.net.codec import encode
+from uavrel.net.codec import Envelope, encode
 from uavrel.net.keys import Keys
 from uavrel.net.bus import Event
 from uavrel.net.zenoh_bus import BusConfig, BusError, open_bus
@@ -235,7 +235,7 @@ def test_scheduler_registers_a_uav_only_with_its_own_key(tmp_path, creds):
 
 def _envelope(src, seq=1, phase=1):
     pose = Pose(np.eye(3), np.array([1.0, 2.0, 3.0]))
-    return encode(StateRefresh(src, 1, pose), seq, phase, 0, 0, 0)
+    return encode(Envelope(StateRefresh(src, 1, pose), seq, phase, 0, 0, 0))
 
 
 def test_scheduler_ignores_an_envelope_claiming_another_source(tmp_path, creds):

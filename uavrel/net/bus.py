@@ -27,7 +27,7 @@ from typing import Any, Protocol
 
 import zenoh
 
-from uavrel.clock import wall_time_s
+from uavrel.clock import wall_time_ns
 
 
 @dataclass
@@ -85,12 +85,12 @@ class Bus(Protocol):
 
 
 class MemoryClock:
-    """Seconds on the wall-clock scale, starting at the wall time the hub was made; it moves
-    only when an endpoint waits on an idle hub. (Wall-scale, so a time stamp on the wire is as
-    many bytes as a swarm's: msgpack packs an integer by its size.)"""
+    """Seconds since the epoch, starting at the time the hub was made; it moves only when an
+    endpoint waits on an idle hub. (On the epoch's scale, as a swarm's time stamps are, so a time
+    stamp on the wire is as many bytes as a swarm's: msgpack packs an integer by its size.)"""
 
     def __init__(self) -> None:
-        self.t_s = wall_time_s()
+        self.t_s = wall_time_ns() / 1e9
 
     def __call__(self) -> float:
         return self.t_s

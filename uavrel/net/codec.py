@@ -95,10 +95,11 @@ def _body(msg: Message) -> dict:
     }
 
 
-def encode(msg: Message, seq: int, phase: int, slot: int, tv_ns: int, tw_ns: int, key: bytes | None = None) -> bytes:
-    """Message -> envelope bytes."""
-    env = {"v": VERSION, "type": msg.kind, "src": msg.src, "seq": seq, "phase": phase, "slot": slot,
-           "tv_ns": tv_ns, "tw_ns": tw_ns, "body": _body(msg)}
+def encode(e: Envelope, key: bytes | None = None) -> bytes:
+    """Envelope -> bytes; :func:`decode` gives the envelope back (``key``: sign it with the run key)."""
+    msg = e.msg
+    env = {"v": VERSION, "type": msg.kind, "src": msg.src, "seq": e.seq, "phase": e.phase, "slot": e.slot,
+           "tv_ns": e.tv_ns, "tw_ns": e.tw_ns, "body": _body(msg)}
     if key is not None:
         env["tag"] = hmac.new(key, msgpack.packb(env, use_bin_type=True), hashlib.sha256).digest()
     return msgpack.packb(env, use_bin_type=True)

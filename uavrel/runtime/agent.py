@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 
 import yaml
 
-from uavrel.clock import wall_time_s
+from uavrel.clock import wall_time_ns, wall_time_s
 from uavrel.net import auth, ctrl
 from uavrel.net.bus import Bus, Event, memo
 from uavrel.net.codec import CodecError, Envelope, decode, encode
@@ -102,17 +102,21 @@ class UavAgent:
     """One UAV's protocol handler: :meth:`start`, :meth:`join`, then :meth:`handle` every event
     and :meth:`poll` between events, until one of them returns the exit code.
 
-    ``clock`` gives seconds (wall time in a process, the hub's clock in memory); ``interrupted``
-    tells a blocking registration to give up (a signal arrived)."""
+    ``clock`` gives seconds for deadlines (monotonic in a process, the hub's clock in memory),
+    ``clock_ns`` the time stamp an envelope carries (nanoseconds since the epoch, as the bus
+    stamps what arrives, so ``lat_wall_ms`` is receive minus send); ``interrupted`` tells a
+    blocking registration to give up (a signal arrived)."""
 
     def __init__(self, opts: AgentOptions, bus: Bus, trace: Trace, clock: Callable[[], float] = wall_time_s,
-                 interrupted: Callable[[], bool] = lambda: False) -> None:
+                 interrupted: Callable[[], bool] = lambda: False,
+                 clock_ns: Callable[[], int] = wall_time_ns) -> None:
         self.o = opts
         self.me = opts.uav
         self.keys = Keys(opts.run_id)
         self.bus = bus
         self.trace = trace
         self.clock = clock
+        self._ns = clock_ns
         self.interrupted = interrupted
         self.drops: Counter[str] = Counter()
         self.ctrl_rx: Counter[str] = Counter()
@@ -128,9 +132,6 @@ class UavAgent:
         self.sched_gone_since: float | None = None
         self.early: list[Event] = []          # heard while registering; handle them after join()
         self.lti_pose = None                  # this UAV's pose at the end of LTI
-
-    def _ns(self) -> int:
-        return int(self.clock() * 1e9)
 
     # --------------------------------------------------------------- control plane
     def _send_ctrl(self, what: str, op: str, **fields) -> None:
@@ -301,8 +302,8 @@ class UavAgent:
         msg = self.node.begin_phase(phase)
         if msg is not None:
             self.seq += 1
-            st.pending = encode(msg, self.seq, phase.index, phase.slots.get(self.me, 0), int(vms * 1e6),
-                                self._ns())
+            st.pending = encode(Envelope(msg, self.seq, phase.index, phase.slots.get(self.me, 0), int(vms * 1e6),
+                                self._ns()))
             st.sent_seq = self.seq
             st.pending_kind = msg.kind
             self.node.note_sent(len(st.pending))
