@@ -29,7 +29,7 @@ import pytest
 from swarm_helpers import (QUICKSTART, apply_faults, finish, kill_run, netns_host, run_pids, sched_events, start,
                            start_far_host, stop_procs)
 
-from uavrel.faults import (LONG_PARTITION_MARGIN_S, SHORT_PARTITION, Fault, check_run, fault_schedule, ghosts,
+from uavrel.faults import (LONG_PARTITION_MARGIN_S, SHORT_PARTITION, Fault, check_run, fault_schedule, ghosts, violation_kind,
                            loss_stats, partition_outcomes, scenario_overrides)
 from uavrel.scenario import load_scenario, scenario_to_yaml
 from uavrel.world.truth import World
@@ -122,10 +122,7 @@ def report(rows: list[dict]) -> dict[str, int]:
             counts["lost_with_removed"] += p["lost_with_removed"]
         for v in r["violations"]:
             print(f"   VIOLATION {v}")
-            key = ("false_converged" if v.startswith("false converged") else
-                   "unexplained_losses" if v.startswith("unexplained loss") else
-                   "orphans" if v.startswith("orphan") else "other")
-            counts[key] += 1
+            counts[violation_kind(v)] += 1
     print("counts:", counts)
     return counts
 

@@ -24,7 +24,7 @@ import pytest
 
 from swarm_helpers import QUICKSTART, apply_faults, finish, kill_recorded, kill_run, run_pids, sched_events, start
 
-from uavrel.faults import Fault, check_run, fault_schedule, loss_stats, scenario_overrides
+from uavrel.faults import Fault, check_run, fault_schedule, loss_stats, scenario_overrides, violation_kind
 from uavrel.scenario import load_scenario, scenario_to_yaml
 from uavrel.world.truth import World
 
@@ -84,10 +84,7 @@ def _report(rows: list[dict]) -> dict[str, int]:
               f"faults {r['faults']}; drops {r['drops']}")
         for v in r["violations"]:
             print(f"   VIOLATION {v}")
-            key = ("false_converged" if v.startswith("false converged") else
-                   "unexplained_losses" if v.startswith("unexplained loss") else
-                   "orphans" if v.startswith("orphan") else "other")
-            counts[key] += 1
+            counts[violation_kind(v)] += 1
     print("counts:", counts)
     return counts
 

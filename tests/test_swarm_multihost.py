@@ -13,60 +13,23 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import signal
 import subprocess
 import sys
-import time
 
 import pytest
 
-from swarm_helpers import ENV, QUICKSTART, finish, kill_run, start, state_gap, summary, uavrel
+from swarm_helpers import ENV, QUICKSTART, finish, kill_run, netns_host, start, state_gap, summary, uavrel, wait_json
 
 pytestmark = pytest.mark.netns
 
 ARGS = ["--set", "n_uavs=7"]
 
 
-def _ip(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(["ip", *args], capture_output=True, text=True, timeout=10)
-
-
 @pytest.fixture
 def netns():
-    if shutil.which("ip") is None:
-        pytest.skip("the `ip` tool is not installed")
-    x = os.getpid() % 250 + 1
-    ns, a, b = f"uavrel-t{os.getpid()}", f"uvA{os.getpid() % 100000}", f"uvB{os.getpid() % 100000}"
-    r = _ip("netns", "add", ns)
-    if r.returncode != 0:
-        pytest.skip(f"ip netns not permitted here: {r.stderr.strip()}")
-    try:
-        for cmd in (["link", "add", a, "type", "veth", "peer", "name", b],
-                    ["link", "set", b, "netns", ns],
-                    ["addr", "add", f"10.213.{x}.1/24", "dev", a],
-                    ["link", "set", a, "up"],
-                    ["netns", "exec", ns, "ip", "addr", "add", f"10.213.{x}.2/24", "dev", b],
-                    ["netns", "exec", ns, "ip", "link", "set", b, "up"],
-                    ["netns", "exec", ns, "ip", "link", "set", "lo", "up"]):
-            r = _ip(*cmd)
-            if r.returncode != 0:
-                pytest.skip(f"cannot set up the veth pair: ip {' '.join(cmd)}: {r.stderr.strip()}")
-        yield ns, f"10.213.{x}.1"
-    finally:
-        _ip("link", "del", a)
-        _ip("netns", "del", ns)
-
-
-def _wait_file(path, timeout_s, procs=()):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if path.exists():
-            return json.loads(path.read_text())
-        for p in procs:
-            assert p.poll() is None, f"{p.args} exited with {p.returncode}"
-        time.sleep(0.05)
-    raise AssertionError(f"no {path}")
+    with netns_host(subnet=213) as host:
+        yield host.ns, host.host_ip
 
 
 def test_two_hosts_over_veth_converge_like_one(tmp_path, netns):
@@ -76,7 +39,7 @@ def test_two_hosts_over_veth_converge_like_one(tmp_path, netns):
                       "--listen", f"tcp/{host_ip}:0", *ARGS])
     remote: list[subprocess.Popen] = []
     try:
-        info = _wait_file(run / "sched.json", 60, [launcher])
+        info = wait_json(run / "sched.json", 60, [launcher])
         far = [x for x in info["locators"] if host_ip in x]
         assert far, info
         router = subprocess.Popen(["ip", "netns", "exec", ns, sys.executable, "-m", "agents.router", "--connect",
@@ -84,7 +47,7 @@ def test_two_hosts_over_veth_converge_like_one(tmp_path, netns):
                                    "--credentials", str(run / "auth" / "router.json")],
                                   env=ENV, start_new_session=True)
         remote.append(router)
-        rinfo = _wait_file(tmp_path / "router-b.json", 30, [router])
+        rinfo = wait_json(tmp_path / "router-b.json", 30, [router])
         loc_b = [x for x in rinfo["locators"] if "127.0.0.1" in x][0]
         for i in (5, 6, 7):
             remote.append(subprocess.Popen(

@@ -399,3 +399,11 @@ def loss_stats(run_dir: Path) -> dict[str, int]:
             if e.get("ev") == "drop":
                 out[str(e.get("cause"))] += 1
     return dict(out)
+
+
+def violation_kind(v: str) -> str:
+    """The count a violation of :func:`check_run` goes to: ``false_converged``,
+    ``unexplained_losses``, ``orphans`` or ``other``."""
+    return ("false_converged" if v.startswith("false converged") else
+            "unexplained_losses" if v.startswith("unexplained loss") else
+            "orphans" if v.startswith("orphan") else "other")
