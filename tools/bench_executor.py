@@ -36,6 +36,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--scenario", type=Path, default=ROOT / "scenarios" / "paper-100.yaml")
     p.add_argument("--repeat", type=int, default=2)
     a = p.parse_args(argv)
+    if a.repeat < 1:
+        p.error("--repeat must be at least 1")
     with tempfile.TemporaryDirectory(prefix="uavrel-bench-") as tmp:
         other = Path(tmp) / "other"
         subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", "-q", str(other), a.against], check=True)
