@@ -12,7 +12,7 @@ never anything else.
 CI runs :data:`PER_FAMILY` structured messages per family, derandomized (the same examples on
 every run). ``pytest -m slow tests/test_fuzz_wire.py`` runs :data:`SLOW_PER_FAMILY` per family
 with random seeds (``FUZZ_PER_FAMILY=N`` changes that figure). For a run of an hour or more,
-repeat that command with a moderate ``FUZZ_PER_FAMILY`` (100,000: about a minute per family)
+repeat that command with a moderate ``FUZZ_PER_FAMILY`` (say 100,000)
 rather than one huge figure: within one hypothesis run the cost per example and the memory grow
 (4 M in one run used 75 CPU-minutes and 6 GB without finishing its first family).
 """

@@ -105,7 +105,7 @@ class InProcessExecutor:
         self.nodes: dict[int, Node] = {i: a.node for i, a in self.agents.items()}   # type: ignore[misc]
         self.sched.begin()
         self.pending: Phase | None = None
-        self.record = RunRecord(self.scheme, self.model)
+        self._record_now: RunRecord | None = RunRecord(self.scheme, self.model)
         self._t0 = wall_time_s()
 
     # ------------------------------------------------------------------ phases
@@ -122,8 +122,9 @@ class InProcessExecutor:
                 self.pending = phase
                 break
             self.step(phase)
-        self.record = self._record()
-        self.record.lti_states = dict(self.record.states)
+        # the record is built when asked for (a caller looking between phases); LTI's states now
+        self._lti_states = {i: n.pose for i, n in self.nodes.items() if n.pose is not None}
+        self._record_now = None
 
     def run_iterations(self) -> None:
         """From :attr:`pending` until the planner has no next phase; then stop the agents."""
@@ -138,8 +139,16 @@ class InProcessExecutor:
         """Stop every agent (they write their final records) and build the run record."""
         self.sched.end()
         self.hub.run()
-        self.record = self._record()
-        return self.record
+        self._record_now = self._record()
+        return self._record_now
+
+    @property
+    def record(self) -> RunRecord:
+        """The run record as the traces have it now (after :meth:`finish`: the run's)."""
+        if self._record_now is None:
+            self._record_now = self._record()
+            self._record_now.lti_states = dict(self._lti_states)     # no final records yet
+        return self._record_now
 
     def _record(self) -> RunRecord:
         rec, _ = run_record(self.s, self.sched_trace.read(), {i: t.read() for i, t in self.traces.items()},
