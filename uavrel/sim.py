@@ -18,7 +18,7 @@ from collections.abc import Callable
 
 from uavrel.clock import wall_time_s
 from uavrel.net.bus import MemoryHub
-from uavrel.names import SCHEDULER, proc_name, trace_path
+from uavrel.names import SCHEDULER, proc_name
 from uavrel.net.keys import Keys
 from uavrel.runtime.agent import AgentOptions, UavAgent
 from uavrel.runtime.record import RunRecord, run_record
@@ -26,6 +26,7 @@ from uavrel.runtime.scheduler import Scheduler
 from uavrel.runtime.tracing import MemoryTrace
 from uavrel.scenario import Scenario
 from uavrel.schemes.assembly import centralized_solve
+from uavrel.schemes.variants import with_estimation
 from uavrel.schemes.node import Node
 from uavrel.schemes.schedule import LTI_KINDS, Phase, Planner
 from uavrel.sensors.suite import SensorSuite
@@ -52,15 +53,6 @@ class _ProgressTrace(MemoryTrace):
                            "running": fields["running"], "n": self.n, "round": fields["round"]})
 
 
-def with_scheme(s: Scenario, scheme: str | None, model: str | None) -> Scenario:
-    """``s`` with its estimation scheme and model replaced (None: kept)."""
-    upd = {k: v for k, v in (("scheme", scheme), ("model", model)) if v is not None}
-    if not upd or all(getattr(s.estimation, k) == v for k, v in upd.items()):
-        return s
-    est = type(s.estimation).model_validate({**s.estimation.model_dump(), **upd})
-    return s.model_copy(update={"estimation": est})
-
-
 class InProcessExecutor:
     """One run of one scheme: a scheduler and every UAV's agent on one in-memory hub.
 
@@ -69,14 +61,11 @@ class InProcessExecutor:
     would run them."""
 
     def __init__(self, scenario: Scenario, suite: SensorSuite | None = None, scheme: str | None = None,
-                 model: str | None = None, progress: ProgressFn | None = None, period: int = 0) -> None:
-        if period != 0:
-            raise NotImplementedError("only period 0 is estimated so far")
+                 model: str | None = None, progress: ProgressFn | None = None) -> None:
         self.scheme = scheme or scenario.estimation.scheme
-        self.s = with_scheme(scenario, self.scheme, model)
+        self.s = with_estimation(scenario, scheme=self.scheme, **({} if model is None else {"model": model}))
         self.model = self.s.estimation.model
         self.suite = suite or SensorSuite(scenario)
-        self.period = period
         self.ids = self.suite.world.ids
         self.hub = MemoryHub()
         clock = self.hub.clock
@@ -172,7 +161,7 @@ class InProcessExecutor:
             # formation diverged (docs/ARCHITECTURE.md); they keep their LTI placement.
             rec = self.record
             placed = {i: p for i, p in rec.lti_states.items() if i not in rec.guesses}
-            res = centralized_solve(self.s, self.suite, placed, self.period)
+            res = centralized_solve(self.s, self.suite, placed)
             dt = clock() - t0
             rec.centralized = res
             rec.states = {**rec.lti_states, **res.states}
@@ -182,9 +171,3 @@ class InProcessExecutor:
             return rec
         self.run_iterations()
         return self.record
-
-    def write_traces(self, run_dir) -> None:
-        """The run's trace files, as a swarm's processes would have written them."""
-        self.sched_trace.dump(trace_path(run_dir, SCHEDULER))
-        for i, t in self.traces.items():
-            t.dump(trace_path(run_dir, i))

@@ -39,7 +39,7 @@ class MemoryTrace:
         self.records.append({"ev": ev, "w_ns": self.clock_ns(), **fields})
 
     def close(self) -> None:
-        pass
+        """Nothing to release: the records stay in memory for :meth:`read` and :meth:`dump`."""
 
     def read(self) -> list[dict]:
         """The records as a trace file would give them back (the per-packet records hold only

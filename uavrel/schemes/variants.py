@@ -75,8 +75,16 @@ def with_variant(scenario, name: str | None):
         return scenario
     if name not in VARIANTS:
         raise ValueError(f"unknown variant {name!r}; expected one of {', '.join(VARIANTS)}")
-    est = scenario.estimation.model_copy(update=VARIANTS[name])
-    return scenario.model_copy(update={"estimation": type(scenario.estimation).model_validate(est.model_dump())})
+    return with_estimation(scenario, **VARIANTS[name])
+
+
+def with_estimation(scenario, **fields):
+    """A copy of ``scenario`` with these ``estimation`` fields replaced and validated again;
+    ``scenario`` itself when nothing changes."""
+    if all(getattr(scenario.estimation, k) == v for k, v in fields.items()):
+        return scenario
+    est = type(scenario.estimation).model_validate({**scenario.estimation.model_dump(), **fields})
+    return scenario.model_copy(update={"estimation": est})
 
 
 def relax_step(old: Pose, new: Pose, relax: float, momentum: float,
