@@ -2,7 +2,8 @@
 
 Both trees run in turn (A B A B ...) with the same Python, so machine load hits both alike; the
 other commit is checked out into a temporary git worktree and run from there (its own ``uavrel``
-package comes first on ``sys.path``). Prints every run's wall time, the medians and the ratio::
+package comes first on ``sys.path``). Prints every run's wall time and CPU time (user + system of
+the run's process: what load on a shared machine changes least), the medians and the ratios::
 
     .venv/bin/python tools/bench_executor.py --against HEAD~1 --scenario scenarios/paper-100.yaml --repeat 2
 """
@@ -10,6 +11,7 @@ package comes first on ``sys.path``). Prints every run's wall time, the medians 
 from __future__ import annotations
 
 import argparse
+import resource
 import statistics
 import subprocess
 import sys
@@ -20,14 +22,20 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def run_once(tree: Path, scenario: Path, out: Path) -> float:
-    t0 = time.perf_counter()
+def _children_cpu_s() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def run_once(tree: Path, scenario: Path, out: Path) -> tuple[float, float]:
+    """(wall, CPU) seconds of one ``uavrel sim SCENARIO --compare`` in ``tree``."""
+    t0, c0 = time.perf_counter(), _children_cpu_s()
     r = subprocess.run([sys.executable, "-m", "uavrel.cli", "sim", str(scenario), "--compare", "-q", "--out", str(out)],
                        cwd=tree, capture_output=True, text=True)
-    dt = time.perf_counter() - t0
+    dt, cpu = time.perf_counter() - t0, _children_cpu_s() - c0
     if r.returncode not in (0, 1):
         raise SystemExit(f"{tree}: uavrel sim exited {r.returncode}: {r.stderr.strip()[-500:]}")
-    return dt
+    return dt, cpu
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -43,16 +51,19 @@ def main(argv: list[str] | None = None) -> int:
         subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", "-q", str(other), a.against], check=True)
         try:
             times: dict[str, list[float]] = {"this": [], a.against: []}
+            cpus: dict[str, list[float]] = {"this": [], a.against: []}
             for k in range(a.repeat):
                 for name, tree in (("this", ROOT), (a.against, other)):
-                    dt = run_once(tree, a.scenario.resolve(), Path(tmp) / f"{name.replace('/', '_')}-{k}")
+                    dt, cpu = run_once(tree, a.scenario.resolve(), Path(tmp) / f"{name.replace('/', '_')}-{k}")
                     times[name].append(dt)
-                    print(f"run {k + 1} {name:>10}: {dt:7.2f} s", flush=True)
+                    cpus[name].append(cpu)
+                    print(f"run {k + 1} {name:>10}: wall {dt:7.2f} s, CPU {cpu:7.2f} s", flush=True)
         finally:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(other)], check=False)
-    med = {k: statistics.median(v) for k, v in times.items()}
-    print(f"median wall time: this {med['this']:.2f} s, {a.against} {med[a.against]:.2f} s, "
-          f"ratio this / {a.against} = {med['this'] / med[a.against]:.3f}")
+    for what, vals in (("wall", times), ("CPU", cpus)):
+        med = {k: statistics.median(v) for k, v in vals.items()}
+        print(f"median {what} time: this {med['this']:.2f} s, {a.against} {med[a.against]:.2f} s, "
+              f"ratio this / {a.against} = {med['this'] / med[a.against]:.3f}")
     return 0
 
 

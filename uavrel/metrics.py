@@ -32,11 +32,12 @@ def accuracy(est: Mapping[int, Pose], truth: Mapping[int, Pose], ids: Iterable[i
     ids = sorted(est if ids is None else [i for i in ids if i in est])
     if not ids:
         return Accuracy(0, float("nan"), float("nan"), float("nan"))
-    dt = np.array([est[i].t - truth[i].t for i in ids])
-    e_ypr = np.degrees(np.array([ypr_from_R(est[i].R) for i in ids]))
-    t_ypr = np.degrees(np.array([ypr_from_R(truth[i].R) for i in ids]))
-    d_ang = wrap_angle_deg(e_ypr - t_ypr)
-    geo = np.array([geodesic_deg(est[i].R, truth[i].R) for i in ids])
+    # one stacked array per quantity: this runs once per round of every run (summary.per_round)
+    R_est = np.array([est[i].R for i in ids])
+    R_true = np.array([truth[i].R for i in ids])
+    dt = np.array([est[i].t for i in ids]) - np.array([truth[i].t for i in ids])
+    d_ang = wrap_angle_deg(np.degrees(ypr_from_R(R_est)) - np.degrees(ypr_from_R(R_true)))
+    geo = geodesic_deg(R_est, R_true)
     return Accuracy(
         len(ids),
         float(np.sqrt(np.mean(np.sum(dt**2, axis=1)))),

@@ -15,7 +15,7 @@ from uavrel.graph.measurements import MeasurementSet
 from uavrel.lie import Pose
 from uavrel.names import SCHEDULER, proc_name
 from uavrel.scenario import Scenario, scenario_to_yaml
-from uavrel.trace import atomic_write_text, read_trace, write_all
+from uavrel.trace import atomic_write_text, dumps, read_trace, write_all
 
 
 class RunDirError(RuntimeError):
@@ -89,9 +89,8 @@ def write_traces(run: Path, events: list[dict]) -> None:
     for e in events:
         per[SCHEDULER if e["ev"] == "phase" else proc_name(e["uav"])].append(e)
     for name, evs in per.items():
-        with open(tdir / f"{name}.jsonl", "w") as f:
-            for e in evs:
-                f.write(json.dumps(e) + "\n")
+        with open(tdir / f"{name}.jsonl", "wb") as f:
+            f.writelines(dumps(e) + b"\n" for e in evs)
 
 
 def read_traces(run: Path) -> list[dict]:

@@ -7,6 +7,11 @@ way (ENOSPC, EIO) cuts the file back to the end of the previous line and raises
 process killed with SIGKILL leaves every line it wrote intact (the kernel holds them).
 Readers skip a torn or garbled line all the same.
 
+Records are encoded with orjson (:func:`dumps`, :func:`loads`): a swarm writes one line per
+packet per process and ``uavrel sim`` writes every run's records at once, and the standard
+library's encoder made that a large share of a run. Its one difference from ``json``: a NaN or
+infinite float is written as ``null``.
+
 The files' names come from :mod:`uavrel.names`: the scheduler traces to
 ``trace/scheduler.jsonl``, UAV 3 to ``trace/uav-003.jsonl``.
 """
@@ -21,6 +26,8 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import orjson
+
 from uavrel.clock import wall_time_ns
 
 
@@ -30,6 +37,23 @@ def _default(o: Any) -> Any:
     if isinstance(o, (set, frozenset, tuple)):
         return list(o)
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+_OPTIONS = orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS
+
+
+def dumps(rec: dict) -> bytes:
+    """``rec`` as one line of JSON, without the newline (tuples and sets as lists, numpy values as
+    Python ones). An integer beyond 64 bits, which orjson refuses, goes through ``json``."""
+    try:
+        return orjson.dumps(rec, default=_default, option=_OPTIONS)
+    except orjson.JSONEncodeError:
+        return json.dumps(rec, default=_default, separators=(",", ":")).encode()
+
+
+def loads(raw: bytes | str) -> Any:
+    """One JSON document (``ValueError`` if it is not one)."""
+    return orjson.loads(raw)
 
 
 class TraceError(OSError):
@@ -78,7 +102,7 @@ class TraceWriter:
         if self._fd is None:
             return
         rec = {"ev": ev, "w_ns": wall_time_ns(), **fields}
-        line = (json.dumps(rec, default=_default, separators=(",", ":")) + "\n").encode()
+        line = dumps(rec) + b"\n"
         try:
             n = os.write(self._fd, line)
             if n != len(line):          # short write: the rest, or cut the torn line back out
@@ -114,7 +138,7 @@ def read_trace(path: Path) -> Iterator[dict]:
             if not raw.endswith(b"\n"):
                 return
             try:
-                rec = json.loads(raw)
+                rec = loads(raw)
             except ValueError:
                 continue
             if isinstance(rec, dict):

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
+from functools import cached_property
 
 ROOT = "uavrel"
 #: cup / cdown: two-level correction (schemes/sync.py); fix: LTI frame rotations (estimation.lti_frames)
@@ -41,16 +42,24 @@ def check_run_id(run: str) -> str:
 
 @dataclass(frozen=True)
 class Keys:
-    """All key expressions of run ``run``."""
+    """All key expressions of run ``run`` (each built once: they are compared on every event)."""
 
     run: str
 
     def __post_init__(self) -> None:
         check_run_id(self.run)
 
-    @property
+    @cached_property
     def base(self) -> str:
         return f"{ROOT}/{self.run}"
+
+    @cached_property
+    def _radio_prefix(self) -> str:
+        return f"{self.base}/radio/"
+
+    @cached_property
+    def _uav_ctrl_prefix(self) -> str:
+        return f"{self.base}/ctrl/uav/"
 
     # radio plane
     def radio(self, src: int, kind: str) -> str:
@@ -58,23 +67,23 @@ class Keys:
             raise KeyspaceError(f"unknown radio kind {kind!r}")
         return f"{self.base}/radio/{int(src)}/{kind}"
 
-    @property
+    @cached_property
     def radio_all(self) -> str:
         return f"{self.base}/radio/**"
 
     # control plane
-    @property
+    @cached_property
     def sched_cmd(self) -> str:
         return f"{self.base}/ctrl/sched/cmd"
 
-    @property
+    @cached_property
     def sched_register(self) -> str:
         return f"{self.base}/ctrl/sched/register"
 
     def uav_ctrl(self, uav: int, what: str) -> str:
         return f"{self.base}/ctrl/uav/{int(uav)}/{what}"
 
-    @property
+    @cached_property
     def uav_ctrl_all(self) -> str:
         return f"{self.base}/ctrl/uav/**"
 
@@ -82,18 +91,18 @@ class Keys:
     def alive(self, who: int | str) -> str:
         return f"{self.base}/alive/{who}"
 
-    @property
+    @cached_property
     def alive_all(self) -> str:
         return f"{self.base}/alive/*"
 
-    @property
+    @cached_property
     def everything(self) -> str:
         return f"{self.base}/**"
 
     # parsing
     def parse_radio(self, key: str) -> tuple[int, str] | None:
         """``(src, kind)`` of a radio key of this run, or None for anything else."""
-        prefix = f"{self.base}/radio/"
+        prefix = self._radio_prefix
         if not key.startswith(prefix):
             return None
         parts = key[len(prefix):].split("/")
@@ -103,7 +112,7 @@ class Keys:
 
     def parse_uav_ctrl(self, key: str) -> tuple[int, str] | None:
         """``(uav, what)`` of a UAV control key of this run, or None."""
-        prefix = f"{self.base}/ctrl/uav/"
+        prefix = self._uav_ctrl_prefix
         if not key.startswith(prefix):
             return None
         parts = key[len(prefix):].split("/")

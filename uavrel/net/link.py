@@ -36,10 +36,19 @@ class LinkModel:
         self.cfg = cfg
         self.seed = seed
         self.positions = positions
+        self._in_range: dict[tuple[int, int], bool] = {}   # per pair: asked for every packet
+
+    def in_range(self, src: int, dst: int) -> bool:
+        """Within ``comm_range_m`` of each other at the positions given."""
+        got = self._in_range.get((src, dst))
+        if got is None:
+            d = np.linalg.norm(self.positions[src] - self.positions[dst])
+            got = self._in_range[(src, dst)] = bool(d <= self.cfg.comm_range_m)
+        return got
 
     def deliver(self, src: int, dst: int, phase: int, n_bytes: int) -> Delivery:
         delay = self.cfg.latency_ms + air_time_ms(n_bytes, self.cfg.bitrate_bps)
-        if np.linalg.norm(self.positions[src] - self.positions[dst]) > self.cfg.comm_range_m:
+        if not self.in_range(src, dst):
             return Delivery(False, "out_of_range", delay)
         if self.cfg.loss > 0 and uniform_for(self.seed, "loss", phase, src, dst) < self.cfg.loss:
             return Delivery(False, "loss", delay)

@@ -20,7 +20,6 @@ over the in-memory bus of one process (:mod:`uavrel.runtime.memory`), with the s
 
 from __future__ import annotations
 
-import hashlib
 import logging
 import os
 import resource
@@ -73,7 +72,7 @@ class _Rx:
     env: Envelope
     n_bytes: int
     rx_wall_ns: int
-    digest: bytes = b""
+    payload: bytes = b""    # the bytes as received: a byte-identical repeat is a replay
 
 
 @dataclass
@@ -378,17 +377,16 @@ class UavAgent:
     def _store(self, ev: Event, env: Envelope) -> None:
         assert self.cur is not None
         lst = self.cur.rx.setdefault(env.msg.src, [])
-        digest = payload_digest(ev)
         same = [r for r in lst if r.env.seq == env.seq]
         if same:
             # keep the first copy: a byte-identical repeat is a duplicate (replay), anything else with
             # the same seq a conflicting copy (the scheduler judges the collision)
-            self._drop(ev, env, "duplicate" if any(r.digest == digest for r in same) else "conflicting_copy")
+            self._drop(ev, env, "duplicate" if any(r.payload == ev.payload for r in same) else "conflicting_copy")
             return
         if len(lst) >= MAX_COPIES:
             self._drop(ev, env, "flood")
             return
-        lst.append(_Rx(env, len(ev.payload), ev.rx_wall_ns, digest))
+        lst.append(_Rx(env, len(ev.payload), ev.rx_wall_ns, ev.payload))
 
     def _drop(self, ev: Event | None, env: Envelope, cause: str, n_bytes: int | None = None) -> None:
         self.drops[cause] += 1
@@ -462,11 +460,6 @@ class UavAgent:
 
     def close(self) -> None:
         self.trace.close()
-
-
-def payload_digest(ev: Event) -> bytes:
-    """SHA-256 of the payload, once per event: a byte-identical copy is a replay."""
-    return memo(ev, "sha256", lambda b: hashlib.sha256(b).digest(), ())
 
 
 def decoded(ev: Event) -> Envelope:

@@ -23,6 +23,7 @@ router of a swarm, ``uavrel sim`` over the in-memory bus (:mod:`uavrel.runtime.m
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import os
 from collections import Counter
@@ -33,7 +34,6 @@ from uavrel.net import auth, ctrl
 from uavrel.net.bus import Bus, Event
 from uavrel.net.codec import CodecError, peek
 from uavrel.net.keys import Keys
-from uavrel.runtime.agent import payload_digest
 from uavrel.runtime.lifecycle import EXIT_OK
 from uavrel.runtime.tracing import Trace
 from uavrel.scenario import Scenario, scenario_to_yaml
@@ -263,7 +263,7 @@ class Scheduler:
             self._malformed("radio_spoofed", ev, f"src {claimed} on the key of {src}")
             return
         ph = self.phase
-        digest = payload_digest(ev)
+        digest = hashlib.sha256(ev.payload).digest()
         if ph is not None and idx == ph.index:
             if digest in self.seen:
                 # a byte-identical repeat (replay) of an envelope already heard in this phase: not a

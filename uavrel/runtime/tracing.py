@@ -8,12 +8,11 @@ record comes from these records by one function (:func:`uavrel.runtime.record.ru
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Protocol
 
-from uavrel.trace import _default
+from uavrel.trace import dumps, loads
 
 
 #: Records whose fields are all scalars (str, int, float, bool, None): JSON leaves them unchanged.
@@ -44,11 +43,9 @@ class MemoryTrace:
     def read(self) -> list[dict]:
         """The records as a trace file would give them back (the per-packet records hold only
         scalars, which JSON gives back as they are, so only the others are passed through it)."""
-        return [r if r["ev"] in SCALAR_EVENTS else json.loads(json.dumps(r, default=_default))
-                for r in self.records]
+        return [r if r["ev"] in SCALAR_EVENTS else loads(dumps(r)) for r in self.records]
 
     def dump(self, path: Path) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
-        with open(path, "w") as f:
-            for r in self.records:
-                f.write(json.dumps(r, default=_default, separators=(",", ":")) + "\n")
+        with open(path, "wb") as f:
+            f.writelines(dumps(r) + b"\n" for r in self.records)
