@@ -40,10 +40,10 @@ def serve(agent: UavAgent, bus: ZenohBus, stop: StopFlag, parent: ParentWatch) -
     agent.early = []
     while True:
         if stop:
-            agent.trace.write("exit", uav=agent.me, reason="signal", signal=stop.signal)
+            agent.rec.exit("signal", signal=stop.signal)
             return EXIT_INTERRUPTED
         if parent.orphaned():
-            agent.trace.write("exit", uav=agent.me, reason="parent gone")
+            agent.rec.exit("parent gone")
             return EXIT_FAILURE
         ev = bus.recv(0.05)
         rc = agent.handle(ev) if ev is not None else agent.poll()
@@ -88,7 +88,7 @@ def main(argv: list[str] | None = None) -> int:
     except AgentError as exc:
         log.error("%s", exc)
         if agent is not None:
-            agent.trace.write("exit", uav=a.uav, reason=str(exc))
+            agent.rec.exit(str(exc))
         sys.stderr.write(f"uav {a.uav}: {exc}\n")
         return EXIT_FAILURE if not stop else EXIT_INTERRUPTED
     except OSError as exc:      # its trace on a full disk (uavrel.trace.TraceError), ...: one line

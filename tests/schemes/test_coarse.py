@@ -56,7 +56,7 @@ def _global_problem(ex: InProcessExecutor):
     movers = sorted(i for i, n in ex.nodes.items() if n.sync.mover)
     ranges, dets, cvs = {}, {}, {}
     for i in movers:
-        cp = ex.nodes[i].sync._owned()
+        cp = ex.nodes[i].sync.owned()
         if cp is None:
             continue
         ms = cp.problem.measurements
@@ -159,7 +159,7 @@ def test_convergecast_delivers_the_exact_global_step(cell_m, history, shift):
     # turn and shift the movers off their LTI placement so the coarse steps have work to do
     off = {ex.nodes[i].sync.cell(i): np.array([0.0, 0.0, 0.03, 3.0, -2.0, 0.5]) for i in movers}
     for n in ex.nodes.values():
-        n.sync._move_all(off)
+        n.sync.move_all(off)
     checked = 0
     for _ in range(3):       # three cycles: the first has no candidate, the later ones test one
         phase = _step_until(ex, lambda ph: ph.kind == PhaseKind.COARSE_DOWN and 1 in ph.active)
@@ -173,7 +173,7 @@ def test_convergecast_delivers_the_exact_global_step(cell_m, history, shift):
         cg = root.sync.cand_grid
         cand_cells = None if cg is None else ({i: ex.nodes[i].sync.cell(i, cg) for i in movers}, cg)
         # each mover's own record of its round increments (its neighbours keep the same copies)
-        hist = {i: history_matrix(ex.nodes[i].sync._incs.get(i, ())) for i in movers} if history else None
+        hist = {i: ex.nodes[i].sync.history_basis([i])[i] for i in movers} if history else None
         if history and checked:
             assert any(np.any(D) for D in hist.values())      # the later cycles carry increments
         ref = reference_decision(cp, states, root.sync.cand, ref_ctrl, cells, grid, hist=hist,
@@ -243,7 +243,7 @@ def test_a_step_that_raises_the_cost_is_rejected_and_nobody_moves():
     bad = {(0, 0): np.array([0.3, 0.0, 0.0, 0.0, 30.0, 0.0])}
     before = {i: n.pose for i, n in ex.nodes.items() if n.pose is not None}
     for n in ex.nodes.values():
-        n.sync._move_all(bad)
+        n.sync.move_all(bad)
         n.sync.cand = inverse_step(bad)
     ex.nodes[1].sync.ctrl.cand = inverse_step(bad)
     ex.pending = phase
@@ -253,7 +253,7 @@ def test_a_step_that_raises_the_cost_is_rejected_and_nobody_moves():
     new = unpack_step(down.xi) if down.xi is not None else {}
     for i, p in before.items():      # back where they were, plus only the (small) new step
         n = ex.nodes[i]
-        want = n.sync._moved(i, p, new) if n.sync.mover else p
+        want = n.sync.moved(i, p, new) if n.sync.mover else p
         assert np.allclose(n.pose.t, want.t, atol=1e-9) and np.allclose(n.pose.R, want.R, atol=1e-12), i
     assert all(np.linalg.norm(v[:3]) <= 0.05 + 1e-12 for v in new.values())
 

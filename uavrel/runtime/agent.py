@@ -37,6 +37,7 @@ from uavrel.net.bus import Bus, Event, memo
 from uavrel.net.codec import CodecError, Envelope, decode, encode
 from uavrel.net.keys import Keys
 from uavrel.net.link import LinkModel
+from uavrel.runtime.events import AgentEvents
 from uavrel.runtime.lifecycle import EXIT_DROPPED, EXIT_FAILURE, EXIT_OK
 from uavrel.runtime.tracing import Trace
 from uavrel.scenario import Scenario, parse_scenario
@@ -114,6 +115,7 @@ class UavAgent:
         self.keys = Keys(opts.run_id)
         self.bus = bus
         self.trace = trace
+        self.rec = AgentEvents(trace, opts.uav)
         self.clock = clock
         self._ns = clock_ns
         self.interrupted = interrupted
@@ -137,7 +139,7 @@ class UavAgent:
         data = ctrl.pack(op, uav=self.me, **fields)
         self.bus.put(self.keys.uav_ctrl(self.me, what), data)
         self.ctrl_tx[op] += 1
-        self.trace.write("ctrl", dir="tx", op=op, bytes=len(data), phase=fields.get("i"))
+        self.rec.ctrl("tx", op, len(data), fields.get("i"))
 
     def _query(self, op: str, timeout_s: float) -> dict:
         """Ask the scheduler (retrying until it answers): registration and readiness."""
@@ -153,7 +155,7 @@ class UavAgent:
                     continue
                 if not rep.get("ok"):
                     raise AgentError(f"scheduler refused {op}: {rep['error']}")
-                self.trace.write("ctrl", dir="rx", op=f"{op}_ack", bytes=len(raw))
+                self.rec.ctrl("rx", f"{op}_ack", len(raw))
                 return rep
             if self.clock() > deadline:
                 raise AgentError(f"no scheduler answered on {self.keys.sched_register} within {timeout_s:.0f} s")
@@ -224,7 +226,7 @@ class UavAgent:
         (:data:`EXIT_FAILURE`) once the scheduler has been gone for ``sched_lost_s``."""
         self._try_finish_phase()
         if self.sched_gone_since is not None and self.clock() - self.sched_gone_since > self.o.sched_lost_s:
-            self.trace.write("exit", uav=self.me, reason="scheduler gone")
+            self.rec.exit("scheduler gone")
             return EXIT_FAILURE
         return None
 
@@ -244,7 +246,7 @@ class UavAgent:
     def _ctrl_drop(self, cause: str, detail: object, n_bytes: int, **extra) -> None:
         """A control message (or other non-radio event) dropped: counted and traced as a ``drop``."""
         self.drops[cause] += 1
-        self.trace.write("drop", uav=self.me, cause=cause, detail=str(detail)[:200], bytes=n_bytes, **extra)
+        self.rec.drop(cause, n_bytes=n_bytes, detail=detail, **extra)
 
     def _dispatch_one(self, ev: Event) -> int | None:
         if ev.kind == "alive":
@@ -272,7 +274,7 @@ class UavAgent:
             return None
         self.ctrl_rx[op] += 1
         idx = val[0].index if op == "phase" else val[0] if op in ("grant", "close") else None
-        self.trace.write("ctrl", dir="rx", op=op, bytes=len(ev.payload), phase=idx)
+        self.rec.ctrl("rx", op, len(ev.payload), idx)
         try:
             if op == "phase":
                 self._on_phase(*val)
@@ -281,7 +283,7 @@ class UavAgent:
             elif op == "close":
                 self._on_close(*val)
             elif op == "drop" and val[0] == self.me:
-                self.trace.write("exit", uav=self.me, reason="dropped by the scheduler")
+                self.rec.exit("dropped by the scheduler")
                 return EXIT_DROPPED
             elif op == "stop":
                 self._finish(val)
@@ -323,8 +325,7 @@ class UavAgent:
             return
         data, st.pending = st.pending, None
         self.bus.put(self.keys.radio(self.me, st.pending_kind), data)
-        self.trace.write("sent", uav=self.me, type=st.pending_kind, seq=st.sent_seq, phase=st.phase.index,
-                         slot=st.phase.slots.get(self.me, 0), bytes=len(data), tv_ms=st.vms)
+        self.rec.sent(st.pending_kind, st.sent_seq, st.phase.index, st.phase.slots.get(self.me, 0), len(data), st.vms)
 
     def _on_close(self, i: int, sent: dict[int, int], coll: set[tuple[int, int]]) -> None:
         st = self.cur
@@ -340,21 +341,20 @@ class UavAgent:
         parsed = self.keys.parse_radio(ev.key)
         if parsed is None:
             self.drops["foreign_key"] += 1
-            self.trace.write("drop", uav=self.me, cause="foreign_key", key=ev.key, bytes=len(ev.payload))
+            self.rec.drop("foreign_key", key=ev.key, n_bytes=len(ev.payload))
             return
         src, kind = parsed
         if src == self.me:
             return       # our own transmission, delivered back by the local session
         if self.scenario is not None and not 1 <= src <= self.scenario.n_uavs:
             self.drops["unknown_src"] += 1
-            self.trace.write("drop", uav=self.me, cause="unknown_src", key=ev.key[:200], bytes=len(ev.payload))
+            self.rec.drop("unknown_src", key=ev.key, n_bytes=len(ev.payload))
             return
         try:
             env = decoded(ev)
         except CodecError as exc:
             self.drops["malformed"] += 1
-            self.trace.write("drop", uav=self.me, src=src, type=kind, cause="malformed", detail=str(exc),
-                             bytes=len(ev.payload))
+            self.rec.drop("malformed", src=src, kind=kind, detail=exc, n_bytes=len(ev.payload))
             return
         if env.msg.src != src or env.msg.kind != kind:
             self._drop(ev, env, "spoofed")
@@ -390,8 +390,8 @@ class UavAgent:
 
     def _drop(self, ev: Event | None, env: Envelope, cause: str, n_bytes: int | None = None) -> None:
         self.drops[cause] += 1
-        self.trace.write("drop", uav=self.me, src=env.msg.src, type=env.msg.kind, seq=env.seq, phase=env.phase,
-                         bytes=n_bytes if n_bytes is not None else (len(ev.payload) if ev else 0), cause=cause)
+        self.rec.drop(cause, src=env.msg.src, kind=env.msg.kind, seq=env.seq, phase=env.phase,
+                      n_bytes=n_bytes if n_bytes is not None else (len(ev.payload) if ev else 0))
 
     # -------------------------------------------------------------- end of phase
     def _try_finish_phase(self) -> None:
@@ -411,18 +411,18 @@ class UavAgent:
                     inbox.append(inbox_msg)
         for s in missing:
             self.drops["transport"] += 1
-            self.trace.write("drop", uav=self.me, src=s, seq=sent[s], phase=st.phase.index, cause="transport")
+            self.rec.drop("transport", src=s, seq=sent[s], phase=st.phase.index)
         report = self.node.end_phase(st.phase, inbox)
         n = self.node
         if st.phase.kind in LTI_KINDS:
             self.lti_pose = n.pose         # where LTI left it: the run's LTI state of this UAV
-        rec = {"uav": self.me, "phase": st.phase.index, "kind": st.phase.kind, "active": self.me in st.phase.active,
-               "iteration": report.iteration, "cost": report.cost, "begin_ms": report.begin_s * 1e3, "cpu_ms": report.cpu_s * 1e3,
-               "end_ms": report.end_s * 1e3, "stopped": report.stopped, "layer": report.layer,
-               "initialised": report.initialised, "vms": st.vms}
-        if n.pose is not None and (rec["active"] or st.phase.kind == "lti"):
-            # the same condition as the reference executor, so the two traces hold the same records
-            self.trace.write("state", **rec, **n.pose.to_dict())
+        fields = {"phase": st.phase.index, "kind": st.phase.kind, "active": self.me in st.phase.active,
+                  "iteration": report.iteration, "cost": report.cost, "begin_ms": report.begin_s * 1e3,
+                  "cpu_ms": report.cpu_s * 1e3, "end_ms": report.end_s * 1e3, "stopped": report.stopped,
+                  "layer": report.layer, "initialised": report.initialised, "vms": st.vms}
+        if n.pose is not None and (fields["active"] or st.phase.kind == "lti"):
+            # the states a phase changed: an active node's, and every node's after an LTI phase
+            self.rec.state(fields, n.pose.to_dict())
         self._send_ctrl("report", "report", i=st.phase.index, **ctrl.report_fields(report))
         self.cur = None
 
@@ -438,9 +438,8 @@ class UavAgent:
         if not d.delivered:
             self._drop(None, env, d.cause or "link", r.n_bytes)
             return None
-        self.trace.write("recv", uav=self.me, src=src, type=env.msg.kind, seq=env.seq, phase=env.phase,
-                         bytes=r.n_bytes, delay_ms=d.delay_ms, tv_ms=env.tv_ns / 1e6 + d.delay_ms,
-                         lat_wall_ms=(r.rx_wall_ns - env.tw_ns) / 1e6)
+        self.rec.recv(src, env.msg.kind, env.seq, env.phase, r.n_bytes, d.delay_ms, env.tv_ns / 1e6 + d.delay_ms,
+                      (r.rx_wall_ns - env.tw_ns) / 1e6)
         return env.msg
 
     def _finish(self, reason: str | None) -> None:

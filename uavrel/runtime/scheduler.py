@@ -34,6 +34,7 @@ from uavrel.net import auth, ctrl
 from uavrel.net.bus import Bus, Event
 from uavrel.net.codec import CodecError, peek
 from uavrel.net.keys import Keys
+from uavrel.runtime.events import SchedulerEvents
 from uavrel.runtime.lifecycle import EXIT_OK
 from uavrel.runtime.tracing import Trace
 from uavrel.scenario import Scenario, scenario_to_yaml
@@ -64,6 +65,7 @@ class Scheduler:
         self.keys = keys
         self.bus = bus
         self.trace = trace
+        self.rec = SchedulerEvents(trace)
         self.register_timeout_s = register_timeout_s
         self.phase_timeout_s = phase_timeout_s
         self.drain_timeout_s = drain_timeout_s
@@ -134,8 +136,7 @@ class Scheduler:
 
     def _malformed(self, cause: str, ev: Event, detail: object) -> None:
         self.counts[cause] += 1
-        self.trace.write("drop", cause=cause, key=str(ev.key)[:200], bytes=len(ev.payload or b""),
-                         detail=str(detail)[:200])
+        self.rec.drop(cause, ev.key, len(ev.payload or b""), detail)
 
     def _dispatch_one(self, ev: Event) -> None:
         if ev.kind == "alive":
@@ -223,7 +224,7 @@ class Scheduler:
     def _drop(self, uav: int, cause: str) -> None:
         self.dead.add(uav)
         self.planner.drop(uav)
-        self.trace.write("dead", uav=uav, cause=cause, phase=self.phase.index if self.phase else None)
+        self.rec.dead(uav, cause, self.phase.index if self.phase else None)
         log.warning("UAV %d %s; dropped from the schedule", uav, cause)
         self._cmd("drop", uav=uav, cause=cause)
 
@@ -269,7 +270,7 @@ class Scheduler:
                 # a byte-identical repeat (replay) of an envelope already heard in this phase: not a
                 # second transmission, so no collision; receivers keep their first copy
                 self.counts["radio_duplicate"] += 1
-                self.trace.write("duplicate", src=src, seq=seq, phase=idx)
+                self.rec.duplicate(src, seq, idx)
                 return
             self.seen.add(digest)
         begun = self.begun.get(src)
@@ -282,7 +283,7 @@ class Scheduler:
             if ph is not None and idx == ph.index and src in ph.slots and len(self.coll) < ctrl.MAX_ITEMS:
                 self.coll.append((src, seq))      # only this phase's collisions matter to receivers
             self.counts["collisions"] += 1
-            self.trace.write("collision", src=src, seq=seq, phase=idx, open_slot=self.open_slot)
+            self.rec.collision(src, seq, idx, self.open_slot)
 
     def _live(self, ids) -> list[int]:
         return [i for i in ids if i not in self.dead]

@@ -59,6 +59,7 @@ class Node:
         self.local = LocalIterator(uav, cfg, self.neighbourhood, self.estimate)
         self._last_compute_s = 0.0
         self._last_cpu_s = 0.0            # measured CPU time of begin_phase (traced only)
+        self._measure_cpu = False         # this phase's: read the thread clock (active nodes only)
         self._sent_bytes = 0
         self.sync: SyncNode | None = None
         if cfg.sync:
@@ -144,7 +145,10 @@ class Node:
     # ---------------------------------------------------------------- phases
     def begin_phase(self, phase: Phase) -> Message | None:
         """Compute if active; return the message to transmit in this node's slot."""
-        t0, c0 = self.cpu(), cpu_time_s()
+        # the thread clock is a system call; only active nodes' CPU time is used (the phase's
+        # cpu_ms is the max over them), so an inactive node reports 0.0
+        self._measure_cpu = self.uav in phase.active
+        t0, c0 = self.cpu(), cpu_time_s() if self._measure_cpu else 0.0
         charge("node_step")
         msg: Message | None = None
         kind = phase.kind
@@ -164,7 +168,7 @@ class Node:
         if kind == PhaseKind.LTI_GRAPH:
             self.close_lti()      # every node at once
         self._last_compute_s = self.cpu() - t0
-        self._last_cpu_s = cpu_time_s() - c0
+        self._last_cpu_s = cpu_time_s() - c0 if self._measure_cpu else 0.0
         return msg
 
     def note_sent(self, n_bytes: int) -> None:
@@ -173,7 +177,7 @@ class Node:
 
     def end_phase(self, phase: Phase, inbox: list[Message]) -> PhaseReport:
         """Absorb delivered messages (sorted by sender) and report."""
-        t0, c0 = self.cpu(), cpu_time_s()
+        t0, c0 = self.cpu(), cpu_time_s() if self._measure_cpu else 0.0
         charge("absorb_msg", len(inbox))
         for msg in sorted(inbox, key=lambda m: m.src):
             if isinstance(msg, (InitCmd, FrameFix)):
@@ -185,7 +189,7 @@ class Node:
         if phase.kind in _RESORT:
             self.placement.end_lti_phase(_RESORT[phase.kind])
         end_s = self.cpu() - t0
-        cpu_s = self._last_cpu_s + cpu_time_s() - c0
+        cpu_s = self._last_cpu_s + cpu_time_s() - c0 if self._measure_cpu else 0.0
         sent, self._sent_bytes = self._sent_bytes, 0
         begin_s, self._last_compute_s, self._last_cpu_s = self._last_compute_s, 0.0, 0.0
         return PhaseReport(

@@ -98,7 +98,7 @@ class PhaseReport:
     stopped: bool
     iteration: int
     cost: float | None
-    cpu_s: float = 0.0             # measured thread CPU time of both parts (traced beside the charged time)
+    cpu_s: float = 0.0             # measured thread CPU time of both parts, active nodes only (traced)
     pending_fix: bool = False      # knows a frame rotation it has not yet told (estimation.lti_frames)
 
 

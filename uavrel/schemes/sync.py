@@ -127,7 +127,8 @@ class SyncNode:
                 self._incs.setdefault(j, deque(maxlen=self.history)).appendleft(
                     round_increment(self._snap[j], pose))
 
-    def _basis(self, ids) -> dict[int, np.ndarray] | None:
+    def history_basis(self, ids) -> dict[int, np.ndarray] | None:
+        """Per UAV of ``ids``, the basis of its recent round increments (None without history)."""
         if not self.history:
             return None
         return {j: history_matrix(self._incs.get(j, ())) for j in ids}
@@ -140,7 +141,7 @@ class SyncNode:
         ups = [j for j, layer in n.neighbourhood.announced_layers().items() if layer == n.layer - 1]
         return min(ups) if ups else None
 
-    def _owned(self) -> CompiledProblem | None:
+    def owned(self) -> CompiledProblem | None:
         """The edges this UAV owns: to iterating neighbours (and the root) with a lower id."""
         if self._built:
             return self._cp
@@ -172,7 +173,7 @@ class SyncNode:
 
         if not self.mover:
             return CoarseSums(0, zero())
-        cp = self._owned()
+        cp = self.owned()
         cand = self.cand
         if cp is None:
             return CoarseSums(1, zero(), 1 if cand is not None else 0, System(0.0) if cand is not None else None)
@@ -181,7 +182,7 @@ class SyncNode:
         states[n.uav] = n.pose
         free = cp.ids[: cp.n_free]
         cells = self._cells_of(free)
-        hist = self._basis(free)
+        hist = self.history_basis(free)
         a = coarse_system(cp, states, cells, self.grid, self.coarse, hist)
         if cand is None:
             return CoarseSums(1, a)
@@ -245,33 +246,34 @@ class SyncNode:
     def _apply(self, d: CoarseDown) -> None:
         n = self.node
         if d.accept and self.cand is not None:
-            self._move_all(self.cand, self.cand_right, self.cand_grid)     # undo last cycle's step
+            self.move_all(self.cand, self.cand_right, self.cand_grid)     # undo last cycle's step
         self.cand, self.cand_right, self.cand_grid = None, None, None
         if d.xi is not None:
             xi = unpack_step(d.xi)
             right = None
             if HIST in xi and self.history:
-                right = {j: history_increment(D, xi[HIST]) for j, D in self._basis(self._tracked()).items()}
-            self._move_all(xi, right)                      # the new step, at once
+                right = {j: history_increment(D, xi[HIST]) for j, D in self.history_basis(self._tracked()).items()}
+            self.move_all(xi, right)                      # the new step, at once
             self.cand = inverse_step(xi)                   # pending its test next cycle
             self.cand_grid = self.grid
             self.cand_right = None if right is None else {j: h.inverse() for j, h in right.items()}
         if d.stop:
             n.estimate.stopped = True
 
-    def _move_all(self, step: Step, right: dict[int, Pose] | None = None, grid: CellGrid | None = None) -> None:
+    def move_all(self, step: Step, right: dict[int, Pose] | None = None, grid: CellGrid | None = None) -> None:
         """Apply a coarse step to this UAV (if it moves) and to its copies of moving neighbours:
         its cell correction (left, cells of ``grid``) and its history part ``right[j]`` (right
         factor; they commute)."""
         n = self.node
         if self.mover:
-            n.estimate.pose = self._moved(n.uav, n.pose, step, right, grid)
+            n.estimate.pose = self.moved(n.uav, n.pose, step, right, grid)
         states = n.neighbourhood.states
         for j in self._movers_heard():
-            states[j] = self._moved(j, states[j], step, right, grid)
+            states[j] = self.moved(j, states[j], step, right, grid)
 
-    def _moved(self, j: int, pose: Pose, step: Step, right: dict[int, Pose] | None = None,
+    def moved(self, j: int, pose: Pose, step: Step, right: dict[int, Pose] | None = None,
                grid: CellGrid | None = None) -> Pose:
+        """UAV ``j``'s ``pose`` after the coarse ``step`` (its cell's correction, then ``right[j]``)."""
         grid = grid or self.grid
         xi = step.get(self.cell(j, grid))
         if xi is not None:
