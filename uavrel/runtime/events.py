@@ -34,10 +34,6 @@ from typing import Any, Literal
 from uavrel.runtime.tracing import Trace
 
 
-def _known(**fields: Any) -> dict[str, Any]:
-    return {k: v for k, v in fields.items() if v is not None}
-
-
 class AgentEvents:
     """The records of one UAV's agent."""
 
@@ -58,12 +54,28 @@ class AgentEvents:
              phase: int | None = None, n_bytes: int | None = None, detail: object = None,
              key: str | None = None) -> None:
         """A message not delivered to this UAV's node, with ``cause`` and what is known of it."""
-        self.trace.write("drop", uav=self.uav, cause=cause, **_known(
-            src=src, type=kind, seq=seq, phase=phase, bytes=n_bytes,
-            detail=None if detail is None else str(detail)[:200], key=None if key is None else key[:200]))
+        rec: dict[str, Any] = {"uav": self.uav, "cause": cause}
+        if src is not None:         # field by field: a swarm's drops are mostly out of radio range
+            rec["src"] = src
+        if kind is not None:
+            rec["type"] = kind
+        if seq is not None:
+            rec["seq"] = seq
+        if phase is not None:
+            rec["phase"] = phase
+        if n_bytes is not None:
+            rec["bytes"] = n_bytes
+        if detail is not None:
+            rec["detail"] = str(detail)[:200]
+        if key is not None:
+            rec["key"] = key[:200]
+        self.trace.write("drop", **rec)
 
     def ctrl(self, direction: Literal["rx", "tx"], op: str, n_bytes: int, phase: int | None = None) -> None:
-        self.trace.write("ctrl", dir=direction, op=op, bytes=n_bytes, **_known(phase=phase))
+        if phase is None:
+            self.trace.write("ctrl", dir=direction, op=op, bytes=n_bytes)
+        else:
+            self.trace.write("ctrl", dir=direction, op=op, bytes=n_bytes, phase=phase)
 
     def state(self, fields: dict[str, Any], pose: dict[str, Any]) -> None:
         """The node after a phase: the report's fields (module docstring) and its pose."""
