@@ -23,13 +23,21 @@ REDUCED = ["--set", "n_uavs=7", "--set", "estimation.max_rounds=15"]
 PLUGINS = Path(__file__).resolve().parent / "plugins"
 
 
-def _both(tmp_path: Path, scenario: Path, runs: dict[str, list[str]], timeout_s: float = 300) -> None:
-    procs = {}
-    for name, args in runs.items():
-        procs[("sim", name)] = start(["sim", str(scenario), "--out", str(tmp_path / f"sim-{name}"), "-q", *args])
-        procs[("swarm", name)] = start(["swarm", "up", str(scenario), "--out", str(tmp_path / f"swarm-{name}"),
-                                        "-q", *args])
-    res = {k: finish(p, timeout_s) for k, p in procs.items()}
+def _both(tmp_path: Path, scenario: Path, runs: dict[str, list[str]], timeout_s: float = 300,
+          at_once: int | None = None) -> None:
+    """Each configuration of ``runs`` in both executors, ``at_once`` configurations at a time (all
+    by default: a swarm of many rendered agents on 2 cores must not wait out its ready timeout)."""
+    names = list(runs)
+    at_once = at_once or len(names)
+    res = {}
+    for k in range(0, len(names), at_once):
+        procs = {}
+        for name in names[k:k + at_once]:
+            args = runs[name]
+            procs[("sim", name)] = start(["sim", str(scenario), "--out", str(tmp_path / f"sim-{name}"), "-q", *args])
+            procs[("swarm", name)] = start(["swarm", "up", str(scenario), "--out", str(tmp_path / f"swarm-{name}"),
+                                            "-q", *args])
+        res.update({key: finish(p, timeout_s) for key, p in procs.items()})
     for name in runs:
         r1, r2 = res[("sim", name)], res[("swarm", name)]
         assert r1.returncode in (0, 1), r1.stderr
@@ -69,4 +77,4 @@ def test_every_field_equal_on_paper_10(tmp_path, model):
         runs.update({f"ripple-{v}": ["--scheme", "ripple", *(x for k, val in fields.items()
                                                              for x in ("--set", f"estimation.{k}={val}"))]
                      for v, fields in VARIANTS.items()})
-    _both(tmp_path, SCENARIOS / "paper-10.yaml", runs, timeout_s=900)
+    _both(tmp_path, SCENARIOS / "paper-10.yaml", runs, timeout_s=900, at_once=1)
