@@ -130,5 +130,5 @@ class Experiment:
         ms, _ = self.suite.all_measurements(0)
         s = with_variant(self.s, summary.get("variant"))     # the scenario as this run resolved it
         write_inputs(run, s, [(0, 0.0, self.truth)], ms, self.suite.camera)
-        write_traces(run, rec.events)
+        write_traces(run, rec.traces)
         write_summary(run, summary)

@@ -6,14 +6,12 @@ import contextlib
 import json
 import os
 import shutil
-from collections import defaultdict
 from collections.abc import Mapping
 from pathlib import Path
 
 from uavrel.camera import Camera
 from uavrel.graph.measurements import MeasurementSet
 from uavrel.lie import Pose
-from uavrel.names import SCHEDULER, proc_name
 from uavrel.scenario import Scenario, scenario_to_yaml
 from uavrel.trace import atomic_write_text, dumps, read_trace, write_all
 
@@ -81,14 +79,11 @@ def write_inputs(run: Path, s: Scenario, truth_periods: list[tuple[int, float, M
                                       **ms.to_dict()})
 
 
-def write_traces(run: Path, events: list[dict]) -> None:
-    """Per-process JSONL traces: one per UAV, the planner's phases in scheduler.jsonl."""
+def write_traces(run: Path, traces: Mapping[str, list[dict]]) -> None:
+    """One JSONL trace per process (``traces``: records by process name), as a swarm writes them."""
     tdir = run / "trace"
     tdir.mkdir(parents=True, exist_ok=True)
-    per: dict[str, list[dict]] = defaultdict(list)
-    for e in events:
-        per[SCHEDULER if e["ev"] == "phase" else proc_name(e["uav"])].append(e)
-    for name, evs in per.items():
+    for name, evs in traces.items():
         with open(tdir / f"{name}.jsonl", "wb") as f:
             f.writelines(dumps(e) + b"\n" for e in evs)
 

@@ -140,8 +140,9 @@ class InProcessExecutor:
         return self._record_now
 
     def _record(self) -> RunRecord:
-        rec, _ = run_record(self.s, self.sched_trace.read(), {i: t.read() for i, t in self.traces.items()},
-                            wall_time_s() - self._t0)
+        sched, uavs = self.sched_trace.read(), {i: t.read() for i, t in self.traces.items()}
+        rec, _ = run_record(self.s, sched, uavs, wall_time_s() - self._t0)
+        rec.traces = {SCHEDULER: sched, **{proc_name(i): evs for i, evs in uavs.items()}}
         if self.sched_trace.records[-1]["ev"] != "sched_end":
             # between phases (no final records yet): what the nodes hold now
             rec.states = {i: n.pose for i, n in self.nodes.items() if n.pose is not None}

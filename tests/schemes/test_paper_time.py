@@ -101,9 +101,12 @@ def test_sim_records_both_accountings_and_paper_sets_the_headline() -> None:
                 s["iteration_virtual_time_paper_ms"], rel=1e-12)
     for scheme in ("ripple", "sequential"):
         phys, paper = out["physical", scheme], out["paper", scheme]
-        # the option changes only which figure heads the summary, not the run
+        # the option changes only which figure heads the summary, not the run. The modelled compute
+        # time of a step is a difference of this process's running operation totals, so its last
+        # bits depend on what ran before in the process (other tests): equal to 1e-9, as between
+        # the two executors
         for k in keys[1:]:
-            assert phys[k] == pytest.approx(paper[k], rel=1e-12)
+            assert phys[k] == pytest.approx(paper[k], rel=1e-9)
         assert phys["iteration_virtual_time_ms"] == phys["iteration_virtual_time_physical_ms"]
         assert paper["iteration_virtual_time_ms"] == paper["iteration_virtual_time_paper_ms"]
         assert paper["virtual_time_ms"] == pytest.approx(paper["lti_virtual_time_ms"]

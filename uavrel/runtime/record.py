@@ -38,6 +38,9 @@ class RunRecord:
     stop_reasons: dict[int, str] = field(default_factory=dict)
     centralized: LMResult | None = None
     sync: list[dict] = field(default_factory=list)      # the root's sync-cycle decisions
+    # every trace record by process name, when the records are in memory (uavrel sim writes its
+    # run directory's trace files from them; a swarm's processes wrote theirs)
+    traces: dict[str, list[dict]] = field(default_factory=dict)
 
 
 def run_record(scenario: Scenario, sched: list[dict], uavs: dict[int, list[dict]], wall_s: float,
