@@ -121,10 +121,12 @@ def swarm_up(
     local: Annotated[Optional[str], typer.Option(help="start only these UAV ids here (others join with `uavrel agent`), e.g. 1-5")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no live progress")] = False,
     lease_ms: Annotated[Optional[int], typer.Option(help="Zenoh session lease (ms): a UAV frozen this long loses its token and is dropped (default Zenoh's, 10 s)")] = None,
+    no_memory_check: Annotated[bool, typer.Option("--no-memory-check", help="start the swarm even if its memory estimate exceeds what this machine has available")] = False,
 ) -> None:
     """Start the scheduler and one process per UAV, wait, write summary.json, print the results."""
     from uavrel.cli_common import UserError, _load, scheme_overrides
     from uavrel.cli_output import print_summary
+    from uavrel.runtime.memguard import MemoryGuardError, check_fits
     from uavrel.swarm import SwarmOptions, run_swarm
 
     s = _load(scenario, seed, set_, scheme_overrides(scheme, model))
@@ -132,6 +134,11 @@ def swarm_up(
         raise UserError("the swarm runs distributed schemes only (sequential, parallel, ripple); "
                         "use `uavrel sim --scheme centralized`")
     local_ids = _ids(local, s.n_uavs)
+    if not no_memory_check:     # before the run directory or any process exists
+        try:
+            check_fits(s, len(local_ids) if local_ids is not None else s.n_uavs)
+        except MemoryGuardError as exc:
+            raise UserError(str(exc)) from None
     run = _claim_run_dir(out, f"{s.name}-swarm-{s.estimation.scheme}-{s.estimation.model}")
     opts = SwarmOptions(run_dir=run.resolve(), timeout_s=timeout, phase_timeout_s=phase_timeout,
                         sched_listen=("tcp/127.0.0.1:0", *(listen or [])), local_uavs=local_ids,

@@ -1,0 +1,53 @@
+"""The memory guard refuses a swarm that does not fit, before anything exists (issue 23, item 3)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from uavrel.runtime import memguard
+from uavrel.runtime.memguard import MemoryGuardError, check_fits, swarm_mb
+from uavrel.scenario import load_scenario
+
+ROOT = Path(__file__).resolve().parents[2]
+QUICKSTART = ROOT / "scenarios" / "quickstart.yaml"
+
+
+def test_the_estimate_grows_with_the_agents_started_here_and_their_front_end() -> None:
+    s = load_scenario(QUICKSTART, ["n_uavs=100"])
+    synth = load_scenario(QUICKSTART, ["n_uavs=100", "sensors.common_view.front_end=synthetic"])
+    assert swarm_mb(s, 100) == memguard.BASE_MB + 100 * memguard.AGENT_PSS_MB["rendered"]
+    assert swarm_mb(s, 10) < swarm_mb(s, 100)           # --local: only these are spawned here
+    assert swarm_mb(synth, 100) < swarm_mb(s, 100)
+
+
+def test_a_swarm_that_does_not_fit_is_refused_in_one_line_with_the_numbers() -> None:
+    s = load_scenario(QUICKSTART, ["n_uavs=100"])
+    need = swarm_mb(s, 100)
+    check_fits(s, 100, available=need / memguard.USABLE + 1.0)       # fits
+    with pytest.raises(MemoryGuardError) as exc:
+        check_fits(s, 100, available=need / memguard.USABLE - 1.0)
+    msg = str(exc.value)
+    assert "\n" not in msg and "GiB" in msg and "100 rendered agents" in msg and "--no-memory-check" in msg
+
+
+def test_available_memory_is_read_from_meminfo(tmp_path: Path) -> None:
+    p = tmp_path / "meminfo"
+    p.write_text("MemTotal:       25165824 kB\nMemAvailable:   20971520 kB\n")
+    assert memguard.available_mb(p) == 20480.0
+
+
+def test_swarm_up_refuses_1000_uavs_before_creating_anything(tmp_path: Path) -> None:
+    s = load_scenario(QUICKSTART, ["n_uavs=1000"])
+    avail = memguard.available_mb()
+    if avail is None or swarm_mb(s, 1000) <= memguard.USABLE * avail:
+        pytest.skip("this machine holds a 1000-UAV rendered swarm")
+    out = tmp_path / "run"
+    r = subprocess.run([sys.executable, "-m", "uavrel.cli", "swarm", "up", str(QUICKSTART), "--set", "n_uavs=1000",
+                        "-q", "--out", str(out)], capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.count("\n") == 1 and "1000 rendered agents need about" in r.stderr
+    assert not out.exists()         # no run directory, so no process was started

@@ -1,0 +1,66 @@
+"""The memory guard: a swarm that does not fit this machine's memory is refused before anything
+is spawned, in one line with the numbers.
+
+Without it a swarm too large for the machine passes validation, starts spawning, and runs the
+host out of memory part way (each agent is a Python interpreter with numpy, scipy, OpenCV and
+Zenoh). The estimate is the measured peak PSS of one agent of the scenario's front end times the
+agents started on this host, plus the launcher's and the scheduler's; it is compared with the
+kernel's ``MemAvailable``.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from uavrel.scenario import Scenario
+
+#: Peak PSS of one agent (MB), median over the agents, by front end, and of the launcher plus the
+#: scheduler (MB): ``OPENBLAS_NUM_THREADS=1 python tools/bench_swarm.py scenarios/quickstart.yaml
+#: scenarios/paper-20.yaml scenarios/synthetic-quickstart.yaml`` on the 2-core development machine
+#: (rendered 117-119 MB, synthetic 76 MB; launcher 131 MB and scheduler 80-84 MB at 10 and at 20
+#: UAVs). An agent's PSS falls towards its USS (115 / 71 MB) as more agents share the libraries'
+#: pages, so the estimate errs high for large swarms.
+AGENT_PSS_MB = {"rendered": 120.0, "synthetic": 76.0}
+BASE_MB = 215.0
+#: The share of the available memory a swarm may plan to use (the rest: page cache, the OS, others).
+USABLE = 0.9
+
+
+class MemoryGuardError(RuntimeError):
+    """The swarm would not fit; the message is one line with the estimate and what is available."""
+
+
+def available_mb(meminfo: Path = Path("/proc/meminfo")) -> float | None:
+    """``MemAvailable`` in MB (None where the kernel does not say)."""
+    try:
+        for line in meminfo.read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                return int(line.split()[1]) / 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE") / 2**20
+    except (OSError, ValueError):
+        return None
+
+
+def swarm_mb(scenario: Scenario, n_local: int) -> float:
+    """Estimated peak memory of a swarm that starts ``n_local`` agents on this host (MB)."""
+    per_agent = AGENT_PSS_MB[scenario.sensors.common_view.front_end]
+    return BASE_MB + per_agent * n_local
+
+
+def check_fits(scenario: Scenario, n_local: int, available: float | None = None) -> None:
+    """:class:`MemoryGuardError` when the swarm's estimate exceeds :data:`USABLE` of the available
+    memory (``available`` in MB; default: this machine's, and no check where it is unknown)."""
+    avail = available_mb() if available is None else available
+    if avail is None:
+        return
+    need = swarm_mb(scenario, n_local)
+    if need > USABLE * avail:
+        front = scenario.sensors.common_view.front_end
+        raise MemoryGuardError(
+            f"{n_local} {front} agents need about {need / 1024:.1f} GiB ({n_local} x "
+            f"{AGENT_PSS_MB[front]:.0f} MB + {BASE_MB:.0f} MB for the launcher and scheduler); this machine has {avail / 1024:.1f} GiB available. Start "
+            f"fewer UAVs here (--local, the rest with `uavrel agent` on other hosts) or pass --no-memory-check")
