@@ -7,6 +7,7 @@ output folder), 1 for a run that did not converge, 0 otherwise.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import sys
@@ -29,6 +30,23 @@ app = typer.Typer(add_completion=False, no_args_is_help=True,
 scenario_app = typer.Typer(no_args_is_help=True, help="Validate and inspect scenario files.")
 app.add_typer(scenario_app, name="scenario")
 
+
+def _print_version(value: bool) -> None:
+    if value:
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            typer.echo(f"uavrel {version('uavrel')}")
+        except PackageNotFoundError:    # run from a source tree that was never installed
+            typer.echo("uavrel (not installed)")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(version: Annotated[bool, typer.Option("--version", callback=_print_version, is_eager=True,
+                                                help="print the version and exit")] = False) -> None:
+    """Distributed 6-DOF relative state estimation on an emulated UAV swarm."""
+
 # --- sub-apps (each group lives in its own module) ---
 from uavrel.cli_common import SetOpt, UserError, _load, scheme_overrides  # noqa: E402,F401
 from uavrel.cli_swarm import register as _register_swarm  # noqa: E402
@@ -44,7 +62,13 @@ app.add_typer(paper_app, name="paper")  # paper table1|table2|fig9|fig12
 @scenario_app.command("validate")
 def scenario_validate(file: Path, set_: SetOpt = None) -> None:
     """Check a scenario file; print one line and exit 2 if it is not valid."""
+    from uavrel.world.truth import World
+
     s = _load(file, None, set_)
+    try:
+        World(s)        # the formation can be placed: what every run does first
+    except ScenarioError as exc:
+        raise ScenarioError(f"{file}: {exc}") from None
     typer.echo(f"{file}: ok ({s.n_uavs} UAVs, scheme {s.estimation.scheme}, model {s.estimation.model})")
 
 
@@ -97,13 +121,18 @@ def sim(
     name = f"{s.name}-compare" if compare else f"{s.name}-{configs[0].name}"
     run = _new_run_dir(out, name)
     results: dict[str, dict] = {}
-    with progress_display(enabled=not quiet) as prog:
-        exp = Experiment(s, progress=prog)
-        for cfg in configs:
-            rec, summ = exp.run(cfg)
-            target = run / cfg.name if compare else run
-            exp.write(target, rec, summ)
-            results[cfg.name] = summ
+    try:
+        with progress_display(enabled=not quiet) as prog:
+            exp = Experiment(s, progress=prog)
+            for cfg in configs:
+                rec, summ = exp.run(cfg)
+                target = run / cfg.name if compare else run
+                exp.write(target, rec, summ)
+                results[cfg.name] = summ
+    except BaseException:
+        with contextlib.suppress(OSError):     # a run that wrote nothing leaves no empty folder
+            run.rmdir()
+        raise
     if compare:
         (run / "compare.json").write_text(json.dumps(results, indent=1))
         print_compare(results)

@@ -31,4 +31,9 @@ def _load(path: Path, seed: int | None, overrides: list[str] | None, extra: list
     ov = list(overrides or []) + list(extra)
     if seed is not None:
         ov.append(f"seed={seed}")
-    return load_scenario(path, ov)
+    # an error in a field set on the command line names the option the user typed
+    labels = {f"seed={seed}": f"--seed {seed}"}
+    for x in extra:
+        key, _, val = x.partition("=")
+        labels[x] = {"estimation.scheme": f"--scheme {val}", "estimation.model": f"--model {val}"}.get(key, f"--set {x}")
+    return load_scenario(path, ov, labels)

@@ -129,6 +129,11 @@ def swarm_up(
     from uavrel.runtime.memguard import MemoryGuardError, check_fits
     from uavrel.swarm import SwarmOptions, run_swarm
 
+    from uavrel.schemes import orders
+
+    if scheme is not None and scheme not in orders.names():      # centralized has no swarm to run
+        raise UserError(f"--scheme {scheme}: the swarm runs {', '.join(orders.names())} "
+                        "(centralized: `uavrel sim --scheme centralized`)")
     s = _load(scenario, seed, set_, scheme_overrides(scheme, model))
     if s.estimation.scheme == "centralized":
         raise UserError("the swarm runs distributed schemes only (sequential, parallel, ripple); "

@@ -403,6 +403,8 @@ def make_report(run_dir: Path, plots: bool = True) -> Report:
     it can be reported on by itself.
     """
     run = Path(run_dir)
+    if run.exists() and not run.is_dir():
+        raise ReportError(f"{run}: a file, not a run directory (the folder `uavrel sim` or `swarm up` printed)")
     if not run.is_dir():
         raise ReportError(f"{run}: no such run directory")
     if not (run / "summary.json").exists() and (run / "compare.json").exists():

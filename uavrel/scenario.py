@@ -231,9 +231,15 @@ class Scenario(_Strict):
         return self
 
 
-def _format_error(source: str, exc: ValidationError, raw: dict) -> str:
+def _format_error(source: str, exc: ValidationError, raw: dict, blame: dict[str, str] | None = None) -> str:
+    """One line for the first error; ``blame``: dotted key -> what the user typed to set it (a
+    ``--set``), named instead of the file when the error is in that field."""
     err = exc.errors()[0]
     loc = ".".join(str(p) for p in err["loc"])
+    for key, label in (blame or {}).items():
+        if loc == key or loc.startswith(key + "."):
+            source = label
+            break
     if err["type"] == "extra_forbidden":
         parent = _model_at(Scenario, [str(p) for p in err["loc"][:-1]])
         hint = ""
@@ -278,28 +284,39 @@ def apply_override(raw: dict, assignment: str) -> None:
     node[parts[-1]] = parsed
 
 
-def parse_scenario(raw: Any, source: str = "<scenario>", overrides: list[str] | tuple[str, ...] = ()) -> Scenario:
-    """Validate a raw mapping (plus overrides) into a :class:`Scenario`."""
+def parse_scenario(raw: Any, source: str = "<scenario>", overrides: list[str] | tuple[str, ...] = (),
+                   labels: dict[str, str] | None = None) -> Scenario:
+    """Validate a raw mapping (plus overrides) into a :class:`Scenario`. An error in a field an
+    override set names the override (``labels[assignment]``, default ``--set KEY=VALUE``), not
+    the file."""
     if raw is None:
         raw = {}
     if not isinstance(raw, dict):
         raise ScenarioError(f"{source}: expected a mapping at the top level, got {type(raw).__name__}")
     raw = _deep_copy(raw)
+    blame: dict[str, str] = {}
     for ov in overrides:
         apply_override(raw, ov)
+        key = ".".join(p for p in ov.split("=", 1)[0].strip().split(".") if p)
+        blame[key] = (labels or {}).get(ov, f"--set {ov}")
     try:
         return Scenario.model_validate(raw)
     except ValidationError as exc:
-        raise ScenarioError(_format_error(source, exc, raw)) from None
+        raise ScenarioError(_format_error(source, exc, raw, blame)) from None
 
 
-def load_scenario(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Scenario:
-    """Read, validate and resolve a scenario file."""
+def load_scenario(path: str | Path, overrides: list[str] | tuple[str, ...] = (),
+                  labels: dict[str, str] | None = None) -> Scenario:
+    """Read, validate and resolve a scenario file (``labels``: see :func:`parse_scenario`)."""
     path = Path(path)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise ScenarioError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise ScenarioError(f"{path}: is a directory, not a scenario file") from None
+    except UnicodeDecodeError:
+        raise ScenarioError(f"{path}: not a text file (a scenario is YAML in UTF-8)") from None
     except OSError as exc:
         raise ScenarioError(f"{path}: cannot read ({exc.strerror})") from None
     try:
@@ -308,7 +325,7 @@ def load_scenario(path: str | Path, overrides: list[str] | tuple[str, ...] = ())
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         raise ScenarioError(f"{path}: not valid YAML{where}") from None
-    return parse_scenario(raw, str(path), overrides)
+    return parse_scenario(raw, str(path), overrides, labels)
 
 
 def scenario_to_yaml(s: Scenario) -> str:
