@@ -62,20 +62,24 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 def main(argv: list[str] | None = None) -> int:
     a = parse_args(argv)
     stop = StopFlag().install()
-    setup_logging(a.log_level, log_path(a.run_dir, a.uav))
     if a.uav < 1:
         sys.stderr.write(f"error: --uav must be >= 1 (got {a.uav})\n")
         return EXIT_USAGE
     if not a.connect:
         sys.stderr.write("error: give the router's endpoint with --connect tcp/HOST:PORT\n")
         return EXIT_USAGE
-    try:
+    try:        # the arguments and credentials first: a mistake leaves no logs/ behind
         check_run_id(a.run_id)
         creds = auth.find(a.run_dir, a.uav, a.credentials, run_id=a.run_id)
         cfg = BusConfig(a.mode, connect=tuple(a.connect), lease_ms=a.lease_ms, **auth.bus_fields(creds))
         opts = AgentOptions(a.uav, a.run_id, register_timeout_s=a.register_timeout, uav_key=creds.uav_key)
-        bus = open_bus(cfg, attempts=100)
     except ValueError as exc:      # KeyspaceError, BusConfig's BusError is a RuntimeError
+        sys.stderr.write(f"error: {exc}\n")
+        return EXIT_USAGE
+    setup_logging(a.log_level, log_path(a.run_dir, a.uav))
+    try:
+        bus = open_bus(cfg, attempts=100)
+    except ValueError as exc:
         sys.stderr.write(f"error: {exc}\n")
         return EXIT_USAGE
     except BusError as exc:

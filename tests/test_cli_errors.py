@@ -88,3 +88,20 @@ def test_report_on_a_file_says_it_is_a_file(monkeypatch, capsys, tmp_path) -> No
     f.write_text("{}")
     code, _, err = run(monkeypatch, capsys, "report", str(f))
     assert code == 2 and "a file, not a run directory" in one_line(err)
+
+
+def test_an_agent_with_a_bad_argument_leaves_no_logs_behind(tmp_path) -> None:
+    import subprocess
+
+    r = subprocess.run([sys.executable, "-m", "agents.uav", "--run-id", "nope", "--uav", "1", "--connect",
+                        "tcp/127.0.0.1:1", "--run-dir", str(tmp_path), "--no-parent-watch"],
+                       capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert r.returncode == 2 and "no credentials file" in one_line(r.stderr)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_zenoh_error_is_shown_without_its_rust_source_location() -> None:
+    from uavrel.net.zenoh_bus import zenoh_message
+
+    raw = "Unable to connect to any of [Single(tcp/127.0.0.1:1)]!  at /root/.cargo/git/zenoh/src/net/orchestrator.rs:447."
+    assert zenoh_message(Exception(raw)) == "Unable to connect to any of [Single(tcp/127.0.0.1:1)]!"

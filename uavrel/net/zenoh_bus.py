@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import logging
 import queue
+import re
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -249,4 +250,10 @@ def open_bus(cfg: BusConfig, attempts: int = 50, retry_s: float = 0.1) -> ZenohB
             last = exc
             sleep_s(retry_s)
             conf = make_config(cfg)   # a Config is consumed by open
-    raise BusError(f"cannot open zenoh session ({cfg.mode}, connect={list(cfg.connect)}): {last}")
+    raise BusError(f"cannot open zenoh session ({cfg.mode}, connect={list(cfg.connect)}) in {attempts} attempts: "
+                   f"{zenoh_message(last)}")
+
+
+def zenoh_message(exc: BaseException | None) -> str:
+    """Zenoh's error text without the Rust source location it ends with (`` at /root/...rs:447.``)."""
+    return re.sub(r"\s+at\s+\S+\.rs:\d+\.?\s*$", "", str(exc)).strip()
