@@ -39,6 +39,8 @@ from uavrel.cli_formation import app as formation_app  # noqa: E402
 app.add_typer(formation_app, name="formation")  # formation bench static|tracking|runtime
 from uavrel.cli_paper import app as paper_app  # noqa: E402
 app.add_typer(paper_app, name="paper")  # paper table1|table2|fig9|fig12
+from uavrel.cli_pgo import register as _register_pgo  # noqa: E402
+_register_pgo(app)  # pgo FILE.g2o --robots K --scheme dgs|asapp|centralized
 
 
 @scenario_app.command("validate")

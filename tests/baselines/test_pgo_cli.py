@@ -1,0 +1,56 @@
+"""``uavrel pgo``: the three schemes on tinyGrid3D, --json keys, one-line errors."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from uavrel.cli import app
+
+DATA = Path("/work/shared/data/g2o")
+TINY = DATA / "tinyGrid3D.g2o"
+
+
+@pytest.fixture(scope="module")
+def runner():
+    if not TINY.exists():
+        pytest.skip("benchmark file not available")
+    return CliRunner()
+
+
+@pytest.mark.parametrize("scheme", ["dgs", "asapp", "centralized"])
+def test_json_has_the_promised_fields(runner, scheme):
+    r = runner.invoke(app, ["pgo", str(TINY), "--robots", "3", "--scheme", scheme, "--json", "--duration", "0.2"])
+    assert r.exit_code == 0, r.output
+    d = json.loads(r.output)
+    for k in ("cost", "iterations", "packets_per_robot", "virtual_time_ms"):
+        assert k in d
+    assert d["cost"] > 0 and d["virtual_time_ms"] > 0
+    if scheme != "centralized":
+        assert d["packets_per_robot"] > 1
+
+
+def test_centralized_is_best_and_dgs_is_not_below_it(runner):
+    out = {}
+    for s in ("dgs", "centralized"):
+        r = runner.invoke(app, ["pgo", str(TINY), "--robots", "3", "--scheme", s, "--json"])
+        out[s] = json.loads(r.output)["cost"]
+    assert out["centralized"] <= out["dgs"] * (1 + 1e-9)
+
+
+def test_text_output(runner):
+    r = runner.invoke(app, ["pgo", str(TINY), "--robots", "2"])
+    assert r.exit_code == 0 and "cost f (SE-Sync)" in r.output and "virtual time" in r.output
+
+
+@pytest.mark.parametrize("args,msg", [(["missing.g2o"], "no such file"),
+                                      ([str(TINY), "--robots", "0"], "--robots 0"),
+                                      ([str(TINY), "--scheme", "nope"], "unknown scheme")])
+def test_bad_input_is_one_line_and_exit_2(args, msg):
+    import subprocess
+    import sys
+    p = subprocess.run([sys.executable, "-m", "uavrel.cli", "pgo", *args], capture_output=True, text=True)
+    assert p.returncode == 2 and msg in p.stderr and len(p.stderr.strip().splitlines()) == 1

@@ -1,0 +1,225 @@
+"""ASAPP: asynchronous stochastic parallel pose-graph optimisation (Tian et al. 2020;
+BASELINES.md section 2), emulated on seeded Poisson clocks in virtual time.
+
+Every robot ``a`` holds ``X_p = [Y_p, p_p]`` for its poses (rank ``r = d = 3``: ``Y_p`` in O(3),
+SO(3) relaxed to O(3)) and the newest copies it received of its neighbours' separator poses. Its
+clock ticks as a Poisson process of rate ``rate_hz``; at each tick it takes one Riemannian gradient
+step of size ``step`` on dpgo's cost ``1/2 sum kappa ||Y_j - Y_i R_ij||^2 + tau ||p_j - p_i -
+Y_i t_ij||^2`` over its own poses (the neighbours' possibly stale copies fixed), retracts ``Y``
+onto O(3) by the polar factor, and sends each neighbour robot the poses it references. A message
+arrives ``delay_ms`` later, or is lost with probability ``loss``; a receiver keeps only the newest
+copy by send time, so a lost message is a stale neighbour.
+
+The emulation is one global event queue (wakes and deliveries, BASELINES.md 2.4 option 1): given
+the seed it is exact and repeatable, and runs at any speed. It stops at ``duration_s`` of virtual
+time, after ``max_updates`` updates, or when a monitor (not part of ASAPP; it sends no packets)
+sees every robot's last gradient norm at most ``grad_tol``.
+
+Rounding (2.5, r = d): if more than half of the ``Y_p`` have det < 0 every pose is reflected, then
+each ``Y_p`` is projected onto SO(3).
+"""
+
+from __future__ import annotations
+
+import heapq
+import logging
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from uavrel.baselines.posegraph import PoseGraph, Split
+from uavrel.rng import rng_for
+
+log = logging.getLogger(__name__)
+
+#: Bytes of a message's header in the pose-graph emulation (source, send time, count).
+HEADER_BYTES = 24
+
+
+@dataclass(frozen=True)
+class AsappParams:
+    """BASELINES.md section 8: step 5e-4 and rate 1000 Hz as in the 2023 paper, no preconditioner."""
+
+    step: float = 5e-4
+    rate_hz: float = 1000.0
+    duration_s: float = 5.0            # virtual time budget
+    max_updates: int = 10**7           # all robots together
+    grad_tol: float = 0.0              # monitor's stopping rule; 0: off
+    delay_ms: float = 1.0              # constant one-way delay of a message
+    loss: float = 0.0                  # probability that a message is lost
+    bitrate_bps: float = 2.0e6         # air time added to the delay (bytes x 8 / bitrate)
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not (self.step > 0 and self.rate_hz > 0 and self.duration_s > 0 and 0 <= self.loss < 1):
+            raise ValueError("need step > 0, rate_hz > 0, duration_s > 0, 0 <= loss < 1")
+
+
+@dataclass
+class AsappResult:
+    R: np.ndarray                      # (n, 3, 3) rounded rotations
+    t: np.ndarray                      # (n, 3)
+    updates: list[int]                 # per robot
+    sent: list[int]                    # messages sent per robot
+    sent_bytes: list[int]
+    lost: int
+    virtual_time_s: float
+    stop: str                          # "duration" | "max_updates" | "grad_tol"
+    max_lipschitz: float               # largest lambda_max of a robot's diagonal block (dpgo's 1/2 cost)
+    history: list[tuple[float, float]] = field(default_factory=list)   # (virtual s, dpgo cost) samples
+
+
+class _Robot:
+    """One robot's variables, the copies of its neighbours' poses, and its edges."""
+
+    def __init__(self, pg: PoseGraph, split: Split, a: int, Y: np.ndarray, p: np.ndarray) -> None:
+        self.own = split.poses(a)
+        touch = (split.owner[pg.i] == a) | (split.owner[pg.j] == a)
+        self.e = np.flatnonzero(touch)
+        ends = np.unique(np.concatenate([pg.i[self.e], pg.j[self.e]]))
+        ghosts = ends[split.owner[ends] != a]
+        self.vars = np.concatenate([self.own, ghosts])          # local index -> pose
+        loc = {int(v): k for k, v in enumerate(self.vars)}
+        self.li = np.array([loc[int(v)] for v in pg.i[self.e]], dtype=np.int64)
+        self.lj = np.array([loc[int(v)] for v in pg.j[self.e]], dtype=np.int64)
+        self.no = len(self.own)
+        self.Y = Y[self.vars].copy()
+        self.p = p[self.vars].copy()
+        self.stamp = np.full(len(self.vars), -1.0)               # send time of each copy
+        self.Rm, self.tm = pg.R[self.e], pg.t[self.e]
+        self.k, self.tau = pg.kappa[self.e], pg.tau[self.e]
+        self.loc = loc
+        self.grad_norm = float("inf")
+
+    def gradient(self) -> tuple[np.ndarray, np.ndarray]:
+        """Euclidean gradient of dpgo's cost over the own poses (BASELINES.md 2.1)."""
+        Yi, Yj = self.Y[self.li], self.Y[self.lj]
+        ER = Yj - Yi @ self.Rm
+        et = self.p[self.lj] - self.p[self.li] - np.einsum("mab,mb->ma", Yi, self.tm)
+        kE = self.k[:, None, None] * ER
+        te = self.tau[:, None] * et
+        gY = np.zeros_like(self.Y)
+        gp = np.zeros_like(self.p)
+        np.add.at(gY, self.li, -(kE @ self.Rm.transpose(0, 2, 1)) - te[:, :, None] * self.tm[:, None, :])
+        np.add.at(gY, self.lj, kE)
+        np.add.at(gp, self.li, -te)
+        np.add.at(gp, self.lj, te)
+        return gY[: self.no], gp[: self.no]
+
+    def step(self, gamma: float) -> None:
+        """One Riemannian gradient step on (O(3) x R^3)^own, polar retraction."""
+        gY, gp = self.gradient()
+        Y = self.Y[: self.no]
+        S = np.einsum("nba,nbc->nac", Y, gY)
+        rY = gY - Y @ (0.5 * (S + S.transpose(0, 2, 1)))
+        self.grad_norm = float(np.sqrt(np.sum(rY * rY) + np.sum(gp * gp)))
+        U, _, Vt = np.linalg.svd(Y - gamma * rY)
+        self.Y[: self.no] = U @ Vt
+        self.p[: self.no] -= gamma * gp
+
+    def lipschitz(self) -> float:
+        """lambda_max of this robot's diagonal block of Q (dpgo's 1/2 convention), by power iteration
+        on the own-pose Hessian of the gradient map (which is linear)."""
+        Y0, p0 = self.Y.copy(), self.p.copy()
+        rng = np.random.default_rng(0)
+        vY = rng.standard_normal((self.no, 3, 3)); vp = rng.standard_normal((self.no, 3))
+        lam = 0.0
+        for _ in range(30):
+            nrm = np.sqrt(np.sum(vY * vY) + np.sum(vp * vp))
+            vY, vp = vY / nrm, vp / nrm
+            self.Y[:] = 0.0; self.p[:] = 0.0
+            self.Y[: self.no], self.p[: self.no] = vY, vp
+            gY, gp = self.gradient()
+            lam = float(np.sum(gY * vY) + np.sum(gp * vp))
+            vY, vp = gY, gp
+        self.Y, self.p = Y0, p0
+        return lam
+
+
+def dpgo_cost(pg: PoseGraph, Y: np.ndarray, p: np.ndarray) -> float:
+    """dpgo's cost (half the SE-Sync objective) of relaxed poses."""
+    Yi = Y[pg.i]
+    ER = Y[pg.j] - Yi @ pg.R
+    et = p[pg.j] - p[pg.i] - np.einsum("mab,mb->ma", Yi, pg.t)
+    return 0.5 * float(pg.kappa @ np.einsum("mab,mab->m", ER, ER) + pg.tau @ np.einsum("ma,ma->m", et, et))
+
+
+def round_poses(Y: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Reflect everything if most blocks have det < 0, then project each block onto SO(3)."""
+    if np.sum(np.linalg.det(Y) < 0) > len(Y) / 2:
+        F = np.diag([1.0, 1.0, -1.0])
+        Y, p = F @ Y, p @ F
+    U, _, Vt = np.linalg.svd(Y)
+    d = np.sign(np.linalg.det(U @ Vt))
+    U[:, :, 2] *= d[:, None]
+    return U @ Vt, p
+
+
+def run_asapp(pg: PoseGraph, split: Split, R0: np.ndarray, t0: np.ndarray,
+              params: AsappParams = AsappParams(), samples: int = 20) -> AsappResult:
+    """ASAPP from the start ``(R0, t0)`` (BASELINES.md 2.5: DGS's output)."""
+    K = split.robots
+    robots = [_Robot(pg, split, a, R0, t0) for a in range(K)]
+    nbrs = split.neighbours(pg)
+    refs = {(a, b): split.referenced(pg, a, b) for a in range(K) for b in nbrs[a]}
+    lip = max(r.lipschitz() for r in robots)
+    if params.step * lip > 1.0:
+        log.warning("ASAPP step %.3g x largest block Lipschitz constant %.3g = %.3g > 1: may diverge",
+                    params.step, lip, params.step * lip)
+    clocks = [rng_for(params.seed, "asapp-clock", a) for a in range(K)]
+    loss_rng = rng_for(params.seed, "asapp-loss", 0)
+    queue: list[tuple[float, int, int, int, object]] = []    # (time, seq, kind 0 wake / 1 deliver, robot, data)
+    seq = 0
+    for a in range(K):
+        heapq.heappush(queue, (clocks[a].exponential(1.0 / params.rate_hz), seq, 0, a, None)); seq += 1
+    updates, sent, sent_bytes = [0] * K, [0] * K, [0] * K
+    lost, total, now, stop = 0, 0, 0.0, "duration"
+    history: list[tuple[float, float]] = []
+    next_sample = 0.0
+    while queue:
+        now, _, kind, a, data = heapq.heappop(queue)
+        if now > params.duration_s:
+            now, stop = params.duration_s, "duration"
+            break
+        r = robots[a]
+        if kind == 1:
+            send_t, poses, Y, p = data
+            idx = np.array([r.loc[int(v)] for v in poses])
+            newer = r.stamp[idx] < send_t
+            r.Y[idx[newer]], r.p[idx[newer]], r.stamp[idx[newer]] = Y[newer], p[newer], send_t
+            continue
+        r.step(params.step)
+        updates[a] += 1
+        total += 1
+        for b in sorted(nbrs[a]):
+            poses = refs[(a, b)]
+            li = np.array([r.loc[int(v)] for v in poses])
+            n_bytes = HEADER_BYTES + 8 * 12 * len(poses)
+            sent[a] += 1
+            sent_bytes[a] += n_bytes
+            if params.loss and loss_rng.random() < params.loss:
+                lost += 1
+                continue
+            arrive = now + 1e-3 * (params.delay_ms + n_bytes * 8e3 / params.bitrate_bps)
+            heapq.heappush(queue, (arrive, seq, 1, b, (now, poses, r.Y[li].copy(), r.p[li].copy()))); seq += 1
+        heapq.heappush(queue, (now + clocks[a].exponential(1.0 / params.rate_hz), seq, 0, a, None)); seq += 1
+        if samples and now >= next_sample:
+            Y, p = _gather(pg, robots)
+            history.append((now, dpgo_cost(pg, Y, p)))
+            next_sample += params.duration_s / samples
+        if total >= params.max_updates:
+            stop = "max_updates"
+            break
+        if params.grad_tol > 0 and all(x.grad_norm <= params.grad_tol for x in robots):
+            stop = "grad_tol"
+            break
+    Y, p = _gather(pg, robots)
+    R, t = round_poses(Y, p)
+    return AsappResult(R, t, updates, sent, sent_bytes, lost, now, stop, lip, history)
+
+
+def _gather(pg: PoseGraph, robots: list[_Robot]) -> tuple[np.ndarray, np.ndarray]:
+    Y = np.zeros((pg.n, 3, 3)); p = np.zeros((pg.n, 3))
+    for r in robots:
+        Y[r.own], p[r.own] = r.Y[: r.no], r.p[: r.no]
+    return Y, p

@@ -1,0 +1,57 @@
+"""``uavrel pgo``: a scheme on a g2o pose graph split into robots (BASELINES.md 7.3)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from uavrel.cli_common import UserError
+
+
+def register(app: typer.Typer) -> None:
+    app.command("pgo")(pgo)
+
+
+def pgo(
+    file: Annotated[Path, typer.Argument(help="3-D g2o pose graph (VERTEX_SE3:QUAT, EDGE_SE3:QUAT)")],
+    robots: Annotated[int, typer.Option("--robots", help="split the poses into this many robots (contiguous indices)")] = 5,
+    scheme: Annotated[str, typer.Option(help="dgs | asapp | centralized")] = "dgs",
+    as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+    weights: Annotated[str, typer.Option(help="DGS weights: unit (reference default) | information (kappa, tau)")] = "unit",
+    eta_r: Annotated[float, typer.Option(help="DGS rotation-stage threshold")] = 0.1,
+    eta_p: Annotated[float, typer.Option(help="DGS pose-stage threshold")] = 0.1,
+    max_sweeps: Annotated[int, typer.Option(help="DGS sweeps per stage at most")] = 1000,
+    step: Annotated[float, typer.Option(help="ASAPP step size gamma")] = 5e-4,
+    rate_hz: Annotated[float, typer.Option("--rate", help="ASAPP Poisson clock rate lambda (Hz)")] = 1000.0,
+    duration_s: Annotated[float, typer.Option("--duration", help="ASAPP virtual time budget (s)")] = 5.0,
+    loss: Annotated[float, typer.Option(help="ASAPP message loss probability")] = 0.0,
+    seed: Annotated[int, typer.Option(help="ASAPP clocks and losses")] = 0,
+) -> None:
+    """Run DGS, ASAPP or the centralized solve on a split pose graph; print f (SE-Sync convention)."""
+    from uavrel.baselines.asapp import AsappParams
+    from uavrel.baselines.dgs import DgsParams
+    from uavrel.baselines.linear_gs import GsParams
+    from uavrel.baselines.pgo import run_pgo
+    from uavrel.baselines.posegraph import from_g2o
+    from uavrel.graph.g2o import read_g2o
+
+    if not file.is_file():
+        raise UserError(f"{file}: no such file")
+    try:
+        dgs = DgsParams(GsParams(eta=eta_r, max_sweeps=max_sweeps), GsParams(eta=eta_p, max_sweeps=max_sweeps), weights)
+        asapp = AsappParams(step=step, rate_hz=rate_hz, duration_s=duration_s, loss=loss, seed=seed)
+        pg = from_g2o(read_g2o(file))
+        res = run_pgo(pg, robots, scheme, file=str(file), dgs=dgs, asapp=asapp)
+    except (ValueError, OSError) as exc:
+        raise UserError(str(exc)) from None
+    if as_json:
+        typer.echo(json.dumps(res.to_dict()))
+        return
+    typer.echo(f"{file.name}: {res.poses} poses, {res.edges} edges, {robots} robots, scheme {scheme}")
+    typer.echo(f"  cost f (SE-Sync)   {res.cost:.6g}")
+    typer.echo(f"  iterations         {res.iterations}")
+    typer.echo(f"  packets per robot  {res.packets_per_robot:.1f} ({res.bytes_per_robot:.0f} bytes)")
+    typer.echo(f"  virtual time       {res.virtual_time_ms:.1f} ms")
