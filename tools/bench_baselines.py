@@ -1,0 +1,93 @@
+"""DGS and ASAPP on g2o benchmarks split into robots, against the SE-Sync optimum f*.
+
+For every file and robot count: the centralized optimum (chordal start + LM), the centralized
+two-stage estimate, DGS at the reference defaults (eta 0.1, unit weights) and with the
+objective's weights, DGS with eta -> 0 (1e-9) against the two-stage estimate it approximates, and
+ASAPP (step 5e-4, 1000 Hz, from DGS capped at 50 + 50 sweeps) for ``--duration`` seconds of
+virtual time. Every figure repeats from the file and ``--seed``.
+
+    python tools/bench_baselines.py                                   # smallGrid3D, garage, sphere; 5 and 10
+    python tools/bench_baselines.py --files smallGrid3D.g2o --robots 5 --json-out /tmp/b.json
+
+f*: SE-Sync IJRR 2019 Tables 1-2 (four digits); smallGrid3D has no published optimum, so our
+centralized value stands in for it (marked ``ours``).
+"""
+
+from __future__ import annotations
+
+from uavrel.blas import pin_blas_threads  # noqa: E402
+
+pin_blas_threads(force=True)
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+from uavrel.baselines.asapp import AsappParams  # noqa: E402
+from uavrel.baselines.dgs import DgsParams, two_stage  # noqa: E402
+from uavrel.baselines.linear_gs import GsParams  # noqa: E402
+from uavrel.baselines.pgo import run_pgo  # noqa: E402
+from uavrel.baselines.posegraph import from_g2o, sesync_cost  # noqa: E402
+from uavrel.graph.g2o import read_g2o  # noqa: E402
+
+DATA = Path("/work/shared/data/g2o")
+F_STAR = {"sphere2500.g2o": 1.687e3, "parking-garage.g2o": 1.263e0, "torus3D.g2o": 2.423e4, "cubicle.g2o": 7.171e2}
+TIGHT = GsParams(eta=1e-9, max_sweeps=5000)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--files", nargs="+", default=["smallGrid3D.g2o", "parking-garage.g2o", "sphere2500.g2o"])
+    ap.add_argument("--robots", nargs="+", type=int, default=[5, 10])
+    ap.add_argument("--duration", type=float, default=5.0, help="ASAPP virtual seconds")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--no-tight", action="store_true", help="skip the eta -> 0 DGS runs")
+    ap.add_argument("--json-out", type=Path)
+    a = ap.parse_args()
+    rows = []
+    print(f"{'file':20} {'K':>3} {'run':24} {'f':>12} {'f/f*-1':>9} {'iter':>6} {'pkt/robot':>10} {'virt ms':>10} {'wall s':>7}")
+    for name in a.files:
+        pg = from_g2o(read_g2o(DATA / name))
+        cent = None
+        for k in a.robots:
+            runs = [("centralized", "centralized", {}) if cent is None else None,
+                    ("dgs", "dgs unit eta0.1", {}),
+                    ("dgs", "dgs information eta0.1", {"dgs": DgsParams(weights="information")}),
+                    ("asapp", f"asapp unit-init {a.duration:g}s", {"asapp": AsappParams(duration_s=a.duration, seed=a.seed)})]
+            if not a.no_tight:
+                runs += [("dgs", "dgs unit eta1e-9", {"dgs": DgsParams(TIGHT, TIGHT, "unit")}),
+                         ("dgs", "dgs information eta1e-9", {"dgs": DgsParams(TIGHT, TIGHT, "information")})]
+            for run in filter(None, runs):
+                scheme, label, kw = run
+                w0 = time.perf_counter()
+                r = run_pgo(pg, k, scheme, file=name, **kw)
+                wall = time.perf_counter() - w0
+                if scheme == "centralized":
+                    cent = r.cost
+                f_star = F_STAR.get(name, cent)
+                row = {"file": name, "robots": k, "run": label, **r.to_dict(), "f_star": f_star,
+                       "f_star_source": "SE-Sync" if name in F_STAR else "ours", "wall_s": wall}
+                row.pop("file"); row["file"] = name
+                if "eta1e-9" in label:
+                    w = "information" if "information" in label else "unit"
+                    R2, t2 = two_stage(pg, w)
+                    c2 = sesync_cost(pg, R2, t2)
+                    row["two_stage_cost"] = c2
+                    row["rel_to_two_stage"] = r.cost / c2 - 1
+                rows.append(row)
+                extra = f"  vs two-stage {row['rel_to_two_stage']:+.2e}" if "rel_to_two_stage" in row else ""
+                if scheme == "asapp":
+                    extra = f"  init f {r.detail['init_cost']:.6g}, stop {r.detail['stop']}"
+                if scheme == "dgs":
+                    extra += f"  sweeps {r.detail['rotation_sweeps']}+{r.detail['pose_sweeps']}"
+                print(f"{name:20} {k:>3} {label:24} {r.cost:12.6g} {r.cost / f_star - 1:+9.2%} {r.iterations:>6} "
+                      f"{r.packets_per_robot:>10.1f} {r.virtual_time_ms:>10.1f} {wall:>7.1f}{extra}", flush=True)
+    if a.json_out:
+        for r in rows:
+            r.get("detail", {}).pop("history", None)
+        a.json_out.write_text(json.dumps(rows, indent=1))
+
+
+if __name__ == "__main__":
+    main()
