@@ -21,7 +21,7 @@ from uavrel.observability import Observability, analyse
 from uavrel.rundir import write_inputs, write_summary, write_traces
 from uavrel.scenario import Scenario
 from uavrel.sensors.suite import SensorSuite
-from uavrel.schemes.variants import ALL_SCHEMES_VARIANTS, VARIANTS, with_variant
+from uavrel.schemes.variants import ALL_SCHEMES_VARIANTS, BASELINE_VARIANTS, VARIANTS, with_variant
 from uavrel.runtime.record import RunRecord
 from uavrel.schemes.assembly import centralized_problem
 from uavrel.sim import InProcessExecutor
@@ -31,6 +31,8 @@ log = logging.getLogger(__name__)
 
 SCHEMES = ("centralized", "sequential", "parallel", "ripple")
 MODELS = ("nbm", "pbm")
+#: The Table II baselines (schemes/baseline_node.py): no NBM/PBM model; run once each in a comparison.
+BASELINES = ("dgs", "asapp")
 
 
 @dataclass(frozen=True)
@@ -43,15 +45,20 @@ class Config:
     def name(self) -> str:
         if self.scheme == "centralized":
             return "centralized"
+        if self.scheme in BASELINES:
+            return "-".join(x for x in (self.scheme, self.variant) if x)
         return "-".join(x for x in (self.scheme, self.model, self.variant) if x)
 
 
 def compare_configs(variants: bool = False) -> list[Config]:
-    """The paper's schemes and models; with ``variants`` also the variants of issue 5 (PBM):
-    every variant on RIPPLE, :data:`~uavrel.schemes.variants.ALL_SCHEMES_VARIANTS` on every scheme."""
+    """The paper's schemes and models and the two Table II baselines (DGS, ASAPP); with ``variants``
+    also the variants of issue 5 (PBM): every variant on RIPPLE,
+    :data:`~uavrel.schemes.variants.ALL_SCHEMES_VARIANTS` on every scheme, and each baseline's own."""
     out = [Config("centralized", "pbm")] + [Config(s, m) for s in SCHEMES[1:] for m in MODELS]
+    out += [Config(b, "pbm") for b in BASELINES]
     if variants:
-        out += [Config("ripple", "pbm", v) for v in VARIANTS]
+        out += [Config("ripple", "pbm", v) for v in VARIANTS if v not in BASELINE_VARIANTS]
+        out += [Config(b, "pbm", v) for v, b in BASELINE_VARIANTS.items()]
         out += [Config(s, "pbm", v) for v in ALL_SCHEMES_VARIANTS for s in SCHEMES[1:] if s != "ripple"]
     return out
 

@@ -180,6 +180,23 @@ class EstimationConfig(_Strict):
     momentum: float = Field(0.0, ge=0.0, lt=1.0, description="heavy-ball weight of the previous local step (0: off)")
     polish: bool = Field(False, description="PBM: finish each local step with an NBM solve of the own pose "
                                             "(NBM's fixed point, the centralized optimum; no extra packets)")
+    # the Table II baselines, schemes dgs and asapp (BASELINES.md sections 1, 2 and 8; schemes/baseline_node.py)
+    dgs_eta_r: float = Field(0.1, ge=0.0, description="DGS: rotation stage ends when every change is below this")
+    dgs_eta_p: float = Field(0.1, ge=0.0, description="DGS: pose passes end when every change is below this")
+    dgs_max_sweeps: int = Field(1000, ge=1, description="DGS: sweeps per stage at most")
+    dgs_gamma: float = Field(1.0, gt=0.0, lt=2.0, description="DGS: relaxation (1: Gauss-Seidel; SOR otherwise)")
+    dgs_weights: Literal["unit", "information"] = Field(
+        "unit", description="DGS pose edges: unit weights (reference code) or the sensors' information")
+    dgs_range_passes: int = Field(2, ge=1, le=5, description="DGS (range-extended): pose passes, the first with "
+                                  "ranges linearised at LTI's positions, each later at the previous pass's")
+    asapp_step: float = Field(5e-4, gt=0.0, description="ASAPP: gradient step gamma (JSAC 2023: 5e-4)")
+    asapp_step_rule: Literal["fixed", "lipschitz"] = Field(
+        "fixed", description="ASAPP: every UAV steps asapp_step (paper), or min(asapp_step, 1 / its block's "
+                             "Lipschitz bound) (BASELINES.md 2.3's safe rule; beyond the paper)")
+    asapp_rate_hz: float = Field(1000.0, gt=0.0, description="ASAPP: Poisson clock rate lambda (JSAC 2023: 1000)")
+    asapp_window_ms: float = Field(10.0, gt=0.0, description="ASAPP: clock window per iteration phase (ms)")
+    asapp_duration_s: float = Field(1.0, gt=0.0, description="ASAPP: clock time after the initialisation (s)")
+    asapp_init_sweeps: int = Field(50, ge=1, description="ASAPP: DGS initialisation, sweeps per stage at most")
 
     @field_validator("scheme")
     @classmethod

@@ -14,7 +14,8 @@ from uavrel.lie import Pose
 from uavrel.metrics import accuracy, distance_between
 from uavrel.schemes.paper_time import PAPER_SCHEMES, paper_clock
 
-PHASE_OF_TYPE = {"init": "init", "state": "iteration", "cup": "iteration", "cdown": "iteration", "fix": "fix"}
+PHASE_OF_TYPE = {"init": "init", "state": "iteration", "cup": "iteration", "cdown": "iteration", "fix": "fix",
+                 "dgs": "iteration", "asapp": "iteration"}
 SYNC_TYPES = ("cup", "cdown")     # the once-per-round convergecast / broadcast (schemes/sync.py)
 
 

@@ -101,10 +101,10 @@ def test_planner_forces_then_lets_guess_the_uavs_still_waiting(make_report) -> N
 
 def test_phase_kinds_are_the_strings_of_the_wire_and_the_traces() -> None:
     assert [k.value for k in PhaseKind] == ["lti", "lti_force", "lti_guess", "lti_fix", "lti_graph", "iterate",
-                                            "coarse_up", "coarse_down"]
+                                            "coarse_up", "coarse_down", "stage"]
     ph = Phase(3, "coarse_up", (2,))
     assert ph.kind is PhaseKind.COARSE_UP and ph.kind == "coarse_up" and f"{ph.kind}" == "coarse_up"
-    assert set(LTI_KINDS) | set(SYNC_KINDS) | {PhaseKind.ITERATE} == set(PhaseKind)
+    assert set(LTI_KINDS) | set(SYNC_KINDS) | {PhaseKind.ITERATE, PhaseKind.STAGE} == set(PhaseKind)
     with pytest.raises(ValueError):
         Phase(1, "lti_nap", ())
 

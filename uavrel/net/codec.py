@@ -1,6 +1,7 @@
 """The radio envelope: one msgpack map per message, validated on decode.
 
-Envelope keys: ``v`` (version), ``type`` ("init" | "state" | "cup" | "cdown" | "fix"), ``src``, ``seq``,
+Envelope keys: ``v`` (version), ``type`` ("init" | "state" | "cup" | "cdown" | "fix" | "dgs" | "asapp"),
+``src``, ``seq``,
 ``phase``,
 ``slot``, ``tv_ns`` (virtual send time), ``tw_ns`` (wall send time), ``body``, and ``tag``
 (HMAC-SHA256 over the rest, when the run has a key). Both executors pass every radio
@@ -25,7 +26,19 @@ import numpy as np
 from uavrel.graph.measurements import Detection, Range
 from uavrel.lie import Pose, R_from_quat, quat_from_R
 from uavrel.schemes.coarse import System, unpack_step
-from uavrel.schemes.messages import TRUST_LEVELS, CoarseDown, CoarseUp, FrameFix, InitCmd, Message, StateRefresh
+from uavrel.schemes.messages import (
+    DGS_POSE_VALUES,
+    DGS_VALUES,
+    TRUST_LEVELS,
+    AsappState,
+    CoarseDown,
+    CoarseUp,
+    DgsState,
+    FrameFix,
+    InitCmd,
+    Message,
+    StateRefresh,
+)
 from uavrel.vision.codec import decode_features, encode_features
 
 VERSION = 1
@@ -72,6 +85,11 @@ def _pose_in(v: object) -> Pose:
 
 
 def _body(msg: Message) -> dict:
+    if isinstance(msg, DgsState):
+        return {"g": msg.stage, "w": msg.sweep, "y": [float(x) for x in msg.values]}
+    if isinstance(msg, AsappState):
+        return {"k": msg.k, "y": [float(x) for x in msg.x], **({"s": [[j, float(v)] for j, v in msg.scales]}
+                                                              if msg.scales else {})}
     if isinstance(msg, StateRefresh):
         return {"it": msg.iteration, "x": _pose_out(msg.pose)}
     if isinstance(msg, FrameFix):
@@ -178,6 +196,8 @@ def _decode_body(kind: str, src: int, b: object) -> Message:
         raise CodecError("body is not a map")
     if kind in ("cup", "cdown"):
         return _decode_coarse(kind, src, b)
+    if kind in ("dgs", "asapp"):
+        return _decode_baseline(kind, src, b)
     if kind == "state":
         it = b.get("it")
         if not _int(it):
@@ -217,6 +237,27 @@ def _decode_body(kind: str, src: int, b: object) -> Message:
         frame = (frame[0], float(frame[1]), float(frame[2]), float(frame[3]))
     return InitCmd(src, _pose_in(b.get("x")), layer, tuple(ranges), tuple(dets), feats, trust, frame,
                    _fixes_in(b.get("X")))
+
+
+def _floats(v: object, n: int, what: str) -> tuple[float, ...]:
+    """Exactly ``n`` finite numbers, each at most :data:`MAX_POSITION_M` in size."""
+    if not (isinstance(v, list) and len(v) == n and all(_num(x) and abs(x) <= MAX_POSITION_M for x in v)):
+        raise CodecError(f"bad {what}")
+    return tuple(float(x) for x in v)
+
+
+def _decode_baseline(kind: str, src: int, b: dict) -> Message:
+    """The DGS and ASAPP bodies (BASELINES.md sections 1-2)."""
+    if kind == "dgs":
+        stage, sweep = _count(b.get("g"), "dgs stage"), _count(b.get("w"), "dgs sweep")
+        return DgsState(src, stage, sweep, _floats(b.get("y"), DGS_VALUES.get(stage, DGS_POSE_VALUES), "dgs values"))
+    k = _count(b.get("k"), "asapp counter")
+    scales = []
+    for e in _list(b.get("s"), "asapp scales"):
+        if not (_ints(e, 2) and _id(e[0]) and _num(e[1]) and 0 <= e[1] <= MAX_POSITION_M):
+            raise CodecError("bad asapp scale")
+        scales.append((e[0], float(e[1])))
+    return AsappState(src, k, _floats(b.get("y"), 12, "asapp pose"), tuple(scales))
 
 
 def _fixes_in(v: object) -> tuple[tuple[int, float], ...]:

@@ -40,7 +40,7 @@ MAX_TEXT = 1024
 SCHED_OPS = ("phase", "grant", "close", "drop", "stop")
 UAV_OPS = ("begun", "report")
 QUERY_OPS = ("register", "ready")
-PHASE_KINDS = frozenset((*LTI_KINDS, "iterate", *SYNC_KINDS))
+PHASE_KINDS = frozenset((*LTI_KINDS, "iterate", *SYNC_KINDS, "stage"))
 
 
 def pack(op: str, **fields: Any) -> bytes:
@@ -169,6 +169,7 @@ _REPORT_CHECK = {
     "cost": lambda v: v is None or _finite(v, -math.inf),
     "initialised": lambda v: isinstance(v, bool), "pending_init": lambda v: isinstance(v, bool),
     "stopped": lambda v: isinstance(v, bool), "pending_fix": lambda v: isinstance(v, bool),
+    "settled": lambda v: isinstance(v, bool),
 }
 
 

@@ -10,6 +10,7 @@ read the same.
     uavrel/<run>/radio/<src>/init        Init_cmd             (radio plane)
     uavrel/<run>/radio/<src>/state       StateRefresh_cmd     (radio plane)
     uavrel/<run>/radio/<src>/cup|cdown   coarse convergecast / broadcast (radio plane)
+    uavrel/<run>/radio/<src>/dgs|asapp   the DGS and ASAPP baselines' states (radio plane)
     uavrel/<run>/ctrl/sched/cmd          phase / grant / close / stop (scheduler -> all)
     uavrel/<run>/ctrl/sched/register     queryable: register, ready (uav -> scheduler)
     uavrel/<run>/ctrl/uav/<id>/begun     "computed, will / will not transmit"
@@ -24,7 +25,7 @@ from dataclasses import dataclass
 
 ROOT = "uavrel"
 #: cup / cdown: two-level correction (schemes/sync.py); fix: LTI frame rotations (estimation.lti_frames)
-RADIO_KINDS = ("init", "state", "cup", "cdown", "fix")
+RADIO_KINDS = ("init", "state", "cup", "cdown", "fix", "dgs", "asapp")
 _RUN_RE = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
 
 

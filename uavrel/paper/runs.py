@@ -25,7 +25,7 @@ from uavrel.sim import InProcessExecutor
 from uavrel.workmeter import compute_clock
 
 #: The configurations the paper experiments run (Table II's methods that uavrel has).
-TABLE2_CONFIGS = ("centralized", "parallel-pbm", "sequential-pbm", "ripple-pbm")
+TABLE2_CONFIGS = ("centralized", "parallel-pbm", "sequential-pbm", "ripple-pbm", "dgs", "asapp")
 GRAPHS = "graphs"
 EDGE_TYPES = ("distance", "detection", "common_view")
 

@@ -11,7 +11,7 @@ from collections.abc import Iterable
 from pathlib import Path
 
 from uavrel.paper.runs import EDGE_TYPES, GRAPHS
-from uavrel.paper.values import METHOD_LABELS, NOT_BUILT, TABLE1, TABLE2
+from uavrel.paper.values import BASELINES, METHOD_LABELS, NOT_BUILT, TABLE1, TABLE2
 
 DASH = "—"
 Results = dict[tuple[int, int, str], dict]
@@ -66,7 +66,7 @@ def _over_seeds(results: Results, size: int, seeds: list[int], config: str, path
 
 
 def _cfg(method: str) -> str:
-    return "centralized" if method == "centralized" else f"{method}-pbm"
+    return method if method in ("centralized", *BASELINES) else f"{method}-pbm"
 
 
 # ----------------------------------------------------------------------------- Table I
@@ -110,7 +110,7 @@ def table2(results: Results, sizes: list[int], seeds: list[int]) -> str:
               "iter time, paper acct. (ms)", "paper time (ms)"]
     rows = []
     for n in sizes:
-        for method in ("centralized", *PBM_SCHEMES, *NOT_BUILT):
+        for method in ("centralized", *PBM_SCHEMES, *BASELINES, *NOT_BUILT):
             pt, pr, ptime = TABLE2.get(n, {}).get(method, (None, None, None))
             label = METHOD_LABELS[method]
             if method in NOT_BUILT:
@@ -146,7 +146,10 @@ def table2(results: Results, sizes: list[int], seeds: list[int]) -> str:
         "project's clock; paper acct.: the same runs charged as the paper's section V-C counts time "
         f"(summary key `{PAPER_ACCT}`; {DASH} where a summary lacks it).",
         "Ratios: RIPPLE's iteration time over the other scheme's, per seed, then mean ± std over the seeds.",
-        "DGS and ASAPP are not implemented in uavrel; their rows give the paper's figures only.",
+        "DGS: two-stage distributed Gauss-Seidel on the same measurements (common-view pose edges with UWB "
+        "scale, bearings and re-linearised ranges in the pose passes: 'DGS (range-extended)', BASELINES.md 1.6); "
+        "ASAPP: its DGS initialisation (50 + 50 sweeps) then Poisson-clock gradient steps with the paper's "
+        "step 5e-4 and rate 1000 Hz (BASELINES.md 2.7; uavrel/schemes/baseline_node.py).",
     ]
     return (out + "\n\nIteration time ratios:\n\n" + markdown_table(rh, rr, left=1) + "\n\n"
             + "\n".join(f"- {x}" for x in notes))

@@ -32,4 +32,6 @@ TABLE2: dict[int, dict[str, tuple[float, float, float]]] = {
 #: Table II's row names, in the paper's wording, for the methods uavrel runs and those it does not.
 METHOD_LABELS = {"centralized": "Centralized", "parallel": "PBM Parallel", "sequential": "PBM Sequential",
                  "ripple": "PBM RIPPLE", "dgs": "DGS", "asapp": "ASAPP"}
-NOT_BUILT = ("dgs", "asapp")
+#: Table II's distributed baselines (uavrel/schemes/baseline_node.py), and the methods uavrel lacks.
+BASELINES = ("dgs", "asapp")
+NOT_BUILT: tuple[str, ...] = ()

@@ -32,7 +32,14 @@ def make_planner(s: Scenario, ids: list[int], comm: dict[int, set[int]], scheme:
     (centralized runs LTI under the parallel schedule)."""
     scheme = scheme or s.estimation.scheme
     return Planner("parallel" if scheme == "centralized" else scheme, ids, comm, s.network, s.time.compute_scale,
-                   s.estimation.max_rounds, sync=sync_cycles(s))
+                   s.estimation.max_rounds, sync=sync_cycles(s), context={"baseline": baseline_schedule(s)})
+
+
+def baseline_schedule(s: Scenario) -> dict:
+    """What the dgs and asapp orders read (schemes/orders.py): stages, sweep caps, windows."""
+    e = s.estimation
+    return {"stages": 1 + e.dgs_range_passes, "max_sweeps": e.dgs_max_sweeps, "init_sweeps": e.asapp_init_sweeps,
+            "windows": max(1, math.ceil(e.asapp_duration_s * 1e3 / e.asapp_window_ms - 1e-9))}
 
 
 def node_config(s: Scenario) -> NodeConfig:
@@ -50,6 +57,10 @@ def node_config(s: Scenario) -> NodeConfig:
         global_stop=e.stop == "global", global_stop_tol=e.global_stop_tol,
         global_stop_patience=e.global_stop_patience, relax=e.relax, momentum=e.momentum, polish=e.polish,
         members=e.members, lti_refine=e.lti_refine, lti_frames=e.lti_frames,
+        baseline=e.scheme if e.scheme in ("dgs", "asapp") else None, seed=s.seed,
+        dgs_stages=1 + e.dgs_range_passes, dgs_eta_r=e.dgs_eta_r, dgs_eta_p=e.dgs_eta_p, dgs_gamma=e.dgs_gamma,
+        dgs_weights=e.dgs_weights, asapp_step=e.asapp_step, asapp_step_rule=e.asapp_step_rule, asapp_rate_hz=e.asapp_rate_hz,
+        asapp_window_ms=e.asapp_window_ms,
         detection_range_m=s.sensors.detection.range_m if s.sensors.detection.enabled else 0.0,
         miss_penalty=-2.0 * math.log(max(s.sensors.detection.miss_rate, 1e-3)),
     )
@@ -76,6 +87,8 @@ def stop_reason(n: Node, max_rounds: int) -> str:
         return "lti_guess"
     if not n.member:
         return "lti_yaw_ambiguous"
+    if n.baseline is not None:          # DGS / ASAPP: their own schedule ends them (schemes/orders.py)
+        return "threshold" if n.stopped and n.iteration > 0 else ("nothing_to_solve" if n.stopped else "running")
     if n.iteration >= max_rounds:
         return "round_limit"
     if n.stopped:

@@ -100,7 +100,39 @@ class FrameFix:
     kind = "fix"
 
 
-Message = InitCmd | StateRefresh | CoarseUp | CoarseDown | FrameFix
+@dataclass(frozen=True)
+class DgsState:
+    """DGS (BASELINES.md 1.4; :mod:`uavrel.schemes.baseline_node`): the sender's value after its
+    update in sweep ``sweep`` of stage ``stage`` -- stage 0 its relaxed rotation ``M`` (9 numbers,
+    row-major), later stages ``delta = (theta, t)`` (6). Sent only after an update, so it is also
+    the initialised flag of the reference code."""
+
+    src: int
+    stage: int
+    sweep: int
+    values: tuple[float, ...]
+
+    kind = "dgs"
+
+
+@dataclass(frozen=True)
+class AsappState:
+    """ASAPP (BASELINES.md 2.3): the sender's relaxed pose after its ``k``-th update, ``Y`` (9
+    numbers, row-major, O(3)) then ``p`` (3), and the scales of its own bearings ``(j, s_ij)``."""
+
+    src: int
+    k: int
+    x: tuple[float, ...]
+    scales: tuple[tuple[int, float], ...] = ()
+
+    kind = "asapp"
+
+
+#: Numbers a DgsState carries in each stage (0: rotations; then poses).
+DGS_VALUES = {0: 9}
+DGS_POSE_VALUES = 6
+
+Message = InitCmd | StateRefresh | CoarseUp | CoarseDown | FrameFix | DgsState | AsappState
 
 
 def _finite(*xs: object) -> bool:
@@ -123,8 +155,17 @@ def check_message(m: object) -> None:
         if not ok:
             raise ValueError(f"bad {what}")
 
-    need(isinstance(m, (InitCmd, StateRefresh, CoarseUp, CoarseDown, FrameFix)), "message type")
+    need(isinstance(m, (InitCmd, StateRefresh, CoarseUp, CoarseDown, FrameFix, DgsState, AsappState)),
+         "message type")
     need(_uid(m.src), "src")
+    if isinstance(m, DgsState):
+        need(_count(m.stage) and _count(m.sweep), "dgs counters")
+        need(isinstance(m.values, tuple) and len(m.values) == DGS_VALUES.get(m.stage, DGS_POSE_VALUES)
+             and _finite(*m.values), "dgs values")
+    if isinstance(m, AsappState):
+        need(_count(m.k), "asapp counter")
+        need(isinstance(m.x, tuple) and len(m.x) == 12 and _finite(*m.x), "asapp pose")
+        need(all(_uid(j) and _finite(v) and v >= 0 for j, v in m.scales), "asapp scales")
     if isinstance(m, (InitCmd, StateRefresh)):
         need(isinstance(m.pose, Pose) and np.all(np.isfinite(m.pose.R)) and np.all(np.isfinite(m.pose.t)), "pose")
     if isinstance(m, StateRefresh):

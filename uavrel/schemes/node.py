@@ -28,9 +28,10 @@ from uavrel.clock import CpuClock, cpu_time_s
 from uavrel.graph.localgraph import LocalGraph
 from uavrel.graph.measurements import Detection, Range
 from uavrel.lie import Pose
+from uavrel.schemes.baseline_node import BaselineIterator
 from uavrel.schemes.coarse import CoarseController
 from uavrel.schemes.iterator import LocalIterator
-from uavrel.schemes.messages import CoarseDown, CoarseUp, FrameFix, InitCmd, Message, StateRefresh
+from uavrel.schemes.messages import AsappState, CoarseDown, CoarseUp, DgsState, FrameFix, InitCmd, Message, StateRefresh
 from uavrel.schemes.nodestate import CommonViewFn, Estimate, Neighbourhood, NodeConfig
 from uavrel.schemes.placement import Placement, Resort
 from uavrel.schemes.schedule import SYNC_KINDS, Phase, PhaseKind, PhaseReport
@@ -57,6 +58,9 @@ class Node:
         self.neighbourhood = Neighbourhood(uav, ranges, detections, features, camera, cv_fn, cfg.members)
         self.placement = Placement(uav, cfg, self.neighbourhood, self.estimate)
         self.local = LocalIterator(uav, cfg, self.neighbourhood, self.estimate)
+        # DGS / ASAPP (cfg.baseline): their iterations replace the local solves after LTI
+        self.baseline = (BaselineIterator(uav, cfg, self.neighbourhood, self.estimate, self.placement)
+                         if cfg.baseline else None)
         self._last_compute_s = 0.0
         self._last_cpu_s = 0.0            # measured CPU time of begin_phase (traced only)
         self._sent_bytes = 0
@@ -123,11 +127,11 @@ class Node:
 
     @property
     def iteration(self) -> int:
-        return self.local.iteration
+        return self.baseline.iteration if self.baseline is not None else self.local.iteration
 
     @property
     def cost(self) -> float | None:
-        return self.local.cost
+        return None if self.baseline is not None else self.local.cost
 
     # ---------------------------------------------------------------- LTI -> iterations
     def init_message(self) -> InitCmd:
@@ -136,10 +140,13 @@ class Node:
     def close_lti(self) -> None:
         """End LTI for this node and build its local graph (idempotent). The ``lti_graph`` phase
         does this for every node at once; a caller that needs the graph earlier may call it."""
-        if self.local.built:
+        if self.local.built or (self.baseline is not None and self.baseline.built):
             return
         self.placement.close()
-        self.local.build()
+        if self.baseline is not None:
+            self.baseline.build()
+        else:
+            self.local.build()
 
     # ---------------------------------------------------------------- phases
     def begin_phase(self, phase: Phase) -> Message | None:
@@ -158,7 +165,10 @@ class Node:
                 msg = self.placement.announce()
             elif kind == PhaseKind.ITERATE:
                 self.close_lti()
-                msg = self.local.step()
+                msg = self.local.step() if self.baseline is None else self.baseline.step()
+            elif kind == PhaseKind.STAGE and self.baseline is not None:
+                self.close_lti()
+                self.baseline.next_stage()
             elif kind == PhaseKind.LTI_FIX:
                 msg = self.placement.frame_fix()
         if kind == PhaseKind.LTI_GRAPH:
@@ -182,6 +192,8 @@ class Node:
                 self.neighbourhood.refresh(msg)
             elif isinstance(msg, (CoarseUp, CoarseDown)) and self.sync is not None:
                 self.sync.absorb(msg)
+            elif isinstance(msg, (DgsState, AsappState)) and self.baseline is not None:
+                self.baseline.absorb(msg)
         if phase.kind in _RESORT:
             self.placement.end_lti_phase(_RESORT[phase.kind])
         end_s = self.cpu() - t0
@@ -192,4 +204,5 @@ class Node:
             self.uav, phase.index, begin_s, end_s, sent, self.initialised,
             self.initialised and not self.placement.init_sent,
             self.layer, self.stopped, self.iteration, self.cost, cpu_s, self.pending_fix,
+            self.baseline is not None and self.baseline.settled,
         )

@@ -61,6 +61,18 @@ class NodeConfig:
     lti_refine: bool = True           # polish each LTI placement with all edges heard (Placement.refine)
     lti_frames: bool = False          # place forced UAVs' descendants in a frame LTI can fix later (frames.py)
     members: str = "position"         # who iterates: "full" (pinned yaw only) | "position" (also pinned position)
+    # the Table II baselines (uavrel/schemes/baseline_node.py; BASELINES.md section 8 defaults)
+    baseline: str | None = None       # "dgs" | "asapp": the iterations are the baseline's, not a local solve
+    seed: int = 0                     # ASAPP's Poisson clocks
+    dgs_stages: int = 3               # DGS stages: rotations, then 1 + range re-linearisations pose passes
+    dgs_eta_r: float = 0.1
+    dgs_eta_p: float = 0.1
+    dgs_gamma: float = 1.0
+    dgs_weights: str = "unit"         # "unit" | "information" (pose edges; bearings and ranges always 1/sigma^2)
+    asapp_step: float = 5e-4
+    asapp_step_rule: str = "fixed"    # "fixed" | "lipschitz": min(asapp_step, 1 / the block's Lipschitz bound)
+    asapp_rate_hz: float = 1000.0
+    asapp_window_ms: float = 10.0
 
     @property
     def sync(self) -> bool:

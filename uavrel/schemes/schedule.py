@@ -56,6 +56,7 @@ class PhaseKind(StrEnum):
     ITERATE = "iterate"            # local solves and StateRefresh_cmds, by the scheme's order
     COARSE_UP = "coarse_up"        # a sync cycle's convergecast, one layer (schemes/sync.py)
     COARSE_DOWN = "coarse_down"    # ... and its broadcast
+    STAGE = "stage"                # no radio: every running node moves to its scheme's next stage (DGS, ASAPP)
 
 
 #: The initialisation phases: LTI proper, its forced and guessing rounds, the frame fixes, and the
@@ -100,6 +101,7 @@ class PhaseReport:
     cost: float | None
     cpu_s: float = 0.0             # measured thread CPU time of both parts (traced beside the charged time)
     pending_fix: bool = False      # knows a frame rotation it has not yet told (estimation.lti_frames)
+    settled: bool = False          # a staged scheme's convergence flag, read by its order (DGS: change <= eta)
 
 
 def slot_length_ms(max_bytes: int, net: NetworkConfig) -> float:
@@ -146,16 +148,19 @@ class Planner:
     """Phase sequence, TDMA slots and virtual time for one run."""
 
     def __init__(self, scheme: str, ids: list[int], comm: Mapping[int, set[int]], net: NetworkConfig,
-                 compute_scale: float = 1.0, max_rounds: int = 60, sync: bool = False) -> None:
+                 compute_scale: float = 1.0, max_rounds: int = 60, sync: bool = False,
+                 context: Mapping[str, object] | None = None) -> None:
         self.order = orders.get(scheme)          # ValueError for a scheme nobody registered
-        self._order_state: dict = {}
+        self.reports: dict[int, PhaseReport] = {}
+        # what an order may read besides its arguments: the radio graph, the nodes' latest reports
+        # (a live view) and the scheme's settings (``context``, from the scenario)
+        self._order_state: dict = {"comm": comm, "reports": self.reports, **(context or {})}
         self.scheme = scheme
         self.ids = sorted(ids)
         self.comm = comm
         self.net = net
         self.compute_scale = compute_scale
         self.max_rounds = max_rounds
-        self.reports: dict[int, PhaseReport] = {}
         self.phase_index = 0
         self.iter_phase = 0
         self.in_lti = True
@@ -233,6 +238,8 @@ class Planner:
             if chosen is None:
                 return None
             active, boundary = list(chosen[0]), bool(chosen[1])
+            if len(chosen) > 2 and chosen[2] == PhaseKind.STAGE:   # a staged scheme moves on (no radio)
+                return self._make(PhaseKind.STAGE, running)
             if active:
                 self._round_done = self._round_done or (self.sync and boundary)
                 # A StateRefresh matters only to UAVs still iterating: a collision at a stopped UAV
@@ -258,8 +265,8 @@ class Planner:
     def _make(self, kind: PhaseKind, active: list[int], receivers: set[int] | None = None) -> Phase:
         """The phase, with TDMA slots for its transmitters (``receivers``: see net/tdma.py)."""
         self.phase_index += 1
-        # lti_graph: no radio
-        slots = {} if kind == PhaseKind.LTI_GRAPH else assign_slots(active, self.comm, receivers)
+        # lti_graph and stage: no radio
+        slots = {} if kind in (PhaseKind.LTI_GRAPH, PhaseKind.STAGE) else assign_slots(active, self.comm, receivers)
         return Phase(self.phase_index, kind, tuple(active), slots)
 
     def last_breakdown(self) -> dict[str, float]:

@@ -18,7 +18,10 @@ variant is ``<scheme>-<model>-<variant>`` (DESIGN.md "Run directory").
 * ``polish`` -- PBM with every local step finished by an NBM solve of the own pose (NBM's fixed
   point, the centralized optimum; no extra packets), alone and on top of ``coarse``;
 * ``relax``, ``momentum`` -- over-relaxation / heavy-ball of each UAV's own local step, alone
-  (paper's per-node stop) and on top of ``coarse``.
+  (paper's per-node stop) and on top of ``coarse``;
+* ``information`` (DGS) -- pose edges weighted by the sensors' information instead of unit weights;
+* ``lipschitz`` (ASAPP) -- each UAV's step capped at 1 / its block's Lipschitz bound (the paper's
+  5e-4 is far above it on our measurement weights).
 """
 
 from __future__ import annotations
@@ -56,7 +59,13 @@ VARIANTS: dict[str, dict] = {
     "momentum": {"momentum": MOMENTUM},
     "coarse+relax": {"coarse": True, **GSTOP, "relax": RELAX},
     "coarse+momentum": {"coarse": True, **GSTOP, "momentum": MOMENTUM},
+    # the Table II baselines (schemes dgs / asapp; uavrel/schemes/baseline_node.py)
+    "information": {"dgs_weights": "information"},          # DGS pose edges weighted by the sensors
+    "lipschitz": {"asapp_step_rule": "lipschitz"},           # ASAPP step min(5e-4, 1 / Lipschitz bound)
 }
+
+#: The baselines' own variants, and the scheme each applies to (``--compare --variants`` runs them there only).
+BASELINE_VARIANTS = {"information": "dgs", "lipschitz": "asapp"}
 
 #: The variants ``--compare --variants`` runs on every iteration scheme (the rest on RIPPLE only).
 ALL_SCHEMES_VARIANTS = ("fine+hist+polish",)
