@@ -9,6 +9,7 @@ By hand (``-m slow``): paper-10, every scheme, model and variant.
 from __future__ import annotations
 
 import os
+from collections import Counter
 from pathlib import Path
 
 import pytest
@@ -47,6 +48,21 @@ def test_every_field_equal_with_loss(tmp_path):
     # envelope's), a few milliseconds on one host
     lat = [e["lat_wall_ms"] for e in swarm_helpers.events(tmp_path / "swarm-ripple") if e["ev"] == "recv"]
     assert lat and all(-50.0 < x < 30_000.0 for x in lat), (min(lat), max(lat))
+
+
+def test_the_table2_baselines_end_equal_on_quickstart(tmp_path):
+    """DGS and ASAPP (issue 16) on the full quickstart: every summary field -- states to 1e-9,
+    packet and byte counts exactly -- equal in both executors; their own radio types are counted."""
+    # a shorter ASAPP clock (0.3 s, 30 windows after its DGS start) keeps CI's time down
+    _both(tmp_path, QUICKSTART, {"dgs": ["--scheme", "dgs"],
+                                 "asapp": ["--scheme", "asapp", "--set", "estimation.asapp_duration_s=0.3"]},
+          timeout_s=600)
+    for s, kinds in (("dgs", {"dgs"}), ("asapp", {"dgs", "asapp"})):     # ASAPP starts from DGS
+        summ = summary(tmp_path / f"swarm-{s}")
+        assert summ["scheme"] == s and summ["packets"]["iteration_total"] > 0
+        sent = Counter(e["type"] for e in swarm_helpers.events(tmp_path / f"swarm-{s}")
+                       if e["ev"] == "sent" and e["type"] != "init")
+        assert set(sent) == kinds and sum(sent.values()) == summ["packets"]["iteration_total"]
 
 
 def test_a_scheme_added_from_outside_runs_in_both(tmp_path, monkeypatch):

@@ -1,6 +1,6 @@
 """Structure-aware fuzzing of every decoder of the wire (issue 15, item 5).
 
-For each message family (radio envelopes init / state / cup / cdown / fix and their header as the
+For each message family (radio envelopes init / state / cup / cdown / fix / dgs / asapp and their header as the
 scheduler's MAC reads it; the scheduler's commands phase / grant / close / drop / stop; the agents'
 begun / report; the register queryable's requests and replies) a valid message is built with the
 project's own encoders, then mutated: a field replaced by a value of the wrong type, NaN, ±inf, a
@@ -37,7 +37,7 @@ from uavrel.lie import Pose, R_from_ypr
 from uavrel.net.codec import Envelope, Malformed, decode, encode, peek
 from uavrel.schemes.coarse import System, pack_step
 from uavrel.schemes.messages import (
-    TRUST_FRAME, CoarseDown, CoarseUp, FrameFix, InitCmd, StateRefresh, check_message,
+    TRUST_FRAME, AsappState, CoarseDown, CoarseUp, DgsState, FrameFix, InitCmd, StateRefresh, check_message,
 )
 from uavrel.schemes.schedule import Phase, PhaseReport
 from uavrel.sensors.frontend import Features, quantise_keypoints
@@ -83,13 +83,17 @@ RADIO = {
     "cdown": [CoarseDown(1, 3, True, pack_step({(0, 0): np.arange(6.0) / 10}), False),
               CoarseDown(1, 4, False, None, True)],
     "fix": [FrameFix(5, ((7, 0.25),)), FrameFix(9, ((7, 0.25), (12, -1.0)))],
+    "dgs": [DgsState(4, 0, 3, tuple(np.eye(3).reshape(9) * 0.9)), DgsState(6, 2, 11, (0.01, -0.02, 0.0, 55.0, -3.5, 2.0))],
+    "asapp": [AsappState(5, 40, tuple([*np.eye(3).reshape(9), 12.0, -4.0, 0.5]), ((2, 61.5), (9, 0.0))),
+              AsappState(2, 0, tuple([*np.eye(3).reshape(9), 0.0, 0.0, 0.0]))],
 }
 RADIO_BYTES = {k: [encode(Envelope(m, 1 + i, 2 + i, i, 10_000 * i, 20_000 * i)) for i, m in enumerate(v)] for k, v in RADIO.items()}
 
-_REPORT = PhaseReport(3, 5, 0.01, 0.002, 180, True, False, 2, False, 4, 12.5, 0.03, False)
+_REPORT = PhaseReport(3, 5, 0.01, 0.002, 180, True, False, 2, False, 4, 12.5, 0.03, False, True)
 CTRL = {
     "phase": [ctrl.pack("phase", **ctrl.phase_fields(Phase(5, "iterate", (1, 2, 3), {1: 0, 2: 1, 3: 0}), 123.5)),
-              ctrl.pack("phase", **ctrl.phase_fields(Phase(1, "lti", (1,), {1: 0}), 0.0))],
+              ctrl.pack("phase", **ctrl.phase_fields(Phase(1, "lti", (1,), {1: 0}), 0.0)),
+              ctrl.pack("phase", **ctrl.phase_fields(Phase(9, "stage", (2, 3)), 40.0))],
     "grant": [ctrl.pack("grant", i=5, slot=1)],
     "close": [ctrl.pack("close", i=5, sent={1: 3, 2: 7}, coll=[[3, 2]]), ctrl.pack("close", i=2, sent={}, coll=[])],
     "drop": [ctrl.pack("drop", uav=5, cause="died")],

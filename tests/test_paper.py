@@ -54,19 +54,16 @@ def test_table2_has_every_row_and_the_papers_value_beside_ours(table2_dir) -> No
         p = TABLE2[5][key]
         assert row[cols.index("paper tE (m)")] == f"{p[0]:g}"
         assert row[cols.index("paper time (ms)")] == f"{p[2]:g}"
-        if name in ("DGS", "ASAPP"):
-            assert row[cols.index("tE all (m)")] == "not built yet"
-        else:
-            float(row[cols.index("tE all (m)")])            # one seed: a number, no spread
+        float(row[cols.index("tE all (m)")])                # one seed: a number, no spread (DGS, ASAPP too)
     assert "RIPPLE/parallel" in md and "RIPPLE/sequential" in md
     assert "uavrel paper table2 --sizes 5 --seeds 1" in md
-    assert "runs: 4 (0 from the cache" in output
+    assert "runs: 6 (0 from the cache" in output
 
 
 def test_a_second_call_reads_every_run_from_the_cache(table2_dir, monkeypatch) -> None:
     out, _ = table2_dir
     n_files = len(list((out / "cache").glob("*.json")))
-    assert n_files == 4
+    assert n_files == 6
 
     class NoRuns(Experiment):
         def __init__(self, *a, **k):
@@ -76,7 +73,7 @@ def test_a_second_call_reads_every_run_from_the_cache(table2_dir, monkeypatch) -
     first = (out / "table2.md").read_text()
     r = _paper(["table2", "--sizes", "5", "--seeds", "1", "--out", str(out), "-q"])
     assert r.exit_code == 0, r.output
-    assert "runs: 4 (4 from the cache" in r.output
+    assert "runs: 6 (6 from the cache" in r.output
     assert (out / "table2.md").read_text() == first
     assert len(list((out / "cache").glob("*.json"))) == n_files
     res = run_paper("table2", [5], [1], out=out)

@@ -130,6 +130,8 @@ def dgs_pose(me: int, edges: Edges, Rhat: Mapping[int, np.ndarray], delta: Mappi
         g -= w * J.T @ r0
 
     for e in edges.pose:
+        if me not in (e.a, e.b):
+            continue
         o = e.b if e.a == me else e.a
         if o not in delta:
             continue
@@ -150,6 +152,8 @@ def dgs_pose(me: int, edges: Edges, Rhat: Mapping[int, np.ndarray], delta: Mappi
         add(J[:9], r0[:9], wR)
         add(J[9:], r0[9:], wt)
     for e in edges.bearing:
+        if me not in (e.a, e.b):
+            continue
         o = e.b if e.a == me else e.a
         if o not in delta:
             continue
@@ -161,6 +165,8 @@ def dgs_pose(me: int, edges: Edges, Rhat: Mapping[int, np.ndarray], delta: Mappi
             J[:, 3:] = B; r0 = -B @ delta[o][3:]
         add(J, r0, e.w)
     for e in edges.range:
+        if me not in (e.a, e.b):
+            continue
         o = e.b if e.a == me else e.a
         if o not in delta or o not in t_lin or me not in t_lin:
             continue
@@ -202,6 +208,8 @@ def asapp_gradient(me: int, edges: Edges, X: Mapping[int, tuple[np.ndarray, np.n
     Y, p = X[me]
     gY = np.zeros((3, 3)); gp = np.zeros(3); gs: dict[int, float] = {}
     for e in edges.pose:
+        if me not in (e.a, e.b):
+            continue
         o = e.b if e.a == me else e.a
         if o not in X:
             continue
@@ -215,6 +223,8 @@ def asapp_gradient(me: int, edges: Edges, X: Mapping[int, tuple[np.ndarray, np.n
             gY += e.kappa * ER
             gp += e.tau * et
     for e in edges.bearing:
+        if me not in (e.a, e.b):
+            continue
         o = e.b if e.a == me else e.a
         if o not in X or (e.a, e.b) not in s_of:
             continue
@@ -228,6 +238,8 @@ def asapp_gradient(me: int, edges: Edges, X: Mapping[int, tuple[np.ndarray, np.n
         else:
             gp += e.w * r
     for e in edges.range:
+        if me not in (e.a, e.b):
+            continue
         o = e.b if e.a == me else e.a
         if o not in X:
             continue
