@@ -77,7 +77,7 @@ def test_a_second_call_reads_every_run_from_the_cache(table2_dir, monkeypatch) -
     assert (out / "table2.md").read_text() == first
     assert len(list((out / "cache").glob("*.json"))) == n_files
     res = run_paper("table2", [5], [1], out=out)
-    assert (res.runs, res.cached) == (4, 4)
+    assert (res.runs, res.cached) == (6, 6)
 
 
 def test_a_summary_without_the_paper_accounting_key_prints_a_dash(table2_dir) -> None:

@@ -8,6 +8,13 @@ virtual time. Every figure repeats from the file and ``--seed``.
 
     python tools/bench_baselines.py                                   # smallGrid3D, garage, sphere; 5 and 10
     python tools/bench_baselines.py --files smallGrid3D.g2o --robots 5 --json-out /tmp/b.json
+    python tools/bench_baselines.py --scenarios 5 10 20 --seeds 1 2 3 4   # the paper scenarios (below)
+
+``--scenarios N ...`` instead runs ``scenarios/paper-N.yaml`` for each seed (``uavrel sim`` on one set
+of measurements per seed): PBM+RIPPLE, DGS, ASAPP (paper step), ASAPP with the Lipschitz-capped
+step, and ASAPP, DGS and RIPPLE again with 10 % packet loss (``network.loss=0.1``, which also
+drops LTI's packets); it prints mean ± std over the seeds of the RMSE over all UAVs, the
+iteration virtual time and the iteration packets per UAV, beside the paper's Table II.
 
 f*: SE-Sync IJRR 2019 Tables 1-2 (four digits); smallGrid3D has no published optimum, so our
 centralized value stands in for it (marked ``ours``).
@@ -36,6 +43,59 @@ F_STAR = {"sphere2500.g2o": 1.687e3, "parking-garage.g2o": 1.263e0, "torus3D.g2o
 TIGHT = GsParams(eta=1e-9, max_sweeps=5000)
 
 
+def scenarios_mode(sizes: list[int], seeds: list[int], json_out: Path | None) -> None:
+    import statistics
+
+    from uavrel.experiment import Config, Experiment
+    from uavrel.paper.values import TABLE2
+    from uavrel.scenario import load_scenario
+
+    configs = [("ripple", Config("ripple", "pbm"), 0.0), ("dgs", Config("dgs", "pbm"), 0.0),
+               ("asapp", Config("asapp", "pbm"), 0.0), ("asapp-lipschitz", Config("asapp", "pbm", "lipschitz"), 0.0),
+               ("ripple loss0.1", Config("ripple", "pbm"), 0.1), ("dgs loss0.1", Config("dgs", "pbm"), 0.1),
+               ("asapp loss0.1", Config("asapp", "pbm"), 0.1),
+               ("asapp-lipschitz loss0.1", Config("asapp", "pbm", "lipschitz"), 0.1)]
+    rows = []
+    for n in sizes:
+        per: dict[str, list[dict]] = {}
+        for sd in seeds:
+            for loss in (0.0, 0.1):
+                s = load_scenario(Path("scenarios") / f"paper-{n}.yaml", [f"seed={sd}", f"network.loss={loss}"])
+                exp = Experiment(s)
+                for label, cfg, lo in configs:
+                    if lo != loss:
+                        continue
+                    w0 = time.perf_counter()
+                    _, summ = exp.run(cfg)
+                    r = {"size": n, "seed": sd, "run": label, "rmse_t_m": summ["rmse_all"]["rmse_t_m"],
+                         "rmse_r_deg": summ["rmse_all"]["rmse_r_deg"],
+                         "iteration_ms": summ["iteration_virtual_time_ms"],
+                         "packets_per_uav": summ["packets"]["iteration_per_uav_mean"],
+                         "converged": summ["converged"], "wall_s": time.perf_counter() - w0}
+                    per.setdefault(label, []).append(r)
+                    rows.append(r)
+                    print(f"paper-{n} seed {sd} {label:24} tE {r['rmse_t_m']:.3f} m  RE {r['rmse_r_deg']:.2f} deg  "
+                          f"iter {r['iteration_ms']:.1f} ms  pkt/UAV {r['packets_per_uav']:.1f}  "
+                          f"wall {r['wall_s']:.1f} s", flush=True)
+
+        def pm(label: str, key: str, nd: int) -> str:
+            v = [r[key] for r in per.get(label, [])]
+            if not v:
+                return "-"
+            return f"{statistics.fmean(v):.{nd}f}" + (f" ± {statistics.stdev(v):.{nd}f}" if len(v) > 1 else "")
+
+        print(f"\npaper-{n}, seeds {seeds}: mean ± std (paper Table II: tE m / RE deg / time ms)")
+        for label, _, _ in configs:
+            key = label.split()[0].split("-")[0]
+            p = TABLE2.get(n, {}).get(key)
+            paper = f"{p[0]:g} / {p[1]:g} / {p[2]:g}" if p and " " not in label and "-" not in label else ""
+            print(f"  {label:24} tE {pm(label, 'rmse_t_m', 3):>15} m  RE {pm(label, 'rmse_r_deg', 2):>13} deg  "
+                  f"iter {pm(label, 'iteration_ms', 1):>16} ms  pkt/UAV {pm(label, 'packets_per_uav', 1):>14}   {paper}")
+        print(flush=True)
+    if json_out:
+        json_out.write_text(json.dumps(rows, indent=1))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--files", nargs="+", default=["smallGrid3D.g2o", "parking-garage.g2o", "sphere2500.g2o"])
@@ -44,7 +104,12 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-tight", action="store_true", help="skip the eta -> 0 DGS runs")
     ap.add_argument("--json-out", type=Path)
+    ap.add_argument("--scenarios", nargs="+", type=int, help="paper scenario sizes instead of g2o files")
+    ap.add_argument("--seeds", nargs="+", type=int, default=[1, 2, 3, 4], help="with --scenarios")
     a = ap.parse_args()
+    if a.scenarios:
+        scenarios_mode(a.scenarios, a.seeds, a.json_out)
+        return
     rows = []
     print(f"{'file':20} {'K':>3} {'run':24} {'f':>12} {'f/f*-1':>9} {'iter':>6} {'pkt/robot':>10} {'virt ms':>10} {'wall s':>7}")
     for name in a.files:
