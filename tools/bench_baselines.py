@@ -43,7 +43,7 @@ F_STAR = {"sphere2500.g2o": 1.687e3, "parking-garage.g2o": 1.263e0, "torus3D.g2o
 TIGHT = GsParams(eta=1e-9, max_sweeps=5000)
 
 
-def scenarios_mode(sizes: list[int], seeds: list[int], json_out: Path | None) -> None:
+def scenarios_mode(sizes: list[int], seeds: list[int], json_out: Path | None, losses: tuple[float, ...] = (0.0, 0.1)) -> None:
     import statistics
 
     from uavrel.experiment import Config, Experiment
@@ -59,7 +59,7 @@ def scenarios_mode(sizes: list[int], seeds: list[int], json_out: Path | None) ->
     for n in sizes:
         per: dict[str, list[dict]] = {}
         for sd in seeds:
-            for loss in (0.0, 0.1):
+            for loss in losses:
                 s = load_scenario(Path("scenarios") / f"paper-{n}.yaml", [f"seed={sd}", f"network.loss={loss}"])
                 exp = Experiment(s)
                 for label, cfg, lo in configs:
@@ -85,7 +85,9 @@ def scenarios_mode(sizes: list[int], seeds: list[int], json_out: Path | None) ->
             return f"{statistics.fmean(v):.{nd}f}" + (f" ± {statistics.stdev(v):.{nd}f}" if len(v) > 1 else "")
 
         print(f"\npaper-{n}, seeds {seeds}: mean ± std (paper Table II: tE m / RE deg / time ms)")
-        for label, _, _ in configs:
+        for label, _, lo in configs:
+            if lo not in losses:
+                continue
             key = label.split()[0].split("-")[0]
             p = TABLE2.get(n, {}).get(key)
             paper = f"{p[0]:g} / {p[1]:g} / {p[2]:g}" if p and " " not in label and "-" not in label else ""
@@ -106,9 +108,10 @@ def main() -> None:
     ap.add_argument("--json-out", type=Path)
     ap.add_argument("--scenarios", nargs="+", type=int, help="paper scenario sizes instead of g2o files")
     ap.add_argument("--seeds", nargs="+", type=int, default=[1, 2, 3, 4], help="with --scenarios")
+    ap.add_argument("--lossless-only", action="store_true", help="with --scenarios: skip the 10 %% loss runs")
     a = ap.parse_args()
     if a.scenarios:
-        scenarios_mode(a.scenarios, a.seeds, a.json_out)
+        scenarios_mode(a.scenarios, a.seeds, a.json_out, (0.0,) if a.lossless_only else (0.0, 0.1))
         return
     rows = []
     print(f"{'file':20} {'K':>3} {'run':24} {'f':>12} {'f/f*-1':>9} {'iter':>6} {'pkt/robot':>10} {'virt ms':>10} {'wall s':>7}")
