@@ -76,7 +76,7 @@ def _new_run_dir(out: Path | None, name: str) -> Path:
 @app.command("sim")
 def sim(
     scenario: Annotated[Path, typer.Argument(help="scenario YAML file")],
-    scheme: Annotated[Optional[str], typer.Option(help="sequential | parallel | ripple | centralized")] = None,
+    scheme: Annotated[Optional[str], typer.Option(help="sequential | parallel | ripple | centralized | dgs | asapp")] = None,
     model: Annotated[Optional[str], typer.Option(help="nbm | pbm")] = None,
     seed: Annotated[Optional[int], typer.Option(help="override the scenario's seed")] = None,
     set_: SetOpt = None,

@@ -110,7 +110,7 @@ def _claim_run_dir(out: Path | None, name: str) -> Path:
 @swarm_app.command("up")
 def swarm_up(
     scenario: Annotated[Path, typer.Argument(help="scenario YAML file")],
-    scheme: Annotated[Optional[str], typer.Option(help="sequential | parallel | ripple")] = None,
+    scheme: Annotated[Optional[str], typer.Option(help="sequential | parallel | ripple | dgs | asapp")] = None,
     model: Annotated[Optional[str], typer.Option(help="nbm | pbm")] = None,
     seed: Annotated[Optional[int], typer.Option(help="override the scenario's seed")] = None,
     set_: Annotated[Optional[list[str]], typer.Option("--set", help="override a scenario field: KEY=VALUE")] = None,

@@ -23,6 +23,10 @@ verifies its common views) and place the UAVs. Then the scheme's order
   TDMA slot. A lost message leaves a stale copy. Ticks inside one window see the same copies
   (messages land at the window's end): staleness of at most one window.
 
+Modelled compute (uavrel/workmeter.py): a DGS turn or an ASAPP window is charged one
+evaluation (``eval``, about half a millisecond): the closed-form average, the 6x6 solve or a
+window's few 12-variable gradient steps cost about that much numpy time.
+
 ``settled`` (DGS, read by the order as the monitor of the stopping rule): the UAV skipped its turn,
 or its update changed its value by at most ``eta`` (``eta_r`` in stage 0, ``eta_p`` after) and was
 not its first in the stage.
