@@ -22,7 +22,7 @@ from typing import Any
 import msgpack
 
 from uavrel.net.codec import MAX_ID, MAX_INT, Malformed
-from uavrel.schemes.schedule import LTI_KINDS, SYNC_KINDS, Phase, PhaseReport
+from uavrel.schemes.schedule import Phase, PhaseKind, PhaseReport
 
 
 class CtrlError(Malformed):
@@ -40,7 +40,8 @@ MAX_TEXT = 1024
 SCHED_OPS = ("phase", "grant", "close", "drop", "stop")
 UAV_OPS = ("begun", "report")
 QUERY_OPS = ("register", "ready")
-PHASE_KINDS = frozenset((*LTI_KINDS, "iterate", *SYNC_KINDS, "stage"))
+#: Every kind the planner has (a StrEnum member equals its string on the wire).
+PHASE_KINDS = frozenset(PhaseKind)
 
 
 def pack(op: str, **fields: Any) -> bytes:
