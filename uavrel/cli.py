@@ -57,6 +57,8 @@ from uavrel.cli_formation import app as formation_app  # noqa: E402
 app.add_typer(formation_app, name="formation")  # formation bench static|tracking|runtime
 from uavrel.cli_paper import app as paper_app  # noqa: E402
 app.add_typer(paper_app, name="paper")  # paper table1|table2|fig9|fig12
+from uavrel.cli_pgo import register as _register_pgo  # noqa: E402
+_register_pgo(app)  # pgo FILE.g2o --robots K --scheme dgs|asapp|centralized
 
 
 @scenario_app.command("validate")
@@ -98,7 +100,7 @@ def _new_run_dir(out: Path | None, name: str) -> Path:
 @app.command("sim")
 def sim(
     scenario: Annotated[Path, typer.Argument(help="scenario YAML file")],
-    scheme: Annotated[Optional[str], typer.Option(help="sequential | parallel | ripple | centralized")] = None,
+    scheme: Annotated[Optional[str], typer.Option(help="sequential | parallel | ripple | centralized | dgs | asapp")] = None,
     model: Annotated[Optional[str], typer.Option(help="nbm | pbm")] = None,
     seed: Annotated[Optional[int], typer.Option(help="override the scenario's seed")] = None,
     set_: SetOpt = None,

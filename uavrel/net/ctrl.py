@@ -170,6 +170,7 @@ _REPORT_CHECK = {
     "cost": lambda v: v is None or _finite(v, -math.inf),
     "initialised": lambda v: isinstance(v, bool), "pending_init": lambda v: isinstance(v, bool),
     "stopped": lambda v: isinstance(v, bool), "pending_fix": lambda v: isinstance(v, bool),
+    "settled": lambda v: isinstance(v, bool),
 }
 
 
