@@ -9,6 +9,12 @@ errors.
 
     OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 python tools/bench_vision.py --pairs 200
 
+Then the sending policies side by side (tools/_policies.py, or ``--policies``; ``--policy
+NAME=budget:400,bits:128,step:0.25,coder:lzma`` adds one): for each, the bytes of one Init_cmd (its
+feature blob in an envelope with one UAV's pose, three ranges and two detections), edge yield,
+accepted-edge accuracy (median and worst rotation and direction errors) and matching+verification
+time, on the rendered pairs (with gravity hints, as deployed) and on the real photographs.
+
 Each pair is verified as deployed (with the UAVs' IMU up vectors as gravity hints, the
 scenario default) and, from the same features, without hints; times are of the first.
 
@@ -32,7 +38,15 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+import sys
+
 from uavrel.camera import Camera, mounting
+from uavrel.graph.measurements import Detection, Range
+from uavrel.net.codec import Envelope, encode as encode_envelope
+from uavrel.scenario import CommonViewConfig
+from uavrel.schemes.messages import InitCmd
+from uavrel.sensors.frontend import Features
+from uavrel.sensors.sendpolicy import features_to_send
 from uavrel.lie import Pose, R_from_ypr, so3_log
 from uavrel.vision.codec import decode_features, encode_features, raw_size_bytes
 from uavrel.vision.config import RenderedConfig
@@ -42,6 +56,73 @@ from uavrel.vision.rendered import RenderedFrontEnd, true_overlap
 from uavrel.vision.verify import VerifyDebug, VerifyParams, estimate_relative_pose
 
 REAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "real-views"
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _policies import POLICIES, policy_config  # noqa: E402
+
+
+def init_cmd_bytes(f: Features) -> int:
+    """Bytes of an Init_cmd envelope carrying these features, one pose, three ranges and two detections."""
+    msg = InitCmd(1, Pose(np.eye(3), np.array([10.0, 20.0, 120.0])), 2,
+                  tuple(Range(1, j, 25.0 + j, 0.1) for j in (2, 3, 4)),
+                  tuple(Detection(1, j, (400.5 + j, 260.25), 2.0) for j in (2, 3)), f)
+    return len(encode_envelope(Envelope(msg, seq=1, phase=0, slot=1, tv_ns=1_000_000, tw_ns=1_000_000_000)))
+
+
+class PolicyRows:
+    """Per sending policy: Init_cmd bytes, features sent, and (overlap, accepted, rot err, dir err, time) per pair."""
+
+    def __init__(self, names: list[str], base: CommonViewConfig, extra: dict[str, dict]) -> None:
+        self.cfgs = {n: (policy_config(base, n) if n in POLICIES else CommonViewConfig.model_validate(
+            {**base.model_dump(), **extra[n]})) for n in names}
+        self.bytes: dict[str, list[int]] = {n: [] for n in names}
+        self.nfeat: dict[str, list[int]] = {n: [] for n in names}
+        self.rows: dict[str, list[tuple]] = {n: [] for n in names}
+
+    def sent(self, name: str, f: Features) -> Features:
+        """What a UAV sends under policy ``name``, as its neighbour decodes it (the round trip is checked)."""
+        g = features_to_send(f, self.cfgs[name])
+        blob = encode_features(g)
+        h = decode_features(blob)
+        assert np.array_equal(h.keypoints_px, g.keypoints_px) and np.array_equal(h.descriptors, g.descriptors)
+        self.bytes[name].append(init_cmd_bytes(g)); self.nfeat[name].append(len(g))
+        return h
+
+    def verify(self, name: str, fi: Features, fj: Features, K: np.ndarray, min_inliers: int, params: VerifyParams,
+               truth: tuple[np.ndarray, np.ndarray], overlap: float, **hints) -> None:
+        t = time.perf_counter()
+        res = estimate_relative_pose(fi, fj, K, min_inliers, params=params, **hints)
+        dt = time.perf_counter() - t
+        if res is None:
+            self.rows[name].append((overlap, False, np.nan, np.nan, dt))
+        else:
+            self.rows[name].append((overlap, True, _rot_err(res.R_ci_cj, truth[0]), _angle_between(res.t_dir_ci, truth[1]), dt))
+
+    def print(self, title: str, min_overlap: float | None) -> None:
+        """One line per policy; yield among pairs with true overlap >= min_overlap (None: all pairs)."""
+        names = list(self.cfgs)
+        ref = names[0]
+        print(f"-- sending policies, {title} (yield relative to {ref!r}; accuracy of accepted edges, deg)")
+        print(f"{'policy':14s} {'budget':>6s} {'bits':>4s} {'step':>5s} {'coder':>5s} {'feat':>5s} {'B/Init_cmd':>10s} "
+              f"{'x ref':>6s} {'yield':>13s} {'rel':>6s} {'rot med':>7s} {'rot max':>7s} {'dir med':>7s} {'dir max':>7s} "
+              f"{'match+verify ms med/p90':>24s}")
+        base_b, base_y = None, None
+        for n in names:
+            c, r = self.cfgs[n], self.rows[n]
+            ov = np.array([x[0] for x in r]); acc = np.array([x[1] for x in r], bool)
+            er = np.array([x[2] for x in r]); et = np.array([x[3] for x in r]); dt = np.array([x[4] for x in r]) * 1e3
+            sel = ov >= min_overlap if min_overlap is not None else np.ones(len(r), bool)
+            y = acc[sel].mean() if sel.any() else np.nan
+            b = float(np.mean(self.bytes[n]))
+            if base_b is None:
+                base_b, base_y = b, y
+            a = acc
+            med = lambda v: float(np.median(v[a])) if a.any() else np.nan  # noqa: E731
+            mx = lambda v: float(np.max(v[a])) if a.any() else np.nan  # noqa: E731
+            print(f"{n[:14]:14s} {c.feature_budget or 'all':>6} {c.descriptor_bits:4d} {c.keypoint_step_px:5.3f} "
+                  f"{c.feature_coder:>5s} {np.mean(self.nfeat[n]):5.0f} {b:10.0f} {base_b / b:6.2f} "
+                  f"{f'{acc[sel].sum()}/{sel.sum()} {y * 100:5.1f}%':>13s} {y / base_y * 100 if base_y else np.nan:5.1f}% "
+                  f"{med(er):7.3f} {mx(er):7.3f} {med(et):7.3f} {mx(et):7.3f} "
+                  f"{f'{np.median(dt):.1f} / {np.percentile(dt, 90):.1f}':>24s}")
 
 
 def _pairs(n: int, rng: np.random.Generator) -> list[tuple[Pose, Pose]]:
@@ -120,6 +201,11 @@ def bench_rendered(args: argparse.Namespace) -> None:
         variants.append(("no gravity hints", False))
     if args.gravity == "off":
         variants = variants[1:]
+    base_cv = CommonViewConfig()
+    if args.scenario:
+        from uavrel.scenario import load_scenario
+        base_cv = load_scenario(args.scenario, []).sensors.common_view
+    pol = PolicyRows(args.policies, base_cv, args.policy_extra)
     t_render, t_orb, t_ver, t_first = [], [], [], []
     load0 = os.getloadavg()[0]
     rows: dict[str, list] = {name: [] for name, _ in variants}
@@ -138,7 +224,7 @@ def bench_rendered(args: argparse.Namespace) -> None:
     paint(0)
     for k, (Ti, Tj) in enumerate(pairs):
         paint(k + 1)
-        feats, depths = [], []
+        feats, depths, raw_feats = [], [], []
         for uid, T in ((2 * k + 1, Ti), (2 * k + 2, Tj)):
             t, c = time.perf_counter(), time.process_time()
             img = fe.render(uid, T, 0)
@@ -147,10 +233,10 @@ def bench_rendered(args: argparse.Namespace) -> None:
             t, c = time.perf_counter(), time.process_time()
             f = fe.extractor.extract(img)
             t_orb.append(time.perf_counter() - t); c_orb.append(time.process_time() - c)
-            blob = encode_features(f)
+            blob = encode_features(features_to_send(f, pol.cfgs["today"]) if "today" in pol.cfgs else f)
             g = decode_features(blob)
             assert np.array_equal(g.keypoints_px, f.keypoints_px) and np.array_equal(g.descriptors, f.descriptors)
-            sizes.append(len(blob)); raws.append(raw_size_bytes(f)); nfeat.append(len(f))
+            sizes.append(len(blob)); raws.append(raw_size_bytes(f)); nfeat.append(len(f)); raw_feats.append(f)
             feats.append(g); depths.append(dep)
         ov = min(true_overlap(cam, Ti, depths[0], Tj, depths[1]), true_overlap(cam, Tj, depths[1], Ti, depths[0]))
         Ci, Cj = Ti.compose(cam.T_bc), Tj.compose(cam.T_bc)
@@ -158,6 +244,9 @@ def bench_rendered(args: argparse.Namespace) -> None:
         # World up in each camera frame, from the true attitude plus IMU-like noise (0.5 deg).
         hints = {key: _noisy(T.compose(cam.T_bc).R.T @ np.array([0.0, 0.0, 1.0]), rng_imu, 0.5)
                  for key, T in (("up_ci", Ti), ("up_cj", Tj))}
+        for name in pol.cfgs:
+            sent = [pol.sent(name, f) for f in raw_feats]
+            pol.verify(name, sent[0], sent[1], cam.K, args.min_inliers, params, (rel.R, rel.t), ov, **hints)
         for name, use in variants:
             dbg = VerifyDebug()
             t, c = time.perf_counter(), time.process_time()
@@ -182,6 +271,7 @@ def bench_rendered(args: argparse.Namespace) -> None:
     print(f"scene tiles painted over the run: {len(sc.ground.tiles)} ground + {len(sc.detail.tiles)} detail "
           f"({(sc.ground.nbytes + sc.detail.nbytes) / 1e6:.1f} MB); painting a pose's new tiles (one pair ahead of its render): "
           f"{_ms(t_first)}")
+    pol.print(f"{args.pairs} rendered pairs, gravity hints", 0.3)
     per_k = np.array(sizes) / np.maximum(np.array(nfeat), 1) * 1000
     print(f"payload: {np.mean(sizes):.0f} B per image ({np.mean(nfeat):.0f} features) = {np.median(per_k):.0f} B per 1000 features; "
           f"raw arrays {np.mean(raws):.0f} B; ratio raw/compressed {np.sum(raws) / np.sum(sizes):.2f}")
@@ -245,6 +335,7 @@ def bench_real(args: argparse.Namespace) -> None:
     ext = OrbExtractor(args.real_features, oversample=1.5, fast_threshold=12)
     params = VerifyParams()
     worst = 0.0
+    pol = PolicyRows(args.policies, CommonViewConfig(), args.policy_extra)
     for name, views in (("fountain-P11", strecha_set(REAL / "strecha-fountain-P11")),
                         ("Herz-Jesu-P8", strecha_set(REAL / "strecha-Herz-Jesu-P8")),
                         ("templeRing", middlebury_set(REAL / "middlebury-templeRing"))):
@@ -257,6 +348,9 @@ def bench_real(args: argparse.Namespace) -> None:
             res = estimate_relative_pose(fi, fj, vi.K, args.min_inliers, params=params)
             t_v.append(time.perf_counter() - t)
             R, d = relative_pose(vi, vj)
+            for pn in pol.cfgs:
+                pol.verify(pn, pol.sent(pn, feats[a]), pol.sent(pn, feats[a + 1]), vi.K, args.min_inliers, params,
+                           (R, d), 1.0)
             if res is None:
                 rej += 1
                 continue
@@ -268,6 +362,7 @@ def bench_real(args: argparse.Namespace) -> None:
               f"{np.median(er) if er else np.nan:.3f} deg, max {max(er) if er else np.nan:.3f}; translation-direction "
               f"median {np.median(et) if et else np.nan:.3f} deg, max {max(et) if et else np.nan:.3f}; verify {_ms(t_v)}")
     print(f"largest rotation error of any accepted real edge: {worst:.3f} deg")
+    pol.print(f"real photographs, {len(pol.rows[next(iter(pol.cfgs))])} adjacent pairs, N_c {args.real_features}", None)
 
 
 def bench_agent(args: argparse.Namespace) -> None:
@@ -326,8 +421,23 @@ def main() -> None:
                     help="cv2.setNumThreads (default: RenderedConfig.cv_threads, what each UAV agent's front end sets)")
     ap.add_argument("--agent-memory", action="store_true",
                     help="only: scene build, render and ORB of one UAV view with its peak RSS (run it alone, fx 220 as in the scenarios)")
+    ap.add_argument("--policies", default=",".join(POLICIES),
+                    help="comma-separated sending policies to compare (tools/_policies.py; the first is the reference)")
+    ap.add_argument("--policy", action="append", default=[], metavar="NAME=budget:N,bits:K,step:S,coder:C",
+                    help="an extra sending policy (repeatable), on top of today's")
     ap.add_argument("-v", "--verbose", action="store_true")
     args = ap.parse_args()
+    keys = {"budget": "feature_budget", "bits": "descriptor_bits", "step": "keypoint_step_px", "coder": "feature_coder"}
+    args.policies = [p for p in args.policies.split(",") if p]
+    args.policy_extra = {}
+    for spec in args.policy:
+        name, _, body = spec.partition("=")
+        upd = dict(POLICIES["today"])
+        for kv in filter(None, body.split(",")):
+            k, _, v = kv.partition(":")
+            upd[keys[k]] = v if k == "coder" else (float(v) if k == "step" else int(v))
+        args.policy_extra[name] = upd
+        args.policies.append(name)
     cv2.setNumThreads(args.cv_threads)
     if args.agent_memory:
         bench_agent(args)

@@ -115,8 +115,25 @@ class CommonViewConfig(_Strict):
     sigma_rot_deg: float = Field(0.7, gt=0.0, description="relative rotation noise assumed by the factors")
     sigma_dir_deg: float = Field(1.0, gt=0.0, description="translation direction noise assumed by the factors")
     gravity_hint: bool = Field(True, description="verification rejects poses that disagree with the IMUs' up vectors")
+    # --- what of its features a UAV sends in Init_cmd (uavrel/sensors/sendpolicy.py); the
+    # uncompressed policy is feature_budget 0, descriptor_bits 256, keypoint_step_px 0.125, feature_coder f2
+    feature_budget: int = Field(0, ge=0, description="send only the strongest this many of the n_features (by detector "
+                                "response); 0: all")
+    descriptor_bits: int = Field(256, ge=8, le=256, multiple_of=8,
+                                 description="send the first this many of the 256 ORB tests of each descriptor")
+    keypoint_step_px: Literal[0.125, 0.25, 0.5, 1.0] = Field(0.125, description="keypoints sent on this grid (px)")
+    feature_coder: Literal["f2", "zlib", "lzma"] = Field(
+        "f2", description="wire encoding of the features: f2 (32-byte descriptors, 1/8 px keypoints only) or format "
+        "F3 with its keypoint block compressed by zlib or lzma (uavrel/vision/codec.py)")
     synthetic: SyntheticConfig = SyntheticConfig()
     rendered: RenderedConfig = RenderedConfig()
+
+    @model_validator(mode="after")
+    def _coder_fits(self) -> "CommonViewConfig":
+        if self.feature_coder == "f2" and (self.descriptor_bits != 256 or self.keypoint_step_px != 0.125):
+            raise ValueError("feature_coder f2 sends 256-bit descriptors and 1/8 px keypoints only; "
+                             "use zlib or lzma with descriptor_bits or keypoint_step_px")
+        return self
 
 
 class SensorsConfig(_Strict):

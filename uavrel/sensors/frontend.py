@@ -36,11 +36,20 @@ class Features:
     ``up_body`` (3,) float32, optional: the gravity "up" direction in the body frame as the
     UAV's IMU measures it at the image time (roll/pitch). It travels with the features so a
     verifier can reject relative poses that do not map one camera's up onto the other's.
+
+    ``response`` (n,) float32, optional: the detector's corner strength of each feature, which a
+    feature budget ranks by (:mod:`uavrel.sensors.sendpolicy`); it is not sent.
+    ``coder``: the wire encoding the codec writes these features in (:mod:`uavrel.vision.codec`):
+    ``"f2"`` (1/8 px keypoints, zlib; 32-byte descriptors), ``"zlib"`` or ``"lzma"`` (format F3: any
+    power-of-two keypoint step, descriptors of 1-32 bytes, the keypoint block entropy-coded by that
+    compressor). A decoded copy carries the coder it was written in.
     """
 
     keypoints_px: np.ndarray
     descriptors: np.ndarray
     up_body: np.ndarray | None = None
+    response: np.ndarray | None = None
+    coder: str = "f2"
 
     def __len__(self) -> int:
         return int(self.keypoints_px.shape[0])

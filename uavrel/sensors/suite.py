@@ -23,6 +23,7 @@ from uavrel.scenario import Scenario
 from uavrel.sensors.commonview import common_view_edge
 from uavrel.sensors.detection import detections_of
 from uavrel.sensors.frontend import Features, FrontEnd
+from uavrel.sensors.sendpolicy import features_to_send
 from uavrel.sensors.synthetic import SyntheticFrontEnd
 from uavrel.sensors.uwb import ranges_of
 from uavrel.world.truth import World
@@ -98,6 +99,8 @@ class SensorSuite:
         ranges = ranges_of(s.sensors.uwb, s.seed, period, uav, positions)
         dets = detections_of(s.sensors.detection, self.camera, s.seed, period, uav, poses)
         feats = self.front_end.features(uav, poses[uav], period) if s.sensors.common_view.enabled else None
+        if feats is not None:
+            feats = features_to_send(feats, s.sensors.common_view)  # what it sends is what it matches
         if feats is not None and s.sensors.imu.enabled:
             feats = dataclasses.replace(feats, up_body=measured_up(s, poses[uav], period, uav))
         return OwnMeasurements(uav, ranges, dets, feats)

@@ -80,7 +80,9 @@ class OrbExtractor:
             return Features(np.zeros((0, 2), np.float32), np.zeros((0, 32), np.uint8))
         uv = quantise_keypoints(level0_positions(kps, image.shape[:2], self.scale_factor))
         order = np.lexsort((uv[:, 0], uv[:, 1]))  # by row then column: the codec's compact form
-        return Features(np.ascontiguousarray(uv[order]), np.ascontiguousarray(desc[order], dtype=np.uint8))
+        resp = np.array([k.response for k in kps], dtype=np.float32)
+        return Features(np.ascontiguousarray(uv[order]), np.ascontiguousarray(desc[order], dtype=np.uint8),
+                        response=np.ascontiguousarray(resp[order]))
 
 
 def level0_positions(kps: list, shape: tuple[int, int], scale_factor: float) -> np.ndarray:

@@ -460,7 +460,10 @@ def _reject(debug: VerifyDebug | None, reason: str) -> None:
 def _estimate(feat_i: Features, feat_j: Features, K: np.ndarray, min_inliers: int, p: VerifyParams,
               debug: VerifyDebug | None, ups: tuple[np.ndarray, np.ndarray] | None = None) -> RelPoseCam | None:
     K = np.asarray(K, dtype=np.float64)
-    pairs, ratios = match_ratios(feat_i, feat_j, p.ratio, p.cross_check, p.max_hamming)
+    # max_hamming is per 256 bits; descriptors of fewer tests (a sending policy's subset) scale it
+    width = 8 * feat_i.descriptors.shape[1]
+    max_h = p.max_hamming if width == 256 else p.max_hamming * width / 256
+    pairs, ratios = match_ratios(feat_i, feat_j, p.ratio, p.cross_check, max_h)
     if debug is not None:
         debug.pairs = pairs
         debug.inlier_mask = np.zeros(len(pairs), bool)
