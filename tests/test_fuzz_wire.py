@@ -63,6 +63,14 @@ def _features(n: int, seed: int, up: bool) -> Features:
                     np.array([0.01, -0.02, 0.9997], np.float32) if up else None)
 
 
+def _compact_features(n: int, seed: int, width: int, step: float, coder: str) -> Features:
+    """Format F3 features (a sending policy's output): a coarser grid, sorted, fewer descriptor bytes."""
+    rng = np.random.default_rng(seed)
+    kp = (np.round(rng.uniform(0, 900, (n, 2)) / step) * step).astype(np.float32)
+    kp = kp[np.lexsort((kp[:, 0], kp[:, 1]))]
+    return Features(kp, rng.integers(0, 256, (n, width), dtype=np.uint8), None, coder=coder)
+
+
 def _system() -> System:
     rng = np.random.default_rng(2)
     s = System(12.5, True)
@@ -77,6 +85,8 @@ RADIO = {
                 _features(12, 1, True)),
         InitCmd(7, _pose(1), 1, (), (), _features(5, 2, False), TRUST_FRAME, (7, 1.5, -2.0, 110.0), ((7, 0.25),)),
         InitCmd(2, _pose(2), 4, (Range(2, 5, 10.0, 0.2), Range(2, 6, 11.0, 0.2)), (), None, 1),
+        InitCmd(6, _pose(3), 2, (Range(6, 2, 20.0, 0.1),), (), _compact_features(9, 3, 16, 0.25, "lzma")),
+        InitCmd(8, _pose(4), 3, (), (), _compact_features(7, 4, 8, 1.0, "zlib")),
     ],
     "state": [StateRefresh(4, 9, _pose(3)), StateRefresh(1, 0, _pose(4))],
     "cup": [CoarseUp(5, 3, 2, 4, _system().pack(), 4, System(11.0).pack()), CoarseUp(2, 0, 1, 1, System(3.0).pack())],

@@ -9,7 +9,8 @@ from __future__ import annotations
 
 from uavrel.scenario import CommonViewConfig
 
-TODAY = {"feature_budget": 0, "descriptor_bits": 256, "keypoint_step_px": 0.125, "feature_coder": "f2"}
+TODAY = {"feature_budget": 0, "descriptor_bits": 256, "descriptor_bit_order": "pattern", "keypoint_step_px": 0.125,
+         "feature_coder": "f2"}
 
 POLICIES: dict[str, dict] = {
     "today": TODAY,
@@ -19,6 +20,8 @@ POLICIES: dict[str, dict] = {
     "step 1/2 px": {**TODAY, "feature_coder": "zlib", "keypoint_step_px": 0.5},
     "bits 128": {**TODAY, "feature_coder": "zlib", "descriptor_bits": 128},
     "bits 64": {**TODAY, "feature_coder": "zlib", "descriptor_bits": 64},
+    "bits 128 L": {**TODAY, "feature_coder": "zlib", "descriptor_bits": 128, "descriptor_bit_order": "learned"},
+    "bits 64 L": {**TODAY, "feature_coder": "zlib", "descriptor_bits": 64, "descriptor_bit_order": "learned"},
     "budget 500": {**TODAY, "feature_budget": 500},
     "budget 300": {**TODAY, "feature_budget": 300},
     "budget 200": {**TODAY, "feature_budget": 200},

@@ -102,7 +102,7 @@ class PolicyRows:
         names = list(self.cfgs)
         ref = names[0]
         print(f"-- sending policies, {title} (yield relative to {ref!r}; accuracy of accepted edges, deg)")
-        print(f"{'policy':14s} {'budget':>6s} {'bits':>4s} {'step':>5s} {'coder':>5s} {'feat':>5s} {'B/Init_cmd':>10s} "
+        print(f"{'policy':14s} {'budget':>6s} {'bits':>5s} {'step':>5s} {'coder':>5s} {'feat':>5s} {'B/Init_cmd':>10s} "
               f"{'x ref':>6s} {'yield':>13s} {'rel':>6s} {'rot med':>7s} {'rot max':>7s} {'dir med':>7s} {'dir max':>7s} "
               f"{'match+verify ms med/p90':>24s}")
         base_b, base_y = None, None
@@ -118,7 +118,8 @@ class PolicyRows:
             a = acc
             med = lambda v: float(np.median(v[a])) if a.any() else np.nan  # noqa: E731
             mx = lambda v: float(np.max(v[a])) if a.any() else np.nan  # noqa: E731
-            print(f"{n[:14]:14s} {c.feature_budget or 'all':>6} {c.descriptor_bits:4d} {c.keypoint_step_px:5.3f} "
+            bits = f"{c.descriptor_bits}{'L' if c.descriptor_bit_order == 'learned' and c.descriptor_bits < 256 else ''}"
+            print(f"{n[:14]:14s} {c.feature_budget or 'all':>6} {bits:>5s} {c.keypoint_step_px:5.3f} "
                   f"{c.feature_coder:>5s} {np.mean(self.nfeat[n]):5.0f} {b:10.0f} {base_b / b:6.2f} "
                   f"{f'{acc[sel].sum()}/{sel.sum()} {y * 100:5.1f}%':>13s} {y / base_y * 100 if base_y else np.nan:5.1f}% "
                   f"{med(er):7.3f} {mx(er):7.3f} {med(et):7.3f} {mx(et):7.3f} "
@@ -427,7 +428,8 @@ def main() -> None:
                     help="an extra sending policy (repeatable), on top of today's")
     ap.add_argument("-v", "--verbose", action="store_true")
     args = ap.parse_args()
-    keys = {"budget": "feature_budget", "bits": "descriptor_bits", "step": "keypoint_step_px", "coder": "feature_coder"}
+    keys = {"budget": "feature_budget", "bits": "descriptor_bits", "step": "keypoint_step_px", "coder": "feature_coder",
+            "order": "descriptor_bit_order"}
     args.policies = [p for p in args.policies.split(",") if p]
     args.policy_extra = {}
     for spec in args.policy:
@@ -435,7 +437,7 @@ def main() -> None:
         upd = dict(POLICIES["today"])
         for kv in filter(None, body.split(",")):
             k, _, v = kv.partition(":")
-            upd[keys[k]] = v if k == "coder" else (float(v) if k == "step" else int(v))
+            upd[keys[k]] = v if k in ("coder", "order") else (float(v) if k == "step" else int(v))
         args.policy_extra[name] = upd
         args.policies.append(name)
     cv2.setNumThreads(args.cv_threads)

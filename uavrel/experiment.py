@@ -17,6 +17,7 @@ from uavrel.clock import wall_time_s
 from uavrel.coverage import explain_undetermined
 from uavrel.graph.problem import compile_problem
 from uavrel.lie import Pose
+from uavrel.net.link import air_time_ms
 from uavrel.observability import Observability, analyse
 from uavrel.rundir import write_inputs, write_summary, write_traces
 from uavrel.scenario import Scenario
@@ -54,6 +55,14 @@ def compare_configs(variants: bool = False) -> list[Config]:
         out += [Config("ripple", "pbm", v) for v in VARIANTS]
         out += [Config(s, "pbm", v) for v in ALL_SCHEMES_VARIANTS for s in SCHEMES[1:] if s != "ripple"]
     return out
+
+
+def radio_cost(nbytes: dict, bitrate_bps: float) -> dict:
+    """Air time per UAV of what it sent, by phase (ms): the init figure is its Init_cmd's share of
+    LTI's virtual time (one TDMA slot each), the iteration figure that of the iterations."""
+    return {"bitrate_bps": bitrate_bps,
+            "init_air_ms_per_uav_mean": air_time_ms(nbytes["init_per_uav_mean"], bitrate_bps),
+            "iteration_air_ms_per_uav_mean": air_time_ms(nbytes["iteration_per_uav_mean"], bitrate_bps)}
 
 
 class Experiment:
@@ -119,6 +128,7 @@ class Experiment:
             well_determined=obs.well_determined(determined), compute_clock=self.s.time.compute,
             time_accounting=self.s.time.accounting,
         )
+        summary["radio"] = radio_cost(summary["bytes"], self.s.network.bitrate_bps)
         # every UAV outside the determined set, with the measurement it lacks (uavrel/coverage.py)
         ms, _ = self.suite.all_measurements(0)
         summary["undetermined"] = explain_undetermined(

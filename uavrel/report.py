@@ -207,6 +207,13 @@ def build_tables(summary: dict, events: list[dict]) -> list[Table]:
         ["converged / rounds", f"{summary['converged']} / {summary['rounds']}"],
         ["virtual time (ms) / wall (s)", f"{summary['virtual_time_ms']:.1f} / {summary['wall_time_s']:.2f}"],
     ], notes=coverage_notes(summary))
+    if "radio" in summary:
+        # the communication cost of the whole run: LTI's Init_cmds beside the iterations
+        r, b = summary["radio"], summary["bytes"]
+        t_sum.rows.append(["per UAV: init B / air ms; iteration B / air ms",
+                           f"{b['init_per_uav_mean']:.0f} / {r['init_air_ms_per_uav_mean']:.1f}; "
+                           f"{b['iteration_per_uav_mean']:.0f} / {r['iteration_air_ms_per_uav_mean']:.1f}"])
+        t_sum.rows.append(["LTI virtual time (ms)", f"{summary.get('lti_virtual_time_ms', 0.0):.1f}"])
     tr = summary.get("tracker")
     if tr and "mean_error_m" in tr:
         # the range-only formation estimate (2018 paper, WCKF) beside the 6-DOF one above
@@ -333,7 +340,8 @@ def compare_table(results: dict[str, dict]) -> Table:
     t = Table(f"schemes and models on identical measurements: RMSE translation (m) / rotation (deg, eq. 15); "
               f"virtual times after LTI ({lti_text}{clock} compute)",
               ["method", *heads, "rounds", "iter\nvirt ms", "×cent\nt/R", "to cent\nt m",
-               "pk/UAV\ninit/iter", *(["sync\npk/UAV"] if sync else []), "iter\nB/UAV", "conv"],
+               "pk/UAV\ninit/iter", *(["sync\npk/UAV"] if sync else []), "iter\nB/UAV", "init\nB/UAV",
+               "init air\nms/UAV", "LTI\nvirt ms", "conv"],
               compact=True)
     for name, s in results.items():
         rt = s["rmse_t_m"] / c["rmse_t_m"] if c and c["rmse_t_m"] else None
@@ -348,7 +356,9 @@ def compare_table(results: dict[str, dict]) -> Table:
                f"{fmt(rt, 2)}/{fmt(rr, 2)}", fmt3(dc),
                f"{fmt(pk['init_per_uav_mean'], 2)}/{fmt3(pk['iteration_per_uav_mean'])}",
                *([fmt(pk.get("sync_per_uav_mean", 0.0), 2)] if sync else []),
-               fmt(s["bytes"]["iteration_per_uav_mean"], 0), "yes" if s["converged"] else "no"]
+               fmt(s["bytes"]["iteration_per_uav_mean"], 0), fmt(s["bytes"]["init_per_uav_mean"], 0),
+               fmt(s.get("radio", {}).get("init_air_ms_per_uav_mean"), 1), fmt(s.get("lti_virtual_time_ms"), 1),
+               "yes" if s["converged"] else "no"]
         t.rows.append(row)
     # the measurements are the same for every configuration: the reference run's undetermined UAVs
     t.notes = coverage_notes(c or first) if results else []

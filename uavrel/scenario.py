@@ -120,7 +120,10 @@ class CommonViewConfig(_Strict):
     feature_budget: int = Field(0, ge=0, description="send only the strongest this many of the n_features (by detector "
                                 "response); 0: all")
     descriptor_bits: int = Field(256, ge=8, le=256, multiple_of=8,
-                                 description="send the first this many of the 256 ORB tests of each descriptor")
+                                 description="send this many of the 256 ORB tests of each descriptor")
+    descriptor_bit_order: Literal["pattern", "learned"] = Field(
+        "pattern", description="which tests descriptor_bits keeps: the first of OpenCV's pattern, or of the order "
+        "learned for matching (uavrel/vision/bitorder.py)")
     keypoint_step_px: Literal[0.125, 0.25, 0.5, 1.0] = Field(0.125, description="keypoints sent on this grid (px)")
     feature_coder: Literal["f2", "zlib", "lzma"] = Field(
         "f2", description="wire encoding of the features: f2 (32-byte descriptors, 1/8 px keypoints only) or format "

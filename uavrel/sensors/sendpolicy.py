@@ -9,10 +9,10 @@ of lossless coder:
 * ``feature_budget``: keep the strongest N by detector response (ORB's FAST/Harris score) — most
   inliers of a verified pair come from the strongest corners. Without responses (the synthetic
   front end) an evenly spaced subset in the front end's order is kept.
-* ``descriptor_bits``: keep the first k of the 256 ORB tests. OpenCV's pattern is the learned rBRIEF
-  set of Rublee et al. (2011), whose tests were chosen greedily for variance and independence, so a
-  prefix is a subset of high-variance, decorrelated bits; matching compares the kept bits only
-  (``uavrel.vision.verify`` scales the Hamming ceiling to the width).
+* ``descriptor_bits``: keep k of the 256 ORB tests, the first k of an order
+  (``descriptor_bit_order``): OpenCV's pattern order ("pattern"), or one learned on rendered views
+  for separating true correspondences from unrelated pairs ("learned", :mod:`uavrel.vision.bitorder`).
+  Matching compares the kept bits only (``uavrel.vision.verify`` scales the Hamming ceiling to the width).
 * ``keypoint_step_px``: keypoints rounded to a coarser grid (a power of two, 1/8 to 1 px).
 * ``feature_coder``: the wire encoding (:mod:`uavrel.vision.codec`).
 """
@@ -25,6 +25,7 @@ import numpy as np
 
 from uavrel.scenario import CommonViewConfig
 from uavrel.sensors.frontend import Features
+from uavrel.vision.bitorder import LEARNED
 
 
 def strongest(f: Features, budget: int) -> np.ndarray:
@@ -37,12 +38,15 @@ def strongest(f: Features, budget: int) -> np.ndarray:
     return np.sort(np.argsort(-np.asarray(f.response, np.float64), kind="stable")[:budget])
 
 
-def select_bits(desc: np.ndarray, bits: int) -> np.ndarray:
-    """The first ``bits`` (a multiple of 8) of each descriptor's tests, packed (n, bits / 8) uint8."""
+def select_bits(desc: np.ndarray, bits: int, order: str = "pattern") -> np.ndarray:
+    """The first ``bits`` (a multiple of 8) tests of ``order`` of each descriptor, packed (n, bits / 8) uint8."""
     desc = np.asarray(desc, np.uint8)
     if bits >= 8 * desc.shape[1]:
         return desc
-    return np.ascontiguousarray(desc[:, : bits // 8])
+    if order == "pattern":
+        return np.ascontiguousarray(desc[:, : bits // 8])
+    tests = np.unpackbits(desc, axis=1, bitorder="little")[:, list(LEARNED[:bits])]
+    return np.ascontiguousarray(np.packbits(tests, axis=1, bitorder="little"))
 
 
 def features_to_send(f: Features, cfg: CommonViewConfig) -> Features:
@@ -51,7 +55,7 @@ def features_to_send(f: Features, cfg: CommonViewConfig) -> Features:
     uv = np.asarray(f.keypoints_px, np.float64)[keep]
     step = cfg.keypoint_step_px
     uv = (np.round(uv / step) * step).astype(np.float32)
-    desc = select_bits(np.asarray(f.descriptors)[keep], cfg.descriptor_bits)
+    desc = select_bits(np.asarray(f.descriptors)[keep], cfg.descriptor_bits, cfg.descriptor_bit_order)
     # format F3 needs (v, u) order; F2 codes any order (sorted is its compact form)
     order = np.lexsort((uv[:, 0], uv[:, 1])) if cfg.feature_coder != "f2" else np.arange(len(uv))
     return dataclasses.replace(f, keypoints_px=np.ascontiguousarray(uv[order]),
