@@ -38,6 +38,13 @@ def test_compare_directory_gets_the_side_by_side_table_and_one_convergence_plot(
     assert [float(x) for x in ripple[1].split("/")] == pytest.approx([a["rmse_t_m"], a["rmse_r_deg"]], rel=0.01)
     assert ripple[4] == results["ripple-pbm"]["rounds"]
     assert float(ripple[5]) == pytest.approx(results["ripple-pbm"]["iteration_virtual_time_ms"], abs=0.05)
+    # the communication cost of the whole run beside the iteration figures: init bytes, air time, LTI time
+    col = {c: k for k, c in enumerate(table.columns)}
+    r = results["ripple-pbm"]
+    assert float(ripple[col["init\nB/UAV"]]) == pytest.approx(r["bytes"]["init_per_uav_mean"], abs=0.5)
+    assert float(ripple[col["init air\nms/UAV"]]) == pytest.approx(
+        r["bytes"]["init_per_uav_mean"] * 8e3 / r["radio"]["bitrate_bps"], abs=0.05)
+    assert float(ripple[col["LTI\nvirt ms"]]) == pytest.approx(r["lti_virtual_time_ms"], abs=0.05)
     (plot,) = rep.plots
     assert plot == compare_dir / "report" / "convergence_compare.png"
     assert plot.stat().st_size > 10_000
