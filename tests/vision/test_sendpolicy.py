@@ -86,7 +86,8 @@ def test_the_policy_is_deterministic_and_what_a_neighbour_decodes() -> None:
 
 def test_compact_options_are_smaller() -> None:
     f = _extracted(1000, 6)
-    today = len(encode_features(features_to_send(f, CommonViewConfig())))
+    today = len(encode_features(features_to_send(f, CommonViewConfig(
+        descriptor_bits=256, keypoint_step_px=0.125, feature_coder="f2"))))
     small = len(encode_features(features_to_send(f, CommonViewConfig(
         feature_budget=500, descriptor_bits=128, keypoint_step_px=0.25, feature_coder="lzma"))))
     assert small < today / 3.5
