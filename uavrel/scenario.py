@@ -116,23 +116,24 @@ class CommonViewConfig(_Strict):
     sigma_dir_deg: float = Field(1.0, gt=0.0, description="translation direction noise assumed by the factors")
     gravity_hint: bool = Field(True, description="verification rejects poses that disagree with the IMUs' up vectors")
     # --- what of its features a UAV sends in Init_cmd (uavrel/sensors/sendpolicy.py). The defaults
-    # are the smallest Init_cmd measured at today's edge quality (yield, median rotation and direction
-    # error of accepted edges within the issue-20 tolerances on scenario pairs and real photographs:
-    # tools/bench_vision.py); today's uncompressed policy is descriptor_bits 256,
-    # keypoint_step_px 0.125, feature_coder f2 (feature_budget 0)
+    # send every feature as extracted in format F2: every lossy option measured (tools/bench_vision.py,
+    # docs/VISION.md) cost edge quality or the final estimate on paper-100 somewhere, and the lossless
+    # F3 coders save 0.5%, so a smaller Init_cmd is a choice a scenario makes (e.g. descriptor_bits 128,
+    # keypoint_step_px 0.25, feature_coder lzma: 1.9x smaller)
     feature_budget: int = Field(0, ge=0, description="send only the strongest this many of the n_features (by detector "
                                 "response); 0: all (a budget on both sides of a pair keeps ~budget² of its "
                                 "correspondences: it costs direction accuracy first)")
-    descriptor_bits: int = Field(128, ge=8, le=256, multiple_of=8,
+    descriptor_bits: int = Field(256, ge=8, le=256, multiple_of=8,
                                  description="send this many of the 256 ORB tests of each descriptor (128: the "
                                  "matching of 256 at half the bytes; 64 loses ~10% of the edges)")
     descriptor_bit_order: Literal["pattern", "learned"] = Field(
         "pattern", description="which tests descriptor_bits keeps: the first of OpenCV's pattern, or of the order "
         "learned for matching (uavrel/vision/bitorder.py; measured no better on the bench pairs)")
-    keypoint_step_px: Literal[0.125, 0.25, 0.5, 1.0] = Field(0.25, description="keypoints sent on this grid (px)")
+    keypoint_step_px: Literal[0.125, 0.25, 0.5, 1.0] = Field(0.125, description="keypoints sent on this grid (px)")
     feature_coder: Literal["f2", "zlib", "lzma"] = Field(
-        "lzma", description="wire encoding of the features: f2 (32-byte descriptors, 1/8 px keypoints only) or format "
-        "F3 with its keypoint block compressed by zlib or lzma (uavrel/vision/codec.py)")
+        "f2", description="wire encoding of the features: f2 (32-byte descriptors, 1/8 px keypoints only) or format "
+        "F3 with its keypoint block compressed by zlib or lzma (uavrel/vision/codec.py; all lossless, "
+        "lzma 0.5% smaller than f2 on the bench pairs)")
     synthetic: SyntheticConfig = SyntheticConfig()
     rendered: RenderedConfig = RenderedConfig()
 

@@ -56,8 +56,7 @@ def test_round_trip_is_exact_under_every_option(opts: dict, n: int) -> None:
 
 def test_todays_policy_sends_the_features_unchanged() -> None:
     f = _extracted(400, 3)
-    g = features_to_send(f, CommonViewConfig(feature_budget=0, descriptor_bits=256, keypoint_step_px=0.125,
-                                             feature_coder="f2"))
+    g = features_to_send(f, CommonViewConfig())   # the default is today's policy
     assert np.array_equal(g.keypoints_px, f.keypoints_px) and np.array_equal(g.descriptors, f.descriptors)
     assert g.coder == "f2"
 
