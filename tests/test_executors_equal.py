@@ -70,3 +70,11 @@ def test_every_field_equal_on_paper_10(tmp_path, model):
                                                              for x in ("--set", f"estimation.{k}={val}"))]
                      for v, fields in VARIANTS.items()})
     _both(tmp_path, SCENARIOS / "paper-10.yaml", runs, timeout_s=900)
+
+
+def test_every_field_equal_with_a_compact_sending_policy(tmp_path):
+    """Format F3 features (a subset of the tests, a coarser grid, lzma) decode to what the sender matches with."""
+    compact = [*REDUCED, *(x for kv in ("descriptor_bits=128", "keypoint_step_px=0.25", "feature_coder=lzma",
+                                        "feature_budget=300") for x in ("--set", f"sensors.common_view.{kv}"))]
+    _both(tmp_path, QUICKSTART, {"ripple": ["--scheme", "ripple", *compact]})
+    assert summary(tmp_path / "swarm-ripple")["bytes"]["init_total"] > 0
