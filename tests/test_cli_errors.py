@@ -105,3 +105,17 @@ def test_a_zenoh_error_is_shown_without_its_rust_source_location() -> None:
 
     raw = "Unable to connect to any of [Single(tcp/127.0.0.1:1)]!  at /root/.cargo/git/zenoh/src/net/orchestrator.rs:447."
     assert zenoh_message(Exception(raw)) == "Unable to connect to any of [Single(tcp/127.0.0.1:1)]!"
+
+
+def test_compare_only_runs_the_schemes_named(monkeypatch, capsys, tmp_path) -> None:
+    import json
+
+    synth = ROOT / "scenarios" / "synthetic-quickstart.yaml"
+    code, _, err = run(monkeypatch, capsys, "sim", str(synth), "--compare", "--only", "centralized,ripple", "-q",
+                       "--set", "n_uavs=6", "--out", str(tmp_path / "r"))
+    assert code == 0, err
+    assert sorted(json.loads((tmp_path / "r" / "compare.json").read_text())) == ["centralized", "ripple-nbm", "ripple-pbm"]
+    code, _, err = run(monkeypatch, capsys, "sim", str(synth), "--compare", "--only", "foo", "-q",
+                       "--out", str(tmp_path / "r2"))
+    assert code == 2 and "--only foo: expected a comma-separated subset of" in one_line(err)
+    assert not (tmp_path / "r2").exists()

@@ -6,12 +6,14 @@ package comes first on ``sys.path``). Prints every run's wall time and CPU time 
 the run's process: what load on a shared machine changes least), the medians and the ratios::
 
     .venv/bin/python tools/bench_executor.py --against HEAD~1 --scenario scenarios/paper-100.yaml --repeat 2
+    .venv/bin/python tools/bench_executor.py --against 0adcd6f --this-args "--only centralized,sequential,parallel,ripple"
 """
 
 from __future__ import annotations
 
 import argparse
 import resource
+import shlex
 import signal
 import statistics
 import subprocess
@@ -28,10 +30,10 @@ def _children_cpu_s() -> float:
     return r.ru_utime + r.ru_stime
 
 
-def run_once(tree: Path, scenario: Path, out: Path) -> tuple[float, float]:
-    """(wall, CPU) seconds of one ``uavrel sim SCENARIO --compare`` in ``tree``."""
+def run_once(tree: Path, scenario: Path, out: Path, extra: list[str] = ()) -> tuple[float, float]:  # noqa: B006
+    """(wall, CPU) seconds of one ``uavrel sim SCENARIO --compare EXTRA`` in ``tree``."""
     t0, c0 = time.perf_counter(), _children_cpu_s()
-    r = subprocess.run([sys.executable, "-m", "uavrel.cli", "sim", str(scenario), "--compare", "-q", "--out", str(out)],
+    r = subprocess.run([sys.executable, "-m", "uavrel.cli", "sim", str(scenario), "--compare", "-q", "--out", str(out), *extra],
                        cwd=tree, capture_output=True, text=True)
     dt, cpu = time.perf_counter() - t0, _children_cpu_s() - c0
     if r.returncode not in (0, 1):
@@ -44,6 +46,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--against", default="HEAD~1", help="the other commit (default HEAD~1)")
     p.add_argument("--scenario", type=Path, default=ROOT / "scenarios" / "paper-100.yaml")
     p.add_argument("--repeat", type=int, default=2)
+    p.add_argument("--this-args", default="", help="extra sim arguments for this checkout only, e.g. "
+                   "'--only centralized,sequential,parallel,ripple' to run the configurations the other has")
     a = p.parse_args(argv)
     if a.repeat < 1:
         p.error("--repeat must be at least 1")
@@ -57,7 +61,8 @@ def main(argv: list[str] | None = None) -> int:
             cpus: dict[str, list[float]] = {"this": [], a.against: []}
             for k in range(a.repeat):
                 for name, tree in (("this", ROOT), (a.against, other)):
-                    dt, cpu = run_once(tree, a.scenario.resolve(), Path(tmp) / f"{name.replace('/', '_')}-{k}")
+                    extra = shlex.split(a.this_args) if name == "this" else []
+                    dt, cpu = run_once(tree, a.scenario.resolve(), Path(tmp) / f"{name.replace('/', '_')}-{k}", extra)
                     times[name].append(dt)
                     cpus[name].append(cpu)
                     print(f"run {k + 1} {name:>10}: wall {dt:7.2f} s, CPU {cpu:7.2f} s", flush=True)

@@ -106,6 +106,8 @@ def sim(
     set_: SetOpt = None,
     out: Annotated[Optional[Path], typer.Option(help="run directory (default: runs/<name>-<time>)")] = None,
     compare: Annotated[bool, typer.Option("--compare", help="run every scheme and model on the same measurements")] = False,
+    only: Annotated[Optional[str], typer.Option("--only", help="with --compare: only these schemes, comma-separated "
+                                                             "(e.g. centralized,ripple; DGS on 100 UAVs takes minutes)")] = None,
     variants: Annotated[bool, typer.Option("--variants", help="with --compare: also the variants beyond the paper "
                                                               "(coarse correction, global stop, polish, ...)")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress display")] = False,
@@ -120,6 +122,14 @@ def sim(
     if variants and not compare:
         raise UserError("--variants needs --compare (a single variant: --set estimation.coarse=true ...)")
     configs = compare_configs(variants) if compare else [Config(s.estimation.scheme, s.estimation.model)]
+    if only is not None:
+        if not compare:
+            raise UserError("--only needs --compare (a single scheme: --scheme)")
+        wanted = [x.strip() for x in only.split(",") if x.strip()]
+        known = sorted({c.scheme for c in configs})
+        if not wanted or any(w not in known for w in wanted):
+            raise UserError(f"--only {only}: expected a comma-separated subset of {', '.join(known)}")
+        configs = [c for c in configs if c.scheme in wanted]
     name = f"{s.name}-compare" if compare else f"{s.name}-{configs[0].name}"
     run = _new_run_dir(out, name)
     results: dict[str, dict] = {}
