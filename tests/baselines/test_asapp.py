@@ -3,10 +3,10 @@ and survival of packet loss."""
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
 import pytest
+from g2o_data import g2o_path
 
 from uavrel.baselines.asapp import AsappParams, _Robot, dpgo_cost, round_poses, run_asapp
 from uavrel.baselines.dgs import DgsParams, run_dgs
@@ -15,14 +15,11 @@ from uavrel.baselines.posegraph import contiguous_split, from_g2o, sesync_cost
 from uavrel.graph.g2o import read_g2o
 from uavrel.lie import so3_exp
 
-DATA = Path("/work/shared/data/g2o")
 SMALL_GRID_F = 1.02540e3
 
 
 def _pg(name: str):
-    p = DATA / name
-    if not p.exists():
-        pytest.skip(f"benchmark file {p} not available")
+    p = g2o_path(name)
     return from_g2o(read_g2o(p))
 
 

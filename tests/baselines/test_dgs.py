@@ -3,10 +3,10 @@ centralized two-stage estimate, GS beats Jacobi, and the smallGrid3D split lands
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
 import pytest
+from g2o_data import g2o_path
 
 from uavrel.baselines.dgs import DgsParams, robot_order, colour_order, run_dgs, separator_counts, two_stage
 from uavrel.baselines.linear_gs import GsParams
@@ -14,15 +14,12 @@ from uavrel.baselines.posegraph import PoseGraph, contiguous_split, from_g2o, se
 from uavrel.graph.g2o import read_g2o
 from uavrel.lie import so3_exp
 
-DATA = Path("/work/shared/data/g2o")
 #: smallGrid3D's optimum, measured independently (BASELINES.md 7.2; not certified)
 SMALL_GRID_F = 1.02540e3
 
 
 def _pg(name: str) -> PoseGraph:
-    p = DATA / name
-    if not p.exists():
-        pytest.skip(f"benchmark file {p} not available")
+    p = g2o_path(name)
     return from_g2o(read_g2o(p))
 
 

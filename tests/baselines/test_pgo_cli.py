@@ -3,21 +3,18 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import pytest
+from g2o_data import IN_REPO
 from typer.testing import CliRunner
 
 from uavrel.cli import app
 
-DATA = Path("/work/shared/data/g2o")
-TINY = DATA / "tinyGrid3D.g2o"
+TINY = IN_REPO / "tinyGrid3D.g2o"
 
 
 @pytest.fixture(scope="module")
 def runner():
-    if not TINY.exists():
-        pytest.skip("benchmark file not available")
     return CliRunner()
 
 

@@ -2,21 +2,18 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
 import pytest
+from g2o_data import g2o_path
 
 from uavrel.baselines.posegraph import contiguous_split, from_g2o, sesync_cost
 from uavrel.graph.g2o import read_g2o, sesync_objective
 
-DATA = Path("/work/shared/data/g2o")
 
 
 def _graph(name: str):
-    p = DATA / name
-    if not p.exists():
-        pytest.skip(f"benchmark file {p} not available")
+    p = g2o_path(name)
     return read_g2o(p)
 
 

@@ -1,4 +1,4 @@
-"""The solver on standard 3-D pose-graph benchmarks (g2o files of /work/shared/data/g2o).
+"""The solver on standard 3-D pose-graph benchmarks (g2o files: tests/g2o_data.py says where).
 
 Published optima (SE-Sync, IJRR 2019, four significant digits) refer to the chordal
 objective f = 2 F. tinyGrid3D and smallGrid3D have no published optimum: for them we check
@@ -12,12 +12,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from g2o_data import g2o_path
 
 from uavrel.graph.g2o import chordal_initial, g2o_problem, read_g2o, sesync_objective
 from uavrel.graph.problem import compile_problem
 from uavrel.graph.solver import LMParams, solve
 
-DATA = Path("/work/shared/data/g2o")
 PARAMS = LMParams(max_iterations=200, cost_rel_tol=1e-12)
 #: Gauss-Newton converges only linearly on the chordal objective (large residuals); four printed
 #: digits need far less than 1e-12 (SE-Sync itself stopped at a 1e-6 relative decrease).
@@ -25,10 +25,7 @@ PARAMS_LARGE = LMParams(max_iterations=400, cost_rel_tol=1e-8)
 
 
 def _need(name: str) -> Path:
-    p = DATA / name
-    if not p.exists():
-        pytest.skip(f"benchmark file {p} not available")
-    return p
+    return g2o_path(name)
 
 
 def _solve(name: str, start: str, cost: str = "chordal", params: LMParams = PARAMS):
