@@ -141,6 +141,14 @@ def encode_features(f: Features) -> bytes:
     else:
         kp = q.astype("<u2").tobytes()
     kp_z = zlib.compress(kp, 9)
+    tail_flags, up, desc = _desc_and_up(f, desc)
+    return _HDR.pack(_MAGIC, flags | tail_flags, n, len(kp_z)) + up + kp_z + desc
+
+
+def _desc_and_up(f: Features, desc: bytes) -> tuple[int, bytes, bytes]:
+    """What F2 and F3 share after the keypoints: the descriptor bytes, zlib'd where that is
+    smaller, and the gravity vector if there is one; with the flags that say so."""
+    flags = 0
     desc_z = zlib.compress(desc, 6)
     if len(desc_z) < len(desc):
         flags |= _DESC_ZLIB
@@ -149,7 +157,7 @@ def encode_features(f: Features) -> bytes:
     if f.up_body is not None:
         flags |= _UP
         up = _UP_FMT.pack(*np.asarray(f.up_body, np.float32).tolist())
-    return _HDR.pack(_MAGIC, flags, n, len(kp_z)) + up + kp_z + desc
+    return flags, up, desc
 
 
 def _step_log2(f: Features) -> int:
@@ -178,16 +186,7 @@ def _encode_f3(f: Features) -> bytes:
         raise ValueError("descriptors must be (n, 1..32) bytes")
     kp = _varint_encode(np.diff(q[:, 1], prepend=0)) + q[:, 0].astype("<u2").tobytes()
     kp_z = zlib.compress(kp, 9) if f.coder == "zlib" else lzma.compress(kp, lzma.FORMAT_RAW, filters=_LZMA_FILTERS)
-    d = desc.tobytes()
-    flags = 0
-    d_z = zlib.compress(d, 6)
-    if len(d_z) < len(d):
-        flags |= _DESC_ZLIB
-        d = d_z
-    up = b""
-    if f.up_body is not None:
-        flags |= _UP
-        up = _UP_FMT.pack(*np.asarray(f.up_body, np.float32).tolist())
+    flags, up, d = _desc_and_up(f, desc.tobytes())
     return _F3_HDR.pack(_F3_MAGIC, flags, F3_CODERS[f.coder], n, width, k, len(kp_z)) + up + kp_z + d
 
 
