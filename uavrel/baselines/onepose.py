@@ -22,8 +22,9 @@ DGS's pose edges use unit weights by default (the reference runner's), or these
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -73,6 +74,15 @@ class Edges:
 
     def others(self) -> set[int]:
         return {x for e in (*self.pose, *self.bearing, *self.range) for x in (e.a, e.b)}
+
+
+def _touching(edges: Iterable, me: int, known: Mapping) -> Iterator[tuple[Any, int]]:
+    """The edges of ``me`` whose other end ``o`` is in ``known``, each with ``o``."""
+    for e in edges:
+        if me in (e.a, e.b):
+            o = e.b if e.a == me else e.a
+            if o in known:
+                yield e, o
 
 
 def edges_of(me: int, cvs: list[CommonView], dets: list[Detection], ranges: list[Range], camera: Camera,
@@ -129,12 +139,7 @@ def dgs_pose(me: int, edges: Edges, Rhat: Mapping[int, np.ndarray], delta: Mappi
         H += w * J.T @ J
         g -= w * J.T @ r0
 
-    for e in edges.pose:
-        if me not in (e.a, e.b):
-            continue
-        o = e.b if e.a == me else e.a
-        if o not in delta:
-            continue
+    for e, o in _touching(edges.pose, me, delta):
         wR, wt = (1.0, 1.0) if unit else (e.kappa, e.tau)
         Ra, Rb = Rhat[e.a], Rhat[e.b]
         da, db = (old, delta[o]) if e.a == me else (delta[o], old)
@@ -151,12 +156,7 @@ def dgs_pose(me: int, edges: Edges, Rhat: Mapping[int, np.ndarray], delta: Mappi
             J[9:, 3:] = np.eye(3); r0[9:] = ct - da[3:] + Jta @ da[:3]
         add(J[:9], r0[:9], wR)
         add(J[9:], r0[9:], wt)
-    for e in edges.bearing:
-        if me not in (e.a, e.b):
-            continue
-        o = e.b if e.a == me else e.a
-        if o not in delta:
-            continue
+    for e, o in _touching(edges.bearing, me, delta):
         B = hat(e.u) @ Rhat[e.a].T                                   # B (t_b - t_a) = 0
         J = np.zeros((3, 6))
         if e.a == me:
@@ -164,11 +164,8 @@ def dgs_pose(me: int, edges: Edges, Rhat: Mapping[int, np.ndarray], delta: Mappi
         else:
             J[:, 3:] = B; r0 = -B @ delta[o][3:]
         add(J, r0, e.w)
-    for e in edges.range:
-        if me not in (e.a, e.b):
-            continue
-        o = e.b if e.a == me else e.a
-        if o not in delta or o not in t_lin or me not in t_lin:
+    for e, o in _touching(edges.range, me, delta):
+        if o not in t_lin or me not in t_lin:
             continue
         v = t_lin[e.b] - t_lin[e.a]
         n = float(np.linalg.norm(v))
@@ -207,12 +204,7 @@ def asapp_gradient(me: int, edges: Edges, X: Mapping[int, tuple[np.ndarray, np.n
     me and the neighbours (copies); ``s_of[(a, b)]``: bearing scales (me's own and the copies)."""
     Y, p = X[me]
     gY = np.zeros((3, 3)); gp = np.zeros(3); gs: dict[int, float] = {}
-    for e in edges.pose:
-        if me not in (e.a, e.b):
-            continue
-        o = e.b if e.a == me else e.a
-        if o not in X:
-            continue
+    for e, o in _touching(edges.pose, me, X):
         Ya, pa = X[e.a]; Yb, pb = X[e.b]
         ER = Yb - Ya @ e.R
         et = pb - pa - Ya @ e.t
@@ -222,11 +214,8 @@ def asapp_gradient(me: int, edges: Edges, X: Mapping[int, tuple[np.ndarray, np.n
         else:
             gY += e.kappa * ER
             gp += e.tau * et
-    for e in edges.bearing:
-        if me not in (e.a, e.b):
-            continue
-        o = e.b if e.a == me else e.a
-        if o not in X or (e.a, e.b) not in s_of:
+    for e, o in _touching(edges.bearing, me, X):
+        if (e.a, e.b) not in s_of:
             continue
         Ya, pa = X[e.a]; pb = X[e.b][1]
         s = s_of[(e.a, e.b)]
@@ -237,12 +226,7 @@ def asapp_gradient(me: int, edges: Edges, X: Mapping[int, tuple[np.ndarray, np.n
             gs[e.b] = -e.w * float(r @ (Ya @ e.u))
         else:
             gp += e.w * r
-    for e in edges.range:
-        if me not in (e.a, e.b):
-            continue
-        o = e.b if e.a == me else e.a
-        if o not in X:
-            continue
+    for e, o in _touching(edges.range, me, X):
         v = X[e.b][1] - X[e.a][1]
         n = float(np.linalg.norm(v))
         if n < 1e-9:
