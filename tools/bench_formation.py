@@ -19,7 +19,7 @@ from uavrel.blas import pin_blas_threads  # noqa: E402
 
 pin_blas_threads()
 
-from uavrel.cli_formation import app  # noqa: E402
+from uavrel.cli.formation import app  # noqa: E402
 
 if __name__ == "__main__":
     app(["bench", *sys.argv[1:]], prog_name="bench_formation.py")

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from typer.testing import CliRunner
 
-from uavrel.cli_formation import app
+from uavrel.cli.formation import app
 from uavrel.formation.bench import StaticSettings, read_jsonl, static_trial, MethodConfigs
 
 runner = CliRunner()

@@ -19,8 +19,13 @@ from pathlib import Path
 import uavrel
 
 PACKAGE_DIR = Path(uavrel.__file__).resolve().parent
-#: Package files that turn results into tables and text, not part of any run (paths in the package).
-PRESENTATION = frozenset({"paper/tables.py", "paper/values.py", "cli_paper.py"})
+#: Package files that turn results into tables and text, not part of any run (paths in the package;
+#: one ending in ``/`` stands for the whole folder: the command line only parses and prints).
+PRESENTATION = frozenset({"paper/tables.py", "paper/values.py", "cli/"})
+
+
+def _presentation(rel: str) -> bool:
+    return any(rel == p or (p.endswith("/") and rel.startswith(p)) for p in PRESENTATION)
 
 
 @lru_cache(maxsize=4)
@@ -30,7 +35,7 @@ def source_hash(root: Path = PACKAGE_DIR) -> str:
     h = hashlib.sha256()
     for p in sorted(root.rglob("*")):
         rel = p.relative_to(root).as_posix()
-        if not p.is_file() or "__pycache__" in p.parts or p.suffix in (".pyc", ".pyo") or rel in PRESENTATION:
+        if not p.is_file() or "__pycache__" in p.parts or p.suffix in (".pyc", ".pyo") or _presentation(rel):
             continue
         h.update(rel.encode() + b"\0")
         h.update(hashlib.sha256(p.read_bytes()).digest())

@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from uavrel.cli_common import UserError
+from uavrel.cli.common import UserError
 
 
 def register(app: typer.Typer) -> None:

@@ -1,6 +1,6 @@
 """CLI commands of the real-process runtime: ``swarm up``, ``swarm router``, ``agent``, ``report``.
 
-Mounted on the main app by :func:`register` (one line in :mod:`uavrel.cli`).
+Mounted on the main app by :func:`register` (one line in :mod:`uavrel.cli.app`).
 Exit codes (docs/RUNTIME.md "Verdict and exit codes"): 0 converged (a quorum of UAVs alive with an
 estimate, every alive one stopped by the rule), 1 did not converge, 2 bad input (also a run
 directory that is taken or not empty), 3 a runtime fault (a process failed or hung, the quorum
@@ -66,7 +66,7 @@ class _Progress:
 
 def _ids(spec: str | None, n: int) -> tuple[int, ...] | None:
     """``"1-5,8"`` -> (1, 2, 3, 4, 5, 8)."""
-    from uavrel.cli_common import UserError
+    from uavrel.cli.common import UserError
 
     if spec is None:
         return None
@@ -87,7 +87,7 @@ def _claim_run_dir(out: Path | None, name: str) -> Path:
     ``runs/<name>-<time>[-k]``. Taken or not empty: one line, exit 2."""
     from datetime import datetime
 
-    from uavrel.cli_common import UserError
+    from uavrel.cli.common import UserError
     from uavrel.rundir import RunDirError, claim_run_dir
 
     if out is not None:
@@ -124,8 +124,8 @@ def swarm_up(
     no_memory_check: Annotated[bool, typer.Option("--no-memory-check", help="start the swarm even if its memory estimate exceeds what this machine has available")] = False,
 ) -> None:
     """Start the scheduler and one process per UAV, wait, write summary.json, print the results."""
-    from uavrel.cli_common import UserError, _load, scheme_overrides
-    from uavrel.cli_output import print_summary
+    from uavrel.cli.common import UserError, _load, scheme_overrides
+    from uavrel.cli.output import print_summary
     from uavrel.runtime.memguard import MemoryGuardError, check_fits
     from uavrel.swarm import SwarmOptions, run_swarm
 
@@ -208,10 +208,10 @@ def report(
     no_plots: Annotated[bool, typer.Option("--no-plots", help="tables only")] = False,
 ) -> None:
     """Tables of packets, bytes, latencies, drops and convergence; PNG plots in RUN_DIR/report/."""
-    from uavrel.cli_common import UserError
+    from uavrel.cli.common import UserError
     from uavrel.report import ReportError, make_report
 
-    from uavrel.cli_output import print_table
+    from uavrel.cli.output import print_table
 
     try:
         rep = make_report(run_dir, plots=not no_plots)

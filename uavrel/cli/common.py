@@ -1,6 +1,6 @@
 """What every command module of the CLI shares: the user-mistake exception and scenario loading.
 
-Kept apart from :mod:`uavrel.cli` (which registers the command modules) so that the command
+Kept apart from :mod:`uavrel.cli.app` (which mounts the command modules) so that the command
 modules do not import the module that imports them.
 """
 

@@ -21,7 +21,7 @@ class _Experiments(TyperGroup):
 
     def resolve_command(self, ctx, args):
         if args and not args[0].startswith("-") and self.get_command(ctx, args[0]) is None:
-            from uavrel.cli_common import UserError
+            from uavrel.cli.common import UserError
 
             raise UserError(f"unknown experiment {args[0]!r}; choose from {', '.join(self.list_commands(ctx))}")
         return super().resolve_command(ctx, args)
@@ -70,7 +70,7 @@ QuietOpt = Annotated[bool, typer.Option("--quiet", "-q", help="no progress displ
 
 
 def _ints(vals: list[str] | None, what: str) -> list[int] | None:
-    from uavrel.cli_common import UserError
+    from uavrel.cli.common import UserError
 
     if not vals:
         return None
@@ -122,7 +122,7 @@ class _Progress:
 
 
 def _run(experiment: str, seeds, sizes, out: Path, set_, write_docs: bool, docs_file, scenarios, quiet: bool) -> None:
-    from uavrel.cli_common import UserError
+    from uavrel.cli.common import UserError
     from uavrel.paper import REPO_DIR, SCENARIO_DIR, PaperError, run_paper, update_docs, write_outputs
 
     try:
