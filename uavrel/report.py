@@ -26,6 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
+from uavrel.summary import PHASE_OF_TYPE as _PHASE_OF_TYPE
+
 log = logging.getLogger(__name__)
 
 
@@ -65,10 +67,11 @@ def _events(run: Path) -> list[dict]:
 
 
 def _pct(v: list[float]) -> list[str]:
+    """count, p50, p95, p99, max of a list of latencies."""
     if not v:
-        return ["-"] * 5
+        return ["0", "-", "-", "-", "-"]
     a = np.asarray(v, dtype=float)
-    return [str(len(a))] + [f"{np.percentile(a, q):.3f}" for q in (50, 90, 99)] + [f"{a.max():.3f}"]
+    return [str(len(a))] + [f"{np.percentile(a, q):.3f}" for q in (50, 95, 99)] + [f"{a.max():.3f}"]
 
 
 def load(run: Path) -> tuple[dict, dict, list[dict]]:
@@ -114,21 +117,11 @@ def all_uavs_label(s: dict) -> str:
     return f"all {n} UAVs" if n_all == n else f"all {n_all} estimated UAVs (of {n})"
 
 
-def accuracy_rows(s: dict) -> list[list[str]]:
-    """The headline of a run: the error over all UAVs first, then over the determined and the
-    well-determined ones with their counts (translation m / rotation deg, eq. 14-15)."""
-    def tr(a: dict) -> str:
-        return f"{fmt(a.get('rmse_t_m'))} m / {fmt(a.get('rmse_r_deg'))}°" if a else "-"
-    det, well = _acc(s, "rmse_determined"), _acc(s, "rmse_well_determined")
-    rows = [[f"error over {all_uavs_label(s)} (RMSE t / R)", tr(_acc(s, "rmse_all"))],
-            [f"error over the determined UAVs ({det.get('n', s.get('n_determined'))})", tr(det)]]
-    if well:
-        rows.append([f"error over the well-determined UAVs ({well.get('n')})", tr(well)])
-    return rows
-
-
 #: Undetermined UAVs listed by name under a table; the rest are counted.
 MAX_UNDETERMINED_LINES = 10
+
+#: Under every run table: where the terms it keeps from the papers are explained.
+GLOSSARY_NOTE = "terms (LTI, determined, layers, NBM/PBM, eq. 15, ...): docs/GLOSSARY.md"
 
 
 def coverage_notes(s: dict, cap: int = MAX_UNDETERMINED_LINES) -> list[str]:
@@ -154,72 +147,199 @@ def coverage_notes(s: dict, cap: int = MAX_UNDETERMINED_LINES) -> list[str]:
     return lines
 
 
+#: Drop causes in words (a receiver's ``drop`` record, net/link.py and runtime/agent.py).
+DROP_CAUSES = {
+    "out_of_range": "heard from beyond radio range",
+    "loss": "lost on the link (random loss)",
+    "malformed": "malformed",
+    "ctrl_malformed": "malformed control message",
+    "foreign_key": "on a key of another run",
+    "spoofed": "with a forged sender",
+    "unknown_src": "from an unknown sender",
+    "transport": "transport error",
+    "internal_error": "internal error",
+}
+
+
+def drop_words(cause: str) -> str:
+    """A drop cause as a swarm engineer says it (unknown causes: underscores become spaces)."""
+    return DROP_CAUSES.get(cause, cause.replace("_", " "))
+
+
+def latencies(events: list[dict]) -> dict[tuple[str, str], list[float]]:
+    """Per-message latencies (ms) by (clock, phase): ``virtual`` is the link model's latency plus
+    air time (both executors); ``wall`` is receive minus send on the host clock (``lat_wall_ms``,
+    measured by swarm agents; the in-process executor writes 0 and is left out by the callers)."""
+    out: dict[tuple[str, str], list[float]] = defaultdict(list)
+    for e in events:
+        if e.get("ev") == "recv" and e.get("type") in _PHASE_OF_TYPE:
+            k = _PHASE_OF_TYPE[e["type"]]
+            out[("virtual", k)].append(float(e.get("delay_ms", 0.0)))
+            if "lat_wall_ms" in e:
+                out[("wall", k)].append(float(e["lat_wall_ms"]))
+    return out
+
+
+def has_wall_clock(summary: dict) -> bool:
+    """Whether a run's wall latencies were measured (a swarm's processes stamp them; the
+    in-process executor has one clock and no transport, so it records none)."""
+    return summary.get("executor") != "sim"
+
+
+def _p50_p95(v: list[float]) -> str:
+    a = np.asarray(v, dtype=float)
+    return f"{fmt3(float(np.percentile(a, 50)))} / {fmt3(float(np.percentile(a, 95)))} ms"
+
+
+def _ms(x: float | None) -> str:
+    return f"{fmt(x, 1)} ms"
+
+
+def _err(a: dict) -> str:
+    return f"{fmt(a.get('rmse_t_m'))} m / {fmt(a.get('rmse_r_deg'))}°" if a else "-"
+
+
+def run_title(s: dict) -> str:
+    """What the run estimated, with which scheme, on how many UAVs."""
+    how = s["scheme"] if s["scheme"] == "centralized" else f"{s['scheme']}-{s['model']}"
+    if s.get("variant"):
+        how += f" ({s['variant']})"
+    return (f"{s.get('executor', 'sim')} run, {how}, {s['n_uavs']} UAVs, seed {s['seed']}: "
+            f"each UAV's 6-DOF pose (position and attitude) in UAV 1's body frame")
+
+
+def accuracy_rows(s: dict) -> list[list[str]]:
+    """The headline of a run: the error over all UAVs first (position m / attitude deg, RMSE,
+    eq. 14-15), then over the determined and the well-determined UAVs where those are fewer (a
+    group with the same UAVs as the one above it would repeat its numbers)."""
+    all_, det, well = _acc(s, "rmse_all"), _acc(s, "rmse_determined"), _acc(s, "rmse_well_determined")
+    rows = [[f"error over {all_uavs_label(s)}: position / attitude", _err(all_)]]
+    shown = all_.get("n", s["n_uavs"])
+    for label, a in (("determined", det), ("well-determined", well)):
+        n = a.get("n") if a else None
+        if a and n is not None and n != shown:
+            rows.append([f"error over the {n} {label} UAVs", _err(a)])
+            shown = n
+    return rows
+
+
+def run_table(s: dict, events: list[dict] | None = None) -> Table:
+    """One run's figures in a swarm engineer's words, two columns that fit 80 terminal columns:
+    accuracy first, then which UAVs the measurements pin, convergence, radio cost, message
+    latency (from the trace, when given), drops, virtual and wall time, the measurement graph.
+    Paper terms that stay (LTI, determined, layers, eq. 15) are explained in docs/GLOSSARY.md."""
+    rows = accuracy_rows(s)
+    geo = _acc(s, "rmse_all").get("rmse_r_geodesic_deg")
+    if geo is not None:
+        rows.append(["attitude error as one rotation angle (geodesic)", f"{fmt(geo)}°"])
+    if "distance_to_centralized" in s:
+        rows.append(["distance to the centralized solution", _err(s["distance_to_centralized"])])
+    n = s["n_uavs"]
+    rows.append(["UAVs determined / initialised (LTI) / all",
+                 f"{s.get('n_determined', '-')} / {s.get('n_initialised', '-')} / {n}"])
+    rows.append(["converged", f"{'yes' if s['converged'] else 'no'}, after {s['rounds']} rounds"])
+    pk, by = s["packets"], s["bytes"]
+    rows.append(["radio packets sent per UAV: init / iterations",
+                 f"{fmt(pk['init_per_uav_mean'], 2)} / {fmt(pk['iteration_per_uav_mean'], 2)}"])
+    if pk.get("sync_per_uav_mean"):
+        rows.append(["  of the iteration packets, round sync", fmt(pk["sync_per_uav_mean"], 2)])
+    rows.append(["radio bytes sent per UAV: init / iterations",
+                 f"{fmt(by['init_per_uav_mean'], 0)} B / {fmt(by['iteration_per_uav_mean'], 0)} B"])
+    if "radio" in s:
+        r = s["radio"]
+        rows.append(["air time per UAV: init / iterations",
+                     f"{_ms(r.get('init_air_ms_per_uav_mean'))} / {_ms(r.get('iteration_air_ms_per_uav_mean'))}"])
+    if events is not None:
+        lat = latencies(events)
+        for clock, label in (("virtual", "message latency"), ("wall", "wall-clock message latency")):
+            if clock == "wall" and not has_wall_clock(s):
+                continue
+            for k in ("init", "iteration"):
+                if lat.get((clock, k)):
+                    rows.append([f"{label}, {'init' if k == 'init' else 'iterations'}: p50 / p95",
+                                 _p50_p95(lat[(clock, k)])])
+    drops = s.get("drops") or {}
+    if not drops:
+        rows.append(["packets dropped at receivers", "none"])
+    for cause, count in sorted(drops.items()):
+        rows.append([f"dropped: {drop_words(cause)}", str(count)])
+    clock = s.get("compute_clock", "measured")
+    rows.append([f"virtual time ({clock} compute): LTI + iterations",
+                 f"{fmt(s['lti_virtual_time_ms'], 1)} + {fmt(s['iteration_virtual_time_ms'], 1)} ms"])
+    rows.append(["virtual time, total", _ms(s["virtual_time_ms"])])
+    if "iteration_virtual_time_paper_ms" in s:
+        paper = s.get("time_accounting", "physical") != "paper"
+        key = "iteration_virtual_time_paper_ms" if paper else "iteration_virtual_time_physical_ms"
+        rows.append([f"iterations {'on the paper time model (V-C)' if paper else 'on the physical clock'}",
+                     _ms(s[key])])
+    rows.append(["wall-clock time of the run", f"{fmt(s['wall_time_s'], 2)} s"])
+    if "edges" in s:
+        e = s["edges"]
+        rows.append(["measurements per UAV: range / detect / view",
+                     " / ".join(fmt(e.get(k), 2) for k in ("distance", "detection", "common_view"))])
+    if "n_layers" in s:
+        rows.append(["layers (radio hops from UAV 1)", str(s["n_layers"])])
+    tr = s.get("tracker")
+    if tr and "mean_error_m" in tr:
+        # the range-only formation estimate (2018 paper, WCKF) beside the 6-DOF one above
+        rows.append(["range-only tracker (WCKF): mean / RMS error",
+                     f"{tr['mean_error_m']:.3f} m / {tr['rmse_m']:.3f} m"])
+        rows.append(["range-only tracker: UAVs / steps", f"{tr['n_uavs']} / {tr['steps']}"])
+    return Table(run_title(s), ["figure", "value"], rows,
+                 notes=coverage_notes(s) + [GLOSSARY_NOTE])
+
+
 def build_tables(summary: dict, events: list[dict]) -> list[Table]:
+    """The run's figures (:func:`run_table`), then packets and bytes per UAV, latencies, drops,
+    the control plane and the convergence per round."""
     n = int(summary["n_uavs"])
-    kind = {"init": "init", "state": "iteration"}
     sent_p: dict[int, Counter] = defaultdict(Counter)
     sent_b: dict[int, Counter] = defaultdict(Counter)
     recv_p: dict[int, Counter] = defaultdict(Counter)
-    wall: dict[str, list[float]] = defaultdict(list)
-    virt: dict[str, list[float]] = defaultdict(list)
     drops: Counter = Counter()
     ctrl: dict[str, Counter] = defaultdict(Counter)
     for e in events:
         ev = e.get("ev")
-        if ev == "sent" and e.get("type") in kind:
-            sent_p[e["uav"]][kind[e["type"]]] += 1
-            sent_b[e["uav"]][kind[e["type"]]] += e["bytes"]
-        elif ev == "recv" and e.get("type") in kind:
-            recv_p[e["uav"]][kind[e["type"]]] += 1
-            virt[kind[e["type"]]].append(e.get("delay_ms", 0.0))
-            if "lat_wall_ms" in e:
-                wall[kind[e["type"]]].append(e["lat_wall_ms"])
+        phase = _PHASE_OF_TYPE.get(e.get("type"))
+        if ev == "sent" and phase in ("init", "iteration"):
+            sent_p[e["uav"]][phase] += 1
+            sent_b[e["uav"]][phase] += e["bytes"]
+        elif ev == "recv" and phase in ("init", "iteration"):
+            recv_p[e["uav"]][phase] += 1
         elif ev == "drop":
             drops[e.get("cause", "?")] += 1
         elif ev == "ctrl":
             key = f"{e.get('dir')} {e.get('op')}"
             ctrl[key]["messages"] += 1
             ctrl[key]["bytes"] += int(e.get("bytes", 0))
-    t_pk = Table("radio packets and bytes per UAV (sent: init / iteration; received)",
-                 ["uav", "init sent", "iter sent", "init bytes", "iter bytes", "init recv", "iter recv"])
+    t_pk = Table("radio packets and bytes sent per UAV (init: LTI's Init_cmd; iterations: state "
+                 "messages), and packets received",
+                 ["UAV", "init sent", "iter sent", "init bytes", "iter bytes", "init recv", "iter recv"])
     for i in range(1, n + 1):
         t_pk.rows.append([i, sent_p[i]["init"], sent_p[i]["iteration"], sent_b[i]["init"], sent_b[i]["iteration"],
                           recv_p[i]["init"], recv_p[i]["iteration"]])
     t_pk.rows.append(["total", *[sum(c[k] for c in d.values()) for d, k in (
         (sent_p, "init"), (sent_p, "iteration"), (sent_b, "init"), (sent_b, "iteration"),
         (recv_p, "init"), (recv_p, "iteration"))]])
-    t_lat = Table("per-message latency (ms)", ["clock / type", "n", "p50", "p90", "p99", "max"])
-    for k in ("init", "iteration"):
-        t_lat.rows.append([f"virtual {k}", *_pct(virt[k])])
-        t_lat.rows.append([f"wall {k}", *_pct(wall[k])])
-    t_drop = Table("radio drops by cause (at receivers)", ["cause", "count"],
-                   [[c, v] for c, v in sorted(drops.items())] or [["none", 0]])
-    t_ctrl = Table("control plane (kept apart from the radio cost)", ["direction op", "messages", "bytes"],
+    lat = latencies(events)
+    t_lat = Table("per-message latency (ms): virtual = link latency + air time"
+                  + ("; wall = receive minus send, host clock" if has_wall_clock(summary) else
+                     " (an in-process run has no wall-clock latency)"),
+                  ["clock, phase", "messages", "p50", "p95", "p99", "max"])
+    for clock in ("virtual", "wall"):
+        if clock == "wall" and not has_wall_clock(summary):
+            continue
+        for k in ("init", "iteration"):
+            t_lat.rows.append([f"{clock}, {'init' if k == 'init' else 'iterations'}", *_pct(lat[(clock, k)])])
+    t_drop = Table("radio packets dropped at receivers, by cause", ["cause", "packets"],
+                   [[drop_words(c), v] for c, v in sorted(drops.items())] or [["none", 0]])
+    t_ctrl = Table("control plane: scheduler messages (not radio traffic)", ["direction, message", "messages", "bytes"],
                    [[k, v["messages"], v["bytes"]] for k, v in sorted(ctrl.items())] or [["none traced", 0, 0]])
-    t_conv = Table("convergence per round", ["round", "phase", "rmse_t (m)", "rmse_r eq.15 (deg)", "virtual (ms)"],
+    t_conv = Table("convergence per round (RMSE over the determined UAVs)",
+                   ["round", "phase", "position (m)", "attitude (deg)", "virtual time (ms)"],
                    [[r["round"], r.get("phase", "-"), f"{r['rmse_t_m']:.4f}", f"{r['rmse_r_deg']:.4f}",
                      f"{r['virtual_time_ms']:.1f}"] for r in summary.get("per_round", [])])
-    t_sum = Table("run", ["figure", "value"], [
-        *accuracy_rows(summary),
-        ["determined / initialised / all", f"{summary.get('n_determined', '-')} / "
-                                           f"{summary.get('n_initialised', '-')} / {summary['n_uavs']}"],
-        ["executor / scheme / model", f"{summary.get('executor')} / {summary['scheme']} / {summary['model']}"],
-        ["converged / rounds", f"{summary['converged']} / {summary['rounds']}"],
-        ["virtual time (ms) / wall (s)", f"{summary['virtual_time_ms']:.1f} / {summary['wall_time_s']:.2f}"],
-    ], notes=coverage_notes(summary))
-    if "radio" in summary:
-        # the communication cost of the whole run: LTI's Init_cmds beside the iterations
-        r, b = summary["radio"], summary["bytes"]
-        t_sum.rows.append(["per UAV: init B / air ms; iteration B / air ms",
-                           f"{b['init_per_uav_mean']:.0f} / {r['init_air_ms_per_uav_mean']:.1f}; "
-                           f"{b['iteration_per_uav_mean']:.0f} / {r['iteration_air_ms_per_uav_mean']:.1f}"])
-        t_sum.rows.append(["LTI virtual time (ms)", f"{summary.get('lti_virtual_time_ms', 0.0):.1f}"])
-    tr = summary.get("tracker")
-    if tr and "mean_error_m" in tr:
-        # the range-only formation estimate (2018 paper, WCKF) beside the 6-DOF one above
-        t_sum.rows.append(["range-only tracker: mean / rms error (m), UAVs, steps",
-                           f"{tr['mean_error_m']:.3f} / {tr['rmse_m']:.3f}, {tr['n_uavs']}, {tr['steps']}"])
-    return [t_sum, t_pk, t_lat, t_drop, t_ctrl, t_conv]
+    return [run_table(summary, events), t_pk, t_lat, t_drop, t_ctrl, t_conv]
 
 
 def _plots(run: Path, summary: dict, truth: dict, events: list[dict]) -> list[Path]:
@@ -318,7 +438,8 @@ def _pair(a: dict) -> str:
 def compare_table(results: dict[str, dict]) -> Table:
     """One row per configuration: accuracy, rounds, time and radio cost side by side (Table II).
     The first figures are the RMSE over all UAVs, then over the determined and the well-determined
-    ones (their counts in the header, or in the cells where the configurations differ).
+    ones where those are fewer (their counts in the header, or in the cells where the
+    configurations differ); the terminal prints it in parts that fit its width.
     ``uavrel sim --compare`` prints it, and ``uavrel report`` on the directory it wrote."""
     c = results.get("centralized")
     first = next(iter(results.values()), {})
@@ -326,7 +447,13 @@ def compare_table(results: dict[str, dict]) -> Table:
     lti = {round(s.get("lti_virtual_time_ms", 0.0), 1) for s in results.values()}
     groups = [("rmse_all", "all", "UAVs"), ("rmse_determined", "determined", ""),
               ("rmse_well_determined", "well-det.", "")]
-    counts = {key: {_acc(s, key).get("n") for s in results.values()} for key, _, _ in groups}
+
+    def n_of(s: dict, key: str):
+        return _acc(s, key).get("n")
+    # a group with the same UAVs as the group before it in every configuration repeats its figures
+    groups = [g for k, g in enumerate(groups)
+              if k == 0 or any(n_of(s, g[0]) != n_of(s, groups[k - 1][0]) for s in results.values())]
+    counts = {key: {n_of(s, key) for s in results.values()} for key, _, _ in groups}
     heads = []
     for key, label, unit in groups:
         n = counts[key]
@@ -334,12 +461,12 @@ def compare_table(results: dict[str, dict]) -> Table:
             label = f"{label} (n)"
         elif n and n != {None}:
             label = f"{label} {next(iter(n))}{' ' + unit if unit else ''}"
-        heads.append(f"{label}\nt m/R°")
+        heads.append(f"{label}\npos m/att°")
     sync = any(s["packets"].get("sync_per_uav_mean", 0.0) for s in results.values())
     lti_text = (f"LTI {min(lti):.1f} ms" + (f" to {max(lti):.1f} ms" if len(lti) > 1 else "") + "; ") if lti else ""
-    t = Table(f"schemes and models on identical measurements: RMSE translation (m) / rotation (deg, eq. 15); "
+    t = Table(f"schemes and models on identical measurements: RMSE of position (m) / attitude (deg, eq. 15); "
               f"virtual times after LTI ({lti_text}{clock} compute)",
-              ["method", *heads, "rounds", "iter\nvirt ms", "×cent\nt/R", "to cent\nt m",
+              ["method", *heads, "rounds", "iter\nvirt ms", "×cent\npos/att", "to cent\npos m",
                "pk/UAV\ninit/iter", *(["sync\npk/UAV"] if sync else []), "iter\nB/UAV", "init\nB/UAV",
                "init air\nms/UAV", "LTI\nvirt ms", "conv"],
               compact=True)
@@ -361,7 +488,9 @@ def compare_table(results: dict[str, dict]) -> Table:
                "yes" if s["converged"] else "no"]
         t.rows.append(row)
     # the measurements are the same for every configuration: the reference run's undetermined UAVs
-    t.notes = coverage_notes(c or first) if results else []
+    t.notes = (coverage_notes(c or first) if results else []) + [
+        "×cent: RMSE over that of the centralized solve; to cent: RMSE distance to the centralized "
+        "solution; pk, B: radio packets, bytes sent per UAV; init air: air time of LTI's Init_cmd", GLOSSARY_NOTE]
     return t
 
 

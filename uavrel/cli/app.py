@@ -19,11 +19,16 @@ from uavrel.blas import pin_blas_threads  # noqa: E402
 
 pin_blas_threads()
 
-from uavrel.cli.common import UserError  # noqa: E402
+from uavrel.cli.common import FLAG, Group, UserError  # noqa: E402
 from uavrel.scenario import ScenarioError  # noqa: E402
 
-app = typer.Typer(add_completion=False, no_args_is_help=True,
-                  help="Distributed 6-DOF relative state estimation on an emulated UAV swarm.")
+HELP = ("Distributed 6-DOF relative state estimation on an emulated UAV swarm: each UAV's position "
+        "and attitude in UAV 1's body frame, from ranges, detections and shared camera views.\n\n"
+        "Start with `uavrel sim scenarios/quickstart.yaml`. The terms of the papers the output keeps "
+        "(LTI, determined, NBM/PBM, RIPPLE, layers, eq. 15, virtual time) are explained in "
+        "docs/GLOSSARY.md.")
+
+app = typer.Typer(cls=Group, add_completion=False, no_args_is_help=True, help=HELP)
 
 
 def _print_version(value: bool) -> None:
@@ -38,9 +43,9 @@ def _print_version(value: bool) -> None:
 
 
 @app.callback()
-def _root(version: Annotated[bool, typer.Option("--version", callback=_print_version, is_eager=True,
+def _root(version: Annotated[bool, typer.Option("--version", metavar=FLAG, callback=_print_version, is_eager=True,
                                                 help="print the version and exit")] = False) -> None:
-    """Distributed 6-DOF relative state estimation on an emulated UAV swarm."""
+    """The root command: only ``--version`` of its own (its help is :data:`HELP`)."""
 
 
 # --- command groups, one module each ---

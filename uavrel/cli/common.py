@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
+from typer.core import TyperCommand, TyperGroup
 
 from uavrel.scenario import load_scenario
 
@@ -18,7 +19,56 @@ class UserError(Exception):
     """A mistake of the user's, reported in one line with exit code 2."""
 
 
-SetOpt = Annotated[Optional[list[str]], typer.Option("--set", help="override a scenario field: KEY=VALUE (repeatable)")]
+#: ``metavar`` of a flag: typer would show its type (``<bool>``) as if it took a value.
+FLAG = ""
+
+
+def _plain_help_option(opt):
+    if opt is not None:
+        opt.metavar = FLAG      # typer builds --help as a bool option and shows it as `--help <bool>`
+    return opt
+
+
+class Command(TyperCommand):
+    """A command whose ``--help`` line shows no value type."""
+
+    def get_help_option(self, ctx):
+        return _plain_help_option(super().get_help_option(ctx))
+
+
+class Group(TyperGroup):
+    """A command group whose ``--help`` line shows no value type."""
+
+    def get_help_option(self, ctx):
+        return _plain_help_option(super().get_help_option(ctx))
+
+SetOpt = Annotated[Optional[list[str]], typer.Option("--set", metavar="KEY=VALUE",
+                                                     help="override a scenario field (repeatable), "
+                                                          "e.g. --set network.loss=0.1")]
+SeedOpt = Annotated[Optional[int], typer.Option(metavar="N", help="override the scenario's seed",
+                                                show_default="the scenario's seed")]
+ModelOpt = Annotated[Optional[str], typer.Option(
+    metavar="MODEL", help="nbm | pbm (the 2023 paper's two local-graph models; docs/GLOSSARY.md)",
+    show_default="the scenario's estimation.model, pbm if it sets none")]
+OutOpt = Annotated[Optional[Path], typer.Option(metavar="DIR", help="run directory, new or empty",
+                                                show_default="runs/<name>-<time>")]
+FormatOpt = Annotated[str, typer.Option("--format", metavar="FORMAT",
+                                        help="table (for a terminal) | md | csv | json (the full tables, "
+                                             "for a file; the run directory line goes to stderr)")]
+
+
+def scheme_opt(schemes: str) -> object:
+    """--scheme with its choices and where its default comes from."""
+    return typer.Option(metavar="SCHEME", help=schemes,
+                        show_default="the scenario's estimation.scheme, ripple if it sets none")
+
+
+def check_format(fmt: str) -> str:
+    from uavrel.cli.output import FORMATS
+
+    if fmt not in FORMATS:
+        raise UserError(f"--format {fmt}: expected one of {', '.join(FORMATS)}")
+    return fmt
 
 
 def scheme_overrides(scheme: str | None, model: str | None) -> list[str]:

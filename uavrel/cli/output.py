@@ -1,20 +1,45 @@
-"""Terminal output of the CLI: progress display and results tables (rich)."""
+"""Terminal output of the CLI: progress display, results tables (rich) and the same tables as
+markdown, CSV or JSON for files.
+
+A table wider than the terminal is split into parts by columns, each part repeating the first
+(naming) column, so that no figure is cut: rich shortens a cell that does not fit with "…".
+The width is ``COLUMNS`` when set, else the terminal's, else (output to a pipe or file)
+:data:`PIPE_WIDTH`.
+"""
 
 from __future__ import annotations
 
+import csv
+import io
+import json
+import os
 from contextlib import contextmanager
+from pathlib import Path
 
 from rich import box
 from rich.console import Console
-from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.measure import Measurement
 from rich.padding import Padding
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 from rich.text import Text
 
-from uavrel.report import Table as ReportTable, accuracy_rows, compare_table, coverage_notes
-from uavrel.report import fmt as _f
+from uavrel.report import Table as ReportTable, compare_table, run_table
 
-console = Console(width=None if Console().is_terminal else 200)
+#: Output formats of the results tables: ``table`` for a person, the others for files.
+FORMATS = ("table", "md", "csv", "json")
+#: Console width when stdout is neither a terminal nor given a width by ``COLUMNS``: wide enough
+#: that a pipe into grep or a file gets each table whole.
+PIPE_WIDTH = 200
+
+
+def console() -> Console:
+    """A console for stdout, sized when it is used (so ``COLUMNS`` set by a caller counts)."""
+    cols = os.environ.get("COLUMNS", "")
+    if cols.isdigit() and int(cols) > 0:
+        return Console(width=int(cols))
+    probe = Console()
+    return probe if probe.is_terminal else Console(width=PIPE_WIDTH)
 
 
 @contextmanager
@@ -38,58 +63,121 @@ def progress_display(enabled: bool = True):
         yield cb
 
 
-def print_notes(lines: list[str]) -> None:
+def print_notes(lines: list[str], con: Console | None = None) -> None:
     """Lines under a table; a wrapped line keeps its indent."""
+    con = con or console()
     for line in lines:
         body = line.lstrip(" ")
-        console.print(Padding(Text(body), (0, 0, 0, len(line) - len(body)), expand=False), highlight=False)
+        con.print(Padding(Text(body), (0, 0, 0, len(line) - len(body)), expand=False), highlight=False)
 
 
-def print_summary(s: dict) -> None:
-    """A run's figures: the error over all UAVs first, then the determined and well-determined
-    ones with their counts; under the table, the UAVs the measurements do not determine and why."""
-    t = Table(title=f"{s['scheme']} {s['model'] if s['scheme'] != 'centralized' else ''} — {s['n_uavs']} UAVs, seed {s['seed']}")
-    t.add_column("figure")
-    t.add_column("value", justify="right")
-    rows = [
-        *[tuple(r) for r in accuracy_rows(s)],
-        ("rotation RMSE geodesic (deg), determined UAVs", _f(s["rmse_r_geodesic_deg"])),
-        ("determined / initialised / all", f"{s['n_determined']} / {s['n_initialised']} / {s['n_uavs']}"),
-        ("converged", str(s["converged"])), ("rounds", str(s["rounds"])),
-        (f"virtual time (ms, {s.get('compute_clock', 'measured')} compute): total / LTI",
-         f"{_f(s['virtual_time_ms'], 1)} / {_f(s['lti_virtual_time_ms'], 1)}"),
-        *([("iteration time (ms): physical clock / paper V-C accounting",
-            f"{_f(s['iteration_virtual_time_physical_ms'], 1)} / {_f(s['iteration_virtual_time_paper_ms'], 1)}")]
-          if "iteration_virtual_time_paper_ms" in s else []),
-        ("wall time (s)", _f(s["wall_time_s"], 2)),
-        ("packets per UAV: init / iteration", f"{_f(s['packets']['init_per_uav_mean'], 2)} / {_f(s['packets']['iteration_per_uav_mean'], 2)}"),
-        ("bytes per UAV: init / iteration", f"{_f(s['bytes']['init_per_uav_mean'], 0)} / {_f(s['bytes']['iteration_per_uav_mean'], 0)}"),
-        ("NBM/PBM edges per UAV: dist / det / cv", " / ".join(_f(s["edges"][k], 2) for k in ("distance", "detection", "common_view"))),
-        ("layers", str(s["n_layers"])),
-    ]
-    if "distance_to_centralized" in s:
-        d = s["distance_to_centralized"]
-        rows.append(("distance to centralized: t (m) / R (deg)", f"{_f(d['rmse_t_m'], 4)} / {_f(d['rmse_r_deg'], 4)}"))
-    for r in rows:
-        t.add_row(*r)
-    console.print(t)
-    print_notes(coverage_notes(s))
-
-
-def print_table(t: ReportTable) -> None:
-    """One of the report's tables (its first column names the row and is never cut), then its notes."""
+def _rich_table(t: ReportTable, cols: list[int], title: str | None) -> Table:
     kw = {"box": box.SIMPLE_HEAD, "show_edge": False, "padding": (0, 0, 0, 1)} if t.compact else {}
-    rt = Table(title=t.title, **kw)
-    for k, col in enumerate(t.columns):
+    rt = Table(title=title, **kw)
+    for k in cols:
         if k == 0:
-            rt.add_column(col, justify="left", no_wrap=True, min_width=max((len(str(r[0])) for r in t.rows), default=0))
+            rt.add_column(t.columns[0], justify="left", no_wrap=True,
+                          min_width=max((len(str(r[0])) for r in t.rows), default=0))
         else:
-            rt.add_column(col, justify="right")
+            rt.add_column(t.columns[k], justify="right", no_wrap=True)
     for r in t.rows:
-        rt.add_row(*[str(x) for x in r])
-    console.print(rt)
-    print_notes(t.notes)
+        rt.add_row(*[str(r[k]) for k in cols])
+    return rt
 
 
-def print_compare(results: dict[str, dict]) -> None:
-    print_table(compare_table(results))
+def _width(con: Console, rt: Table) -> int:
+    """The table's natural width (``Console.measure`` caps it at the console's width)."""
+    return Measurement.get(con, con.options.update(max_width=10_000), rt).maximum
+
+
+def column_groups(t: ReportTable, con: Console) -> list[list[int]]:
+    """The table's columns in parts that each fit the console, each part led by column 0."""
+    groups: list[list[int]] = [[0]]
+    for k in range(1, len(t.columns)):
+        trial = groups[-1] + [k]
+        if len(trial) > 2 and _width(con, _rich_table(t, trial, None)) > con.width:
+            groups.append([0, k])
+        else:
+            groups[-1] = trial
+    return groups
+
+
+def print_table(t: ReportTable, con: Console | None = None) -> None:
+    """One of the report's tables (its first column names the row and is never cut), in as many
+    parts as the width needs, then its notes."""
+    con = con or console()
+    groups = column_groups(t, con)
+    for i, cols in enumerate(groups):
+        title = t.title if i == 0 else None
+        if len(groups) > 1:
+            title = f"{t.title} (part 1 of {len(groups)})" if i == 0 else f"(part {i + 1} of {len(groups)})"
+        con.print(_rich_table(t, cols, title))
+    print_notes(t.notes, con)
+
+
+def _flat(col: str) -> str:
+    return " ".join(col.split())
+
+
+def to_markdown(tables: list[ReportTable]) -> str:
+    out: list[str] = []
+    for t in tables:
+        out += [f"### {t.title}", "", "| " + " | ".join(_flat(c) for c in t.columns) + " |",
+                "|" + "|".join("---" if k == 0 else "---:" for k in range(len(t.columns))) + "|"]
+        out += ["| " + " | ".join(str(x).replace("|", "\\|") for x in r) + " |" for r in t.rows]
+        if t.notes:
+            out += [""] + [f"- {n.strip()}" for n in t.notes]
+        out.append("")
+    return "\n".join(out)
+
+
+def to_csv(tables: list[ReportTable]) -> str:
+    """One block per table: ``# title``, the header, the rows, ``# note`` lines; a blank line
+    between blocks (``pandas.read_csv(..., comment="#")`` reads a block)."""
+    buf = io.StringIO()
+    for k, t in enumerate(tables):
+        if k:
+            buf.write("\n")
+        buf.write(f"# {t.title}\n")
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow([_flat(c) for c in t.columns])
+        w.writerows(t.rows)
+        for n in t.notes:
+            buf.write(f"# {n.strip()}\n")
+    return buf.getvalue()
+
+
+def to_json(tables: list[ReportTable]) -> str:
+    return json.dumps([{"title": t.title, "columns": [_flat(c) for c in t.columns], "rows": t.rows,
+                        "notes": [n.strip() for n in t.notes]} for t in tables], indent=1)
+
+
+def print_tables(tables: list[ReportTable], fmt: str = "table") -> None:
+    """The tables in the format asked for (``table``: rich, split to the terminal's width)."""
+    if fmt == "table":
+        con = console()
+        for t in tables:
+            print_table(t, con)
+        return
+    text = {"md": to_markdown, "csv": to_csv, "json": to_json}[fmt](tables)
+    print(text, end="" if text.endswith("\n") else "\n")
+
+
+def run_events(run_dir: Path | None) -> list[dict] | None:
+    """The trace events of a run directory (for the latencies), None without one."""
+    if run_dir is None:
+        return None
+    from uavrel.report import _events
+
+    return _events(Path(run_dir))
+
+
+def print_summary(s: dict, run_dir: Path | None = None, fmt: str = "table") -> None:
+    """A run's figures (:func:`uavrel.report.run_table`): the error over all UAVs first; with
+    ``run_dir``, the message latencies from its trace; under the table, the UAVs the measurements
+    do not determine and why."""
+    print_tables([run_table(s, run_events(run_dir))], fmt)
+
+
+def print_compare(results: dict[str, dict], fmt: str = "table") -> None:
+    print_tables([compare_table(results)], fmt)

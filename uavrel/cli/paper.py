@@ -11,12 +11,13 @@ from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
-from typer.core import TyperCommand, TyperGroup
+
+from uavrel.cli.common import FLAG, Command, Group
 
 MULTI = ("--seeds", "--sizes")
 
 
-class _Experiments(TyperGroup):
+class _Experiments(Group):
     """An unknown experiment is a user's mistake: one line, exit 2 (not a usage box)."""
 
     def resolve_command(self, ctx, args):
@@ -27,7 +28,7 @@ class _Experiments(TyperGroup):
         return super().resolve_command(ctx, args)
 
 
-class _MultiValue(TyperCommand):
+class _MultiValue(Command):
     """``--seeds 1 2 3 4`` (several values after one option) as click's ``--seeds 1 --seeds 2 ...``."""
 
     def parse_args(self, ctx, args):
@@ -54,19 +55,19 @@ app = typer.Typer(cls=_Experiments, no_args_is_help=True,
                   help="The 2023 paper's experiments on scenarios/paper-*.yaml, beside the paper's figures.")
 
 SeedsOpt = Annotated[Optional[list[str]], typer.Option(
-    "--seeds", help="seeds: --seeds 1 2 3 4 (default 1 2 3 4)", show_default=False)]
+    "--seeds", metavar="N...", help="seeds: --seeds 1 2 3 4 (default 1 2 3 4)", show_default=False)]
 SizesOpt = Annotated[Optional[list[str]], typer.Option(
-    "--sizes", help="swarm sizes, each with a scenarios/paper-N.yaml: --sizes 5 10 20 100 "
+    "--sizes", metavar="N...", help="swarm sizes, each with a scenarios/paper-N.yaml: --sizes 5 10 20 100 "
                     "(default: the paper's for the experiment)", show_default=False)]
-OutOpt = Annotated[Path, typer.Option("--out", help="folder for the markdown, PNG and the result cache (cache/)")]
-SetOpt = Annotated[Optional[list[str]], typer.Option("--set", help="override a scenario field: KEY=VALUE (repeatable)")]
-DocsOpt = Annotated[bool, typer.Option("--write-docs", help="also write/replace this experiment's section of the "
+OutOpt = Annotated[Path, typer.Option("--out", metavar="DIR", help="folder for the markdown, PNG and the result cache (cache/)")]
+SetOpt = Annotated[Optional[list[str]], typer.Option("--set", metavar="KEY=VALUE", help="override a scenario field (repeatable)")]
+DocsOpt = Annotated[bool, typer.Option("--write-docs", metavar=FLAG, help="also write/replace this experiment's section of the "
                                                             "results document (--docs-file)")]
 DocsFileOpt = Annotated[Optional[Path], typer.Option("--docs-file", help="results document (default docs/RESULTS.md "
                                                                          "of the uavrel checkout)")]
 ScenOpt = Annotated[Optional[Path], typer.Option("--scenarios", help="folder of paper-N.yaml (default: the "
                                                                      "checkout's scenarios/)")]
-QuietOpt = Annotated[bool, typer.Option("--quiet", "-q", help="no progress display")]
+QuietOpt = Annotated[bool, typer.Option("--quiet", "-q", metavar=FLAG, help="no progress display")]
 
 
 def _ints(vals: list[str] | None, what: str) -> list[int] | None:

@@ -8,18 +8,18 @@ from typing import Annotated
 
 import typer
 
-from uavrel.cli.common import UserError
+from uavrel.cli.common import FLAG, Command, UserError
 
 
 def register(app: typer.Typer) -> None:
-    app.command("pgo")(pgo)
+    app.command("pgo", cls=Command)(pgo)
 
 
 def pgo(
     file: Annotated[Path, typer.Argument(help="3-D g2o pose graph (VERTEX_SE3:QUAT, EDGE_SE3:QUAT)")],
     robots: Annotated[int, typer.Option("--robots", help="split the poses into this many robots (contiguous indices)")] = 5,
     scheme: Annotated[str, typer.Option(help="dgs | asapp | centralized")] = "dgs",
-    as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+    as_json: Annotated[bool, typer.Option("--json", metavar=FLAG, help="print one JSON object")] = False,
     weights: Annotated[str, typer.Option(help="DGS weights: unit (reference default) | information (kappa, tau)")] = "unit",
     eta_r: Annotated[float, typer.Option(help="DGS rotation-stage threshold")] = 0.1,
     eta_p: Annotated[float, typer.Option(help="DGS pose-stage threshold")] = 0.1,

@@ -10,7 +10,8 @@ from typing import Annotated, Optional
 
 import typer
 
-from uavrel.cli.common import SetOpt, UserError, _load, scheme_overrides
+from uavrel.cli.common import (FLAG, Command, FormatOpt, ModelOpt, OutOpt, SeedOpt, SetOpt, UserError, _load, check_format,
+                               scheme_opt, scheme_overrides)
 
 
 def _new_run_dir(out: Path | None, name: str) -> Path:
@@ -31,25 +32,33 @@ def _new_run_dir(out: Path | None, name: str) -> Path:
 
 
 def sim(
-    scenario: Annotated[Path, typer.Argument(help="scenario YAML file")],
-    scheme: Annotated[Optional[str], typer.Option(help="sequential | parallel | ripple | centralized | dgs | asapp")] = None,
-    model: Annotated[Optional[str], typer.Option(help="nbm | pbm")] = None,
-    seed: Annotated[Optional[int], typer.Option(help="override the scenario's seed")] = None,
+    scenario: Annotated[Path, typer.Argument(metavar="SCENARIO", help="scenario YAML file")],
+    scheme: Annotated[Optional[str], scheme_opt("sequential | parallel | ripple | centralized | dgs | asapp")] = None,
+    model: ModelOpt = None,
+    seed: SeedOpt = None,
     set_: SetOpt = None,
-    out: Annotated[Optional[Path], typer.Option(help="run directory (default: runs/<name>-<time>)")] = None,
-    compare: Annotated[bool, typer.Option("--compare", help="run every scheme and model on the same measurements")] = False,
-    only: Annotated[Optional[str], typer.Option("--only", help="with --compare: only these schemes, comma-separated "
-                                                             "(e.g. centralized,ripple; DGS on 100 UAVs takes minutes)")] = None,
-    variants: Annotated[bool, typer.Option("--variants", help="with --compare: also the variants beyond the paper "
-                                                              "(coarse correction, global stop, polish, ...)")] = False,
-    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress display")] = False,
-    save_images: Annotated[bool, typer.Option("--save-images", help="rendered front end: each UAV's image and the "
-                                                                   "inlier matches of each common-view edge into RUN_DIR/report/")] = False,
+    out: OutOpt = None,
+    compare: Annotated[bool, typer.Option("--compare", metavar=FLAG,
+                                          help="run every scheme and model on the same measurements")] = False,
+    only: Annotated[Optional[str], typer.Option("--only", metavar="S1,S2", help="with --compare: only these schemes "
+                                                "(e.g. centralized,ripple; DGS on 100 UAVs takes minutes)")] = None,
+    variants: Annotated[bool, typer.Option("--variants", metavar=FLAG, help="with --compare: also the variants beyond "
+                                           "the paper (coarse correction, global stop, polish, ...)")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", metavar=FLAG, help="no progress display")] = False,
+    save_images: Annotated[bool, typer.Option("--save-images", metavar=FLAG, help="rendered front end: each UAV's "
+                                              "image and the inlier matches of each common-view edge into "
+                                              "RUN_DIR/report/")] = False,
+    fmt: FormatOpt = "table",
 ) -> None:
-    """Run the in-process reference executor (all nodes in one process, messages in memory)."""
+    """Run the in-process reference executor and print what it estimated.
+
+    All nodes run in one process with their messages in memory. The table gives each UAV's 6-DOF
+    pose estimate (in UAV 1's body frame) against the truth, the radio cost, message latency and
+    virtual and wall time. Terms: docs/GLOSSARY.md."""
     from uavrel.cli.output import print_compare, print_summary, progress_display
     from uavrel.experiment import Config, Experiment, compare_configs
 
+    check_format(fmt)
     s = _load(scenario, seed, set_, scheme_overrides(scheme, model))
     if variants and not compare:
         raise UserError("--variants needs --compare (a single variant: --set estimation.coarse=true ...)")
@@ -79,14 +88,15 @@ def sim(
         raise
     if compare:
         (run / "compare.json").write_text(json.dumps(results, indent=1))
-        print_compare(results)
+        print_compare(results, fmt)
     else:
-        print_summary(results[configs[0].name])
+        print_summary(results[configs[0].name], run, fmt)
+    to_stderr = fmt != "table"          # stdout holds only the table
     if save_images:
         from uavrel.inspect_images import save_images as _save_images
 
-        typer.echo(_save_images(s, run, exp.suite).note)
-    typer.echo(f"run directory: {run}")
+        typer.echo(_save_images(s, run, exp.suite).note, err=to_stderr)
+    typer.echo(f"run directory: {run}", err=to_stderr)
     if not compare and not results[configs[0].name]["converged"]:
         typer.echo(results[configs[0].name].get("verdict") or "did not converge", err=True)
         raise typer.Exit(1)
@@ -94,4 +104,4 @@ def sim(
 
 def register(app: typer.Typer) -> None:
     """Mount ``sim`` on the main ``uavrel`` app."""
-    app.command("sim")(sim)
+    app.command("sim", cls=Command)(sim)

@@ -15,7 +15,9 @@ from typing import Annotated, Optional
 
 import typer
 
-swarm_app = typer.Typer(no_args_is_help=True, help="Run the swarm as real processes over Zenoh.")
+from uavrel.cli.common import FLAG, Command, FormatOpt, Group, ModelOpt, SeedOpt, SetOpt, scheme_opt
+
+swarm_app = typer.Typer(cls=Group, no_args_is_help=True, help="Run the swarm as real processes over Zenoh.")
 
 
 class _Progress:
@@ -107,24 +109,28 @@ def _claim_run_dir(out: Path | None, name: str) -> Path:
     raise UserError(f"no free run directory name under runs/ for {name}-{stamp}")
 
 
-@swarm_app.command("up")
+@swarm_app.command("up", cls=Command)
 def swarm_up(
-    scenario: Annotated[Path, typer.Argument(help="scenario YAML file")],
-    scheme: Annotated[Optional[str], typer.Option(help="sequential | parallel | ripple | dgs | asapp")] = None,
-    model: Annotated[Optional[str], typer.Option(help="nbm | pbm")] = None,
-    seed: Annotated[Optional[int], typer.Option(help="override the scenario's seed")] = None,
-    set_: Annotated[Optional[list[str]], typer.Option("--set", help="override a scenario field: KEY=VALUE")] = None,
-    out: Annotated[Optional[Path], typer.Option(help="run directory (default: runs/<name>-swarm-<time>)")] = None,
-    timeout: Annotated[Optional[float], typer.Option(help="give up after this many seconds (default 120 + 4 per UAV)")] = None,
-    phase_timeout: Annotated[float, typer.Option(help="a UAV silent this long in a phase is dropped (s)")] = 60.0,
-    listen: Annotated[Optional[list[str]], typer.Option(help="extra scheduler listen endpoint for other hosts, e.g. tcp/10.0.0.1:7447")] = None,
-    local: Annotated[Optional[str], typer.Option(help="start only these UAV ids here (others join with `uavrel agent`), e.g. 1-5")] = None,
-    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no live progress")] = False,
-    lease_ms: Annotated[Optional[int], typer.Option(help="Zenoh session lease (ms): a UAV frozen this long loses its token and is dropped (default Zenoh's, 10 s)")] = None,
-    no_memory_check: Annotated[bool, typer.Option("--no-memory-check", help="start the swarm even if its memory estimate exceeds what this machine has available")] = False,
+    scenario: Annotated[Path, typer.Argument(metavar="SCENARIO", help="scenario YAML file")],
+    scheme: Annotated[Optional[str], scheme_opt("sequential | parallel | ripple | dgs | asapp")] = None,
+    model: ModelOpt = None,
+    seed: SeedOpt = None,
+    set_: SetOpt = None,
+    out: Annotated[Optional[Path], typer.Option(metavar="DIR", help="run directory, new or empty",
+                                                show_default="runs/<name>-swarm-<time>")] = None,
+    timeout: Annotated[Optional[float], typer.Option(metavar="S", help="give up after this many seconds",
+                                                     show_default="120 + 4 per UAV")] = None,
+    phase_timeout: Annotated[float, typer.Option(metavar="S", help="a UAV silent this long in a phase is dropped (s)")] = 60.0,
+    listen: Annotated[Optional[list[str]], typer.Option(metavar="ENDPOINT", help="extra scheduler listen endpoint for other hosts, e.g. tcp/10.0.0.1:7447 (repeatable)")] = None,
+    local: Annotated[Optional[str], typer.Option(metavar="IDS", help="start only these UAV ids here (others join with `uavrel agent`), e.g. 1-5")] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", metavar=FLAG, help="no live progress")] = False,
+    lease_ms: Annotated[Optional[int], typer.Option(metavar="MS", help="Zenoh session lease (ms): a UAV frozen this long loses its token and is dropped",
+                                                    show_default="Zenoh's, 10 s")] = None,
+    no_memory_check: Annotated[bool, typer.Option("--no-memory-check", metavar=FLAG, help="start the swarm even if its memory estimate exceeds what this machine has available")] = False,
+    fmt: FormatOpt = "table",
 ) -> None:
     """Start the scheduler and one process per UAV, wait, write summary.json, print the results."""
-    from uavrel.cli.common import UserError, _load, scheme_overrides
+    from uavrel.cli.common import UserError, _load, check_format, scheme_overrides
     from uavrel.cli.output import print_summary
     from uavrel.runtime.memguard import MemoryGuardError, check_fits
     from uavrel.swarm import SwarmOptions, run_swarm
@@ -134,6 +140,7 @@ def swarm_up(
     if scheme is not None and scheme not in orders.names():      # centralized has no swarm to run
         raise UserError(f"--scheme {scheme}: the swarm runs {', '.join(orders.names())} "
                         "(centralized: `uavrel sim --scheme centralized`)")
+    check_format(fmt)
     s = _load(scenario, seed, set_, scheme_overrides(scheme, model))
     if s.estimation.scheme == "centralized":
         raise UserError("the swarm runs distributed schemes only (sequential, parallel, ripple); "
@@ -150,14 +157,16 @@ def swarm_up(
                         lease_ms=lease_ms)
     with _Progress(s.n_uavs, enabled=not quiet and sys.stderr.isatty()) as prog:
         code, summary, msg = run_swarm(s, opts, progress=prog)
+    to_stderr = fmt != "table"          # stdout holds only the table
     if summary is not None:
-        print_summary(summary)
+        print_summary(summary, run, fmt)   # drops are rows of the table
         sw = summary["swarm"]
-        typer.echo(f"processes: {s.n_uavs + 1}, spawn {sw['spawn_s']:.2f} s, dead {sw['dead'] or 'none'}, "
-                   f"drops {summary['drops'] or 'none'}")
+        dead = ", ".join(f"UAV {d}" if isinstance(d, int) else str(d) for d in sw["dead"]) or "none"
+        typer.echo(f"processes: {s.n_uavs + 1} (scheduler and one per UAV), spawned in {sw['spawn_s']:.2f} s, "
+                   f"dead: {dead}", err=to_stderr)
     if msg:
         typer.echo(msg, err=True)
-    typer.echo(f"run directory: {run}")
+    typer.echo(f"run directory: {run}", err=to_stderr)
     raise typer.Exit(code)
 
 
@@ -169,13 +178,14 @@ def _run_process(module: str, argv: list[str]) -> int:
     return subprocess.call([sys.executable, "-m", module, *argv])
 
 
-@swarm_app.command("router")
+@swarm_app.command("router", cls=Command)
 def swarm_router(
-    connect: Annotated[list[str], typer.Option(help="the scheduler's router endpoint, e.g. tcp/10.0.0.1:7447")],
-    listen: Annotated[Optional[list[str]], typer.Option(help="where this host's agents connect (default tcp/127.0.0.1:0)")] = None,
-    credentials: Annotated[Path, typer.Option(help="the run's auth/router.json (copy RUN/auth/ from the first host)")] = ...,
-    locator_file: Annotated[Optional[Path], typer.Option(help="write the real locators here")] = None,
-    lease_ms: Annotated[Optional[int], typer.Option(help="Zenoh link lease (ms): the run's --lease-ms, so the scheduler notices a lost host as fast as a lost UAV")] = None,
+    connect: Annotated[list[str], typer.Option(metavar="ENDPOINT", help="the scheduler's router endpoint, e.g. tcp/10.0.0.1:7447")],
+    listen: Annotated[Optional[list[str]], typer.Option(metavar="ENDPOINT", help="where this host's agents connect (repeatable)",
+                                                        show_default="tcp/127.0.0.1:0")] = None,
+    credentials: Annotated[Path, typer.Option(metavar="FILE", help="the run's auth/router.json (copy RUN/auth/ from the first host)")] = ...,
+    locator_file: Annotated[Optional[Path], typer.Option(metavar="FILE", help="write the real locators here")] = None,
+    lease_ms: Annotated[Optional[int], typer.Option(metavar="MS", help="Zenoh link lease (ms): the run's --lease-ms, so the scheduler notices a lost host as fast as a lost UAV")] = None,
 ) -> None:
     """A router for a second host: links to the scheduler's router, serves local agents."""
     argv = [a for c in connect for a in ("--connect", c)] + [a for li in (listen or []) for a in ("--listen", li)]
@@ -188,11 +198,12 @@ def swarm_router(
 
 
 def agent(
-    run_id: Annotated[str, typer.Option(help="the run id (printed in RUN_DIR/processes.json / sched.json)")],
-    uav: Annotated[int, typer.Option(help="this UAV's id (1..N)")],
-    connect: Annotated[list[str], typer.Option(help="Zenoh endpoint of a router of the run (repeatable)")],
-    run_dir: Annotated[Path, typer.Option(help="where this agent's trace/ and logs/ go")] = Path("."),
-    credentials: Annotated[Optional[Path], typer.Option(help="this UAV's credentials (default RUN_DIR/auth/uav-NNN.json)")] = None,
+    run_id: Annotated[str, typer.Option(metavar="RUN_ID", help="the run id (printed in RUN_DIR/processes.json / sched.json)")],
+    uav: Annotated[int, typer.Option(metavar="ID", help="this UAV's id (1..N)")],
+    connect: Annotated[list[str], typer.Option(metavar="ENDPOINT", help="Zenoh endpoint of a router of the run (repeatable)")],
+    run_dir: Annotated[Path, typer.Option(metavar="DIR", help="where this agent's trace/ and logs/ go")] = Path("."),
+    credentials: Annotated[Optional[Path], typer.Option(metavar="FILE", help="this UAV's credentials",
+                                                        show_default="RUN_DIR/auth/uav-NNN.json")] = None,
 ) -> None:
     """Start one UAV by hand against a run (e.g. on another host)."""
     argv = ["--run-id", run_id, "--uav", str(uav), "--run-dir", str(run_dir), "--no-parent-watch"]
@@ -204,27 +215,31 @@ def agent(
 
 
 def report(
-    run_dir: Annotated[Path, typer.Argument(help="a run directory of `uavrel sim` (also --compare) or `uavrel swarm up`")],
-    no_plots: Annotated[bool, typer.Option("--no-plots", help="tables only")] = False,
+    run_dir: Annotated[Path, typer.Argument(metavar="RUN_DIR", help="a run directory of `uavrel sim` (also --compare) "
+                                                                    "or `uavrel swarm up`, also an interrupted one")],
+    no_plots: Annotated[bool, typer.Option("--no-plots", metavar=FLAG, help="tables only")] = False,
+    fmt: FormatOpt = "table",
 ) -> None:
-    """Tables of packets, bytes, latencies, drops and convergence; PNG plots in RUN_DIR/report/."""
-    from uavrel.cli.common import UserError
+    """Tables and PNG plots of a run: accuracy, packets, bytes, latency, drops, convergence.
+
+    The plots go to RUN_DIR/report/. An interrupted swarm's directory (no summary.json) gets what
+    its trace holds, marked partial. Terms: docs/GLOSSARY.md."""
+    from uavrel.cli.common import UserError, check_format
+    from uavrel.cli.output import print_tables
     from uavrel.report import ReportError, make_report
 
-    from uavrel.cli.output import print_table
-
+    check_format(fmt)
     try:
         rep = make_report(run_dir, plots=not no_plots)
     except ReportError as exc:
         raise UserError(str(exc)) from None
-    for t in rep.tables:
-        print_table(t)
+    print_tables(rep.tables, fmt)
     for p in rep.plots:
-        typer.echo(f"plot: {p}")
+        typer.echo(f"plot: {p}", err=fmt != "table")
 
 
 def register(app: typer.Typer) -> None:
     """Mount these commands on the main ``uavrel`` app."""
     app.add_typer(swarm_app, name="swarm")
-    app.command("agent")(agent)
-    app.command("report")(report)
+    app.command("agent", cls=Command)(agent)
+    app.command("report", cls=Command)(report)

@@ -17,6 +17,8 @@ import cv2
 import numpy as np
 import typer
 
+from uavrel.cli.common import Command, Group
+
 from uavrel.lie import geodesic_deg, quat_from_R
 from uavrel.vision.codec import decode_features, encode_features, raw_size_bytes
 from uavrel.vision.config import RenderedConfig
@@ -24,7 +26,7 @@ from uavrel.vision.orb import OrbExtractor
 from uavrel.vision.realviews import CameraFileError, View, relative_pose, view_for
 from uavrel.vision.verify import VerifyDebug, VerifyParams, estimate_relative_pose
 
-app = typer.Typer(no_args_is_help=True, help="Vision front end on real images.")
+app = typer.Typer(cls=Group, no_args_is_help=True, help="Vision front end on real images.")
 
 
 def _fail(msg: str) -> None:
@@ -44,7 +46,7 @@ def _views(image_a: Path, image_b: Path, camera: Path, camera_b: Path | None) ->
     return va, vb
 
 
-@app.command("relpose")
+@app.command("relpose", cls=Command)
 def relpose(
     image_a: Annotated[Path, typer.Argument(help="first image (camera i)")],
     image_b: Annotated[Path, typer.Argument(help="second image (camera j)")],
