@@ -77,13 +77,20 @@ def _pct(v: list[float]) -> list[str]:
 def load(run: Path) -> tuple[dict, dict, list[dict]]:
     run = Path(run)
     if not (run / "summary.json").exists():
-        raise ReportError(f"{run}: no summary.json (not a finished run directory)")
+        raise ReportError(f"{run}: no summary.json and no trace/ (not a run directory)")
     try:
         summary = json.loads((run / "summary.json").read_text())
         truth = json.loads((run / "truth.json").read_text()) if (run / "truth.json").exists() else {}
     except ValueError as exc:
         raise ReportError(f"{run}: unreadable summary.json / truth.json ({exc})") from None
     return summary, truth, _events(run)
+
+
+def _read_json(path: Path) -> dict:
+    try:
+        return json.loads(path.read_text()) if path.exists() else {}
+    except ValueError as exc:
+        raise ReportError(f"{path}: unreadable ({exc})") from None
 
 
 def fmt(x: float | None, nd: int = 3) -> str:
@@ -191,6 +198,19 @@ def _p50_p95(v: list[float]) -> str:
     return f"{fmt3(float(np.percentile(a, 50)))} / {fmt3(float(np.percentile(a, 95)))} ms"
 
 
+def latency_rows(events: list[dict], wall: bool) -> list[list[str]]:
+    """p50 / p95 of the per-message latencies, virtual and (``wall``) wall-clock, per phase."""
+    lat, rows = latencies(events), []
+    for clock, label in (("virtual", "message latency"), ("wall", "wall-clock latency")):
+        if clock == "wall" and not wall:
+            continue
+        for k in ("init", "iteration"):
+            if lat.get((clock, k)):
+                rows.append([f"{label}, {'init' if k == 'init' else 'iterations'}: p50 / p95",
+                             _p50_p95(lat[(clock, k)])])
+    return rows
+
+
 def _ms(x: float | None) -> str:
     return f"{fmt(x, 1)} ms"
 
@@ -231,7 +251,7 @@ def run_table(s: dict, events: list[dict] | None = None) -> Table:
     rows = accuracy_rows(s)
     geo = _acc(s, "rmse_all").get("rmse_r_geodesic_deg")
     if geo is not None:
-        rows.append(["attitude error as one rotation angle (geodesic)", f"{fmt(geo)}°"])
+        rows.insert(1, ["  the same attitude error as one angle (geodesic)", f"{fmt(geo)}°"])
     if "distance_to_centralized" in s:
         rows.append(["distance to the centralized solution", _err(s["distance_to_centralized"])])
     n = s["n_uavs"]
@@ -250,14 +270,7 @@ def run_table(s: dict, events: list[dict] | None = None) -> Table:
         rows.append(["air time per UAV: init / iterations",
                      f"{_ms(r.get('init_air_ms_per_uav_mean'))} / {_ms(r.get('iteration_air_ms_per_uav_mean'))}"])
     if events is not None:
-        lat = latencies(events)
-        for clock, label in (("virtual", "message latency"), ("wall", "wall-clock message latency")):
-            if clock == "wall" and not has_wall_clock(s):
-                continue
-            for k in ("init", "iteration"):
-                if lat.get((clock, k)):
-                    rows.append([f"{label}, {'init' if k == 'init' else 'iterations'}: p50 / p95",
-                                 _p50_p95(lat[(clock, k)])])
+        rows += latency_rows(events, has_wall_clock(s))
     drops = s.get("drops") or {}
     if not drops:
         rows.append(["packets dropped at receivers", "none"])
@@ -289,6 +302,41 @@ def run_table(s: dict, events: list[dict] | None = None) -> Table:
                  notes=coverage_notes(s) + [GLOSSARY_NOTE])
 
 
+def partial_table(s: dict, events: list[dict]) -> Table:
+    """The head table of an interrupted run (uavrel/partial.py): how far it got and the figures
+    its trace gives, over every UAV with an estimate (which ones the measurements determine
+    needs the finished run)."""
+    r = s["reached"]
+    how = s["scheme"] if s["scheme"] == "centralized" else f"{s['scheme']}-{s['model']}"
+    a = s["rmse_all"]
+    rows = [["reached", f"phase {r['phase']} ({r['kind']}), round {r['round']}"],
+            ["stopped by", s.get("stop_cause") or "-"],
+            [f"error over the {a['n']} UAVs with an estimate", _err(a) if a["n"] else "-"]]
+    if s.get("rmse_lti"):
+        rows.append(["  the same UAVs after LTI (initialisation)", _err(s["rmse_lti"])])
+    rows += [["UAVs registered / initialised / stopped",
+              f"{s['n_registered']} / {s['n_initialised']} / {s['n_stopped']} of {s['n_uavs']}"]]
+    pk, by = s["packets"], s["bytes"]
+    rows.append(["radio packets sent per UAV: init / iterations",
+                 f"{fmt(pk['init_per_uav_mean'], 2)} / {fmt(pk['iteration_per_uav_mean'], 2)}"])
+    rows.append(["radio bytes sent per UAV: init / iterations",
+                 f"{fmt(by['init_per_uav_mean'], 0)} B / {fmt(by['iteration_per_uav_mean'], 0)} B"])
+    rows += latency_rows(events, True)
+    for cause, count in sorted((s.get("drops") or {}).items()):
+        rows.append([f"dropped: {drop_words(cause)}", str(count)])
+    rows.append(["virtual time reached: LTI + iterations",
+                 f"{fmt(s['lti_virtual_time_ms'], 1)} + {fmt(s['iteration_virtual_time_ms'], 1)} ms"])
+    by_launcher = set(s.get("stopped_by_launcher") or {})      # the stop's own signals are no error
+    bad = {k: v for k, v in (s.get("returncodes") or {}).items() if v not in (0, None) and k not in by_launcher}
+    rows.append(["processes that failed on their own", ", ".join(f"{k} ({v})" for k, v in sorted(bad.items()))
+                 or "none"])
+    return Table(f"PARTIAL (interrupted, no summary.json): {s.get('executor', 'swarm')} run, {how}, "
+                 f"{s['n_uavs']} UAVs, seed {s['seed']}: what the trace holds up to the stop", ["figure", "value"],
+                 rows, notes=["partial: the figures cover the run up to its interruption; which UAVs the "
+                              "measurements determine, the verdict and the distance to the centralized "
+                              "solution need a finished run", GLOSSARY_NOTE])
+
+
 def build_tables(summary: dict, events: list[dict]) -> list[Table]:
     """The run's figures (:func:`run_table`), then packets and bytes per UAV, latencies, drops,
     the control plane and the convergence per round."""
@@ -314,7 +362,8 @@ def build_tables(summary: dict, events: list[dict]) -> list[Table]:
             ctrl[key]["bytes"] += int(e.get("bytes", 0))
     t_pk = Table("radio packets and bytes sent per UAV (init: LTI's Init_cmd; iterations: state "
                  "messages), and packets received",
-                 ["UAV", "init sent", "iter sent", "init bytes", "iter bytes", "init recv", "iter recv"])
+                 ["UAV", "init sent", "iter sent", "init bytes", "iter bytes", "init recv", "iter recv"],
+                 compact=True)
     for i in range(1, n + 1):
         t_pk.rows.append([i, sent_p[i]["init"], sent_p[i]["iteration"], sent_b[i]["init"], sent_b[i]["iteration"],
                           recv_p[i]["init"], recv_p[i]["iteration"]])
@@ -335,87 +384,26 @@ def build_tables(summary: dict, events: list[dict]) -> list[Table]:
                    [[drop_words(c), v] for c, v in sorted(drops.items())] or [["none", 0]])
     t_ctrl = Table("control plane: scheduler messages (not radio traffic)", ["direction, message", "messages", "bytes"],
                    [[k, v["messages"], v["bytes"]] for k, v in sorted(ctrl.items())] or [["none traced", 0, 0]])
-    t_conv = Table("convergence per round (RMSE over the determined UAVs)",
+    over = "every UAV with an estimate" if summary.get("partial") else "the determined UAVs"
+    t_conv = Table(f"convergence per round (RMSE over {over})",
                    ["round", "phase", "position (m)", "attitude (deg)", "virtual time (ms)"],
                    [[r["round"], r.get("phase", "-"), f"{r['rmse_t_m']:.4f}", f"{r['rmse_r_deg']:.4f}",
                      f"{r['virtual_time_ms']:.1f}"] for r in summary.get("per_round", [])])
-    return [run_table(summary, events), t_pk, t_lat, t_drop, t_ctrl, t_conv]
+    head = partial_table(summary, events) if summary.get("partial") else run_table(summary, events)
+    return [head, t_pk, t_lat, t_drop, t_ctrl, t_conv]
 
 
 def _plots(run: Path, summary: dict, truth: dict, events: list[dict]) -> list[Path]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    """The run's figures (uavrel/plots.py) in RUN_DIR/report/."""
+    from uavrel import plots
 
     out = run / "report"
     out.mkdir(exist_ok=True)
-    paths = []
-    pr = summary.get("per_round", [])
-    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
-    if pr:
-        ax[0].plot([r["round"] for r in pr], [r["rmse_t_m"] for r in pr], "o-")
-        ax[1].plot([r["round"] for r in pr], [r["rmse_r_deg"] for r in pr], "o-", color="C1")
-    ax[0].set(xlabel="round", ylabel="translation RMSE (m)", title="convergence (eq. 14)")
-    ax[1].set(xlabel="round", ylabel="rotation RMSE (deg)", title="convergence (eq. 15)")
-    fig.tight_layout()
-    paths.append(out / "convergence.png")
-    fig.savefig(paths[-1], dpi=100)
-    plt.close(fig)
-
-    n = int(summary["n_uavs"])
-    init = np.zeros(n)
-    it = np.zeros(n)
-    for e in events:
-        if e.get("ev") == "sent":
-            (init if e["type"] == "init" else it)[e["uav"] - 1] += 1
-    fig, ax = plt.subplots(figsize=(max(6, n * 0.25), 4))
-    x = np.arange(1, n + 1)
-    ax.bar(x, init, label="init (Init_cmd)")
-    ax.bar(x, it, bottom=init, label="iteration (StateRefresh_cmd)")
-    ax.set(xlabel="UAV", ylabel="radio packets sent", title="packets per UAV (Fig. 12)")
-    ax.legend()
-    fig.tight_layout()
-    paths.append(out / "packets_per_uav.png")
-    fig.savefig(paths[-1], dpi=100)
-    plt.close(fig)
-
+    paths = [plots.convergence(out, summary), plots.packets_per_uav(out, summary, events)]
     poses = (truth.get("periods") or [{}])[0].get("poses", {})
     if poses:
-        layers = summary.get("layers", {})
-        est = summary.get("states", {})
-        fig, ax = plt.subplots(1, 2, figsize=(11, 5), sharex=True, sharey=True)
-        ids = sorted(poses, key=int)
-        pt = np.array([poses[k]["t"] for k in ids])
-        col = [layers.get(k, 0) for k in ids]
-        for a, title, pts in ((ax[0], "truth (colour = layer)", pt),
-                              (ax[1], "estimate (x) over truth (o)", pt)):
-            sc = a.scatter(pts[:, 0], pts[:, 1], c=col, cmap="viridis", s=50, vmin=0)
-            for k, p in zip(ids, pts):
-                a.annotate(k, p[:2], fontsize=7, xytext=(3, 3), textcoords="offset points")
-            a.set(title=title, xlabel="x (m, UAV 1 frame)", ylabel="y (m)")
-            a.set_aspect("equal", adjustable="box")
-        pe = np.array([est[k]["t"] for k in ids if k in est]) if est else np.zeros((0, 3))
-        if len(pe):
-            ax[1].scatter(pe[:, 0], pe[:, 1], marker="x", color="red", s=40)
-        fig.colorbar(sc, ax=ax, label="layer (hops from UAV 1)")
-        paths.append(out / "topology.png")
-        fig.savefig(paths[-1], dpi=100)
-        plt.close(fig)
-
-    wall = [e["lat_wall_ms"] for e in events if e.get("ev") == "recv" and "lat_wall_ms" in e]
-    virt = [e.get("delay_ms", 0.0) for e in events if e.get("ev") == "recv"]
-    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
-    if virt:
-        ax[0].hist(virt, bins=40)
-    if wall:
-        ax[1].hist(wall, bins=40, color="C1")
-    ax[0].set(xlabel="virtual latency (ms)", ylabel="messages", title="latency + air time (virtual)")
-    ax[1].set(xlabel="wall latency (ms)", title="wall (swarm runs only)")
-    fig.tight_layout()
-    paths.append(out / "latency.png")
-    fig.savefig(paths[-1], dpi=100)
-    plt.close(fig)
+        paths.append(plots.topology(out, summary, poses))
+    paths.append(plots.latency(out, latencies(events), has_wall_clock(summary)))
     return paths
 
 
@@ -495,43 +483,12 @@ def compare_table(results: dict[str, dict]) -> Table:
 
 
 def _compare_plot(run: Path, results: dict[str, dict]) -> Path:
-    """RMSE against iteration-phase virtual time for every configuration (paper Fig. 9): where a
-    scheme gets to, and when it stops, on one clock. Each line ends at the run's stop (marker)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    """Every configuration's convergence against virtual time on one figure (paper Fig. 9)."""
+    from uavrel import plots
 
     out = run / "report"
     out.mkdir(exist_ok=True)
-    fig, ax = plt.subplots(1, 2, figsize=(12, 4.5))
-    colours = {"sequential": "C0", "parallel": "C1", "ripple": "C2"}
-    lti = next((s.get("rmse_lti") for s in results.values() if s.get("rmse_lti")), None)
-    for k, (name, s) in enumerate(results.items()):
-        if s["scheme"] == "centralized":
-            for a, key in zip(ax, ("rmse_t_m", "rmse_r_deg")):
-                a.axhline(s[key], color="k", ls="--", lw=1,
-                          label=f"centralized ({s['iteration_virtual_time_ms']:.0f} ms after LTI)")
-            continue
-        rows = [r for r in s.get("per_round", []) if r["virtual_time_ms"] > s["lti_virtual_time_ms"]]
-        if not rows:
-            continue
-        x = [r["virtual_time_ms"] - s["lti_virtual_time_ms"] for r in rows]
-        style = dict(color=colours.get(s["scheme"], f"C{3 + k % 7}"), ls="-" if s["model"] == "pbm" else ":",
-                     marker="o", ms=3, markevery=[len(x) - 1], label=name)
-        ax[0].plot(x, [r["rmse_t_m"] for r in rows], **style)
-        ax[1].plot(x, [r["rmse_r_deg"] for r in rows], **style)
-    for a, key, unit in ((ax[0], "rmse_t_m", "translation RMSE (m)"), (ax[1], "rmse_r_deg", "rotation RMSE (deg)")):
-        if lti:
-            a.axhline(lti[key], color="grey", ls=":", lw=1, label="LTI start")
-        a.set(xscale="log", xlabel="iteration virtual time (ms)", ylabel=unit)
-    ax[0].set_title("convergence against virtual time (Fig. 9)")
-    ax[1].legend(fontsize=7, loc="best")
-    fig.tight_layout()
-    path = out / "convergence_compare.png"
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    return plots.convergence_compare(out, results)
 
 
 def make_report(run_dir: Path, plots: bool = True) -> Report:
@@ -554,7 +511,17 @@ def make_report(run_dir: Path, plots: bool = True) -> Report:
         except (KeyError, TypeError) as exc:
             raise ReportError(f"{run}: compare.json lacks a field the report needs ({exc})") from None
         return Report(run, tables, paths)
-    summary, truth, events = load(run)
+    if not (run / "summary.json").exists() and (run / "trace").is_dir():
+        from uavrel.partial import PartialRunError, partial_summary
+
+        truth = _read_json(run / "truth.json")
+        events = _events(run)
+        try:
+            summary = partial_summary(run, truth, events)
+        except PartialRunError as exc:
+            raise ReportError(str(exc)) from None
+    else:
+        summary, truth, events = load(run)
     try:
         tables = build_tables(summary, events)
     except (KeyError, TypeError) as exc:

@@ -71,13 +71,15 @@ def print_notes(lines: list[str], con: Console | None = None) -> None:
         con.print(Padding(Text(body), (0, 0, 0, len(line) - len(body)), expand=False), highlight=False)
 
 
-def _rich_table(t: ReportTable, cols: list[int], title: str | None) -> Table:
+def _rich_table(t: ReportTable, cols: list[int], title: str | None, wrap_first: bool = False) -> Table:
+    """``wrap_first``: the naming column may wrap (a two-column table wider than the console,
+    where splitting cannot help: better a wrapped name than a cut figure)."""
     kw = {"box": box.SIMPLE_HEAD, "show_edge": False, "padding": (0, 0, 0, 1)} if t.compact else {}
     rt = Table(title=title, **kw)
     for k in cols:
         if k == 0:
-            rt.add_column(t.columns[0], justify="left", no_wrap=True,
-                          min_width=max((len(str(r[0])) for r in t.rows), default=0))
+            rt.add_column(t.columns[0], justify="left", no_wrap=not wrap_first,
+                          min_width=None if wrap_first else max((len(str(r[0])) for r in t.rows), default=0))
         else:
             rt.add_column(t.columns[k], justify="right", no_wrap=True)
     for r in t.rows:
@@ -111,7 +113,10 @@ def print_table(t: ReportTable, con: Console | None = None) -> None:
         title = t.title if i == 0 else None
         if len(groups) > 1:
             title = f"{t.title} (part 1 of {len(groups)})" if i == 0 else f"(part {i + 1} of {len(groups)})"
-        con.print(_rich_table(t, cols, title))
+        rt = _rich_table(t, cols, title)
+        if len(cols) == 2 and _width(con, rt) > con.width:
+            rt = _rich_table(t, cols, title, wrap_first=True)
+        con.print(rt)
     print_notes(t.notes, con)
 
 
