@@ -139,7 +139,7 @@ def topology(out: Path, summary: Mapping, truth_poses: Mapping[str, Mapping]) ->
     ax[0].legend(fontsize=7, loc="best")
     ax[1].legend(*ax[0].get_legend_handles_labels(), fontsize=7, loc="best")
     fig.suptitle("the formation in UAV 1's body frame: truth and estimate, coloured by layer "
-                 "(radio hops from UAV 1)", fontsize=11)
+                 "(LTI hops from UAV 1)", fontsize=11)
     fig.tight_layout()
     return _save(fig, out / "topology.png")
 

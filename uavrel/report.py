@@ -291,7 +291,7 @@ def run_table(s: dict, events: list[dict] | None = None) -> Table:
         rows.append(["measurements per UAV: range / detect / view",
                      " / ".join(fmt(e.get(k), 2) for k in ("distance", "detection", "common_view"))])
     if "n_layers" in s:
-        rows.append(["layers (radio hops from UAV 1)", str(s["n_layers"])])
+        rows.append(["layers (LTI hops from UAV 1)", str(s["n_layers"])])
     tr = s.get("tracker")
     if tr and "mean_error_m" in tr:
         # the range-only formation estimate (2018 paper, WCKF) beside the 6-DOF one above
