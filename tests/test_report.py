@@ -29,17 +29,19 @@ def test_compare_directory_gets_the_side_by_side_table_and_one_convergence_plot(
     rep = make_report(compare_dir)
     (table,) = rep.tables
     assert [row[0] for row in table.rows] == list(results)
-    # the first figures: the error over all UAVs, then the determined and well-determined ones
+    # the first figures: the error over all UAVs; the determined and well-determined ones are the
+    # same UAVs on quickstart (every one determined), so their columns would repeat it and are left out
     n = results["ripple-pbm"]["n_uavs"]
-    assert table.columns[1].startswith(f"all {n} UAVs") and table.columns[2].startswith("determined")
-    assert table.columns[3].startswith("well-det.")
+    assert all(s["rmse_determined"]["n"] == s["rmse_well_determined"]["n"] == n for s in results.values())
+    assert table.columns[1].startswith(f"all {n} UAVs") and table.columns[2] == "rounds"
+    assert not any(c.startswith(("determined", "well-det.")) for c in table.columns)
+    col = {c: k for k, c in enumerate(table.columns)}
     ripple = next(row for row in table.rows if row[0] == "ripple-pbm")
     a = results["ripple-pbm"]["rmse_all"]
     assert [float(x) for x in ripple[1].split("/")] == pytest.approx([a["rmse_t_m"], a["rmse_r_deg"]], rel=0.01)
-    assert ripple[4] == results["ripple-pbm"]["rounds"]
-    assert float(ripple[5]) == pytest.approx(results["ripple-pbm"]["iteration_virtual_time_ms"], abs=0.05)
+    assert ripple[col["rounds"]] == results["ripple-pbm"]["rounds"]
+    assert float(ripple[col["iter\nvirt ms"]]) == pytest.approx(results["ripple-pbm"]["iteration_virtual_time_ms"], abs=0.05)
     # the communication cost of the whole run beside the iteration figures: init bytes, air time, LTI time
-    col = {c: k for k, c in enumerate(table.columns)}
     r = results["ripple-pbm"]
     assert float(ripple[col["init\nB/UAV"]]) == pytest.approx(r["bytes"]["init_per_uav_mean"], abs=0.5)
     assert float(ripple[col["init air\nms/UAV"]]) == pytest.approx(
@@ -54,7 +56,7 @@ def test_each_configuration_of_a_compare_is_a_run_directory_of_its_own(compare_d
     run = compare_dir / "parallel-nbm"
     rep = make_report(run, plots=True)
     titles = [t.title for t in rep.tables]
-    assert titles[0] == "run" and any(t.startswith("convergence") for t in titles)
+    assert titles[0].startswith("sim run, parallel-nbm, ") and any(t.startswith("convergence") for t in titles)
     summary = json.loads((run / "summary.json").read_text())
     packets = next(t for t in rep.tables if t.title.startswith("radio packets"))
     total = packets.rows[-1]
@@ -91,9 +93,12 @@ def undetermined_run(tmp_path_factory) -> tuple[Path, str]:
     return out, r.output
 
 
-def _headline_order(text: str, n: int) -> list[int]:
-    return [text.index(k) for k in (f"error over all {n} UAVs", "error over the determined UAVs (",
-                                    "error over the well-determined UAVs (")]
+def _headline_order(text: str, s: dict) -> list[int]:
+    """Where the all-UAV, determined and (when fewer) well-determined rows are in ``text``."""
+    keys = [f"error over all {s['n_uavs']} UAVs", f"error over the {s['n_determined']} determined UAVs"]
+    if s["rmse_well_determined"]["n"] != s["n_determined"]:
+        keys.append(f"error over the {s['rmse_well_determined']['n']} well-determined UAVs")
+    return [text.index(k) for k in keys]
 
 
 def test_the_error_over_all_uavs_comes_first_and_each_undetermined_uav_is_named(undetermined_run) -> None:
@@ -103,12 +108,11 @@ def test_the_error_over_all_uavs_comes_first_and_each_undetermined_uav_is_named(
     assert s["n_determined"] < n
     for key in ("rmse_all", "rmse_determined", "rmse_well_determined", "n_determined"):
         assert key in s
-    # the all-UAV line is the table's first row, then determined (n) and well-determined (n)
+    # the all-UAV line is the table's first row, then the determined ones (n), the well-determined (n)
     first_row = next(line for line in text.splitlines() if "│" in line and "figure" not in line)
     assert f"error over all {n} UAVs" in first_row and f"{s['rmse_all']['rmse_t_m']:.3f} m" in first_row
-    order = _headline_order(text, n)
+    order = _headline_order(text, s)
     assert order == sorted(order) and order[-1] < text.index("converged")
-    assert f"error over the determined UAVs ({s['n_determined']})" in text
     # a warning and one line per undetermined UAV under the table
     und = s["undetermined"]
     assert len(und) == n - s["n_determined"]
@@ -126,7 +130,33 @@ def test_report_prints_the_same_headline_and_undetermined_lines(undetermined_run
     r = CliRunner().invoke(app, ["report", str(out), "--no-plots"])
     assert r.exit_code == 0, r.output
     s = json.loads((out / "summary.json").read_text())
-    order = _headline_order(r.output, s["n_uavs"])
+    order = _headline_order(r.output, s)
     assert order == sorted(order) and order[-1] < r.output.index("radio packets")
     for u in s["undetermined"]:
         assert f"UAV {u['uav']}: " in r.output
+
+
+@pytest.mark.parametrize("width", [100, 80])
+def test_the_compare_table_prints_every_figure_uncut(compare_dir: Path, width: int) -> None:
+    """``uavrel report`` on a compare directory (the table ``sim --compare`` prints) at 100 and 80
+    columns: in parts that fit, each figure whole on its row's line."""
+    from table_helpers import assert_uncut
+    from uavrel.report import compare_table
+
+    r = CliRunner().invoke(app, ["report", str(compare_dir), "--no-plots"], env={"COLUMNS": str(width)})
+    assert r.exit_code == 0, r.output
+    results = json.loads((compare_dir / "compare.json").read_text())
+    assert_uncut(r.stdout, compare_table(results), width)
+    assert "(part 1 of " in r.stdout
+
+
+def test_sim_compare_prints_its_table_uncut_at_100_columns(tmp_path: Path) -> None:
+    from table_helpers import assert_uncut
+    from uavrel.report import compare_table
+
+    synth = SCEN / "synthetic-quickstart.yaml"
+    r = CliRunner().invoke(app, ["sim", str(synth), "--compare", "--only", "centralized,sequential,ripple", "-q",
+                                 "--out", str(tmp_path / "r")], env={"COLUMNS": "100"})
+    assert r.exit_code == 0, r.output
+    results = json.loads((tmp_path / "r" / "compare.json").read_text())
+    assert_uncut(r.stdout.split("run directory:")[0], compare_table(results), 100)

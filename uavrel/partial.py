@@ -62,7 +62,7 @@ def partial_summary(run: Path, truth: dict, events: list[dict]) -> dict:
         pose = Pose.from_dict(e)
         if e.get("initialised", True):
             states[u] = pose
-            if e.get("kind") == "lti":
+            if str(e.get("kind", "")).startswith("lti"):
                 lti_states[u] = pose
         if e.get("layer") is not None:
             layers[str(u)] = int(e["layer"])
@@ -70,7 +70,8 @@ def partial_summary(run: Path, truth: dict, events: list[dict]) -> dict:
             stopped.add(u)
     phases = [e for e in events if e.get("ev") == "phase"]
     last = max(phases, key=lambda e: e["phase"])
-    lti_ms = max((e["virtual_ms"] for e in phases if e.get("kind") == "lti"), default=0.0)
+    # LTI's phases are "lti" and its closing "lti_graph" (local graphs built): the end of LTI
+    lti_ms = max((e["virtual_ms"] for e in phases if str(e.get("kind", "")).startswith("lti")), default=0.0)
     evs = [e for e in events if "ev" in e]
     packets, nbytes = packet_counts(evs, n)
     acc = accuracy(states, true)
@@ -95,7 +96,7 @@ def partial_summary(run: Path, truth: dict, events: list[dict]) -> dict:
         "packets": packets, "bytes": nbytes, "drops": drops_by_cause(evs),
         "per_round": per_round(evs, true, lti_states),
         "virtual_time_ms": last["virtual_ms"], "lti_virtual_time_ms": lti_ms,
-        "iteration_virtual_time_ms": last["virtual_ms"] - lti_ms if last.get("kind") != "lti" else 0.0,
+        "iteration_virtual_time_ms": last["virtual_ms"] - lti_ms,
         "rounds": max((e.get("iteration", 0) for e in events if e.get("ev") == "state"), default=0),
         "layers": layers, "states": {str(k): v.to_dict() for k, v in sorted(states.items())},
         "returncodes": procs.get("returncodes", {}), "stopped_by_launcher": procs.get("stopped_by_launcher", {}),
