@@ -25,7 +25,7 @@ PLUGINS = Path(__file__).resolve().parent / "plugins"
 
 
 def _both(tmp_path: Path, scenario: Path, runs: dict[str, list[str]], timeout_s: float = 300,
-          at_once: int | None = None) -> None:
+          at_once: int | None = None) -> dict:
     """Each configuration of ``runs`` in both executors, ``at_once`` configurations at a time (all
     by default: a swarm of many rendered agents on 2 cores must not wait out its ready timeout)."""
     names = list(runs)
@@ -47,15 +47,20 @@ def _both(tmp_path: Path, scenario: Path, runs: dict[str, list[str]], timeout_s:
         assert b["executor"] == "swarm" and a["executor"] == "sim"
         d = summary_diff(a, b)
         assert not d, (name, d[:10])
+    return res
 
 
 def test_every_field_equal_with_loss(tmp_path):
     loss = [*REDUCED, "--set", "network.loss=0.1"]
-    _both(tmp_path, QUICKSTART, {s: ["--scheme", s, *loss] for s in ("ripple", "parallel", "sequential")})
+    res = _both(tmp_path, QUICKSTART, {s: ["--scheme", s, *loss] for s in ("ripple", "parallel", "sequential")})
     # the wall-clock latency of a swarm's packet: receive (the bus's epoch stamp) minus send (the
     # envelope's), a few milliseconds on one host
     lat = [e["lat_wall_ms"] for e in swarm_helpers.events(tmp_path / "swarm-ripple") if e["ev"] == "recv"]
     assert lat and all(-50.0 < x < 30_000.0 for x in lat), (min(lat), max(lat))
+    # swarm up's table names its drops in words (not a raw dict) and gives the wall-clock latency
+    out = res[("swarm", "ripple")].stdout
+    assert summary(tmp_path / "swarm-ripple")["drops"].get("loss") and "{" not in out
+    assert "dropped: lost on the link (random loss)" in out and "wall-clock latency, iterations: p50 / p95" in out
 
 
 def test_the_table2_baselines_end_equal_on_quickstart(tmp_path):
