@@ -1,19 +1,24 @@
-"""``uavrel report RUN_DIR``: what a run cost and how it converged, as tables and PNG plots.
+"""``uavrel report RUN_DIR``: what a run estimated, what it cost and how it converged, as tables
+and PNG plots.
 
 Reads any run directory (``uavrel sim`` or ``uavrel swarm up``): ``summary.json``,
-``truth.json`` and the JSONL traces. Figures (paper Fig. 9-12):
+``truth.json`` and the JSONL traces. Tables:
 
+* the run's figures (:func:`run_table`, the table ``sim`` and ``swarm up`` print too): the error
+  over all UAVs first, radio cost, message latency, drops, virtual and wall time;
 * radio packets and bytes per UAV per phase (init vs iteration), sent and received;
-* per-message latency: wall (swarm only: receive time minus the envelope's wall send
-  time, one host clock) and virtual (link latency + air time);
+* per-message latency: virtual (link latency + air time) and, for a swarm, wall (receive time
+  minus the envelope's wall send time, one host clock);
 * drops by cause; control-plane traffic, kept apart from the radio cost;
-* the convergence curve (RMSE per round with virtual time);
-* for a ``--compare`` directory: every configuration side by side, and their convergence
-  against virtual time on one plot (``convergence_compare.png``, Fig. 9).
+* the convergence per round (RMSE with virtual time);
+* for a ``--compare`` directory: every configuration side by side (:func:`compare_table`).
 
-Plots go to ``RUN_DIR/report/``: ``convergence.png``, ``packets_per_uav.png``,
-``topology.png`` (truth coloured by layer, the estimate beside it) and
-``latency.png``. :func:`make_report` returns the tables; the CLI prints them.
+An interrupted swarm's directory has no ``summary.json``: its tables come from what the trace
+holds (:mod:`uavrel.partial`), marked partial. Plots (:mod:`uavrel.plots`) go to
+``RUN_DIR/report/``: ``convergence.png``, ``packets_per_uav.png``, ``topology.png`` (top and
+side views, coloured by layer, estimates over truth) and ``latency.png``; a compare directory
+gets ``convergence_compare.png`` (paper Fig. 9). :func:`make_report` returns the tables; the CLI
+prints them. The words the tables keep from the papers are explained in docs/GLOSSARY.md.
 """
 
 from __future__ import annotations
