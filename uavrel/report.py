@@ -1,19 +1,24 @@
-"""``uavrel report RUN_DIR``: what a run cost and how it converged, as tables and PNG plots.
+"""``uavrel report RUN_DIR``: what a run estimated, what it cost and how it converged, as tables
+and PNG plots.
 
 Reads any run directory (``uavrel sim`` or ``uavrel swarm up``): ``summary.json``,
-``truth.json`` and the JSONL traces. Figures (paper Fig. 9-12):
+``truth.json`` and the JSONL traces. Tables:
 
+* the run's figures (:func:`run_table`, the table ``sim`` and ``swarm up`` print too): the error
+  over all UAVs first, radio cost, message latency, drops, virtual and wall time;
 * radio packets and bytes per UAV per phase (init vs iteration), sent and received;
-* per-message latency: wall (swarm only: receive time minus the envelope's wall send
-  time, one host clock) and virtual (link latency + air time);
+* per-message latency: virtual (link latency + air time) and, for a swarm, wall (receive time
+  minus the envelope's wall send time, one host clock);
 * drops by cause; control-plane traffic, kept apart from the radio cost;
-* the convergence curve (RMSE per round with virtual time);
-* for a ``--compare`` directory: every configuration side by side, and their convergence
-  against virtual time on one plot (``convergence_compare.png``, Fig. 9).
+* the convergence per round (RMSE with virtual time);
+* for a ``--compare`` directory: every configuration side by side (:func:`compare_table`).
 
-Plots go to ``RUN_DIR/report/``: ``convergence.png``, ``packets_per_uav.png``,
-``topology.png`` (truth coloured by layer, the estimate beside it) and
-``latency.png``. :func:`make_report` returns the tables; the CLI prints them.
+An interrupted swarm's directory has no ``summary.json``: its tables come from what the trace
+holds (:mod:`uavrel.partial`), marked partial. Plots (:mod:`uavrel.plots`) go to
+``RUN_DIR/report/``: ``convergence.png``, ``packets_per_uav.png``, ``topology.png`` (top and
+side views, coloured by layer, estimates over truth) and ``latency.png``; a compare directory
+gets ``convergence_compare.png`` (paper Fig. 9). :func:`make_report` returns the tables; the CLI
+prints them. The words the tables keep from the papers are explained in docs/GLOSSARY.md.
 """
 
 from __future__ import annotations
@@ -25,6 +30,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from uavrel.summary import PHASE_OF_TYPE as _PHASE_OF_TYPE
 
 log = logging.getLogger(__name__)
 
@@ -65,22 +72,30 @@ def _events(run: Path) -> list[dict]:
 
 
 def _pct(v: list[float]) -> list[str]:
+    """count, p50, p95, p99, max of a list of latencies."""
     if not v:
-        return ["-"] * 5
+        return ["0", "-", "-", "-", "-"]
     a = np.asarray(v, dtype=float)
-    return [str(len(a))] + [f"{np.percentile(a, q):.3f}" for q in (50, 90, 99)] + [f"{a.max():.3f}"]
+    return [str(len(a))] + [f"{np.percentile(a, q):.3f}" for q in (50, 95, 99)] + [f"{a.max():.3f}"]
 
 
 def load(run: Path) -> tuple[dict, dict, list[dict]]:
     run = Path(run)
     if not (run / "summary.json").exists():
-        raise ReportError(f"{run}: no summary.json (not a finished run directory)")
+        raise ReportError(f"{run}: no summary.json and no trace/ (not a run directory)")
     try:
         summary = json.loads((run / "summary.json").read_text())
         truth = json.loads((run / "truth.json").read_text()) if (run / "truth.json").exists() else {}
     except ValueError as exc:
         raise ReportError(f"{run}: unreadable summary.json / truth.json ({exc})") from None
     return summary, truth, _events(run)
+
+
+def _read_json(path: Path) -> dict:
+    try:
+        return json.loads(path.read_text()) if path.exists() else {}
+    except ValueError as exc:
+        raise ReportError(f"{path}: unreadable ({exc})") from None
 
 
 def fmt(x: float | None, nd: int = 3) -> str:
@@ -114,21 +129,11 @@ def all_uavs_label(s: dict) -> str:
     return f"all {n} UAVs" if n_all == n else f"all {n_all} estimated UAVs (of {n})"
 
 
-def accuracy_rows(s: dict) -> list[list[str]]:
-    """The headline of a run: the error over all UAVs first, then over the determined and the
-    well-determined ones with their counts (translation m / rotation deg, eq. 14-15)."""
-    def tr(a: dict) -> str:
-        return f"{fmt(a.get('rmse_t_m'))} m / {fmt(a.get('rmse_r_deg'))}°" if a else "-"
-    det, well = _acc(s, "rmse_determined"), _acc(s, "rmse_well_determined")
-    rows = [[f"error over {all_uavs_label(s)} (RMSE t / R)", tr(_acc(s, "rmse_all"))],
-            [f"error over the determined UAVs ({det.get('n', s.get('n_determined'))})", tr(det)]]
-    if well:
-        rows.append([f"error over the well-determined UAVs ({well.get('n')})", tr(well)])
-    return rows
-
-
 #: Undetermined UAVs listed by name under a table; the rest are counted.
 MAX_UNDETERMINED_LINES = 10
+
+#: Under every run table: where the terms it keeps from the papers are explained.
+GLOSSARY_NOTE = "terms (LTI, determined, layers, NBM/PBM, eq. 15, ...): docs/GLOSSARY.md"
 
 
 def coverage_notes(s: dict, cap: int = MAX_UNDETERMINED_LINES) -> list[str]:
@@ -154,148 +159,256 @@ def coverage_notes(s: dict, cap: int = MAX_UNDETERMINED_LINES) -> list[str]:
     return lines
 
 
+#: Drop causes in words (a receiver's ``drop`` record, net/link.py and runtime/agent.py).
+DROP_CAUSES = {
+    "out_of_range": "heard from beyond radio range",
+    "loss": "lost on the link (random loss)",
+    "malformed": "malformed",
+    "ctrl_malformed": "malformed control message",
+    "foreign_key": "on a key of another run",
+    "spoofed": "with a forged sender",
+    "unknown_src": "from an unknown sender",
+    "transport": "transport error",
+    "internal_error": "internal error",
+}
+
+
+def drop_words(cause: str) -> str:
+    """A drop cause as a swarm engineer says it (unknown causes: underscores become spaces)."""
+    return DROP_CAUSES.get(cause, cause.replace("_", " "))
+
+
+def latencies(events: list[dict]) -> dict[tuple[str, str], list[float]]:
+    """Per-message latencies (ms) by (clock, phase): ``virtual`` is the link model's latency plus
+    air time (both executors); ``wall`` is receive minus send on the host clock (``lat_wall_ms``,
+    measured by swarm agents; the in-process executor writes 0 and is left out by the callers)."""
+    out: dict[tuple[str, str], list[float]] = defaultdict(list)
+    for e in events:
+        if e.get("ev") == "recv" and e.get("type") in _PHASE_OF_TYPE:
+            k = _PHASE_OF_TYPE[e["type"]]
+            out[("virtual", k)].append(float(e.get("delay_ms", 0.0)))
+            if "lat_wall_ms" in e:
+                out[("wall", k)].append(float(e["lat_wall_ms"]))
+    return out
+
+
+def has_wall_clock(summary: dict) -> bool:
+    """Whether a run's wall latencies were measured (a swarm's processes stamp them; the
+    in-process executor has one clock and no transport, so it records none)."""
+    return summary.get("executor") != "sim"
+
+
+def _p50_p95(v: list[float]) -> str:
+    a = np.asarray(v, dtype=float)
+    return f"{fmt3(float(np.percentile(a, 50)))} / {fmt3(float(np.percentile(a, 95)))} ms"
+
+
+def latency_rows(events: list[dict], wall: bool) -> list[list[str]]:
+    """p50 / p95 of the per-message latencies, virtual and (``wall``) wall-clock, per phase."""
+    lat, rows = latencies(events), []
+    for clock, label in (("virtual", "message latency"), ("wall", "wall-clock latency")):
+        if clock == "wall" and not wall:
+            continue
+        for k in ("init", "iteration"):
+            if lat.get((clock, k)):
+                rows.append([f"{label}, {'init' if k == 'init' else 'iterations'}: p50 / p95",
+                             _p50_p95(lat[(clock, k)])])
+    return rows
+
+
+def _ms(x: float | None) -> str:
+    return f"{fmt(x, 1)} ms"
+
+
+def _err(a: dict) -> str:
+    return f"{fmt(a.get('rmse_t_m'))} m / {fmt(a.get('rmse_r_deg'))}°" if a else "-"
+
+
+def run_title(s: dict) -> str:
+    """What the run estimated, with which scheme, on how many UAVs."""
+    how = s["scheme"] if s["scheme"] == "centralized" else f"{s['scheme']}-{s['model']}"
+    if s.get("variant"):
+        how += f" ({s['variant']})"
+    return (f"{s.get('executor', 'sim')} run, {how}, {s['n_uavs']} UAVs, seed {s['seed']}: "
+            f"each UAV's 6-DOF pose (position and attitude) in UAV 1's body frame")
+
+
+def accuracy_rows(s: dict) -> list[list[str]]:
+    """The headline of a run: the error over all UAVs first (position m / attitude deg, RMSE,
+    eq. 14-15), then over the determined and the well-determined UAVs where those are fewer (a
+    group with the same UAVs as the one above it would repeat its numbers)."""
+    all_, det, well = _acc(s, "rmse_all"), _acc(s, "rmse_determined"), _acc(s, "rmse_well_determined")
+    rows = [[f"error over {all_uavs_label(s)}: position / attitude", _err(all_)]]
+    shown = all_.get("n", s["n_uavs"])
+    for label, a in (("determined", det), ("well-determined", well)):
+        n = a.get("n") if a else None
+        if a and n is not None and n != shown:
+            rows.append([f"error over the {n} {label} UAVs", _err(a)])
+            shown = n
+    return rows
+
+
+def run_table(s: dict, events: list[dict] | None = None) -> Table:
+    """One run's figures in a swarm engineer's words, two columns that fit 80 terminal columns:
+    accuracy first, then which UAVs the measurements pin, convergence, radio cost, message
+    latency (from the trace, when given), drops, virtual and wall time, the measurement graph.
+    Paper terms that stay (LTI, determined, layers, eq. 15) are explained in docs/GLOSSARY.md."""
+    rows = accuracy_rows(s)
+    geo = _acc(s, "rmse_all").get("rmse_r_geodesic_deg")
+    if geo is not None:
+        rows.insert(1, ["  the same attitude error as one angle (geodesic)", f"{fmt(geo)}°"])
+    if "distance_to_centralized" in s:
+        rows.append(["distance to the centralized solution", _err(s["distance_to_centralized"])])
+    n = s["n_uavs"]
+    rows.append(["UAVs determined / initialised (LTI) / all",
+                 f"{s.get('n_determined', '-')} / {s.get('n_initialised', '-')} / {n}"])
+    rows.append(["converged", f"{'yes' if s['converged'] else 'no'}, after {s['rounds']} rounds"])
+    pk, by = s["packets"], s["bytes"]
+    rows.append(["radio packets sent per UAV: init / iterations",
+                 f"{fmt(pk['init_per_uav_mean'], 2)} / {fmt(pk['iteration_per_uav_mean'], 2)}"])
+    if pk.get("sync_per_uav_mean"):
+        rows.append(["  of the iteration packets, round sync", fmt(pk["sync_per_uav_mean"], 2)])
+    rows.append(["radio bytes sent per UAV: init / iterations",
+                 f"{fmt(by['init_per_uav_mean'], 0)} B / {fmt(by['iteration_per_uav_mean'], 0)} B"])
+    if "radio" in s:
+        r = s["radio"]
+        rows.append(["air time per UAV: init / iterations",
+                     f"{_ms(r.get('init_air_ms_per_uav_mean'))} / {_ms(r.get('iteration_air_ms_per_uav_mean'))}"])
+    if events is not None:
+        rows += latency_rows(events, has_wall_clock(s))
+    drops = s.get("drops") or {}
+    if not drops:
+        rows.append(["packets dropped at receivers", "none"])
+    for cause, count in sorted(drops.items()):
+        rows.append([f"dropped: {drop_words(cause)}", str(count)])
+    clock = s.get("compute_clock", "measured")
+    rows.append([f"virtual time ({clock} compute): LTI + iterations",
+                 f"{fmt(s['lti_virtual_time_ms'], 1)} + {fmt(s['iteration_virtual_time_ms'], 1)} ms"])
+    rows.append(["virtual time, total", _ms(s["virtual_time_ms"])])
+    if "iteration_virtual_time_paper_ms" in s:
+        paper = s.get("time_accounting", "physical") != "paper"
+        key = "iteration_virtual_time_paper_ms" if paper else "iteration_virtual_time_physical_ms"
+        rows.append([f"iterations {'on the paper time model (V-C)' if paper else 'on the physical clock'}",
+                     _ms(s[key])])
+    rows.append(["wall-clock time of the run", f"{fmt(s['wall_time_s'], 2)} s"])
+    if "edges" in s:
+        e = s["edges"]
+        rows.append(["measurements per UAV: range / detect / view",
+                     " / ".join(fmt(e.get(k), 2) for k in ("distance", "detection", "common_view"))])
+    if "n_layers" in s:
+        rows.append(["layers (LTI hops from UAV 1)", str(s["n_layers"])])
+    tr = s.get("tracker")
+    if tr and "mean_error_m" in tr:
+        # the range-only formation estimate (2018 paper, WCKF) beside the 6-DOF one above
+        rows.append(["range-only tracker (WCKF): mean / RMS error",
+                     f"{tr['mean_error_m']:.3f} m / {tr['rmse_m']:.3f} m"])
+        rows.append(["range-only tracker: UAVs / steps", f"{tr['n_uavs']} / {tr['steps']}"])
+    return Table(run_title(s), ["figure", "value"], rows,
+                 notes=coverage_notes(s) + [GLOSSARY_NOTE])
+
+
+def partial_table(s: dict, events: list[dict]) -> Table:
+    """The head table of an interrupted run (uavrel/partial.py): how far it got and the figures
+    its trace gives, over every UAV with an estimate (which ones the measurements determine
+    needs the finished run)."""
+    r = s["reached"]
+    how = s["scheme"] if s["scheme"] == "centralized" else f"{s['scheme']}-{s['model']}"
+    a = s["rmse_all"]
+    rows = [["reached", f"phase {r['phase']} ({r['kind']}), round {r['round']}"],
+            ["stopped by", s.get("stop_cause") or "-"],
+            [f"error over the {a['n']} UAVs with an estimate", _err(a) if a["n"] else "-"]]
+    if s.get("rmse_lti"):
+        rows.append(["  the same UAVs after LTI (initialisation)", _err(s["rmse_lti"])])
+    rows += [["UAVs registered / initialised / stopped",
+              f"{s['n_registered']} / {s['n_initialised']} / {s['n_stopped']} of {s['n_uavs']}"]]
+    pk, by = s["packets"], s["bytes"]
+    rows.append(["radio packets sent per UAV: init / iterations",
+                 f"{fmt(pk['init_per_uav_mean'], 2)} / {fmt(pk['iteration_per_uav_mean'], 2)}"])
+    rows.append(["radio bytes sent per UAV: init / iterations",
+                 f"{fmt(by['init_per_uav_mean'], 0)} B / {fmt(by['iteration_per_uav_mean'], 0)} B"])
+    rows += latency_rows(events, True)
+    for cause, count in sorted((s.get("drops") or {}).items()):
+        rows.append([f"dropped: {drop_words(cause)}", str(count)])
+    rows.append(["virtual time reached: LTI + iterations",
+                 f"{fmt(s['lti_virtual_time_ms'], 1)} + {fmt(s['iteration_virtual_time_ms'], 1)} ms"])
+    by_launcher = set(s.get("stopped_by_launcher") or {})      # the stop's own signals are no error
+    bad = {k: v for k, v in (s.get("returncodes") or {}).items() if v not in (0, None) and k not in by_launcher}
+    rows.append(["processes that failed on their own", ", ".join(f"{k} ({v})" for k, v in sorted(bad.items()))
+                 or "none"])
+    return Table(f"PARTIAL (interrupted, no summary.json): {s.get('executor', 'swarm')} run, {how}, "
+                 f"{s['n_uavs']} UAVs, seed {s['seed']}: what the trace holds up to the stop", ["figure", "value"],
+                 rows, notes=["partial: the figures cover the run up to its interruption; which UAVs the "
+                              "measurements determine, the verdict and the distance to the centralized "
+                              "solution need a finished run", GLOSSARY_NOTE])
+
+
 def build_tables(summary: dict, events: list[dict]) -> list[Table]:
+    """The run's figures (:func:`run_table`), then packets and bytes per UAV, latencies, drops,
+    the control plane and the convergence per round."""
     n = int(summary["n_uavs"])
-    kind = {"init": "init", "state": "iteration"}
     sent_p: dict[int, Counter] = defaultdict(Counter)
     sent_b: dict[int, Counter] = defaultdict(Counter)
     recv_p: dict[int, Counter] = defaultdict(Counter)
-    wall: dict[str, list[float]] = defaultdict(list)
-    virt: dict[str, list[float]] = defaultdict(list)
     drops: Counter = Counter()
     ctrl: dict[str, Counter] = defaultdict(Counter)
     for e in events:
         ev = e.get("ev")
-        if ev == "sent" and e.get("type") in kind:
-            sent_p[e["uav"]][kind[e["type"]]] += 1
-            sent_b[e["uav"]][kind[e["type"]]] += e["bytes"]
-        elif ev == "recv" and e.get("type") in kind:
-            recv_p[e["uav"]][kind[e["type"]]] += 1
-            virt[kind[e["type"]]].append(e.get("delay_ms", 0.0))
-            if "lat_wall_ms" in e:
-                wall[kind[e["type"]]].append(e["lat_wall_ms"])
+        phase = _PHASE_OF_TYPE.get(e.get("type"))
+        if ev == "sent" and phase in ("init", "iteration"):
+            sent_p[e["uav"]][phase] += 1
+            sent_b[e["uav"]][phase] += e["bytes"]
+        elif ev == "recv" and phase in ("init", "iteration"):
+            recv_p[e["uav"]][phase] += 1
         elif ev == "drop":
             drops[e.get("cause", "?")] += 1
         elif ev == "ctrl":
             key = f"{e.get('dir')} {e.get('op')}"
             ctrl[key]["messages"] += 1
             ctrl[key]["bytes"] += int(e.get("bytes", 0))
-    t_pk = Table("radio packets and bytes per UAV (sent: init / iteration; received)",
-                 ["uav", "init sent", "iter sent", "init bytes", "iter bytes", "init recv", "iter recv"])
+    t_pk = Table("radio packets and bytes sent per UAV (init: LTI's Init_cmd; iterations: state "
+                 "messages), and packets received",
+                 ["UAV", "init sent", "iter sent", "init bytes", "iter bytes", "init recv", "iter recv"],
+                 compact=True)
     for i in range(1, n + 1):
         t_pk.rows.append([i, sent_p[i]["init"], sent_p[i]["iteration"], sent_b[i]["init"], sent_b[i]["iteration"],
                           recv_p[i]["init"], recv_p[i]["iteration"]])
     t_pk.rows.append(["total", *[sum(c[k] for c in d.values()) for d, k in (
         (sent_p, "init"), (sent_p, "iteration"), (sent_b, "init"), (sent_b, "iteration"),
         (recv_p, "init"), (recv_p, "iteration"))]])
-    t_lat = Table("per-message latency (ms)", ["clock / type", "n", "p50", "p90", "p99", "max"])
-    for k in ("init", "iteration"):
-        t_lat.rows.append([f"virtual {k}", *_pct(virt[k])])
-        t_lat.rows.append([f"wall {k}", *_pct(wall[k])])
-    t_drop = Table("radio drops by cause (at receivers)", ["cause", "count"],
-                   [[c, v] for c, v in sorted(drops.items())] or [["none", 0]])
-    t_ctrl = Table("control plane (kept apart from the radio cost)", ["direction op", "messages", "bytes"],
+    lat = latencies(events)
+    t_lat = Table("per-message latency (ms): virtual = link latency + air time"
+                  + ("; wall = receive minus send, host clock" if has_wall_clock(summary) else
+                     " (an in-process run has no wall-clock latency)"),
+                  ["clock, phase", "messages", "p50", "p95", "p99", "max"])
+    for clock in ("virtual", "wall"):
+        if clock == "wall" and not has_wall_clock(summary):
+            continue
+        for k in ("init", "iteration"):
+            t_lat.rows.append([f"{clock}, {'init' if k == 'init' else 'iterations'}", *_pct(lat[(clock, k)])])
+    t_drop = Table("radio packets dropped at receivers, by cause", ["cause", "packets"],
+                   [[drop_words(c), v] for c, v in sorted(drops.items())] or [["none", 0]])
+    t_ctrl = Table("control plane: scheduler messages (not radio traffic)", ["direction, message", "messages", "bytes"],
                    [[k, v["messages"], v["bytes"]] for k, v in sorted(ctrl.items())] or [["none traced", 0, 0]])
-    t_conv = Table("convergence per round", ["round", "phase", "rmse_t (m)", "rmse_r eq.15 (deg)", "virtual (ms)"],
+    over = "every UAV with an estimate" if summary.get("partial") else "the determined UAVs"
+    t_conv = Table(f"convergence per round (RMSE over {over})",
+                   ["round", "phase", "position (m)", "attitude (deg)", "virtual time (ms)"],
                    [[r["round"], r.get("phase", "-"), f"{r['rmse_t_m']:.4f}", f"{r['rmse_r_deg']:.4f}",
                      f"{r['virtual_time_ms']:.1f}"] for r in summary.get("per_round", [])])
-    t_sum = Table("run", ["figure", "value"], [
-        *accuracy_rows(summary),
-        ["determined / initialised / all", f"{summary.get('n_determined', '-')} / "
-                                           f"{summary.get('n_initialised', '-')} / {summary['n_uavs']}"],
-        ["executor / scheme / model", f"{summary.get('executor')} / {summary['scheme']} / {summary['model']}"],
-        ["converged / rounds", f"{summary['converged']} / {summary['rounds']}"],
-        ["virtual time (ms) / wall (s)", f"{summary['virtual_time_ms']:.1f} / {summary['wall_time_s']:.2f}"],
-    ], notes=coverage_notes(summary))
-    if "radio" in summary:
-        # the communication cost of the whole run: LTI's Init_cmds beside the iterations
-        r, b = summary["radio"], summary["bytes"]
-        t_sum.rows.append(["per UAV: init B / air ms; iteration B / air ms",
-                           f"{b['init_per_uav_mean']:.0f} / {r['init_air_ms_per_uav_mean']:.1f}; "
-                           f"{b['iteration_per_uav_mean']:.0f} / {r['iteration_air_ms_per_uav_mean']:.1f}"])
-        t_sum.rows.append(["LTI virtual time (ms)", f"{summary.get('lti_virtual_time_ms', 0.0):.1f}"])
-    tr = summary.get("tracker")
-    if tr and "mean_error_m" in tr:
-        # the range-only formation estimate (2018 paper, WCKF) beside the 6-DOF one above
-        t_sum.rows.append(["range-only tracker: mean / rms error (m), UAVs, steps",
-                           f"{tr['mean_error_m']:.3f} / {tr['rmse_m']:.3f}, {tr['n_uavs']}, {tr['steps']}"])
-    return [t_sum, t_pk, t_lat, t_drop, t_ctrl, t_conv]
+    head = partial_table(summary, events) if summary.get("partial") else run_table(summary, events)
+    return [head, t_pk, t_lat, t_drop, t_ctrl, t_conv]
 
 
 def _plots(run: Path, summary: dict, truth: dict, events: list[dict]) -> list[Path]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    """The run's figures (uavrel/plots.py) in RUN_DIR/report/."""
+    from uavrel import plots
 
     out = run / "report"
     out.mkdir(exist_ok=True)
-    paths = []
-    pr = summary.get("per_round", [])
-    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
-    if pr:
-        ax[0].plot([r["round"] for r in pr], [r["rmse_t_m"] for r in pr], "o-")
-        ax[1].plot([r["round"] for r in pr], [r["rmse_r_deg"] for r in pr], "o-", color="C1")
-    ax[0].set(xlabel="round", ylabel="translation RMSE (m)", title="convergence (eq. 14)")
-    ax[1].set(xlabel="round", ylabel="rotation RMSE (deg)", title="convergence (eq. 15)")
-    fig.tight_layout()
-    paths.append(out / "convergence.png")
-    fig.savefig(paths[-1], dpi=100)
-    plt.close(fig)
-
-    n = int(summary["n_uavs"])
-    init = np.zeros(n)
-    it = np.zeros(n)
-    for e in events:
-        if e.get("ev") == "sent":
-            (init if e["type"] == "init" else it)[e["uav"] - 1] += 1
-    fig, ax = plt.subplots(figsize=(max(6, n * 0.25), 4))
-    x = np.arange(1, n + 1)
-    ax.bar(x, init, label="init (Init_cmd)")
-    ax.bar(x, it, bottom=init, label="iteration (StateRefresh_cmd)")
-    ax.set(xlabel="UAV", ylabel="radio packets sent", title="packets per UAV (Fig. 12)")
-    ax.legend()
-    fig.tight_layout()
-    paths.append(out / "packets_per_uav.png")
-    fig.savefig(paths[-1], dpi=100)
-    plt.close(fig)
-
+    paths = [plots.convergence(out, summary), plots.packets_per_uav(out, summary, events)]
     poses = (truth.get("periods") or [{}])[0].get("poses", {})
     if poses:
-        layers = summary.get("layers", {})
-        est = summary.get("states", {})
-        fig, ax = plt.subplots(1, 2, figsize=(11, 5), sharex=True, sharey=True)
-        ids = sorted(poses, key=int)
-        pt = np.array([poses[k]["t"] for k in ids])
-        col = [layers.get(k, 0) for k in ids]
-        for a, title, pts in ((ax[0], "truth (colour = layer)", pt),
-                              (ax[1], "estimate (x) over truth (o)", pt)):
-            sc = a.scatter(pts[:, 0], pts[:, 1], c=col, cmap="viridis", s=50, vmin=0)
-            for k, p in zip(ids, pts):
-                a.annotate(k, p[:2], fontsize=7, xytext=(3, 3), textcoords="offset points")
-            a.set(title=title, xlabel="x (m, UAV 1 frame)", ylabel="y (m)")
-            a.set_aspect("equal", adjustable="box")
-        pe = np.array([est[k]["t"] for k in ids if k in est]) if est else np.zeros((0, 3))
-        if len(pe):
-            ax[1].scatter(pe[:, 0], pe[:, 1], marker="x", color="red", s=40)
-        fig.colorbar(sc, ax=ax, label="layer (hops from UAV 1)")
-        paths.append(out / "topology.png")
-        fig.savefig(paths[-1], dpi=100)
-        plt.close(fig)
-
-    wall = [e["lat_wall_ms"] for e in events if e.get("ev") == "recv" and "lat_wall_ms" in e]
-    virt = [e.get("delay_ms", 0.0) for e in events if e.get("ev") == "recv"]
-    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
-    if virt:
-        ax[0].hist(virt, bins=40)
-    if wall:
-        ax[1].hist(wall, bins=40, color="C1")
-    ax[0].set(xlabel="virtual latency (ms)", ylabel="messages", title="latency + air time (virtual)")
-    ax[1].set(xlabel="wall latency (ms)", title="wall (swarm runs only)")
-    fig.tight_layout()
-    paths.append(out / "latency.png")
-    fig.savefig(paths[-1], dpi=100)
-    plt.close(fig)
+        paths.append(plots.topology(out, summary, poses))
+    paths.append(plots.latency(out, latencies(events), has_wall_clock(summary)))
     return paths
 
 
@@ -318,7 +431,8 @@ def _pair(a: dict) -> str:
 def compare_table(results: dict[str, dict]) -> Table:
     """One row per configuration: accuracy, rounds, time and radio cost side by side (Table II).
     The first figures are the RMSE over all UAVs, then over the determined and the well-determined
-    ones (their counts in the header, or in the cells where the configurations differ).
+    ones where those are fewer (their counts in the header, or in the cells where the
+    configurations differ); the terminal prints it in parts that fit its width.
     ``uavrel sim --compare`` prints it, and ``uavrel report`` on the directory it wrote."""
     c = results.get("centralized")
     first = next(iter(results.values()), {})
@@ -326,7 +440,13 @@ def compare_table(results: dict[str, dict]) -> Table:
     lti = {round(s.get("lti_virtual_time_ms", 0.0), 1) for s in results.values()}
     groups = [("rmse_all", "all", "UAVs"), ("rmse_determined", "determined", ""),
               ("rmse_well_determined", "well-det.", "")]
-    counts = {key: {_acc(s, key).get("n") for s in results.values()} for key, _, _ in groups}
+
+    def n_of(s: dict, key: str):
+        return _acc(s, key).get("n")
+    # a group with the same UAVs as the group before it in every configuration repeats its figures
+    groups = [g for k, g in enumerate(groups)
+              if k == 0 or any(n_of(s, g[0]) != n_of(s, groups[k - 1][0]) for s in results.values())]
+    counts = {key: {n_of(s, key) for s in results.values()} for key, _, _ in groups}
     heads = []
     for key, label, unit in groups:
         n = counts[key]
@@ -334,12 +454,12 @@ def compare_table(results: dict[str, dict]) -> Table:
             label = f"{label} (n)"
         elif n and n != {None}:
             label = f"{label} {next(iter(n))}{' ' + unit if unit else ''}"
-        heads.append(f"{label}\nt m/R°")
+        heads.append(f"{label}\npos m/att°")
     sync = any(s["packets"].get("sync_per_uav_mean", 0.0) for s in results.values())
     lti_text = (f"LTI {min(lti):.1f} ms" + (f" to {max(lti):.1f} ms" if len(lti) > 1 else "") + "; ") if lti else ""
-    t = Table(f"schemes and models on identical measurements: RMSE translation (m) / rotation (deg, eq. 15); "
+    t = Table(f"schemes and models on identical measurements: RMSE of position (m) / attitude (deg, eq. 15); "
               f"virtual times after LTI ({lti_text}{clock} compute)",
-              ["method", *heads, "rounds", "iter\nvirt ms", "×cent\nt/R", "to cent\nt m",
+              ["method", *heads, "rounds", "iter\nvirt ms", "×cent\npos/att", "to cent\npos m",
                "pk/UAV\ninit/iter", *(["sync\npk/UAV"] if sync else []), "iter\nB/UAV", "init\nB/UAV",
                "init air\nms/UAV", "LTI\nvirt ms", "conv"],
               compact=True)
@@ -361,48 +481,19 @@ def compare_table(results: dict[str, dict]) -> Table:
                "yes" if s["converged"] else "no"]
         t.rows.append(row)
     # the measurements are the same for every configuration: the reference run's undetermined UAVs
-    t.notes = coverage_notes(c or first) if results else []
+    t.notes = (coverage_notes(c or first) if results else []) + [
+        "×cent: RMSE over that of the centralized solve; to cent: RMSE distance to the centralized "
+        "solution; pk, B: radio packets, bytes sent per UAV; init air: air time of LTI's Init_cmd", GLOSSARY_NOTE]
     return t
 
 
 def _compare_plot(run: Path, results: dict[str, dict]) -> Path:
-    """RMSE against iteration-phase virtual time for every configuration (paper Fig. 9): where a
-    scheme gets to, and when it stops, on one clock. Each line ends at the run's stop (marker)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    """Every configuration's convergence against virtual time on one figure (paper Fig. 9)."""
+    from uavrel import plots
 
     out = run / "report"
     out.mkdir(exist_ok=True)
-    fig, ax = plt.subplots(1, 2, figsize=(12, 4.5))
-    colours = {"sequential": "C0", "parallel": "C1", "ripple": "C2"}
-    lti = next((s.get("rmse_lti") for s in results.values() if s.get("rmse_lti")), None)
-    for k, (name, s) in enumerate(results.items()):
-        if s["scheme"] == "centralized":
-            for a, key in zip(ax, ("rmse_t_m", "rmse_r_deg")):
-                a.axhline(s[key], color="k", ls="--", lw=1,
-                          label=f"centralized ({s['iteration_virtual_time_ms']:.0f} ms after LTI)")
-            continue
-        rows = [r for r in s.get("per_round", []) if r["virtual_time_ms"] > s["lti_virtual_time_ms"]]
-        if not rows:
-            continue
-        x = [r["virtual_time_ms"] - s["lti_virtual_time_ms"] for r in rows]
-        style = dict(color=colours.get(s["scheme"], f"C{3 + k % 7}"), ls="-" if s["model"] == "pbm" else ":",
-                     marker="o", ms=3, markevery=[len(x) - 1], label=name)
-        ax[0].plot(x, [r["rmse_t_m"] for r in rows], **style)
-        ax[1].plot(x, [r["rmse_r_deg"] for r in rows], **style)
-    for a, key, unit in ((ax[0], "rmse_t_m", "translation RMSE (m)"), (ax[1], "rmse_r_deg", "rotation RMSE (deg)")):
-        if lti:
-            a.axhline(lti[key], color="grey", ls=":", lw=1, label="LTI start")
-        a.set(xscale="log", xlabel="iteration virtual time (ms)", ylabel=unit)
-    ax[0].set_title("convergence against virtual time (Fig. 9)")
-    ax[1].legend(fontsize=7, loc="best")
-    fig.tight_layout()
-    path = out / "convergence_compare.png"
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    return plots.convergence_compare(out, results)
 
 
 def make_report(run_dir: Path, plots: bool = True) -> Report:
@@ -425,7 +516,17 @@ def make_report(run_dir: Path, plots: bool = True) -> Report:
         except (KeyError, TypeError) as exc:
             raise ReportError(f"{run}: compare.json lacks a field the report needs ({exc})") from None
         return Report(run, tables, paths)
-    summary, truth, events = load(run)
+    if not (run / "summary.json").exists() and (run / "trace").is_dir():
+        from uavrel.partial import PartialRunError, partial_summary
+
+        truth = _read_json(run / "truth.json")
+        events = _events(run)
+        try:
+            summary = partial_summary(run, truth, events)
+        except PartialRunError as exc:
+            raise ReportError(str(exc)) from None
+    else:
+        summary, truth, events = load(run)
     try:
         tables = build_tables(summary, events)
     except (KeyError, TypeError) as exc:
