@@ -24,9 +24,10 @@ from uavrel.scenario import Scenario
 from uavrel.sensors.suite import SensorSuite
 from uavrel.schemes.variants import ALL_SCHEMES_VARIANTS, BASELINE_VARIANTS, VARIANTS, with_variant
 from uavrel.runtime.record import RunRecord
-from uavrel.schemes.assembly import centralized_problem
+from uavrel.schemes.assembly import centralized_problem, online_periods
+from uavrel.periods import period_results, truth_periods
 from uavrel.sim import InProcessExecutor
-from uavrel.summary import build_summary
+from uavrel.summary import build_summary, per_round
 
 log = logging.getLogger(__name__)
 
@@ -121,6 +122,8 @@ class Experiment:
         return rec, self.summarise(cfg, rec, central.states)
 
     def summarise(self, cfg: Config, rec: RunRecord, central: dict[int, Pose] | None, executor: str = "sim") -> dict:
+        if online_periods(self.s, cfg.scheme) > 1:
+            return self._summarise_periods(cfg, rec, executor)
         obs = self.observability()
         # RMSEs "over the determined nodes": determined by the measurements and estimated (LTI's
         # last-resort guesses keep their guess in every scheme and are counted in rmse_all only)
@@ -143,9 +146,40 @@ class Experiment:
             estimated=set(rec.states), guesses=self.centralized().guesses)
         return summary
 
+    def _summarise_periods(self, cfg: Config, rec: RunRecord, executor: str) -> dict:
+        """An online run (motion.periods > 1): the top-level figures are the last period's (its
+        states, truth, determined UAVs and centralized solution; packets, bytes and virtual times
+        are the whole run's), and ``periods`` has one row per period (uavrel/periods.py)."""
+        results = period_results(with_variant(self.s, cfg.variant), self.suite, rec)
+        last = results[-1]
+        summary = build_summary(
+            scheme=cfg.scheme, model=cfg.model, variant=cfg.variant, n_uavs=self.s.n_uavs, seed=self.s.seed,
+            converged=rec.converged, events=rec.events, states=last.states, lti_states=last.lti_states,
+            truth=last.truth, determined=last.determined, edges=rec.edges, virtual_ms=rec.virtual_ms,
+            lti_virtual_ms=rec.lti_virtual_ms, wall_s=rec.wall_s, observability=last.obs.to_dict(),
+            layers=rec.layers, init_methods=rec.init_methods, stop_reasons=rec.stop_reasons,
+            centralized=last.central, executor=executor, sync=rec.sync,
+            well_determined=last.obs.well_determined(last.determined), compute_clock=self.s.time.compute,
+            time_accounting="physical",
+        )
+        # the rounds of the last period alone (every period's iterations count from 1)
+        summary["per_round"] = per_round(last.events, last.truth, last.lti_states, last.determined)
+        summary["rounds"] = last.row["rounds"]
+        summary["radio"] = radio_cost(summary["bytes"], self.s.network.bitrate_bps)
+        ms, _ = self.suite.all_measurements(last.row["period"])
+        summary["undetermined"] = explain_undetermined(
+            ms, range(1, self.s.n_uavs + 1), last.determined, last.obs, init_methods=rec.init_methods,
+            estimated=set(last.states), guesses=last.guesses)
+        summary["periods"] = [r.row for r in results]
+        return summary
+
+    def truth_periods(self) -> list:
+        """Truth of every period the scenario estimates, for truth.json."""
+        return truth_periods(self.suite, self.s, self.s.motion.periods)
+
     def write(self, run: Path, rec: RunRecord, summary: dict) -> None:
         ms, _ = self.suite.all_measurements(0)
         s = with_variant(self.s, summary.get("variant"))     # the scenario as this run resolved it
-        write_inputs(run, s, [(0, 0.0, self.truth)], ms, self.suite.camera)
+        write_inputs(run, s, self.truth_periods(), ms, self.suite.camera)
         write_traces(run, rec.traces)
         write_summary(run, summary)

@@ -43,13 +43,33 @@ class FormationConfig(_Strict):
 
 
 class MotionConfig(_Strict):
-    """Motion between periods (section VI-E: Brownian = zero-mean Gaussian step per period)."""
+    """Motion between periods. Every period the world moves, every UAV measures again and the swarm
+    re-estimates from its last estimate (uavrel/schemes/online.py).
 
-    model: Literal["static", "brownian"] = "static"
-    sigma_m: float = Field(1.0, ge=0.0, description="std of the per-period position step (m)")
-    yaw_sigma_deg: float = Field(0.0, ge=0.0)
+    * ``static``: nobody moves (each period re-measures the same geometry with fresh noise);
+    * ``brownian``: a zero-mean Gaussian step of ``sigma_m`` per axis each period (2023 paper,
+      section VI-E), and a yaw step of ``yaw_sigma_deg``;
+    * ``flight``: the formation flies a path -- its centre moves at ``velocity_mps`` (world frame at
+      period 0), the whole formation turning at ``turn_rate_deg_s`` about its centre, so the path is
+      an arc --, and each UAV holds its slot up to an independent Gaussian offset of ``sigma_m`` per
+      axis (and ``yaw_sigma_deg``) each period.
+    """
+
+    model: Literal["static", "brownian", "flight"] = "static"
+    sigma_m: float = Field(1.0, ge=0.0, description="brownian: std of the per-period position step; "
+                           "flight: std of each UAV's offset from its slot (m, per axis)")
+    yaw_sigma_deg: float = Field(0.0, ge=0.0, description="brownian: yaw step; flight: yaw offset (deg)")
     period_s: float = Field(0.1, gt=0.0)
-    periods: int = Field(1, ge=1, description="number of estimation periods (only period 0 is estimated so far)")
+    periods: int = Field(1, ge=1, description="number of estimation periods (the paper's schemes; DGS and "
+                         "ASAPP estimate period 0 only)")
+    velocity_mps: tuple[float, float, float] = Field((0.0, 0.0, 0.0), description="flight: velocity of the "
+                                                     "formation centre at period 0 (world frame, m/s)")
+    turn_rate_deg_s: float = Field(0.0, description="flight: yaw rate of the whole formation (deg/s, "
+                                   "counter-clockwise)")
+    predict: Literal["constant_velocity", "hold"] = Field(
+        "constant_velocity", description="how a UAV already placed predicts its pose in the next period "
+        "(UAV 1's body frame): its last two estimates extrapolated, or its last estimate held. The "
+        "sensors give no odometry, so the motion a UAV knows is its own estimate history")
 
 
 class UwbConfig(_Strict):

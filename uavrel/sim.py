@@ -91,11 +91,15 @@ class InProcessExecutor:
             for ev in [*a.early, *bus.inbox]:      # what it heard before it was attached
                 a.handle(ev)
             bus.inbox.clear()
-        self.nodes: dict[int, Node] = {i: a.node for i, a in self.agents.items()}   # type: ignore[misc]
         self.sched.begin()
         self.pending: Phase | None = None
         self._record_now: RunRecord | None = RunRecord(self.scheme, self.model)
         self._t0 = wall_time_s()
+
+    @property
+    def nodes(self) -> dict[int, Node]:
+        """Every UAV's estimator of the current period (a ``period`` phase builds new ones)."""
+        return {i: a.node for i, a in self.agents.items() if a.node is not None}
 
     # ------------------------------------------------------------------ phases
     def step(self, phase: Phase) -> None:

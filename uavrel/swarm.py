@@ -242,7 +242,7 @@ def run_swarm(scenario: Scenario, o: SwarmOptions, progress: ProgressFn | None =
     ms, _ = exp.suite.all_measurements(0)
     try:
         check_free_space(o.run_dir, scenario.n_uavs)
-        write_inputs(o.run_dir, scenario, [(0, 0.0, exp.truth)], ms, exp.suite.camera)
+        write_inputs(o.run_dir, scenario, exp.truth_periods(), ms, exp.suite.camera)
         # fresh credentials for every principal, owner-only, before any child exists (net/auth.py)
         auth.generate(o.run_dir, run_id, scenario.n_uavs)
     except (auth.AuthError, RunDirError) as exc:

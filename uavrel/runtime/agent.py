@@ -43,7 +43,7 @@ from uavrel.runtime.tracing import Trace
 from uavrel.scenario import Scenario, parse_scenario
 from uavrel.schemes.assembly import make_node, mean_edges, stop_reason
 from uavrel.schemes.node import Node
-from uavrel.schemes.schedule import LTI_KINDS, Phase
+from uavrel.schemes.schedule import LTI_KINDS, Phase, PhaseKind
 from uavrel.sensors.suite import SensorSuite
 from uavrel.trace import TraceError
 
@@ -133,6 +133,10 @@ class UavAgent:
         self.sched_gone_since: float | None = None
         self.early: list[Event] = []          # heard while registering; handle them after join()
         self.lti_pose = None                  # this UAV's pose at the end of LTI
+        self.suite: SensorSuite | None = None
+        self.period = 0                       # the estimation period (motion.periods; schemes/online.py)
+        self.heard = 0                        # radio messages delivered to it in this period
+        self.history: list = []               # its end-of-period estimates while carried over
 
     # --------------------------------------------------------------- control plane
     def _send_ctrl(self, what: str, op: str, **fields) -> None:
@@ -206,7 +210,7 @@ class UavAgent:
             suite = None
         if self.me not in range(1, self.scenario.n_uavs + 1):
             raise AgentError(f"UAV id {self.me} is not in this run (1..{self.scenario.n_uavs})")
-        suite = suite or SensorSuite(self.scenario)
+        suite = self.suite = suite or SensorSuite(self.scenario)
         own = suite.own(self.me, 0)
         self.node = make_node(self.scenario, suite, own)
         poses = suite.world.poses(0)
@@ -300,6 +304,8 @@ class UavAgent:
         assert self.node is not None
         self.cur = st = _PhaseState(phase, vms)
         self.last_phase = phase.index
+        if phase.kind == PhaseKind.PERIOD:
+            self._next_period()
         msg = self.node.begin_phase(phase)
         if msg is not None:
             self.seq += 1
@@ -440,19 +446,43 @@ class UavAgent:
             return None
         self.rec.recv(src, env.msg.kind, env.seq, env.phase, r.n_bytes, d.delay_ms, env.tv_ns / 1e6 + d.delay_ms,
                       (r.rx_wall_ns - env.tw_ns) / 1e6)
+        self.heard += 1
         return env.msg
+
+    def _next_period(self) -> None:
+        """A ``period`` phase: the world has moved. Record how this period ended, measure again,
+        build the new period's estimator and start it from the carried estimate (schemes/online.py),
+        and move the link model to the new positions."""
+        assert self.node is not None and self.scenario is not None and self.suite is not None
+        n, s = self.node, self.scenario
+        self.trace.write("period_end", uav=self.me, period=self.period, **self._end_fields(n))
+        carry = n.carry(self.heard, s.motion.predict, self.history)
+        self.period += 1
+        self.heard = 0
+        self.node = make_node(s, self.suite, self.suite.own(self.me, self.period))
+        if carry is not None:
+            self.node.resume(carry)
+        poses = self.suite.world.poses(self.period)
+        self.link = LinkModel(s.network, s.seed, {i: p.t for i, p in poses.items()})
+
+    def _end_fields(self, n: Node) -> dict:
+        """How this UAV's estimator ended (a period, or the run): the fields of ``period_end`` and
+        ``final`` records."""
+        max_rounds = self.scenario.estimation.max_rounds if self.scenario else 0
+        return {"pose": n.pose.to_dict() if n.pose is not None else None,
+                "lti_pose": self.lti_pose.to_dict() if self.lti_pose is not None else None,
+                "iteration": n.iteration, "layer": n.layer, "init_method": n.init_method,
+                "stop_reason": stop_reason(n, max_rounds)}
 
     def _finish(self, reason: str | None) -> None:
         n = self.node
         assert n is not None
         n.close_lti()       # every local graph is built before the final states are read
         edges = mean_edges({self.me: n}) if n.graph is not None else None
-        max_rounds = self.scenario.estimation.max_rounds if self.scenario else 0
-        reason = stop_reason(n, max_rounds)
-        self.trace.write("final", uav=self.me, pose=n.pose.to_dict() if n.pose is not None else None,
-                         lti_pose=self.lti_pose.to_dict() if self.lti_pose is not None else None,
-                         iteration=n.iteration, layer=n.layer, init_method=n.init_method, stop_reason=reason,
-                         edges=edges, drops=dict(self.drops), ctrl_rx=dict(self.ctrl_rx), ctrl_tx=dict(self.ctrl_tx),
+        end = self._end_fields(n)
+        reason = end["stop_reason"]
+        self.trace.write("final", uav=self.me, **end, edges=edges, drops=dict(self.drops),
+                         ctrl_rx=dict(self.ctrl_rx), ctrl_tx=dict(self.ctrl_tx), period=self.period,
                          overflow=self.bus.overflow, stop=reason,
                          sync=n.sync.decisions if n.sync is not None else [],
                          peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)

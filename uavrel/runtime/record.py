@@ -41,6 +41,11 @@ class RunRecord:
     # every trace record by process name, when the records are in memory (uavrel sim writes its
     # run directory's trace files from them; a swarm's processes wrote theirs)
     traces: dict[str, list[dict]] = field(default_factory=dict)
+    # online periods (motion.periods, schemes/online.py): the phase index each period starts at
+    # (period 0 at phase 1), and how each UAV's estimator ended each period (its ``period_end``
+    # records; the last period's are its ``final`` records)
+    period_starts: list[int] = field(default_factory=lambda: [1])
+    period_ends: dict[int, dict[int, dict]] = field(default_factory=dict)
 
 
 def run_record(scenario: Scenario, sched: list[dict], uavs: dict[int, list[dict]], wall_s: float,
@@ -56,6 +61,7 @@ def run_record(scenario: Scenario, sched: list[dict], uavs: dict[int, list[dict]
         if e["ev"] == "dead":
             dead_cause.setdefault(e["uav"], (str(e.get("cause")), int(e.get("w_ns", 0))))
     rec.events = [e for e in sched if e["ev"] == "phase"]
+    rec.period_starts = [1] + [int(e["phase"]) for e in sched if e["ev"] == "period"]
     edges_sum: dict[str, float] = {"distance": 0.0, "detection": 0.0, "common_view": 0.0}
     n_edges = 0
     drops: dict[str, int] = {}
@@ -63,6 +69,9 @@ def run_record(scenario: Scenario, sched: list[dict], uavs: dict[int, list[dict]
     for i in range(1, scenario.n_uavs + 1):
         evs = uavs.get(i, [])
         rec.events += [e for e in evs if e["ev"] in ("sent", "recv", "drop", "state")]
+        for e in evs:
+            if e["ev"] in ("period_end", "final"):
+                rec.period_ends.setdefault(int(e.get("period", 0)), {})[i] = e
         for e in evs:
             if e["ev"] == "state" and e["kind"] in LTI_KINDS:     # superseded by the final record's
                 rec.lti_states[i] = Pose.from_dict(e)

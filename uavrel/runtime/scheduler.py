@@ -39,7 +39,7 @@ from uavrel.runtime.lifecycle import EXIT_OK
 from uavrel.runtime.tracing import Trace
 from uavrel.scenario import Scenario, scenario_to_yaml
 from uavrel.schemes.assembly import make_planner
-from uavrel.schemes.schedule import LTI_KINDS, Phase, PhaseReport
+from uavrel.schemes.schedule import LTI_KINDS, Phase, PhaseKind, PhaseReport
 from uavrel.trace import TraceError
 from uavrel.world.truth import World
 
@@ -72,7 +72,7 @@ class Scheduler:
         self.clock = clock
         self.check = check
         self.lti_only = lti_only
-        world = world or World(scenario)
+        world = self.world = world or World(scenario)
         self.ids = world.ids
         self.comm = world.comm_neighbours(0)
         self.planner = make_planner(scenario, self.ids, self.comm)
@@ -303,6 +303,12 @@ class Scheduler:
         self.phase, self.begun, self.reports, self.heard, self.coll, self.seen = phase, {}, {}, {}, [], set()
         vms = self.planner.virtual_ms
         t0 = self.clock()
+        if phase.kind == PhaseKind.PERIOD:
+            # the world has moved: the new period's radio graph for TDMA (the agents' link models
+            # move with it, runtime/agent.py)
+            self.comm = self.world.comm_neighbours(self.planner.period)
+            self.planner.set_comm(self.comm)
+            self.trace.write("period", period=self.planner.period, phase=phase.index, virtual_ms=vms)
         self._cmd("phase", **ctrl.phase_fields(phase, vms))
         self._await_all("begun", self._live(phase.active), self.begun)
         senders = {i for i, b in self.begun.items() if b.send and i not in self.dead}

@@ -32,7 +32,16 @@ def make_planner(s: Scenario, ids: list[int], comm: dict[int, set[int]], scheme:
     (centralized runs LTI under the parallel schedule)."""
     scheme = scheme or s.estimation.scheme
     return Planner("parallel" if scheme == "centralized" else scheme, ids, comm, s.network, s.time.compute_scale,
-                   s.estimation.max_rounds, sync=sync_cycles(s), context={"baseline": baseline_schedule(s)})
+                   s.estimation.max_rounds, sync=sync_cycles(s), context={"baseline": baseline_schedule(s)},
+                   periods=online_periods(s, scheme))
+
+
+def online_periods(s: Scenario, scheme: str | None = None) -> int:
+    """How many periods a run estimates: ``motion.periods`` for the paper's schemes; one for the
+    centralized baseline (solved per period from the distributed run's start, uavrel/periods.py) and
+    for DGS and ASAPP (their staged schedules are one-shot)."""
+    scheme = scheme or s.estimation.scheme
+    return 1 if scheme in ("centralized", "dgs", "asapp") else s.motion.periods
 
 
 def baseline_schedule(s: Scenario) -> dict:

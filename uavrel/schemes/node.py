@@ -32,6 +32,7 @@ from uavrel.schemes.baseline_node import BaselineIterator
 from uavrel.schemes.coarse import CoarseController
 from uavrel.schemes.iterator import LocalIterator
 from uavrel.schemes.messages import AsappState, CoarseDown, CoarseUp, DgsState, FrameFix, InitCmd, Message, StateRefresh
+from uavrel.schemes.online import Carry, carry_over, predict
 from uavrel.schemes.nodestate import CommonViewFn, Estimate, Neighbourhood, NodeConfig
 from uavrel.schemes.placement import Placement, Resort
 from uavrel.schemes.schedule import SYNC_KINDS, Phase, PhaseKind, PhaseReport
@@ -133,6 +134,22 @@ class Node:
     @property
     def cost(self) -> float | None:
         return None if self.baseline is not None else self.local.cost
+
+    def resume(self, carry: Carry) -> None:
+        """Start this (new) period's estimator from the last period's estimate (schemes/online.py)."""
+        self.placement.resume(carry.pose, carry.layer, carry.trust)
+
+    def carry(self, heard: int, predictor: str, history: list[Pose]) -> Carry | None:
+        """What this node takes into the next period (None: it runs LTI again); ``history`` gets
+        this period's estimate appended (or is cleared), ``heard``: radio messages delivered to it
+        in the period."""
+        if not carry_over(pose=self.pose, member=self.member, guess=self.guess, is_root=self.is_root, heard=heard):
+            history.clear()
+            return None
+        assert self.pose is not None
+        history.append(self.pose)
+        del history[:-2]
+        return Carry(predict(history, predictor), self.layer, self.trust)
 
     # ---------------------------------------------------------------- LTI -> iterations
     def init_message(self) -> InitCmd:

@@ -64,6 +64,18 @@ class Placement:
         self.late = False           # yaw resolved when LTI closed: its neighbours do not know it as a member
         self.frames = Frames(self, nbhd, est, cfg)
 
+    def resume(self, pose: Pose, layer: int | None, trust: int) -> None:
+        """Start a new period already placed (schemes/online.py): at ``pose``, with the trust LTI
+        gave it; its Init_cmd is still to be sent (its new measurements), its layer is learnt again
+        from the Init_cmds it hears (the last period's until then)."""
+        if self.is_root:
+            return
+        self.est.pose = pose
+        self.est.stopped = False
+        self.layer = layer
+        self.trust = trust
+        self.init_method = "carried"
+
     # ---------------------------------------------------------------- status
     @property
     def initialised(self) -> bool:

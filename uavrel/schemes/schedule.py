@@ -24,6 +24,11 @@ well: the phase kinds (:class:`PhaseKind`), the :class:`Phase` it announces and 
   deepest first (that layer's initialised UAVs send to their parents), then a ``coarse_down``
   phase per layer from 1 to D-1 (that layer's UAVs with a deeper radio neighbour re-broadcast
   the root's decision).
+* Periods (``motion.periods`` > 1): when a period's iterations end, a ``period`` phase (no radio,
+  every live node active) moves the world on: each node measures again and carries its estimate
+  over (:mod:`uavrel.schemes.online`); the planner starts the period's LTI afresh, in which every
+  node already placed sends its Init_cmd (its new measurements and predicted pose) in the first
+  phase and only new or lost nodes place themselves; then the scheme iterates again.
 * TDMA slots: a colouring of the transmitters in which none collide at a UAV that needs their
   message (net/tdma.py); in a plain run's iteration phases only the running UAVs need them.
 * Virtual time of a phase = the slowest active node's compute + n_slots x slot length
@@ -57,6 +62,7 @@ class PhaseKind(StrEnum):
     COARSE_UP = "coarse_up"        # a sync cycle's convergecast, one layer (schemes/sync.py)
     COARSE_DOWN = "coarse_down"    # ... and its broadcast
     STAGE = "stage"                # no radio: every running node moves to its scheme's next stage (DGS, ASAPP)
+    PERIOD = "period"              # no radio: the world has moved; every node measures again (schemes/online.py)
 
 
 #: The initialisation phases: LTI proper, its forced and guessing rounds, the frame fixes, and the
@@ -149,7 +155,7 @@ class Planner:
 
     def __init__(self, scheme: str, ids: list[int], comm: Mapping[int, set[int]], net: NetworkConfig,
                  compute_scale: float = 1.0, max_rounds: int = 60, sync: bool = False,
-                 context: Mapping[str, object] | None = None) -> None:
+                 context: Mapping[str, object] | None = None, periods: int = 1) -> None:
         self.order = orders.get(scheme)          # ValueError for a scheme nobody registered
         self.reports: dict[int, PhaseReport] = {}
         # what an order may read besides its arguments: the radio graph, the nodes' latest reports
@@ -174,6 +180,8 @@ class Planner:
         self._sync_queue: list[tuple[PhaseKind, list[int]]] = []
         self._round_done = False
         self.sync_cycles = 0
+        self.periods = periods
+        self.period = 0
 
     # --------------------------------------------------------------- status
     def _alive(self) -> list[int]:
@@ -188,8 +196,22 @@ class Planner:
                 and not self.reports[i].stopped]
 
     def drop(self, uav: int) -> None:
-        """A node died: it leaves the schedule; the others go on."""
+        """A node died: it leaves the schedule; the others go on (in every later period too)."""
         self.dead.add(uav)
+
+    def set_comm(self, comm: Mapping[int, set[int]]) -> None:
+        """The radio graph of a new period (TDMA slots and the orders read it)."""
+        self.comm = comm
+        self._order_state["comm"] = comm
+
+    def _next_period(self) -> Phase | None:
+        """After a period's last iteration: the next period's ``period`` phase, or None at the end."""
+        if self.period + 1 >= self.periods or not self._alive():
+            return None
+        self.period += 1
+        self.in_lti, self._forced, self._graph_built = True, 0, False
+        self.iter_phase, self._sync_queue, self._round_done = 0, [], False
+        return self._make(PhaseKind.PERIOD, self._alive())
 
     # --------------------------------------------------------------- phases
     def next_phase(self) -> Phase | None:
@@ -215,8 +237,7 @@ class Planner:
                 self._graph_built = True
                 return self._make(PhaseKind.LTI_GRAPH, [i for i in self._alive() if i in self.reports])
             self.in_lti = False
-            self.lti_virtual_ms = self.virtual_ms
-        return self._next_iteration()
+        return self._next_iteration() or self._next_period()
 
     def _next_iteration(self) -> Phase | None:
         limit = 2 * self.max_rounds + max(self.layers().values(), default=1) + 2
@@ -266,7 +287,7 @@ class Planner:
         """The phase, with TDMA slots for its transmitters (``receivers``: see net/tdma.py)."""
         self.phase_index += 1
         # lti_graph and stage: no radio
-        slots = {} if kind in (PhaseKind.LTI_GRAPH, PhaseKind.STAGE) else assign_slots(active, self.comm, receivers)
+        slots = {} if kind in (PhaseKind.LTI_GRAPH, PhaseKind.STAGE, PhaseKind.PERIOD) else assign_slots(active, self.comm, receivers)
         return Phase(self.phase_index, kind, tuple(active), slots)
 
     def last_breakdown(self) -> dict[str, float]:
@@ -292,6 +313,8 @@ class Planner:
         # are the same clock under time.compute=measured; uavrel/workmeter.py)
         cpu_ms = max((r.cpu_s for r in act), default=0.0) * 1e3
         self.virtual_ms += dur
+        if phase.kind in LTI_KINDS or phase.kind == PhaseKind.PERIOD:
+            self.lti_virtual_ms += dur      # initialisation time, summed over every period's LTI
         max_degree, max_layer_degree = active_degrees(phase.active, self.comm, self.layers())
         self.phases.append({"phase": phase.index, "kind": phase.kind, "active": len(phase.active),
                             "slots": phase.n_slots, "slot_ms": slot_ms, "max_bytes": max_bytes,

@@ -97,11 +97,35 @@ class World:
         )
 
     def positions(self, period: int = 0) -> np.ndarray:
-        """(n, 3) world positions; Brownian motion adds seeded Gaussian steps per period."""
+        """(n, 3) world positions in ``period`` (scenario ``motion``: static, Brownian steps, or a
+        formation flight with per-UAV offsets from its slots)."""
         m = self.scenario.motion
         if m.model == "static" or period == 0:
             return self._p0.copy()
-        return self._p0 + _brownian_offsets(self.scenario.seed, self.n, period, m.sigma_m)
+        if m.model == "brownian":
+            return self._p0 + _brownian_offsets(self.scenario.seed, self.n, period, m.sigma_m)
+        c0 = self._p0.mean(axis=0)
+        yaw = self._flight_yaw(period)
+        Rz = np.array([[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
+        slots = c0 + self._flight_path(period) + (self._p0 - c0) @ Rz.T
+        return slots + rng_for(self.scenario.seed, "motion", period).normal(0.0, m.sigma_m, size=(self.n, 3))
+
+    def _flight_yaw(self, period: int) -> float:
+        m = self.scenario.motion
+        return float(np.radians(m.turn_rate_deg_s) * period * m.period_s)
+
+    def _flight_path(self, period: int) -> np.ndarray:
+        """Displacement of the formation centre after ``period`` periods: its velocity turning at the
+        turn rate (an arc; a straight line at rate 0)."""
+        m = self.scenario.motion
+        v = np.asarray(m.velocity_mps, dtype=float)
+        t = period * m.period_s
+        w = np.radians(m.turn_rate_deg_s)
+        if abs(w) < 1e-12:
+            return v * t
+        s, c = np.sin(w * t), np.cos(w * t)
+        vx, vy = v[0], v[1]
+        return np.array([(s * vx + (c - 1.0) * vy) / w, ((1.0 - c) * vx + s * vy) / w, v[2] * t])
 
     def poses(self, period: int = 0) -> dict[int, Pose]:
         """True body-to-world poses by UAV id."""
@@ -110,6 +134,11 @@ class World:
         m = self.scenario.motion
         if m.model == "brownian" and period > 0 and m.yaw_sigma_deg > 0:
             ypr[:, 0] += np.radians(_brownian_offsets(self.scenario.seed + 7919, self.n, period, m.yaw_sigma_deg)[:, 0])
+        if m.model == "flight" and period > 0:
+            ypr[:, 0] += self._flight_yaw(period)
+            if m.yaw_sigma_deg > 0:
+                ypr[:, 0] += np.radians(rng_for(self.scenario.seed, "motion-yaw", period).normal(
+                    0.0, m.yaw_sigma_deg, self.n))
         return {i + 1: Pose(R_from_ypr(*ypr[i]), p[i]) for i in range(self.n)}
 
     def poses_uav1(self, period: int = 0) -> dict[int, Pose]:

@@ -1,0 +1,62 @@
+"""Online estimation over periods: what one UAV carries from one period into the next.
+
+Each period (``motion.periods``) the world moves and every UAV measures again. A UAV does not
+start from nothing: the estimator it builds for the new period (a fresh
+:class:`~uavrel.schemes.node.Node` over the new measurements) starts from its last estimate,
+propagated by the motion it knows. The sensors give no odometry, so the motion a UAV knows is its
+own history of estimates in UAV 1's body frame: ``constant_velocity`` extrapolates the last two,
+``hold`` keeps the last (:func:`predict`).
+
+Who is carried over and who runs LTI again (:func:`carry_over`): a UAV that ended the period
+placed as a member of the iterations (not an LTI guess, nor left out for an ambiguous yaw) and
+that heard at least one radio message in it keeps its estimate; it still sends an Init_cmd in
+the new period (its neighbours need its new measurements and features to build their local
+graphs, as in period 0), but places nothing. A UAV new to the run, placed by a guess, or lost --
+it heard nobody in the period, e.g. it flew out of radio range -- places itself by LTI again from
+its neighbours' Init_cmds, which is how a UAV that comes back into range rejoins.
+
+The functions are pure: both executors call them from the same agent code
+(:mod:`uavrel.runtime.agent`), so ``uavrel sim`` and ``uavrel swarm up`` carry the same states.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from uavrel.lie import Pose
+
+#: ``motion.predict`` values.
+PREDICTORS = ("constant_velocity", "hold")
+
+
+@dataclass(frozen=True)
+class Carry:
+    """What a placed UAV takes into the next period: its predicted pose and how LTI had placed it."""
+
+    pose: Pose
+    layer: int | None
+    trust: int
+
+
+def predict(history: list[Pose], model: str = "constant_velocity") -> Pose:
+    """The pose expected in the next period from this UAV's end-of-period estimates (oldest first).
+
+    ``constant_velocity``: the last body-frame increment applied once more,
+    ``T_k = T_{k-1} (T_{k-2}^{-1} T_{k-1})``; with one estimate, or ``hold``, the last estimate."""
+    if not history:
+        raise ValueError("no estimate to predict from")
+    if model not in PREDICTORS:
+        raise ValueError(f"unknown predictor {model!r}")
+    last = history[-1]
+    if model == "hold" or len(history) < 2:
+        return last
+    return last.compose(history[-2].inverse().compose(last))
+
+
+def carry_over(*, pose: Pose | None, member: bool, guess: bool, is_root: bool, heard: int) -> bool:
+    """Does a UAV keep its estimate into the next period (otherwise it runs LTI again)?
+
+    ``heard``: radio messages delivered to it in the period now ending (0: it was cut off)."""
+    if is_root:
+        return True
+    return pose is not None and member and not guess and heard > 0
