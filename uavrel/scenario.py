@@ -51,14 +51,16 @@ class MotionConfig(_Strict):
       section VI-E), and a yaw step of ``yaw_sigma_deg``;
     * ``flight``: the formation flies a path -- its centre moves at ``velocity_mps`` (world frame at
       period 0), the whole formation turning at ``turn_rate_deg_s`` about its centre, so the path is
-      an arc --, and each UAV holds its slot up to an independent Gaussian offset of ``sigma_m`` per
-      axis (and ``yaw_sigma_deg``) each period.
+      an arc --, and each UAV wanders about its slot: per axis a slow sine of amplitude ``sigma_m``
+      (yaw: ``yaw_sigma_deg``), its own period of 20-50 s and phase (a UAV's offset is continuous in
+      time, not a fresh draw each period).
     """
 
     model: Literal["static", "brownian", "flight"] = "static"
     sigma_m: float = Field(1.0, ge=0.0, description="brownian: std of the per-period position step; "
-                           "flight: std of each UAV's offset from its slot (m, per axis)")
-    yaw_sigma_deg: float = Field(0.0, ge=0.0, description="brownian: yaw step; flight: yaw offset (deg)")
+                           "flight: amplitude of each UAV's wander about its slot (m, per axis)")
+    yaw_sigma_deg: float = Field(0.0, ge=0.0, description="brownian: std of the yaw step; flight: "
+                                 "amplitude of the yaw wander (deg)")
     period_s: float = Field(0.1, gt=0.0)
     periods: int = Field(1, ge=1, description="number of estimation periods (the paper's schemes; DGS and "
                          "ASAPP estimate period 0 only)")

@@ -108,11 +108,22 @@ class World:
         yaw = self._flight_yaw(period)
         Rz = np.array([[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
         slots = c0 + self._flight_path(period) + (self._p0 - c0) @ Rz.T
-        return slots + rng_for(self.scenario.seed, "motion", period).normal(0.0, m.sigma_m, size=(self.n, 3))
+        return slots + m.sigma_m * self._wander(period, 3)
 
     def _flight_yaw(self, period: int) -> float:
         m = self.scenario.motion
         return float(np.radians(m.turn_rate_deg_s) * period * m.period_s)
+
+    def _wander(self, period: int, dims: int) -> np.ndarray:
+        """(n, dims) offsets of the UAVs from their slots in a flight, in units of the amplitude:
+        per UAV and axis a sine of its own period (20-50 s) and phase, zero at period 0. A UAV's
+        offset from its slot is continuous in time (it has a bounded speed), so it is a smooth
+        function of time rather than a fresh draw each period."""
+        t = period * self.scenario.motion.period_s
+        rng = rng_for(self.scenario.seed, "flight-wander", dims)
+        f = 1.0 / rng.uniform(20.0, 50.0, size=(self.n, dims))
+        ph = rng.uniform(0.0, 2.0 * np.pi, size=(self.n, dims))
+        return np.sin(2.0 * np.pi * f * t + ph) - np.sin(ph)
 
     def _flight_path(self, period: int) -> np.ndarray:
         """Displacement of the formation centre after ``period`` periods: its velocity turning at the
@@ -137,8 +148,7 @@ class World:
         if m.model == "flight" and period > 0:
             ypr[:, 0] += self._flight_yaw(period)
             if m.yaw_sigma_deg > 0:
-                ypr[:, 0] += np.radians(rng_for(self.scenario.seed, "motion-yaw", period).normal(
-                    0.0, m.yaw_sigma_deg, self.n))
+                ypr[:, 0] += np.radians(m.yaw_sigma_deg) * self._wander(period, 1)[:, 0]
         return {i + 1: Pose(R_from_ypr(*ypr[i]), p[i]) for i in range(self.n)}
 
     def poses_uav1(self, period: int = 0) -> dict[int, Pose]:
