@@ -110,6 +110,8 @@ def period_result(s: Scenario, suite: SensorSuite, rec: RunRecord, p: int) -> Pe
         "iteration_packets_per_uav_mean": pk["iteration"] / n, "init_packets_per_uav_mean": pk["init"] / n,
         "iteration_virtual_time_ms": iter_ms, "lti_virtual_time_ms": init_ms,
         "ended": sorted(ends), "missing": sorted(set(range(1, n + 1)) - set(ends)),
+        # heard nobody in the period (out of radio range): its state is its carried prediction
+        "cut_off": sorted(i for i, end in ends.items() if end.get("heard") == 0 and i != 1),
     }
     return PeriodResult(row, states, lti, truth, determined, guesses, central, obs, evs)
 

@@ -467,12 +467,12 @@ class UavAgent:
 
     def _end_fields(self, n: Node) -> dict:
         """How this UAV's estimator ended (a period, or the run): the fields of ``period_end`` and
-        ``final`` records."""
+        ``final`` records (``heard``: radio messages delivered to it in the period)."""
         max_rounds = self.scenario.estimation.max_rounds if self.scenario else 0
         return {"pose": n.pose.to_dict() if n.pose is not None else None,
                 "lti_pose": self.lti_pose.to_dict() if self.lti_pose is not None else None,
                 "iteration": n.iteration, "layer": n.layer, "init_method": n.init_method,
-                "stop_reason": stop_reason(n, max_rounds)}
+                "stop_reason": stop_reason(n, max_rounds), "heard": self.heard}
 
     def _finish(self, reason: str | None) -> None:
         n = self.node
