@@ -130,3 +130,20 @@ def test_report_prints_the_same_headline_and_undetermined_lines(undetermined_run
     assert order == sorted(order) and order[-1] < r.output.index("radio packets")
     for u in s["undetermined"]:
         assert f"UAV {u['uav']}: " in r.output
+
+
+def test_an_online_run_gets_its_periods_plotted(tmp_path):
+    """summary.json's periods -> report/periods.png (uavrel/period_plot.py), beside the usual plots."""
+    from uavrel.experiment import Config, Experiment
+    from uavrel.report import make_report
+    from uavrel.scenario import load_scenario
+
+    run = tmp_path / "run"
+    s = load_scenario(Path(__file__).resolve().parents[1] / "scenarios" / "synthetic-quickstart.yaml",
+                      ["n_uavs=6", "motion.periods=2", "estimation.max_rounds=10"])
+    exp = Experiment(s)
+    rec, summary = exp.run(Config("ripple", "pbm"))
+    exp.write(run, rec, summary)
+    assert [r["period"] for r in summary["periods"]] == [0, 1]
+    rep = make_report(run)
+    assert run / "report" / "periods.png" in rep.plots and (run / "report" / "periods.png").stat().st_size > 0

@@ -260,7 +260,7 @@ def _plots(run: Path, summary: dict, truth: dict, events: list[dict]) -> list[Pa
     fig.savefig(paths[-1], dpi=100)
     plt.close(fig)
 
-    poses = (truth.get("periods") or [{}])[0].get("poses", {})
+    poses = (truth.get("periods") or [{}])[-1].get("poses", {})     # the period the final states are of
     if poses:
         layers = summary.get("layers", {})
         est = summary.get("states", {})
@@ -431,4 +431,8 @@ def make_report(run_dir: Path, plots: bool = True) -> Report:
     except (KeyError, TypeError) as exc:
         raise ReportError(f"{run}: summary.json lacks a field the report needs ({exc})") from None
     paths = _plots(run, summary, truth, events) if plots else []
+    if plots and summary.get("periods"):        # an online run (uavrel/period_plot.py)
+        from uavrel.period_plot import plot_periods
+
+        paths.append(plot_periods(run / "report", summary["periods"]))
     return Report(run, tables, paths)
