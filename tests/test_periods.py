@@ -86,3 +86,22 @@ def test_a_uav_that_leaves_radio_range_and_comes_back_rejoins() -> None:
     assert rows[1].row["cut_off"] == [away] and rows[2].row["cut_off"] == []
     err = [np.linalg.norm(r.states[away].t - r.truth[away].t) for r in rows]
     assert err[1] > 1000.0 > 5.0 > err[2], err
+
+
+def test_a_later_period_verifies_its_own_common_views() -> None:
+    """A node built for period k matches the features of period k (the common-view cache is keyed
+    by period): its edges are the period's, not period 0's."""
+    from uavrel.schemes.assembly import make_node
+
+    s = load_scenario(SCENARIO, ["motion.model=brownian", "motion.sigma_m=2.0", "motion.periods=2"])
+    suite = SensorSuite(s)
+    ms1, own1 = suite.all_measurements(1)
+    ms0, _ = suite.all_measurements(0)
+    e1 = {(e.i, e.j): e for e in ms1.common_views}
+    e0 = {(e.i, e.j): e for e in ms0.common_views}
+    (i, j) = next(k for k in e1 if k in e0)
+    node = make_node(s, suite, own1[i], period=1)
+    got = node.neighbourhood.cv_fn(i, own1[i].features, j, own1[j].features,
+                                   next(r.d_m for r in ms1.ranges if (r.i, r.j) == (i, j)))
+    assert got is not None and np.allclose(got.t_dir_ij, e1[(i, j)].t_dir_ij)
+    assert not np.allclose(got.t_dir_ij, e0[(i, j)].t_dir_ij)

@@ -459,9 +459,9 @@ class UavAgent:
         carry = n.carry(self.heard, s.motion.predict, self.history)
         self.period += 1
         self.heard = 0
-        self.node = make_node(s, self.suite, self.suite.own(self.me, self.period))
+        self.node = make_node(s, self.suite, self.suite.own(self.me, self.period), period=self.period)
         if carry is not None:
-            self.node.resume(carry)
+            self.node.resume(carry, reanchor=s.motion.carry == "reanchor")
         poses = self.suite.world.poses(self.period)
         self.link = LinkModel(s.network, s.seed, {i: p.t for i, p in poses.items()})
 

@@ -7,6 +7,7 @@ scenario's estimation settings are read in one place.
 
 from __future__ import annotations
 
+import functools
 import math
 
 from uavrel.clock import CpuClock
@@ -76,14 +77,16 @@ def node_config(s: Scenario) -> NodeConfig:
 
 
 def make_node(s: Scenario, suite: SensorSuite, own: OwnMeasurements, cpu: CpuClock | None = None,
-              model: str | None = None) -> Node:
+              model: str | None = None, period: int = 0) -> Node:
     """The estimator of one UAV, exactly as a swarm agent builds it (``cpu``: the compute clock;
-    default the scenario's, ``time.compute``)."""
+    default the scenario's, ``time.compute``), for the measurements ``own`` of ``period`` (its
+    common views are verified, and cached, as that period's)."""
     cpu = cpu or compute_clock(s.time.compute)
     cfg = node_config(s)
     if model is not None:
         cfg = NodeConfig(**{**cfg.__dict__, "model": model})
-    return Node(own.uav, own.ranges, own.detections, own.features, suite.camera, cfg, suite.common_view, cpu)
+    cv = suite.common_view if period == 0 else functools.partial(suite.common_view, period=period)
+    return Node(own.uav, own.ranges, own.detections, own.features, suite.camera, cfg, cv, cpu)
 
 
 def stop_reason(n: Node, max_rounds: int) -> str:

@@ -135,9 +135,10 @@ class Node:
     def cost(self) -> float | None:
         return None if self.baseline is not None else self.local.cost
 
-    def resume(self, carry: Carry) -> None:
-        """Start this (new) period's estimator from the last period's estimate (schemes/online.py)."""
-        self.placement.resume(carry.pose, carry.layer, carry.trust)
+    def resume(self, carry: Carry, reanchor: bool = False) -> None:
+        """Start this (new) period's estimator from the last period's estimate (schemes/online.py;
+        ``reanchor``: see :meth:`Placement.resume`)."""
+        self.placement.resume(carry.pose, carry.layer, carry.trust, reanchor)
 
     def carry(self, heard: int, predictor: str, history: list[Pose]) -> Carry | None:
         """What this node takes into the next period (None: it runs LTI again); ``history`` gets

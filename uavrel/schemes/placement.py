@@ -63,18 +63,27 @@ class Placement:
         self.announced_trust: int | None = None    # the trust its Init_cmd carried (what neighbours know)
         self.late = False           # yaw resolved when LTI closed: its neighbours do not know it as a member
         self.frames = Frames(self, nbhd, est, cfg)
+        self.hint: Pose | None = None    # a carried estimate to re-anchor (resume with reanchor)
 
-    def resume(self, pose: Pose, layer: int | None, trust: int) -> None:
-        """Start a new period already placed (schemes/online.py): at ``pose``, with the trust LTI
-        gave it; its Init_cmd is still to be sent (its new measurements), its layer is learnt again
-        from the Init_cmds it hears (the last period's until then)."""
+    def resume(self, pose: Pose, layer: int | None, trust: int, reanchor: bool = False) -> None:
+        """Start a new period from the last one's estimate (schemes/online.py), with the trust LTI
+        gave it; its Init_cmd is still to be sent (its new measurements).
+
+        ``reanchor`` false: placed at ``pose`` at once; its layer is the last period's until the
+        Init_cmds it hears give a new one. ``reanchor`` true: ``pose`` is a hint; the node places
+        itself in LTI's order -- once it hears a trusted neighbour it shares a measurement with -- at
+        the hint polished against every neighbour heard (:meth:`refine`, no yaw search, no eq. 10
+        placement), so the frame is pinned again hop by hop from UAV 1 as in the first period."""
         if self.is_root:
+            return
+        self.trust = trust
+        self.init_method = "carried"
+        if reanchor:
+            self.hint = pose
             return
         self.est.pose = pose
         self.est.stopped = False
         self.layer = layer
-        self.trust = trust
-        self.init_method = "carried"
 
     # ---------------------------------------------------------------- status
     @property
@@ -190,6 +199,9 @@ class Placement:
 
     def try_place(self, resort: Resort) -> None:
         """Try to place this node, going no further than ``resort`` (trust as the module doc says)."""
+        if self.hint is not None and not self.initialised:
+            self._place_hint(resort)
+            return
         frames = self.frames.holding
         if self.initialised or not (self.nbhd.heard or frames or (resort >= 2 and self.nbhd.guesses)):
             return
@@ -226,6 +238,20 @@ class Placement:
             self.trust = trust
             if not self.member:
                 self.est.stopped = True     # keeps LTI's placement; observability flags it
+
+    def _place_hint(self, resort: Resort) -> None:
+        """A carried node (``resume`` with ``reanchor``): placed at its hint polished against the
+        neighbours heard, once a trusted one shares a measurement with it; when LTI would force a
+        yaw (nothing helpful heard, e.g. out of range), at its hint as it is."""
+        trusted = set(self.nbhd.anchors()) - self.nbhd.rot_untrusted
+        linked = any(j in self.nbhd.ranges or j in self.nbhd.my_detections or j in self.nbhd.common_views
+                     for j in trusted)
+        if not linked and resort < Resort.BEST_YAW:
+            return
+        assert self.hint is not None
+        self.est.pose = self.refine(self.hint) if linked else self.hint
+        self.est.stopped = False
+        self.hint = None
 
     def close(self) -> None:
         """LTI has ended (every Init_cmd that will come has come): a node still waiting takes its
