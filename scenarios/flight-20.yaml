@@ -12,9 +12,11 @@
 #
 # Each period (1 s; one camera frame of the 10 Hz camera and its UWB ranges) every UAV measures
 # again; a UAV already placed starts from its last estimate extrapolated at constant velocity (in
-# UAV 1's frame; the sensors give no odometry) and sends one Init_cmd with its new measurements,
-# LTI places only UAVs that are new, guessed or were cut off, then RIPPLE iterates
-# (uavrel/schemes/online.py). summary.json's `periods` has one row per period beside the
+# UAV 1's frame; the sensors give no odometry), polished in LTI's order against the neighbours
+# already placed in the period (carry: reanchor), and sends one Init_cmd with its new measurements;
+# LTI proper places only UAVs that are new, guessed or were cut off; then RIPPLE iterates
+# (uavrel/schemes/online.py). `python tools/online_periods.py RUN_DIR` prints the periods against
+# the first one and the centralized solution. summary.json's `periods` has one row per period beside the
 # centralized solution of that period.
 #
 # The synthetic-landmark front end, not the rendered one: 30 periods x 20 UAVs is 600 images, and
@@ -40,6 +42,7 @@ motion:
   sigma_m: 1.0
   yaw_sigma_deg: 2.0
   predict: constant_velocity
+  carry: reanchor
 sensors:
   uwb: {range_m: 100, sigma_m: 0.1, partners: 3}
   camera: {width: 960, height: 540, fx: 480, fy: 480, pitch_down_deg: 20, rate_hz: 10}

@@ -72,10 +72,11 @@ class MotionConfig(_Strict):
         "constant_velocity", description="how a UAV already placed predicts its pose in the next period "
         "(UAV 1's body frame): its last two estimates extrapolated, or its last estimate held. The "
         "sensors give no odometry, so the motion a UAV knows is its own estimate history")
-    carry: Literal["estimate", "reanchor"] = Field(
-        "estimate", description="a carried UAV starts the period at its prediction (estimate), or places "
-        "itself in LTI's order at its prediction polished against the neighbours already placed in the "
-        "period (reanchor: no yaw search, the same one Init_cmd; the frame is pinned again from UAV 1 out)")
+    carry: Literal["reanchor", "estimate"] = Field(
+        "reanchor", description="a carried UAV places itself in LTI's order at its prediction polished "
+        "against the neighbours already placed in the period (reanchor: no yaw search, the same one "
+        "Init_cmd; the frame is pinned again from UAV 1 out), or starts the period at its prediction "
+        "(estimate: the error drifts, docs/ARCHITECTURE.md 'Online periods')")
 
 
 class UwbConfig(_Strict):
