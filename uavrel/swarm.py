@@ -250,7 +250,7 @@ def run_swarm(scenario: Scenario, o: SwarmOptions, progress: ProgressFn | None =
     except OSError as exc:
         return EXIT_FAILURE, None, f"error: cannot write the run directory {o.run_dir}: {exc.strerror or exc}"
     ids = list(o.local_uavs) if o.local_uavs is not None else list(range(1, scenario.n_uavs + 1))
-    timeout_s = o.timeout_s or (120.0 + 4.0 * scenario.n_uavs)
+    timeout_s = o.timeout_s or (120.0 + 4.0 * scenario.n_uavs * scenario.motion.periods)   # 4 s per UAV and period
     # `kill -USR1 <launcher pid>` prints every thread's stack to stderr: for a launcher that
     # seems not to react (tests/test_swarm_faults.py asks for it when a stop times out).
     faulthandler.register(signal.SIGUSR1, all_threads=True)

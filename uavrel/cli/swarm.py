@@ -115,7 +115,7 @@ def swarm_up(
     seed: Annotated[Optional[int], typer.Option(help="override the scenario's seed")] = None,
     set_: Annotated[Optional[list[str]], typer.Option("--set", help="override a scenario field: KEY=VALUE")] = None,
     out: Annotated[Optional[Path], typer.Option(help="run directory (default: runs/<name>-swarm-<time>)")] = None,
-    timeout: Annotated[Optional[float], typer.Option(help="give up after this many seconds (default 120 + 4 per UAV)")] = None,
+    timeout: Annotated[Optional[float], typer.Option(help="give up after this many seconds (default 120 + 4 per UAV and period)")] = None,
     phase_timeout: Annotated[float, typer.Option(help="a UAV silent this long in a phase is dropped (s)")] = 60.0,
     listen: Annotated[Optional[list[str]], typer.Option(help="extra scheduler listen endpoint for other hosts, e.g. tcp/10.0.0.1:7447")] = None,
     local: Annotated[Optional[str], typer.Option(help="start only these UAV ids here (others join with `uavrel agent`), e.g. 1-5")] = None,

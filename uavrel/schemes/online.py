@@ -11,7 +11,10 @@ Who is carried over and who runs LTI again (:func:`carry_over`): a UAV that ende
 placed as a member of the iterations (not an LTI guess, nor left out for an ambiguous yaw) and
 that heard at least one radio message in it keeps its estimate; it still sends an Init_cmd in
 the new period (its neighbours need its new measurements and features to build their local
-graphs, as in period 0), but places nothing. A UAV new to the run, placed by a guess, or lost --
+graphs, as in period 0), but runs no LTI placement: with ``motion.carry: reanchor`` it waits, in
+LTI's order, for a trusted neighbour it shares a measurement with and takes its prediction polished
+against the neighbours heard (:meth:`~uavrel.schemes.placement.Placement.resume`); with
+``estimate`` it starts at its prediction at once. A UAV new to the run, placed by a guess, or lost --
 it heard nobody in the period, e.g. it flew out of radio range -- places itself by LTI again from
 its neighbours' Init_cmds, which is how a UAV that comes back into range rejoins.
 

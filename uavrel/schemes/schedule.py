@@ -26,9 +26,9 @@ well: the phase kinds (:class:`PhaseKind`), the :class:`Phase` it announces and 
   the root's decision).
 * Periods (``motion.periods`` > 1): when a period's iterations end, a ``period`` phase (no radio,
   every live node active) moves the world on: each node measures again and carries its estimate
-  over (:mod:`uavrel.schemes.online`); the planner starts the period's LTI afresh, in which every
-  node already placed sends its Init_cmd (its new measurements and predicted pose) in the first
-  phase and only new or lost nodes place themselves; then the scheme iterates again.
+  over (:mod:`uavrel.schemes.online`); the planner runs the period's LTI afresh (every node sends
+  one Init_cmd with its new measurements; carried nodes start from their prediction, only new or
+  lost ones run LTI's placement); then the scheme iterates again.
 * TDMA slots: a colouring of the transmitters in which none collide at a UAV that needs their
   message (net/tdma.py); in a plain run's iteration phases only the running UAVs need them.
 * Virtual time of a phase = the slowest active node's compute + n_slots x slot length
