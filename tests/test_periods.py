@@ -56,11 +56,13 @@ def test_every_period_remeasures_reinitialises_only_the_uncarried_and_iterates()
         assert r["rounds"] > 0 and r["iteration_packets_per_uav_mean"] > 0 and r["init_packets_per_uav_mean"] == 1.0
         assert r["missing"] == [] and r["n_initialised"] == 10
     assert rows[0]["n_lti"] == 9 and rows[1]["n_lti"] < 9
-    # each period is judged against its own truth (UAVs moved: period 0's truth is further off)
+    # each period is judged against its own truth (the UAVs moved between periods)
     res = period_results(s, suite, rec)
-    last = res[-1]
-    det = last.determined
-    assert accuracy(last.states, last.truth, det).rmse_t_m < accuracy(last.states, res[0].truth, det).rmse_t_m
+    for p, r in enumerate(res):
+        truth = suite.world.poses_uav1(p)
+        assert all(np.allclose(r.truth[i].t, truth[i].t) for i in truth)
+        assert r.row["rmse_all"] == accuracy(r.states, truth).to_dict()
+    assert not np.allclose(res[2].truth[5].t, res[0].truth[5].t)
 
 
 def test_a_uav_that_leaves_radio_range_and_comes_back_rejoins() -> None:

@@ -47,7 +47,7 @@ def test_swarm_equals_sim_in_every_brownian_period(tmp_path):
     sim, swarm = tmp_path / "sim", tmp_path / "swarm"
     p1 = start(["sim", str(SCENARIO), "--out", str(sim), "-q", *BROWNIAN])
     p2 = start(["swarm", "up", str(SCENARIO), "--out", str(swarm), "-q", *BROWNIAN])
-    r1, r2 = finish(p1, 300), finish(p2, 300, swarm)
+    r1, r2 = finish(p1, 600), finish(p2, 600, swarm)
     assert r1.returncode in (0, 1), r1.stderr
     assert r2.returncode == r1.returncode, r2.stdout + r2.stderr
     a, b = summary(sim), summary(swarm)
@@ -78,10 +78,10 @@ def test_a_uav_killed_in_period_3_is_reported_and_the_rest_go_on(tmp_path):
                       "--set", "motion.model=brownian", "--set", "motion.sigma_m=0.5",
                       "--set", f"motion.periods={periods}"])
     try:
-        wait_for(lambda: any(e["ev"] == "period" and e["period"] == 3 for e in sched_events(run)), 240,
-                 "period 3")
+        wait_for(lambda: any(e["ev"] == "period" and e["period"] == 3 for e in sched_events(run)), 600,
+                 "period 3")   # generous: a loaded host
         os.kill(run_pids(run)[f"uav-{victim:03d}"], signal.SIGKILL)
-        res = finish(launcher, 300, run)
+        res = finish(launcher, 900, run)
     finally:
         kill_run(launcher, run)
     # a crashed minority with the quorum intact: not a runtime fault

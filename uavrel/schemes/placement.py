@@ -64,6 +64,7 @@ class Placement:
         self.late = False           # yaw resolved when LTI closed: its neighbours do not know it as a member
         self.frames = Frames(self, nbhd, est, cfg)
         self.hint: Pose | None = None    # a carried estimate to re-anchor (resume with reanchor)
+        self._hint_layer: int | None = None   # ... and its last layer, kept if it hears nobody
 
     def resume(self, pose: Pose, layer: int | None, trust: int, reanchor: bool = False) -> None:
         """Start a new period from the last one's estimate (schemes/online.py), with the trust LTI
@@ -79,7 +80,7 @@ class Placement:
         self.trust = trust
         self.init_method = "carried"
         if reanchor:
-            self.hint = pose
+            self.hint, self._hint_layer = pose, layer
             return
         self.est.pose = pose
         self.est.stopped = False
@@ -252,6 +253,8 @@ class Placement:
         self.est.pose = self.refine(self.hint) if linked else self.hint
         self.est.stopped = False
         self.hint = None
+        if self.layer is None:          # heard nobody: the last period's hop count
+            self.layer = self._hint_layer
 
     def close(self) -> None:
         """LTI has ended (every Init_cmd that will come has come): a node still waiting takes its
