@@ -101,10 +101,10 @@ def test_planner_forces_then_lets_guess_the_uavs_still_waiting(make_report) -> N
 
 def test_phase_kinds_are_the_strings_of_the_wire_and_the_traces() -> None:
     assert [k.value for k in PhaseKind] == ["lti", "lti_force", "lti_guess", "lti_fix", "lti_graph", "iterate",
-                                            "coarse_up", "coarse_down", "stage"]
+                                            "coarse_up", "coarse_down", "stage", "period"]
     ph = Phase(3, "coarse_up", (2,))
     assert ph.kind is PhaseKind.COARSE_UP and ph.kind == "coarse_up" and f"{ph.kind}" == "coarse_up"
-    assert set(LTI_KINDS) | set(SYNC_KINDS) | {PhaseKind.ITERATE, PhaseKind.STAGE} == set(PhaseKind)
+    assert set(LTI_KINDS) | set(SYNC_KINDS) | {PhaseKind.ITERATE, PhaseKind.STAGE, PhaseKind.PERIOD} == set(PhaseKind)
     with pytest.raises(ValueError):
         Phase(1, "lti_nap", ())
 
@@ -143,3 +143,30 @@ def test_retiming_a_run_on_another_radio_and_computer_equals_rerunning_it() -> N
         width = sum(p["slots"] * air_time_ms(8, b_s.network.bitrate_bps) for p in ph)
         assert retime_ms(ph, b_s.network, compute_factor=2.0) == pytest.approx(b.virtual_ms, abs=width)
         assert b.virtual_ms > 1.5 * a.virtual_ms
+
+
+def test_planner_starts_each_period_with_a_period_phase_and_lti_again(make_report) -> None:
+    """periods=2: when the first period's iterations end, one ``period`` phase (no slots, every live
+    UAV active), then LTI again from the UAVs' reports (the root first: it has not sent its Init_cmd
+    of the period); after the last period, None. A UAV dropped in period 0 stays out."""
+    p = Planner("parallel", [1, 2, 3], _line(3), NetworkConfig(), periods=2)
+    ph = p.next_phase()
+    p.on_reports(ph, {i: make_report(i, i, pending_init=i != 1) for i in (1, 2, 3)})
+    ph = p.next_phase()
+    p.on_reports(ph, {i: make_report(i, i) for i in (1, 2, 3)})
+    ph = p.next_phase()
+    assert ph.kind == "lti_graph"
+    p.drop(3)
+    p.on_reports(ph, {i: make_report(i, i, stopped=True) for i in (1, 2)})
+    ph = p.next_phase()
+    assert (ph.kind, ph.active, ph.n_slots) == ("period", (1, 2), 0) and p.period == 1 and p.in_lti
+    p.on_reports(ph, {1: make_report(1, 1, pending_init=True), 2: make_report(2, None, initialised=False)})
+    ph = p.next_phase()
+    assert (ph.kind, ph.active) == ("lti", (1,))
+    p.on_reports(ph, {1: make_report(1, 1), 2: make_report(2, 2, pending_init=True)})
+    ph = p.next_phase()
+    assert (ph.kind, ph.active) == ("lti", (2,))
+    p.on_reports(ph, {i: make_report(i, i, stopped=True) for i in (1, 2)})
+    assert p.next_phase().kind == "lti_graph"
+    p.on_reports(ph, {i: make_report(i, i, stopped=True) for i in (1, 2)})
+    assert p.next_phase() is None and p.period == 1
