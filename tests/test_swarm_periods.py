@@ -20,6 +20,7 @@ from swarm_helpers import SCENARIOS, events, finish, kill_run, run_pids, sched_e
 from summary_compare import summary_diff
 
 from uavrel.lie import Pose, geodesic_deg
+from uavrel.trace import read_trace
 
 SCENARIO = SCENARIOS / "synthetic-quickstart.yaml"
 BROWNIAN = ["--set", "motion.model=brownian", "--set", "motion.sigma_m=1.0", "--set", "motion.periods=5"]
@@ -78,8 +79,10 @@ def test_a_uav_killed_in_period_3_is_reported_and_the_rest_go_on(tmp_path):
                       "--set", "motion.model=brownian", "--set", "motion.sigma_m=0.5",
                       "--set", f"motion.periods={periods}"])
     try:
-        wait_for(lambda: any(e["ev"] == "period" and e["period"] == 3 for e in sched_events(run)), 600,
-                 "period 3")   # generous: a loaded host
+        # in period 3: after the victim has ended period 2 (its period_end record), before it ends period 3
+        trace = run / "trace" / f"uav-{victim:03d}.jsonl"
+        wait_for(lambda: trace.exists() and any(e.get("ev") == "period_end" and e.get("period") == 2
+                                                for e in read_trace(trace)), 600, "the victim's end of period 2")
         os.kill(run_pids(run)[f"uav-{victim:03d}"], signal.SIGKILL)
         res = finish(launcher, 900, run)
     finally:
@@ -97,8 +100,7 @@ def test_a_uav_killed_in_period_3_is_reported_and_the_rest_go_on(tmp_path):
     # periods 0-2 ended with every UAV; from period 3 on it is missing and nobody estimates it
     for r in rows[:3]:
         assert r["missing"] == [] and r["n_initialised"] == 10, r
-    for r in rows[3:]:
-        assert victim in r["missing"], r
+    assert victim in rows[3]["missing"], rows[3]
     for r in rows[4:]:
         assert r["missing"] == [victim] and r["n_initialised"] == 9 and r["rounds"] > 0, r
         assert r["rmse_all"]["n"] == 9
