@@ -160,3 +160,20 @@ def test_sim_compare_prints_its_table_uncut_at_100_columns(tmp_path: Path) -> No
     assert r.exit_code == 0, r.output
     results = json.loads((tmp_path / "r" / "compare.json").read_text())
     assert_uncut(r.stdout.split("run directory:")[0], compare_table(results), 100)
+
+
+def test_an_online_run_gets_its_periods_plotted(tmp_path):
+    """summary.json's periods -> report/periods.png (uavrel/period_plot.py), beside the usual plots."""
+    from uavrel.experiment import Config, Experiment
+    from uavrel.report import make_report
+    from uavrel.scenario import load_scenario
+
+    run = tmp_path / "run"
+    s = load_scenario(Path(__file__).resolve().parents[1] / "scenarios" / "synthetic-quickstart.yaml",
+                      ["n_uavs=6", "motion.periods=2", "estimation.max_rounds=10"])
+    exp = Experiment(s)
+    rec, summary = exp.run(Config("ripple", "pbm"))
+    exp.write(run, rec, summary)
+    assert [r["period"] for r in summary["periods"]] == [0, 1]
+    rep = make_report(run)
+    assert run / "report" / "periods.png" in rep.plots and (run / "report" / "periods.png").stat().st_size > 0

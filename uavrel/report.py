@@ -405,7 +405,7 @@ def _plots(run: Path, summary: dict, truth: dict, events: list[dict]) -> list[Pa
     out = run / "report"
     out.mkdir(exist_ok=True)
     paths = [plots.convergence(out, summary), plots.packets_per_uav(out, summary, events)]
-    poses = (truth.get("periods") or [{}])[0].get("poses", {})
+    poses = (truth.get("periods") or [{}])[-1].get("poses", {})     # the period the final states are of
     if poses:
         paths.append(plots.topology(out, summary, poses))
     paths.append(plots.latency(out, latencies(events), has_wall_clock(summary)))
@@ -532,4 +532,8 @@ def make_report(run_dir: Path, plots: bool = True) -> Report:
     except (KeyError, TypeError) as exc:
         raise ReportError(f"{run}: summary.json lacks a field the report needs ({exc})") from None
     paths = _plots(run, summary, truth, events) if plots else []
+    if plots and summary.get("periods"):        # an online run (uavrel/period_plot.py)
+        from uavrel.period_plot import plot_periods
+
+        paths.append(plot_periods(run / "report", summary["periods"]))
     return Report(run, tables, paths)

@@ -242,7 +242,7 @@ def run_swarm(scenario: Scenario, o: SwarmOptions, progress: ProgressFn | None =
     ms, _ = exp.suite.all_measurements(0)
     try:
         check_free_space(o.run_dir, scenario.n_uavs)
-        write_inputs(o.run_dir, scenario, [(0, 0.0, exp.truth)], ms, exp.suite.camera)
+        write_inputs(o.run_dir, scenario, exp.truth_periods(), ms, exp.suite.camera)
         # fresh credentials for every principal, owner-only, before any child exists (net/auth.py)
         auth.generate(o.run_dir, run_id, scenario.n_uavs)
     except (auth.AuthError, RunDirError) as exc:
@@ -250,7 +250,7 @@ def run_swarm(scenario: Scenario, o: SwarmOptions, progress: ProgressFn | None =
     except OSError as exc:
         return EXIT_FAILURE, None, f"error: cannot write the run directory {o.run_dir}: {exc.strerror or exc}"
     ids = list(o.local_uavs) if o.local_uavs is not None else list(range(1, scenario.n_uavs + 1))
-    timeout_s = o.timeout_s or (120.0 + 4.0 * scenario.n_uavs)
+    timeout_s = o.timeout_s or (120.0 + 4.0 * scenario.n_uavs * scenario.motion.periods)   # 4 s per UAV and period
     # `kill -USR1 <launcher pid>` prints every thread's stack to stderr: for a launcher that
     # seems not to react (tests/test_swarm_faults.py asks for it when a stop times out).
     faulthandler.register(signal.SIGUSR1, all_threads=True)

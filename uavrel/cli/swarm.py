@@ -119,7 +119,7 @@ def swarm_up(
     out: Annotated[Optional[Path], typer.Option(metavar="DIR", help="run directory, new or empty",
                                                 show_default="runs/<name>-swarm-<time>")] = None,
     timeout: Annotated[Optional[float], typer.Option(metavar="S", help="give up after this many seconds",
-                                                     show_default="120 + 4 per UAV")] = None,
+                                                     show_default="120 + 4 per UAV and period")] = None,
     phase_timeout: Annotated[float, typer.Option(metavar="S", help="a UAV silent this long in a phase is dropped (s)")] = 60.0,
     listen: Annotated[Optional[list[str]], typer.Option(metavar="ENDPOINT", help="extra scheduler listen endpoint for other hosts, e.g. tcp/10.0.0.1:7447 (repeatable)")] = None,
     local: Annotated[Optional[str], typer.Option(metavar="IDS", help="start only these UAV ids here (others join with `uavrel agent`), e.g. 1-5")] = None,
