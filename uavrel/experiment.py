@@ -72,6 +72,19 @@ def radio_cost(nbytes: dict, bitrate_bps: float) -> dict:
             "iteration_air_ms_per_uav_mean": air_time_ms(nbytes["iteration_per_uav_mean"], bitrate_bps)}
 
 
+def sensor_use(s: Scenario, suite: SensorSuite) -> dict:
+    """Which measurement types a run had and how its GNSS fixes were used (a summary's ``sensors``):
+    per type its ``enabled`` flag and dropout rate; GNSS: the UAVs with a fix, its noise, and
+    ``use`` -- "initial values" (the paper's section VI-F) or "initial values + priors"."""
+    se = s.sensors
+    out: dict = {k: {"enabled": c.enabled, "dropout": c.dropout}
+                 for k, c in (("uwb", se.uwb), ("detection", se.detection), ("common_view", se.common_view))}
+    g = se.gnss
+    out["gnss"] = {"n_uavs": g.n_uavs, "uavs": list(suite.gnss_uavs), "sigma_m": g.sigma_m,
+                   "use": "none" if not g.n_uavs else ("initial values + priors" if g.prior else "initial values")}
+    return out
+
+
 class Experiment:
     """Runs configurations of one scenario on identical measurements."""
 
@@ -136,6 +149,7 @@ class Experiment:
             time_accounting=self.s.time.accounting,
         )
         summary["radio"] = radio_cost(summary["bytes"], self.s.network.bitrate_bps)
+        summary["sensors"] = sensor_use(self.s, self.suite)
         # every UAV outside the determined set, with the measurement it lacks (uavrel/coverage.py)
         ms, _ = self.suite.all_measurements(0)
         summary["undetermined"] = explain_undetermined(

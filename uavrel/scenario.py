@@ -58,6 +58,8 @@ class UwbConfig(_Strict):
     sigma_m: float = Field(0.1, gt=0.0)
     partners: int = Field(0, ge=0, description="two-way ranging schedule: each UAV polls its this many nearest "
                           "UAVs within range_m (a pair is ranged if either polls the other); 0: every UAV in range")
+    dropout: float = Field(0.0, ge=0.0, le=1.0, description="each range is lost with this probability, "
+                           "independently per pair and period (seeded; both ends lose it)")
 
 
 class CameraConfig(_Strict):
@@ -91,6 +93,8 @@ class DetectionConfig(_Strict):
     miss_rate: float = Field(0.05, ge=0.0, le=1.0)
     margin_px: float = Field(5.0, ge=0.0, description="a UAV this close to the image border is not detected")
     min_depth_m: float = Field(1.0, gt=0.0)
+    dropout: float = Field(0.0, ge=0.0, le=1.0, description="each detection the detector made is lost with this "
+                           "probability, independently per (observer, target, period), on top of miss_rate (seeded)")
 
 
 class SyntheticConfig(_Strict):
@@ -115,6 +119,9 @@ class CommonViewConfig(_Strict):
     sigma_rot_deg: float = Field(0.7, gt=0.0, description="relative rotation noise assumed by the factors")
     sigma_dir_deg: float = Field(1.0, gt=0.0, description="translation direction noise assumed by the factors")
     gravity_hint: bool = Field(True, description="verification rejects poses that disagree with the IMUs' up vectors")
+    dropout: float = Field(0.0, ge=0.0, le=1.0, description="each verified common-view edge is lost with this "
+                           "probability, independently per pair and period (seeded; every UAV holding the pair "
+                           "loses it)")
     # --- what of its features a UAV sends in Init_cmd (uavrel/sensors/sendpolicy.py). The defaults
     # send every feature as extracted in format F2: every lossy option measured (tools/bench_vision.py,
     # docs/VISION.md) cost edge quality or the final estimate on paper-100 somewhere, and the lossless
@@ -145,12 +152,30 @@ class CommonViewConfig(_Strict):
         return self
 
 
+class GnssConfig(_Strict):
+    """GNSS fixes on some UAVs (section VI-F): the true position plus zero-mean Gaussian noise.
+
+    Which UAVs: the first ``n_uavs`` of a seeded permutation of UAVs 2..N (UAV 1's body frame is
+    the estimation frame, so its pose is the identity by definition); the sets are nested, so
+    n_uavs = k + 1 adds one UAV to the k of n_uavs = k. A fix is expressed in UAV 1's body frame
+    of the period, as the paper's simulation gives it (a real swarm would convert the GNSS fix
+    with UAV 1's own fix and heading; that conversion is taken as exact here).
+    """
+
+    n_uavs: int = Field(0, ge=0, description="how many UAVs have a GNSS fix (0: none)")
+    sigma_m: float = Field(0.1 ** 0.5, gt=0.0, description="noise std per axis (m); the paper: variance 0.1")
+    prior: bool = Field(False, description="false: the fix is the UAV's initial position only (the paper); "
+                        "true: also a position prior (sigma_m) in its own local graph and in the centralized "
+                        "problem, beyond the paper")
+
+
 class SensorsConfig(_Strict):
     uwb: UwbConfig = UwbConfig()
     imu: ImuConfig = ImuConfig()
     camera: CameraConfig = CameraConfig()
     detection: DetectionConfig = DetectionConfig()
     common_view: CommonViewConfig = CommonViewConfig()
+    gnss: GnssConfig = GnssConfig()
 
 
 class NetworkConfig(_Strict):
@@ -271,6 +296,13 @@ class Scenario(_Strict):
     def _check(self) -> "Scenario":
         if self.network.comm_range_m < self.sensors.uwb.range_m:
             raise ValueError("network.comm_range_m must be >= sensors.uwb.range_m (paper section III-A)")
+        g = self.sensors.gnss
+        if g.n_uavs > self.n_uavs - 1:
+            raise ValueError(f"sensors.gnss.n_uavs must be at most n_uavs - 1 = {self.n_uavs - 1} (UAVs 2..N; "
+                             f"UAV 1 defines the frame), got {g.n_uavs}")
+        if g.prior and g.n_uavs and self.estimation.scheme in ("dgs", "asapp"):
+            raise ValueError(f"sensors.gnss.prior: the {self.estimation.scheme} baseline has no local graph to "
+                             "put a prior in; use prior: false (GNSS as initial values)")
         return self
 
 

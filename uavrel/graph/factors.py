@@ -190,6 +190,17 @@ class PriorData:
 
 
 @dataclass(frozen=True)
+class PositionData:
+    t0: np.ndarray             # (m,3)
+    sigma_m: np.ndarray        # (m,)
+
+    @staticmethod
+    def from_records(ps) -> "PositionData":
+        return PositionData(np.array([p.t_m for p in ps], float).reshape(-1, 3),
+                            np.array([p.sigma_m for p in ps], float))
+
+
+@dataclass(frozen=True)
 class RelPoseData:
     Z_R: np.ndarray       # (m,3,3)
     Z_t: np.ndarray       # (m,3)
@@ -333,6 +344,18 @@ def prior_residual(R, t, data: PriorData, jac: bool = True):
     J = np.zeros((m, 6, 6))
     J[:, :3, :3] = Jr * inv_r[:, :, None]
     J[:, 3:, 3:] = np.eye(3) * inv_t[:, :, None]
+    return r, J
+
+
+def position_residual(R, t, data: PositionData, jac: bool = True):
+    """Position prior (a GNSS fix): r = (t - t0) / sigma, shape (m,3); translations are perturbed
+    additively, so the Jacobian is I / sigma on the translation and zero on the rotation."""
+    inv = (1.0 / data.sigma_m)[:, None]
+    r = (t - data.t0) * inv
+    if not jac:
+        return r, None
+    J = np.zeros((len(r), 3, 6))
+    J[:, :, 3:] = np.eye(3) * inv[:, :, None]
     return r, J
 
 

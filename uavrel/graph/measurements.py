@@ -77,6 +77,15 @@ class PosePrior:
     sigma_t_m: float
 
 
+@dataclass(frozen=True)
+class PositionPrior:
+    """A measured position of one pose (a GNSS fix, uavrel/sensors/gnss.py), per-axis std ``sigma_m``."""
+
+    i: int
+    t_m: tuple[float, float, float]
+    sigma_m: float
+
+
 @dataclass
 class MeasurementSet:
     """All the edges a problem uses, by type."""

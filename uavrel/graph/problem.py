@@ -23,7 +23,7 @@ import scipy.sparse as sp
 
 from uavrel.camera import Camera
 from uavrel.graph import factors as F
-from uavrel.graph.measurements import MeasurementSet, PosePrior
+from uavrel.graph.measurements import MeasurementSet, PosePrior, PositionPrior
 from uavrel.lie import Pose
 from uavrel.workmeter import charge
 
@@ -44,6 +44,8 @@ class Problem:
     sigmas are given at solve time. ``robust``: loss on each measurement factor's whitened
     norm (priors are never robustified: they are anchors the algorithm chooses).
     ``relative_poses``: g2o-style edges (benchmarks), costed ``relative_pose_cost``.
+    ``positions``: measured positions of poses (GNSS fixes; unary, robustified like the
+    measurements, since they are measurements).
     """
 
     free: tuple[int, ...]
@@ -56,6 +58,7 @@ class Problem:
     relative_poses: tuple[F.RelativePose, ...] = ()
     relative_pose_cost: str = "geodesic"
     detection_z_min_m: float = F.Z_MIN_M
+    positions: tuple[PositionPrior, ...] = ()
 
     def __post_init__(self) -> None:
         free = tuple(int(i) for i in self.free)
@@ -78,6 +81,9 @@ class Problem:
                     raise ValueError(f"{kind} edge ({e.i}, {e.j}) has an end outside free | fixed")
                 if e.i == e.j:
                     raise ValueError(f"{kind} edge ({e.i}, {e.j}) joins a pose to itself")
+        for q in self.positions:
+            if q.i not in known:
+                raise ValueError(f"position prior on {q.i}, outside free | fixed")
         bad = [i for i in self.prior_ids if i not in set(free)]
         if bad or len(set(self.prior_ids)) != len(self.prior_ids):
             raise ValueError(f"prior_ids must be distinct free ids; bad: {bad or list(self.prior_ids)}")
@@ -247,6 +253,10 @@ def compile_problem(p: Problem, dense_max_dof: int = DENSE_MAX_DOF) -> CompiledP
         else:
             blocks.append(Block("relpose", F.relpose_residual, F.RelPoseData.from_records(edges),
                                 *ends(edges), 6, robust))
+    if p.positions:
+        pos = list(p.positions)
+        blocks.append(Block("position", F.position_residual, F.PositionData.from_records(pos),
+                            np.array([index[q.i] for q in pos], dtype=np.int64), None, 3, robust))
     prior_block = None
     if p.prior_ids:
         prior_block = Block("prior", F.prior_residual, None,

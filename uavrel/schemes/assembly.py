@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 
 from uavrel.clock import CpuClock
-from uavrel.graph.measurements import MeasurementSet
+from uavrel.graph.measurements import MeasurementSet, PositionPrior
 from uavrel.graph.problem import Problem, compile_problem
 from uavrel.graph.solver import LMParams, LMResult, solve
 from uavrel.lie import Pose
@@ -56,14 +56,21 @@ def node_config(s: Scenario) -> NodeConfig:
         coarse_shift=e.coarse_shift,
         global_stop=e.stop == "global", global_stop_tol=e.global_stop_tol,
         global_stop_patience=e.global_stop_patience, relax=e.relax, momentum=e.momentum, polish=e.polish,
-        members=e.members, lti_refine=e.lti_refine, lti_frames=e.lti_frames,
+        members=e.members, lti_refine=e.lti_refine, lti_frames=e.lti_frames, gnss_prior=s.sensors.gnss.prior,
         baseline=e.scheme if e.scheme in ("dgs", "asapp") else None, seed=s.seed,
         dgs_stages=1 + e.dgs_range_passes, dgs_eta_r=e.dgs_eta_r, dgs_eta_p=e.dgs_eta_p, dgs_gamma=e.dgs_gamma,
         dgs_weights=e.dgs_weights, asapp_step=e.asapp_step, asapp_step_rule=e.asapp_step_rule, asapp_rate_hz=e.asapp_rate_hz,
         asapp_window_ms=e.asapp_window_ms,
         detection_range_m=s.sensors.detection.range_m if s.sensors.detection.enabled else 0.0,
-        miss_penalty=-2.0 * math.log(max(s.sensors.detection.miss_rate, 1e-3)),
+        miss_penalty=-2.0 * math.log(max(detection_loss(s), 1e-3)),
     )
+
+
+def detection_loss(s: Scenario) -> float:
+    """Probability that a UAV in view goes undetected: a miss, or a detection lost to dropout
+    (LTI's negative evidence weighs an absent detection by it)."""
+    d = s.sensors.detection
+    return 1.0 - (1.0 - d.miss_rate) * (1.0 - d.dropout)
 
 
 def make_node(s: Scenario, suite: SensorSuite, own: OwnMeasurements, cpu: CpuClock | None = None,
@@ -74,7 +81,8 @@ def make_node(s: Scenario, suite: SensorSuite, own: OwnMeasurements, cpu: CpuClo
     cfg = node_config(s)
     if model is not None:
         cfg = NodeConfig(**{**cfg.__dict__, "model": model})
-    return Node(own.uav, own.ranges, own.detections, own.features, suite.camera, cfg, suite.common_view, cpu)
+    return Node(own.uav, own.ranges, own.detections, own.features, suite.camera, cfg, suite.common_view, cpu,
+                gnss=None if own.gnss is None else PositionPrior(own.gnss.uav, own.gnss.t_m, own.gnss.sigma_m))
 
 
 def stop_reason(n: Node, max_rounds: int) -> str:
@@ -116,7 +124,17 @@ def centralized_problem(s: Scenario, suite: SensorSuite, ids: set[int], period: 
     ms = ms.between(ids)
     free = tuple(sorted(ids - {1}))
     return Problem(free=free, fixed=frozenset({1}), measurements=ms, camera=suite.camera,
-                   robust=None if s.estimation.robust == "none" else s.estimation.robust), ms
+                   robust=None if s.estimation.robust == "none" else s.estimation.robust,
+                   positions=gnss_priors(s, suite, set(free), period)), ms
+
+
+def gnss_priors(s: Scenario, suite: SensorSuite, ids: set[int], period: int = 0) -> tuple[PositionPrior, ...]:
+    """The GNSS fixes of ``ids`` as position priors, when the scenario uses them as priors
+    (``sensors.gnss.prior``); none when the fixes are initial values only."""
+    if not s.sensors.gnss.prior:
+        return ()
+    fixes = [suite.gnss(i, period) for i in sorted(ids)]
+    return tuple(PositionPrior(f.uav, f.t_m, f.sigma_m) for f in fixes if f is not None)
 
 
 def centralized_solve(s: Scenario, suite: SensorSuite, init: dict[int, Pose], period: int = 0,

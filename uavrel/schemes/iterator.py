@@ -100,6 +100,7 @@ class LocalIterator:
             self.problem = compile_problem(Problem(
                 free=self.graph.free, fixed=self.graph.fixed, measurements=self.graph.measurements,
                 camera=nbhd.camera, prior_ids=self.graph.prior_ids, robust=cfg.robust,
+                positions=nbhd.own_positions(cfg.gnss_prior),
             ))
         else:
             self.est.stopped = True
@@ -150,7 +151,8 @@ class LocalIterator:
             nb = set(g.neighbours) | ({self.cfg.root} if self.cfg.root in g.fixed else set())
             ms = self.nbhd.known.touching(self.uav, nb)
             self._polish_cp = compile_problem(Problem(free=(self.uav,), fixed=frozenset(nb), measurements=ms,
-                                                      camera=self.nbhd.camera, robust=self.cfg.robust))
+                                                      camera=self.nbhd.camera, robust=self.cfg.robust,
+                                                      positions=self.nbhd.own_positions(self.cfg.gnss_prior)))
         states = {j: self.nbhd.states.get(j, Pose.identity()) for j in self._polish_cp.ids[1:]}
         states[self.uav] = pose
         return solve(self._polish_cp, states, (), self.cfg.lm).states[self.uav]

@@ -26,7 +26,7 @@ from collections.abc import Mapping
 from uavrel.camera import Camera
 from uavrel.clock import CpuClock, cpu_time_s
 from uavrel.graph.localgraph import LocalGraph
-from uavrel.graph.measurements import Detection, Range
+from uavrel.graph.measurements import Detection, PositionPrior, Range
 from uavrel.lie import Pose
 from uavrel.schemes.baseline_node import BaselineIterator
 from uavrel.schemes.coarse import CoarseController
@@ -49,13 +49,14 @@ class Node:
     and the sync cycle, and reports each phase."""
 
     def __init__(self, uav: int, ranges: list[Range], detections: list[Detection], features: Features | None,
-                 camera: Camera, cfg: NodeConfig, cv_fn: CommonViewFn, cpu: CpuClock = cpu_time_s) -> None:
+                 camera: Camera, cfg: NodeConfig, cv_fn: CommonViewFn, cpu: CpuClock = cpu_time_s,
+                 gnss: PositionPrior | None = None) -> None:
         self.uav = uav
         self.cfg = cfg
         self.cpu = cpu
         self.is_root = uav == cfg.root
         self.estimate = Estimate(Pose.identity() if self.is_root else None, stopped=self.is_root)
-        self.neighbourhood = Neighbourhood(uav, ranges, detections, features, camera, cv_fn, cfg.members)
+        self.neighbourhood = Neighbourhood(uav, ranges, detections, features, camera, cv_fn, cfg.members, gnss)
         self.placement = Placement(uav, cfg, self.neighbourhood, self.estimate)
         self.local = LocalIterator(uav, cfg, self.neighbourhood, self.estimate)
         # DGS / ASAPP (cfg.baseline): their iterations replace the local solves after LTI

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 from uavrel.camera import Camera
 from uavrel.graph.localgraph import Model
-from uavrel.graph.measurements import CommonView, Detection, MeasurementSet, Range
+from uavrel.graph.measurements import CommonView, Detection, MeasurementSet, PositionPrior, Range
 from uavrel.graph.solver import LMParams
 from uavrel.lie import Pose
 from uavrel.schemes.messages import TRUST_FULL, TRUST_POSITION, InitCmd, StateRefresh
@@ -61,6 +61,7 @@ class NodeConfig:
     lti_refine: bool = True           # polish each LTI placement with all edges heard (Placement.refine)
     lti_frames: bool = False          # place forced UAVs' descendants in a frame LTI can fix later (frames.py)
     members: str = "position"         # who iterates: "full" (pinned yaw only) | "position" (also pinned position)
+    gnss_prior: bool = False          # a node's own GNSS fix is also a position prior in its graphs (not only its init)
     # the Table II baselines (uavrel/schemes/baseline_node.py; BASELINES.md section 8 defaults)
     baseline: str | None = None       # "dgs" | "asapp": the iterations are the baseline's, not a local solve
     seed: int = 0                     # ASAPP's Poisson clocks
@@ -97,7 +98,8 @@ class Estimate:
 class Neighbourhood:
     """What one UAV knows of the others, and its own measurements.
 
-    ``known`` holds every measurement this UAV has (its own, those its neighbours' Init_cmds
+    ``gnss`` is this UAV's own GNSS fix, if it has one (never sent: a neighbour's local graph
+    does not hold it). ``known`` holds every measurement this UAV has (its own, those its neighbours' Init_cmds
     carried, and the common views verified so far), each once. ``heard`` holds the Init_cmds of
     the neighbours it builds on, in ``heard_order``; ``states`` their latest broadcast poses.
     Init_cmds of LTI's guesses (and of frame members whose frame is not yet fixed) are kept
@@ -105,8 +107,10 @@ class Neighbourhood:
     """
 
     def __init__(self, uav: int, ranges: list[Range], detections: list[Detection], features: Features | None,
-                 camera: Camera, cv_fn: CommonViewFn, members: str = "position") -> None:
+                 camera: Camera, cv_fn: CommonViewFn, members: str = "position",
+                 gnss: PositionPrior | None = None) -> None:
         self.uav = uav
+        self.gnss = gnss            # this UAV's own GNSS fix (sensors.gnss), if it has one
         self.camera = camera
         self.features = features
         self.cv_fn = cv_fn
@@ -146,6 +150,10 @@ class Neighbourhood:
     def verify_view(self, j: int, features: Features | None) -> CommonView | None:
         """This UAV's common view with UAV j (matching and verification of the two feature sets)."""
         return self.cv_fn(self.uav, self.features, j, features, self.range_between(self.uav, j))
+
+    def own_positions(self, prior: bool) -> tuple[PositionPrior, ...]:
+        """The position priors this UAV's own problems carry: its GNSS fix when ``prior``."""
+        return (self.gnss,) if prior and self.gnss is not None else ()
 
     # ------------------------------------------------------------ neighbours
     def knows(self, j: int) -> bool:

@@ -16,6 +16,9 @@ tries, from which neighbours, and what the result is worth:
   senders this node shares a measurement with.
 * **Refinement**: each placement is polished by a short solve of the node alone against every
   initialised neighbour it has heard (``estimation.lti_refine``).
+* **GNSS** (``sensors.gnss``, section VI-F): a UAV with a fix takes it as its position once LTI
+  has placed and polished it (rotation from LTI), so its Init_cmd announces the fix and its
+  neighbours build on it; with ``gnss_prior`` the polish also holds the fix as a prior.
 * **Late resolution**: when LTI closes, a node that had to guess its yaw retries once with
   everything it has heard (:meth:`Placement.close`).
 * **Frames** (``estimation.lti_frames``): :mod:`uavrel.schemes.frames`.
@@ -28,6 +31,8 @@ from enum import IntEnum
 from uavrel.graph.measurements import MeasurementSet
 from uavrel.graph.problem import Problem, compile_problem
 from uavrel.graph.solver import LMParams, solve
+import numpy as np
+
 from uavrel.lie import Pose
 from uavrel.schemes.frames import Frames
 from uavrel.schemes.lti import InitContext, trilaterate, try_initialise
@@ -251,8 +256,17 @@ class Placement:
         The single-edge placement of eq. 10 chains the noise of one edge per hop; a short solve
         of this node alone against all its initialised neighbours (held fixed) uses every range,
         detection and common view it already has, at no extra communication. ``lti_refine=False``
-        returns ``pose`` as it is: the paper's placement.
+        keeps ``pose`` as it is: the paper's placement. A node with a GNSS fix then takes the fix
+        as its position (:meth:`_gnss`).
         """
+        return self._gnss(self._polish(pose))
+
+    def _gnss(self, pose: Pose) -> Pose:
+        """The GNSS fix as this node's initial position (the paper's use of it), if it has one."""
+        fix = self.nbhd.gnss
+        return pose if fix is None else Pose(pose.R, np.asarray(fix.t_m, float))
+
+    def _polish(self, pose: Pose) -> Pose:
         if not self.cfg.lti_refine:
             return pose
         nbhd = self.nbhd
@@ -264,7 +278,7 @@ class Placement:
         if not (ms.ranges or ms.detections or ms.common_views):
             return pose
         cp = compile_problem(Problem(free=(self.uav,), fixed=frozenset(heard), measurements=ms, camera=nbhd.camera,
-                                     robust=self.cfg.robust))
+                                     robust=self.cfg.robust, positions=nbhd.own_positions(self.cfg.gnss_prior)))
         states = {j: nbhd.states[j] for j in heard}
         states[self.uav] = pose
         return solve(cp, states, (), LMParams(max_iterations=10, cost_rel_tol=1e-8)).states[self.uav]

@@ -1,7 +1,9 @@
 """Object detection of other UAVs (eq. 2, corrected): the detected UAV's centre in the image.
 
 A UAV j is detected by i if its centre lies in front of i's camera, within the detection
-range and inside the image (minus a margin), and the seeded miss draw does not fire.
+range and inside the image (minus a margin), and the seeded miss draw does not fire; a detection
+made is then lost with probability ``dropout`` (its own seeded stream, so the noise of the kept
+detections does not depend on the rate).
 The detector returns j's id (the paper's ID embedding) and the pixel with Gaussian noise.
 """
 
@@ -12,7 +14,7 @@ import numpy as np
 from uavrel.camera import Camera
 from uavrel.graph.measurements import Detection
 from uavrel.lie import Pose
-from uavrel.rng import rng_for
+from uavrel.rng import rng_for, uniform_for
 from uavrel.scenario import DetectionConfig
 
 
@@ -37,5 +39,7 @@ def detections_of(
         if rng.random() < cfg.miss_rate:
             continue
         u = uv + rng.normal(0.0, cfg.sigma_px, size=2)
+        if cfg.dropout > 0.0 and uniform_for(seed, "detection_dropout", period, uav, j) < cfg.dropout:
+            continue
         out.append(Detection(uav, j, (float(u[0]), float(u[1])), cfg.sigma_px))
     return out

@@ -17,12 +17,13 @@ import numpy as np
 from uavrel import workmeter
 from uavrel.camera import Camera, mounting
 from uavrel.lie import Pose, so3_exp
-from uavrel.rng import rng_for
+from uavrel.rng import rng_for, uniform_for
 from uavrel.graph.measurements import CommonView, Detection, MeasurementSet, Range
 from uavrel.scenario import Scenario
 from uavrel.sensors.commonview import common_view_edge
 from uavrel.sensors.detection import detections_of
 from uavrel.sensors.frontend import Features, FrontEnd
+from uavrel.sensors.gnss import GnssFix, gnss_fix, gnss_uavs
 from uavrel.sensors.sendpolicy import features_to_send
 from uavrel.sensors.synthetic import SyntheticFrontEnd
 from uavrel.sensors.uwb import ranges_of
@@ -48,12 +49,14 @@ def measured_up(s: Scenario, T_wb: Pose, period: int, uav: int) -> np.ndarray:
 
 @dataclass(frozen=True)
 class OwnMeasurements:
-    """What UAV ``uav`` measures itself: its ranges, its detections and its features."""
+    """What UAV ``uav`` measures itself: its ranges, its detections, its features and, on a UAV
+    with GNSS (``sensors.gnss``), its fix."""
 
     uav: int
     ranges: list[Range]
     detections: list[Detection]
     features: Features | None
+    gnss: GnssFix | None = None
 
 
 def make_front_end(scenario: Scenario, camera: Camera, world: World) -> FrontEnd:
@@ -103,7 +106,19 @@ class SensorSuite:
             feats = features_to_send(feats, s.sensors.common_view)  # what it sends is what it matches
         if feats is not None and s.sensors.imu.enabled:
             feats = dataclasses.replace(feats, up_body=measured_up(s, poses[uav], period, uav))
-        return OwnMeasurements(uav, ranges, dets, feats)
+        return OwnMeasurements(uav, ranges, dets, feats, self.gnss(uav, period))
+
+    @property
+    def gnss_uavs(self) -> tuple[int, ...]:
+        """The UAVs with a GNSS fix (uavrel/sensors/gnss.py states the rule)."""
+        return gnss_uavs(self.scenario.sensors.gnss, self.scenario.seed, self.scenario.n_uavs)
+
+    def gnss(self, uav: int, period: int = 0) -> GnssFix | None:
+        """``uav``'s GNSS fix in UAV 1's body frame of ``period``, None if it has no GNSS."""
+        if uav not in self.gnss_uavs:
+            return None
+        t = self.world.poses_uav1(period)[uav].t
+        return gnss_fix(self.scenario.sensors.gnss, self.scenario.seed, period, uav, t)
 
     def common_view(
         self, i: int, feat_i: Features | None, j: int, feat_j: Features | None, d_m: float | None, period: int = 0
@@ -113,13 +128,15 @@ class SensorSuite:
             return None
         if i > j:
             i, j, feat_i, feat_j = j, i, feat_j, feat_i
+        cfg = self.scenario.sensors.common_view
+        if cfg.dropout > 0.0 and uniform_for(self.scenario.seed, "cv_dropout", period, i, j) < cfg.dropout:
+            return None       # the pair's edge is lost for every UAV that asks (keyed by the pair)
         key = (period, i, j)
         if key in self._cv_cache:
             edge, ops = self._cv_cache[key]
             workmeter.recharge(ops)      # the asking node computes it itself (modelled clock)
             return edge
         before = workmeter.counts()
-        cfg = self.scenario.sensors.common_view
         edge = common_view_edge(i, feat_i, j, feat_j, d_m, self.scenario.sensors.uwb.sigma_m, self.camera, cfg)
         self._cv_cache[key] = (edge, workmeter.since(before))
         return edge

@@ -4,7 +4,8 @@ Two-way ranging is itself scheduled: every exchange takes air time, so a UAV ran
 camera rate polls a few partners rather than everyone in range. With ``uwb.partners = k`` each
 UAV polls its k nearest UAVs within ``range_m`` (nearest by true distance: in flight, by the
 formation plan or the last estimate) and a pair is ranged when either polls the other, so a
-range is still one symmetric measurement known to both ends.
+range is still one symmetric measurement known to both ends. ``uwb.dropout`` loses each range
+(both ends at once) with a seeded draw per pair and period.
 """
 
 from __future__ import annotations
@@ -14,15 +15,18 @@ from functools import lru_cache
 import numpy as np
 
 from uavrel.graph.measurements import Range
-from uavrel.rng import rng_for
+from uavrel.rng import rng_for, uniform_for
 from uavrel.scenario import UwbConfig
 
 
 def measure_range(cfg: UwbConfig, seed: int, period: int, i: int, j: int, true_d_m: float) -> Range | None:
-    """The range between i and j, the same at both ends (noise keyed by the unordered pair)."""
+    """The range between i and j, the same at both ends (noise and dropout keyed by the unordered
+    pair; the dropout draw has its own stream, so a rate never changes the noise of a kept range)."""
     if not cfg.enabled or true_d_m > cfg.range_m:
         return None
     a, b = min(i, j), max(i, j)
+    if cfg.dropout > 0.0 and uniform_for(seed, "uwb_dropout", period, a, b) < cfg.dropout:
+        return None
     noise = rng_for(seed, "uwb", period, a, b).normal(0.0, cfg.sigma_m)
     return Range(a, b, float(max(0.0, true_d_m + noise)), cfg.sigma_m)
 
