@@ -208,6 +208,10 @@ class EstimationConfig(_Strict):
                              "(schemes/frames.py); off: it is a guess")
     lti_refine: bool = Field(True, description="polish each LTI placement with every edge to the neighbours "
                                                "heard (no extra traffic); false: the paper's eq. 10 placement")
+    drop_edges: tuple[Literal["distance", "detection", "common_view"], ...] = Field(
+        (), description="edge types left out of every factor graph (local graphs, LTI's polish, the centralized "
+        "problem) while the sensors still measure them: LTI still places from them and a common view keeps its "
+        "UWB scale (eq. 7); Table III's 'edge absent' reading. A sensor's enabled: false removes the measurement")
     members: Literal["full", "position"] = Field(
         "position", description="who iterates: UAVs LTI placed with a pinned yaw (full), or also those with a "
                                 "pinned position and an ambiguous yaw (position; the centralized problem holds them)")

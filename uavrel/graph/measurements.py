@@ -111,6 +111,15 @@ class MeasurementSet:
             [m for m in self.common_views if ok(m)],
         )
 
+    def without(self, types: "tuple[str, ...] | frozenset[str]") -> "MeasurementSet":
+        """The same edges with the types named in ``types`` left out ("distance", "detection",
+        "common_view", as :meth:`counts` names them)."""
+        if not types:
+            return self
+        return MeasurementSet([] if "distance" in types else self.ranges,
+                              [] if "detection" in types else self.detections,
+                              [] if "common_view" in types else self.common_views)
+
     def extend(self, other: "MeasurementSet") -> None:
         self.ranges.extend(other.ranges)
         self.detections.extend(other.detections)

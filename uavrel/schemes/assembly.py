@@ -57,6 +57,7 @@ def node_config(s: Scenario) -> NodeConfig:
         global_stop=e.stop == "global", global_stop_tol=e.global_stop_tol,
         global_stop_patience=e.global_stop_patience, relax=e.relax, momentum=e.momentum, polish=e.polish,
         members=e.members, lti_refine=e.lti_refine, lti_frames=e.lti_frames, gnss_prior=s.sensors.gnss.prior,
+        drop_edges=tuple(e.drop_edges),
         baseline=e.scheme if e.scheme in ("dgs", "asapp") else None, seed=s.seed,
         dgs_stages=1 + e.dgs_range_passes, dgs_eta_r=e.dgs_eta_r, dgs_eta_p=e.dgs_eta_p, dgs_gamma=e.dgs_gamma,
         dgs_weights=e.dgs_weights, asapp_step=e.asapp_step, asapp_step_rule=e.asapp_step_rule, asapp_rate_hz=e.asapp_rate_hz,
@@ -121,7 +122,7 @@ def mean_edges(nodes: dict[int, Node]) -> dict[str, float]:
 def centralized_problem(s: Scenario, suite: SensorSuite, ids: set[int], period: int = 0) -> tuple[Problem, MeasurementSet]:
     """Every measurement among ``ids`` in one global problem, the root fixed."""
     ms, _ = suite.all_measurements(period)
-    ms = ms.between(ids)
+    ms = ms.between(ids).without(s.estimation.drop_edges)
     free = tuple(sorted(ids - {1}))
     return Problem(free=free, fixed=frozenset({1}), measurements=ms, camera=suite.camera,
                    robust=None if s.estimation.robust == "none" else s.estimation.robust,

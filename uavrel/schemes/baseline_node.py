@@ -103,7 +103,7 @@ class BaselineIterator:
         for e in nbhd.common_views.values():
             nbhd.add(e)
         others = nbhd.members_heard() | ({cfg.root} if cfg.root in nbhd.heard else set())
-        ms = nbhd.known.touching(self.uav, others)
+        ms = nbhd.graph_known.touching(self.uav, others)
         own = self.placement.init_pose or self.est.pose
         self.lti = {j: nbhd.heard[j].pose for j in others}
         self.lti[self.uav] = own

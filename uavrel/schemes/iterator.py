@@ -94,8 +94,9 @@ class LocalIterator:
         for e in nbhd.common_views.values():
             nbhd.add(e)
         charge("graph_build")
-        neighbours = observation_neighbours(self.uav, nbhd.known, cands)
-        self.graph = build_local_graph(self.uav, cfg.model, neighbours, nbhd.known, cfg.root)
+        known = nbhd.graph_known
+        neighbours = observation_neighbours(self.uav, known, cands)
+        self.graph = build_local_graph(self.uav, cfg.model, neighbours, known, cfg.root)
         if self.graph.free and self.est.pose is not None:
             self.problem = compile_problem(Problem(
                 free=self.graph.free, fixed=self.graph.fixed, measurements=self.graph.measurements,
@@ -149,7 +150,7 @@ class LocalIterator:
         assert g is not None
         if self._polish_cp is None:
             nb = set(g.neighbours) | ({self.cfg.root} if self.cfg.root in g.fixed else set())
-            ms = self.nbhd.known.touching(self.uav, nb)
+            ms = self.nbhd.graph_known.touching(self.uav, nb)
             self._polish_cp = compile_problem(Problem(free=(self.uav,), fixed=frozenset(nb), measurements=ms,
                                                       camera=self.nbhd.camera, robust=self.cfg.robust,
                                                       positions=self.nbhd.own_positions(self.cfg.gnss_prior)))

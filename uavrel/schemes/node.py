@@ -56,7 +56,8 @@ class Node:
         self.cpu = cpu
         self.is_root = uav == cfg.root
         self.estimate = Estimate(Pose.identity() if self.is_root else None, stopped=self.is_root)
-        self.neighbourhood = Neighbourhood(uav, ranges, detections, features, camera, cv_fn, cfg.members, gnss)
+        self.neighbourhood = Neighbourhood(uav, ranges, detections, features, camera, cv_fn, cfg.members, gnss,
+                                           cfg.drop_edges)
         self.placement = Placement(uav, cfg, self.neighbourhood, self.estimate)
         self.local = LocalIterator(uav, cfg, self.neighbourhood, self.estimate)
         # DGS / ASAPP (cfg.baseline): their iterations replace the local solves after LTI

@@ -62,6 +62,7 @@ class NodeConfig:
     lti_frames: bool = False          # place forced UAVs' descendants in a frame LTI can fix later (frames.py)
     members: str = "position"         # who iterates: "full" (pinned yaw only) | "position" (also pinned position)
     gnss_prior: bool = False          # a node's own GNSS fix is also a position prior in its graphs (not only its init)
+    drop_edges: tuple[str, ...] = ()  # edge types left out of every factor graph (estimation.drop_edges)
     # the Table II baselines (uavrel/schemes/baseline_node.py; BASELINES.md section 8 defaults)
     baseline: str | None = None       # "dgs" | "asapp": the iterations are the baseline's, not a local solve
     seed: int = 0                     # ASAPP's Poisson clocks
@@ -108,8 +109,9 @@ class Neighbourhood:
 
     def __init__(self, uav: int, ranges: list[Range], detections: list[Detection], features: Features | None,
                  camera: Camera, cv_fn: CommonViewFn, members: str = "position",
-                 gnss: PositionPrior | None = None) -> None:
+                 gnss: PositionPrior | None = None, drop_edges: tuple[str, ...] = ()) -> None:
         self.uav = uav
+        self.drop_edges = drop_edges   # measured and used by LTI, never a factor (estimation.drop_edges)
         self.gnss = gnss            # this UAV's own GNSS fix (sensors.gnss), if it has one
         self.camera = camera
         self.features = features
@@ -150,6 +152,11 @@ class Neighbourhood:
     def verify_view(self, j: int, features: Features | None) -> CommonView | None:
         """This UAV's common view with UAV j (matching and verification of the two feature sets)."""
         return self.cv_fn(self.uav, self.features, j, features, self.range_between(self.uav, j))
+
+    @property
+    def graph_known(self) -> MeasurementSet:
+        """``known`` as factors: without the edge types the scenario leaves out of the graphs."""
+        return self.known.without(self.drop_edges)
 
     def own_positions(self, prior: bool) -> tuple[PositionPrior, ...]:
         """The position priors this UAV's own problems carry: its GNSS fix when ``prior``."""

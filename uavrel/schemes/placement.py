@@ -272,8 +272,9 @@ class Placement:
         nbhd = self.nbhd
         # anchors whose yaw was guessed would pull this placement towards their error
         heard = set(nbhd.heard) - nbhd.rot_untrusted
-        ms = nbhd.known.touching(self.uav, heard)
-        extra = [e for e in nbhd.common_views.values() if e.i in heard or e.j in heard]
+        ms = nbhd.graph_known.touching(self.uav, heard)
+        extra = [e for e in nbhd.common_views.values() if (e.i in heard or e.j in heard)
+                 and "common_view" not in nbhd.drop_edges]
         ms = MeasurementSet(ms.ranges, ms.detections, ms.common_views + extra)
         if not (ms.ranges or ms.detections or ms.common_views):
             return pose

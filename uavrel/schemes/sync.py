@@ -155,7 +155,7 @@ class SyncNode:
         root = n.cfg.root
         if root in nbhd.heard:
             lower.add(root)
-        ms = nbhd.known.touching(n.uav, lower)
+        ms = nbhd.graph_known.touching(n.uav, lower)
         if not (ms.ranges or ms.detections or ms.common_views):
             return None
         ends = {e.i for e in ms.ranges + ms.detections + ms.common_views} | {
