@@ -1,4 +1,4 @@
-"""The 2023 paper's section VI experiments on its scenarios: Tables I and II, Figs. 9 and 12.
+"""The 2023 paper's section VI experiments on its scenarios: Tables I-III, Figs. 9, 12 and 14.
 
 :func:`run_paper` loads ``scenarios/paper-<N>.yaml`` for every size and seed, runs the
 configurations the experiment needs (or reads them from the result cache,
@@ -16,9 +16,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import uavrel
-from uavrel.paper import tables
+from uavrel.paper import sweep_tables, tables
 from uavrel.paper.cache import PACKAGE_DIR, ResultCache, source_hash
 from uavrel.paper.runs import GRAPHS, TABLE2_CONFIGS, EventFn, PaperError, execute, load_scenarios, plan
+from uavrel.paper.sweeps import SWEEP_CONFIGS, execute_rows, load_row_scenarios, plan_rows
 
 __all__ = ["EXPERIMENTS", "PaperError", "PaperResult", "command_line", "run_paper", "update_docs", "write_outputs"]
 
@@ -43,7 +44,13 @@ EXPERIMENTS: dict[str, PaperExperiment] = {e.name: e for e in (
     PaperExperiment("fig9", "Fig. 9: error against time per scheme", TABLE2_CONFIGS, (20,), True),
     PaperExperiment("fig12", "Fig. 12: iteration packets per UAV against swarm size", TABLE2_CONFIGS,
                     (5, 10, 20, 100), True),
+    PaperExperiment("table3", "Table III: robustness, one measurement type absent (PBM + RIPPLE)", SWEEP_CONFIGS,
+                    (10,), True),
+    PaperExperiment("fig14", "Fig. 14: error and convergence against the number of GNSS-initialised UAVs",
+                    SWEEP_CONFIGS, (20,), True),
 )}
+#: Experiments whose rows are scenario variants (uavrel/paper/sweeps.py).
+SWEEPS = ("table3", "fig14")
 
 
 @dataclass
@@ -95,10 +102,16 @@ def run_paper(experiment: str, sizes: list[int] | None = None, seeds: list[int] 
     Raises :class:`PaperError` / ScenarioError for bad input before any run starts."""
     exp, sizes, seeds = check_inputs(experiment, sizes, seeds)
     overrides = list(overrides)
-    scenarios = load_scenarios(scenario_dir, sizes, seeds, overrides)
     cache = ResultCache(out)
-    specs = plan(scenarios, exp.configs)
-    results = execute(specs, scenarios, cache, events)
+    if experiment in SWEEPS:
+        rows = load_row_scenarios(experiment, scenario_dir, sizes, seeds, overrides)
+        specs = plan_rows(rows)
+        results = execute_rows(specs, rows, cache, events)
+        scenarios = {(n, sd): s for (n, sd, _), s in rows.items()}
+    else:
+        scenarios = load_scenarios(scenario_dir, sizes, seeds, overrides)
+        specs = plan(scenarios, exp.configs)
+        results = execute(specs, scenarios, cache, events)
     png = Path(out) / f"{experiment}.png" if exp.figure else None
     if png is not None:
         png.parent.mkdir(parents=True, exist_ok=True)
@@ -108,6 +121,10 @@ def run_paper(experiment: str, sizes: list[int] | None = None, seeds: list[int] 
         body = tables.table2(results, sizes, seeds)
     elif experiment == "fig9":
         body = tables.fig9(results, sizes, seeds, png)
+    elif experiment == "table3":
+        body = sweep_tables.table3(results, sizes, seeds, png)
+    elif experiment == "fig14":
+        body = sweep_tables.fig14(results, sizes, seeds, png)
     else:
         body = tables.fig12(results, sizes, seeds, png)
     clock = sorted({s.time.compute for s in scenarios.values()})
@@ -153,7 +170,7 @@ DOCS_HEADER = ("# Results\n\nThe 2023 paper's section VI experiments as `uavrel 
 
 def update_docs(res: PaperResult, path: Path) -> Path:
     """Write or replace this experiment's section of the results document (sections in the order
-    table1, table2, fig9, fig12 when new)."""
+    the order of EXPERIMENTS when new)."""
     path = Path(path)
     text = path.read_text() if path.exists() else DOCS_HEADER
     begin, end = _markers(res.experiment)

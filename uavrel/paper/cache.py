@@ -21,7 +21,7 @@ import uavrel
 PACKAGE_DIR = Path(uavrel.__file__).resolve().parent
 #: Package files that turn results into tables and text, not part of any run (paths in the package;
 #: one ending in ``/`` stands for the whole folder: the command line only parses and prints).
-PRESENTATION = frozenset({"paper/tables.py", "paper/values.py", "cli/"})
+PRESENTATION = frozenset({"paper/tables.py", "paper/sweep_tables.py", "paper/values.py", "cli/"})
 
 
 def _presentation(rel: str) -> bool:

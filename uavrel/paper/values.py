@@ -35,3 +35,16 @@ METHOD_LABELS = {"centralized": "Centralized", "parallel": "PBM Parallel", "sequ
 #: Table II's distributed baselines (uavrel/schemes/baseline_node.py), and the methods uavrel lacks.
 BASELINES = ("dgs", "asapp")
 NOT_BUILT: tuple[str, ...] = ()
+
+#: Table III (section VI-D, 10 UAVs, PBM + RIPPLE): translation RMSE (m) and rotation RMSE (deg)
+#: with every measurement type, and with one type absent.
+TABLE3: dict[str, tuple[float, float]] = {
+    "full": (0.21, 6.2), "no_uwb": (0.38, 7.8), "no_detection": (0.28, 10.6), "no_common_view": (0.37, 11.1),
+}
+TABLE3_LABELS = {"full": "Proposed Method", "no_uwb": "Without UWB", "no_detection": "Without Detection",
+                 "no_common_view": "Without Common View"}
+
+#: Fig. 14 (section VI-F, 20 UAVs, PBM + RIPPLE, k UAVs GNSS-initialised) is a plot without values;
+#: its text's claim, which the table checks.
+FIG14_CLAIM = ("with more GNSS-initialised UAVs both the accuracy and the convergence speed improve, and the "
+               "accuracy stops improving beyond a threshold (initialisation and measurement noise)")

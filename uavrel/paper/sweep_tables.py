@@ -1,0 +1,216 @@
+"""Markdown and PNG of Table III and Fig. 14 (:mod:`uavrel.paper.sweeps`): ours as mean ± std over
+the seeds, the paper's beside it, and whether the paper's ordering holds on our figures.
+
+``results`` maps (size, seed, "<row>/<config>") to a run's summary.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from uavrel.paper.sweeps import fig14_ks
+from uavrel.paper.tables import DASH, Results, _get, fmt_paper, fmt_pm, markdown_table, mean_std
+from uavrel.paper.values import FIG14_CLAIM, TABLE3, TABLE3_LABELS
+
+RIPPLE = "ripple-pbm"
+TE, RE = "rmse_all.rmse_t_m", "rmse_all.rmse_r_deg"
+#: Table III's absent types, each with its two readings' rows (sensor off, edge type absent).
+ABSENT = {"no_uwb": ("no_uwb", "no_distance_edges"), "no_detection": ("no_detection", "no_detection_edges"),
+          "no_common_view": ("no_common_view", "no_common_view_edges")}
+
+
+def _vals(results: Results, size: int, seeds: list[int], row: str, config: str, path: str) -> list:
+    return [_get(results.get((size, sd, f"{row}/{config}")), path) for sd in seeds]
+
+
+def _mean(results: Results, size: int, seeds: list[int], row: str, config: str, path: str) -> float | None:
+    ms = mean_std(_vals(results, size, seeds, row, config, path))
+    return None if ms is None else ms[0]
+
+
+# ----------------------------------------------------------------------------- Table III
+def _worse(results: Results, n: int, seeds: list[int], row: str, config: str) -> tuple[bool | None, bool | None]:
+    """(tE worse than the full row, RE worse): means over the seeds; a row that left UAVs without an
+    estimate counts as worse in both (its error covers only the UAVs it placed)."""
+    full_t, full_r = (_mean(results, n, seeds, "full", config, p) for p in (TE, RE))
+    t, r = (_mean(results, n, seeds, row, config, p) for p in (TE, RE))
+    est = _mean(results, n, seeds, row, config, "n_initialised")
+    if est is not None and est < n:
+        return True, True
+    if None in (full_t, full_r, t, r):
+        return None, None
+    return t > full_t, r > full_r
+
+
+def table3(results: Results, sizes: list[int], seeds: list[int], png: Path | None) -> str:
+    header = ["UAVs", "row (paper)", "paper tE (m)", "paper RE (deg)", "sensor off: tE all (m)", "RE all (deg)",
+              "estimated / determined / N", "edges absent: tE all (m)", "RE all (deg)", "estimated / determined / N"]
+    rows, crows, verdicts = [], [], []
+    for n in sizes:
+        for key, label in TABLE3_LABELS.items():
+            pt, pr = TABLE3[key]
+            pair = ("full", "full") if key == "full" else ABSENT[key]
+            row, crow = [str(n), label, fmt_paper(pt), fmt_paper(pr)], [str(n), label]
+            for r in pair:
+                def col(path: str, nd: int, config: str = RIPPLE, r: str = r) -> str:
+                    return fmt_pm(_vals(results, n, seeds, r, config, path), nd)
+
+                row += [col(TE, 3), col(RE, 2), f"{col('n_initialised', 1)} / {col('n_determined', 1)} / {n}"]
+                crow += [col(TE, 3, "centralized"), col(RE, 2, "centralized")]
+            rows.append(row)
+            crows.append(crow)
+        for reading, k in (("sensor off", 0), ("edges absent", 1)):
+            w = {a: _worse(results, n, seeds, rr[k], RIPPLE) for a, rr in ABSENT.items()}
+            wt = [TABLE3_LABELS[a] for a, (t, _) in w.items() if t]
+            wr = [TABLE3_LABELS[a] for a, (_, r) in w.items() if r]
+            verdicts.append(
+                f"{n} UAVs, {reading}: worse than the full row in tE on {len(wt)} of 3 rows"
+                f"{' (' + ', '.join(wt) + ')' if wt else ''}, in RE on {len(wr)} of 3"
+                f"{' (' + ', '.join(wr) + ')' if wr else ''}; the paper's ordering (every row worse in both) "
+                f"{'holds' if len(wt) == 3 and len(wr) == 3 else 'does not hold'}.")
+    ch = ["UAVs", "row", "sensor off: tE all (m)", "RE all (deg)", "edges absent: tE all (m)", "RE all (deg)"]
+    notes = [
+        "PBM + RIPPLE (the paper's Table III method) on the Table II scenario; tE / RE: RMSE over every UAV "
+        "with an estimate (eqs. 14-15). Estimated: UAVs LTI placed; determined: those the row's measurements "
+        "determine at the true poses.",
+        "Sensor off: the sensor's `enabled: false` -- nothing is measured, so LTI cannot use it either, and "
+        "without UWB no common view has a scale (eq. 7) and no UAV can be placed. Edges absent: "
+        "`estimation.drop_edges` -- the sensor still measures (LTI places from it, common views keep their "
+        "UWB scale) but the type enters no factor graph, the paper's 'measurement edge absent'.",
+        "A row that leaves UAVs without an estimate counts as worse than the full row (its error covers "
+        "only the UAVs it placed).",
+        *verdicts,
+    ]
+    if png is not None:
+        _table3_png(results, sizes[-1], seeds, png)
+        notes.append(f"Figure: `{png}` (written by the command).")
+    return (markdown_table(header, rows) + "\n\nCentralized on the same measurements (reference):\n\n"
+            + markdown_table(ch, crows) + "\n\n" + "\n".join(f"- {x}" for x in notes))
+
+
+def _table3_png(results: Results, n: int, seeds: list[int], png: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    keys = list(TABLE3_LABELS)
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
+    width = 0.27
+    for ax, path, idx, unit in ((axes[0], TE, 0, "translation RMSE (m)"), (axes[1], RE, 1, "rotation RMSE (deg)")):
+        for b, (name, pick) in enumerate((("paper", None), ("ours: sensor off", 0), ("ours: edges absent", 1))):
+            ys, es = [], []
+            for key in keys:
+                if pick is None:
+                    ys.append(TABLE3[key][idx])
+                    es.append(0.0)
+                    continue
+                row = "full" if key == "full" else ABSENT[key][pick]
+                ms = mean_std(_vals(results, n, seeds, row, RIPPLE, path))
+                ys.append(ms[0] if ms else 0.0)
+                es.append((ms[1] or 0.0) if ms else 0.0)
+            ax.bar([x + (b - 1) * width for x in range(len(keys))], ys, width, yerr=es, capsize=3,
+                   label=name, color=("0.6", "C0", "C2")[b])
+        ax.set_xticks(range(len(keys)))
+        ax.set_xticklabels([TABLE3_LABELS[k].replace("Without ", "w/o ") for k in keys], fontsize=9)
+        ax.set(ylabel=unit, title=f"Table III: {n} UAVs, PBM + RIPPLE, seeds {' '.join(map(str, seeds))}")
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(png, dpi=100)
+    plt.close(fig)
+
+
+# ----------------------------------------------------------------------------- Fig. 14
+def _falls_then_saturates(ks: list[int], te: list[float | None]) -> str:
+    """The claim checked on the mean tE per k: lower at the largest k than at k = 0, and the gain
+    over the upper half of the k range smaller than over the lower half."""
+    pts = [(k, t) for k, t in zip(ks, te) if t is not None]
+    if len(pts) < 3:
+        return "too few k to judge"
+    mid = max(k for k, _ in pts) / 2
+    t0, tmid = pts[0][1], min(pts, key=lambda p: abs(p[0] - mid))[1]
+    kmid = min(pts, key=lambda p: abs(p[0] - mid))[0]
+    tend = pts[-1][1]
+    falls, sat = tend < t0, (tmid - tend) < (t0 - tmid)
+    return (f"tE {t0:.3f} m at k = 0, {tmid:.3f} m at k = {kmid}, {tend:.3f} m at k = {pts[-1][0]}: "
+            f"{'falls' if falls else 'does not fall'}, and the gain over the upper half of k is "
+            f"{'smaller' if sat else 'not smaller'} than over the lower half -> the paper's claim "
+            f"{'holds' if falls and sat else 'does not hold'}")
+
+
+def fig14(results: Results, sizes: list[int], seeds: list[int], png: Path | None) -> str:
+    header = ["UAVs", "k", "LTI tE (m)", "tE all (m)", "RE all (deg)", "rounds", "iter time (ms)", "iter pk/UAV",
+              "+prior: tE all (m)", "RE all (deg)", "rounds", "iter time (ms)", "centralized tE (m)",
+              "centralized +prior tE (m)"]
+    rows, verdicts = [], []
+    for n in sizes:
+        ks = fig14_ks(n)
+        for k in ks:
+            init, prior = f"gnss{k}", (f"gnss{k}+prior" if k else "gnss0")
+
+            def col(row: str, path: str, nd: int, config: str = RIPPLE) -> str:
+                return fmt_pm(_vals(results, n, seeds, row, config, path), nd)
+
+            rows.append([str(n), str(k), col(init, "rmse_lti.rmse_t_m", 3), col(init, TE, 3), col(init, RE, 2),
+                         col(init, "rounds", 1), col(init, "iteration_virtual_time_ms", 1),
+                         col(init, "packets.iteration_per_uav_mean", 2), col(prior, TE, 3), col(prior, RE, 2),
+                         col(prior, "rounds", 1), col(prior, "iteration_virtual_time_ms", 1),
+                         col(init, TE, 3, "centralized"), col(prior, TE, 3, "centralized")])
+        for name, fmt in (("initial values (the paper)", "gnss{k}"), ("initial values + priors", "gnss{k}+prior")):
+            te = [_mean(results, n, seeds, fmt.format(k=k) if k else "gnss0", RIPPLE, TE) for k in ks]
+            rd = [_mean(results, n, seeds, fmt.format(k=k) if k else "gnss0", RIPPLE, "rounds") for k in ks]
+            have = [r for r in rd if r is not None]
+            conv = (f"rounds {have[0]:.1f} at k = 0 and {have[-1]:.1f} at k = {ks[-1]}" if have else "no rounds")
+            verdicts.append(f"{n} UAVs, GNSS as {name}: {_falls_then_saturates(ks, te)}; convergence: {conv}.")
+    notes = [
+        "PBM + RIPPLE on the Table II scenario with k UAVs holding a GNSS fix (truth in UAV 1's frame plus "
+        "zero-mean Gaussian noise, variance 0.1 per axis: `sensors.gnss`; the k UAVs are the first k of a "
+        "seeded permutation of UAVs 2..N, nested in k). tE / RE: RMSE over every UAV (eqs. 14-15); LTI tE: "
+        "the initial values' error (determined UAVs); rounds / iter time: until every node stopped.",
+        "Initial values (the paper's section VI-F): a GNSS UAV takes its fix as its position once LTI placed "
+        "it, and its neighbours build on that. +prior (beyond the paper): the fix is also a position factor in "
+        "the UAV's own local graph and in the centralized problem.",
+        f"The paper gives Fig. 14 as a plot without values; its text: {FIG14_CLAIM}.",
+        *verdicts,
+    ]
+    if png is not None:
+        _fig14_png(results, sizes[-1], seeds, png)
+        notes.append(f"Figure: `{png}` (written by the command).")
+    return markdown_table(header, rows) + "\n\n" + "\n".join(f"- {x}" for x in notes)
+
+
+def _fig14_png(results: Results, n: int, seeds: list[int], png: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ks = fig14_ks(n)
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    lines = (("PBM+RIPPLE, GNSS init", "gnss{k}", RIPPLE, "C2", "-"),
+             ("PBM+RIPPLE, GNSS init + prior", "gnss{k}+prior", RIPPLE, "C1", "-"),
+             ("centralized, GNSS init", "gnss{k}", "centralized", "k", ":"),
+             ("centralized, GNSS init + prior", "gnss{k}+prior", "centralized", "0.5", ":"))
+    for ax, path, unit in ((axes[0], TE, "translation RMSE, all UAVs (m)"), (axes[1], RE, "rotation RMSE (deg)"),
+                           (axes[2], "rounds", "rounds to convergence")):
+        for label, fmt, config, colour, ls in lines:
+            if path == "rounds" and config == "centralized":
+                continue
+            xs, ys, es = [], [], []
+            for k in ks:
+                ms = mean_std(_vals(results, n, seeds, fmt.format(k=k) if k else "gnss0", config, path))
+                if ms is None:
+                    continue
+                xs.append(k)
+                ys.append(ms[0])
+                es.append(ms[1] or 0.0)
+            ax.errorbar(xs, ys, yerr=es, color=colour, ls=ls, marker="o", ms=4, capsize=3, label=label)
+        ax.set(xlabel="UAVs with GNSS (k)", ylabel=unit, xticks=ks,
+               title=f"Fig. 14: {n} UAVs, seeds {' '.join(map(str, seeds))}")
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(png, dpi=100)
+    plt.close(fig)
+
+
+__all__ = ["DASH", "fig14", "table3"]
