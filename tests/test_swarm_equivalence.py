@@ -112,3 +112,20 @@ def test_swarm_equals_sim_in_the_paper_regime(tmp_path):
     _check(tmp_path, results, label)
     a = summary(tmp_path / f"sim-{label}")
     assert a["n_determined"] == a["n_uavs"] == 5
+
+
+def test_swarm_equals_sim_with_gnss_priors_and_dropout(tmp_path):
+    """GNSS fixes (initial values and priors) and per-type dropout reach every agent through the
+    scenario the scheduler sends, and the swarm ends where the in-process executor does."""
+    extra = REDUCED + [a for o in ("sensors.gnss.n_uavs=3", "sensors.gnss.prior=true", "sensors.uwb.dropout=0.2",
+                                   "sensors.common_view.dropout=0.2", "sensors.detection.dropout=0.2")
+                       for a in ("--set", o)]
+    label = "ripple-gnss-dropout"
+    procs = {("sim", label): start(["sim", str(QUICKSTART), "--out", str(tmp_path / f"sim-{label}"), "-q", *extra]),
+             ("swarm", label): start(["swarm", "up", str(QUICKSTART), "--out", str(tmp_path / f"swarm-{label}"),
+                                      "-q", *extra])}
+    results = {k: finish(p, 240) for k, p in procs.items()}
+    _check(tmp_path, results, label)
+    a, b = summary(tmp_path / f"sim-{label}"), summary(tmp_path / f"swarm-{label}")
+    assert a["sensors"] == b["sensors"] and a["sensors"]["gnss"]["use"] == "initial values + priors"
+    assert len(a["sensors"]["gnss"]["uavs"]) == 3

@@ -124,7 +124,10 @@ class LocalIterator:
         ref = tuple(j for j in g.prior_ids if j not in self.nbhd.guesses)   # guesses move freely in a patch
         if ref and cfg.root not in g.fixed and cfg.pbm_gauge == "align":
             est.pose = realign(est.pose, res.states, states_nb, ref)
-        if cfg.polish and cfg.model == "pbm":
+        if cfg.model == "pbm" and (cfg.polish or self.problem.problem.positions):
+            # a GNSS prior's pull on the patch is mostly a rigid motion, which realign undoes as
+            # drift: the NBM solve of the own pose against the neighbours' states puts it back,
+            # weighed against the measurements to them (block descent on the global cost)
             est.pose = self._polish(est.pose)
         if cfg.relax != 1.0 or cfg.momentum != 0.0:
             est.pose, self._last_step = relax_step(old, est.pose, cfg.relax, cfg.momentum, self._last_step)
