@@ -170,7 +170,7 @@ def _cli(*args: str) -> subprocess.CompletedProcess:
 
 
 @pytest.mark.parametrize("args, msg", [
-    (["table3"], "unknown experiment 'table3'"),
+    (["table9"], "unknown experiment 'table9'"),
     (["table2", "--sizes", "7"], "--sizes 7: no scenario file"),
     (["table2", "--seeds", "one"], "not a whole number"),
     (["table2", "--seeds", "-1"], "seeds are whole numbers >= 0"),
