@@ -99,18 +99,27 @@ def _table3_png(results: Results, n: int, seeds: list[int], png: Path) -> None:
     width = 0.27
     for ax, path, idx, unit in ((axes[0], TE, 0, "translation RMSE (m)"), (axes[1], RE, 1, "rotation RMSE (deg)")):
         for b, (name, pick) in enumerate((("paper", None), ("ours: sensor off", 0), ("ours: edges absent", 1))):
-            ys, es = [], []
-            for key in keys:
+            ys, es, xs = [], [], []
+            for x, key in enumerate(keys):
+                at = x + (b - 1) * width
                 if pick is None:
+                    xs.append(at)
                     ys.append(TABLE3[key][idx])
                     es.append(0.0)
                     continue
                 row = "full" if key == "full" else ABSENT[key][pick]
                 ms = mean_std(_vals(results, n, seeds, row, RIPPLE, path))
-                ys.append(ms[0] if ms else 0.0)
-                es.append((ms[1] or 0.0) if ms else 0.0)
-            ax.bar([x + (b - 1) * width for x in range(len(keys))], ys, width, yerr=es, capsize=3,
-                   label=name, color=("0.6", "C0", "C2")[b])
+                placed = _mean(results, n, seeds, row, RIPPLE, "n_initialised")
+                if ms is None or (placed is not None and placed < n):
+                    # no bar: its error would cover only the UAVs LTI could place
+                    ax.text(at, 0.0, f"{placed or 0:.0f}/{n} placed", rotation=90, ha="center", va="bottom",
+                            fontsize=7, transform=ax.get_xaxis_transform())
+                    continue
+                xs.append(at)
+                ys.append(ms[0])
+                es.append(ms[1] or 0.0)
+            ax.bar(xs, ys, width, yerr=es, capsize=3, label=name, color=("0.6", "C0", "C2")[b])
+        ax.set_yscale("log")
         ax.set_xticks(range(len(keys)))
         ax.set_xticklabels([TABLE3_LABELS[k].replace("Without ", "w/o ") for k in keys], fontsize=9)
         ax.set(ylabel=unit, title=f"Table III: {n} UAVs, PBM + RIPPLE, seeds {' '.join(map(str, seeds))}")
@@ -191,6 +200,9 @@ def _fig14_png(results: Results, n: int, seeds: list[int], png: Path) -> None:
              ("PBM+RIPPLE, GNSS init + prior", "gnss{k}+prior", RIPPLE, "C1", "-"),
              ("centralized, GNSS init", "gnss{k}", "centralized", "k", ":"),
              ("centralized, GNSS init + prior", "gnss{k}+prior", "centralized", "0.5", ":"))
+    lti = [mean_std(_vals(results, n, seeds, f"gnss{k}", RIPPLE, "rmse_lti.rmse_t_m")) for k in ks]
+    axes[0].plot([k for k, m in zip(ks, lti) if m], [m[0] for m in lti if m], "--", color="C0", marker="s", ms=4,
+                 label="initial values (LTI + GNSS), determined UAVs")
     for ax, path, unit in ((axes[0], TE, "translation RMSE, all UAVs (m)"), (axes[1], RE, "rotation RMSE (deg)"),
                            (axes[2], "rounds", "rounds to convergence")):
         for label, fmt, config, colour, ls in lines:
