@@ -45,9 +45,10 @@ def test_table3_rows_carry_the_papers_values_and_both_readings(table3_dir) -> No
     for key, label in TABLE3_LABELS.items():
         row = _cells(md, f"| 5 | {label} |")
         assert row[2:4] == [f"{TABLE3[key][0]:g}", f"{TABLE3[key][1]:g}"]
-        float(row[4]), float(row[7])                     # ours: sensor off and edges absent, one seed
+        float(row[4].split(" (")[0]), float(row[7])      # ours: sensor off and edges absent, one seed
     # without UWB nothing has a scale: LTI places UAV 1 alone, and the verdict counts that row worse
-    assert _cells(md, "| 5 | Without UWB |")[6] == "1.0 / 1.0 / 5"
+    no_uwb = _cells(md, "| 5 | Without UWB |")
+    assert no_uwb[6] == "1.0 / 1.0 / 5" and no_uwb[4].endswith("(over the 1 placed)")
     assert md.count("the paper's ordering (every row worse in both)") == 2
     assert "runs: 14 (0 from the cache" in output
 

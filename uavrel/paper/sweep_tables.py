@@ -55,7 +55,10 @@ def table3(results: Results, sizes: list[int], seeds: list[int], png: Path | Non
                 def col(path: str, nd: int, config: str = RIPPLE, r: str = r) -> str:
                     return fmt_pm(_vals(results, n, seeds, r, config, path), nd)
 
-                row += [col(TE, 3), col(RE, 2), f"{col('n_initialised', 1)} / {col('n_determined', 1)} / {n}"]
+                placed = _mean(results, n, seeds, r, RIPPLE, "n_initialised")
+                short = f" (over the {placed:g} placed)" if placed is not None and placed < n else ""
+                row += [col(TE, 3) + short, col(RE, 2) + short,
+                        f"{col('n_initialised', 1)} / {col('n_determined', 1)} / {n}"]
                 crow += [col(TE, 3, "centralized"), col(RE, 2, "centralized")]
             rows.append(row)
             crows.append(crow)
