@@ -171,8 +171,9 @@ def fig14(results: Results, sizes: list[int], seeds: list[int], png: Path | None
         for name, fmt in (("initial values (the paper)", "gnss{k}"), ("initial values + priors", "gnss{k}+prior")):
             te = [_mean(results, n, seeds, fmt.format(k=k) if k else "gnss0", RIPPLE, TE) for k in ks]
             rd = [_mean(results, n, seeds, fmt.format(k=k) if k else "gnss0", RIPPLE, "rounds") for k in ks]
-            have = [r for r in rd if r is not None]
-            conv = (f"rounds {have[0]:.1f} at k = 0 and {have[-1]:.1f} at k = {ks[-1]}" if have else "no rounds")
+            have = [(k, r) for k, r in zip(ks, rd) if r is not None]
+            conv = (f"rounds {have[0][1]:.1f} at k = {have[0][0]} and {have[-1][1]:.1f} at k = {have[-1][0]}"
+                    if have else "no rounds")
             verdicts.append(f"{n} UAVs, GNSS as {name}: {_falls_then_saturates(ks, te)}; convergence: {conv}.")
     notes = [
         "PBM + RIPPLE on the Table II scenario with k UAVs holding a GNSS fix (truth in UAV 1's frame plus "
