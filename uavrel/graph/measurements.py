@@ -77,6 +77,15 @@ class PosePrior:
     sigma_t_m: float
 
 
+@dataclass(frozen=True)
+class PositionPrior:
+    """A measured position of one pose (a GNSS fix, uavrel/sensors/gnss.py), per-axis std ``sigma_m``."""
+
+    i: int
+    t_m: tuple[float, float, float]
+    sigma_m: float
+
+
 @dataclass
 class MeasurementSet:
     """All the edges a problem uses, by type."""
@@ -101,6 +110,15 @@ class MeasurementSet:
             [m for m in self.ranges if ok(m)], [m for m in self.detections if ok(m)],
             [m for m in self.common_views if ok(m)],
         )
+
+    def without(self, types: "tuple[str, ...] | frozenset[str]") -> "MeasurementSet":
+        """The same edges with the types named in ``types`` left out ("distance", "detection",
+        "common_view", as :meth:`counts` names them)."""
+        if not types:
+            return self
+        return MeasurementSet([] if "distance" in types else self.ranges,
+                              [] if "detection" in types else self.detections,
+                              [] if "common_view" in types else self.common_views)
 
     def extend(self, other: "MeasurementSet") -> None:
         self.ranges.extend(other.ranges)

@@ -94,12 +94,14 @@ class LocalIterator:
         for e in nbhd.common_views.values():
             nbhd.add(e)
         charge("graph_build")
-        neighbours = observation_neighbours(self.uav, nbhd.known, cands)
-        self.graph = build_local_graph(self.uav, cfg.model, neighbours, nbhd.known, cfg.root)
+        known = nbhd.graph_known
+        neighbours = observation_neighbours(self.uav, known, cands)
+        self.graph = build_local_graph(self.uav, cfg.model, neighbours, known, cfg.root)
         if self.graph.free and self.est.pose is not None:
             self.problem = compile_problem(Problem(
                 free=self.graph.free, fixed=self.graph.fixed, measurements=self.graph.measurements,
                 camera=nbhd.camera, prior_ids=self.graph.prior_ids, robust=cfg.robust,
+                positions=nbhd.own_positions(cfg.gnss_prior),
             ))
         else:
             self.est.stopped = True
@@ -122,7 +124,10 @@ class LocalIterator:
         ref = tuple(j for j in g.prior_ids if j not in self.nbhd.guesses)   # guesses move freely in a patch
         if ref and cfg.root not in g.fixed and cfg.pbm_gauge == "align":
             est.pose = realign(est.pose, res.states, states_nb, ref)
-        if cfg.polish and cfg.model == "pbm":
+        if cfg.model == "pbm" and (cfg.polish or self.problem.problem.positions):
+            # a GNSS prior's pull on the patch is mostly a rigid motion, which realign undoes as
+            # drift: the NBM solve of the own pose against the neighbours' states puts it back,
+            # weighed against the measurements to them (block descent on the global cost)
             est.pose = self._polish(est.pose)
         if cfg.relax != 1.0 or cfg.momentum != 0.0:
             est.pose, self._last_step = relax_step(old, est.pose, cfg.relax, cfg.momentum, self._last_step)
@@ -148,9 +153,10 @@ class LocalIterator:
         assert g is not None
         if self._polish_cp is None:
             nb = set(g.neighbours) | ({self.cfg.root} if self.cfg.root in g.fixed else set())
-            ms = self.nbhd.known.touching(self.uav, nb)
+            ms = self.nbhd.graph_known.touching(self.uav, nb)
             self._polish_cp = compile_problem(Problem(free=(self.uav,), fixed=frozenset(nb), measurements=ms,
-                                                      camera=self.nbhd.camera, robust=self.cfg.robust))
+                                                      camera=self.nbhd.camera, robust=self.cfg.robust,
+                                                      positions=self.nbhd.own_positions(self.cfg.gnss_prior)))
         states = {j: self.nbhd.states.get(j, Pose.identity()) for j in self._polish_cp.ids[1:]}
         states[self.uav] = pose
         return solve(self._polish_cp, states, (), self.cfg.lm).states[self.uav]
