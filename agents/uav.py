@@ -23,17 +23,19 @@ from uavrel.runtime.agent import AgentError, AgentOptions, UavAgent  # noqa: E40
 from uavrel.runtime.lifecycle import (  # noqa: E402
     EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_USAGE, ParentWatch, StopFlag, agent_parser, setup_logging,
 )
+from uavrel.runtime.zygote import Known  # noqa: E402
 from uavrel.names import log_path, trace_path  # noqa: E402
 from uavrel.trace import TraceWriter  # noqa: E402
 
 log = logging.getLogger("agents.uav")
 
 
-def serve(agent: UavAgent, bus: ZenohBus, stop: StopFlag, parent: ParentWatch) -> int:
+def serve(agent: UavAgent, bus: ZenohBus, stop: StopFlag, parent: ParentWatch, known: Known | None = None) -> int:
     """The process's loop: register, then every event from the session until the agent is done,
-    a signal arrives or the launcher is gone."""
+    a signal arrives or the launcher is gone. ``known``: the scenario and the sensors' read-only
+    parts its zygote built (:mod:`uavrel.runtime.zygote`), for :meth:`UavAgent.join`."""
     agent.start()
-    agent.join()
+    agent.join(known)
     for ev in agent.early:
         if (rc := agent.handle(ev)) is not None:
             return rc
@@ -59,7 +61,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, known: Known | None = None) -> int:
+    """The process: ``argv`` as on the command line; ``known`` as for :func:`serve` (a forked agent
+    gets it from its zygote, an exec'd one builds everything from the scheduler's scenario)."""
     a = parse_args(argv)
     stop = StopFlag().install()
     if a.uav < 1:
@@ -88,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
     agent = None
     try:
         agent = UavAgent(opts, bus, TraceWriter(trace_path(a.run_dir, a.uav)), interrupted=lambda: bool(stop))
-        return serve(agent, bus, stop, ParentWatch(not a.no_parent_watch))
+        return serve(agent, bus, stop, ParentWatch(not a.no_parent_watch), known)
     except AgentError as exc:
         log.error("%s", exc)
         if agent is not None:

@@ -3,7 +3,9 @@ the wall times and the executor's name is equal, floats to 1e-9.
 
 CI: a reduced quickstart with 10 % loss, the three schemes at once; and a test-only scheme added
 from outside the package (tests/plugins/once_scheme.py, named in ``UAVREL_PLUGINS``) run by both.
-By hand (``-m slow``): paper-10, every scheme, model and variant.
+By hand (``-m slow``): paper-10, every scheme, model and variant. The swarm's agents are forked
+from the launcher (``--spawn fork``, the default) in CI; the loss test and paper-10 also run with
+exec'd agents (``--spawn exec``) under ``-m slow``.
 """
 
 from __future__ import annotations
@@ -22,10 +24,12 @@ from uavrel.schemes.variants import VARIANTS
 
 REDUCED = ["--set", "n_uavs=7", "--set", "estimation.max_rounds=15"]
 PLUGINS = Path(__file__).resolve().parent / "plugins"
+#: fork in CI, exec too with -m slow
+SPAWNS = pytest.mark.parametrize("spawn", ["fork", pytest.param("exec", marks=pytest.mark.slow)])
 
 
 def _both(tmp_path: Path, scenario: Path, runs: dict[str, list[str]], timeout_s: float = 300,
-          at_once: int | None = None) -> None:
+          at_once: int | None = None, spawn: str = "fork") -> None:
     """Each configuration of ``runs`` in both executors, ``at_once`` configurations at a time (all
     by default: a swarm of many rendered agents on 2 cores must not wait out its ready timeout)."""
     names = list(runs)
@@ -37,21 +41,23 @@ def _both(tmp_path: Path, scenario: Path, runs: dict[str, list[str]], timeout_s:
             args = runs[name]
             procs[("sim", name)] = start(["sim", str(scenario), "--out", str(tmp_path / f"sim-{name}"), "-q", *args])
             procs[("swarm", name)] = start(["swarm", "up", str(scenario), "--out", str(tmp_path / f"swarm-{name}"),
-                                            "-q", *args])
+                                            "-q", "--spawn", spawn, *args])
         res.update({key: finish(p, timeout_s) for key, p in procs.items()})
     for name in runs:
         r1, r2 = res[("sim", name)], res[("swarm", name)]
         assert r1.returncode in (0, 1), r1.stderr
         assert r2.returncode == r1.returncode, r2.stdout + r2.stderr
         a, b = summary(tmp_path / f"sim-{name}"), summary(tmp_path / f"swarm-{name}")
-        assert b["executor"] == "swarm" and a["executor"] == "sim"
+        assert b["executor"] == "swarm" and a["executor"] == "sim" and b["swarm"]["spawn"] == spawn
         d = summary_diff(a, b)
         assert not d, (name, d[:10])
 
 
-def test_every_field_equal_with_loss(tmp_path):
+@SPAWNS
+def test_every_field_equal_with_loss(tmp_path, spawn):
     loss = [*REDUCED, "--set", "network.loss=0.1"]
-    _both(tmp_path, QUICKSTART, {s: ["--scheme", s, *loss] for s in ("ripple", "parallel", "sequential")})
+    _both(tmp_path, QUICKSTART, {s: ["--scheme", s, *loss] for s in ("ripple", "parallel", "sequential")},
+          spawn=spawn)
     # the wall-clock latency of a swarm's packet: receive (the bus's epoch stamp) minus send (the
     # envelope's), a few milliseconds on one host
     lat = [e["lat_wall_ms"] for e in swarm_helpers.events(tmp_path / "swarm-ripple") if e["ev"] == "recv"]
@@ -86,14 +92,15 @@ def test_a_scheme_added_from_outside_runs_in_both(tmp_path, monkeypatch):
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("spawn", ["fork", "exec"])
 @pytest.mark.parametrize("model", ["pbm", "nbm"])
-def test_every_field_equal_on_paper_10(tmp_path, model):
+def test_every_field_equal_on_paper_10(tmp_path, model, spawn):
     runs = {s: ["--scheme", s, "--model", model] for s in ("ripple", "parallel", "sequential")}
     if model == "pbm":       # the variants beyond the paper (schemes/variants.py), on RIPPLE
         runs.update({f"ripple-{v}": ["--scheme", "ripple", *(x for k, val in fields.items()
                                                              for x in ("--set", f"estimation.{k}={val}"))]
                      for v, fields in VARIANTS.items()})
-    _both(tmp_path, SCENARIOS / "paper-10.yaml", runs, timeout_s=900, at_once=1)
+    _both(tmp_path, SCENARIOS / "paper-10.yaml", runs, timeout_s=900, at_once=1, spawn=spawn)
 
 
 def test_every_field_equal_with_a_compact_sending_policy(tmp_path):

@@ -7,7 +7,9 @@ Order of events (docs/RUNTIME.md):
    writes them);
 2. the scheduler starts first (a Zenoh router on ``tcp/127.0.0.1:0``); its real locator is
    read back from ``sched.json``, which it writes once it listens;
-3. the N agents start as clients of that locator, each in its own process group;
+3. the N agents start as clients of that locator, each in its own process group: exec'd
+   (``--spawn exec``, one ``python -m agents.uav`` each) or forked from the launcher
+   (``--spawn fork``, the default: :mod:`uavrel.runtime.zygote`), each with its own session;
 4. the launcher shows live progress from the scheduler's trace, watches the children and
    an overall deadline, and stops everything (SIGINT -> SIGTERM -> SIGKILL, within 5 s)
    on Ctrl-C, on a failure or on a hang;
@@ -34,6 +36,7 @@ from pathlib import Path
 
 from uavrel.runtime.lifecycle import EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_NOT_CONVERGED, EXIT_OK
 from uavrel.runtime.procs import Child, ProcSpec, Supervisor
+from uavrel.runtime.zygote import Zygote
 from uavrel.clock import sleep_s, wall_time_s
 from uavrel.blas import blas_env
 from uavrel.net import auth
@@ -70,6 +73,7 @@ class SwarmOptions:
     stop_total_s: float = 4.5
     compare_reference: bool = True              # centralized + observability for the summary
     extra_env: dict[str, str] = field(default_factory=dict)
+    spawn: str = "fork"                         # "exec" | "fork" (uavrel.runtime.zygote)
 
 
 def new_run_id(name: str) -> str:
@@ -270,14 +274,14 @@ def run_swarm(scenario: Scenario, o: SwarmOptions, progress: ProgressFn | None =
         try:
             signal.signal(signal.SIGINT, sigs.handler)
             signal.signal(signal.SIGTERM, sigs.handler)
+            # the zygote: the agent's modules imported, its read-only data built, before any child exists
+            zygote = Zygote.prepare(o.run_dir, scenario, exp.suite) if o.spawn == "fork" and ids else None
             with sigs.held():
                 sched = sup.start(scheduler_spec(o, run_id, scenario.n_uavs))
             locs = wait_locators(o.run_dir / LOCATOR_FILE, sched)
             spawn_t0 = wall_time_s()
-            agents = []
-            for i in ids:
-                with sigs.held():       # a child is recorded before a Ctrl-C can unwind the spawn
-                    agents.append(sup.start(agent_spec(o, run_id, i, loopback_locators(locs))))
+            agents = _start_agents(sup, sigs, zygote, [agent_spec(o, run_id, i, loopback_locators(locs))
+                                                       for i in ids])
             if scenario.tracker.enabled:
                 with sigs.held():
                     sup.start(tracker_spec(o, run_id, loopback_locators(locs), scenario))
@@ -334,7 +338,7 @@ def _summarise(exp, scenario: Scenario, o: SwarmOptions, *, wall_s: float, spawn
     cfg = Config(scenario.estimation.scheme, scenario.estimation.model)
     central = exp.centralized().states if o.compare_reference else None
     summary = exp.summarise(cfg, rec, central, executor="swarm")
-    summary["swarm"] = {**extra, "spawn_s": spawn_s, "run_id": run_id, "returncodes": rcs}
+    summary["swarm"] = {**extra, "spawn_s": spawn_s, "spawn": o.spawn, "run_id": run_id, "returncodes": rcs}
     if scenario.tracker.enabled:
         summary["tracker"] = tracker_summary(o.run_dir, exp.truth)
     write_summary(o.run_dir, summary)
@@ -348,6 +352,21 @@ def _summarise(exp, scenario: Scenario, o: SwarmOptions, *, wall_s: float, spawn
         fault = lost and not summary.get("quorum", {}).get("met", True)
         return (EXIT_FAILURE if fault else EXIT_NOT_CONVERGED), summary, rec.verdict or "did not converge"
     return EXIT_OK, summary, ""
+
+
+def _start_agents(sup: Supervisor, sigs: _Signals, zygote: Zygote | None, specs: list[ProcSpec]) -> list[Child]:
+    """Every agent of this host: exec'd, or (``zygote``) forked with the heap frozen."""
+    agents: list[Child] = []
+    if zygote is None:
+        for spec in specs:
+            with sigs.held():       # a child is recorded before a Ctrl-C can unwind the spawn
+                agents.append(sup.start(spec))
+        return agents
+    with zygote.frozen():
+        for spec in specs:
+            with sigs.held():
+                agents.append(sup.start(spec, fork=zygote.agent(list(spec.argv[3:]))))   # after `python -m agents.uav`
+    return agents
 
 
 def _monitor(sup: Supervisor, sched: Child, agents: list[Child], run_dir: Path, deadline_s: float,

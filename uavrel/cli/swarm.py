@@ -122,11 +122,13 @@ def swarm_up(
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no live progress")] = False,
     lease_ms: Annotated[Optional[int], typer.Option(help="Zenoh session lease (ms): a UAV frozen this long loses its token and is dropped (default Zenoh's, 10 s)")] = None,
     no_memory_check: Annotated[bool, typer.Option("--no-memory-check", help="start the swarm even if its memory estimate exceeds what this machine has available")] = False,
+    spawn: Annotated[str, typer.Option(help="fork: agents forked from the launcher, sharing its imports and read-only data (uavrel/runtime/zygote.py); exec: one fresh interpreter per agent")] = "fork",
 ) -> None:
     """Start the scheduler and one process per UAV, wait, write summary.json, print the results."""
     from uavrel.cli.common import UserError, _load, scheme_overrides
     from uavrel.cli.output import print_summary
     from uavrel.runtime.memguard import MemoryGuardError, check_fits
+    from uavrel.runtime.zygote import SPAWN_MODES
     from uavrel.swarm import SwarmOptions, run_swarm
 
     from uavrel.schemes import orders
@@ -138,22 +140,24 @@ def swarm_up(
     if s.estimation.scheme == "centralized":
         raise UserError("the swarm runs distributed schemes only (sequential, parallel, ripple); "
                         "use `uavrel sim --scheme centralized`")
+    if spawn not in SPAWN_MODES:
+        raise UserError(f"--spawn {spawn!r}: expected one of {', '.join(SPAWN_MODES)}")
     local_ids = _ids(local, s.n_uavs)
     if not no_memory_check:     # before the run directory or any process exists
         try:
-            check_fits(s, len(local_ids) if local_ids is not None else s.n_uavs)
+            check_fits(s, len(local_ids) if local_ids is not None else s.n_uavs, spawn=spawn)
         except MemoryGuardError as exc:
             raise UserError(str(exc)) from None
     run = _claim_run_dir(out, f"{s.name}-swarm-{s.estimation.scheme}-{s.estimation.model}")
     opts = SwarmOptions(run_dir=run.resolve(), timeout_s=timeout, phase_timeout_s=phase_timeout,
                         sched_listen=("tcp/127.0.0.1:0", *(listen or [])), local_uavs=local_ids,
-                        lease_ms=lease_ms)
+                        lease_ms=lease_ms, spawn=spawn)
     with _Progress(s.n_uavs, enabled=not quiet and sys.stderr.isatty()) as prog:
         code, summary, msg = run_swarm(s, opts, progress=prog)
     if summary is not None:
         print_summary(summary)
         sw = summary["swarm"]
-        typer.echo(f"processes: {s.n_uavs + 1}, spawn {sw['spawn_s']:.2f} s, dead {sw['dead'] or 'none'}, "
+        typer.echo(f"processes: {s.n_uavs + 1}, spawn ({sw['spawn']}) {sw['spawn_s']:.2f} s, dead {sw['dead'] or 'none'}, "
                    f"drops {summary['drops'] or 'none'}")
     if msg:
         typer.echo(msg, err=True)

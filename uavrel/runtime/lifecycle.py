@@ -83,5 +83,6 @@ def setup_logging(level: str, log_file: Path | None = None) -> None:
         except OSError as exc:     # a full disk or a read-only run dir: the process still reports its
             # fault in one line where it happens (its trace), so logging goes to stderr instead
             sys.stderr.write(f"warning: cannot open the log {log_file} ({exc.strerror or exc}); logging to stderr\n")
-    logging.basicConfig(level=getattr(logging, level.upper(), logging.INFO), handlers=handlers,
+    # force: a forked agent (uavrel.runtime.zygote) inherits its launcher's root handlers, if any
+    logging.basicConfig(level=getattr(logging, level.upper(), logging.INFO), handlers=handlers, force=True,
                         format="%(asctime)s %(process)d %(name)s %(levelname)s %(message)s")

@@ -3,9 +3,10 @@ is spawned, in one line with the numbers.
 
 Without it a swarm too large for the machine passes validation, starts spawning, and runs the
 host out of memory part way (each agent is a Python interpreter with numpy, scipy, OpenCV and
-Zenoh). The estimate is the measured peak PSS of one agent of the scenario's front end times the
-agents started on this host, plus the launcher's and the scheduler's; it is compared with the
-kernel's ``MemAvailable``.
+Zenoh). The estimate is the measured peak PSS of one agent of the scenario's front end and spawn
+mode (exec'd agents each hold their own interpreter; forked ones share the launcher's pages,
+uavrel/runtime/zygote.py) times the agents started on this host, plus the launcher's and the
+scheduler's; it is compared with the kernel's ``MemAvailable``.
 """
 
 from __future__ import annotations
@@ -22,6 +23,8 @@ from uavrel.scenario import Scenario
 #: UAVs). An agent's PSS falls towards its USS (115 / 71 MB) as more agents share the libraries'
 #: pages, so the estimate errs high for large swarms.
 AGENT_PSS_MB = {"rendered": 120.0, "synthetic": 76.0}
+#: The same for agents forked from the launcher (``--spawn fork``): FORK_PSS_MEASURED.
+FORK_AGENT_PSS_MB = {"rendered": 120.0, "synthetic": 76.0}
 BASE_MB = 215.0
 #: The share of the available memory a swarm may plan to use (the rest: page cache, the OS, others).
 USABLE = 0.9
@@ -45,22 +48,27 @@ def available_mb(meminfo: Path = Path("/proc/meminfo")) -> float | None:
         return None
 
 
-def swarm_mb(scenario: Scenario, n_local: int) -> float:
+def agent_mb(scenario: Scenario, spawn: str = "fork") -> float:
+    """The measured peak PSS of one agent of the scenario's front end and spawn mode (MB)."""
+    table = FORK_AGENT_PSS_MB if spawn == "fork" else AGENT_PSS_MB
+    return table[scenario.sensors.common_view.front_end]
+
+
+def swarm_mb(scenario: Scenario, n_local: int, spawn: str = "fork") -> float:
     """Estimated peak memory of a swarm that starts ``n_local`` agents on this host (MB)."""
-    per_agent = AGENT_PSS_MB[scenario.sensors.common_view.front_end]
-    return BASE_MB + per_agent * n_local
+    return BASE_MB + agent_mb(scenario, spawn) * n_local
 
 
-def check_fits(scenario: Scenario, n_local: int, available: float | None = None) -> None:
+def check_fits(scenario: Scenario, n_local: int, available: float | None = None, spawn: str = "fork") -> None:
     """:class:`MemoryGuardError` when the swarm's estimate exceeds :data:`USABLE` of the available
     memory (``available`` in MB; default: this machine's, and no check where it is unknown)."""
     avail = available_mb() if available is None else available
     if avail is None:
         return
-    need = swarm_mb(scenario, n_local)
+    need = swarm_mb(scenario, n_local, spawn)
     if need > USABLE * avail:
         front = scenario.sensors.common_view.front_end
         raise MemoryGuardError(
             f"{n_local} {front} agents need about {need / 1024:.1f} GiB ({n_local} x "
-            f"{AGENT_PSS_MB[front]:.0f} MB + {BASE_MB:.0f} MB for the launcher and scheduler); this machine has {avail / 1024:.1f} GiB available. Start "
+            f"{agent_mb(scenario, spawn):.0f} MB per {spawn}ed agent + {BASE_MB:.0f} MB for the launcher and scheduler); this machine has {avail / 1024:.1f} GiB available. Start "
             f"fewer UAVs here (--local, the rest with `uavrel agent` on other hosts) or pass --no-memory-check")

@@ -5,16 +5,23 @@ Ctrl-C at the terminal reaches only the supervisor, which then stops the childre
 reverse start order, escalating SIGINT -> SIGTERM -> SIGKILL with timeouts (the whole
 stop is bounded, 5 s by default), and records each exit code. Children are only ever
 signalled by the PID (and process group) this object started -- never by name.
-Children are spawned, never forked after ``zenoh.open`` (ZENOH.md section 3).
+A child is either an exec'd program (``subprocess.Popen``) or a fork of this process that runs
+one function (:func:`fork_child`, the zygote path of :mod:`uavrel.runtime.zygote`); both get the same
+session, stdout/stderr redirection, environment and PID bookkeeping. A process is forked only while
+it holds no Zenoh session (ZENOH.md section 3: a child forked after ``zenoh.open`` hangs in its own
+``open``), which :func:`fork_child` checks.
 """
 
 from __future__ import annotations
 
+import io
 import logging
 import os
 import signal
 import subprocess
-from collections.abc import Iterable, Mapping
+import sys
+import traceback
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -34,10 +41,137 @@ class ProcSpec:
     cwd: Path | None = None
 
 
+class ForkedProcess:
+    """The :class:`subprocess.Popen` surface the supervisor uses (``pid``, ``poll``, ``wait``) for a
+    child made by :func:`fork_child`; ``returncode`` as Popen gives it (``-N`` for signal N)."""
+
+    def __init__(self, pid: int) -> None:
+        self.pid = pid
+        self.returncode: int | None = None
+
+    def poll(self) -> int | None:
+        if self.returncode is None:
+            try:
+                pid, status = os.waitpid(self.pid, os.WNOHANG)
+            except ChildProcessError:       # reaped elsewhere: gone, its code unknown
+                self.returncode = -255
+                return self.returncode
+            if pid:
+                self.returncode = os.waitstatus_to_exitcode(status)
+        return self.returncode
+
+    def wait(self, timeout: float | None = None) -> int:
+        deadline = None if timeout is None else wall_time_s() + timeout
+        while self.poll() is None:
+            if deadline is not None and wall_time_s() >= deadline:
+                raise subprocess.TimeoutExpired(str(self.pid), timeout or 0.0)
+            sleep_s(0.01)
+        return self.returncode  # type: ignore[return-value]
+
+
+#: The exit code of a forked child whose function raised (as an uncaught exception exits Python).
+FORK_UNCAUGHT = 1
+
+
+def zenoh_session_open() -> bool:
+    """Whether this process has (had) a Zenoh session: zenoh's Tokio runtime threads exist then
+    (``app``, ``acc``, ``net``, ``rx``, ``tx`` ...), and a fork would hang in the child's own open."""
+    try:
+        names = [(Path("/proc/self/task") / t / "comm").read_text().strip() for t in os.listdir("/proc/self/task")]
+    except OSError:
+        return False
+    return any(n.startswith(("app-", "acc-", "net-", "rx-", "tx-")) for n in names)
+
+
+def fork_child(spec: ProcSpec, fn: Callable[[], int]) -> ForkedProcess:
+    """Fork this process; the child becomes what :meth:`Supervisor.start` makes of an exec'd program
+    (its own session and process group, stdin from /dev/null, stdout and stderr to ``spec.log_path``,
+    ``spec.env`` in its environment, its name ``spec.name``) and then runs ``fn`` and exits with its
+    return value. It never returns into the caller's stack: whatever ``fn`` raises is printed to its
+    log and ends it with :data:`FORK_UNCAUGHT`, through ``os._exit``.
+
+    SIGINT and SIGTERM are blocked from just before the fork until the child has its own session
+    and the default handlers (and in the parent until the child is recorded), so neither process
+    runs the other's handler; the parent returns once the child leads its own process group, so
+    that :meth:`Supervisor.stop_all` can signal the group at once."""
+    if zenoh_session_open():
+        raise RuntimeError("refusing to fork a process that holds a Zenoh session (ZENOH.md section 3)")
+    out = os.open(os.devnull, os.O_WRONLY)
+    if spec.log_path is not None:
+        Path(spec.log_path).parent.mkdir(parents=True, exist_ok=True)
+        os.close(out)
+        out = os.open(spec.log_path, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
+    r, w = os.pipe()
+    for f in (sys.stdout, sys.stderr):
+        try:
+            f.flush()               # not written twice, by the parent and by the child
+        except (OSError, ValueError, AttributeError):
+            pass
+    mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+    try:
+        pid = os.fork()
+        if pid == 0:
+            _child(spec, fn, out, r, w, mask)     # never returns
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+        os.close(out)
+        os.close(w)
+    try:
+        os.read(r, 1)               # b"1" once it leads its session; b"" if it died first
+    finally:
+        os.close(r)
+    return ForkedProcess(pid)
+
+
+def _child(spec: ProcSpec, fn: Callable[[], int], out: int, r: int, w: int, mask: set) -> None:
+    rc = FORK_UNCAUGHT
+    try:
+        os.close(r)
+        os.setsid()
+        os.write(w, b"1")
+        os.close(w)
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, signal.SIG_DFL)
+        null = os.open(os.devnull, os.O_RDONLY)
+        os.dup2(null, 0)
+        os.dup2(out, 1)
+        os.dup2(out, 2)
+        os.close(null)
+        os.close(out)
+        # fresh text streams on the new descriptors (the parent's may hold locks of its other threads)
+        sys.stdin = open(0, "r", closefd=False)
+        sys.stdout = io.TextIOWrapper(io.FileIO(1, "w", closefd=False), write_through=True, line_buffering=True)
+        sys.stderr = io.TextIOWrapper(io.FileIO(2, "w", closefd=False), write_through=True, line_buffering=True)
+        os.environ.update(spec.env)
+        if spec.cwd is not None:
+            os.chdir(spec.cwd)
+        try:
+            Path("/proc/self/comm").write_text(spec.name[:15])   # `ps -o comm` tells the agents apart
+        except OSError:
+            pass
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+        rc = fn()
+    except SystemExit as exc:
+        rc = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else FORK_UNCAUGHT)
+    except BaseException:
+        try:
+            traceback.print_exc()
+        except BaseException:
+            pass
+    finally:
+        try:
+            logging.shutdown()
+            sys.stdout.flush()
+            sys.stderr.flush()
+        except BaseException:
+            pass
+        os._exit(rc if isinstance(rc, int) else FORK_UNCAUGHT)
+
+
 @dataclass
 class Child:
     spec: ProcSpec
-    popen: subprocess.Popen
+    popen: subprocess.Popen | ForkedProcess
     started_s: float
     returncode: int | None = None
     stop_signal: str | None = None   # how the supervisor ended it, if it did
@@ -72,7 +206,15 @@ class Supervisor:
         self.children: list[Child] = []
         self._stopped = False
 
-    def start(self, spec: ProcSpec) -> Child:
+    def start(self, spec: ProcSpec, fork: Callable[[], int] | None = None) -> Child:
+        """Start ``spec``: exec its ``argv``, or with ``fork`` a fork of this process that runs
+        ``fork()`` (:func:`fork_child`; ``argv`` then only names what it runs)."""
+        if fork is not None:
+            fp = fork_child(spec, fork)
+            child = Child(spec, fp, wall_time_s())
+            self.children.append(child)
+            log.debug("forked %s pid %d", spec.name, fp.pid)
+            return child
         env = {**os.environ, **spec.env}
         out = subprocess.DEVNULL
         if spec.log_path is not None:

@@ -78,6 +78,15 @@ class SensorSuite:
         self._cv_cache: dict[tuple[int, int, int], tuple[CommonView | None, dict[str, float]]] = {}
         self._own_cache: dict[tuple[int, int], OwnMeasurements] = {}
 
+    def shared(self) -> "SensorSuite":
+        """A suite over this one's world and front end (the scene with the ground tiles painted so
+        far, or the landmark field: what every UAV computes identically and only reads) and none of
+        its measurements or edges, so whoever holds it measures and matches for itself. A swarm's
+        zygote (uavrel/runtime/zygote.py) builds these parts once and its forked agents share the pages."""
+        out = SensorSuite(self.scenario, self.world)
+        out._front_end = self.front_end
+        return out
+
     @property
     def front_end(self) -> FrontEnd:
         if self._front_end is None:
