@@ -1,16 +1,22 @@
-"""Swarm benchmark: spawn time, time to converge, peak RSS per agent, next to the reference executor.
+"""Swarm benchmark: ``uavrel swarm up --spawn exec`` and ``--spawn fork`` side by side, in one run,
+next to ``uavrel sim`` (the in-process reference) on the same scenario, scheme and seed.
 
-For each scenario it runs ``uavrel swarm up`` (N agents + 1 scheduler as real processes)
-and ``uavrel sim`` (in-process reference) with the same seed and scheme, and prints:
-processes, spawn time (Popen of all agents), time until every agent registered and was
-ready, wall time of the phases, total wall time, peak RSS per agent (mean / max, from
-each agent's own getrusage), peak PSS (its share of shared pages) and USS (pages private to
-it) per agent, sampled from ``/proc/PID/smaps_rollup`` twice a second while the swarm runs,
-virtual time, packets and RMSE of both executors. The PSS figures are what
-:mod:`uavrel.runtime.memguard` estimates a swarm's memory from.
+For each scenario it runs the reference, then the swarm with exec'd agents, then with agents
+forked from the launcher (uavrel/runtime/zygote.py), one after the other, and prints per spawn
+mode: spawn time (starting every agent), time from the first agent's start until every agent was
+ready, wall time of the phases, the launcher's total wall time and the command's end-to-end wall
+time against the reference's; per agent the median and max of peak RSS, PSS (its share of shared
+pages) and USS (pages private to it), sampled from ``/proc/PID/smaps_rollup`` twice a second while
+the swarm runs; the launcher's and the scheduler's peak PSS and the peak of the swarm's total PSS
+(every process of it summed in one sample: what the machine held); virtual time, packets and RMSE
+against the reference. The PSS figures are what :mod:`uavrel.runtime.memguard` estimates a swarm's
+memory from. A forked agent's RSS counts every page of the launcher it maps, shared or not, so
+compare PSS and USS between the modes, not RSS. Wall and ready times depend on the machine's load:
+the 1-minute load average is printed before and after each run.
 
     OPENBLAS_NUM_THREADS=1 python tools/bench_swarm.py                     # quickstart, paper-20
     OPENBLAS_NUM_THREADS=1 python tools/bench_swarm.py scenarios/paper-100.yaml --scheme ripple
+    python tools/bench_swarm.py scenarios/quickstart.yaml --spawn fork      # one mode only
 """
 
 from __future__ import annotations
@@ -23,6 +29,7 @@ import subprocess
 import sys
 import tempfile
 import threading
+import time
 from pathlib import Path
 
 from uavrel.blas import blas_env
@@ -32,16 +39,37 @@ ROOT = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, **blas_env()}
 
 
-def _cli(args: list[str], timeout_s: float) -> int:
-    p = subprocess.run([sys.executable, "-m", "uavrel.cli", *args], env=ENV, cwd=ROOT, timeout=timeout_s,
-                       stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+def _load() -> float:
+    return os.getloadavg()[0]
+
+
+def _timed(argv: list[str], timeout_s: float, sample: bool) -> tuple[int, float, "Sampler | None", str]:
+    """``python -m uavrel.cli ARGV`` to the end: exit code, end-to-end wall time (s), the memory
+    sampler of its children (``sample``) and its stderr."""
+    t0 = time.monotonic()
+    p = subprocess.Popen([sys.executable, "-m", "uavrel.cli", *argv], env=ENV, cwd=ROOT,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    sampler = Sampler(p.pid) if sample else None
+    if sampler is not None:
+        sampler.start()
+    try:
+        _, err = p.communicate(timeout=timeout_s)
+    except BaseException:
+        p.terminate()           # the launcher stops its own children on SIGTERM
+        p.wait()
+        raise
+    finally:
+        if sampler is not None:
+            sampler.done.set()
+            sampler.join()
+    wall = time.monotonic() - t0
     if p.returncode not in (0, 1):
-        sys.stderr.write(p.stderr)
-    return p.returncode
+        sys.stderr.write(err)
+    return p.returncode, wall, sampler, err
 
 
-def _children(pid: int) -> dict[int, str]:
-    """Direct children of ``pid``: PID -> command line."""
+def _children(pid: int) -> dict[int, tuple[str, str]]:
+    """Direct children of ``pid``: PID -> (command line, comm)."""
     out = {}
     for d in Path("/proc").iterdir():
         if not d.name.isdigit():
@@ -50,7 +78,8 @@ def _children(pid: int) -> dict[int, str]:
             stat = (d / "stat").read_text()
             ppid = int(stat[stat.rindex(")") + 2:].split()[1])
             if ppid == pid:
-                out[int(d.name)] = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+                cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+                out[int(d.name)] = (cmd, (d / "comm").read_text().strip())
         except (OSError, ValueError):
             continue
     return out
@@ -71,87 +100,124 @@ def _rollup(pid: int) -> dict[str, float] | None:
     return {"rss": kb.get("Rss", 0) / 1024, "pss": kb.get("Pss", 0) / 1024, "uss": uss / 1024}
 
 
+def _role(cmd: str, comm: str) -> str:
+    """A child of the launcher: an exec'd agent runs ``agents.uav``; a forked one keeps the
+    launcher's command line and is named ``uav-NNN`` (uavrel.runtime.procs.fork_child)."""
+    if "agents.scheduler" in cmd:
+        return "scheduler"
+    if "agents.uav" in cmd or comm.startswith("uav-"):
+        return "agent"
+    return "other"
+
+
 class Sampler(threading.Thread):
     """Peak memory of ``pid`` and every child of it, by role (``launcher`` / ``agent`` / ``scheduler`` /
-    ``other``)."""
+    ``other``), and the peak over samples of the total PSS of them all."""
 
     def __init__(self, pid: int, period_s: float = 0.5) -> None:
         super().__init__(daemon=True)
         self.pid, self.period_s = pid, period_s
         self.peak: dict[int, dict[str, float]] = {}
         self.role: dict[int, str] = {}
+        self.total_pss_mb = 0.0
+        self.max_procs = 0
         self.done = threading.Event()
 
     def run(self) -> None:
         while not self.done.is_set():
-            for c, cmd in {self.pid: "launcher", **_children(self.pid)}.items():
+            total, n = 0.0, 0
+            kids = _children(self.pid)
+            for c, (cmd, comm) in {self.pid: ("", "launcher"), **kids}.items():
                 m = _rollup(c)
                 if m is None:
                     continue
-                self.role.setdefault(c, "launcher" if c == self.pid else "agent" if "agents.uav" in cmd else
-                                     "scheduler" if "agents.scheduler" in cmd else "other")
+                total, n = total + m["pss"], n + 1
+                self.role.setdefault(c, "launcher" if c == self.pid else _role(cmd, comm))
                 p = self.peak.setdefault(c, dict.fromkeys(m, 0.0))
                 for k, v in m.items():
                     p[k] = max(p[k], v)
+            self.total_pss_mb = max(self.total_pss_mb, total)
+            self.max_procs = max(self.max_procs, n)
             self.done.wait(self.period_s)
-
-
-def _swarm(args: list[str], timeout_s: float) -> tuple[int, Sampler]:
-    """``uavrel swarm up ...`` with its children's memory sampled."""
-    p = subprocess.Popen([sys.executable, "-m", "uavrel.cli", *args], env=ENV, cwd=ROOT,
-                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    sampler = Sampler(p.pid)
-    sampler.start()
-    try:
-        _, err = p.communicate(timeout=timeout_s)
-    except BaseException:
-        p.terminate()           # the launcher stops its own children on SIGTERM
-        p.wait()
-        raise
-    finally:
-        sampler.done.set()
-        sampler.join()
-    if p.returncode not in (0, 1):
-        sys.stderr.write(err)
-    return p.returncode, sampler
 
 
 def _trace(path: Path) -> list[dict]:
     return list(read_trace(path))
 
 
-def bench(scenario: Path, scheme: str | None, extra: list[str], out: Path) -> dict:
-    opts = (["--scheme", scheme] if scheme else []) + extra
-    sw, sim = out / f"{scenario.stem}-swarm", out / f"{scenario.stem}-sim"
-    n_guess = 200
-    rc_sw, mem = _swarm(["swarm", "up", str(scenario), "--out", str(sw), "-q", *opts], 120 + 10 * n_guess)
-    rc_sim = _cli(["sim", str(scenario), "--out", str(sim), "-q", *opts], 60 + 10 * n_guess)
-    row = {"scenario": scenario.stem, "rc_swarm": rc_sw, "rc_sim": rc_sim}
+def _med_max(v: list[float]) -> tuple[float, float]:
+    return (statistics.median(v), max(v)) if v else (float("nan"), float("nan"))
+
+
+def bench_swarm(scenario: Path, opts: list[str], spawn: str, out: Path, timeout_s: float) -> dict:
+    """One ``swarm up --spawn SPAWN`` run and its figures."""
+    sw = out / f"{scenario.stem}-swarm-{spawn}"
+    load0 = _load()
+    rc, wall, mem, _ = _timed(["swarm", "up", str(scenario), "--out", str(sw), "-q", "--spawn", spawn,
+                               "--no-memory-check", *opts], timeout_s, sample=True)
+    row: dict = {"spawn": spawn, "rc": rc, "cmd_wall_s": wall, "load": (load0, _load())}
     if not (sw / "summary.json").exists():
         return row
     a = json.loads((sw / "summary.json").read_text())
-    b = json.loads((sim / "summary.json").read_text()) if (sim / "summary.json").exists() else {}
     sched = _trace(sw / "trace" / "scheduler.jsonl")
-    ready = next((e["wait_s"] for e in sched if e["ev"] == "all_ready"), float("nan"))
-    rss = [e["peak_rss_mb"] for p in sorted((sw / "trace").glob("uav-*.jsonl")) for e in _trace(p)
-           if e["ev"] == "final" and "peak_rss_mb" in e]
+    ready = next((e for e in sched if e["ev"] == "all_ready"), None)
+    started = a["swarm"].get("spawn_started_ns")
     row.update({
-        "n": a["n_uavs"], "processes": a["n_uavs"] + 1, "spawn_s": a["swarm"]["spawn_s"], "ready_s": ready,
+        "summary": a, "n": a["n_uavs"], "spawn_s": a["swarm"]["spawn_s"],
+        "ready_since_sched_s": ready["wait_s"] if ready else float("nan"),
+        "ready_since_spawn_s": (ready["w_ns"] - started) / 1e9 if ready and started else float("nan"),
         "phases_wall_s": a["swarm"]["run_wall_s"], "wall_s": a["wall_time_s"],
-        "rss_mean_mb": sum(rss) / max(len(rss), 1), "rss_max_mb": max(rss, default=float("nan")),
-        "converged": (a["converged"], b.get("converged")), "virtual_ms": (a["virtual_time_ms"], b.get("virtual_time_ms")),
-        "packets": (a["packets"]["init_total"] + a["packets"]["iteration_total"],
-                    b["packets"]["init_total"] + b["packets"]["iteration_total"] if b else None),
-        "rmse_t_m": (a["rmse_t_m"], b.get("rmse_t_m")), "rmse_r_deg": (a["rmse_r_deg"], b.get("rmse_r_deg")),
-        "sim_wall_s": b.get("wall_time_s"),
+        "total_pss_mb": mem.total_pss_mb, "max_procs": mem.max_procs,
     })
-    for k in ("pss", "uss"):
-        v = [m[k] for c, m in mem.peak.items() if mem.role.get(c) == "agent"]
-        row[f"{k}_median_mb"], row[f"{k}_max_mb"] = (statistics.median(v), max(v)) if v else (float("nan"),) * 2
+    for k in ("rss", "pss", "uss"):
+        row[f"{k}_median_mb"], row[f"{k}_max_mb"] = _med_max(
+            [m[k] for c, m in mem.peak.items() if mem.role.get(c) == "agent"])
+    row["n_sampled_agents"] = sum(1 for r in mem.role.values() if r == "agent")
     for role in ("launcher", "scheduler"):
         row[f"{role}_pss_mb"] = max((m["pss"] for c, m in mem.peak.items() if mem.role.get(c) == role),
                                     default=float("nan"))
     return row
+
+
+def bench(scenario: Path, scheme: str | None, extra: list[str], out: Path, spawns: list[str]) -> tuple[dict, list[dict]]:
+    opts = (["--scheme", scheme] if scheme else []) + extra
+    sim = out / f"{scenario.stem}-sim"
+    timeout_s = 3600.0
+    load0 = _load()
+    rc, wall, _, _ = _timed(["sim", str(scenario), "--out", str(sim), "-q", *opts], timeout_s, sample=False)
+    ref = {"rc": rc, "cmd_wall_s": wall, "load": (load0, _load())}
+    if (sim / "summary.json").exists():
+        ref["summary"] = json.loads((sim / "summary.json").read_text())
+    return ref, [bench_swarm(scenario, opts, s, out, timeout_s) for s in spawns]
+
+
+def _print(scenario: Path, ref: dict, rows: list[dict]) -> None:
+    f = lambda v: "n/a" if v is None else f"{v:.1f}"  # noqa: E731
+    b = ref.get("summary", {})
+    print(f"{scenario.stem}: sim: exit {ref['rc']}, wall {f(b.get('wall_time_s'))} s (command {ref['cmd_wall_s']:.1f} s), "
+          f"load {ref['load'][0]:.1f} -> {ref['load'][1]:.1f}")
+    for r in rows:
+        if "n" not in r:
+            print(f"  swarm --spawn {r['spawn']}: failed (exit {r['rc']}), load {r['load'][0]:.1f} -> {r['load'][1]:.1f}")
+            continue
+        a = r["summary"]
+        ratio = r["cmd_wall_s"] / ref["cmd_wall_s"] if ref["cmd_wall_s"] else float("nan")
+        print(f"  swarm --spawn {r['spawn']}: {r['n'] + 1} processes; exit {r['rc']}; spawn {r['spawn_s']:.2f} s; "
+              f"all ready {r['ready_since_spawn_s']:.1f} s after the first agent's start "
+              f"({r['ready_since_sched_s']:.1f} s after the scheduler's); phases {f(r['phases_wall_s'])} s; "
+              f"launcher wall {r['wall_s']:.1f} s; command {r['cmd_wall_s']:.1f} s = {ratio:.2f} x sim's; "
+              f"load {r['load'][0]:.1f} -> {r['load'][1]:.1f}")
+        print(f"    per agent ({r['n_sampled_agents']} sampled), peak MB median / max: RSS {r['rss_median_mb']:.0f} / "
+              f"{r['rss_max_mb']:.0f}, PSS {r['pss_median_mb']:.1f} / {r['pss_max_mb']:.1f}, "
+              f"USS {r['uss_median_mb']:.1f} / {r['uss_max_mb']:.1f}; launcher PSS {r['launcher_pss_mb']:.0f}, "
+              f"scheduler PSS {r['scheduler_pss_mb']:.0f}; swarm total PSS peak {r['total_pss_mb']:.0f} MB "
+              f"({r['max_procs']} processes)")
+        for k in ("converged", "virtual_time_ms", "rounds"):
+            print(f"    {k:<16} swarm {a.get(k)!s:>14}   sim {b.get(k)!s:>14}")
+        pk = lambda s: (s["packets"]["init_total"] + s["packets"]["iteration_total"]) if s else None  # noqa: E731
+        print(f"    {'packets':<16} swarm {pk(a)!s:>14}   sim {pk(b)!s:>14}")
+        for k in ("rmse_t_m", "rmse_r_deg"):
+            print(f"    {k:<16} swarm {a.get(k)!s:>14}   sim {b.get(k)!s:>14}")
 
 
 def main() -> None:
@@ -160,6 +226,8 @@ def main() -> None:
                     default=[ROOT / "scenarios" / "quickstart.yaml", ROOT / "scenarios" / "paper-20.yaml"])
     ap.add_argument("--scheme", default=None)
     ap.add_argument("--set", action="append", default=[], dest="sets")
+    ap.add_argument("--spawn", action="append", choices=["exec", "fork"], default=None,
+                    help="spawn modes to run (repeatable; default both)")
     ap.add_argument("--keep", type=Path, default=None, help="keep the run directories here")
     a = ap.parse_args()
     extra = [x for s in a.sets for x in ("--set", s)]
@@ -167,21 +235,8 @@ def main() -> None:
         out = a.keep or Path(tmp)
         out.mkdir(parents=True, exist_ok=True)
         for sc in a.scenarios:
-            r = bench(sc, a.scheme, extra, out)
-            if "n" not in r:
-                print(f"{r['scenario']}: swarm failed (rc {r['rc_swarm']})")
-                continue
-            f = lambda v: "n/a" if v is None else f"{v:.1f}"  # noqa: E731
-            print(f"{r['scenario']}: {r['processes']} processes; spawn {r['spawn_s']:.2f} s; all ready after "
-                  f"{f(r['ready_s'])} s; phases {f(r['phases_wall_s'])} s; total wall {f(r['wall_s'])} s "
-                  f"(sim {f(r['sim_wall_s'])} s); exit codes swarm {r['rc_swarm']} sim {r['rc_sim']}")
-            print(f"  peak RSS per agent: mean {r['rss_mean_mb']:.0f} MB, max {r['rss_max_mb']:.0f} MB (target < 150)")
-            print(f"  peak PSS per agent: median {r['pss_median_mb']:.0f} MB, max {r['pss_max_mb']:.0f} MB; "
-                  f"USS median {r['uss_median_mb']:.0f} MB, max {r['uss_max_mb']:.0f} MB; "
-                  f"launcher PSS {r['launcher_pss_mb']:.0f} MB, scheduler PSS {r['scheduler_pss_mb']:.0f} MB")
-            for k in ("converged", "virtual_ms", "packets", "rmse_t_m", "rmse_r_deg"):
-                sw, sim = r[k]
-                print(f"  {k:<11} swarm {sw!s:>12}   sim {sim!s:>12}")
+            ref, rows = bench(sc, a.scheme, extra, out, a.spawn or ["exec", "fork"])
+            _print(sc, ref, rows)
 
 
 if __name__ == "__main__":

@@ -37,7 +37,7 @@ from pathlib import Path
 from uavrel.runtime.lifecycle import EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_NOT_CONVERGED, EXIT_OK
 from uavrel.runtime.procs import Child, ProcSpec, Supervisor
 from uavrel.runtime.zygote import Zygote
-from uavrel.clock import sleep_s, wall_time_s
+from uavrel.clock import sleep_s, wall_time_ns, wall_time_s
 from uavrel.blas import blas_env
 from uavrel.net import auth
 from uavrel.net.zenoh_bus import SMALL_RUNTIME
@@ -269,7 +269,7 @@ def run_swarm(scenario: Scenario, o: SwarmOptions, progress: ProgressFn | None =
     code, msg = EXIT_OK, ""
     sup = Supervisor()
     sigs = _Signals()
-    spawn_s = 0.0
+    spawn_s, spawn_ns = 0.0, 0
     try:
         try:
             signal.signal(signal.SIGINT, sigs.handler)
@@ -279,7 +279,7 @@ def run_swarm(scenario: Scenario, o: SwarmOptions, progress: ProgressFn | None =
             with sigs.held():
                 sched = sup.start(scheduler_spec(o, run_id, scenario.n_uavs))
             locs = wait_locators(o.run_dir / LOCATOR_FILE, sched)
-            spawn_t0 = wall_time_s()
+            spawn_t0, spawn_ns = wall_time_s(), wall_time_ns()
             agents = _start_agents(sup, sigs, zygote, [agent_spec(o, run_id, i, loopback_locators(locs))
                                                        for i in ids])
             if scenario.tracker.enabled:
@@ -322,13 +322,13 @@ def run_swarm(scenario: Scenario, o: SwarmOptions, progress: ProgressFn | None =
         return code, None, msg
     try:
         alive_at_end = {u for c in sup.children if c.stop_signal and (u := uav_of(c.spec.name)) is not None}
-        return _summarise(exp, scenario, o, wall_s=wall_s, spawn_s=spawn_s, run_id=run_id, rcs=rcs,
+        return _summarise(exp, scenario, o, wall_s=wall_s, spawn_s=spawn_s, spawn_ns=spawn_ns, run_id=run_id, rcs=rcs,
                           alive_at_end=alive_at_end)
     except OSError as exc:
         return EXIT_FAILURE, None, f"cannot write the summary to {o.run_dir}: {exc.strerror or exc}"
 
 
-def _summarise(exp, scenario: Scenario, o: SwarmOptions, *, wall_s: float, spawn_s: float, run_id: str,
+def _summarise(exp, scenario: Scenario, o: SwarmOptions, *, wall_s: float, spawn_s: float, spawn_ns: int, run_id: str,
                rcs: dict[str, int | None], alive_at_end: set[int]) -> tuple[int, dict | None, str]:
     """summary.json from the merged traces, and the exit code of the verdict."""
     from uavrel.experiment import Config
@@ -338,7 +338,9 @@ def _summarise(exp, scenario: Scenario, o: SwarmOptions, *, wall_s: float, spawn
     cfg = Config(scenario.estimation.scheme, scenario.estimation.model)
     central = exp.centralized().states if o.compare_reference else None
     summary = exp.summarise(cfg, rec, central, executor="swarm")
-    summary["swarm"] = {**extra, "spawn_s": spawn_s, "spawn": o.spawn, "run_id": run_id, "returncodes": rcs}
+    # spawn_started_ns: the wall clock of the traces' w_ns when the first agent was started
+    summary["swarm"] = {**extra, "spawn_s": spawn_s, "spawn": o.spawn, "spawn_started_ns": spawn_ns,
+                        "run_id": run_id, "returncodes": rcs}
     if scenario.tracker.enabled:
         summary["tracker"] = tracker_summary(o.run_dir, exp.truth)
     write_summary(o.run_dir, summary)

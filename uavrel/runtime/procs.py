@@ -17,6 +17,7 @@ from __future__ import annotations
 import io
 import logging
 import os
+import select
 import signal
 import subprocess
 import sys
@@ -41,15 +42,38 @@ class ProcSpec:
     cwd: Path | None = None
 
 
+#: Read ends of the forked children's "in my own session" pipes that are still open here: a child
+#: closes its copies of its siblings' at once.
+_ACK_FDS: set[int] = set()
+
+
 class ForkedProcess:
     """The :class:`subprocess.Popen` surface the supervisor uses (``pid``, ``poll``, ``wait``) for a
-    child made by :func:`fork_child`; ``returncode`` as Popen gives it (``-N`` for signal N)."""
+    child made by :func:`fork_child`; ``returncode`` as Popen gives it (``-N`` for signal N).
 
-    def __init__(self, pid: int) -> None:
+    ``ack_fd``: the child writes one byte to it once it leads its own session (it is closed at
+    its exit too); :meth:`own_session` waits for that, so that a stop can signal its group."""
+
+    def __init__(self, pid: int, ack_fd: int | None = None) -> None:
         self.pid = pid
         self.returncode: int | None = None
+        self._ack = ack_fd
+
+    def own_session(self, timeout_s: float = 0.0) -> bool:
+        """Whether the child leads its own session and process group (or has exited)."""
+        if self._ack is None:
+            return True
+        ready, _, _ = select.select([self._ack], [], [], timeout_s)
+        if not ready:
+            return False
+        os.read(self._ack, 1)
+        os.close(self._ack)
+        _ACK_FDS.discard(self._ack)
+        self._ack = None
+        return True
 
     def poll(self) -> int | None:
+        self.own_session()
         if self.returncode is None:
             try:
                 pid, status = os.waitpid(self.pid, os.WNOHANG)
@@ -92,8 +116,9 @@ def fork_child(spec: ProcSpec, fn: Callable[[], int]) -> ForkedProcess:
 
     SIGINT and SIGTERM are blocked from just before the fork until the child has its own session
     and the default handlers (and in the parent until the child is recorded), so neither process
-    runs the other's handler; the parent returns once the child leads its own process group, so
-    that :meth:`Supervisor.stop_all` can signal the group at once."""
+    runs the other's handler. The parent does not wait for the child: :meth:`ForkedProcess.own_session`
+    tells when it leads its own process group (:meth:`Supervisor.stop_all` waits for that before it
+    signals the group)."""
     if zenoh_session_open():
         raise RuntimeError("refusing to fork a process that holds a Zenoh session (ZENOH.md section 3)")
     out = os.open(os.devnull, os.O_WRONLY)
@@ -116,17 +141,17 @@ def fork_child(spec: ProcSpec, fn: Callable[[], int]) -> ForkedProcess:
         signal.pthread_sigmask(signal.SIG_SETMASK, mask)
         os.close(out)
         os.close(w)
-    try:
-        os.read(r, 1)               # b"1" once it leads its session; b"" if it died first
-    finally:
-        os.close(r)
-    return ForkedProcess(pid)
+    _ACK_FDS.add(r)
+    return ForkedProcess(pid, r)
 
 
 def _child(spec: ProcSpec, fn: Callable[[], int], out: int, r: int, w: int, mask: set) -> None:
     rc = FORK_UNCAUGHT
     try:
         os.close(r)
+        for fd in _ACK_FDS:         # the siblings' pipes, open in the parent
+            os.close(fd)
+        _ACK_FDS.clear()
         os.setsid()
         os.write(w, b"1")
         os.close(w)
@@ -199,6 +224,13 @@ def _signal_group(pid: int, sig: int) -> None:
             pass
 
 
+def _signal_pid(pid: int, sig: int) -> None:
+    try:
+        os.kill(pid, sig)
+    except ProcessLookupError:
+        pass
+
+
 class Supervisor:
     """Owns a set of child processes; a context manager whose exit stops them all."""
 
@@ -266,6 +298,9 @@ class Supervisor:
                 break
             for c in alive:
                 c.stop_signal = c.stop_signal or sig.name
+                if isinstance(c.popen, ForkedProcess) and not c.popen.own_session(1.0):
+                    _signal_pid(c.pid, sig)         # not (yet) its own group: the process alone
+                    continue
                 _signal_group(c.pid, sig)
             self.wait(alive, total_s * share)
         self._stopped = True
