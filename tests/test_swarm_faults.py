@@ -111,14 +111,15 @@ def sc_ids(sc):
     return range(1, sc.n_uavs + 1)
 
 
-@pytest.mark.parametrize("inherited", ["default", "ignored"])
-def test_ctrl_c_stops_every_child_within_5s(tmp_path, inherited):
+@pytest.mark.parametrize("inherited,spawn", [("default", "fork"), ("ignored", "fork"), ("default", "exec")])
+def test_ctrl_c_stops_every_child_within_5s(tmp_path, inherited, spawn):
     """Ctrl-C mid-run, with one agent frozen (SIGSTOP) so the run cannot end by itself and the
     stop has to escalate to SIGKILL for that one: every child is gone within 5 s. Also where the
-    launcher started with SIGINT ignored (a script's `&` job): it left the swarm running then."""
+    launcher started with SIGINT ignored (a script's `&` job): it left the swarm running then.
+    Agents forked from the launcher (the default) and exec'd ones alike."""
     run = tmp_path / "run"
-    launcher = start(["swarm", "up", str(QUICKSTART), "--out", str(run), "-q", "--set", "n_uavs=6"],
-                     sigint_ignored=inherited == "ignored")
+    launcher = start(["swarm", "up", str(QUICKSTART), "--out", str(run), "-q", "--set", "n_uavs=6",
+                      "--spawn", spawn], sigint_ignored=inherited == "ignored")
     frozen = 3
     try:
         wait_for(lambda: any(e["ev"] == "phase" for e in sched_events(run)), 90, "the first phase")
@@ -157,7 +158,7 @@ def test_ctrl_c_stops_every_child_within_5s(tmp_path, inherited):
 
 def _procs_of(run):
     """PIDs of every live process whose command line names ``run`` (recorded or not: a child lost
-    between its spawn and its record is found too)."""
+    between its spawn and its record is found too; a forked agent has its launcher's command line)."""
     out = []
     needle = str(run).encode()
     for d in os.listdir("/proc"):
@@ -173,12 +174,14 @@ def _procs_of(run):
     return out
 
 
-def test_ctrl_c_during_spawn_stops_every_child(tmp_path):
+@pytest.mark.parametrize("spawn", ["fork", pytest.param("exec", marks=pytest.mark.slow)])
+def test_ctrl_c_during_spawn_stops_every_child(tmp_path, spawn):
     """Ctrl-C while agents are still being spawned: it left one UAV running (5 of 5 tries) and said
     "every child process stopped". Several tries at different moments of the spawn."""
     for k, delay in enumerate((0.0, 0.05, 0.15, 0.3)):
         run = tmp_path / f"run{k}"
-        launcher = start(["swarm", "up", str(QUICKSTART), "--out", str(run), "-q", "--set", "n_uavs=10"])
+        launcher = start(["swarm", "up", str(QUICKSTART), "--out", str(run), "-q", "--set", "n_uavs=10",
+                          "--spawn", spawn])
         try:
             wait_for(lambda: (run / "sched.json").exists(), 60, "the scheduler to listen")
             time.sleep(delay)

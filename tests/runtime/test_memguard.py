@@ -19,7 +19,10 @@ QUICKSTART = ROOT / "scenarios" / "quickstart.yaml"
 def test_the_estimate_grows_with_the_agents_started_here_and_their_front_end() -> None:
     s = load_scenario(QUICKSTART, ["n_uavs=100"])
     synth = load_scenario(QUICKSTART, ["n_uavs=100", "sensors.common_view.front_end=synthetic"])
-    assert swarm_mb(s, 100) == memguard.BASE_MB + 100 * memguard.AGENT_PSS_MB["rendered"]
+    assert swarm_mb(s, 100, "exec") == memguard.BASE_MB + 100 * memguard.AGENT_PSS_MB["rendered"]
+    assert swarm_mb(s, 100, "fork") == memguard.BASE_MB + 100 * memguard.FORK_AGENT_PSS_MB["rendered"]
+    assert swarm_mb(s, 100) == swarm_mb(s, 100, "fork")                     # the default spawn mode
+    assert swarm_mb(s, 100, "fork") < swarm_mb(s, 100, "exec")            # forked agents share pages
     assert swarm_mb(s, 10) < swarm_mb(s, 100)           # --local: only these are spawned here
     assert swarm_mb(synth, 100) < swarm_mb(s, 100)
 
@@ -40,14 +43,20 @@ def test_available_memory_is_read_from_meminfo(tmp_path: Path) -> None:
     assert memguard.available_mb(p) == 20480.0
 
 
-def test_swarm_up_refuses_1000_uavs_before_creating_anything(tmp_path: Path) -> None:
-    s = load_scenario(QUICKSTART, ["n_uavs=1000"])
+@pytest.mark.parametrize("spawn", ["exec", "fork"])
+def test_swarm_up_refuses_a_swarm_that_does_not_fit_before_creating_anything(tmp_path: Path, spawn: str) -> None:
+    """1000 rendered agents, exec'd or forked (the scenario's largest swarm), on a machine they do
+    not fit (24 GiB: they need 116 GiB exec'd and 34 GiB forked)."""
+    n = 1000
     avail = memguard.available_mb()
-    if avail is None or swarm_mb(s, 1000) <= memguard.USABLE * avail:
-        pytest.skip("this machine holds a 1000-UAV rendered swarm")
+    s = load_scenario(QUICKSTART, [f"n_uavs={n}"])
+    if avail is None or swarm_mb(s, n, spawn) <= memguard.USABLE * avail:
+        pytest.skip(f"this machine holds a {n}-UAV rendered swarm")
     out = tmp_path / "run"
-    r = subprocess.run([sys.executable, "-m", "uavrel.cli", "swarm", "up", str(QUICKSTART), "--set", "n_uavs=1000",
-                        "-q", "--out", str(out)], capture_output=True, text=True, timeout=120, cwd=ROOT)
+    r = subprocess.run([sys.executable, "-m", "uavrel.cli", "swarm", "up", str(QUICKSTART), "--set", f"n_uavs={n}",
+                        "-q", "--out", str(out), "--spawn", spawn], capture_output=True, text=True, timeout=120,
+                       cwd=ROOT)
     assert r.returncode == 2, r.stderr
-    assert r.stderr.count("\n") == 1 and "1000 rendered agents need about" in r.stderr
+    assert r.stderr.count("\n") == 1 and f"{n} rendered agents need about" in r.stderr
+    assert f"per {spawn}ed agent" in r.stderr
     assert not out.exists()         # no run directory, so no process was started

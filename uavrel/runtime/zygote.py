@@ -10,13 +10,16 @@ The zygote is the launcher itself, once it has measured every UAV for ``measurem
 then holds the scenario, the world and the front end, whose read-only parts every agent would
 otherwise compute identically (the rendered scene's vector description, facade atlas, terrain and
 the ground tiles every UAV's view reaches, painted while measuring; or the synthetic front end's
-landmark field and descriptor vocabulary). :meth:`Zygote.prepare` imports the agent's entry point
+landmark field and descriptor vocabulary; and the common-view edges, each of which both its UAVs
+and their PBM neighbours would match from the same two feature sets, as ``uavrel sim``'s nodes
+share them in one process). :meth:`Zygote.prepare` imports the agent's entry point
 (``agents.uav``, by name: ``uavrel`` never imports ``agents``), :meth:`Zygote.frozen` moves every
 object into the permanent generation (``gc.freeze``) so the children's collector never writes to
 the shared pages, and :meth:`Zygote.agent` is what a child runs: ``agents.uav.main`` with its own
 command line and a :meth:`~uavrel.sensors.suite.SensorSuite.shared` suite. Each agent still renders
-its own view, extracts and matches its own features, builds its own node and opens its own Zenoh
-session: only what is identical for all of them is shared, and the states and packets equal those
+its own view, extracts its own features, builds its own node and opens its own Zenoh session, and
+gets an edge only for feature sets it holds (its own and those it received): only what is
+identical for all of them is shared, and the states and packets equal those
 of exec'd agents and of ``uavrel sim`` (tests/test_swarm_equivalence.py runs both modes).
 
 The launcher never opens a Zenoh session (ZENOH.md section 3: a child forked after ``zenoh.open``
@@ -75,7 +78,7 @@ class Zygote:
         """What a forked agent runs: the agent program with ``argv`` (its command-line arguments)."""
 
         def run() -> int:
-            known: Known = (self.scenario_yaml, self.scenario, self.suite.shared())
+            known: Known = (self.scenario_yaml, self.scenario, self.suite.shared(edges=True))
             return self.entry(argv, known=known)
 
         return run

@@ -78,13 +78,18 @@ class SensorSuite:
         self._cv_cache: dict[tuple[int, int, int], tuple[CommonView | None, dict[str, float]]] = {}
         self._own_cache: dict[tuple[int, int], OwnMeasurements] = {}
 
-    def shared(self) -> "SensorSuite":
+    def shared(self, edges: bool = False) -> "SensorSuite":
         """A suite over this one's world and front end (the scene with the ground tiles painted so
         far, or the landmark field: what every UAV computes identically and only reads) and none of
-        its measurements or edges, so whoever holds it measures and matches for itself. A swarm's
-        zygote (uavrel/runtime/zygote.py) builds these parts once and its forked agents share the pages."""
+        its own measurements, so whoever holds it measures for itself. With ``edges`` it also reads
+        the common-view edges computed so far, as every node of one process does (an edge is a
+        function of the two feature sets alone, and :meth:`common_view` answers only a caller that
+        passes both; the modelled clock charges each reuse). A swarm's zygote
+        (uavrel/runtime/zygote.py) builds these parts once and its forked agents share the pages."""
         out = SensorSuite(self.scenario, self.world)
         out._front_end = self.front_end
+        if edges:
+            out._cv_cache = self._cv_cache
         return out
 
     @property
