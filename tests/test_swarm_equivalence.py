@@ -13,9 +13,11 @@ under both in CI, the other regimes under the default (fork) in CI and under exe
 
 from __future__ import annotations
 
+import json
+
 import pytest
 
-from swarm_helpers import QUICKSTART, SCENARIOS, events, finish, start, state_gap, summary
+from swarm_helpers import QUICKSTART, SCENARIOS, events, finish, pid_alive, start, state_gap, summary
 
 REDUCED = ["--set", "n_uavs=7", "--set", "estimation.max_rounds=15"]
 SCHEMES = ["ripple", "parallel", "sequential"]
@@ -58,6 +60,8 @@ def _check(tmp_path, results, scheme, spawn):
     s2, v2 = _packets(tmp_path / f"swarm-{scheme}")
     assert s1 == s2 and v1 == v2 and len(s1) > 0
     assert b["executor"] == "swarm" and b["swarm"]["dead"] == [] and b["swarm"]["spawn"] == spawn
+    procs = json.loads((tmp_path / f"swarm-{scheme}" / "processes.json").read_text())
+    assert len(procs["pids"]) == b["n_uavs"] + 1 and not any(pid_alive(p) for p in procs["pids"].values())
 
 
 @BOTH

@@ -115,8 +115,8 @@ def fork_child(spec: ProcSpec, fn: Callable[[], int]) -> ForkedProcess:
     log and ends it with :data:`FORK_UNCAUGHT`, through ``os._exit``.
 
     SIGINT and SIGTERM are blocked from just before the fork until the child has its own session
-    and the default handlers (and in the parent until the child is recorded), so neither process
-    runs the other's handler. The parent does not wait for the child: :meth:`ForkedProcess.own_session`
+    and the default handlers (in the parent until the fork returns; the launcher holds them until
+    the child is recorded, ``uavrel.swarm._Signals``), so the child never runs the parent's handler. The parent does not wait for the child: :meth:`ForkedProcess.own_session`
     tells when it leads its own process group (:meth:`Supervisor.stop_all` waits for that before it
     signals the group)."""
     if zenoh_session_open():
@@ -150,7 +150,10 @@ def _child(spec: ProcSpec, fn: Callable[[], int], out: int, r: int, w: int, mask
     try:
         os.close(r)
         for fd in _ACK_FDS:         # the siblings' pipes, open in the parent
-            os.close(fd)
+            try:
+                os.close(fd)
+            except OSError:
+                pass
         _ACK_FDS.clear()
         os.setsid()
         os.write(w, b"1")
