@@ -78,6 +78,13 @@ def test_swarm_up_lists_only_the_schemes_a_swarm_runs(monkeypatch, capsys, tmp_p
     assert not (tmp_path / "r").exists()
 
 
+def test_swarm_up_names_its_spawn_modes(monkeypatch, capsys, tmp_path) -> None:
+    code, _, err = run(monkeypatch, capsys, "swarm", "up", str(QUICKSTART), "--spawn", "vfork",
+                       "--out", str(tmp_path / "r"))
+    assert code == 2 and one_line(err) == "error: --spawn 'vfork': expected one of exec, fork"
+    assert not (tmp_path / "r").exists()
+
+
 def test_version(monkeypatch, capsys) -> None:
     code, out, _ = run(monkeypatch, capsys, "--version")
     assert code == 0 and out.startswith("uavrel ")

@@ -46,7 +46,7 @@ def test_available_memory_is_read_from_meminfo(tmp_path: Path) -> None:
 @pytest.mark.parametrize("spawn", ["exec", "fork"])
 def test_swarm_up_refuses_a_swarm_that_does_not_fit_before_creating_anything(tmp_path: Path, spawn: str) -> None:
     """1000 rendered agents, exec'd or forked (the scenario's largest swarm), on a machine they do
-    not fit (24 GiB: they need 116 GiB exec'd and 34 GiB forked)."""
+    not fit (24 GiB: they need about 118 GiB exec'd and 33 GiB forked)."""
     n = 1000
     avail = memguard.available_mb()
     s = load_scenario(QUICKSTART, [f"n_uavs={n}"])

@@ -16,16 +16,23 @@ from pathlib import Path
 
 from uavrel.scenario import Scenario
 
-#: Peak PSS of one agent (MB), median over the agents, by front end, and of the launcher plus the
-#: scheduler (MB): ``OPENBLAS_NUM_THREADS=1 python tools/bench_swarm.py scenarios/quickstart.yaml
+#: Peak PSS of one exec'd agent (MB), median over the agents, by front end:
+#: ``OPENBLAS_NUM_THREADS=1 python tools/bench_swarm.py scenarios/quickstart.yaml
 #: scenarios/paper-20.yaml scenarios/synthetic-quickstart.yaml`` on the 2-core development machine
-#: (rendered 117-119 MB, synthetic 76 MB; launcher 131 MB and scheduler 80-84 MB at 10 and at 20
-#: UAVs). An agent's PSS falls towards its USS (115 / 71 MB) as more agents share the libraries'
-#: pages, so the estimate errs high for large swarms.
+#: (rendered 117-119 MB, synthetic 76 MB at 10 and at 20 UAVs; rendered paper-100: 116 MB). An
+#: agent's PSS falls towards its USS (115 / 71 MB) as more agents share the libraries' pages, so
+#: the estimate errs high for large swarms.
 AGENT_PSS_MB = {"rendered": 120.0, "synthetic": 76.0}
-#: The same for agents forked from the launcher (``--spawn fork``): FORK_PSS_MEASURED.
-FORK_AGENT_PSS_MB = {"rendered": 120.0, "synthetic": 76.0}
-BASE_MB = 215.0
+#: The same for agents forked from the launcher (``--spawn fork``, uavrel/runtime/zygote.py), which
+#: share its libraries, scene and heap: ``python tools/bench_swarm.py scenarios/paper-100.yaml``
+#: (rendered: median 30-33 MB, USS 29-31 MB, in two runs) and the 500-UAV synthetic swarm
+#: (``uavrel swarm up scenarios/synthetic-500.yaml``, sampled from smaps_rollup during its
+#: iterations: PSS median 13.0 MB, max 13.2, USS 12.8). A forked agent's PSS includes its share of
+#: the launcher's pages, which grows as the swarm shrinks: the synthetic figure allows 3 MB for it.
+FORK_AGENT_PSS_MB = {"rendered": 33.0, "synthetic": 16.0}
+#: The launcher's and the scheduler's peak PSS (MB): 207 and 101-119 MB at rendered paper-100, in
+#: either spawn mode (131 and 80-84 MB at 10 and 20 UAVs).
+BASE_MB = 320.0
 #: The share of the available memory a swarm may plan to use (the rest: page cache, the OS, others).
 USABLE = 0.9
 
