@@ -6,6 +6,7 @@ import os
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 from uavrel.runtime import procs
 from uavrel.runtime.procs import ProcSpec, Supervisor
@@ -48,6 +49,21 @@ def test_failed_lists_nonzero_exits(tmp_path):
 
 # ----------------------------------------------------------------- forked children (the zygote path)
 
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def in_fresh_pytest(request) -> bool:
+    """A process that holds a Zenoh session must not fork (the supervisor refuses), and an earlier
+    test of this pytest process may have opened one (tests/net): the test then runs alone in a fresh
+    pytest (True: it did, and passed there)."""
+    if not procs.zenoh_session_open():
+        return False
+    r = subprocess.run([sys.executable, "-m", "pytest", "-p", "no:cacheprovider", request.node.nodeid],
+                       cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0 and "1 passed" in r.stdout, r.stdout + r.stderr
+    return True
+
+
 
 def _stubborn() -> int:
     import signal as sig
@@ -64,7 +80,9 @@ def _polite() -> int:
     return 0
 
 
-def test_a_forked_child_is_supervised_as_an_execd_one(tmp_path):
+def test_a_forked_child_is_supervised_as_an_execd_one(tmp_path, request):
+    if in_fresh_pytest(request):
+        return
     sup = Supervisor()
     a = sup.start(ProcSpec("polite", ("-",), {"UAVREL_TEST_FORK": "yes"}, log_path=tmp_path / "a.log"),
                   fork=_polite)
@@ -85,7 +103,9 @@ def test_a_forked_child_is_supervised_as_an_execd_one(tmp_path):
     assert not _alive(a.pid) and not _alive(b.pid)
 
 
-def test_a_forked_childs_return_value_exception_and_exit_are_its_exit_code(tmp_path):
+def test_a_forked_childs_return_value_exception_and_exit_are_its_exit_code(tmp_path, request):
+    if in_fresh_pytest(request):
+        return
     def boom() -> int:
         raise ValueError("a bug in the child")
 

@@ -14,6 +14,8 @@ from uavrel.runtime.procs import ProcSpec, Supervisor
 from uavrel.runtime.zygote import AGENT_ENTRY, Zygote
 from uavrel.scenario import load_scenario, scenario_to_yaml
 
+from test_procs import in_fresh_pytest
+
 ROOT = Path(__file__).resolve().parents[2]
 SYNTH = ROOT / "scenarios" / "synthetic-quickstart.yaml"
 
@@ -46,9 +48,11 @@ def test_an_agents_suite_shares_the_read_only_parts_and_measures_for_itself(tmp_
     assert a is not b and a.ranges == b.ranges and (a.features.descriptors == b.features.descriptors).all()
 
 
-def test_a_forked_agent_gets_its_arguments_and_the_shared_suite(tmp_path, monkeypatch):
+def test_a_forked_agent_gets_its_arguments_and_the_shared_suite(tmp_path, request):
     """The child runs the entry with its own argv and a fresh shared suite; the launcher's heap is
     frozen while it forks and unfrozen after."""
+    if in_fresh_pytest(request):
+        return
     z, exp = _zygote(tmp_path, ["n_uavs=6"])
     out = tmp_path / "child.txt"
 
