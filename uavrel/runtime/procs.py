@@ -112,7 +112,10 @@ def fork_child(spec: ProcSpec, fn: Callable[[], int]) -> ForkedProcess:
     (its own session and process group, stdin from /dev/null, stdout and stderr to ``spec.log_path``,
     ``spec.env`` in its environment, its name ``spec.name``) and then runs ``fn`` and exits with its
     return value. It never returns into the caller's stack: whatever ``fn`` raises is printed to its
-    log and ends it with :data:`FORK_UNCAUGHT`, through ``os._exit``.
+    log and ends it with :data:`FORK_UNCAUGHT`, through ``os._exit``. Unlike ``Popen(close_fds=True)``
+    it keeps the other descriptors the parent holds open (only its siblings' pipes are closed):
+    closing descriptors that Python objects of the parent still own would let a later ``close`` of
+    such an object hit a descriptor the child reused.
 
     SIGINT and SIGTERM are blocked from just before the fork until the child has its own session
     and the default handlers (in the parent until the fork returns; the launcher holds them until
