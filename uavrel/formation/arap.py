@@ -1,7 +1,10 @@
 """ARAP component stitching (Zhang et al. 2010; 2018 paper section III-A/B, eq. 4).
 
 Patches (Definition 2) with MDS + SMACOF local coordinates, stitched by the local-global
-alternation of ``stitch.py`` with unit weights, from an AAAP start.
+alternation of ``stitch.py`` with unit weights, from an AAAP start: eq. 4 as the paper uses it
+(section III-B), which ends with the alternation. ``refine_iters > 0`` adds a final SMACOF on
+every measured range (ours; the benchmarks' labelled ``arap+smacof``): it is not in the paper's
+ARAP and takes part of WCS's margin away (``uavrel paper jsac18-table3`` shows both).
 
 Guard (ours, not in the reference code): a measured edge that no patch offers as a
 centre-spoke pair (both ends have fewer than 3 neighbours) is added as a 2-node
@@ -27,8 +30,12 @@ class ArapConfig:
     smacof_iters: int = 50
     smacof_tol: float = 1e-7
     stitch: StitchConfig = field(default_factory=StitchConfig)
-    refine_iters: int = 100       # final SMACOF on all measured ranges (0 = off); as SDP does
+    refine_iters: int = 0         # final SMACOF on all measured ranges (0 = off, the paper's eq. 4)
     refine_tol: float = 1e-7
+
+
+#: the final SMACOF of the labelled ``arap+smacof`` and ``wcs+smacof`` variants
+REFINE_ITERS = 100
 
 
 def refine(res: StitchResult, g: RangeGraph, iters: int, tol: float) -> StitchResult:

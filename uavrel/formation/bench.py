@@ -38,14 +38,17 @@ from typing import Callable
 import numpy as np
 
 from uavrel.formation.align import node_errors
-from uavrel.formation.arap import ArapConfig, arap
+from uavrel.formation.arap import REFINE_ITERS, ArapConfig, arap
 from uavrel.formation.ekf import (TRACKING_NOISE_GAIN, TRACKING_SIGMA_A_CONTROL_MPS2,
                                   TRACKING_SIGMA_A_MPS2, EKFTracker, KfConfig, ekf_static,
                                   tracking_kf)
-from uavrel.formation.generate import MotionConfig, random_motion_controls, rng_for, static_topology
+from uavrel.formation.generate import (ExpandingConfig, MotionConfig, motion_controls, rng_for,
+                                       static_topology)
 from uavrel.formation.rangegraph import RangeGraph, measure_ranges
 from uavrel.formation.rigid import globally_rigid_sets
-from uavrel.formation.sdp import SdpConfig, sdp
+from uavrel.formation.sdp import SDP_REFINE_ITERS, SdpConfig, sdp
+from uavrel.formation.stress import smacof
+from uavrel.formation.stitch import StitchConfig
 from uavrel.formation.wckf import WCKFTracker, WckfConfig
 from uavrel.formation.wcs import WcsConfig, wcs
 
@@ -53,16 +56,35 @@ log = logging.getLogger(__name__)
 Clock = Callable[[], float]
 Progress = Callable[[int], None]
 
-STATIC_METHODS = ("wcs", "arap", "sdp", "ekf", "arap_mds")
-TRACK_METHODS = ("wckf", "arap", "ekf", "sdp", "iekf", "wcs")
+#: The paper's algorithms under their plain names; our additions under labelled names
+#: (module doc of each: arap.py, sdp.py, ekf.py, wckf.py).
+STATIC_METHODS = ("wcs", "arap", "sdp", "ekf", "wcs+smacof", "arap+smacof", "sdp+smacof", "iekf",
+                  "arap_mds")
+TRACK_METHODS = ("wckf", "wckf+refined", "arap", "ekf", "sdp", "arap+smacof", "ekf+smacof",
+                 "sdp+smacof", "iekf", "wcs", "wcs+smacof")
 PAPER_BASELINES = ("arap", "ekf", "sdp")
-PAPER_TABLE3 = {(55, 1): 21.6, (55, 5): 32.5, (45, 1): 27.9, (45, 5): 35.9}
-PAPER_TABLE4 = {(55, 1): 28.2, (55, 5): 41.0, (45, 1): 48.2, (45, 5): 46.5}
+REFINED_BASELINES = ("arap+smacof", "ekf+smacof", "sdp+smacof")
+#: What each labelled variant adds to the published algorithm (printed under every table).
+VARIANTS = {
+    "wcs": "eq. 9 over every patch and LMCC (contained duplicates dropped), from MDS-MAP; no final refinement",
+    "arap": "eq. 4 (patches, AAAP start, 40 ALS iterations); no final refinement",
+    "sdp": "the L1 + spread relaxation, top-3 eigenvector read-out",
+    "ekf": "constant-velocity EKF, new UAVs placed by MDS-MAP",
+    "wckf": "eqs. 12-20 as printed: eq. 15 over the stitched components, eq. 16 noise from their residuals",
+    "wcs+smacof": "WCS + 100 SMACOF iterations on every range",
+    "arap+smacof": "ARAP + 100 SMACOF iterations on every range",
+    "sdp+smacof": "SDP + 300 SMACOF iterations on every range",
+    "ekf+smacof": "EKF with new UAVs placed by MDS-MAP + SMACOF",
+    "iekf": "iterated EKF (5 passes static, 3 tracking)",
+    "wckf+refined": ("WCKF + along-range update, shared-realisation noise, adaptive noise scale, "
+                     "refined WCS observation, restart (wckf.py)"),
+    "arap_mds": "ablation: ARAP from WCS's MDS-MAP start",
+}
 
 
 @dataclass(frozen=True)
 class MethodConfigs:
-    wcs: WcsConfig = field(default_factory=WcsConfig)
+    wcs: WcsConfig = field(default_factory=lambda: WcsConfig(refine_iters=0, patches="all"))
     arap: ArapConfig = field(default_factory=ArapConfig)
     sdp: SdpConfig = field(default_factory=SdpConfig)
 
@@ -113,17 +135,59 @@ def _key(R: float, sigma: float) -> str:
 
 
 def run_static_method(name: str, g: RangeGraph, cfgs: MethodConfigs) -> np.ndarray:
-    if name == "wcs":
-        return wcs(g, cfgs.wcs).positions
-    if name == "arap":
-        return arap(g, cfgs.arap).positions
-    if name == "arap_mds":                   # ablation: ARAP from WCS's MDS-MAP start
-        return arap(g, replace(cfgs.arap, stitch=replace(cfgs.arap.stitch, init="mdsmap"))).positions
-    if name == "sdp":
-        return sdp(g, cfgs.sdp).positions
-    if name == "ekf":
-        return ekf_static(g, KfConfig(iekf_iters=5, gate=False, range_sigma_m=1.0))
-    raise ValueError(f"unknown method {name!r}")
+    return run_static_methods((name,), g, cfgs)[0][name]
+
+
+def run_static_methods(names, g: RangeGraph, cfgs: MethodConfigs,
+                       clock: Clock = time.perf_counter) -> tuple[dict[str, np.ndarray], dict[str, float], dict]:
+    """Every method of ``names`` on one connected graph: positions, seconds and notes (SDP status).
+
+    A ``+smacof`` variant refines its base method's answer, so the base is solved once and both
+    are scored on the same solve (a variant's time includes its base's)."""
+    out: dict[str, np.ndarray] = {}
+    secs: dict[str, float] = {}
+    notes: dict = {}
+    base: dict[str, tuple[np.ndarray, float]] = {}
+
+    def solve_base(b: str) -> tuple[np.ndarray, float]:
+        if b not in base:
+            t0 = clock()
+            if b == "wcs":
+                P = wcs(g, cfgs.wcs).positions
+            elif b == "arap":
+                P = arap(g, cfgs.arap).positions
+            elif b == "sdp":
+                res = sdp(g, replace(cfgs.sdp, refine_iters=0))
+                notes["sdp_status"] = res.status
+                P = res.positions
+            else:
+                raise ValueError(f"unknown method {b!r}")
+            base[b] = (P, clock() - t0)
+        return base[b]
+
+    for name in names:
+        t0 = clock()
+        if name in ("wcs", "arap", "sdp"):
+            P, dt = solve_base(name)
+            out[name], secs[name] = P, dt
+            continue
+        if name.endswith("+smacof") and name[:-7] in ("wcs", "arap", "sdp"):
+            P0, dt = solve_base(name[:-7])
+            t0 = clock()
+            iters, tol = (SDP_REFINE_ITERS, 1e-9) if name == "sdp+smacof" else (REFINE_ITERS, 1e-7)
+            out[name], _ = smacof(P0, g.edges, g.d_m, max_iter=iters, rel_tol=tol)
+            secs[name] = dt + clock() - t0
+            continue
+        if name == "arap_mds":                   # ablation: ARAP from WCS's MDS-MAP start
+            out[name] = arap(g, replace(cfgs.arap, stitch=replace(cfgs.arap.stitch, init="mdsmap"))).positions
+        elif name == "ekf":
+            out[name] = ekf_static(g, KfConfig(iekf_iters=1, gate=False, range_sigma_m=1.0))
+        elif name == "iekf":
+            out[name] = ekf_static(g, KfConfig(iekf_iters=5, gate=False, range_sigma_m=1.0))
+        else:
+            raise ValueError(f"unknown method {name!r}")
+        secs[name] = clock() - t0
+    return out, secs, notes
 
 
 # ---------------------------------------------------------------- static (Fig. 7)
@@ -136,7 +200,7 @@ class StaticSettings:
     sigmas_m: tuple[float, ...] = (1, 2, 5)
     topologies: int = 20
     seed: int = 2018
-    methods: tuple[str, ...] = STATIC_METHODS
+    methods: tuple[str, ...] = ("wcs", "arap", "sdp", "ekf", "wcs+smacof", "arap+smacof", "sdp+smacof")
 
 
 def static_trial(s: StaticSettings, R: float, sigma: float, k: int, cfgs: MethodConfigs,
@@ -149,12 +213,14 @@ def static_trial(s: StaticSettings, R: float, sigma: float, k: int, cfgs: Method
     rigid = sets[0] if sets else np.zeros(0, dtype=int)
     rec = {"topology": k, "n_lcc": int(len(nodes)), "mean_degree": float(sub.degree().mean()),
            "n_rigid": int(len(rigid)), "n_rigid_sets": len(sets),
-           "n_rigid_set_nodes": int(sum(len(c) for c in sets)),
+           "n_rigid_set_nodes": int(sum(len(c) for c in sets)),     # memberships: a node in
+           "n_rigid_distinct": int(len(set().union(*map(set, sets)))) if sets else 0,  # two sets counts twice
            "errors": {}, "errors_rigid": {}, "errors_rigid_sets": {}, "time_s": {}}
+    est, secs, notes = run_static_methods(s.methods, sub, cfgs, clock)
+    rec["time_s"] = secs
+    rec["sdp_status"] = notes.get("sdp_status")
     for name in s.methods:
-        t0 = clock()
-        P = run_static_method(name, sub, cfgs)
-        rec["time_s"][name] = clock() - t0
+        P = est[name]
         rec["errors"][name] = [round(float(e), 4) for e in node_errors(P, Xt)]
         rec["errors_rigid"][name] = [round(float(e), 4) for e in node_errors(P[rigid], Xt[rigid])] \
             if len(rigid) >= 4 else []
@@ -188,26 +254,57 @@ def run_static(s: StaticSettings, out: Path, cfgs: MethodConfigs = MethodConfigs
 class TrackingSettings:
     settings: tuple[tuple[float, float], ...] = ((55, 1), (55, 5), (45, 1), (45, 5))
     runs: int = 5
-    motion: MotionConfig = field(default_factory=MotionConfig)
+    motion: ExpandingConfig | MotionConfig = field(default_factory=ExpandingConfig)
     seed: int = 2018
-    sigma_a_mps2: float = TRACKING_SIGMA_A_MPS2     # filter process noise (ekf.tracking_kf)
-    noise_gain: str = TRACKING_NOISE_GAIN           # velocity-first gain, both filters
-    controls: bool = False          # give both filters each UAV's acceleration (eq. 12's B u;
-                                    # ekf module doc): --controls
-    sigma_a_control_mps2: float = TRACKING_SIGMA_A_CONTROL_MPS2
-    methods: tuple[str, ...] = ("wckf", "arap", "ekf", "sdp")
+    controls: bool = False          # give the filters each UAV's acceleration (eq. 12's B u;
+                                    # ekf module doc): --controls. The paper does not say.
+    methods: tuple[str, ...] = ("wckf", "wckf+refined", "arap", "ekf", "sdp", "arap+smacof",
+                                "ekf+smacof", "sdp+smacof")
+
+
+def filter_noise(motion: ExpandingConfig | MotionConfig) -> tuple[float, str, float | None]:
+    """(sigma_a m/s^2, noise gain, sigma_a once controls are applied) of the filters for a regime.
+
+    Fast regime: the measured constants of ``ekf.tracking_kf``. Expanding regime, from its
+    definition: a new velocity each slot, independent of the last, so the per-axis velocity
+    change has variance 2 E[s^2] / 3 (speed s uniform in [min, max]) and the acceleration is
+    that change over dt, integrated at constant acceleration (Definition 1's B, "midpoint");
+    with controls only the collision pushes and wall clipping are unexplained (0.5 m/s^2, an
+    allowance: they move a UAV by centimetres per slot)."""
+    if isinstance(motion, ExpandingConfig):
+        lo, hi = motion.min_speed_mps, motion.max_speed_mps
+        es2 = (hi ** 3 - lo ** 3) / (3 * (hi - lo)) if hi > lo else hi * hi
+        return float(np.sqrt(2 * es2 / 3) / motion.dt_s), "midpoint", 0.5
+    return TRACKING_SIGMA_A_MPS2, TRACKING_NOISE_GAIN, TRACKING_SIGMA_A_CONTROL_MPS2
+
+
+def paper_wckf_config(kf: KfConfig) -> WckfConfig:
+    """WCKF as the paper prints it (``wckf``): WCS over every patch and LMCC without a final
+    refinement, eq. 15 over the stitched components' rotated local coordinates, eq. 16 with a
+    variance per stitched term (the paper's Sigma_p, Sigma_c are not given: each term's squared
+    residual per axis, floored at the range variance), no adaptive scale, no restart."""
+    return WckfConfig(kf=kf, wcs=WcsConfig(stitch=StitchConfig(init="mdsmap", max_iter=40),
+                                           refine_iters=0, patches="all"),
+                      wcs_restart=False, observe="components", adaptive_noise=False,
+                      along_range=False, edge_dof=False)
 
 
 def tracking_trial(s: TrackingSettings, R: float, sigma: float, run: int, cfgs: MethodConfigs,
                    clock: Clock = time.perf_counter) -> dict:
-    traj, acc = random_motion_controls(s.motion, rng_for(s.seed, "tracking-motion", run))
-    kf = tracking_kf(sigma, s.sigma_a_mps2, s.noise_gain, s.sigma_a_control_mps2)
-    trackers = {"wckf": WCKFTracker(WckfConfig(kf=kf)),      # its own WCS (40 iterations, warm-started)
-                "ekf": EKFTracker(replace(kf, iekf_iters=1)),
-                "iekf": EKFTracker(replace(kf, iekf_iters=3))}
+    traj, acc = motion_controls(s.motion, rng_for(s.seed, "tracking-motion", run))
+    sigma_a, gain, sigma_ac = filter_noise(s.motion)
+    kf = tracking_kf(sigma, sigma_a, gain, sigma_ac)
+    trackers = {"wckf": lambda: WCKFTracker(paper_wckf_config(kf)),
+                "wckf+refined": lambda: WCKFTracker(WckfConfig(kf=kf)),   # warm-started WCS, 40 iterations
+                "ekf": lambda: EKFTracker(replace(kf, iekf_iters=1, init="mdsmap")),
+                "ekf+smacof": lambda: EKFTracker(replace(kf, iekf_iters=1, init="mdsmap+smacof")),
+                "iekf": lambda: EKFTracker(replace(kf, iekf_iters=3))}
+    live = {m: trackers[m]() for m in s.methods if m in trackers}
+    static = [m for m in s.methods if m not in trackers]
     per_slot = {m: [] for m in s.methods}
     t_s = {m: 0.0 for m in s.methods}
-    lcc_sizes = []
+    lcc_sizes, degrees, inaccurate = [], [], 0
+    dt = s.motion.dt_s
     for t in range(s.motion.slots):
         X = traj[t]
         g = measure_ranges(X, R, sigma, rng_for(s.seed, "tracking-ranges", int(R * 1000),
@@ -216,17 +313,22 @@ def tracking_trial(s: TrackingSettings, R: float, sigma: float, run: int, cfgs: 
         nodes = g.largest_component()
         sub = g.induced(nodes)
         lcc_sizes.append(int(len(nodes)))
-        for m in s.methods:
+        degrees.append(round(float(g.degree().mean()), 3))
+        u = {k: acc[t - 1, k] for k in range(len(X))} if s.controls and t > 0 else None
+        for m, tr in live.items():
             t0 = clock()
-            if m in trackers:
-                u = {k: acc[t - 1, k] for k in range(len(X))} if s.controls and t > 0 else None
-                est = trackers[m].step(ranges, t * s.motion.dt_s, u)
-                P = np.array([est.get(int(i), np.zeros(3)) for i in nodes])
-            else:
-                P = run_static_method(m, sub, cfgs)
+            est = tr.step(ranges, t * dt, u)
             t_s[m] += clock() - t0
+            P = np.array([est.get(int(i), np.zeros(3)) for i in nodes])
             per_slot[m].append(round(float(node_errors(P, X[nodes]).mean()), 4))
-    return {"run": run, "per_slot": per_slot, "time_s": t_s, "lcc": lcc_sizes}
+        if static:
+            est, secs, notes = run_static_methods(static, sub, cfgs, clock)
+            inaccurate += notes.get("sdp_status") == "optimal_inaccurate"
+            for m in static:
+                t_s[m] += secs[m]
+                per_slot[m].append(round(float(node_errors(est[m], X[nodes]).mean()), 4))
+    return {"run": run, "per_slot": per_slot, "time_s": t_s, "lcc": lcc_sizes,
+            "mean_degree": degrees, "sdp_inaccurate": inaccurate}
 
 
 def run_tracking(s: TrackingSettings, out: Path, cfgs: MethodConfigs = MethodConfigs(),
@@ -289,4 +391,7 @@ def run_runtime(s: RuntimeSettings, out: Path, cfgs: MethodConfigs = MethodConfi
 
 
 def settings_to_json(s) -> dict:
-    return json.loads(json.dumps(asdict(s)))
+    out = json.loads(json.dumps(asdict(s)))
+    if isinstance(s, TrackingSettings):
+        out["regime"] = "expanding" if isinstance(s.motion, ExpandingConfig) else "fast"
+    return out

@@ -30,8 +30,11 @@ by default: on the tracking benchmark (R = 45, sigma = 5) the gated 3-pass IEKF 
 32 m against 11.7 m ungated, since it rejects the ranges of a UAV whose prediction is off. Gauge directions (global translation, rotation,
 reflection) are unobservable; evaluation aligns per period (BASELINES.md 5, option c).
 
-A new node is initialised from MDS-MAP + SMACOF of its connected component, aligned to the
-tracked nodes of that component (or, at the start, to nothing).
+A new node is initialised from its connected component's realisation, aligned to the tracked
+nodes of that component (or, at the start, to nothing): MDS-MAP of the shortest-path distances
+(``init="mdsmap"``, BASELINES.md 5's plain start; the benchmark's ``ekf``) or MDS-MAP refined by
+SMACOF on the component's ranges (``init="mdsmap+smacof"``, ours, the default of the swarm's
+tracker; the benchmark's labelled ``ekf+smacof``).
 """
 
 from __future__ import annotations
@@ -65,6 +68,7 @@ class KfConfig:
                                     # sigma_a_mps2): only what the control does not explain
     frame_window: int = 10          # periods of velocity changes in the control-frame fit
     frame_min_age: int = 3          # a node's velocity changes count from its 3rd period on
+    init: str = "mdsmap+smacof"     # a new node's start: "mdsmap" | "mdsmap+smacof" (module doc)
     frame_source: str = "velocity"  # "velocity": the filter's velocity changes | "positions":
                                     # second differences of measured positions (record_positions;
                                     # the WCKF's WCS solutions)
@@ -273,10 +277,19 @@ def _mdsmap_smacof(g: RangeGraph) -> np.ndarray:
     return X
 
 
+def _mdsmap(g: RangeGraph) -> np.ndarray:
+    return mds_map(g.n, g.edges, g.d_m)
+
+
+INITS = {"mdsmap": _mdsmap, "mdsmap+smacof": _mdsmap_smacof}
+
+
 class EKFTracker:
     """Range-only EKF. ``step`` once per period; positions in the tracker's frame."""
 
     def __init__(self, cfg: KfConfig = KfConfig()):
+        if cfg.init not in INITS:
+            raise ValueError(f"unknown EKF init {cfg.init!r} ({', '.join(INITS)})")
         self.cfg = cfg
         self.state = CVState(cfg)
 
@@ -287,7 +300,7 @@ class EKFTracker:
         st = self.state
         st.predict(t_s, controls)
         ids, g = graph_from_ranges(ranges)
-        init_new_nodes(st, ids, g, _mdsmap_smacof, self.cfg.min_component)
+        init_new_nodes(st, ids, g, INITS[self.cfg.init], self.cfg.min_component)
         keep = [e for e in range(g.m) if ids[g.edges[e, 0]] in st.index and ids[g.edges[e, 1]] in st.index]
         if keep:
             a = np.array([st.index[ids[g.edges[e, 0]]] for e in keep])

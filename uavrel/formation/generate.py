@@ -103,3 +103,67 @@ def _separate(p: np.ndarray, min_sep: float, rounds: int = 3) -> np.ndarray:
         push = np.where(close, (min_sep - np.where(close, dist, 0.0)) / 2 / np.maximum(np.where(close, dist, 1.0), 1e-9), 0.0)
         p = p + np.sum(push[:, :, None] * diff, axis=1)
     return p
+
+
+@dataclass(frozen=True)
+class ExpandingConfig:
+    """The paper's tracking regime (VII-C, Fig. 9): a swarm that starts in a small space and
+    spreads out over the slots. Each slot every UAV takes a new random velocity (heading uniform
+    on the sphere, speed uniform in [0, max_speed]), reached by a constant acceleration over the
+    slot (Definition 1's B: p += v dt + a dt^2/2), so the motion is a random walk whose steps
+    shrink with ``dt_s``: the swarm expands diffusively, not ballistically. The walls are
+    commanded (a UAV whose next position would leave the cube takes the mirrored velocity
+    component instead, inside its control); only the collision pushes are uncommanded.
+    The parameters and the reason for each are in ``scenarios/formation/jsac18-expanding.yaml``."""
+    n: int = 30
+    cube_m: float = 100.0
+    start_cube_m: float = 20.0
+    slots: int = 100
+    dt_s: float = 0.4
+    max_speed_mps: float = 20.0
+    min_speed_mps: float = 0.0
+    min_sep_m: float = 2.0
+
+
+def expanding_motion_controls(cfg: ExpandingConfig,
+                              rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Ground truth (slots, n, 3), metres, and the commanded accelerations (slots, n, 3), m/s^2:
+    ``acc[t]`` takes each UAV from its velocity at slot t to the one it drew for slot t + 1."""
+    lo = (cfg.cube_m - cfg.start_cube_m) / 2
+    p = lo + rng.uniform(0, cfg.start_cube_m, size=(cfg.n, 3))
+    v = _random_velocities(cfg, rng)
+    out = np.zeros((cfg.slots, cfg.n, 3))
+    controls = np.zeros((cfg.slots, cfg.n, 3))
+    dt = cfg.dt_s
+    for t in range(cfg.slots):
+        out[t] = p
+        v_new = _random_velocities(cfg, rng)
+        a = (v_new - v) / dt
+        p_next = p + v * dt + a * dt * dt / 2
+        # commanded walls: mirror the component that would leave the cube (the slot's mean
+        # velocity (v + v_new) / 2 is what moves the UAV, so flip v_new's component to send it back)
+        out_lo, out_hi = p_next < 0, p_next > cfg.cube_m
+        flip = out_lo | out_hi
+        v_new = np.where(out_lo, np.abs(v_new) + 2 * np.maximum(-v, 0.0),
+                         np.where(out_hi, -np.abs(v_new) - 2 * np.maximum(v, 0.0), v_new))
+        a = np.where(flip, (v_new - v) / dt, a)
+        p_next = p + v * dt + a * dt * dt / 2
+        p_next = np.clip(p_next, 0.0, cfg.cube_m)            # last resort (uncommanded)
+        controls[t] = a
+        v = v_new
+        p = _separate(p_next, cfg.min_sep_m)
+    return out, controls
+
+
+def _random_velocities(cfg: ExpandingConfig, rng: np.random.Generator) -> np.ndarray:
+    heading = rng.normal(size=(cfg.n, 3))
+    heading /= np.linalg.norm(heading, axis=1, keepdims=True)
+    return heading * rng.uniform(cfg.min_speed_mps, cfg.max_speed_mps, size=(cfg.n, 1))
+
+
+def motion_controls(cfg, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Positions and commanded accelerations of either regime (``MotionConfig``: the fast,
+    wall-bounded regime; ``ExpandingConfig``: the paper's expanding swarm)."""
+    if isinstance(cfg, ExpandingConfig):
+        return expanding_motion_controls(cfg, rng)
+    return random_motion_controls(cfg, rng)

@@ -7,7 +7,9 @@
 
 The trace term spreads the points (Biswas et al. 2006, maximum-variance unfolding); without
 it the relaxation folds into high rank on sparse graphs. Read-out: the top three
-eigenpairs of G, then SMACOF on the measured edges (BASELINES.md: always refine). The edge
+eigenpairs of G (the relaxation as So and Ye [33] state it; ``refine_iters=0``, the default and
+the benchmarks' ``sdp``), optionally followed by SMACOF on the measured edges (BASELINES.md
+recommends it; ours, the benchmarks' labelled ``sdp+smacof``, ``SDP_REFINE_ITERS``). The edge
 quantities are one sparse selection matrix applied to vec(G), so cvxpy compiles in one go.
 
 Solver: Clarabel by default, because it was faster here at the same answers. Measured on
@@ -22,6 +24,7 @@ BASELINES.md 4.3 also saw); the answers still matched SCS. SCS stays selectable
 from __future__ import annotations
 
 import logging
+import warnings
 from dataclasses import dataclass
 
 import cvxpy as cp
@@ -40,8 +43,12 @@ class SdpConfig:
     form: str = "l1reg"           # "l1reg" | "mvu"
     lam: float = 0.1              # spread weight of l1reg (lambda >= 1 is unbounded)
     solver: str = "CLARABEL"      # "CLARABEL" | "SCS"
-    refine_iters: int = 300
+    refine_iters: int = 0         # SMACOF after the read-out (0 = off: the relaxation alone)
     refine_tol: float = 1e-9
+
+
+#: the SMACOF of the labelled ``sdp+smacof`` variant
+SDP_REFINE_ITERS = 300
 
 
 @dataclass(frozen=True)
@@ -79,7 +86,11 @@ def sdp(g: RangeGraph, cfg: SdpConfig = SdpConfig()) -> SdpResult:
     else:
         raise ValueError(f"unknown SDP form {cfg.form!r} (l1reg, mvu)")
     try:
-        prob.solve(solver=cfg.solver)
+        with warnings.catch_warnings():
+            # cvxpy warns "Solution may be inaccurate" for optimal_inaccurate; the status is
+            # returned instead (SdpResult.status) and the benchmarks count it per table
+            warnings.filterwarnings("ignore", message="Solution may be inaccurate", category=UserWarning)
+            prob.solve(solver=cfg.solver)
         status = str(prob.status)
         Gv = G.value
     except cp.error.SolverError as exc:          # fall back rather than lose the run
@@ -91,5 +102,7 @@ def sdp(g: RangeGraph, cfg: SdpConfig = SdpConfig()) -> SdpResult:
         vals, vecs = np.linalg.eigh((Gv + Gv.T) / 2)
         top = np.argsort(vals)[::-1][:3]
         X0 = vecs[:, top] * np.sqrt(np.clip(vals[top], 0, None)) * scale
-    X, _ = smacof(X0, g.edges, g.d_m, max_iter=cfg.refine_iters, rel_tol=cfg.refine_tol)
+    X = X0
+    if cfg.refine_iters > 0:
+        X, _ = smacof(X0, g.edges, g.d_m, max_iter=cfg.refine_iters, rel_tol=cfg.refine_tol)
     return SdpResult(X, status, X0)
