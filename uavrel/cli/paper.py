@@ -156,3 +156,8 @@ _command("table2", "Table II: RMSE over all UAVs, determined counts and iteratio
                    "for centralized and PBM parallel / sequential / RIPPLE (sizes 5 10 20 100).")
 _command("fig9", "Fig. 9: error against iteration virtual time per scheme (20 UAVs); PNG too.")
 _command("fig12", "Fig. 12: iteration packets per UAV per scheme against swarm size; PNG too.")
+
+# the 2018 paper's experiments, jsac18-* (their own module)
+from uavrel.cli.paper_jsac18 import register as _register_jsac18  # noqa: E402
+
+_register_jsac18(app)

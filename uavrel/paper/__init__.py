@@ -44,6 +44,11 @@ EXPERIMENTS: dict[str, PaperExperiment] = {e.name: e for e in (
     PaperExperiment("fig12", "Fig. 12: iteration packets per UAV against swarm size", TABLE2_CONFIGS,
                     (5, 10, 20, 100), True),
 )}
+# The 2018 paper's experiments (uavrel.paper.jsac18, their own runner): listed here for the
+# results document's section order; run_paper refuses them.
+from uavrel.paper import jsac18 as _jsac18  # noqa: E402
+
+EXPERIMENTS.update({n: PaperExperiment(n, t, (), (), png) for n, (t, _k, png) in _jsac18.EXPERIMENTS.items()})
 
 
 @dataclass
@@ -70,8 +75,10 @@ def command_line(experiment: str, sizes: list[int], seeds: list[int], overrides:
 
 
 def check_inputs(experiment: str, sizes: list[int] | None, seeds: list[int] | None) -> tuple[PaperExperiment, list[int], list[int]]:
-    if experiment not in EXPERIMENTS:
-        raise PaperError(f"unknown experiment {experiment!r}; choose from {', '.join(EXPERIMENTS)}")
+    if experiment not in EXPERIMENTS or experiment in _jsac18.EXPERIMENTS:
+        raise PaperError(f"unknown experiment {experiment!r}; choose from "
+                         f"{', '.join(e for e in EXPERIMENTS if e not in _jsac18.EXPERIMENTS)} "
+                         "(the 2018 paper's jsac18-* run through uavrel.paper.jsac18.run)")
     exp = EXPERIMENTS[experiment]
     sizes = list(exp.default_sizes if not sizes else sizes)
     seeds = list(DEFAULT_SEEDS if not seeds else seeds)
