@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 
+from pathlib import Path
+
 from typer.testing import CliRunner
 
 from uavrel.cli.formation import app
@@ -16,7 +18,8 @@ def test_static_bench_writes_tables_and_resumes(tmp_path):
             "--out", str(tmp_path)]
     res = runner.invoke(app, args)
     assert res.exit_code == 0, res.output
-    assert "wcs_mean_err_m" in res.output
+    assert "| wcs | arap |" in res.output.replace("  ", " ")      # the compact terminal table
+    assert "wcs_mean_err_m" in (tmp_path / "static_mean_error.md").read_text()   # the full one
     lines = (tmp_path / "static" / "R60_s1.jsonl").read_text().splitlines()
     assert len(lines) == 2
     for name in ("static_mean_error.md", "static_mean_error.csv", "static_mean_vs_R.png"):
@@ -31,7 +34,9 @@ def test_tracking_and_runtime_bench(tmp_path):
                               "--settings", "55:1", "--out", str(tmp_path)])
     assert res.exit_code == 0, res.output
     rec = read_jsonl(tmp_path / "tracking" / "R55_s1.jsonl")[0]
-    assert set(rec["per_slot"]) >= {"wckf", "arap", "ekf", "sdp"} and len(rec["per_slot"]["wckf"]) == 4
+    assert set(rec["per_slot"]) >= {"wckf", "wckf+refined", "arap", "ekf", "sdp", "arap+smacof",
+                                    "ekf+smacof", "sdp+smacof"} and len(rec["per_slot"]["wckf"]) == 4
+    assert "regime expanding (dt = 0.25 s), controls off" in res.output
     assert (tmp_path / "tracking_table3.md").exists() and (tmp_path / "tracking_error_vs_slot.png").exists()
     res = runner.invoke(app, ["bench", "runtime", "--runs", "1", "--sizes", "20", "--out", str(tmp_path)])
     assert res.exit_code == 0, res.output
@@ -61,3 +66,32 @@ def test_resuming_with_other_settings_is_refused(tmp_path):
     assert runner.invoke(app, base + ["--nodes", "10"]).exit_code == 0
     res = runner.invoke(app, base + ["--nodes", "11"])
     assert res.exit_code != 0 and "other settings" in res.output
+
+
+def test_static_output_says_where_its_files_went_and_explains_the_rigid_counts(tmp_path):
+    """Issue 18: no cvxpy warning, every written file (PNGs too) named, and the rigid-set node
+    column that can exceed the node count explained, with a distinct count that cannot."""
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        res = runner.invoke(app, ["bench", "static", "--runs", "2", "--radii", "60", "--sigmas", "1",
+                                  "--nodes", "16", "--out", str(tmp_path)])
+    assert res.exit_code == 0, res.output
+    assert "may be inaccurate" not in res.output
+    assert not [w for w in caught if "inaccurate" in str(w.message)]
+    wrote = next(x for x in res.output.splitlines() if x.startswith("wrote: "))
+    paths = [p.strip() for p in wrote[len("wrote: "):].split(",")]
+    assert any(p.endswith(".png") for p in paths)
+    assert all(Path(p).exists() for p in paths)
+    md = (tmp_path / "static_mean_error_rigid_sets.md").read_text()
+    assert "rigid_sets_memberships" in md and "can exceed the node count" in md
+    header = [c.strip() for c in md.splitlines()[0].strip("|").split("|")]
+    for line in md.splitlines()[2:]:
+        if not line.startswith("|"):
+            break
+        row = [c.strip() for c in line.strip("|").split("|")]
+        distinct = float(row[header.index("rigid_sets_distinct_nodes")])
+        assert distinct <= float(row[header.index("lcc_nodes")])
+    recs = read_jsonl(tmp_path / "static" / "R60_s1.jsonl")
+    assert all(r["n_rigid_distinct"] <= r["n_lcc"] <= 16 for r in recs)

@@ -119,7 +119,7 @@ class ExpandingConfig:
     cube_m: float = 100.0
     start_cube_m: float = 20.0
     slots: int = 100
-    dt_s: float = 0.4
+    dt_s: float = 0.25
     max_speed_mps: float = 20.0
     min_speed_mps: float = 0.0
     min_sep_m: float = 2.0

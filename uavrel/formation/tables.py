@@ -11,8 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from uavrel.formation.bench import (PAPER_BASELINES, PAPER_TABLE3, PAPER_TABLE4, _key,
-                                    read_jsonl)
+from uavrel.formation.bench import PAPER_BASELINES, _key, read_jsonl
+from uavrel.formation.paper_values import TABLE3, TABLE4, improvement_from_errors
 
 
 def _write(out: Path, name: str, header: list[str], rows: list[list]) -> str:
@@ -31,7 +31,7 @@ def _write(out: Path, name: str, header: list[str], rows: list[list]) -> str:
 def _best_baseline(means: dict[str, float]) -> float:
     """Lowest mean error among the paper's baselines present (ARAP, SDP, EKF); ablations such
     as ``arap_mds`` are shown in the tables but are not what the paper compares against."""
-    vals = [means[m] for m in ("arap", "sdp", "ekf") if m in means]
+    vals = [means[m] for m in PAPER_BASELINES if m in means]
     return min(vals) if "wcs" in means and vals else float("nan")
 
 
@@ -70,6 +70,7 @@ def static_summary(out: Path, radii, sigmas, methods) -> tuple[str, list[dict]]:
     md += _write(out, "static_mean_error_rigid_sets",
                  *_rigid_rows(out, radii, sigmas, methods, checks, field="errors_rigid_sets",
                               count="n_rigid_set_nodes", tag="rigid_sets"))
+    md += RIGID_SETS_NOTE
     plt = _plt()
     for R in (40, 50):
         present = [s for s in sigmas if (R, s) in per]
@@ -94,6 +95,16 @@ def static_summary(out: Path, radii, sigmas, methods) -> tuple[str, list[dict]]:
     return md, checks
 
 
+def written_files(out: Path, prefix: str) -> list[Path]:
+    """The summary files (markdown, CSV, PNG) of one benchmark in ``out``, for the CLI to list."""
+    return sorted(p for p in Path(out).glob(f"{prefix}*") if p.suffix in (".md", ".csv", ".png"))
+
+
+RIGID_SETS_NOTE = ("\nrigid_sets_memberships counts a node once per certified rigid set it is in (sets overlap, "
+                   "so it can exceed the node count); rigid_sets_distinct_nodes counts each node once and "
+                   "never exceeds lcc_nodes.\n")
+
+
 def _rigid_rows(out: Path, radii, sigmas, methods, checks: list[dict], field: str = "errors_rigid",
                 count: str = "n_rigid", tag: str = "rigid") -> tuple[list[str], list[list]]:
     rows = []
@@ -106,14 +117,18 @@ def _rigid_rows(out: Path, radii, sigmas, methods, checks: list[dict], field: st
             errs = {m: np.concatenate([r[field][m] for r in recs]) for m in methods}
             means = {m: float(errs[m].mean()) for m in methods}
             best_other = _best_baseline(means)
-            rows.append([R, s, len(recs), float(np.mean([r[count] for r in recs])),
-                         float(np.mean([r["n_lcc"] for r in recs]))]
+            distinct = ([float(np.mean([r["n_rigid_distinct"] for r in recs]))]
+                        if tag == "rigid_sets" and all("n_rigid_distinct" in r for r in recs) else
+                        ["—"] if tag == "rigid_sets" else [])
+            rows.append([R, s, len(recs), float(np.mean([r[count] for r in recs]))] + distinct
+                        + [float(np.mean([r["n_lcc"] for r in recs]))]
                         + [means[m] for m in methods]
                         + ["yes" if means.get("wcs", np.inf) < best_other else "NO"])
             for c in checks:
                 if c["R"] == R and c["sigma"] == s:
                     c[tag] = means
-    header = ["R_m", "sigma_m", "topologies", f"{tag}_nodes", "lcc_nodes"] + \
+    counts = ["rigid_sets_memberships", "rigid_sets_distinct_nodes"] if tag == "rigid_sets" else [f"{tag}_nodes"]
+    header = ["R_m", "sigma_m", "topologies"] + counts + ["lcc_nodes"] + \
              [f"{m}_mean_err_m" for m in methods] + ["wcs_below_arap_sdp_ekf"]
     return header, rows
 
@@ -129,7 +144,7 @@ def tracking_summary(out: Path, settings, methods) -> tuple[str, str, list[dict]
         if not recs:
             continue
         curves = {m: np.array([r["per_slot"][m] for r in recs]) for m in methods}
-        for rows, lo, paper, name in ((rows3, 0, PAPER_TABLE3, "all"), (rows4, 50, PAPER_TABLE4, "50-100")):
+        for rows, lo, paper, name in ((rows3, 0, TABLE3, "all"), (rows4, 50, TABLE4, "50-100")):
             if curves["wckf"].shape[1] <= lo:
                 continue                                   # runs shorter than 50 slots
             means = {m: float(curves[m][:, lo:].mean()) for m in methods}
@@ -137,7 +152,9 @@ def tracking_summary(out: Path, settings, methods) -> tuple[str, str, list[dict]
             imp = 100.0 * (base - means["wckf"]) / base
             others = min(v for m, v in means.items() if m != "wckf")
             imp_all = 100.0 * (others - means["wckf"]) / others
-            rows.append([R, s, len(recs), imp, paper.get((int(R), int(s)), float("nan")), imp_all]
+            p = paper.get((int(R), int(s)))
+            rows.append([R, s, len(recs), imp, p["pct"] if p else float("nan"),
+                         improvement_from_errors(p) if p else float("nan"), imp_all]
                         + [means[m] for m in methods])
             checks.append({"R": R, "sigma": s, "slots": name, "runs": len(recs),
                            "improvement_pct": imp, **means})
@@ -147,8 +164,8 @@ def tracking_summary(out: Path, settings, methods) -> tuple[str, str, list[dict]
         ax.set_xlabel("time slot (s)"); ax.set_ylabel("mean node error (m)")
         ax.grid(alpha=0.3); ax.legend()
     fig.tight_layout(); fig.savefig(out / "tracking_error_vs_slot.png", dpi=110); plt.close(fig)
-    header = ["R_m", "sigma_m", "runs", "wckf_improvement_pct", "paper_pct",
-              "improvement_vs_all_others_pct"] + [f"{m}_err_m" for m in methods]
+    header = ["R_m", "sigma_m", "runs", "wckf_improvement_pct", "paper_pct_printed",
+              "paper_pct_from_its_errors", "improvement_vs_all_others_pct"] + [f"{m}_err_m" for m in methods]
     md3 = _write(out, "tracking_table3", header, rows3)
     md4 = _write(out, "tracking_table4_slots50_100", header, rows4)
     return md3, md4, checks
