@@ -7,7 +7,10 @@ Thin wrapper over ``uavrel formation bench``:
     python tools/bench_formation.py runtime  --runs 5  --out out/formation
 
 Full counts by hand (resumable: rerun the same command to continue): static --runs 200,
-tracking --runs 30. BLAS threads are pinned to 1.
+tracking --runs 30 (the paper's expanding swarm by default; --regime fast for the fast one,
+--controls to give the filters the accelerations). The paper's tables with its values beside
+ours, cached per trial: ``uavrel paper jsac18-table3`` (and jsac18-table4, jsac18-fig7,
+jsac18-fig10). BLAS threads are pinned to 1.
 """
 
 from __future__ import annotations

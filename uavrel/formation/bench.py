@@ -20,6 +20,12 @@ for every method (every method always sees the whole component):
   just as the whole formation is. This covers every certified localisable node, not only
   the largest set's (at R = 40 m the largest set has ~6 of ~30 nodes).
 
+Methods: the paper's algorithms under their plain names (``wcs``, ``arap``, ``sdp``, ``ekf``,
+``wckf``) and each of our additions under a labelled name (``+smacof``, ``wckf+refined``,
+``iekf``; :data:`VARIANTS` says what each adds). Tracking runs in the regime of
+``TrackingSettings.motion`` (the paper's expanding swarm by default, generate.py), with the
+filters' process noise from :func:`filter_noise` and the controls on or off.
+
 On the paper's static geometry (50 nodes in 300 x 100 x 100 m) the mean degree is 3.6 (R =
 40) to 5.5 (R = 50); most nodes hang on fewer than 4 ranges and have a continuum of
 placements, so the all-node error (40-50 m for every method) measures how each method

@@ -5,7 +5,9 @@ Every generator is keyed by numpy SeedSequence entropy (seed, crc32(purpose), *i
 order in which runs are computed or resumed.
 
 Static (VII-B): n nodes uniform in a 300 x 100 x 100 m box. Tracking (VII-C): the paper
-drives 30 UAVs in Unity3D; our stand-in starts them uniformly in a small cube at the
+drives 30 UAVs in Unity3D. Two stand-ins, each a file in scenarios/formation/:
+:class:`ExpandingConfig` (``expanding``, the paper's regime, below the fast one) and
+:class:`MotionConfig` (``fast``). The fast regime starts them uniformly in a small cube at the
 centre of a 100 m cube, each with a random heading and a speed in [0, 20] m/s, and lets
 the velocity random-walk (white acceleration, sigma_a per axis) with the speed clipped to
 [0, 20] m/s. The UAVs are kept inside the cube by a soft wall: within ``wall_margin_m`` of
@@ -114,7 +116,12 @@ class ExpandingConfig:
     shrink with ``dt_s``: the swarm expands diffusively, not ballistically. The walls are
     commanded (a UAV whose next position would leave the cube takes the mirrored velocity
     component instead, inside its control); only the collision pushes are uncommanded.
-    The parameters and the reason for each are in ``scenarios/formation/jsac18-expanding.yaml``."""
+    The parameters and the reason for each are in ``scenarios/formation/jsac18-expanding.yaml``.
+
+    Known departure: the commanded wall turn sets the outward component of the new velocity to
+    point back in far enough that the slot's mean velocity does, which can exceed 20 m/s for that
+    slot; over 30 runs of 100 slots, 59 of 89,100 UAV-slots had a mean speed above 20 m/s
+    (at most 30 m/s)."""
     n: int = 30
     cube_m: float = 100.0
     start_cube_m: float = 20.0

@@ -6,6 +6,9 @@ graph; rotate the WCS solution into the filter's frame; turn the stitched compon
 relative-position observations p_i - p_j (eq. 14), aggregated per measured edge (eqs.
 15-16); Kalman update (eqs. 17-19, and eq. 20 with the predicted covariance).
 
+These defaults are the benchmarks' ``wckf+refined``; the paper's form (``wckf``) is
+``bench.paper_wckf_config``: ``observe="components"`` and none of the additions below.
+
 Choices the paper leaves open (ours, stated here):
 - Frame. A WCS solution has an arbitrary rigid gauge (and reflection). WCS is warm-started
   from the predicted positions and then aligned onto them by the best O(3) transform, which
@@ -59,8 +62,8 @@ Choices the paper leaves open (ours, stated here):
   default) 1.145 (run 1), ARAP 1.348 / 1.260; R55 s5 old 5.04 / 4.85, default 4.78 (run 1),
   ARAP 5.81 / 5.60; R45 s1 (run 0) old 3.55, default 3.33, ARAP 4.50; R45 s5 (run 0) old
   7.81, default 8.15 (worse), ARAP 10.35, EKF 8.93.
-- Measured with these defaults (``uavrel formation bench tracking --runs 5``, seed 2018, 100
-  slots; Table III average error, m, WCKF / ARAP / EKF / SDP, improvement over the best
+- Measured with these defaults in the fast regime (``uavrel formation bench tracking --runs 5
+  --regime fast``, seed 2018, 100 slots; "ARAP" there is today's ``arap+smacof``; Table III average error, m, WCKF / ARAP / EKF / SDP, improvement over the best
   baseline; slots 50-100 in brackets): R55 s1 1.19 / 1.26 / 2.44 / 1.45, +5.7 % (+5.5 %);
   R55 s5 4.72 / 5.47 / 5.82 / 7.80, +13.6 % (+14.8 %); R45 s1 3.69 / 4.66 / 24.95 / 5.21,
   +20.8 % (+26.9 %); R45 s5 8.08 / 10.34 / 11.48 / 16.09, +21.9 % (+24.6 %). Before these

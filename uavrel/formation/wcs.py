@@ -24,6 +24,11 @@ against 1.15/2.23/4.65/1.66/2.71/5.63 (a wash). The start, not the weighting, ma
 all-node difference: ARAP from the same MDS-MAP start gives 33.6/34.5/34.0/35.1/35.0/40.3
 (the benchmark's ``arap_mds`` ablation). ARAP itself keeps AAAP, its reference code's start.
 
+Final refinement: ``refine_iters`` (100 by default here, the WCKF's observation) adds a SMACOF on
+every measured range, which the paper's WCS does not have; the benchmarks run WCS without it
+(``wcs``) and with it (``wcs+smacof``). The figures below were measured with it, and with ARAP's
+then-default final SMACOF (today's ``arap+smacof``).
+
 Contained components (ours; ``drop_contained``, ``patches``). Eq. 6 is strict, so a
 2-4-star or LMCC whose vertex set lies inside another LMCC never merges into it (the union
 is the larger one, with the same ratio) and stays as a separate component; on the runtime
