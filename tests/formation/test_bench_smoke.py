@@ -75,8 +75,8 @@ def test_static_output_says_where_its_files_went_and_explains_the_rigid_counts(t
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        res = runner.invoke(app, ["bench", "static", "--runs", "2", "--radii", "60", "--sigmas", "1",
-                                  "--nodes", "16", "--out", str(tmp_path)])
+        res = runner.invoke(app, ["bench", "static", "--runs", "2", "--radii", "75", "--sigmas", "1",
+                                  "--nodes", "24", "--out", str(tmp_path)])
     assert res.exit_code == 0, res.output
     assert "may be inaccurate" not in res.output
     assert not [w for w in caught if "inaccurate" in str(w.message)]
@@ -87,11 +87,11 @@ def test_static_output_says_where_its_files_went_and_explains_the_rigid_counts(t
     md = (tmp_path / "static_mean_error_rigid_sets.md").read_text()
     assert "rigid_sets_memberships" in md and "can exceed the node count" in md
     header = [c.strip() for c in md.splitlines()[0].strip("|").split("|")]
-    for line in md.splitlines()[2:]:
-        if not line.startswith("|"):
-            break
-        row = [c.strip() for c in line.strip("|").split("|")]
+    rows = [[c.strip() for c in x.strip("|").split("|")] for x in md.splitlines()[2:] if x.startswith("|")]
+    assert rows
+    for row in rows:
         distinct = float(row[header.index("rigid_sets_distinct_nodes")])
         assert distinct <= float(row[header.index("lcc_nodes")])
-    recs = read_jsonl(tmp_path / "static" / "R60_s1.jsonl")
-    assert all(r["n_rigid_distinct"] <= r["n_lcc"] <= 16 for r in recs)
+        assert float(row[header.index("rigid_sets_memberships")]) >= distinct
+    recs = read_jsonl(tmp_path / "static" / "R75_s1.jsonl")
+    assert all(r["n_rigid_distinct"] <= r["n_lcc"] <= 24 for r in recs)

@@ -71,6 +71,8 @@ def static_summary(out: Path, radii, sigmas, methods) -> tuple[str, list[dict]]:
                  *_rigid_rows(out, radii, sigmas, methods, checks, field="errors_rigid_sets",
                               count="n_rigid_set_nodes", tag="rigid_sets"))
     md += RIGID_SETS_NOTE
+    with (out / "static_mean_error_rigid_sets.md").open("a") as fh:
+        fh.write(RIGID_SETS_NOTE)
     plt = _plt()
     for R in (40, 50):
         present = [s for s in sigmas if (R, s) in per]
