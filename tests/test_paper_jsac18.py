@@ -118,3 +118,12 @@ def test_the_code_hash_ignores_docstrings(tmp_path, monkeypatch) -> None:
 
 def test_improvement_is_the_papers_formula() -> None:
     assert improvement(1.79, 2.87) == pytest.approx(37.63, abs=0.01)
+
+
+def test_cached_only_tabulates_what_is_there_and_says_so(table3_dir, monkeypatch) -> None:
+    out, _ = table3_dir
+    monkeypatch.setattr(runs18, "run_trial", lambda t: (_ for _ in ()).throw(AssertionError("ran")))
+    res = run("jsac18-table3", Jsac18Options(runs=3, slots=5, uavs=8, settings=((55, 1), (45, 5)),
+                                             cached_only=True), out)
+    assert res.runs == 4
+    assert "**Partial: 4 of the command's 6 trials**" in res.markdown

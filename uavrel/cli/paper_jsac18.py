@@ -46,7 +46,7 @@ def _pairs(text: str) -> tuple[tuple[float, float], ...]:
 
 
 def _run(name: str, runs, regime, controls, settings, radii, sigmas, slots, uavs, nodes, seed, workers,
-         out: Path, write_docs: bool, docs_file, quiet: bool) -> None:
+         out: Path, write_docs: bool, docs_file, quiet: bool, cached_only: bool = False) -> None:
     from uavrel.cli.common import UserError
     from uavrel.cli.paper import _Progress
     from uavrel.paper import REPO_DIR, update_docs
@@ -55,7 +55,8 @@ def _run(name: str, runs, regime, controls, settings, radii, sigmas, slots, uavs
 
     o = Jsac18Options(runs=runs, regime=regime, controls=controls, settings=_pairs(settings),
                       radii=_floats(radii, "--radii"), sigmas=_floats(sigmas, "--sigmas"), slots=slots,
-                      uavs=uavs, nodes=nodes, seed=seed, workers=workers or default_workers())
+                      uavs=uavs, nodes=nodes, seed=seed, workers=workers or default_workers(),
+                      cached_only=cached_only)
     try:
         with _Progress(not quiet) as prog:
             res = run(name, o, out, events=prog)
@@ -100,8 +101,10 @@ def _make(name: str):
                                                      "section of the results document (--docs-file)")] = False,
             docs_file: Annotated[Optional[Path], typer.Option("--docs-file", help="results document (default "
                                                               "docs/RESULTS.md of the checkout)")] = None,
-            quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress display")] = False) -> None:
+            quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress display")] = False,
+            cached_only: Annotated[bool, typer.Option("--cached-only", help="tabulate the trials the cache "
+                                                      "holds and run none (a partial table, marked so)")] = False) -> None:
         _run(name, runs, regime, controls, settings, radii, sigmas, slots, uavs, nodes, seed, workers,
-             out, write_docs, docs_file, quiet)
+             out, write_docs, docs_file, quiet, cached_only)
 
     return cmd

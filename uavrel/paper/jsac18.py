@@ -67,6 +67,7 @@ class Jsac18Options:
     nodes: int = 50                                  # static nodes (the paper's 50)
     seed: int = 2018
     workers: int = 1
+    cached_only: bool = False                        # tabulate what the cache holds, run nothing
 
 
 @dataclass
@@ -148,7 +149,7 @@ def run(experiment: str, o: Jsac18Options = Jsac18Options(), out: Path = Path("r
     s = _static_settings(o) if kind == "static" else _tracking_settings(o)
     trials = static_trials(s) if kind == "static" else tracking_trials(s)
     cache = ResultCache(out)
-    results = execute(trials, cache, o.workers, events)
+    results = execute(trials, cache, o.workers, events, compute=not o.cached_only)
     png = Path(out) / f"{experiment}.png" if has_png else None
     if png is not None:
         png.parent.mkdir(parents=True, exist_ok=True)
@@ -159,11 +160,15 @@ def run(experiment: str, o: Jsac18Options = Jsac18Options(), out: Path = Path("r
     else:
         body = tracking_table(results, s, 3 if experiment == "jsac18-table3" else 4)
     cmd = command_line(experiment, o)
-    md = (f"## {title}\n\n```\n{cmd}\n```\n\nOurs: mean ± sample std over the "
+    partial = ""
+    if len(results) < len(trials):
+        partial = (f"**Partial: {len(results)} of the command's {len(trials)} trials** were in the cache "
+                   f"(`--cached-only`); the counts per setting are in the tables. ")
+    md = (f"## {title}\n\n```\n{cmd}\n```\n\n{partial}Ours: mean ± sample std over the "
           f"{'topologies' if kind == 'static' else 'runs'} (each run's own mean first); "
           f"seed {o.seed}; formation code {code_hash()[:12]}.\n\n{body}\n")
-    return Jsac18Result(experiment, md, len(trials), cache.hits, cmd, png,
-                        {"trials": [{"key": t.key, **t.inputs()} for t in trials]})
+    return Jsac18Result(experiment, md, len(results), cache.hits, cmd, png,
+                        {"trials": [{"key": t.key, **t.inputs()} for t in trials if t in results]})
 
 
 # ---------------------------------------------------------------- formatting

@@ -54,6 +54,11 @@ def code_hash() -> str:
     return h.hexdigest()
 
 
+def _num(x: float) -> int | float:
+    """55 and 55.0 are one setting: whole numbers as ints in a key."""
+    return int(x) if float(x).is_integer() else float(x)
+
+
 @dataclass(frozen=True)
 class Trial:
     kind: str                      # "static" | "tracking"
@@ -66,7 +71,7 @@ class Trial:
         s = settings_to_json(self.settings)
         for k in ("runs", "topologies", "radii_m", "sigmas_m", "settings"):
             s.pop(k, None)         # counts and sweeps: not part of one trial
-        return {"kind": self.kind, "R": self.R, "sigma": self.sigma, "index": self.index,
+        return {"kind": self.kind, "R": _num(self.R), "sigma": _num(self.sigma), "index": self.index,
                 "settings": s, "code": code_hash()}
 
     @property
@@ -99,8 +104,9 @@ def run_trial(t: Trial) -> dict:
 
 
 def execute(trials: list[Trial], cache: ResultCache, workers: int = 1,
-            events: EventFn | None = None) -> dict[Trial, dict]:
-    """Every trial's result, from the cache or computed (and cached as soon as it finishes)."""
+            events: EventFn | None = None, compute: bool = True) -> dict[Trial, dict]:
+    """Every trial's result, from the cache or computed (and cached as soon as it finishes).
+    With ``compute=False`` only the cached ones (a partial table from an unfinished run)."""
     ev = events or (lambda kind, info: None)
     out: dict[Trial, dict] = {}
     todo = []
@@ -110,6 +116,9 @@ def execute(trials: list[Trial], cache: ResultCache, workers: int = 1,
             todo.append(t)
         else:
             out[t] = hit
+    if not compute:
+        todo = []
+        trials = list(out)
     ev("plan", {"total": len(trials), "cached": len(trials) - len(todo)})
     if not todo:
         return out
