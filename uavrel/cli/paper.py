@@ -160,4 +160,4 @@ _command("fig12", "Fig. 12: iteration packets per UAV per scheme against swarm s
 # the 2018 paper's experiments, jsac18-* (their own module)
 from uavrel.cli.paper_jsac18 import register as _register_jsac18  # noqa: E402
 
-_register_jsac18(app)
+_register_jsac18(app, _Progress)

@@ -45,10 +45,13 @@ def _pairs(text: str) -> tuple[tuple[float, float], ...]:
         raise UserError(f"--settings {text!r}: R:sigma pairs, e.g. 55:1,45:5") from None
 
 
+#: the paper group's progress display (cli/paper.py hands it over in :func:`register`)
+_PROGRESS = None
+
+
 def _run(name: str, runs, regime, controls, settings, radii, sigmas, slots, uavs, nodes, seed, workers,
          out: Path, write_docs: bool, docs_file, quiet: bool, cached_only: bool = False) -> None:
     from uavrel.cli.common import UserError
-    from uavrel.cli.paper import _Progress
     from uavrel.paper import REPO_DIR, update_docs
     from uavrel.paper.jsac18 import Jsac18Error, Jsac18Options, run, write_outputs
     from uavrel.paper.jsac18_runs import default_workers
@@ -58,7 +61,7 @@ def _run(name: str, runs, regime, controls, settings, radii, sigmas, slots, uavs
                       uavs=uavs, nodes=nodes, seed=seed, workers=workers or default_workers(),
                       cached_only=cached_only)
     try:
-        with _Progress(not quiet) as prog:
+        with _PROGRESS(not quiet) as prog:
             res = run(name, o, out, events=prog)
         written = write_outputs(res, out)
         if write_docs:
@@ -72,8 +75,11 @@ def _run(name: str, runs, regime, controls, settings, radii, sigmas, slots, uavs
     typer.echo("wrote: " + ", ".join(str(p) for p in written))
 
 
-def register(app: typer.Typer) -> None:
-    """Add the jsac18-* commands to the ``uavrel paper`` group (and say how they are named)."""
+def register(app: typer.Typer, progress) -> None:
+    """Add the jsac18-* commands to the ``uavrel paper`` group (and say how they are named);
+    ``progress(enabled)`` is the group's progress display (a context manager and event callback)."""
+    global _PROGRESS
+    _PROGRESS = progress
     app.info.help = f"{app.info.help or ''} {NAMING}".strip()
     for name, doc in HELP.items():
         app.command(name, help=doc)(_make(name))
