@@ -359,7 +359,8 @@ def fig7(results: dict[Trial, dict], s: StaticSettings, png: Path | None) -> str
         _fig7_png(by, s, methods, png)
     inacc = sum(r.get("sdp_status") == "optimal_inaccurate" for r in results.values())
     summary = (f"WCS below ARAP, SDP and EKF (as published) in {sum(lowest)} of {len(lowest)} settings at "
-               f"R = 40 and 50 m.\n\n" if lowest else "")
+               f"R = 40 and 50 m. The paper gives Fig. 7 as plots only (no values to set beside ours); it "
+               f"reports WCS best in every setting, from 200 topologies per setting.\n\n" if lowest else "")
     return (f"{s.n} nodes uniform in {' x '.join(f'{b:g}' for b in s.box_m)} m; ranges within R with "
             f"N(0, σ²) noise. Mean node error (m) over the largest connected component after the best "
             f"O(3) alignment (the paper's metric; most nodes at R ≤ 50 m are not uniquely localisable, "
