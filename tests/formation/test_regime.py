@@ -55,3 +55,16 @@ def test_filter_noise_follows_the_regime():
     sa, gain, sac = filter_noise(ExpandingConfig())
     assert gain == "midpoint" and sa == pytest.approx(np.sqrt(2 * 400 / 9) / 0.25)
     assert filter_noise(MotionConfig())[1] == "euler"
+
+
+def test_the_fast_regime_stays_a_named_alternative_of_the_benchmark():
+    from dataclasses import replace
+
+    from uavrel.formation.bench import MethodConfigs, TrackingSettings, settings_to_json, tracking_trial
+
+    fast = replace(load_regime("fast"), slots=3, n=6)
+    s = TrackingSettings(runs=1, motion=fast, methods=("wckf", "arap"))
+    rec = tracking_trial(s, 55, 1, 0, MethodConfigs())
+    assert len(rec["per_slot"]["wckf"]) == 3 and len(rec["mean_degree"]) == 3
+    assert settings_to_json(s)["regime"] == "fast"
+    assert settings_to_json(TrackingSettings())["regime"] == "expanding"
