@@ -161,3 +161,8 @@ _command("table3", "Table III: PBM + RIPPLE with UWB, detection or common view a
                    "the edge type left out of the graphs (size 10); PNG too.")
 _command("fig14", "Fig. 14: PBM + RIPPLE error and convergence against k GNSS-initialised UAVs, the fixes as "
                   "initial values and also as priors (size 20); PNG too.")
+
+# the 2018 paper's experiments, jsac18-* (their own module)
+from uavrel.cli.paper_jsac18 import register as _register_jsac18  # noqa: E402
+
+_register_jsac18(app, _Progress)
