@@ -87,3 +87,21 @@ def _load(path: Path, seed: int | None, overrides: list[str] | None, extra: list
         key, _, val = x.partition("=")
         labels[x] = {"estimation.scheme": f"--scheme {val}", "estimation.model": f"--model {val}"}.get(key, f"--set {x}")
     return load_scenario(path, ov, labels)
+
+
+def publish_result(res, out: Path, write_outputs, write_docs: bool, docs_file: Path | None, noun: str) -> None:
+    """What every ``uavrel paper`` verb does with its result (both papers' families): write its files
+    into ``out`` (``write_outputs(res, out)`` returns their paths) and, with ``--write-docs``, its
+    section of docs/RESULTS.md; then print the markdown, how many ``noun`` came from the cache, and
+    the files written. A folder that cannot be written is the user's mistake (one line, exit 2)."""
+    from uavrel.paper import REPO_DIR, update_docs
+
+    try:
+        written = write_outputs(res, out)
+        if write_docs:
+            written.append(update_docs(res, docs_file or REPO_DIR / "docs" / "RESULTS.md"))
+    except OSError as exc:
+        raise UserError(f"--out {out}: cannot write ({exc.strerror or exc})") from None
+    typer.echo(res.markdown)
+    typer.echo(f"{noun}: {res.runs} ({res.cached} from the cache {out / 'cache'})")
+    typer.echo("wrote: " + ", ".join(str(p) for p in written))

@@ -123,23 +123,18 @@ class _Progress:
 
 
 def _run(experiment: str, seeds, sizes, out: Path, set_, write_docs: bool, docs_file, scenarios, quiet: bool) -> None:
-    from uavrel.cli.common import UserError
-    from uavrel.paper import REPO_DIR, SCENARIO_DIR, PaperError, run_paper, update_docs, write_outputs
+    from uavrel.cli.common import UserError, publish_result
+    from uavrel.paper import SCENARIO_DIR, PaperError, run_paper, write_outputs
 
     try:
         with _Progress(not quiet) as prog:
             res = run_paper(experiment, _ints(sizes, "--sizes"), _ints(seeds, "--seeds"), list(set_ or []), out,
                             scenarios or SCENARIO_DIR, events=prog)
-        written = write_outputs(res, out)
-        if write_docs:
-            written.append(update_docs(res, docs_file or REPO_DIR / "docs" / "RESULTS.md"))
     except PaperError as exc:
         raise UserError(str(exc)) from None
     except OSError as exc:
         raise UserError(f"--out {out}: cannot write ({exc.strerror or exc})") from None
-    typer.echo(res.markdown)
-    typer.echo(f"runs: {res.runs} ({res.cached} from the cache {out / 'cache'})")
-    typer.echo("wrote: " + ", ".join(str(p) for p in written))
+    publish_result(res, out, write_outputs, write_docs, docs_file, "runs")
 
 
 def _command(name: str, doc: str):

@@ -51,8 +51,7 @@ _PROGRESS = None
 
 def _run(name: str, runs, regime, controls, settings, radii, sigmas, slots, uavs, nodes, seed, workers,
          out: Path, write_docs: bool, docs_file, quiet: bool, cached_only: bool = False) -> None:
-    from uavrel.cli.common import UserError
-    from uavrel.paper import REPO_DIR, update_docs
+    from uavrel.cli.common import UserError, publish_result
     from uavrel.paper.jsac18 import Jsac18Error, Jsac18Options, run, write_outputs
     from uavrel.paper.jsac18_runs import default_workers
 
@@ -63,16 +62,11 @@ def _run(name: str, runs, regime, controls, settings, radii, sigmas, slots, uavs
     try:
         with _PROGRESS(not quiet) as prog:
             res = run(name, o, out, events=prog)
-        written = write_outputs(res, out)
-        if write_docs:
-            written.append(update_docs(res, docs_file or REPO_DIR / "docs" / "RESULTS.md"))
     except Jsac18Error as exc:
         raise UserError(str(exc)) from None
     except OSError as exc:
         raise UserError(f"--out {out}: cannot write ({exc.strerror or exc})") from None
-    typer.echo(res.markdown)
-    typer.echo(f"trials: {res.runs} ({res.cached} from the cache {out / 'cache'})")
-    typer.echo("wrote: " + ", ".join(str(p) for p in written))
+    publish_result(res, out, write_outputs, write_docs, docs_file, "trials")
 
 
 def register(app: typer.Typer, progress) -> None:
