@@ -139,7 +139,9 @@ def test_an_unknown_format_is_one_line_and_nothing_is_run(tmp_path) -> None:
 
 
 HELPS = [[], ["sim"], ["swarm", "up"], ["swarm", "router"], ["agent"], ["report"], ["scenario", "validate"],
-         ["scenario", "show"], ["pgo"], ["paper", "table2"], ["vision", "relpose"]]
+         ["scenario", "show"], ["pgo"], ["paper", "table2"], ["paper", "table3"], ["paper", "jsac18-table3"],
+         ["vision", "relpose"], ["formation"], ["formation", "bench", "static"], ["formation", "bench", "tracking"],
+         ["formation", "bench", "runtime"]]
 
 
 @pytest.mark.parametrize("cmd", HELPS, ids=lambda c: " ".join(c) or "root")

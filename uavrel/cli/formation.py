@@ -8,17 +8,18 @@ resumable: rerunning with the same --out skips trials already on disk.
 
 from __future__ import annotations
 
-import os
 from dataclasses import replace
 from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
 
+from uavrel.cli.common import FLAG, Command, Group
+
 app = typer.Typer(help="Range-only formation tracking (Wang et al., JSAC 2018).",
-                  no_args_is_help=True)
+                  no_args_is_help=True, cls=Group)
 bench_app = typer.Typer(help="Reproduce section VII: static | tracking | runtime.",
-                        no_args_is_help=True)
+                        no_args_is_help=True, cls=Group)
 app.add_typer(bench_app, name="bench")
 
 OutOpt = Annotated[Path, typer.Option("--out", help="Output folder (resumable).")]
@@ -93,7 +94,7 @@ def _wrote(out: Path, prefix: str) -> None:
     typer.echo("wrote: " + ", ".join(str(p) for p in files))
 
 
-@bench_app.command("static")
+@bench_app.command("static", cls=Command)
 def static_cmd(
     out: OutOpt = Path("out/formation"),
     runs: Annotated[int, typer.Option("--runs", help="Random topologies per (R, sigma) (paper: 200).")] = 20,
@@ -142,7 +143,7 @@ def static_cmd(
     _wrote(out, "static")
 
 
-@bench_app.command("tracking")
+@bench_app.command("tracking", cls=Command)
 def tracking_cmd(
     out: OutOpt = Path("out/formation"),
     runs: Annotated[int, typer.Option("--runs", help="Runs per (R, sigma) (paper: 30).")] = 5,
@@ -155,7 +156,7 @@ def tracking_cmd(
     methods: Annotated[str, typer.Option(help="Methods: wckf, arap, ekf, sdp as published; wckf+refined, "
                                          "arap+smacof, ekf+smacof, sdp+smacof, iekf, wcs, wcs+smacof (ours, labelled).")]
         = "wckf,wckf+refined,arap,ekf,sdp,arap+smacof,ekf+smacof,sdp+smacof",
-    controls: Annotated[bool, typer.Option("--controls/--no-controls", help="Give the filters each UAV's "
+    controls: Annotated[bool, typer.Option("--controls/--no-controls", metavar=FLAG, help="Give the filters each UAV's "
                                            "acceleration (eq. 12's B u).")] = False,
     seed: SeedOpt = 2018,
 ) -> None:
@@ -194,7 +195,7 @@ def tracking_cmd(
     _wrote(out, "tracking")
 
 
-@bench_app.command("runtime")
+@bench_app.command("runtime", cls=Command)
 def runtime_cmd(
     out: OutOpt = Path("out/formation"),
     runs: Annotated[int, typer.Option("--runs", help="Topologies per node count.")] = 5,

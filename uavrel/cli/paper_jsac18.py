@@ -13,6 +13,8 @@ from typing import Annotated, Optional
 
 import typer
 
+from uavrel.cli.common import FLAG, Command
+
 HELP = {
     "jsac18-fig7": "2018 paper, Fig. 7: static error against R (8 radii, sigma 1 2 5) and its CDF at "
                    "R = 40 and 50 m, 50 nodes; published WCS/ARAP/SDP/EKF and the +SMACOF variants; PNG too.",
@@ -76,7 +78,7 @@ def register(app: typer.Typer, progress) -> None:
     _PROGRESS = progress
     app.info.help = f"{app.info.help or ''} {NAMING}".strip()
     for name, doc in HELP.items():
-        app.command(name, help=doc)(_make(name))
+        app.command(name, help=doc, cls=Command)(_make(name))
 
 
 def _make(name: str):
@@ -85,7 +87,7 @@ def _make(name: str):
             regime: Annotated[str, typer.Option("--regime", help="tracking motion: expanding (the paper's, "
                                                                  "scenarios/formation/jsac18-expanding.yaml), fast "
                                                                  "(jsac18-fast.yaml) or a regime file")] = "expanding",
-            controls: Annotated[bool, typer.Option("--controls/--no-controls", help="give the filters each "
+            controls: Annotated[bool, typer.Option("--controls/--no-controls", metavar=FLAG, help="give the filters each "
                                                    "UAV's commanded acceleration (eq. 12's B u)")] = False,
             settings: Annotated[str, typer.Option("--settings", help="tracking R:sigma pairs (m)")] = "55:1,55:5,45:1,45:5",
             radii: Annotated[str, typer.Option("--radii", help="static ranging radii (m)")] = "40,45,50,55,60,65,70,75",
@@ -97,12 +99,12 @@ def _make(name: str):
             workers: Annotated[Optional[int], typer.Option("--workers", help="worker processes (default "
                                                            "UAVREL_WORKERS or min(2, CPUs))")] = None,
             out: Annotated[Path, typer.Option("--out", help="folder for the markdown, PNG and the result cache (cache/)")] = Path("runs/paper"),
-            write_docs: Annotated[bool, typer.Option("--write-docs", help="also write/replace this experiment's "
+            write_docs: Annotated[bool, typer.Option("--write-docs", metavar=FLAG, help="also write/replace this experiment's "
                                                      "section of the results document (--docs-file)")] = False,
             docs_file: Annotated[Optional[Path], typer.Option("--docs-file", help="results document (default "
                                                               "docs/RESULTS.md of the checkout)")] = None,
-            quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress display")] = False,
-            cached_only: Annotated[bool, typer.Option("--cached-only", help="tabulate the trials the cache "
+            quiet: Annotated[bool, typer.Option("--quiet", "-q", metavar=FLAG, help="no progress display")] = False,
+            cached_only: Annotated[bool, typer.Option("--cached-only", metavar=FLAG, help="tabulate the trials the cache "
                                                       "holds and run none (a partial table, marked so)")] = False) -> None:
         _run(name, runs, regime, controls, settings, radii, sigmas, slots, uavs, nodes, seed, workers,
              out, write_docs, docs_file, quiet, cached_only)
