@@ -15,6 +15,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+from scipy.spatial.distance import pdist
+
 from uavrel.graph.problem import compile_problem
 from uavrel.lie import Pose
 from uavrel.metrics import accuracy
@@ -25,6 +28,9 @@ from uavrel.schemes.assembly import centralized_problem, centralized_solve
 from uavrel.schemes.schedule import LTI_KINDS, PhaseKind
 from uavrel.sensors.suite import SensorSuite
 from uavrel.summary import PHASE_OF_TYPE
+
+#: Local-graph edge types, as Table I counts them.
+EDGE_TYPES = ("distance", "detection", "common_view")
 
 #: Phase kinds charged to a period's initialisation (its LTI and the ``period`` phase itself).
 INIT_KINDS = {str(k) for k in LTI_KINDS} | {str(PhaseKind.PERIOD)}
@@ -48,6 +54,14 @@ class PeriodResult:
 def truth_periods(suite: SensorSuite, s: Scenario, periods: int) -> list[tuple[int, float, dict[int, Pose]]]:
     """(period, mission time, truth in UAV 1's body frame) of every period, for truth.json."""
     return [(p, p * s.motion.period_s, suite.world.poses_uav1(p)) for p in range(periods)]
+
+
+def mean_distance(poses: dict[int, Pose]) -> float:
+    """Mean distance between every pair of UAVs (m); 0 for fewer than two."""
+    pts = np.array([q.t for _, q in sorted(poses.items())], dtype=float)
+    if len(pts) < 2:
+        return 0.0
+    return float(np.mean(pdist(pts)))
 
 
 def _in(e: dict, lo: int, hi: int) -> bool:
@@ -97,6 +111,10 @@ def period_result(s: Scenario, suite: SensorSuite, rec: RunRecord, p: int) -> Pe
     init_ms = sum(e["duration_ms"] for e in phases if e["kind"] in INIT_KINDS)
     rounds = max((e["iteration"] for e in evs if e["ev"] == "state" and e["kind"] == "iterate"), default=0)
     acc_all = accuracy(states, truth)
+    # Fig. 13d: the mean local-graph edges per UAV by type (over the UAVs that ended the period with a
+    # graph) and the mean distance between the UAVs (truth), which the period's edges are set against
+    graphs = [end["edges"] for end in ends.values() if end.get("edges") is not None]
+    edges = {t: sum(g.get(t, 0.0) for g in graphs) / len(graphs) for t in EDGE_TYPES} if graphs else None
     n = s.n_uavs
     row = {
         "period": p, "time_s": round(p * s.motion.period_s, 9), "first_phase": lo,
@@ -109,6 +127,7 @@ def period_result(s: Scenario, suite: SensorSuite, rec: RunRecord, p: int) -> Pe
         "rounds": rounds,
         "iteration_packets_per_uav_mean": pk["iteration"] / n, "init_packets_per_uav_mean": pk["init"] / n,
         "iteration_virtual_time_ms": iter_ms, "lti_virtual_time_ms": init_ms,
+        "edges_per_uav": edges, "mean_distance_m": mean_distance(truth),
         "ended": sorted(ends), "missing": sorted(set(range(1, n + 1)) - set(ends)),
         # heard nobody in the period (out of radio range): its state is its carried prediction
         "cut_off": sorted(i for i, end in ends.items() if end.get("heard") == 0 and i != 1),

@@ -1,4 +1,4 @@
-"""`uavrel paper table1|table2|table3|fig9|fig12|fig14`: the 2023 paper's section VI experiments.
+"""`uavrel paper table1|table2|table3|fig9|fig12|fig13|fig14`: the 2023 paper's section VI experiments.
 
 Thin edge over :mod:`uavrel.paper`: parse the options, run (or read from the cache) with a
 progress bar over the runs, print the markdown section and write it to --out (and, with
@@ -159,5 +159,7 @@ _command("fig9", "Fig. 9: error against iteration virtual time per scheme (20 UA
 _command("fig12", "Fig. 12: iteration packets per UAV per scheme against swarm size; PNG too.")
 _command("table3", "Table III: PBM + RIPPLE with UWB, detection or common view absent, as the sensor off and as "
                    "the edge type left out of the graphs (size 10); PNG too.")
+_command("fig13", "Fig. 13: 20 UAVs under Brownian motion over 20 periods, NBM and PBM + RIPPLE: edges per UAV "
+                  "against mean inter-UAV distance and error per period beside the centralized; PNG too.")
 _command("fig14", "Fig. 14: PBM + RIPPLE error and convergence against k GNSS-initialised UAVs, the fixes as "
                   "initial values and also as priors (size 20); PNG too.")

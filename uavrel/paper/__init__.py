@@ -1,4 +1,4 @@
-"""The 2023 paper's section VI experiments on its scenarios: Tables I-III, Figs. 9, 12 and 14.
+"""The 2023 paper's section VI experiments on its scenarios: Tables I-III, Figs. 9, 12, 13 and 14.
 
 :func:`run_paper` loads ``scenarios/paper-<N>.yaml`` for every size and seed, runs the
 configurations the experiment needs (or reads them from the result cache,
@@ -19,7 +19,7 @@ import uavrel
 from uavrel.paper import sweep_tables, tables
 from uavrel.paper.cache import PACKAGE_DIR, ResultCache, source_hash
 from uavrel.paper.runs import GRAPHS, TABLE2_CONFIGS, EventFn, PaperError, execute, load_scenarios, plan
-from uavrel.paper.sweeps import SWEEP_CONFIGS, execute_rows, load_row_scenarios, plan_rows
+from uavrel.paper.sweeps import FIG13_CONFIGS, SWEEP_CONFIGS, configs_for, execute_rows, load_row_scenarios, plan_rows
 
 __all__ = ["EXPERIMENTS", "PaperError", "PaperResult", "command_line", "run_paper", "update_docs", "write_outputs"]
 
@@ -46,11 +46,13 @@ EXPERIMENTS: dict[str, PaperExperiment] = {e.name: e for e in (
                     (5, 10, 20, 100), True),
     PaperExperiment("table3", "Table III: robustness, one measurement type absent (PBM + RIPPLE)", SWEEP_CONFIGS,
                     (10,), True),
+    PaperExperiment("fig13", "Fig. 13: edges and error as a Brownian swarm thins over time (NBM and PBM + RIPPLE)",
+                    FIG13_CONFIGS, (20,), True),
     PaperExperiment("fig14", "Fig. 14: error and convergence against the number of GNSS-initialised UAVs",
                     SWEEP_CONFIGS, (20,), True),
 )}
 #: Experiments whose rows are scenario variants (uavrel/paper/sweeps.py).
-SWEEPS = ("table3", "fig14")
+SWEEPS = ("table3", "fig13", "fig14")
 
 
 @dataclass
@@ -105,7 +107,7 @@ def run_paper(experiment: str, sizes: list[int] | None = None, seeds: list[int] 
     cache = ResultCache(out)
     if experiment in SWEEPS:
         rows = load_row_scenarios(experiment, scenario_dir, sizes, seeds, overrides)
-        specs = plan_rows(rows)
+        specs = plan_rows(rows, configs_for(experiment))
         results = execute_rows(specs, rows, cache, events)
         scenarios = {(n, sd): s for (n, sd, _), s in rows.items()}
     else:
@@ -123,6 +125,8 @@ def run_paper(experiment: str, sizes: list[int] | None = None, seeds: list[int] 
         body = tables.fig9(results, sizes, seeds, png)
     elif experiment == "table3":
         body = sweep_tables.table3(results, sizes, seeds, png)
+    elif experiment == "fig13":
+        body = sweep_tables.fig13(results, sizes, seeds, png)
     elif experiment == "fig14":
         body = sweep_tables.fig14(results, sizes, seeds, png)
     else:

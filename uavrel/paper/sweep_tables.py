@@ -1,4 +1,4 @@
-"""Markdown and PNG of Table III and Fig. 14 (:mod:`uavrel.paper.sweeps`): ours as mean ± std over
+"""Markdown and PNG of Table III, Fig. 13 and Fig. 14 (:mod:`uavrel.paper.sweeps`): ours as mean ± std over
 the seeds, the paper's beside it, and whether the paper's ordering holds on our figures.
 
 ``results`` maps (size, seed, "<row>/<config>") to a run's summary.
@@ -8,9 +8,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from uavrel.paper.sweeps import fig14_ks
+from uavrel.paper.sweeps import FIG13_MOTION, fig14_ks
 from uavrel.paper.tables import DASH, Results, _get, fmt_paper, fmt_pm, markdown_table, mean_std
-from uavrel.paper.values import FIG14_CLAIM, TABLE3, TABLE3_LABELS
+from uavrel.paper.values import FIG13_CLAIM, FIG14_CLAIM, TABLE3, TABLE3_LABELS
 
 RIPPLE = "ripple-pbm"
 TE, RE = "rmse_all.rmse_t_m", "rmse_all.rmse_r_deg"
@@ -229,4 +229,169 @@ def _fig14_png(results: Results, n: int, seeds: list[int], png: Path) -> None:
     plt.close(fig)
 
 
-__all__ = ["DASH", "fig14", "table3"]
+# ----------------------------------------------------------------------------- Fig. 13
+FIG13_MODELS = (("nbm", "ripple-nbm"), ("pbm", "ripple-pbm"))
+EDGE_TYPES = ("distance", "detection", "common_view")
+
+
+def _period_vals(results: Results, n: int, seeds: list[int], config: str, p: int, path: str) -> list:
+    """``path`` of period ``p``'s row (summary ``periods``) of every seed's run."""
+    out = []
+    for sd in seeds:
+        rows = _get(results.get((n, sd, f"brownian/{config}")), "periods") or []
+        out.append(_get(rows[p], path) if p < len(rows) else None)
+    return out
+
+
+def _n_periods(results: Results, n: int, seeds: list[int]) -> int:
+    return max((len(_get(results.get((n, sd, f"brownian/{c}")), "periods") or [])
+                for sd in seeds for _, c in FIG13_MODELS), default=0)
+
+
+def _pmean(results: Results, n: int, seeds: list[int], config: str, p: int, path: str) -> float | None:
+    ms = mean_std(_period_vals(results, n, seeds, config, p, path))
+    return None if ms is None else ms[0]
+
+
+def _thirds(vals: list[float | None]) -> tuple[float, float] | None:
+    """Mean of the first and of the last third of the periods (at least one period each)."""
+    k = max(len(vals) // 3, 1)
+    first, last = [v for v in vals[:k] if v is not None], [v for v in vals[-k:] if v is not None]
+    if len(vals) < 2 or not first or not last:
+        return None
+    return sum(first) / len(first), sum(last) / len(last)
+
+
+def _fig13_verdicts(results: Results, n: int, seeds: list[int], periods: int) -> list[str]:
+    from scipy.stats import spearmanr
+
+    ps = list(range(periods))
+    out = []
+    dist = [_pmean(results, n, seeds, "ripple-pbm", p, "mean_distance_m") for p in ps]
+    th = _thirds(dist)
+    if th is not None:
+        out.append(f"{n} UAVs: mean inter-UAV distance {th[0]:.1f} m over the first third of the periods, "
+                   f"{th[1]:.1f} m over the last third.")
+    for model, config in FIG13_MODELS:
+        parts = []
+        for e in EDGE_TYPES:
+            th = _thirds([_pmean(results, n, seeds, config, p, f"edges_per_uav.{e}") for p in ps])
+            if th is not None:
+                parts.append(f"{e} {th[0]:.2f} -> {th[1]:.2f}")
+        if parts:
+            out.append(f"{model.upper()} edges per UAV, first third -> last third of the periods: {', '.join(parts)}.")
+    growth = {}
+    for model, config in FIG13_MODELS:
+        for path, what, unit in ((TE, "tE", "m"), (RE, "RE", "deg")):
+            vals = [_pmean(results, n, seeds, config, p, path) for p in ps]
+            th = _thirds(vals)
+            if th is None:
+                continue
+            pts = [(p, v) for p, v in zip(ps, vals) if v is not None]
+            rho = spearmanr([p for p, _ in pts], [v for _, v in pts]).statistic if len(pts) >= 3 else float("nan")
+            growth[model, what] = th[1] - th[0]
+            out.append(f"{model.upper()} + RIPPLE {what}: {th[0]:.3f} {unit} over the first third, {th[1]:.3f} "
+                       f"{unit} over the last (Spearman rho against the period {rho:+.2f}): the error "
+                       f"{'grows' if th[1] > th[0] else 'does not grow'} as the network thins.")
+    for what in ("tE", "RE"):
+        if ("nbm", what) in growth and ("pbm", what) in growth:
+            gn, gp = growth["nbm", what], growth["pbm", what]
+            better = sum(1 for p in ps if None not in (a := _pmean(results, n, seeds, "ripple-pbm", p,
+                                                                     TE if what == "tE" else RE),
+                                                         b := _pmean(results, n, seeds, "ripple-nbm", p,
+                                                                     TE if what == "tE" else RE)) and a < b)
+            out.append(f"{what}: PBM below NBM in {better} of {periods} periods; growth first -> last third "
+                       f"PBM {gp:+.3f}, NBM {gn:+.3f}: the paper's 'PBM tolerates sparsity better' "
+                       f"{'holds' if gp < gn and better > periods / 2 else 'does not hold'} on {what}.")
+    return out
+
+
+def fig13(results: Results, sizes: list[int], seeds: list[int], png: Path | None) -> str:
+    header = ["UAVs", "period", "t (s)", "mean distance (m)"]
+    for model, _ in FIG13_MODELS:
+        m = model.upper()
+        header += [f"{m} edges/UAV dist", "det", "cv"]
+    for model, _ in FIG13_MODELS:
+        header += [f"{model.upper()}+RIPPLE tE all (m)", "RE all (deg)", "determined"]
+    header += ["centralized tE all (m)", "RE all (deg)"]
+    rows, verdicts = [], []
+    for n in sizes:
+        periods = _n_periods(results, n, seeds)
+        for p in range(periods):
+            def col(config: str, path: str, nd: int, p: int = p) -> str:
+                return fmt_pm(_period_vals(results, n, seeds, config, p, path), nd)
+
+            row = [str(n), str(p), col("ripple-pbm", "time_s", 0), col("ripple-pbm", "mean_distance_m", 1)]
+            for _, config in FIG13_MODELS:
+                row += [col(config, f"edges_per_uav.{e}", 2) for e in EDGE_TYPES]
+            for _, config in FIG13_MODELS:
+                row += [col(config, TE, 3), col(config, RE, 2), col(config, "n_determined", 1)]
+            row += [col("ripple-pbm", "centralized_rmse_all.rmse_t_m", 3),
+                    col("ripple-pbm", "centralized_rmse_all.rmse_r_deg", 2)]
+            rows.append(row)
+        verdicts += _fig13_verdicts(results, n, seeds, periods)
+    notes = [
+        "Brownian motion (section VI-E): every period each UAV takes a zero-mean Gaussian position step. The "
+        "paper states the step as 'zero mean, t variance' and gives neither its size nor the number of steps; "
+        f"ours (our choice, not the paper's): `{' '.join(FIG13_MOTION)}` (5 m std per axis per 1 s period, no "
+        "yaw step), before any `--set`. Each period every UAV measures again and re-estimates from its last "
+        "estimate (online periods, docs/ARCHITECTURE.md).",
+        "Edges/UAV: mean local-graph edges per UAV by type at the end of the period (dist: UWB distance, det: "
+        "detection, cv: common view); mean distance: over every pair of UAVs, truth. tE / RE all: RMSE over every "
+        "UAV with an estimate in the period (eqs. 14-15); determined: UAVs the period's measurements determine. "
+        "Centralized: every measurement of the period in one solve from the PBM run's LTI start of the period.",
+        f"The paper gives Fig. 13 as a plot without values; its text: {FIG13_CLAIM}.",
+        *verdicts,
+    ]
+    if png is not None:
+        _fig13_png(results, sizes[-1], seeds, png)
+        notes.append(f"Figure: `{png}` (written by the command).")
+    return markdown_table(header, rows, left=2) + "\n\n" + "\n".join(f"- {x}" for x in notes)
+
+
+def _fig13_png(results: Results, n: int, seeds: list[int], png: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    periods = _n_periods(results, n, seeds)
+    ps = list(range(periods))
+    fig, axes = plt.subplots(1, 3, figsize=(16, 4.4))
+    dist = [_pmean(results, n, seeds, "ripple-pbm", p, "mean_distance_m") for p in ps]
+    styles = {"nbm": "--", "pbm": "-"}
+    for model, config in FIG13_MODELS:
+        for e, colour in zip(EDGE_TYPES, ("C0", "C3", "C2")):
+            xs, ys = [], []
+            for p, d in zip(ps, dist):
+                v = _pmean(results, n, seeds, config, p, f"edges_per_uav.{e}")
+                if d is not None and v is not None:
+                    xs.append(d)
+                    ys.append(v)
+            axes[0].plot(xs, ys, styles[model], color=colour, marker="o", ms=3, label=f"{model.upper()} {e}")
+    axes[0].set(xlabel="mean inter-UAV distance (m)", ylabel="local-graph edges per UAV",
+                title=f"Fig. 13d: {n} UAVs, seeds {' '.join(map(str, seeds))}")
+    axes[0].legend(fontsize=7)
+    t = [_pmean(results, n, seeds, "ripple-pbm", p, "time_s") for p in ps]
+    lines = [(f"{m.upper()} + RIPPLE", c, "", ("C0" if m == "nbm" else "C2"), styles[m]) for m, c in FIG13_MODELS]
+    lines.append(("centralized (period's)", "ripple-pbm", "centralized_", "k", ":"))
+    for ax, key, unit in ((axes[1], "rmse_t_m", "translation RMSE, all UAVs (m)"),
+                          (axes[2], "rmse_r_deg", "rotation RMSE, all UAVs (deg)")):
+        for label, config, pre, colour, ls in lines:
+            xs, ys, es = [], [], []
+            for p in ps:
+                ms = mean_std(_period_vals(results, n, seeds, config, p, f"{pre}rmse_all.{key}"))
+                if ms is None or t[p] is None:
+                    continue
+                xs.append(t[p])
+                ys.append(ms[0])
+                es.append(ms[1] or 0.0)
+            ax.errorbar(xs, ys, yerr=es, color=colour, ls=ls, marker="o", ms=3, capsize=2, label=label)
+        ax.set(xlabel="time (s)", ylabel=unit, title=f"Fig. 13e: {n} UAVs under Brownian motion")
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(png, dpi=100)
+    plt.close(fig)
+
+
+__all__ = ["DASH", "fig13", "fig14", "table3"]

@@ -1,5 +1,5 @@
-"""Paper experiments whose rows are variants of one scenario: Table III (a measurement type absent)
-and Fig. 14 (k UAVs with GNSS).
+"""Paper experiments whose rows are variants of one scenario: Table III (a measurement type absent),
+Fig. 13 (Brownian motion over periods, NBM and PBM) and Fig. 14 (k UAVs with GNSS).
 
 A row is a name and the scenario overrides that make it (:data:`TABLE3_ROWS`,
 :func:`fig14_rows`). Every (size, seed, row) is one :class:`~uavrel.experiment.Experiment` on
@@ -37,6 +37,18 @@ TABLE3_ROWS: dict[str, tuple[str, ...]] = {
     "no_common_view_edges": ("estimation.drop_edges=[common_view]",),
 }
 
+#: Fig. 13 (section VI-E): every UAV takes a zero-mean Gaussian step each period. The paper gives the
+#: step as "zero mean, t variance" and neither the step's size nor the number of steps; the choice
+#: here (stated in the command's output): a 1 s period, so the x axis is time in seconds as in the
+#: paper's Fig. 13e, a 5 m std per axis per step, so that after 20 steps two UAVs have moved apart by
+#: about 5 * sqrt(2 * 20) = 32 m per axis (55 m in 3-D), more than twice the 25 m lattice spacing and
+#: beyond the 50 m detection range -- the network thins visibly within the run, as Figs. 13a-c show.
+#: Applied before the user's ``--set``, so ``--set motion.periods=3`` reduces it.
+FIG13_MOTION: tuple[str, ...] = ("motion.model=brownian", "motion.sigma_m=5", "motion.yaw_sigma_deg=0",
+                                 "motion.period_s=1", "motion.periods=20")
+#: Fig. 13e compares the two local-graph models under RIPPLE; each period's row holds its centralized.
+FIG13_CONFIGS = ("ripple-nbm", "ripple-pbm")
+
 #: Fig. 14's GNSS counts k (those below the swarm size are run).
 FIG14_KS = (0, 1, 2, 4, 6, 8, 10, 15, 19)
 
@@ -58,7 +70,18 @@ def fig14_rows(size: int) -> dict[str, tuple[str, ...]]:
 
 
 def rows_for(experiment: str, size: int) -> dict[str, tuple[str, ...]]:
+    if experiment == "fig13":
+        return {"brownian": ()}
     return TABLE3_ROWS if experiment == "table3" else fig14_rows(size)
+
+
+def configs_for(experiment: str) -> tuple[str, ...]:
+    return FIG13_CONFIGS if experiment == "fig13" else SWEEP_CONFIGS
+
+
+def base_overrides(experiment: str) -> tuple[str, ...]:
+    """The experiment's own settings, applied before the user's overrides (which may change them)."""
+    return FIG13_MOTION if experiment == "fig13" else ()
 
 
 def load_row_scenarios(experiment: str, scenario_dir: Path, sizes: list[int], seeds: list[int],
@@ -67,13 +90,14 @@ def load_row_scenarios(experiment: str, scenario_dir: Path, sizes: list[int], se
     for n in sizes:
         if not scenario_path(scenario_dir, n).is_file():
             raise PaperError(f"--sizes {n}: no scenario file {scenario_path(scenario_dir, n)}")
-    return {(n, sd, row): load_scenario(scenario_path(scenario_dir, n), [*overrides, *ov, f"seed={sd}"])
+    base = base_overrides(experiment)
+    return {(n, sd, row): load_scenario(scenario_path(scenario_dir, n), [*base, *overrides, *ov, f"seed={sd}"])
             for n in sizes for row, ov in rows_for(experiment, n).items() for sd in seeds}
 
 
-def plan_rows(scenarios: dict[tuple[int, int, str], Scenario]) -> list[RunSpec]:
+def plan_rows(scenarios: dict[tuple[int, int, str], Scenario], configs: tuple[str, ...] = SWEEP_CONFIGS) -> list[RunSpec]:
     return [RunSpec(n, sd, f"{row}/{c}", scenario_to_yaml(s)) for (n, sd, row), s in scenarios.items()
-            for c in SWEEP_CONFIGS]
+            for c in configs]
 
 
 def execute_rows(specs: list[RunSpec], scenarios: dict[tuple[int, int, str], Scenario], cache: ResultCache,

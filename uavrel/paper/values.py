@@ -48,3 +48,9 @@ TABLE3_LABELS = {"full": "Proposed Method", "no_uwb": "Without UWB", "no_detecti
 #: its text's claim, which the table checks.
 FIG14_CLAIM = ("with more GNSS-initialised UAVs both the accuracy and the convergence speed improve, and the "
                "accuracy stops improving beyond a threshold (initialisation and measurement noise)")
+
+#: Fig. 13 (section VI-E, 20 UAVs under Brownian motion, NBM and PBM + RIPPLE) is a plot without
+#: values; its text's claims, which the table checks.
+FIG13_CLAIM = ("as the UAVs scatter, the UWB and common-view edges fall sharply and detection edges change "
+               "slightly (13d); the error of both methods grows as the network thins, and PBM + RIPPLE "
+               "tolerates the sparsity better than NBM + RIPPLE (13e)")

@@ -455,7 +455,9 @@ class UavAgent:
         and move the link model to the new positions."""
         assert self.node is not None and self.scenario is not None and self.suite is not None
         n, s = self.node, self.scenario
-        self.trace.write("period_end", uav=self.me, period=self.period, **self._end_fields(n))
+        # its local graph's edges by type, as ``final`` has them: Fig. 13d counts them per period
+        self.trace.write("period_end", uav=self.me, period=self.period, **self._end_fields(n),
+                         edges=mean_edges({self.me: n}) if n.graph is not None else None)
         carry = n.carry(self.heard, s.motion.predict, self.history)
         self.period += 1
         self.heard = 0
