@@ -1,4 +1,4 @@
-"""uavrel paper table3 / fig14 (uavrel/paper/sweeps.py, sweep_tables.py) on a reduced form: paper-5,
+"""uavrel paper table3 / fig13 / fig14 (uavrel/paper/sweeps.py, sweep_tables.py) on a reduced form: paper-5,
 one seed, the synthetic front end -- every row, the paper's values beside ours, the ordering
 verdicts, the PNG, the cache and the results document."""
 
@@ -18,6 +18,7 @@ from uavrel.paper import run_paper, update_docs
 from uavrel.paper.sweeps import TABLE3_ROWS, fig14_ks, fig14_rows
 from uavrel.paper.values import TABLE3, TABLE3_LABELS
 
+REPO = Path(__file__).resolve().parent.parent
 CHEAP = ["--sizes", "5", "--seeds", "1", "--set", "sensors.common_view.front_end=synthetic", "-q"]
 
 
@@ -83,6 +84,42 @@ def test_fig14_runs_every_k_in_both_readings_and_judges_the_claim(tmp_path) -> N
     assert md.count("the paper's claim") == 2 and "plot without values" in md
     assert (tmp_path / "fig14.png").stat().st_size > 0
     assert "runs: 14 (0 from the cache" in r.output
+
+
+def test_fig13_runs_both_models_over_the_periods_and_judges_the_claims(tmp_path, monkeypatch) -> None:
+    from uavrel.paper.sweeps import FIG13_MOTION, load_row_scenarios
+
+    # the experiment's motion comes first, so the user's --set reduces it
+    s = load_row_scenarios("fig13", REPO / "scenarios", [5], [1], ["motion.periods=3"])[5, 1, "brownian"]
+    assert "motion.periods=20" in FIG13_MOTION and s.motion.periods == 3
+    assert (s.motion.model, s.motion.sigma_m, s.motion.period_s) == ("brownian", 5.0, 1.0)
+    r = _paper(["fig13", *CHEAP, "--set", "motion.periods=3", "--out", str(tmp_path)])
+    assert r.exit_code == 0, r.output
+    md = (tmp_path / "fig13.md").read_text()
+    dists = []
+    for p in range(3):
+        row = _cells(md, f"| 5 | {p} |")
+        assert row[2] == str(p)                            # t (s): one period is 1 s
+        dists.append(float(row[3]))
+        assert all(float(c) >= 0 for c in row[4:10])      # edges per UAV by type, NBM then PBM
+        assert float(row[6 + 3]) >= float(row[6])          # PBM has at least NBM's common views
+        float(row[10]), float(row[13]), float(row[16])    # NBM, PBM and centralized tE
+    assert len(set(dists)) == 3                            # the UAVs moved
+    assert not any(x.startswith("| 5 | 3 |") for x in md.splitlines())
+    assert md.count("): the error ") == 4 and md.count("tolerates sparsity better") == 2
+    assert "our choice, not the paper's" in md and "plot without values" in md
+    assert (tmp_path / "fig13.png").stat().st_size > 0
+    assert "runs: 2 (0 from the cache" in r.output
+
+    class NoRuns(Experiment):
+        def __init__(self, *a, **k):
+            raise AssertionError("a cached run was run again")
+
+    monkeypatch.setattr(sweeps, "Experiment", NoRuns)
+    res = run_paper("fig13", [5], [1], ["sensors.common_view.front_end=synthetic", "motion.periods=3"], out=tmp_path)
+    assert (res.runs, res.cached) == (2, 2) and res.markdown == md
+    text = update_docs(res, tmp_path / "docs" / "RESULTS.md").read_text()
+    assert "<!-- uavrel paper fig13: begin -->" in text and (tmp_path / "docs" / "fig13.png").exists()
 
 
 @pytest.mark.parametrize("args, msg", [

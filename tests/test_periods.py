@@ -5,6 +5,7 @@ comes back."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from uavrel.experiment import Config, Experiment
 from uavrel.metrics import accuracy
@@ -63,6 +64,16 @@ def test_every_period_remeasures_reinitialises_only_the_uncarried_and_iterates()
         assert all(np.allclose(r.truth[i].t, truth[i].t) for i in truth)
         assert r.row["rmse_all"] == accuracy(r.states, truth).to_dict()
     assert not np.allclose(res[2].truth[5].t, res[0].truth[5].t)
+    # Fig. 13d's figures: each period's mean local-graph edges per UAV (the last period's are the
+    # run's, from the final records) and the mean distance between the UAVs of that period's truth
+    for p, r in enumerate(rows):
+        assert set(r["edges_per_uav"]) == {"distance", "detection", "common_view"}
+        assert all(ends[(p, i)]["edges"] is not None for i in range(1, 11))
+        pts = np.array([q.t for q in res[p].truth.values()])
+        d = [np.linalg.norm(a - b) for k, a in enumerate(pts) for b in pts[k + 1:]]
+        assert np.isclose(r["mean_distance_m"], np.mean(d))
+    assert rows[-1]["edges_per_uav"] == pytest.approx(rec.edges)
+    assert rows[0]["mean_distance_m"] != rows[2]["mean_distance_m"]
 
 
 def test_a_uav_that_leaves_radio_range_and_comes_back_rejoins() -> None:
