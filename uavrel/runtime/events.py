@@ -26,7 +26,7 @@ dead       uav, cause, phase
 The records of a process's life (``ready``, ``final``, ``register``, ``sched_start`` ...) are
 written where they happen, one place each; so are an online run's (``motion.periods``): the
 agent's ``period_end`` (how its estimator ended a period: the fields of ``final`` that describe the
-estimate, and ``period``) and the scheduler's ``period`` (period, phase, virtual_ms: the
+estimate, its local graph's ``edges`` and ``period``) and the scheduler's ``period`` (period, phase, virtual_ms: the
 ``period`` phase that starts it).
 """
 
