@@ -142,7 +142,7 @@ def test_swarm_equals_sim_with_gnss_priors_and_dropout(tmp_path):
              ("swarm", label): start(["swarm", "up", str(QUICKSTART), "--out", str(tmp_path / f"swarm-{label}"),
                                       "-q", *extra])}
     results = {k: finish(p, 240) for k, p in procs.items()}
-    _check(tmp_path, results, label)
+    _check(tmp_path, results, label, "fork")         # swarm up's default spawn mode
     a, b = summary(tmp_path / f"sim-{label}"), summary(tmp_path / f"swarm-{label}")
     assert a["sensors"] == b["sensors"] and a["sensors"]["gnss"]["use"] == "initial values + priors"
     assert len(a["sensors"]["gnss"]["uavs"]) == 3
