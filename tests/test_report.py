@@ -163,7 +163,7 @@ def test_sim_compare_prints_its_table_uncut_at_100_columns(tmp_path: Path) -> No
 
 
 def test_an_online_run_gets_its_periods_plotted(tmp_path):
-    """summary.json's periods -> report/periods.png (uavrel/period_plot.py), beside the usual plots."""
+    """summary.json's periods -> report/periods.png (uavrel/plots.py), beside the usual plots."""
     from uavrel.experiment import Config, Experiment
     from uavrel.report import make_report
     from uavrel.scenario import load_scenario

@@ -223,3 +223,29 @@ def convergence_compare(out: Path, results: Mapping[str, Mapping]) -> Path:
     fig.suptitle("how fast each scheme converges on the same measurements (paper Fig. 9)", fontsize=11)
     fig.tight_layout()
     return _save(fig, out / "convergence_compare.png")
+
+
+def periods(out: Path, rows: list[Mapping]) -> Path:
+    """An online run's periods (summary.json's ``periods``, uavrel/periods.py) against mission time
+    (``period x motion.period_s``), three panels on one time axis: the error over all UAVs beside
+    the period's centralized solution, the radio packets per UAV of the period, and its virtual time."""
+    plt = _plt()
+    t = [r["time_s"] for r in rows]
+    fig, ax = plt.subplots(3, 1, figsize=(9, 9), sharex=True)
+    ax[0].plot(t, [r["rmse_all"]["rmse_t_m"] for r in rows], "o-", label="distributed estimate, all UAVs")
+    ax[0].plot(t, [r["centralized_rmse_all"]["rmse_t_m"] for r in rows], "s--",
+               label="centralized solve of the same period, all UAVs")
+    ax[0].set(ylabel="position RMSE (m)", title="error in each period")
+    ax[1].plot(t, [r["iteration_packets_per_uav_mean"] for r in rows], "o-",
+               label="state updates (new pose estimate, each round)")
+    ax[1].plot(t, [r["init_packets_per_uav_mean"] for r in rows], "s--",
+               label="initialisation messages (measurements, image features)")
+    ax[1].set(ylabel="radio packets per UAV", title="radio cost of each period")
+    ax[2].plot(t, [r["iteration_virtual_time_ms"] for r in rows], "o-", label="iterations")
+    ax[2].plot(t, [r["lti_virtual_time_ms"] for r in rows], "s--", label="initialisation (LTI)")
+    ax[2].set(xlabel="mission time (s)", ylabel="virtual time (ms)", title="time each period takes (physical clock)")
+    for a in ax:
+        a.legend(fontsize=8)
+    fig.suptitle("online estimation: one point per period")
+    fig.tight_layout()
+    return _save(fig, out / "periods.png")

@@ -409,6 +409,8 @@ def _plots(run: Path, summary: dict, truth: dict, events: list[dict]) -> list[Pa
     if poses:
         paths.append(plots.topology(out, summary, poses))
     paths.append(plots.latency(out, latencies(events), has_wall_clock(summary)))
+    if summary.get("periods"):                  # an online run
+        paths.append(plots.periods(out, summary["periods"]))
     return paths
 
 
@@ -532,8 +534,4 @@ def make_report(run_dir: Path, plots: bool = True) -> Report:
     except (KeyError, TypeError) as exc:
         raise ReportError(f"{run}: summary.json lacks a field the report needs ({exc})") from None
     paths = _plots(run, summary, truth, events) if plots else []
-    if plots and summary.get("periods"):        # an online run (uavrel/period_plot.py)
-        from uavrel.period_plot import plot_periods
-
-        paths.append(plot_periods(run / "report", summary["periods"]))
     return Report(run, tables, paths)
