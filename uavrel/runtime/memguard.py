@@ -48,7 +48,7 @@ def available_mb(meminfo: Path = Path("/proc/meminfo")) -> float | None:
             if line.startswith("MemAvailable:"):
                 return int(line.split()[1]) / 1024
     except (OSError, ValueError, IndexError):
-        pass
+        pass                    # no readable /proc/meminfo: ask sysconf below instead
     try:
         return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE") / 2**20
     except (OSError, ValueError):

@@ -141,7 +141,7 @@ def fork_child(spec: ProcSpec, fn: Callable[[], int]) -> ForkedProcess:
         try:
             f.flush()               # not written twice, by the parent and by the child
         except (OSError, ValueError, AttributeError):
-            pass
+            pass                    # a closed or replaced stream has nothing buffered to double
     mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
     try:
         pid = os.fork()
@@ -163,7 +163,7 @@ def _child(spec: ProcSpec, fn: Callable[[], int], out: int, r: int, w: int, mask
             try:
                 os.close(fd)
             except OSError:
-                pass
+                pass                # that sibling's pipe is already closed: nothing to release
         _ACK_FDS.clear()
         os.setsid()
         os.write(w, b"1")
@@ -186,7 +186,7 @@ def _child(spec: ProcSpec, fn: Callable[[], int], out: int, r: int, w: int, mask
         try:
             Path("/proc/self/comm").write_text(spec.name[:15])   # `ps -o comm` tells the agents apart
         except OSError:
-            pass
+            pass                    # only a name for ps; the child runs the same without it
         signal.pthread_sigmask(signal.SIG_SETMASK, mask)
         rc = fn()
     except SystemExit as exc:
@@ -195,14 +195,14 @@ def _child(spec: ProcSpec, fn: Callable[[], int], out: int, r: int, w: int, mask
         try:
             traceback.print_exc()
         except BaseException:
-            pass
+            pass                    # a broken log must not stop the child reaching os._exit below
     finally:
         try:
             logging.shutdown()
             sys.stdout.flush()
             sys.stderr.flush()
         except BaseException:
-            pass
+            pass                    # as above: whatever happens, the child ends through os._exit
         os._exit(rc if isinstance(rc, int) else FORK_UNCAUGHT)
 
 
@@ -234,14 +234,14 @@ def _signal_group(pid: int, sig: int) -> None:
         try:
             os.kill(pid, sig)
         except ProcessLookupError:
-            pass
+            pass                    # it has already exited
 
 
 def _signal_pid(pid: int, sig: int) -> None:
     try:
         os.kill(pid, sig)
     except ProcessLookupError:
-        pass
+        pass                        # it has already exited
 
 
 class Supervisor:
