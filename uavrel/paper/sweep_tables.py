@@ -306,6 +306,13 @@ def _fig13_verdicts(results: Results, n: int, seeds: list[int], periods: int) ->
     return out
 
 
+def _period_time(results: Results, n: int, seeds: list[int], p: int) -> str:
+    """The period's start time: the same for every seed (periods are a fixed interval apart), so one
+    number, not a mean ± 0; "—" when no seed reached the period."""
+    ts = sorted({round(t, 6) for t in _period_vals(results, n, seeds, "ripple-pbm", p, "time_s") if t is not None})
+    return DASH if not ts else " / ".join(f"{t:g}" for t in ts)
+
+
 def fig13(results: Results, sizes: list[int], seeds: list[int], png: Path | None) -> str:
     header = ["UAVs", "period", "t (s)", "mean distance (m)"]
     for model, _ in FIG13_MODELS:
@@ -321,7 +328,7 @@ def fig13(results: Results, sizes: list[int], seeds: list[int], png: Path | None
             def col(config: str, path: str, nd: int, p: int = p) -> str:
                 return fmt_pm(_period_vals(results, n, seeds, config, p, path), nd)
 
-            row = [str(n), str(p), col("ripple-pbm", "time_s", 0), col("ripple-pbm", "mean_distance_m", 1)]
+            row = [str(n), str(p), _period_time(results, n, seeds, p), col("ripple-pbm", "mean_distance_m", 1)]
             for _, config in FIG13_MODELS:
                 row += [col(config, f"edges_per_uav.{e}", 2) for e in EDGE_TYPES]
             for _, config in FIG13_MODELS:
