@@ -20,3 +20,18 @@ SCENARIOS = ROOT / "scenarios"
 @pytest.fixture(scope="session")
 def quickstart() -> Scenario:
     return load_scenario(SCENARIOS / "quickstart.yaml")
+
+
+@pytest.fixture(scope="session")
+def synthetic_sim_run(tmp_path_factory) -> Path:
+    """One finished ``uavrel sim`` run of synthetic-quickstart, shared by the tests that read a
+    finished run directory (the report, its plots, the partial-trace summary); tests that change
+    the directory copy it first."""
+    from typer.testing import CliRunner
+
+    from uavrel.cli import app
+
+    out = tmp_path_factory.mktemp("synthetic-sim") / "run"
+    r = CliRunner().invoke(app, ["sim", str(SCENARIOS / "synthetic-quickstart.yaml"), "-q", "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    return out

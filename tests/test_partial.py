@@ -13,10 +13,8 @@ import time
 from pathlib import Path
 
 import pytest
-from typer.testing import CliRunner
 
 from swarm_helpers import finish, kill_run, start
-from uavrel.cli import app
 from uavrel.partial import partial_summary
 from uavrel.report import ReportError, _events, make_report
 
@@ -25,11 +23,8 @@ SYNTH = ROOT / "scenarios" / "synthetic-quickstart.yaml"
 
 
 @pytest.fixture(scope="module")
-def finished(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("fin") / "run"
-    r = CliRunner().invoke(app, ["sim", str(SYNTH), "-q", "--out", str(out)])
-    assert r.exit_code == 0, r.output
-    return out
+def finished(synthetic_sim_run: Path) -> Path:
+    return synthetic_sim_run
 
 
 def test_the_trace_of_a_finished_run_gives_its_summary_figures(finished: Path) -> None:

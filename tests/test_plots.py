@@ -8,22 +8,14 @@ import json
 from pathlib import Path
 
 import pytest
-from typer.testing import CliRunner
 
 from uavrel import plots
-from uavrel.cli import app
 from uavrel.report import _events, latencies, make_report
-
-ROOT = Path(__file__).resolve().parents[1]
-SYNTH = ROOT / "scenarios" / "synthetic-quickstart.yaml"
 
 
 @pytest.fixture(scope="module")
-def run(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("plots") / "run"
-    r = CliRunner().invoke(app, ["sim", str(SYNTH), "-q", "--out", str(out)])
-    assert r.exit_code == 0, r.output
-    return out
+def run(synthetic_sim_run: Path) -> Path:
+    return synthetic_sim_run
 
 
 @pytest.fixture
