@@ -46,7 +46,7 @@ from uavrel.net.codec import Envelope, encode as encode_envelope
 from uavrel.scenario import CommonViewConfig
 from uavrel.schemes.messages import InitCmd
 from uavrel.sensors.frontend import Features
-from uavrel.sensors.sendpolicy import features_to_send
+from uavrel.sensors.sendpolicy import features_to_match_own, features_to_send
 from uavrel.lie import Pose, R_from_ypr, so3_log
 from uavrel.vision.codec import decode_features, encode_features, raw_size_bytes
 from uavrel.vision.config import RenderedConfig
@@ -71,12 +71,31 @@ def init_cmd_bytes(f: Features) -> int:
 class PolicyRows:
     """Per sending policy: Init_cmd bytes, features sent, and (overlap, accepted, rot err, dir err, time) per pair."""
 
-    def __init__(self, names: list[str], base: CommonViewConfig, extra: dict[str, dict]) -> None:
+    def __init__(self, names: list[str], base: CommonViewConfig, extra: dict[str, dict], asymmetric: bool = False) -> None:
         self.cfgs = {n: (policy_config(base, n) if n in POLICIES else CommonViewConfig.model_validate(
             {**base.model_dump(), **extra[n]})) for n in names}
+        # with ``asymmetric``, each lossy policy also gets a row "NAME >": the first UAV of the pair
+        # matches its own full set (features_to_match_own) against the second's sent set
+        self.asym = {f"{n} >": n for n in names if asymmetric and self._lossy(self.cfgs[n])}
         self.bytes: dict[str, list[int]] = {n: [] for n in names}
         self.nfeat: dict[str, list[int]] = {n: [] for n in names}
-        self.rows: dict[str, list[tuple]] = {n: [] for n in names}
+        self.rows: dict[str, list[tuple]] = {n: [] for n in [*names, *self.asym]}
+        self._last: dict[str, Features] = {}     # each policy's sent set of the latest call of sent()
+
+    @staticmethod
+    def _lossy(c: CommonViewConfig) -> bool:
+        return bool(c.feature_budget) or c.descriptor_bits < 256 or c.keypoint_step_px > 0.125
+
+    def verify_pair(self, fi: Features, fj: Features, K: np.ndarray, min_inliers: int, params: VerifyParams,
+                    truth: tuple[np.ndarray, np.ndarray], overlap: float, **hints) -> None:
+        """Every policy on the pair (i, j) of raw features: both sent sets, and (asymmetric rows)
+        i's own full set against j's sent set."""
+        for name in self.cfgs:
+            si, sj = self.sent(name, fi), self.sent(name, fj)
+            self.verify(name, si, sj, K, min_inliers, params, truth, overlap, **hints)
+        for an, name in self.asym.items():
+            own = features_to_match_own(fi, self.cfgs[name])
+            self.verify(an, own, self._last[name], K, min_inliers, params, truth, overlap, **hints)
 
     def sent(self, name: str, f: Features) -> Features:
         """What a UAV sends under policy ``name``, as its neighbour decodes it (the round trip is checked)."""
@@ -85,6 +104,7 @@ class PolicyRows:
         h = decode_features(blob)
         assert np.array_equal(h.keypoints_px, g.keypoints_px) and np.array_equal(h.descriptors, g.descriptors)
         self.bytes[name].append(init_cmd_bytes(g)); self.nfeat[name].append(len(g))
+        self._last[name] = h
         return h
 
     def verify(self, name: str, fi: Features, fj: Features, K: np.ndarray, min_inliers: int, params: VerifyParams,
@@ -99,7 +119,7 @@ class PolicyRows:
 
     def print(self, title: str, min_overlap: float | None) -> None:
         """One line per policy; yield among pairs with true overlap >= min_overlap (None: all pairs)."""
-        names = list(self.cfgs)
+        names = [x for n in self.cfgs for x in (n, *[a for a, b in self.asym.items() if b == n])]
         ref = names[0]
         print(f"-- sending policies, {title} (yield relative to {ref!r}; accuracy of accepted edges, deg)")
         print(f"{'policy':14s} {'budget':>6s} {'bits':>5s} {'step':>5s} {'coder':>5s} {'feat':>5s} {'B/Init_cmd':>10s} "
@@ -107,12 +127,12 @@ class PolicyRows:
               f"{'match+verify ms med/p90':>24s}")
         base_b, base_y = None, None
         for n in names:
-            c, r = self.cfgs[n], self.rows[n]
+            c, r = self.cfgs[self.asym.get(n, n)], self.rows[n]
             ov = np.array([x[0] for x in r]); acc = np.array([x[1] for x in r], bool)
             er = np.array([x[2] for x in r]); et = np.array([x[3] for x in r]); dt = np.array([x[4] for x in r]) * 1e3
             sel = ov >= min_overlap if min_overlap is not None else np.ones(len(r), bool)
             y = acc[sel].mean() if sel.any() else np.nan
-            b = float(np.mean(self.bytes[n]))
+            b = float(np.mean(self.bytes[self.asym.get(n, n)]))
             if base_b is None:
                 base_b, base_y = b, y
             a = acc
@@ -120,7 +140,7 @@ class PolicyRows:
             mx = lambda v: float(np.max(v[a])) if a.any() else np.nan  # noqa: E731
             bits = f"{c.descriptor_bits}{'L' if c.descriptor_bit_order == 'learned' and c.descriptor_bits < 256 else ''}"
             print(f"{n[:14]:14s} {c.feature_budget or 'all':>6} {bits:>5s} {c.keypoint_step_px:5.3f} "
-                  f"{c.feature_coder:>5s} {np.mean(self.nfeat[n]):5.0f} {b:10.0f} {base_b / b:6.2f} "
+                  f"{c.feature_coder:>5s} {np.mean(self.nfeat[self.asym.get(n, n)]):5.0f} {b:10.0f} {base_b / b:6.2f} "
                   f"{f'{acc[sel].sum()}/{sel.sum()} {y * 100:5.1f}%':>13s} {y / base_y * 100 if base_y else np.nan:5.1f}% "
                   f"{med(er):7.3f} {mx(er):7.3f} {med(et):7.3f} {mx(et):7.3f} "
                   f"{f'{np.median(dt):.1f} / {np.percentile(dt, 90):.1f}':>24s}")
@@ -206,7 +226,7 @@ def bench_rendered(args: argparse.Namespace) -> None:
     if args.scenario:
         from uavrel.scenario import load_scenario
         base_cv = load_scenario(args.scenario, []).sensors.common_view
-    pol = PolicyRows(args.policies, base_cv, args.policy_extra)
+    pol = PolicyRows(args.policies, base_cv, args.policy_extra, args.asymmetric)
     t_render, t_orb, t_ver, t_first = [], [], [], []
     load0 = os.getloadavg()[0]
     rows: dict[str, list] = {name: [] for name, _ in variants}
@@ -245,9 +265,7 @@ def bench_rendered(args: argparse.Namespace) -> None:
         # World up in each camera frame, from the true attitude plus IMU-like noise (0.5 deg).
         hints = {key: _noisy(T.compose(cam.T_bc).R.T @ np.array([0.0, 0.0, 1.0]), rng_imu, 0.5)
                  for key, T in (("up_ci", Ti), ("up_cj", Tj))}
-        for name in pol.cfgs:
-            sent = [pol.sent(name, f) for f in raw_feats]
-            pol.verify(name, sent[0], sent[1], cam.K, args.min_inliers, params, (rel.R, rel.t), ov, **hints)
+        pol.verify_pair(raw_feats[0], raw_feats[1], cam.K, args.min_inliers, params, (rel.R, rel.t), ov, **hints)
         for name, use in variants:
             dbg = VerifyDebug()
             t, c = time.perf_counter(), time.process_time()
@@ -336,7 +354,7 @@ def bench_real(args: argparse.Namespace) -> None:
     ext = OrbExtractor(args.real_features, oversample=1.5, fast_threshold=12)
     params = VerifyParams()
     worst = 0.0
-    pol = PolicyRows(args.policies, CommonViewConfig(), args.policy_extra)
+    pol = PolicyRows(args.policies, CommonViewConfig(), args.policy_extra, args.asymmetric)
     for name, views in (("fountain-P11", strecha_set(REAL / "strecha-fountain-P11")),
                         ("Herz-Jesu-P8", strecha_set(REAL / "strecha-Herz-Jesu-P8")),
                         ("templeRing", middlebury_set(REAL / "middlebury-templeRing"))):
@@ -349,9 +367,7 @@ def bench_real(args: argparse.Namespace) -> None:
             res = estimate_relative_pose(fi, fj, vi.K, args.min_inliers, params=params)
             t_v.append(time.perf_counter() - t)
             R, d = relative_pose(vi, vj)
-            for pn in pol.cfgs:
-                pol.verify(pn, pol.sent(pn, feats[a]), pol.sent(pn, feats[a + 1]), vi.K, args.min_inliers, params,
-                           (R, d), 1.0)
+            pol.verify_pair(feats[a], feats[a + 1], vi.K, args.min_inliers, params, (R, d), 1.0)
             if res is None:
                 rej += 1
                 continue
@@ -426,6 +442,10 @@ def main() -> None:
                     help="comma-separated sending policies to compare (tools/_policies.py; the first is the reference)")
     ap.add_argument("--policy", action="append", default=[], metavar="NAME=budget:N,bits:K,step:S,coder:C",
                     help="an extra sending policy (repeatable), on top of today's")
+    ap.add_argument("--asymmetric", action="store_true",
+                    help="beside each lossy policy, a row 'NAME >': the pair's first UAV matches its own full "
+                         "feature set (every feature, full keypoint precision, the sent descriptor tests) against "
+                         "the second's sent set")
     ap.add_argument("-v", "--verbose", action="store_true")
     args = ap.parse_args()
     keys = {"budget": "feature_budget", "bits": "descriptor_bits", "step": "keypoint_step_px", "coder": "feature_coder",

@@ -13,7 +13,7 @@ from hypothesis import given, settings, strategies as st
 
 from uavrel.scenario import CommonViewConfig, ScenarioError, load_scenario
 from uavrel.sensors.frontend import Features, quantise_keypoints
-from uavrel.sensors.sendpolicy import features_to_send, strongest
+from uavrel.sensors.sendpolicy import features_to_match_own, features_to_send, strongest
 from uavrel.vision.codec import CODERS, decode_features, encode_features
 
 PAPER_20 = Path(__file__).resolve().parents[2] / "scenarios" / "paper-20.yaml"
@@ -81,6 +81,20 @@ def test_the_policy_is_deterministic_and_what_a_neighbour_decodes() -> None:
     a, b = features_to_send(_extracted(800, 5), cfg), features_to_send(_extracted(800, 5), cfg)
     assert encode_features(a) == encode_features(b)
     assert encode_features(decode_features(encode_features(a))) == encode_features(a)
+
+
+@pytest.mark.parametrize("order", ["pattern", "learned"])
+def test_own_set_for_asymmetric_matching_keeps_every_feature_with_the_sent_tests(order: str) -> None:
+    f = _extracted(600, 10)
+    cfg = CommonViewConfig(feature_budget=200, descriptor_bits=96, descriptor_bit_order=order, keypoint_step_px=0.5,
+                           feature_coder="lzma")
+    own, sent = features_to_match_own(f, cfg), features_to_send(f, cfg)
+    assert len(own) == len(f) and own.response is None
+    assert np.array_equal(own.keypoints_px, f.keypoints_px)          # full precision, not the sent grid
+    assert own.descriptors.shape == (len(f), 12) == (len(f), sent.descriptors.shape[1])
+    # a sent feature's descriptor is its own-set descriptor: the same tests are compared on both sides
+    assert {tuple(r) for r in sent.descriptors} <= {tuple(r) for r in own.descriptors}
+    assert np.array_equal(features_to_match_own(f, CommonViewConfig()).descriptors, f.descriptors)
 
 
 def test_compact_options_are_smaller() -> None:

@@ -60,3 +60,13 @@ def features_to_send(f: Features, cfg: CommonViewConfig) -> Features:
     order = np.lexsort((uv[:, 0], uv[:, 1])) if cfg.feature_coder != "f2" else np.arange(len(uv))
     return dataclasses.replace(f, keypoints_px=np.ascontiguousarray(uv[order]),
                                descriptors=np.ascontiguousarray(desc[order]), response=None, coder=cfg.feature_coder)
+
+
+def features_to_match_own(f: Features, cfg: CommonViewConfig) -> Features:
+    """A UAV's own features as it matches them against a neighbour's sent set when the pair is
+    matched asymmetrically: every feature (no budget) at the front end's keypoint precision, but
+    only the descriptor tests the neighbour sent (a Hamming distance compares the same tests on
+    both sides). A budget on one side only keeps about its fraction of the correspondences, not
+    its square."""
+    desc = select_bits(np.asarray(f.descriptors), cfg.descriptor_bits, cfg.descriptor_bit_order)
+    return dataclasses.replace(f, descriptors=np.ascontiguousarray(desc), response=None)
