@@ -14,6 +14,12 @@ NAME=budget:400,bits:128,step:0.25,coder:lzma`` adds one): for each, the bytes o
 feature blob in an envelope with one UAV's pose, three ranges and two detections), edge yield,
 accepted-edge accuracy (median and worst rotation and direction errors) and matching+verification
 time, on the rendered pairs (with gravity hints, as deployed) and on the real photographs.
+``--asymmetric`` adds, beside each lossy policy, the pair matched by a receiver that holds its own
+features in full: "NAME >" is the first UAV's full set (every feature, full keypoint precision, the
+sent descriptor tests) against the second's sent set, "NAME <>" the fusion (weighted by fit sigmas)
+of that edge with the second UAV's full set against the first's sent set -- an edge each end
+computes for itself. The Init_cmd bytes are the policy's; such an edge would still have to be
+published to the other nodes that need it.
 
 Each pair is verified as deployed (with the UAVs' IMU up vectors as gravity hints, the
 scenario default) and, from the same features, without hints; times are of the first.
@@ -47,13 +53,13 @@ from uavrel.scenario import CommonViewConfig
 from uavrel.schemes.messages import InitCmd
 from uavrel.sensors.frontend import Features
 from uavrel.sensors.sendpolicy import features_to_match_own, features_to_send
-from uavrel.lie import Pose, R_from_ypr, so3_log
+from uavrel.lie import Pose, R_from_ypr, so3_exp, so3_log
 from uavrel.vision.codec import decode_features, encode_features, raw_size_bytes
 from uavrel.vision.config import RenderedConfig
 from uavrel.vision.orb import OrbExtractor
 from uavrel.vision.realviews import middlebury_set, relative_pose, strecha_set
 from uavrel.vision.rendered import RenderedFrontEnd, true_overlap
-from uavrel.vision.verify import VerifyDebug, VerifyParams, estimate_relative_pose
+from uavrel.vision.verify import RelPoseCam, VerifyDebug, VerifyParams, estimate_relative_pose
 
 REAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "real-views"
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -79,8 +85,7 @@ class PolicyRows:
         self.asym = {f"{n} >": n for n in names if asymmetric and self._lossy(self.cfgs[n])}
         self.bytes: dict[str, list[int]] = {n: [] for n in names}
         self.nfeat: dict[str, list[int]] = {n: [] for n in names}
-        self.rows: dict[str, list[tuple]] = {n: [] for n in [*names, *self.asym]}
-        self._last: dict[str, Features] = {}     # each policy's sent set of the latest call of sent()
+        self.rows: dict[str, list[tuple]] = {n: [] for n in [*names, *self.asym, *(a.replace(">", "<>") for a in self.asym)]}
 
     @staticmethod
     def _lossy(c: CommonViewConfig) -> bool:
@@ -88,14 +93,24 @@ class PolicyRows:
 
     def verify_pair(self, fi: Features, fj: Features, K: np.ndarray, min_inliers: int, params: VerifyParams,
                     truth: tuple[np.ndarray, np.ndarray], overlap: float, **hints) -> None:
-        """Every policy on the pair (i, j) of raw features: both sent sets, and (asymmetric rows)
-        i's own full set against j's sent set."""
+        """Every policy on the pair (i, j) of raw features: both sent sets; with ``asymmetric`` also
+        i's own full set against j's sent set ("NAME >"), and the fusion of that edge with j's own
+        full set against i's sent set ("NAME <>": each end computes one, either alone if the other fails)."""
+        sent = {}
         for name in self.cfgs:
-            si, sj = self.sent(name, fi), self.sent(name, fj)
-            self.verify(name, si, sj, K, min_inliers, params, truth, overlap, **hints)
+            sent[name] = self.sent(name, fi), self.sent(name, fj)
+            self.verify(name, *sent[name], K, min_inliers, params, truth, overlap, **hints)
         for an, name in self.asym.items():
-            own = features_to_match_own(fi, self.cfgs[name])
-            self.verify(an, own, self._last[name], K, min_inliers, params, truth, overlap, **hints)
+            si, sj = sent[name]
+            t = time.perf_counter()
+            a = estimate_relative_pose(features_to_match_own(fi, self.cfgs[name]), sj, K, min_inliers, params=params,
+                                       **hints)
+            dt = time.perf_counter() - t
+            self.record(an, a, dt, truth, overlap)
+            t = time.perf_counter()
+            b = estimate_relative_pose(si, features_to_match_own(fj, self.cfgs[name]), K, min_inliers, params=params,
+                                       **hints)
+            self.record(an.replace(">", "<>"), fuse_edges(a, b), dt + time.perf_counter() - t, truth, overlap)
 
     def sent(self, name: str, f: Features) -> Features:
         """What a UAV sends under policy ``name``, as its neighbour decodes it (the round trip is checked)."""
@@ -104,14 +119,15 @@ class PolicyRows:
         h = decode_features(blob)
         assert np.array_equal(h.keypoints_px, g.keypoints_px) and np.array_equal(h.descriptors, g.descriptors)
         self.bytes[name].append(init_cmd_bytes(g)); self.nfeat[name].append(len(g))
-        self._last[name] = h
         return h
 
     def verify(self, name: str, fi: Features, fj: Features, K: np.ndarray, min_inliers: int, params: VerifyParams,
                truth: tuple[np.ndarray, np.ndarray], overlap: float, **hints) -> None:
         t = time.perf_counter()
         res = estimate_relative_pose(fi, fj, K, min_inliers, params=params, **hints)
-        dt = time.perf_counter() - t
+        self.record(name, res, time.perf_counter() - t, truth, overlap)
+
+    def record(self, name: str, res, dt: float, truth: tuple[np.ndarray, np.ndarray], overlap: float) -> None:
         if res is None:
             self.rows[name].append((overlap, False, np.nan, np.nan, dt))
         else:
@@ -119,7 +135,7 @@ class PolicyRows:
 
     def print(self, title: str, min_overlap: float | None) -> None:
         """One line per policy; yield among pairs with true overlap >= min_overlap (None: all pairs)."""
-        names = [x for n in self.cfgs for x in (n, *[a for a, b in self.asym.items() if b == n])]
+        names = [x for n in self.cfgs for x in ((n, f"{n} >", f"{n} <>") if f"{n} >" in self.asym else (n,))]
         ref = names[0]
         print(f"-- sending policies, {title} (yield relative to {ref!r}; accuracy of accepted edges, deg)")
         print(f"{'policy':14s} {'budget':>6s} {'bits':>5s} {'step':>5s} {'coder':>5s} {'feat':>5s} {'B/Init_cmd':>10s} "
@@ -127,12 +143,13 @@ class PolicyRows:
               f"{'match+verify ms med/p90':>24s}")
         base_b, base_y = None, None
         for n in names:
-            c, r = self.cfgs[self.asym.get(n, n)], self.rows[n]
+            base = n.removesuffix(" <>").removesuffix(" >")
+            c, r = self.cfgs[base], self.rows[n]
             ov = np.array([x[0] for x in r]); acc = np.array([x[1] for x in r], bool)
             er = np.array([x[2] for x in r]); et = np.array([x[3] for x in r]); dt = np.array([x[4] for x in r]) * 1e3
             sel = ov >= min_overlap if min_overlap is not None else np.ones(len(r), bool)
             y = acc[sel].mean() if sel.any() else np.nan
-            b = float(np.mean(self.bytes[self.asym.get(n, n)]))
+            b = float(np.mean(self.bytes[base]))
             if base_b is None:
                 base_b, base_y = b, y
             a = acc
@@ -140,10 +157,24 @@ class PolicyRows:
             mx = lambda v: float(np.max(v[a])) if a.any() else np.nan  # noqa: E731
             bits = f"{c.descriptor_bits}{'L' if c.descriptor_bit_order == 'learned' and c.descriptor_bits < 256 else ''}"
             print(f"{n[:14]:14s} {c.feature_budget or 'all':>6} {bits:>5s} {c.keypoint_step_px:5.3f} "
-                  f"{c.feature_coder:>5s} {np.mean(self.nfeat[self.asym.get(n, n)]):5.0f} {b:10.0f} {base_b / b:6.2f} "
+                  f"{c.feature_coder:>5s} {np.mean(self.nfeat[base]):5.0f} {b:10.0f} {base_b / b:6.2f} "
                   f"{f'{acc[sel].sum()}/{sel.sum()} {y * 100:5.1f}%':>13s} {y / base_y * 100 if base_y else np.nan:5.1f}% "
                   f"{med(er):7.3f} {mx(er):7.3f} {med(et):7.3f} {mx(et):7.3f} "
                   f"{f'{np.median(dt):.1f} / {np.percentile(dt, 90):.1f}':>24s}")
+
+
+def fuse_edges(a: RelPoseCam | None, b: RelPoseCam | None) -> RelPoseCam | None:
+    """Two estimates of the same pose of camera j in camera i, weighted by their fit sigmas
+    (rotation: geodesic interpolation; direction: the weighted mean, normalised); either alone
+    when the other is None."""
+    if a is None or b is None:
+        return a or b
+    def w(sa, sb):  # weight of b
+        return 0.5 if not sa or not sb else sa**2 / (sa**2 + sb**2)
+    wr, wd = w(a.sigma_rot_rad, b.sigma_rot_rad), w(a.sigma_dir_rad, b.sigma_dir_rad)
+    R = a.R_ci_cj @ so3_exp(wr * so3_log(a.R_ci_cj.T @ b.R_ci_cj))
+    t = (1 - wd) * a.t_dir_ci + wd * b.t_dir_ci
+    return RelPoseCam(R, t / np.linalg.norm(t), a.inliers + b.inliers, a.matches + b.matches, a.model)
 
 
 def _pairs(n: int, rng: np.random.Generator) -> list[tuple[Pose, Pose]]:
