@@ -68,10 +68,17 @@ class MotionConfig(_Strict):
                                                      "formation centre at period 0 (world frame, m/s)")
     turn_rate_deg_s: float = Field(0.0, description="flight: yaw rate of the whole formation (deg/s, "
                                    "counter-clockwise)")
-    predict: Literal["constant_velocity", "hold"] = Field(
+    predict: Literal["constant_velocity", "hold", "odometry"] = Field(
         "constant_velocity", description="how a UAV already placed predicts its pose in the next period "
-        "(UAV 1's body frame): its last two estimates extrapolated, or its last estimate held. The "
-        "sensors give no odometry, so the motion a UAV knows is its own estimate history")
+        "(UAV 1's body frame): its last two estimates extrapolated, its last estimate held, or its last "
+        "estimate moved by its own odometry and UAV 1's (odometry: needs sensors.odometry and carry: reanchor; "
+        "UAV 1's displacement reaches it in the Init_cmds it hears)")
+    prior_sigma_m: float = Field(0.0, ge=0.0, description="beyond the paper: a carried UAV keeps its prediction as "
+                                 "a prior on its own pose (this std per axis, m) in its placement polish and every "
+                                 "local solve of the period, so what the last periods' measurements said is not "
+                                 "thrown away (a filter's prediction step, without cross-covariances); 0: off, "
+                                 "each period is estimated from its own measurements only")
+    prior_sigma_deg: float = Field(0.0, ge=0.0, description="... and on its rotation (deg; used when prior_sigma_m > 0)")
     carry: Literal["reanchor", "estimate"] = Field(
         "reanchor", description="a carried UAV places itself in LTI's order at its prediction polished "
         "against the neighbours already placed in the period (reanchor: no yaw search, the same one "
@@ -196,6 +203,17 @@ class GnssConfig(_Strict):
                         "problem, beyond the paper")
 
 
+class OdometryConfig(_Strict):
+    """Own-motion odometry (VIO / IMU preintegration, uavrel/sensors/odometry.py): each UAV's own
+    displacement between consecutive periods, in its body frame, with Gaussian noise. Off by
+    default: the paper's sensors give none, and a UAV then predicts from its estimates alone
+    (``motion.predict``)."""
+
+    enabled: bool = False
+    sigma_m: float = Field(0.05, ge=0.0, description="noise std of the displacement per axis per period (m)")
+    sigma_deg: float = Field(0.1, ge=0.0, description="noise std of the rotation per axis per period (deg)")
+
+
 class SensorsConfig(_Strict):
     uwb: UwbConfig = UwbConfig()
     imu: ImuConfig = ImuConfig()
@@ -203,6 +221,7 @@ class SensorsConfig(_Strict):
     detection: DetectionConfig = DetectionConfig()
     common_view: CommonViewConfig = CommonViewConfig()
     gnss: GnssConfig = GnssConfig()
+    odometry: OdometryConfig = OdometryConfig()
 
 
 class NetworkConfig(_Strict):
@@ -262,6 +281,16 @@ class EstimationConfig(_Strict):
     momentum: float = Field(0.0, ge=0.0, lt=1.0, description="heavy-ball weight of the previous local step (0: off)")
     polish: bool = Field(False, description="PBM: finish each local step with an NBM solve of the own pose "
                                             "(NBM's fixed point, the centralized optimum; no extra packets)")
+    # online periods (motion.periods > 1; uavrel/schemes/online.py): off by default, the paper's rule per period
+    warm_stop: bool = Field(False, description="a UAV carried into a period (warm start) may stop after its first "
+                            "round: that solve is judged against the objective at its carried start, and "
+                            "min_rounds does not apply to it. Off: every period starts the stopping rule afresh, "
+                            "so a warm start can never stop before min_rounds rounds")
+    send_threshold_m: float = Field(0.0, ge=0.0, description="event-triggered sending: a UAV whose state moved less "
+                                    "than this (m) and send_threshold_deg since the state it last sent (its "
+                                    "Init_cmd's or StateRefresh_cmd's) sends no StateRefresh_cmd; neighbours keep "
+                                    "that last state. 0 (and 0 deg): every iteration sends, as in the paper")
+    send_threshold_deg: float = Field(0.0, ge=0.0, description="... and its rotation less than this (deg)")
     # the Table II baselines, schemes dgs and asapp (BASELINES.md sections 1, 2 and 8; schemes/baseline_node.py)
     dgs_eta_r: float = Field(0.1, ge=0.0, description="DGS: rotation stage ends when every change is below this")
     dgs_eta_p: float = Field(0.1, ge=0.0, description="DGS: pose passes end when every change is below this")
@@ -331,6 +360,13 @@ class Scenario(_Strict):
         if g.n_uavs > self.n_uavs - 1:
             raise ValueError(f"sensors.gnss.n_uavs must be at most n_uavs - 1 = {self.n_uavs - 1} (UAVs 2..N; "
                              f"UAV 1 defines the frame), got {g.n_uavs}")
+        if self.motion.predict == "odometry" and not self.sensors.odometry.enabled:
+            raise ValueError("motion.predict: odometry needs sensors.odometry.enabled: true")
+        if self.motion.predict == "odometry" and self.motion.carry != "reanchor":
+            raise ValueError("motion.predict: odometry needs motion.carry: reanchor (UAV 1's displacement "
+                             "arrives with the Init_cmds of the period)")
+        if self.motion.prior_sigma_m > 0 and self.motion.prior_sigma_deg <= 0:
+            raise ValueError("motion.prior_sigma_deg must be > 0 when motion.prior_sigma_m is")
         if g.prior and g.n_uavs and self.estimation.scheme in ("dgs", "asapp"):
             raise ValueError(f"sensors.gnss.prior: the {self.estimation.scheme} baseline has no local graph to "
                              "put a prior in; use prior: false (GNSS as initial values)")

@@ -107,3 +107,18 @@ def test_frame_and_fixes_round_trip_and_malformed_ones_are_rejected() -> None:
         body = dict(env["body"], **{key: bad})
         with pytest.raises(CodecError, match="frame"):
             decode(msgpack.packb({**env, "body": body}, use_bin_type=True))
+
+
+def test_uav1s_relayed_displacement_round_trips_and_a_malformed_one_is_rejected() -> None:
+    import dataclasses
+
+    import msgpack
+
+    motion = Pose(R_from_ypr(0.03, 0.0, -0.01), np.array([5.0, 0.2, -0.1]))
+    m = dataclasses.replace(_init(), root_motion=motion)
+    got = decode(encode(Envelope(m, 1, 2, 0, 0, 0))).msg
+    assert np.allclose(got.root_motion.t, motion.t) and np.allclose(got.root_motion.R, motion.R, atol=1e-12)
+    assert decode(encode(Envelope(_init(), 1, 2, 0, 0, 0))).msg.root_motion is None    # absent: none
+    env = msgpack.unpackb(encode(Envelope(m, 1, 2, 0, 0, 0)), raw=False)
+    with pytest.raises(CodecError, match="pose"):
+        decode(msgpack.packb({**env, "body": dict(env["body"], O=[1.0, 2.0])}, use_bin_type=True))

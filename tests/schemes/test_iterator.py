@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from uavrel.graph.measurements import CommonView, Range
+from uavrel.graph.measurements import CommonView, PosePrior, Range
 from uavrel.lie import Pose, R_from_ypr, geodesic_deg
 from uavrel.scenario import parse_scenario
-from uavrel.schemes.iterator import LocalIterator, objective_settled, realign
+from uavrel.schemes.iterator import LocalIterator, moved_beyond, objective_settled, realign
 from uavrel.schemes.messages import TRUST_FULL, TRUST_NONE, InitCmd, StateRefresh
 from uavrel.schemes.nodestate import Estimate, Neighbourhood, NodeConfig
 from uavrel.sensors.suite import camera_of
@@ -97,3 +97,57 @@ def test_pbm_patch_holds_the_members_and_leaves_out_the_guesses() -> None:
     it, _, _ = _uav2(NodeConfig(model="pbm"), TRUTH[2])
     it.build()
     assert it.graph.free == (2, 3) and it.graph.fixed == frozenset({1}) and it.graph.prior_ids == (3,)
+
+
+def test_a_warm_start_at_its_optimum_stops_after_its_first_round_only_with_warm_stop() -> None:
+    # carried into the period at the optimum: the first solve changes nothing
+    for warm_stop, rounds in ((True, 1), (False, 2)):
+        it, est, _ = _uav2(NodeConfig(model="nbm", min_rounds=2, warm_stop=warm_stop), TRUTH[2])
+        it.warm = True
+        it.build()
+        while not est.stopped:
+            it.step()
+        assert it.iteration == rounds, warm_stop
+    # a cold node (period 0) keeps min_rounds even with warm_stop
+    it, est, _ = _uav2(NodeConfig(model="nbm", min_rounds=2, warm_stop=True), TRUTH[2])
+    it.build()
+    it.step()
+    assert not est.stopped
+    # a warm start far from its optimum does not stop at once: the first solve moves it
+    far = Pose(TRUTH[2].R @ R_from_ypr(0.05, 0.0, 0.0), TRUTH[2].t + np.array([3.0, -2.0, 1.0]))
+    it, est, _ = _uav2(NodeConfig(model="nbm", min_rounds=2, warm_stop=True), far)
+    it.warm = True
+    it.build()
+    it.step()
+    assert not est.stopped
+
+
+def test_event_triggered_sending_holds_back_a_state_that_moved_less_than_the_threshold() -> None:
+    assert moved_beyond(TRUTH[2], TRUTH[2], 0.0, 0.0)          # thresholds 0: the paper sends every iteration
+    near = Pose(TRUTH[2].R, TRUTH[2].t + np.array([0.01, 0.0, 0.0]))
+    assert not moved_beyond(near, TRUTH[2], 0.05, 0.001) and moved_beyond(near, TRUTH[2], 0.005, 0.001)
+    turned = Pose(TRUTH[2].R @ R_from_ypr(0.01, 0.0, 0.0), TRUTH[2].t)
+    assert moved_beyond(turned, TRUTH[2], 0.05, 0.005) and not moved_beyond(turned, TRUTH[2], 0.05, 0.02)
+    far = Pose(TRUTH[2].R, TRUTH[2].t + np.array([3.0, -2.0, 1.0]))
+    cfg = NodeConfig(model="nbm", send_threshold_m=0.05, send_threshold_rad=0.001)
+    it, est, _ = _uav2(cfg, far)
+    it.build()
+    it.sent = far                               # what its neighbours hold (its Init_cmd)
+    msg = it.step()                             # moves ~3.7 m: sent
+    assert isinstance(msg, StateRefresh) and it.sent is est.pose
+    while not est.stopped:
+        assert it.step() is None                # at the optimum: nothing moves beyond the threshold
+    assert it.skipped >= 1 and it.iteration >= 2
+
+
+def test_a_carried_prior_pulls_the_own_pose_towards_the_prediction() -> None:
+    off = Pose(TRUTH[2].R, TRUTH[2].t + np.array([0.0, 0.0, 2.0]))
+    results = {}
+    for sigma in (None, 0.05):
+        it, est, _ = _uav2(NodeConfig(model="nbm"), TRUTH[2])
+        if sigma is not None:
+            est.carried = PosePrior(2, off, 0.01, sigma)
+        it.build()
+        it.step()
+        results[sigma] = est.pose.t[2] - TRUTH[2].t[2]
+    assert abs(results[None]) < 1e-3 and results[0.05] > 0.05   # the prior drags it up; without, the optimum

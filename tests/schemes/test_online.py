@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from uavrel.lie import Pose, so3_exp
-from uavrel.schemes.online import carry_over, predict
+from uavrel.schemes.online import carry_over, into_root_frame, predict
 
 
 def _pose(k: int) -> Pose:
@@ -42,3 +42,18 @@ def test_who_keeps_its_estimate_into_the_next_period() -> None:
     assert not carry_over(pose=p, member=False, guess=True, is_root=False, heard=3)       # an LTI guess
     assert not carry_over(pose=p, member=False, guess=False, is_root=False, heard=3)      # yaw ambiguous, out
     assert not carry_over(pose=p, member=True, guess=False, is_root=False, heard=0)       # cut off: lost
+
+
+def test_odometry_moves_the_estimate_by_the_own_and_then_uav1s_displacement() -> None:
+    # world poses of UAV 1 and UAV i in two periods; X = T_1^-1 T_i is the estimate in UAV 1's frame
+    T1a, T1b = _pose(2), _pose(3)
+    Tia = Pose(so3_exp(np.array([0.0, 0.0, 0.4])), np.array([40.0, 10.0, 5.0]))
+    Tib = Tia.compose(Pose(so3_exp(np.array([0.01, 0.0, -0.03])), np.array([1.2, 0.4, 0.0])))
+    D1, Di = T1a.inverse().compose(T1b), Tia.inverse().compose(Tib)
+    Xa, Xb = T1a.inverse().compose(Tia), T1b.inverse().compose(Tib)
+    own = predict([Xa], "odometry", Di)            # the own displacement now, UAV 1's when heard
+    got = into_root_frame(own, D1)
+    assert np.allclose(got.t, Xb.t, atol=1e-9) and np.allclose(got.R, Xb.R, atol=1e-12)
+    assert into_root_frame(own, None) is own       # nobody relayed UAV 1's: the old frame is kept
+    with pytest.raises(ValueError):
+        predict([Xa], "odometry", None)

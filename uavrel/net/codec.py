@@ -110,6 +110,7 @@ def _body(msg: Message) -> dict:
         **({"T": msg.trust} if msg.trust else {}),
         **({"F": list(msg.frame)} if msg.frame is not None else {}),
         **({"X": [list(f) for f in msg.fixes]} if msg.fixes else {}),
+        **({"O": _pose_out(msg.root_motion)} if msg.root_motion is not None else {}),
     }
 
 
@@ -235,8 +236,9 @@ def _decode_body(kind: str, src: int, b: object) -> Message:
         if not (_ints(frame, 4) and _id(frame[0]) and all(_num(x) for x in frame[1:])):
             raise CodecError("bad frame")
         frame = (frame[0], float(frame[1]), float(frame[2]), float(frame[3]))
+    motion = _pose_in(b["O"]) if b.get("O") is not None else None
     return InitCmd(src, _pose_in(b.get("x")), layer, tuple(ranges), tuple(dets), feats, trust, frame,
-                   _fixes_in(b.get("X")))
+                   _fixes_in(b.get("X")), motion)
 
 
 def _floats(v: object, n: int, what: str) -> tuple[float, ...]:

@@ -458,10 +458,11 @@ class UavAgent:
         # its local graph's edges by type, as ``final`` has them: Fig. 13d counts them per period
         self.trace.write("period_end", uav=self.me, period=self.period, **self._end_fields(n),
                          edges=mean_edges({self.me: n}) if n.graph is not None else None)
-        carry = n.carry(self.heard, s.motion.predict, self.history)
+        own = self.suite.own(self.me, self.period + 1)
+        carry = n.carry(self.heard, s.motion.predict, self.history, own.odometry)
         self.period += 1
         self.heard = 0
-        self.node = make_node(s, self.suite, self.suite.own(self.me, self.period), period=self.period)
+        self.node = make_node(s, self.suite, own, period=self.period)
         if carry is not None:
             self.node.resume(carry, reanchor=s.motion.carry == "reanchor")
         poses = self.suite.world.poses(self.period)

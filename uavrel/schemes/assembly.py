@@ -67,7 +67,9 @@ def node_config(s: Scenario) -> NodeConfig:
         global_stop=e.stop == "global", global_stop_tol=e.global_stop_tol,
         global_stop_patience=e.global_stop_patience, relax=e.relax, momentum=e.momentum, polish=e.polish,
         members=e.members, lti_refine=e.lti_refine, lti_frames=e.lti_frames, gnss_prior=s.sensors.gnss.prior,
-        drop_edges=tuple(e.drop_edges),
+        drop_edges=tuple(e.drop_edges), warm_stop=e.warm_stop, send_threshold_m=e.send_threshold_m,
+        send_threshold_rad=math.radians(e.send_threshold_deg),
+        carry_prior_t_m=s.motion.prior_sigma_m, carry_prior_rot_rad=math.radians(s.motion.prior_sigma_deg),
         baseline=e.scheme if e.scheme in ("dgs", "asapp") else None, seed=s.seed,
         dgs_stages=1 + e.dgs_range_passes, dgs_eta_r=e.dgs_eta_r, dgs_eta_p=e.dgs_eta_p, dgs_gamma=e.dgs_gamma,
         dgs_weights=e.dgs_weights, asapp_step=e.asapp_step, asapp_step_rule=e.asapp_step_rule, asapp_rate_hz=e.asapp_rate_hz,
@@ -95,7 +97,8 @@ def make_node(s: Scenario, suite: SensorSuite, own: OwnMeasurements, cpu: CpuClo
         cfg = NodeConfig(**{**cfg.__dict__, "model": model})
     cv = suite.common_view if period == 0 else functools.partial(suite.common_view, period=period)
     return Node(own.uav, own.ranges, own.detections, own.features, suite.camera, cfg, cv, cpu,
-                gnss=None if own.gnss is None else PositionPrior(own.gnss.uav, own.gnss.t_m, own.gnss.sigma_m))
+                gnss=None if own.gnss is None else PositionPrior(own.gnss.uav, own.gnss.t_m, own.gnss.sigma_m),
+                odometry=own.odometry)
 
 
 def stop_reason(n: Node, max_rounds: int) -> str:

@@ -15,7 +15,7 @@ from uavrel.graph.localgraph import LocalGraph, build_local_graph, observation_n
 from uavrel.graph.measurements import PosePrior
 from uavrel.graph.problem import CompiledProblem, Problem, compile_problem
 from uavrel.graph.solver import solve
-from uavrel.lie import Pose, project_so3
+from uavrel.lie import Pose, geodesic_deg, project_so3
 from uavrel.schemes.messages import StateRefresh
 from uavrel.schemes.nodestate import Estimate, Neighbourhood, NodeConfig
 from uavrel.schemes.variants import relax_step
@@ -31,6 +31,17 @@ def objective_settled(prev: float, cost: float, rel_tol: float, abs_tol: float) 
     numerical zero so that it decides only for such nodes.
     """
     return abs(prev - cost) <= rel_tol * cost + abs_tol
+
+
+def moved_beyond(a: Pose, b: Pose, t_m: float, rot_rad: float) -> bool:
+    """Event-triggered sending: has the state moved from ``b`` (the one last sent) to ``a`` by at
+    least ``t_m`` in position or ``rot_rad`` in rotation? Both thresholds 0: always (the paper
+    sends every iteration)."""
+    if t_m <= 0.0 and rot_rad <= 0.0:
+        return True
+    dt = float(np.linalg.norm(a.t - b.t))
+    dr = float(np.radians(geodesic_deg(a.R, b.R)))
+    return dt >= t_m or dr >= rot_rad
 
 
 def realign(pose: Pose, solved: dict[int, Pose], broadcast: dict[int, Pose], ids: tuple[int, ...]) -> Pose:
@@ -65,6 +76,12 @@ class LocalIterator:
         self._settled = 0                 # consecutive rounds whose objective change was under the threshold
         self._last_step: np.ndarray | None = None     # momentum: previous local step (tangent)
         self._polish_cp: CompiledProblem | None = None
+        # online periods: carried into this period from the last one (NodeConfig.warm_stop), and the
+        # state its neighbours hold for it (its Init_cmd's, then its last StateRefresh_cmd's), against
+        # which event-triggered sending (NodeConfig.send_threshold_m) measures its moves
+        self.warm = False
+        self.sent: Pose | None = None
+        self.skipped = 0                  # iterations whose StateRefresh_cmd the threshold held back
 
     @property
     def built(self) -> bool:
@@ -98,9 +115,10 @@ class LocalIterator:
         neighbours = observation_neighbours(self.uav, known, cands)
         self.graph = build_local_graph(self.uav, cfg.model, neighbours, known, cfg.root)
         if self.graph.free and self.est.pose is not None:
+            own_prior = (self.uav,) if self.est.carried is not None and self.uav in self.graph.free else ()
             self.problem = compile_problem(Problem(
                 free=self.graph.free, fixed=self.graph.fixed, measurements=self.graph.measurements,
-                camera=nbhd.camera, prior_ids=self.graph.prior_ids, robust=cfg.robust,
+                camera=nbhd.camera, prior_ids=own_prior + self.graph.prior_ids, robust=cfg.robust,
                 positions=nbhd.own_positions(cfg.gnss_prior),
             ))
         else:
@@ -118,28 +136,42 @@ class LocalIterator:
         if cfg.root in g.fixed and cfg.root not in states:
             states[cfg.root] = Pose.identity()
         priors = [PosePrior(j, states_nb[j], cfg.prior_sigma_rot_rad, cfg.prior_sigma_t_m) for j in g.prior_ids]
+        if self.uav in self.problem.problem.prior_ids:
+            assert est.carried is not None
+            priors.append(est.carried)      # the carried prediction (motion.prior_sigma_m)
         res = solve(self.problem, states, priors, cfg.lm)
         old = est.pose
         est.pose = res.states[self.uav]
         ref = tuple(j for j in g.prior_ids if j not in self.nbhd.guesses)   # guesses move freely in a patch
         if ref and cfg.root not in g.fixed and cfg.pbm_gauge == "align":
             est.pose = realign(est.pose, res.states, states_nb, ref)
-        if cfg.model == "pbm" and (cfg.polish or self.problem.problem.positions):
-            # a GNSS prior's pull on the patch is mostly a rigid motion, which realign undoes as
-            # drift: the NBM solve of the own pose against the neighbours' states puts it back,
+        if cfg.model == "pbm" and (cfg.polish or self.problem.problem.positions or est.carried is not None):
+            # a GNSS or carried prior's pull on the patch is mostly a rigid motion, which realign undoes
+            # as drift: the NBM solve of the own pose against the neighbours' states puts it back,
             # weighed against the measurements to them (block descent on the global cost)
             est.pose = self._polish(est.pose)
         if cfg.relax != 1.0 or cfg.momentum != 0.0:
             est.pose, self._last_step = relax_step(old, est.pose, cfg.relax, cfg.momentum, self._last_step)
         prev, self.cost = self.cost, res.cost
         self.iteration += 1
+        warm_first = cfg.warm_stop and self.warm and prev is None
+        if warm_first:
+            # a warm start's first round: the solve's own change, from the objective at the carried start
+            # (against the neighbours' current states) to its result -- the paper's rule on one round
+            prev = res.initial_cost
         if prev is not None and not cfg.global_stop:
             settled = objective_settled(prev, res.cost, cfg.stop_rel_tol, cfg.stop_abs_tol)
             self._settled = self._settled + 1 if settled else 0
-            if self.iteration >= cfg.min_rounds and self._settled >= cfg.stop_patience:
+            min_rounds = 1 if cfg.warm_stop and self.warm else cfg.min_rounds
+            if self.iteration >= min_rounds and self._settled >= cfg.stop_patience:
                 est.stopped = True
         if self.iteration >= cfg.max_rounds:
             est.stopped = True
+        if self.sent is not None and not moved_beyond(est.pose, self.sent, cfg.send_threshold_m,
+                                                      cfg.send_threshold_rad):
+            self.skipped += 1
+            return None           # its neighbours keep the state it last sent
+        self.sent = est.pose
         return StateRefresh(self.uav, self.iteration, est.pose)
 
     def _polish(self, pose: Pose) -> Pose:
@@ -156,7 +188,9 @@ class LocalIterator:
             ms = self.nbhd.graph_known.touching(self.uav, nb)
             self._polish_cp = compile_problem(Problem(free=(self.uav,), fixed=frozenset(nb), measurements=ms,
                                                       camera=self.nbhd.camera, robust=self.cfg.robust,
-                                                      positions=self.nbhd.own_positions(self.cfg.gnss_prior)))
+                                                      positions=self.nbhd.own_positions(self.cfg.gnss_prior),
+                                                      prior_ids=(self.uav,) if self.est.carried else ()))
         states = {j: self.nbhd.states.get(j, Pose.identity()) for j in self._polish_cp.ids[1:]}
         states[self.uav] = pose
-        return solve(self._polish_cp, states, (), self.cfg.lm).states[self.uav]
+        carried = (self.est.carried,) if self.est.carried is not None else ()
+        return solve(self._polish_cp, states, carried, self.cfg.lm).states[self.uav]

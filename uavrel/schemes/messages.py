@@ -42,6 +42,9 @@ class InitCmd:
     trust: int = 0           # one of TRUST_LEVELS (how LTI placed the sender)
     frame: tuple[int, float, float, float] | None = None   # TRUST_FRAME: (frame root, pivot x, y, z)
     fixes: tuple[tuple[int, float], ...] = ()   # frame rotations the sender knows: (frame root, rad)
+    # UAV 1's own displacement since the last period (sensors.odometry), as UAV 1 measured it and
+    # every Init_cmd relays it: what a carried UAV needs to move its estimate into UAV 1's new frame
+    root_motion: Pose | None = None
 
     kind = "init"
 

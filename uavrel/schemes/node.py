@@ -51,7 +51,7 @@ class Node:
 
     def __init__(self, uav: int, ranges: list[Range], detections: list[Detection], features: Features | None,
                  camera: Camera, cfg: NodeConfig, cv_fn: CommonViewFn, cpu: CpuClock = cpu_time_s,
-                 gnss: PositionPrior | None = None) -> None:
+                 gnss: PositionPrior | None = None, odometry: Pose | None = None) -> None:
         self.uav = uav
         self.cfg = cfg
         self.cpu = cpu
@@ -59,6 +59,9 @@ class Node:
         self.estimate = Estimate(Pose.identity() if self.is_root else None, stopped=self.is_root)
         self.neighbourhood = Neighbourhood(uav, ranges, detections, features, camera, cv_fn, cfg.members, gnss,
                                            cfg.drop_edges)
+        self.odometry = odometry          # its own displacement since the last period (sensors.odometry)
+        if self.is_root:
+            self.neighbourhood.root_motion = odometry    # UAV 1's: what its Init_cmd tells everyone
         self.placement = Placement(uav, cfg, self.neighbourhood, self.estimate)
         self.local = LocalIterator(uav, cfg, self.neighbourhood, self.estimate)
         # DGS / ASAPP (cfg.baseline): their iterations replace the local solves after LTI
@@ -140,19 +143,21 @@ class Node:
     def resume(self, carry: Carry, reanchor: bool = False) -> None:
         """Start this (new) period's estimator from the last period's estimate (schemes/online.py;
         ``reanchor``: see :meth:`Placement.resume`)."""
-        self.placement.resume(carry.pose, carry.layer, carry.trust, reanchor)
+        self.placement.resume(carry.pose, carry.layer, carry.trust, reanchor, carry.root_pending)
+        self.local.warm = True
 
-    def carry(self, heard: int, predictor: str, history: list[Pose]) -> Carry | None:
+    def carry(self, heard: int, predictor: str, history: list[Pose], odometry: Pose | None = None) -> Carry | None:
         """What this node takes into the next period (None: it runs LTI again); ``history`` gets
         this period's estimate appended (or is cleared), ``heard``: radio messages delivered to it
-        in the period."""
+        in the period, ``odometry``: its own displacement into the next period (predict: odometry)."""
         if not carry_over(pose=self.pose, member=self.member, guess=self.guess, is_root=self.is_root, heard=heard):
             history.clear()
             return None
         assert self.pose is not None
         history.append(self.pose)
         del history[:-2]
-        return Carry(predict(history, predictor), self.layer, self.trust)
+        return Carry(predict(history, predictor, odometry), self.layer, self.trust,
+                     root_pending=predictor == "odometry" and not self.is_root)
 
     # ---------------------------------------------------------------- LTI -> iterations
     def init_message(self) -> InitCmd:
@@ -168,6 +173,7 @@ class Node:
             self.baseline.build()
         else:
             self.local.build()
+            self.local.sent = self.placement.init_pose     # what its neighbours hold for it
 
     # ---------------------------------------------------------------- phases
     def begin_phase(self, phase: Phase) -> Message | None:

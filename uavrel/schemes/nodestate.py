@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 from uavrel.camera import Camera
 from uavrel.graph.localgraph import Model
-from uavrel.graph.measurements import CommonView, Detection, MeasurementSet, PositionPrior, Range
+from uavrel.graph.measurements import CommonView, Detection, MeasurementSet, PosePrior, PositionPrior, Range
 from uavrel.graph.solver import LMParams
 from uavrel.lie import Pose
 from uavrel.schemes.messages import TRUST_FULL, TRUST_POSITION, InitCmd, StateRefresh
@@ -58,6 +58,11 @@ class NodeConfig:
     relax: float = 1.0                # over-relaxation of the local step (1: the paper's step)
     momentum: float = 0.0             # heavy-ball weight of the previous local step (0: off)
     polish: bool = False              # PBM: finish each step with an NBM solve of the own pose (iterator.py)
+    warm_stop: bool = False           # a warm-started (carried) node may stop after its first round (iterator.py)
+    send_threshold_m: float = 0.0     # event-triggered sending: no StateRefresh_cmd below this move (0: always send)
+    send_threshold_rad: float = 0.0   # ... and this rotation
+    carry_prior_t_m: float = 0.0      # a carried node's prediction as a prior on its own pose (0: off; online.py)
+    carry_prior_rot_rad: float = 0.0  # ... its rotation sigma
     lti_refine: bool = True           # polish each LTI placement with all edges heard (Placement.refine)
     lti_frames: bool = False          # place forced UAVs' descendants in a frame LTI can fix later (frames.py)
     members: str = "position"         # who iterates: "full" (pinned yaw only) | "position" (also pinned position)
@@ -94,6 +99,8 @@ class Estimate:
 
     pose: Pose | None
     stopped: bool
+    # online periods: the carried prediction as a prior on this pose for the period (motion.prior_sigma_m)
+    carried: PosePrior | None = None
 
 
 class Neighbourhood:
@@ -127,6 +134,9 @@ class Neighbourhood:
         self.common_views: dict[int, CommonView] = {}
         self.rot_untrusted: set[int] = set()   # heard neighbours whose yaw LTI could not pin down
         self.guesses: dict[int, InitCmd] = {}
+        # UAV 1's own displacement since the last period (sensors.odometry): UAV 1's from its
+        # odometry, anyone else's from the first Init_cmd heard that carries it (relayed in its own)
+        self.root_motion: Pose | None = None
 
     # ------------------------------------------------------------ measurements
     def add(self, m: Range | Detection | CommonView) -> None:

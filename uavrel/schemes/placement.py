@@ -28,7 +28,7 @@ from __future__ import annotations
 
 from enum import IntEnum
 
-from uavrel.graph.measurements import MeasurementSet
+from uavrel.graph.measurements import MeasurementSet, PosePrior
 from uavrel.graph.problem import Problem, compile_problem
 from uavrel.graph.solver import LMParams, solve
 import numpy as np
@@ -36,6 +36,7 @@ import numpy as np
 from uavrel.lie import Pose
 from uavrel.schemes.frames import Frames
 from uavrel.schemes.lti import InitContext, trilaterate, try_initialise
+from uavrel.schemes.online import into_root_frame
 from uavrel.schemes.messages import TRUST_FRAME, TRUST_FULL, TRUST_NONE, TRUST_POSITION, FrameFix, InitCmd
 from uavrel.schemes.nodestate import Estimate, Neighbourhood, NodeConfig, member_trust
 
@@ -69,9 +70,11 @@ class Placement:
         self.late = False           # yaw resolved when LTI closed: its neighbours do not know it as a member
         self.frames = Frames(self, nbhd, est, cfg)
         self.hint: Pose | None = None    # a carried estimate to re-anchor (resume with reanchor)
+        self._root_pending = False       # ... still in UAV 1's frame of the last period (predict: odometry)
         self._hint_layer: int | None = None   # ... and its last layer, kept if it hears nobody
 
-    def resume(self, pose: Pose, layer: int | None, trust: int, reanchor: bool = False) -> None:
+    def resume(self, pose: Pose, layer: int | None, trust: int, reanchor: bool = False,
+               root_pending: bool = False) -> None:
         """Start a new period from the last one's estimate (schemes/online.py), with the trust LTI
         gave it; its Init_cmd is still to be sent (its new measurements).
 
@@ -79,15 +82,18 @@ class Placement:
         Init_cmds it hears give a new one. ``reanchor`` true: ``pose`` is a hint; the node places
         itself in LTI's order -- once it hears a trusted neighbour it shares a measurement with -- at
         the hint polished against every neighbour heard (:meth:`refine`, no yaw search, no eq. 10
-        placement), so the frame is pinned again hop by hop from UAV 1 as in the first period."""
+        placement), so the frame is pinned again hop by hop from UAV 1 as in the first period.
+        ``root_pending`` (``predict: odometry``, reanchor only): ``pose`` is moved into UAV 1's new
+        frame by UAV 1's displacement, relayed in the Init_cmds, when the node places itself."""
         if self.is_root:
             return
         self.trust = trust
         self.init_method = "carried"
         if reanchor:
-            self.hint, self._hint_layer = pose, layer
+            self.hint, self._hint_layer, self._root_pending = pose, layer, root_pending
             return
         self.est.pose = pose
+        self.est.carried = self.carried_prior(pose)
         self.est.stopped = False
         self.layer = layer
 
@@ -127,7 +133,7 @@ class Placement:
         self.announced_trust = self.trust
         frame, fixes = self.frames.announce()
         return InitCmd(self.uav, pose, self.layer, own_ranges, own_dets, self.nbhd.features, self.trust,
-                       frame, fixes)
+                       frame, fixes, self.nbhd.root_motion)
 
     def announce(self) -> InitCmd | None:
         """The Init_cmd to send in an LTI phase: once, as soon as the node is placed."""
@@ -149,6 +155,8 @@ class Placement:
                 self.frames.learn(msg.fixes)
             return
         j = msg.src
+        if msg.root_motion is not None and self.nbhd.root_motion is None and not self.is_root:
+            self.nbhd.root_motion = msg.root_motion      # UAV 1's displacement, relayed
         if self.nbhd.knows(j):
             return
         if not self.is_root:
@@ -255,11 +263,20 @@ class Placement:
         if not linked and resort < Resort.BEST_YAW:
             return
         assert self.hint is not None
-        self.est.pose = self.refine(self.hint) if linked else self.hint
+        hint = into_root_frame(self.hint, self.nbhd.root_motion) if self._root_pending else self.hint
+        self.est.carried = self.carried_prior(hint)
+        self.est.pose = self.refine(hint) if linked else hint
         self.est.stopped = False
         self.hint = None
         if self.layer is None:          # heard nobody: the last period's hop count
             self.layer = self._hint_layer
+
+    def carried_prior(self, pose: Pose) -> PosePrior | None:
+        """The carried prediction as a prior on this UAV's own pose for the period
+        (``motion.prior_sigma_m``; schemes/online.py), None when off."""
+        if self.cfg.carry_prior_t_m <= 0.0:
+            return None
+        return PosePrior(self.uav, pose, self.cfg.carry_prior_rot_rad, self.cfg.carry_prior_t_m)
 
     def close(self) -> None:
         """LTI has ended (every Init_cmd that will come has come): a node still waiting takes its
@@ -319,8 +336,11 @@ class Placement:
         ms = MeasurementSet(ms.ranges, ms.detections, ms.common_views + extra)
         if not (ms.ranges or ms.detections or ms.common_views):
             return pose
+        prior = self.est.carried
         cp = compile_problem(Problem(free=(self.uav,), fixed=frozenset(heard), measurements=ms, camera=nbhd.camera,
-                                     robust=self.cfg.robust, positions=nbhd.own_positions(self.cfg.gnss_prior)))
+                                     robust=self.cfg.robust, positions=nbhd.own_positions(self.cfg.gnss_prior),
+                                     prior_ids=(self.uav,) if prior is not None else ()))
         states = {j: nbhd.states[j] for j in heard}
         states[self.uav] = pose
-        return solve(cp, states, (), LMParams(max_iterations=10, cost_rel_tol=1e-8)).states[self.uav]
+        return solve(cp, states, (prior,) if prior is not None else (),
+                     LMParams(max_iterations=10, cost_rel_tol=1e-8)).states[self.uav]

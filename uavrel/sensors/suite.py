@@ -24,6 +24,7 @@ from uavrel.sensors.commonview import common_view_edge
 from uavrel.sensors.detection import detections_of
 from uavrel.sensors.frontend import Features, FrontEnd
 from uavrel.sensors.gnss import GnssFix, gnss_fix, gnss_uavs
+from uavrel.sensors.odometry import odometry
 from uavrel.sensors.sendpolicy import features_to_send
 from uavrel.sensors.synthetic import SyntheticFrontEnd
 from uavrel.sensors.uwb import ranges_of
@@ -49,14 +50,16 @@ def measured_up(s: Scenario, T_wb: Pose, period: int, uav: int) -> np.ndarray:
 
 @dataclass(frozen=True)
 class OwnMeasurements:
-    """What UAV ``uav`` measures itself: its ranges, its detections, its features and, on a UAV
-    with GNSS (``sensors.gnss``), its fix."""
+    """What UAV ``uav`` measures itself: its ranges, its detections, its features, on a UAV
+    with GNSS (``sensors.gnss``) its fix, and with ``sensors.odometry`` after the first period its
+    own displacement since the last one."""
 
     uav: int
     ranges: list[Range]
     detections: list[Detection]
     features: Features | None
     gnss: GnssFix | None = None
+    odometry: Pose | None = None     # its own displacement since the last period (sensors.odometry)
 
 
 def make_front_end(scenario: Scenario, camera: Camera, world: World) -> FrontEnd:
@@ -120,7 +123,16 @@ class SensorSuite:
             feats = features_to_send(feats, s.sensors.common_view)  # what it sends is what it matches
         if feats is not None and s.sensors.imu.enabled:
             feats = dataclasses.replace(feats, up_body=measured_up(s, poses[uav], period, uav))
-        return OwnMeasurements(uav, ranges, dets, feats, self.gnss(uav, period))
+        return OwnMeasurements(uav, ranges, dets, feats, self.gnss(uav, period), self.odometry(uav, period))
+
+    def odometry(self, uav: int, period: int) -> Pose | None:
+        """``uav``'s measured displacement from period - 1 to ``period`` (uavrel/sensors/odometry.py);
+        None without ``sensors.odometry`` and in period 0."""
+        cfg = self.scenario.sensors.odometry
+        if not cfg.enabled or period < 1:
+            return None
+        return odometry(cfg, self.scenario.seed, period, uav, self.world.poses(period - 1)[uav],
+                        self.world.poses(period)[uav])
 
     @property
     def gnss_uavs(self) -> tuple[int, ...]:
