@@ -283,9 +283,11 @@ class EstimationConfig(_Strict):
                                             "(NBM's fixed point, the centralized optimum; no extra packets)")
     # online periods (motion.periods > 1; uavrel/schemes/online.py): off by default, the paper's rule per period
     warm_stop: bool = Field(False, description="a UAV carried into a period (warm start) may stop after its first "
-                            "round: that solve is judged against the objective at its carried start, and "
-                            "min_rounds does not apply to it. Off: every period starts the stopping rule afresh, "
-                            "so a warm start can never stop before min_rounds rounds")
+                            "round: that solve is judged against the objective at its carried start, min_rounds does not "
+                            "apply to it, and with event-triggered sending (send_threshold_m) a round that moved it "
+                            "less than the threshold also counts as settled (it would send nothing, and its next "
+                            "solve against unchanged neighbours would repeat this one). Off: every period starts "
+                            "the paper's rule afresh, so a warm start can never stop before min_rounds rounds")
     send_threshold_m: float = Field(0.0, ge=0.0, description="event-triggered sending: a UAV whose state moved less "
                                     "than this (m) and send_threshold_deg since the state it last sent (its "
                                     "Init_cmd's or StateRefresh_cmd's) sends no StateRefresh_cmd; neighbours keep "

@@ -151,3 +151,15 @@ def test_a_carried_prior_pulls_the_own_pose_towards_the_prediction() -> None:
         it.step()
         results[sigma] = est.pose.t[2] - TRUTH[2].t[2]
     assert abs(results[None]) < 1e-3 and results[0.05] > 0.05   # the prior drags it up; without, the optimum
+
+
+def test_a_warm_start_that_moves_less_than_the_sending_threshold_stops_after_one_round() -> None:
+    # 1 cm off its (exact) optimum: the objective falls by orders of magnitude, so the objective rule
+    # does not settle; the move is under the 5 cm sending threshold, so with warm_stop the round does
+    near = Pose(TRUTH[2].R, TRUTH[2].t + np.array([0.01, 0.0, 0.0]))
+    for thr, stops in ((0.05, True), (0.0, False)):
+        it, est, _ = _uav2(NodeConfig(model="nbm", warm_stop=True, send_threshold_m=thr, send_threshold_rad=thr), near)
+        it.warm = True
+        it.build()
+        it.step()
+        assert est.stopped == stops, thr

@@ -145,10 +145,13 @@ class LocalIterator:
         ref = tuple(j for j in g.prior_ids if j not in self.nbhd.guesses)   # guesses move freely in a patch
         if ref and cfg.root not in g.fixed and cfg.pbm_gauge == "align":
             est.pose = realign(est.pose, res.states, states_nb, ref)
-        if cfg.model == "pbm" and (cfg.polish or self.problem.problem.positions or est.carried is not None):
-            # a GNSS or carried prior's pull on the patch is mostly a rigid motion, which realign undoes
-            # as drift: the NBM solve of the own pose against the neighbours' states puts it back,
-            # weighed against the measurements to them (block descent on the global cost)
+        if cfg.model == "pbm" and (cfg.polish or self.problem.problem.positions):
+            # a GNSS prior's pull on the patch is mostly a rigid motion, which realign undoes as
+            # drift: the NBM solve of the own pose against the neighbours' states puts it back,
+            # weighed against the measurements to them (block descent on the global cost). A carried
+            # prior (motion.prior_sigma_m) does not force it: on flight-20 the polish alone worsens
+            # the error (docs/ARCHITECTURE.md "Online periods"), and realign leaves the prior's pull on
+            # the UAV's place relative to its neighbours
             est.pose = self._polish(est.pose)
         if cfg.relax != 1.0 or cfg.momentum != 0.0:
             est.pose, self._last_step = relax_step(old, est.pose, cfg.relax, cfg.momentum, self._last_step)
@@ -161,6 +164,10 @@ class LocalIterator:
             prev = res.initial_cost
         if prev is not None and not cfg.global_stop:
             settled = objective_settled(prev, res.cost, cfg.stop_rel_tol, cfg.stop_abs_tol)
+            if cfg.warm_stop and self.warm and (cfg.send_threshold_m > 0 or cfg.send_threshold_rad > 0):
+                # a warm start whose solve moved it less than the sending threshold: it would send
+                # nothing, so while its neighbours send nothing either its next solve would repeat this one
+                settled = settled or not moved_beyond(est.pose, old, cfg.send_threshold_m, cfg.send_threshold_rad)
             self._settled = self._settled + 1 if settled else 0
             min_rounds = 1 if cfg.warm_stop and self.warm else cfg.min_rounds
             if self.iteration >= min_rounds and self._settled >= cfg.stop_patience:
