@@ -12,7 +12,7 @@
 #
 # Each period (1 s; one camera frame of the 10 Hz camera and its UWB ranges) every UAV measures
 # again; a UAV already placed starts from its last estimate extrapolated at constant velocity (in
-# UAV 1's frame; the sensors give no odometry), polished in LTI's order against the neighbours
+# UAV 1's frame: the scenario gives the UAVs no odometry, sensors.odometry is off), polished in LTI's order against the neighbours
 # already placed in the period (carry: reanchor), and sends one Init_cmd with its new measurements;
 # LTI proper places only UAVs that are new, guessed or were cut off; then RIPPLE iterates
 # (uavrel/schemes/online.py). `python tools/online_periods.py RUN_DIR` prints the periods against
@@ -51,5 +51,8 @@ sensors:
     front_end: synthetic
     n_features: 1000
     min_matches: 15
+  # no own-motion sensor (the paper's suite); --set sensors.odometry.enabled=true --set motion.predict=odometry
+  # gives every UAV its displacement between periods (docs/ARCHITECTURE.md "Online periods" measures it)
+  odometry: {enabled: false}
 network: {comm_range_m: 100, loss: 0.0, latency_ms: 1.0, bitrate_bps: 2.0e6}
 estimation: {scheme: ripple, model: pbm, max_rounds: 60, stop_rel_tol: 1.0e-3}

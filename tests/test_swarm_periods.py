@@ -15,6 +15,7 @@ from collections import Counter
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from swarm_helpers import SCENARIOS, events, finish, kill_run, run_pids, sched_events, start, summary, wait_for
 from summary_compare import summary_diff
@@ -44,10 +45,19 @@ def _sent_by_period(run: Path, starts: list[int]) -> Counter:
     return c
 
 
-def test_swarm_equals_sim_in_every_brownian_period(tmp_path):
+#: The online options beyond the paper (schemes/online.py, iterator.py): own odometry relayed from UAV 1
+#: in the Init_cmds, the carried prior, the warm first-round stop and event-triggered sending.
+ONLINE = ["--set", "sensors.odometry.enabled=true", "--set", "motion.predict=odometry",
+          "--set", "motion.prior_sigma_m=0.3", "--set", "motion.prior_sigma_deg=0.3",
+          "--set", "estimation.warm_stop=true", "--set", "estimation.send_threshold_m=0.05",
+          "--set", "estimation.send_threshold_deg=0.05"]
+
+
+@pytest.mark.parametrize("extra", [pytest.param([], id="paper"), pytest.param(ONLINE, id="online-options")])
+def test_swarm_equals_sim_in_every_brownian_period(tmp_path, extra):
     sim, swarm = tmp_path / "sim", tmp_path / "swarm"
-    p1 = start(["sim", str(SCENARIO), "--out", str(sim), "-q", *BROWNIAN])
-    p2 = start(["swarm", "up", str(SCENARIO), "--out", str(swarm), "-q", *BROWNIAN])
+    p1 = start(["sim", str(SCENARIO), "--out", str(sim), "-q", *BROWNIAN, *extra])
+    p2 = start(["swarm", "up", str(SCENARIO), "--out", str(swarm), "-q", *BROWNIAN, *extra])
     r1, r2 = finish(p1, 600), finish(p2, 600, swarm)
     assert r1.returncode in (0, 1), r1.stderr
     assert r2.returncode == r1.returncode, r2.stdout + r2.stderr
