@@ -101,21 +101,26 @@ def _varint_encode(vals: np.ndarray) -> bytes:
 
 
 def _varint_decode(buf: bytes, n: int) -> tuple[np.ndarray, int]:
-    vals = np.empty(n, np.int64)
-    pos = 0
-    for k in range(n):
-        shift, v = 0, 0
-        while True:
-            if pos >= len(buf) or shift > 28:
-                raise ValueError("truncated varint")
-            b = buf[pos]
-            pos += 1
-            v |= (b & 0x7F) << shift
-            shift += 7
-            if b < 0x80:
-                break
-        vals[k] = v
-    return vals, pos
+    """The first ``n`` LEB128 varints of ``buf`` (each at most 5 bytes) and the offset after them.
+
+    Vectorised: every receiver of an Init_cmd decodes its feature set, so a swarm runs this once
+    per sender and receiver; the bytes of one varint are told apart by their high bit."""
+    if n == 0:
+        return np.empty(0, np.int64), 0
+    a = np.frombuffer(buf, dtype=np.uint8)
+    ends = np.flatnonzero(a < 0x80)
+    if len(ends) < n:
+        raise ValueError("truncated varint")
+    ends = ends[:n]
+    starts = np.empty(n, np.int64)
+    starts[0] = 0
+    starts[1:] = ends[:-1] + 1
+    if int((ends - starts).max()) > 4:
+        raise ValueError("truncated varint")
+    a = a[: ends[-1] + 1].astype(np.int64)
+    offset = np.arange(len(a), dtype=np.int64) - np.repeat(starts, ends - starts + 1)
+    vals = np.add.reduceat((a & 0x7F) << (7 * offset), starts)
+    return vals, int(ends[-1]) + 1
 
 
 def encode_features(f: Features) -> bytes:
