@@ -1,5 +1,6 @@
 """The zygote (uavrel/runtime/zygote.py): what forked agents start from is the scheduler's
-scenario and the launcher's read-only sensor parts, never its measurements."""
+scenario and the launcher's read-only sensor parts, with the measurements it made for
+measurements.json (each agent reads only its own)."""
 
 from __future__ import annotations
 
@@ -48,6 +49,18 @@ def test_an_agents_suite_shares_the_read_only_parts_and_measures_for_itself(tmp_
     assert a is not b and a.ranges == b.ranges and (a.features.descriptors == b.features.descriptors).all()
 
 
+def test_a_forked_agents_suite_reads_the_launchers_measurements(tmp_path):
+    """What the launcher measured for measurements.json is what each UAV measures (the test above):
+    a forked agent reads its own instead of rendering and extracting it again."""
+    z, exp = _zygote(tmp_path, ["n_uavs=6"])
+    mine = z.suite.shared(edges=True, own=True)
+    assert mine._own_cache is exp.suite._own_cache and mine.own(3) is exp.suite.own(3)
+    fresh = z.suite.shared().own(3)
+    assert fresh.ranges == mine.own(3).ranges and fresh.detections == mine.own(3).detections
+    assert (fresh.features.descriptors == mine.own(3).features.descriptors).all()
+    assert (fresh.features.keypoints_px == mine.own(3).features.keypoints_px).all()
+
+
 def test_a_forked_agent_gets_its_arguments_and_the_shared_suite(tmp_path, request):
     """The child runs the entry with its own argv and a fresh shared suite; the launcher's heap is
     frozen while it forks and unfrozen after."""
@@ -69,4 +82,4 @@ def test_a_forked_agent_gets_its_arguments_and_the_shared_suite(tmp_path, reques
         c = sup.start(ProcSpec("uav-003", ("-",)), fork=z.agent(["--uav", "3"]))
     assert gc.get_freeze_count() == 0
     assert sup.wait([c], 30) and c.poll() == 7
-    assert out.read_text() == f"['--uav', '3'] True True 0 True {c.pid}"
+    assert out.read_text() == f"['--uav', '3'] True True 6 True {c.pid}"     # the launcher's 6 UAVs' measurements

@@ -12,15 +12,19 @@ otherwise compute identically (the rendered scene's vector description, facade a
 the ground tiles every UAV's view reaches, painted while measuring; or the synthetic front end's
 landmark field and descriptor vocabulary; and the common-view edges, each of which both its UAVs
 and their PBM neighbours would match from the same two feature sets, as ``uavrel sim``'s nodes
-share them in one process). :meth:`Zygote.prepare` imports the agent's entry point
+share them in one process); and each UAV's own measurements of the first period (its ranges,
+detections and the features of the view it renders), which the launcher made for
+``measurements.json`` and which are a function of the seeded world and that UAV alone, so an agent
+reading its own gets exactly what it would measure (``uavrel sim``'s agents read them the same way).
+:meth:`Zygote.prepare` imports the agent's entry point
 (``agents.uav``, by name: ``uavrel`` never imports ``agents``), :meth:`Zygote.frozen` moves every
 object into the permanent generation (``gc.freeze``) so the children's collector never writes to
 the shared pages, and :meth:`Zygote.agent` is what a child runs: ``agents.uav.main`` with its own
-command line and a :meth:`~uavrel.sensors.suite.SensorSuite.shared` suite. Each agent still renders
-its own view, extracts its own features, builds its own node and opens its own Zenoh session, and
-gets an edge only for feature sets it holds (its own and those it received): only what is
-identical for all of them is shared, and the states and packets equal those
-of exec'd agents and of ``uavrel sim`` (tests/test_swarm_equivalence.py runs both modes).
+command line and a :meth:`~uavrel.sensors.suite.SensorSuite.shared` suite. Each agent reads only
+its own measurements (a later period's it makes itself), builds its own node and opens its own
+Zenoh session, and gets an edge only for feature sets it holds (its own and those it received);
+the states and packets equal those of exec'd agents, which measure for themselves, and of
+``uavrel sim`` (tests/test_swarm_equivalence.py runs both modes).
 
 The launcher never opens a Zenoh session (ZENOH.md section 3: a child forked after ``zenoh.open``
 hangs in its own open); :func:`uavrel.runtime.procs.fork_child` refuses to fork one that has.
@@ -78,7 +82,7 @@ class Zygote:
         """What a forked agent runs: the agent program with ``argv`` (its command-line arguments)."""
 
         def run() -> int:
-            known: Known = (self.scenario_yaml, self.scenario, self.suite.shared(edges=True))
+            known: Known = (self.scenario_yaml, self.scenario, self.suite.shared(edges=True, own=True))
             return self.entry(argv, known=known)
 
         return run

@@ -81,18 +81,23 @@ class SensorSuite:
         self._cv_cache: dict[tuple[int, int, int], tuple[CommonView | None, dict[str, float]]] = {}
         self._own_cache: dict[tuple[int, int], OwnMeasurements] = {}
 
-    def shared(self, edges: bool = False) -> "SensorSuite":
+    def shared(self, edges: bool = False, own: bool = False) -> "SensorSuite":
         """A suite over this one's world and front end (the scene with the ground tiles painted so
-        far, or the landmark field: what every UAV computes identically and only reads) and none of
-        its own measurements, so whoever holds it measures for itself. With ``edges`` it also reads
-        the common-view edges computed so far, as every node of one process does (an edge is a
-        function of the two feature sets alone, and :meth:`common_view` answers only a caller that
-        passes both; the modelled clock charges each reuse). A swarm's zygote
-        (uavrel/runtime/zygote.py) builds these parts once and its forked agents share the pages."""
+        far, or the landmark field: what every UAV computes identically and only reads). With
+        ``edges`` it also reads the common-view edges computed so far, as every node of one process
+        does (an edge is a function of the two feature sets alone, and :meth:`common_view` answers
+        only a caller that passes both; the modelled clock charges each reuse). With ``own`` it
+        also reads the measurements made so far (:meth:`own`: a function of the seeded world and the
+        UAV alone, so a UAV reading its own gets what it would measure), as ``uavrel sim``'s agents
+        read the reference's; without it, whoever holds the suite measures for itself. A swarm's
+        zygote (uavrel/runtime/zygote.py) builds these parts once and its forked agents share the
+        pages."""
         out = SensorSuite(self.scenario, self.world)
         out._front_end = self.front_end
         if edges:
             out._cv_cache = self._cv_cache
+        if own:
+            out._own_cache = self._own_cache
         return out
 
     @property
