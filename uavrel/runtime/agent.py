@@ -9,6 +9,8 @@ deterministic world, and then follows the scheduler's phases:
 ``close``  -> once every radio message the scheduler saw in the phase is here, the
               receiver-side link model decides delivery, :meth:`Node.end_phase` absorbs
               what was delivered, and the ``report`` goes to the scheduler;
+``drop``   -> a UAV the scheduler dropped: this agent exits if it is itself, and otherwise
+              stops waiting for that UAV's messages (:meth:`UavAgent._owed`);
 ``stop``   -> final state to the trace; :meth:`UavAgent.handle` returns the exit code.
 
 Every radio packet sent, received and dropped (with its cause) is traced, as is every
@@ -93,7 +95,9 @@ class AgentOptions:
     uav: int
     run_id: str
     register_timeout_s: float = 120.0
-    missing_wait_s: float = 5.0          # how long to wait for a radio message the scheduler saw
+    #: how long after the close to wait for a radio message the scheduler saw from a UAV it has
+    #: since dropped; a live sender's message is waited for without a limit (:meth:`UavAgent._owed`)
+    missing_wait_s: float = 5.0
     sched_lost_s: float = 10.0           # exit if the scheduler's token stays gone this long
     uav_key: bytes | None = field(default=None, repr=False)   # proves registration as this UAV
 
@@ -126,6 +130,7 @@ class UavAgent:
         self.cur: _PhaseState | None = None
         self.last_phase = 0
         self.future: dict[int, list[tuple[Event, Envelope]]] = {}
+        self.dropped: set[int] = set()        # UAVs the scheduler dropped from the schedule
         self.node: Node | None = None
         self.scenario: Scenario | None = None
         self.link: LinkModel | None = None
@@ -289,6 +294,8 @@ class UavAgent:
             elif op == "drop" and val[0] == self.me:
                 self.rec.exit("dropped by the scheduler")
                 return EXIT_DROPPED
+            elif op == "drop":
+                self.dropped.add(val[0])
             elif op == "stop":
                 self._finish(val)
                 return EXIT_OK
@@ -406,7 +413,7 @@ class UavAgent:
             return
         sent = st.close["sent"]
         missing = [s for s, q in sent.items() if s != self.me and not any(r.env.seq == q for r in st.rx.get(s, []))]
-        if missing and self.clock() < st.close_deadline_s:
+        if missing and self._owed(st, missing):
             return
         assert self.node is not None and self.link is not None
         inbox = []
@@ -431,6 +438,21 @@ class UavAgent:
             self.rec.state(fields, n.pose.to_dict())
         self._send_ctrl("report", "report", i=st.phase.index, **ctrl.report_fields(report))
         self.cur = None
+
+    def _owed(self, st: _PhaseState, missing: list[int]) -> bool:
+        """Must the phase still wait for the ``missing`` radio messages (the scheduler heard them)?
+
+        The router that delivered them to the scheduler delivers them here too, however late the
+        load makes it, and giving one up would change this UAV's state (``uavrel sim`` always has
+        it). So a message from a UAV the schedule still holds is waited for without a limit; the
+        liveness rules are elsewhere: the scheduler drops a receiver silent past its phase timeout
+        (this agent then exits on its ``drop``), and the agent exits once the scheduler is gone
+        (:meth:`poll`). Only a UAV the scheduler has dropped (died, or silent) owes nothing for
+        sure: its message is waited for ``missing_wait_s`` after the close, then traced as a
+        ``transport`` drop."""
+        if any(s not in self.dropped for s in missing):
+            return True
+        return self.clock() < st.close_deadline_s
 
     def _judge(self, st: _PhaseState, r: _Rx):
         """Collision check against the scheduler's record, then the link model."""
