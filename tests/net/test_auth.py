@@ -75,8 +75,13 @@ def test_acl_gives_each_uav_only_its_own_keys():
     rules = {r["id"]: r for r in acl["rules"]}
     pol = {p["id"]: p for p in acl["policies"]}
     k = Keys(RUN)
-    puts = [rules[r] for r in pol["uav-2"]["rules"] if "put" in rules[r]["messages"]]
+    puts = [rules[r] for r in pol["uav-2"]["rules"] if "put" in rules[r]["messages"] and "ingress" in rules[r]["flows"]]
     assert [r["key_exprs"] for r in puts] == [[f"{k.base}/radio/2/*", f"{k.base}/ctrl/uav/2/*"]]
+    # its slot grants: it may subscribe to and be sent its own, and no other UAV's
+    grants = {(f, m, x) for r in acl["rules"] for f in r["flows"] for m in r["messages"] for x in r["key_exprs"]
+              if "/grant/" in x and r["id"] in pol["uav-2"]["rules"]}
+    assert grants == {("ingress", "declare_subscriber", k.sched_grant(2)), ("egress", "put", k.sched_grant(2))}
+    assert not any(k.sched_grant(2) in rules[r]["key_exprs"] for r in pol["uav-3"]["rules"])
     listen_puts = {x for r in pol["listeners"]["rules"] for x in rules[r]["key_exprs"]
                    if "put" in rules[r]["messages"] and "ingress" in rules[r]["flows"]}
     assert listen_puts == set()

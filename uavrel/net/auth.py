@@ -194,7 +194,8 @@ def acl_config(run_id: str, n_uavs: int, upstream_zid: str | None = None) -> dic
     """The router's ``access_control`` for a run: default deny, one subject per principal.
 
     * UAV *i*: put on ``radio/<i>/*`` and ``ctrl/uav/<i>/*``; liveliness token ``alive/<i>``;
-      subscribe to the radio plane and the scheduler's commands; watch ``alive/sched``;
+      subscribe to the radio plane, the scheduler's commands and its own slot grants
+      (``ctrl/sched/grant/<i>``); watch ``alive/sched``;
       query the register queryable; receive what it subscribed to and the replies;
     * tracker: the same listening rights, no put, no token;
     * ``router`` (a router of another host): everything in the run's key space except
@@ -232,7 +233,9 @@ def acl_config(run_id: str, n_uavs: int, upstream_zid: str | None = None) -> dic
     policies.append({"id": "listeners", "rules": listen, "subjects": ["listeners"]})
     for i in range(1, n_uavs + 1):
         own = [rule(f"uav-{i}-put", ["ingress"], ["put"], [f"{k.base}/radio/{i}/*", f"{k.base}/ctrl/uav/{i}/*"]),
-               rule(f"uav-{i}-token", ["ingress"], ["liveliness_token"], [k.alive(i)])]
+               rule(f"uav-{i}-token", ["ingress"], ["liveliness_token"], [k.alive(i)]),
+               rule(f"uav-{i}-grant-declare", ["ingress"], ["declare_subscriber"], [k.sched_grant(i)]),
+               rule(f"uav-{i}-grant-deliver", ["egress"], ["put"], [k.sched_grant(i)])]
         subjects.append({"id": uav_user(i), "usernames": [uav_user(i)]})
         policies.append({"id": uav_user(i), "rules": own, "subjects": [uav_user(i)]})
     relay = [rule("router-relay", ["ingress", "egress"], list(ALL_MESSAGES), [k.everything]),

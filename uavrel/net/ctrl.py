@@ -1,9 +1,11 @@
 """Control-plane messages (DESIGN.md "Radio plane and control plane"): msgpack maps.
 
 Scheduler -> all, on one key (``ctrl/sched/cmd``) so that one publisher keeps them in
-order: ``phase`` (index, kind, active, slots, virtual start), ``grant`` (one per TDMA
-slot that has a transmitter), ``close`` (who really transmitted, and which radio
-messages were collisions), ``drop`` (a node left the schedule), ``stop``.
+order: ``phase`` (index, kind, active, slots, virtual start), ``close`` (who really
+transmitted, and which radio messages were collisions), ``drop`` (a node left the
+schedule), ``stop``. Scheduler -> one UAV, on its own key (``ctrl/sched/grant/<id>``):
+``grant`` (its TDMA slot is open). A grant cannot overtake the phase it belongs to: it is
+sent only once the UAV answered that phase's announcement.
 UAV -> scheduler: ``begun`` (computed; will it transmit, how many bytes) and ``report``
 (its :class:`PhaseReport`). Registration and readiness are queries, so the sender knows
 they arrived.

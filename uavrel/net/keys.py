@@ -11,7 +11,8 @@ read the same.
     uavrel/<run>/radio/<src>/state       StateRefresh_cmd     (radio plane)
     uavrel/<run>/radio/<src>/cup|cdown   coarse convergecast / broadcast (radio plane)
     uavrel/<run>/radio/<src>/dgs|asapp   the DGS and ASAPP baselines' states (radio plane)
-    uavrel/<run>/ctrl/sched/cmd          phase / grant / close / stop (scheduler -> all)
+    uavrel/<run>/ctrl/sched/cmd          phase / close / drop / stop (scheduler -> all)
+    uavrel/<run>/ctrl/sched/grant/<id>   grant of a TDMA slot (scheduler -> that slot's senders)
     uavrel/<run>/ctrl/sched/register     queryable: register, ready (uav -> scheduler)
     uavrel/<run>/ctrl/uav/<id>/begun     "computed, will / will not transmit"
     uavrel/<run>/ctrl/uav/<id>/report    PhaseReport of a phase
@@ -76,6 +77,11 @@ class Keys:
     @cached_property
     def sched_cmd(self) -> str:
         return f"{self.base}/ctrl/sched/cmd"
+
+    def sched_grant(self, uav: int) -> str:
+        """The key of UAV ``uav``'s slot grants: only the slot's senders act on a grant, so it goes
+        to them alone rather than waking every UAV of the swarm once per slot."""
+        return f"{self.base}/ctrl/sched/grant/{int(uav)}"
 
     @cached_property
     def sched_register(self) -> str:

@@ -5,7 +5,8 @@ on another host needs only the run id and an endpoint), computes its own measure
 deterministic world, and then follows the scheduler's phases:
 
 ``phase``  -> :meth:`Node.begin_phase`; ``begun`` (will it transmit) to the scheduler;
-``grant``  -> in its own TDMA slot, transmit the encoded radio message;
+``grant``  -> in its own TDMA slot (a grant comes to the slot's senders only, on their own
+              keys), transmit the encoded radio message;
 ``close``  -> once every radio message the scheduler saw in the phase is here, the
               receiver-side link model decides delivery, :meth:`Node.end_phase` absorbs
               what was delivered, and the ``report`` goes to the scheduler;
@@ -117,6 +118,7 @@ class UavAgent:
         self.o = opts
         self.me = opts.uav
         self.keys = Keys(opts.run_id)
+        self._grant_key = self.keys.sched_grant(opts.uav)
         self.bus = bus
         self.trace = trace
         self.rec = AgentEvents(trace, opts.uav)
@@ -193,6 +195,7 @@ class UavAgent:
         k = self.keys
         self.bus.subscribe(k.radio_all)
         self.bus.subscribe(k.sched_cmd)
+        self.bus.subscribe(k.sched_grant(self.me))
         self.bus.subscribe_liveliness(k.alive("sched"))
         self.bus.declare_token(k.alive(self.me))
         self.trace.write("start", uav=self.me, pid=os.getpid(), run=k.run, host=socket.gethostname(),
@@ -261,7 +264,7 @@ class UavAgent:
         if ev.kind == "alive":
             self._on_alive(ev)
             return None
-        if ev.key == self.keys.sched_cmd:
+        if ev.key == self.keys.sched_cmd or ev.key == self._grant_key:
             return self._on_cmd(ev)
         self._on_radio(ev)
         return None

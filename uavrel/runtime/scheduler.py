@@ -7,7 +7,8 @@ The scheduler is the synchronised clock and the TDMA MAC of the emulated radio. 
    reported ready;
 2. per phase: announces it (index, kind, active nodes, TDMA slots from the two-hop
    colouring, virtual start time); waits for every active node's ``begun``; grants the
-   slots that have a transmitter one after the other, each until the scheduler itself
+   slots that have a transmitter one after the other (a grant to each of the slot's
+   senders on its own key), each until the scheduler itself
    has heard that slot's radio messages (a radio message heard while its sender's slot
    is not open is a collision that no receiver gets); sends ``close`` (who transmitted,
    which were collisions); waits for every node's report; advances the virtual clock;
@@ -109,6 +110,16 @@ class Scheduler:
         self.bus.put(self.keys.sched_cmd, data)
         self.counts[f"tx_{op}"] += 1
         self.counts["tx_bytes"] += len(data)
+
+    def _grant(self, uavs: list[int], i: int, slot: int) -> None:
+        """Open ``slot`` of phase ``i``: one grant to each of its senders on its own key. The other
+        UAVs have nothing to do in the slot, so they are not woken for it (in a swarm every grant
+        on the shared command key cost every UAV process a wake-up per slot)."""
+        data = ctrl.pack("grant", i=i, slot=slot)
+        for u in sorted(uavs):
+            self.bus.put(self.keys.sched_grant(u), data)
+            self.counts["tx_grant"] += 1
+            self.counts["tx_bytes"] += len(data)
 
     def _wait(self, done: Callable[[], bool], timeout_s: float) -> bool:
         """Handle events until ``done()`` or the timeout; False on timeout."""
@@ -317,7 +328,7 @@ class Scheduler:
             if not members:
                 continue
             self.open_slot = slot
-            self._cmd("grant", i=phase.index, slot=slot)
+            self._grant(members, phase.index, slot)
             ok = self._wait(lambda: self._all_in(members, self.heard), self.phase_timeout_s)
             if not ok:
                 for i in members:
