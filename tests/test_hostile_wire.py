@@ -21,6 +21,7 @@ from uavrel.net import ctrl
 from uavrel.lie import Pose, R_from_ypr
 from uavrel.net.codec import CodecError, Envelope, decode, encode
 from uavrel.net.keys import Keys
+from uavrel.net.link import LinkModel
 from uavrel.net.bus import Event
 from uavrel.runtime.agent import AgentOptions, UavAgent, _PhaseState
 from uavrel.runtime.scheduler import Scheduler
@@ -117,12 +118,22 @@ def test_agent_refuses_a_phase_that_jumps(agent, tmp_path) -> None:
     assert _drops(tmp_path, "uav-003")[0]["cause"] == "ctrl_phase_jump"
 
 
-def test_agent_survives_garbage_radio_and_counts_it(agent) -> None:
+def test_agent_survives_garbage_radio_and_counts_it(agent, quickstart) -> None:
     k = agent.keys
+    for payload in (b"\x00" * 100, msgpack.packb([[[[]]]] * 3)):
+        assert agent._dispatch(Event("sample", k.radio(4, "init"), payload)) is None
+    assert agent.drops["malformed"] == 2
+    # a well-formed header around a malformed body is filed like any message (its body is decoded
+    # only if the link model delivers it) and dropped as malformed when it is judged
     body = {"v": 1, "type": "init", "src": 4, "seq": 1, "phase": 1, "slot": 0, "tv_ns": 0, "tw_ns": 0,
             "body": {"x": [0, 0, 0, 0, 0, 0, 1], "L": 1, "d": 5}}
-    for payload in (msgpack.packb(body), b"\x00" * 100, msgpack.packb([[[[]]]] * 3)):
-        assert agent._dispatch(Event("sample", k.radio(4, "init"), payload)) is None
+    agent.cur = st = _PhaseState(Phase(1, "iterate", (4,), {4: 0}), 0.0)
+    agent.last_phase = 1
+    assert agent._dispatch(Event("sample", k.radio(4, "init"), msgpack.packb(body))) is None
+    assert len(st.rx[4]) == 1 and agent.drops["malformed"] == 2
+    agent.link = LinkModel(quickstart.network, quickstart.seed, {3: np.zeros(3), 4: np.array([1.0, 0.0, 0.0])})
+    st.close = {"sent": {4: 1}, "coll": set()}
+    assert agent._judge(st, st.rx[4][0]) is None
     assert agent.drops["malformed"] == 3
 
 

@@ -18,7 +18,7 @@ from __future__ import annotations
 import hashlib
 import hmac
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import msgpack
 import numpy as np
@@ -314,8 +314,41 @@ def peek(data: bytes, key: bytes | None = None) -> tuple[int, int, int]:
     return env["src"], env["seq"], env["phase"]
 
 
+@dataclass(frozen=True)
+class Header:
+    """An envelope's checked header, its body not yet decoded (:func:`decode_header`).
+
+    A receiver needs no more to file a radio message, judge its slot and ask its link model
+    whether it was heard; only a message it hears needs its body (:func:`decode_message`). In a
+    swarm every UAV process receives every radio message, most of them from UAVs out of its
+    radio range, so decoding those bodies (poses, feature sets) would be work done many times
+    over that changes nothing."""
+
+    src: int
+    kind: str
+    seq: int
+    phase: int
+    slot: int
+    tv_ns: int
+    tw_ns: int
+    body: object = field(default=None, repr=False, compare=False)
+
+
+def decode_header(data: bytes, key: bytes | None = None) -> Header:
+    """Envelope bytes -> :class:`Header` (the header checked as :func:`decode` checks it); raises
+    :class:`CodecError`."""
+    env = _unpack(data, key)
+    return Header(env["src"], env["type"], env["seq"], env["phase"], env["slot"], env["tv_ns"], env["tw_ns"],
+                  env.get("body"))
+
+
+def decode_message(h: Header) -> Message:
+    """The message of a :class:`Header` from :func:`decode_header`; raises :class:`CodecError` on a
+    malformed body (the checks of :func:`decode`)."""
+    return _decode_body(h.kind, h.src, h.body)
+
+
 def decode(data: bytes, key: bytes | None = None) -> Envelope:
     """Envelope bytes -> :class:`Envelope`; raises :class:`CodecError` on anything malformed."""
-    env = _unpack(data, key)
-    msg = _decode_body(env["type"], env["src"], env.get("body"))
-    return Envelope(msg, env["seq"], env["phase"], env["slot"], env["tv_ns"], env["tw_ns"])
+    h = decode_header(data, key)
+    return Envelope(decode_message(h), h.seq, h.phase, h.slot, h.tv_ns, h.tw_ns)

@@ -37,7 +37,7 @@ import yaml
 from uavrel.clock import wall_time_ns, wall_time_s
 from uavrel.net import auth, ctrl
 from uavrel.net.bus import Bus, Event, memo
-from uavrel.net.codec import CodecError, Envelope, decode, encode
+from uavrel.net.codec import CodecError, Envelope, Header, decode_header, decode_message, encode
 from uavrel.net.keys import Keys
 from uavrel.net.link import LinkModel
 from uavrel.runtime.events import AgentEvents
@@ -73,10 +73,11 @@ MAX_COPIES = 4
 
 @dataclass
 class _Rx:
-    env: Envelope
+    env: Header             # the checked header; the body is decoded only if the link model delivers it
     n_bytes: int
     rx_wall_ns: int
     payload: bytes = b""    # the bytes as received: a byte-identical repeat is a replay
+    ev: Event | None = None     # the event it came in (its memo holds the decoded body)
 
 
 @dataclass
@@ -131,7 +132,7 @@ class UavAgent:
         self.seq = 0
         self.cur: _PhaseState | None = None
         self.last_phase = 0
-        self.future: dict[int, list[tuple[Event, Envelope]]] = {}
+        self.future: dict[int, list[tuple[Event, Header]]] = {}
         self.dropped: set[int] = set()        # UAVs the scheduler dropped from the schedule
         self.node: Node | None = None
         self.scenario: Scenario | None = None
@@ -372,13 +373,13 @@ class UavAgent:
             self.drops["malformed"] += 1
             self.rec.drop("malformed", src=src, kind=kind, detail=exc, n_bytes=len(ev.payload))
             return
-        if env.msg.src != src or env.msg.kind != kind:
+        if env.src != src or env.kind != kind:
             self._drop(ev, env, "spoofed")
             return
         if self.cur is None or env.phase > self.cur.phase.index:
             if env.phase <= self.last_phase + 1 and env.phase > 0:
                 early = self.future.setdefault(env.phase, [])      # phase announcement still on its way
-                if sum(1 for _, e in early if e.msg.src == src) >= MAX_COPIES:
+                if sum(1 for _, e in early if e.src == src) >= MAX_COPIES:
                     self._drop(ev, env, "flood")
                 else:
                     early.append((ev, env))
@@ -390,9 +391,9 @@ class UavAgent:
             return
         self._store(ev, env)
 
-    def _store(self, ev: Event, env: Envelope) -> None:
+    def _store(self, ev: Event, env: Header) -> None:
         assert self.cur is not None
-        lst = self.cur.rx.setdefault(env.msg.src, [])
+        lst = self.cur.rx.setdefault(env.src, [])
         same = [r for r in lst if r.env.seq == env.seq]
         if same:
             # keep the first copy: a byte-identical repeat is a duplicate (replay), anything else with
@@ -402,11 +403,11 @@ class UavAgent:
         if len(lst) >= MAX_COPIES:
             self._drop(ev, env, "flood")
             return
-        lst.append(_Rx(env, len(ev.payload), ev.rx_wall_ns, ev.payload))
+        lst.append(_Rx(env, len(ev.payload), ev.rx_wall_ns, ev.payload, ev))
 
-    def _drop(self, ev: Event | None, env: Envelope, cause: str, n_bytes: int | None = None) -> None:
+    def _drop(self, ev: Event | None, env: Header, cause: str, n_bytes: int | None = None, **extra) -> None:
         self.drops[cause] += 1
-        self.rec.drop(cause, src=env.msg.src, kind=env.msg.kind, seq=env.seq, phase=env.phase,
+        self.rec.drop(cause, src=env.src, kind=env.kind, seq=env.seq, phase=env.phase, **extra,
                       n_bytes=n_bytes if n_bytes is not None else (len(ev.payload) if ev else 0))
 
     # -------------------------------------------------------------- end of phase
@@ -459,7 +460,7 @@ class UavAgent:
 
     def _judge(self, st: _PhaseState, r: _Rx):
         """Collision check against the scheduler's record, then the link model."""
-        env, src = r.env, r.env.msg.src
+        env, src = r.env, r.env.src
         assert st.close is not None and self.link is not None
         if (src, env.seq) in st.close["coll"] or st.close["sent"].get(src) != env.seq \
                 or env.slot != st.phase.slots.get(src, -1):
@@ -469,10 +470,15 @@ class UavAgent:
         if not d.delivered:
             self._drop(None, env, d.cause or "link", r.n_bytes)
             return None
-        self.rec.recv(src, env.msg.kind, env.seq, env.phase, r.n_bytes, d.delay_ms, env.tv_ns / 1e6 + d.delay_ms,
+        try:
+            msg = message_of(r)
+        except CodecError as exc:   # a well-formed header around a body that is not: counted, dropped
+            self._drop(None, env, "malformed", r.n_bytes, detail=exc)
+            return None
+        self.rec.recv(src, env.kind, env.seq, env.phase, r.n_bytes, d.delay_ms, env.tv_ns / 1e6 + d.delay_ms,
                       (r.rx_wall_ns - env.tw_ns) / 1e6)
         self.heard += 1
-        return env.msg
+        return msg
 
     def _next_period(self) -> None:
         """A ``period`` phase: the world has moved. Record how this period ended, measure again,
@@ -518,6 +524,14 @@ class UavAgent:
         self.trace.close()
 
 
-def decoded(ev: Event) -> Envelope:
-    """The radio envelope of ``ev`` (raises :class:`CodecError`), decoded once per event."""
-    return memo(ev, "env", decode, CodecError)
+def decoded(ev: Event) -> Header:
+    """The radio envelope's header of ``ev`` (raises :class:`CodecError`), decoded once per event."""
+    return memo(ev, "env", decode_header, CodecError)
+
+
+def message_of(r: _Rx) -> object:
+    """The message of a radio envelope the link model delivered (raises :class:`CodecError`), its
+    body decoded once per event: the in-memory hub hands one event to every receiver."""
+    if r.ev is None:
+        return decode_message(r.env)
+    return memo(r.ev, "msg", lambda _payload: decode_message(r.env), CodecError)
