@@ -9,7 +9,12 @@ time against the reference's; per agent the median and max of peak RSS, PSS (its
 pages) and USS (pages private to it), sampled from ``/proc/PID/smaps_rollup`` twice a second while
 the swarm runs; the launcher's and the scheduler's peak PSS and the peak of the swarm's total PSS
 (every process of it summed in one sample: what the machine held); virtual time, packets and RMSE
-against the reference. The PSS figures are what :mod:`uavrel.runtime.memguard` estimates a swarm's
+against the reference; where the phases' wall time went (LTI and iteration phases, and the TDMA
+slot barrier: from a sender's ``sent`` record to the next slot's grant at its sender, from the
+agents' traces); and the CPU time of each command (every process it waited for) and, as sampled,
+of the agents summed, the scheduler and the launcher. The wall ratios are printed three ways: the
+launcher's wall time (start-up and phases) and the phases' wall time against ``uavrel sim``'s wall
+time (its phases), and the two commands end to end (both measure every UAV first). The PSS figures are what :mod:`uavrel.runtime.memguard` estimates a swarm's
 memory from. A forked agent's RSS counts every page of the launcher it maps, shared or not, so
 compare PSS and USS between the modes, not RSS. Wall and ready times depend on the machine's load:
 the 1-minute load average is printed before and after each run.
@@ -24,6 +29,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -43,9 +49,16 @@ def _load() -> float:
     return os.getloadavg()[0]
 
 
-def _timed(argv: list[str], timeout_s: float, sample: bool) -> tuple[int, float, "Sampler | None", str]:
+def _cpu_children_s() -> float:
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime
+
+
+def _timed(argv: list[str], timeout_s: float, sample: bool) -> tuple[int, float, "Sampler | None", str, float]:
     """``python -m uavrel.cli ARGV`` to the end: exit code, end-to-end wall time (s), the memory
-    sampler of its children (``sample``) and its stderr."""
+    sampler of its children (``sample``), its stderr and the CPU time (s) of the command and every
+    process it waited for (a launcher waits for its scheduler and agents)."""
+    cpu0 = _cpu_children_s()
     t0 = time.monotonic()
     p = subprocess.Popen([sys.executable, "-m", "uavrel.cli", *argv], env=ENV, cwd=ROOT,
                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
@@ -65,7 +78,7 @@ def _timed(argv: list[str], timeout_s: float, sample: bool) -> tuple[int, float,
     wall = time.monotonic() - t0
     if p.returncode not in (0, 1):
         sys.stderr.write(err)
-    return p.returncode, wall, sampler, err
+    return p.returncode, wall, sampler, err, _cpu_children_s() - cpu0
 
 
 def _children(pid: int) -> dict[int, tuple[str, str]]:
@@ -83,6 +96,16 @@ def _children(pid: int) -> dict[int, tuple[str, str]]:
         except (OSError, ValueError):
             continue
     return out
+
+
+def _cpu_s(pid: int) -> float | None:
+    """User + system CPU time of ``pid`` so far (s), None once it is gone."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    f = stat[stat.rindex(")") + 2:].split()
+    return (int(f[11]) + int(f[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def _rollup(pid: int) -> dict[str, float] | None:
@@ -121,6 +144,7 @@ class Sampler(threading.Thread):
         self.role: dict[int, str] = {}
         self.total_pss_mb = 0.0
         self.max_procs = 0
+        self.cpu: dict[int, float] = {}       # last CPU time seen per process (s)
         self.done = threading.Event()
 
     def run(self) -> None:
@@ -131,6 +155,9 @@ class Sampler(threading.Thread):
                 m = _rollup(c)
                 if m is None:
                     continue
+                cpu = _cpu_s(c)
+                if cpu is not None:
+                    self.cpu[c] = cpu
                 total, n = total + m["pss"], n + 1
                 self.role.setdefault(c, "launcher" if c == self.pid else _role(cmd, comm))
                 p = self.peak.setdefault(c, dict.fromkeys(m, 0.0))
@@ -153,9 +180,9 @@ def bench_swarm(scenario: Path, opts: list[str], spawn: str, out: Path, timeout_
     """One ``swarm up --spawn SPAWN`` run and its figures."""
     sw = out / f"{scenario.stem}-swarm-{spawn}"
     load0 = _load()
-    rc, wall, mem, _ = _timed(["swarm", "up", str(scenario), "--out", str(sw), "-q", "--spawn", spawn,
-                               "--no-memory-check", *opts], timeout_s, sample=True)
-    row: dict = {"spawn": spawn, "rc": rc, "cmd_wall_s": wall, "load": (load0, _load())}
+    rc, wall, mem, _, cpu = _timed(["swarm", "up", str(scenario), "--out", str(sw), "-q", "--spawn", spawn,
+                                    "--no-memory-check", *opts], timeout_s, sample=True)
+    row: dict = {"spawn": spawn, "rc": rc, "cmd_wall_s": wall, "cmd_cpu_s": cpu, "load": (load0, _load())}
     if not (sw / "summary.json").exists():
         return row
     a = json.loads((sw / "summary.json").read_text())
@@ -176,7 +203,41 @@ def bench_swarm(scenario: Path, opts: list[str], spawn: str, out: Path, timeout_
     for role in ("launcher", "scheduler"):
         row[f"{role}_pss_mb"] = max((m["pss"] for c, m in mem.peak.items() if mem.role.get(c) == role),
                                     default=float("nan"))
+    # CPU by role, as last sampled (a process's final half second is missed)
+    for role in ("launcher", "scheduler", "agent"):
+        row[f"{role}_cpu_s"] = sum(v for c, v in mem.cpu.items() if mem.role.get(c) == role)
+    row.update(_phase_breakdown(sw))
     return row
+
+
+def _phase_breakdown(run: Path) -> dict:
+    """Where the phases' wall time went: LTI and iteration phases (the scheduler's ``phase``
+    records), and per TDMA slot the time from a sender's ``sent`` record to the next slot's grant
+    arriving at its sender (the scheduler hearing the radio message, granting, the grant's
+    delivery: the slot barrier), from the agents' traces."""
+    sched = _trace(run / "trace" / "scheduler.jsonl")
+    ph = [e for e in sched if e["ev"] == "phase"]
+    out = {"lti_wall_s": sum(e["wall_ms"] for e in ph if e["kind"] in ("lti", "lti_graph")) / 1e3,
+           "iter_wall_s": sum(e["wall_ms"] for e in ph if e["kind"] not in ("lti", "lti_graph")) / 1e3,
+           "slots": sum(e["slots"] for e in ph)}
+    grants: dict[int, list[int]] = {}
+    sent: dict[int, list[int]] = {}
+    for f in sorted((run / "trace").glob("uav-*.jsonl")):
+        for e in _trace(f):
+            if e["ev"] == "ctrl" and e.get("op") == "grant" and e.get("dir") == "rx":
+                grants.setdefault(e["phase"], []).append(e["w_ns"])
+            elif e["ev"] == "sent":
+                sent.setdefault(e["phase"], []).append(e["w_ns"])
+    barrier = []
+    for p, gs in grants.items():
+        ss = sorted(sent.get(p, []))
+        for g in sorted(gs)[1:]:
+            prev = [t for t in ss if t < g]
+            if prev:
+                barrier.append((g - prev[-1]) / 1e6)
+    out["slot_barrier_ms"] = _med_max(barrier)[0] if barrier else float("nan")
+    out["slot_barrier_s"] = sum(barrier) / 1e3
+    return out
 
 
 def bench(scenario: Path, scheme: str | None, extra: list[str], out: Path, spawns: list[str]) -> tuple[dict, list[dict]]:
@@ -184,8 +245,8 @@ def bench(scenario: Path, scheme: str | None, extra: list[str], out: Path, spawn
     sim = out / f"{scenario.stem}-sim"
     timeout_s = 3600.0
     load0 = _load()
-    rc, wall, _, _ = _timed(["sim", str(scenario), "--out", str(sim), "-q", *opts], timeout_s, sample=False)
-    ref = {"rc": rc, "cmd_wall_s": wall, "load": (load0, _load())}
+    rc, wall, _, _, cpu = _timed(["sim", str(scenario), "--out", str(sim), "-q", *opts], timeout_s, sample=False)
+    ref = {"rc": rc, "cmd_wall_s": wall, "cmd_cpu_s": cpu, "load": (load0, _load())}
     if (sim / "summary.json").exists():
         ref["summary"] = json.loads((sim / "summary.json").read_text())
     return ref, [bench_swarm(scenario, opts, s, out, timeout_s) for s in spawns]
@@ -194,8 +255,8 @@ def bench(scenario: Path, scheme: str | None, extra: list[str], out: Path, spawn
 def _print(scenario: Path, ref: dict, rows: list[dict]) -> None:
     f = lambda v: "n/a" if v is None else f"{v:.1f}"  # noqa: E731
     b = ref.get("summary", {})
-    print(f"{scenario.stem}: sim: exit {ref['rc']}, wall {f(b.get('wall_time_s'))} s (command {ref['cmd_wall_s']:.1f} s), "
-          f"load {ref['load'][0]:.1f} -> {ref['load'][1]:.1f}")
+    print(f"{scenario.stem}: sim: exit {ref['rc']}, wall {f(b.get('wall_time_s'))} s (command {ref['cmd_wall_s']:.1f} s, "
+          f"CPU {ref['cmd_cpu_s']:.1f} s), load {ref['load'][0]:.1f} -> {ref['load'][1]:.1f}")
     for r in rows:
         if "n" not in r:
             print(f"  swarm --spawn {r['spawn']}: failed (exit {r['rc']}), load {r['load'][0]:.1f} -> {r['load'][1]:.1f}")
@@ -212,6 +273,15 @@ def _print(scenario: Path, ref: dict, rows: list[dict]) -> None:
               f"USS {r['uss_median_mb']:.1f} / {r['uss_max_mb']:.1f}; launcher PSS {r['launcher_pss_mb']:.0f}, "
               f"scheduler PSS {r['scheduler_pss_mb']:.0f}; swarm total PSS peak {r['total_pss_mb']:.0f} MB "
               f"({r['max_procs']} processes)")
+        sim_wall = b.get("wall_time_s") or float("nan")
+        print(f"    wall against sim's: launcher {r['wall_s'] / sim_wall:.2f} x sim's wall (the phases of both, "
+              f"and the swarm's start-up); phases {r['phases_wall_s'] / sim_wall:.2f} x; command {ratio:.2f} x")
+        print(f"    phases: LTI {r['lti_wall_s']:.1f} s, iterations {r['iter_wall_s']:.1f} s, {r['slots']} TDMA slots; "
+              f"slot barrier (sent -> next grant at its sender) median {r['slot_barrier_ms']:.1f} ms, "
+              f"{r['slot_barrier_s']:.1f} s in all")
+        print(f"    CPU: command {r['cmd_cpu_s']:.1f} s (sim's {ref['cmd_cpu_s']:.1f} s); as sampled: agents "
+              f"{r['agent_cpu_s']:.1f} s summed, scheduler {r['scheduler_cpu_s']:.1f} s, "
+              f"launcher {r['launcher_cpu_s']:.1f} s")
         for k in ("converged", "virtual_time_ms", "rounds"):
             print(f"    {k:<16} swarm {a.get(k)!s:>14}   sim {b.get(k)!s:>14}")
         pk = lambda s: (s["packets"]["init_total"] + s["packets"]["iteration_total"]) if s else None  # noqa: E731
