@@ -220,16 +220,19 @@ def _phase_breakdown(run: Path) -> dict:
     out = {"lti_wall_s": sum(e["wall_ms"] for e in ph if e["kind"] in ("lti", "lti_graph")) / 1e3,
            "iter_wall_s": sum(e["wall_ms"] for e in ph if e["kind"] not in ("lti", "lti_graph")) / 1e3,
            "slots": sum(e["slots"] for e in ph)}
-    grants: dict[int, list[int]] = {}
+    opened: dict[int, list[int]] = {}     # phase -> when each sender got the grant it sent on
     sent: dict[int, list[int]] = {}
     for f in sorted((run / "trace").glob("uav-*.jsonl")):
+        last_grant: dict[int, int] = {}
         for e in _trace(f):
             if e["ev"] == "ctrl" and e.get("op") == "grant" and e.get("dir") == "rx":
-                grants.setdefault(e["phase"], []).append(e["w_ns"])
+                last_grant[e["phase"]] = e["w_ns"]
             elif e["ev"] == "sent":
                 sent.setdefault(e["phase"], []).append(e["w_ns"])
+                if e["phase"] in last_grant:
+                    opened.setdefault(e["phase"], []).append(last_grant[e["phase"]])
     barrier = []
-    for p, gs in grants.items():
+    for p, gs in opened.items():
         ss = sorted(sent.get(p, []))
         for g in sorted(gs)[1:]:
             prev = [t for t in ss if t < g]
