@@ -5,10 +5,13 @@ on another host needs only the run id and an endpoint), computes its own measure
 deterministic world, and then follows the scheduler's phases:
 
 ``phase``  -> :meth:`Node.begin_phase`; ``begun`` (will it transmit) to the scheduler;
-``grant``  -> in its own TDMA slot, transmit the encoded radio message;
+``grant``  -> in its own TDMA slot (a grant comes to the slot's senders only, on their own
+              keys), transmit the encoded radio message;
 ``close``  -> once every radio message the scheduler saw in the phase is here, the
               receiver-side link model decides delivery, :meth:`Node.end_phase` absorbs
               what was delivered, and the ``report`` goes to the scheduler;
+``drop``   -> a UAV the scheduler dropped: this agent exits if it is itself, and otherwise
+              stops waiting for that UAV's messages (:meth:`UavAgent._owed`);
 ``stop``   -> final state to the trace; :meth:`UavAgent.handle` returns the exit code.
 
 Every radio packet sent, received and dropped (with its cause) is traced, as is every
@@ -34,7 +37,7 @@ import yaml
 from uavrel.clock import wall_time_ns, wall_time_s
 from uavrel.net import auth, ctrl
 from uavrel.net.bus import Bus, Event, memo
-from uavrel.net.codec import CodecError, Envelope, decode, encode
+from uavrel.net.codec import CodecError, Envelope, Header, decode_header, decode_message, encode
 from uavrel.net.keys import Keys
 from uavrel.net.link import LinkModel
 from uavrel.runtime.events import AgentEvents
@@ -70,10 +73,11 @@ MAX_COPIES = 4
 
 @dataclass
 class _Rx:
-    env: Envelope
+    env: Header             # the checked header; the body is decoded only if the link model delivers it
     n_bytes: int
     rx_wall_ns: int
     payload: bytes = b""    # the bytes as received: a byte-identical repeat is a replay
+    ev: Event | None = None     # the event it came in (its memo holds the decoded body)
 
 
 @dataclass
@@ -93,7 +97,9 @@ class AgentOptions:
     uav: int
     run_id: str
     register_timeout_s: float = 120.0
-    missing_wait_s: float = 5.0          # how long to wait for a radio message the scheduler saw
+    #: how long after the close to wait for a radio message the scheduler saw from a UAV it has
+    #: since dropped; a live sender's message is waited for without a limit (:meth:`UavAgent._owed`)
+    missing_wait_s: float = 5.0
     sched_lost_s: float = 10.0           # exit if the scheduler's token stays gone this long
     uav_key: bytes | None = field(default=None, repr=False)   # proves registration as this UAV
 
@@ -113,6 +119,7 @@ class UavAgent:
         self.o = opts
         self.me = opts.uav
         self.keys = Keys(opts.run_id)
+        self._grant_key = self.keys.sched_grant(opts.uav)
         self.bus = bus
         self.trace = trace
         self.rec = AgentEvents(trace, opts.uav)
@@ -125,7 +132,8 @@ class UavAgent:
         self.seq = 0
         self.cur: _PhaseState | None = None
         self.last_phase = 0
-        self.future: dict[int, list[tuple[Event, Envelope]]] = {}
+        self.future: dict[int, list[tuple[Event, Header]]] = {}
+        self.dropped: set[int] = set()        # UAVs the scheduler dropped from the schedule
         self.node: Node | None = None
         self.scenario: Scenario | None = None
         self.link: LinkModel | None = None
@@ -188,6 +196,7 @@ class UavAgent:
         k = self.keys
         self.bus.subscribe(k.radio_all)
         self.bus.subscribe(k.sched_cmd)
+        self.bus.subscribe(k.sched_grant(self.me))
         self.bus.subscribe_liveliness(k.alive("sched"))
         self.bus.declare_token(k.alive(self.me))
         self.trace.write("start", uav=self.me, pid=os.getpid(), run=k.run, host=socket.gethostname(),
@@ -256,7 +265,7 @@ class UavAgent:
         if ev.kind == "alive":
             self._on_alive(ev)
             return None
-        if ev.key == self.keys.sched_cmd:
+        if ev.key == self.keys.sched_cmd or ev.key == self._grant_key:
             return self._on_cmd(ev)
         self._on_radio(ev)
         return None
@@ -289,6 +298,8 @@ class UavAgent:
             elif op == "drop" and val[0] == self.me:
                 self.rec.exit("dropped by the scheduler")
                 return EXIT_DROPPED
+            elif op == "drop":
+                self.dropped.add(val[0])
             elif op == "stop":
                 self._finish(val)
                 return EXIT_OK
@@ -362,13 +373,13 @@ class UavAgent:
             self.drops["malformed"] += 1
             self.rec.drop("malformed", src=src, kind=kind, detail=exc, n_bytes=len(ev.payload))
             return
-        if env.msg.src != src or env.msg.kind != kind:
+        if env.src != src or env.kind != kind:
             self._drop(ev, env, "spoofed")
             return
         if self.cur is None or env.phase > self.cur.phase.index:
             if env.phase <= self.last_phase + 1 and env.phase > 0:
                 early = self.future.setdefault(env.phase, [])      # phase announcement still on its way
-                if sum(1 for _, e in early if e.msg.src == src) >= MAX_COPIES:
+                if sum(1 for _, e in early if e.src == src) >= MAX_COPIES:
                     self._drop(ev, env, "flood")
                 else:
                     early.append((ev, env))
@@ -380,9 +391,9 @@ class UavAgent:
             return
         self._store(ev, env)
 
-    def _store(self, ev: Event, env: Envelope) -> None:
+    def _store(self, ev: Event, env: Header) -> None:
         assert self.cur is not None
-        lst = self.cur.rx.setdefault(env.msg.src, [])
+        lst = self.cur.rx.setdefault(env.src, [])
         same = [r for r in lst if r.env.seq == env.seq]
         if same:
             # keep the first copy: a byte-identical repeat is a duplicate (replay), anything else with
@@ -392,11 +403,11 @@ class UavAgent:
         if len(lst) >= MAX_COPIES:
             self._drop(ev, env, "flood")
             return
-        lst.append(_Rx(env, len(ev.payload), ev.rx_wall_ns, ev.payload))
+        lst.append(_Rx(env, len(ev.payload), ev.rx_wall_ns, ev.payload, ev))
 
-    def _drop(self, ev: Event | None, env: Envelope, cause: str, n_bytes: int | None = None) -> None:
+    def _drop(self, ev: Event | None, env: Header, cause: str, n_bytes: int | None = None, **extra) -> None:
         self.drops[cause] += 1
-        self.rec.drop(cause, src=env.msg.src, kind=env.msg.kind, seq=env.seq, phase=env.phase,
+        self.rec.drop(cause, src=env.src, kind=env.kind, seq=env.seq, phase=env.phase, **extra,
                       n_bytes=n_bytes if n_bytes is not None else (len(ev.payload) if ev else 0))
 
     # -------------------------------------------------------------- end of phase
@@ -406,7 +417,7 @@ class UavAgent:
             return
         sent = st.close["sent"]
         missing = [s for s, q in sent.items() if s != self.me and not any(r.env.seq == q for r in st.rx.get(s, []))]
-        if missing and self.clock() < st.close_deadline_s:
+        if missing and self._owed(st, missing):
             return
         assert self.node is not None and self.link is not None
         inbox = []
@@ -432,9 +443,24 @@ class UavAgent:
         self._send_ctrl("report", "report", i=st.phase.index, **ctrl.report_fields(report))
         self.cur = None
 
+    def _owed(self, st: _PhaseState, missing: list[int]) -> bool:
+        """Must the phase still wait for the ``missing`` radio messages (the scheduler heard them)?
+
+        The router that delivered them to the scheduler delivers them here too, however late the
+        load makes it, and giving one up would change this UAV's state (``uavrel sim`` always has
+        it). So a message from a UAV the schedule still holds is waited for without a limit; the
+        liveness rules are elsewhere: the scheduler drops a receiver silent past its phase timeout
+        (this agent then exits on its ``drop``), and the agent exits once the scheduler is gone
+        (:meth:`poll`). Only a UAV the scheduler has dropped (died, or silent) owes nothing for
+        sure: its message is waited for ``missing_wait_s`` after the close, then traced as a
+        ``transport`` drop."""
+        if any(s not in self.dropped for s in missing):
+            return True
+        return self.clock() < st.close_deadline_s
+
     def _judge(self, st: _PhaseState, r: _Rx):
         """Collision check against the scheduler's record, then the link model."""
-        env, src = r.env, r.env.msg.src
+        env, src = r.env, r.env.src
         assert st.close is not None and self.link is not None
         if (src, env.seq) in st.close["coll"] or st.close["sent"].get(src) != env.seq \
                 or env.slot != st.phase.slots.get(src, -1):
@@ -444,10 +470,15 @@ class UavAgent:
         if not d.delivered:
             self._drop(None, env, d.cause or "link", r.n_bytes)
             return None
-        self.rec.recv(src, env.msg.kind, env.seq, env.phase, r.n_bytes, d.delay_ms, env.tv_ns / 1e6 + d.delay_ms,
+        try:
+            msg = message_of(r)
+        except CodecError as exc:   # a well-formed header around a body that is not: counted, dropped
+            self._drop(None, env, "malformed", r.n_bytes, detail=exc)
+            return None
+        self.rec.recv(src, env.kind, env.seq, env.phase, r.n_bytes, d.delay_ms, env.tv_ns / 1e6 + d.delay_ms,
                       (r.rx_wall_ns - env.tw_ns) / 1e6)
         self.heard += 1
-        return env.msg
+        return msg
 
     def _next_period(self) -> None:
         """A ``period`` phase: the world has moved. Record how this period ended, measure again,
@@ -494,6 +525,14 @@ class UavAgent:
         self.trace.close()
 
 
-def decoded(ev: Event) -> Envelope:
-    """The radio envelope of ``ev`` (raises :class:`CodecError`), decoded once per event."""
-    return memo(ev, "env", decode, CodecError)
+def decoded(ev: Event) -> Header:
+    """The radio envelope's header of ``ev`` (raises :class:`CodecError`), decoded once per event."""
+    return memo(ev, "env", decode_header, CodecError)
+
+
+def message_of(r: _Rx) -> object:
+    """The message of a radio envelope the link model delivered (raises :class:`CodecError`), its
+    body decoded once per event: the in-memory hub hands one event to every receiver."""
+    if r.ev is None:
+        return decode_message(r.env)
+    return memo(r.ev, "msg", lambda _payload: decode_message(r.env), CodecError)
