@@ -6,7 +6,7 @@ import contextlib
 import json
 import os
 import shutil
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 
 from uavrel.camera import Camera
@@ -79,13 +79,18 @@ def write_inputs(run: Path, s: Scenario, truth_periods: list[tuple[int, float, M
                                       **ms.to_dict()})
 
 
-def write_traces(run: Path, traces: Mapping[str, list[dict]]) -> None:
-    """One JSONL trace per process (``traces``: records by process name), as a swarm writes them."""
+def write_traces(run: Path, traces: Mapping[str, Iterable[dict]]) -> None:
+    """One JSONL trace per process (``traces``: records by process name), as a swarm writes them;
+    a record holder with ``write_to`` (a :class:`~uavrel.runtime.tracing.MemoryTrace`) writes its
+    JSONL text as it is."""
     tdir = run / "trace"
     tdir.mkdir(parents=True, exist_ok=True)
     for name, evs in traces.items():
         with open(tdir / f"{name}.jsonl", "wb") as f:
-            f.writelines(dumps(e) + b"\n" for e in evs)
+            if hasattr(evs, "write_to"):
+                evs.write_to(f)
+            else:
+                f.writelines(dumps(e) + b"\n" for e in evs)
 
 
 def read_traces(run: Path) -> list[dict]:

@@ -144,10 +144,12 @@ class InProcessExecutor:
         return self._record_now
 
     def _record(self) -> RunRecord:
-        sched, uavs = self.sched_trace.read(), {i: t.read() for i, t in self.traces.items()}
-        rec, _ = run_record(self.s, sched, uavs, wall_time_s() - self._t0)
-        rec.traces = {SCHEDULER: sched, **{proc_name(i): evs for i, evs in uavs.items()}}
-        if self.sched_trace.records[-1]["ev"] != "sched_end":
+        # the UAVs' traces are decoded one UAV at a time (run_record keeps what it needs), and
+        # the run directory's files are written from their text
+        sched = self.sched_trace.read()
+        rec, _ = run_record(self.s, sched, self.traces, wall_time_s() - self._t0)
+        rec.traces = {SCHEDULER: self.sched_trace, **{proc_name(i): t for i, t in self.traces.items()}}
+        if self.sched_trace.last_ev != "sched_end":
             # between phases (no final records yet): what the nodes hold now
             rec.states = {i: n.pose for i, n in self.nodes.items() if n.pose is not None}
             rec.layers = {i: n.layer for i, n in self.nodes.items() if n.layer is not None}

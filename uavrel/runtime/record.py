@@ -8,6 +8,7 @@ from, so a drop, a state or a stop reason counts the same way in ``uavrel sim`` 
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 
 from uavrel.graph.solver import LMResult
@@ -38,9 +39,10 @@ class RunRecord:
     stop_reasons: dict[int, str] = field(default_factory=dict)
     centralized: LMResult | None = None
     sync: list[dict] = field(default_factory=list)      # the root's sync-cycle decisions
-    # every trace record by process name, when the records are in memory (uavrel sim writes its
-    # run directory's trace files from them; a swarm's processes wrote theirs)
-    traces: dict[str, list[dict]] = field(default_factory=dict)
+    # every trace record by process name, when the records are in memory (uavrel sim: its
+    # MemoryTraces, which its run directory's trace files are written from; a swarm's processes
+    # wrote theirs)
+    traces: dict[str, Iterable[dict]] = field(default_factory=dict)
     # online periods (motion.periods, schemes/online.py): the phase index each period starts at
     # (period 0 at phase 1), and how each UAV's estimator ended each period (its ``period_end``
     # records; the last period's are its ``final`` records)
@@ -48,7 +50,7 @@ class RunRecord:
     period_ends: dict[int, dict[int, dict]] = field(default_factory=dict)
 
 
-def run_record(scenario: Scenario, sched: list[dict], uavs: dict[int, list[dict]], wall_s: float,
+def run_record(scenario: Scenario, sched: list[dict], uavs: Mapping[int, Iterable[dict]], wall_s: float,
                alive_at_end: set[int] | frozenset[int] = frozenset()) -> tuple[RunRecord, dict]:
     """The run record from the scheduler's trace records ``sched`` and each UAV's ``uavs[i]``
     (plus the swarm's extras: dead UAVs, drops by cause, control counts); ``alive_at_end``: UAVs
@@ -67,7 +69,7 @@ def run_record(scenario: Scenario, sched: list[dict], uavs: dict[int, list[dict]
     drops: dict[str, int] = {}
     finals = {}
     for i in range(1, scenario.n_uavs + 1):
-        evs = uavs.get(i, [])
+        evs = list(uavs.get(i, ()))      # one pass of decoding (a MemoryTrace decodes as it is read)
         rec.events += [e for e in evs if e["ev"] in ("sent", "recv", "drop", "state")]
         for e in evs:
             if e["ev"] in ("period_end", "final"):
