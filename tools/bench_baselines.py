@@ -10,6 +10,10 @@ virtual time. Every figure repeats from the file and ``--seed``.
     python tools/bench_baselines.py --files smallGrid3D.g2o --robots 5 --json-out /tmp/b.json
     python tools/bench_baselines.py --scenarios 5 10 20 --seeds 1 2 3 4   # the paper scenarios (below)
 
+``--dsor G ...`` adds the over-relaxed variant DSOR (relaxation G, Choudhary et al. 2017's SOR;
+not the published default, which is G = 1) with eta -> 0, for both weights, against the same
+two-stage estimate; ``--only dsor`` keeps just those runs (and the centralized optimum).
+
 ``--scenarios N ...`` instead runs ``scenarios/paper-N.yaml`` for each seed (``uavrel sim`` on one set
 of measurements per seed): PBM+RIPPLE, DGS, ASAPP (paper step), ASAPP with the Lipschitz-capped
 step, and ASAPP, DGS and RIPPLE again with 10 % packet loss (``network.loss=0.1``, which also
@@ -29,6 +33,7 @@ pin_blas_threads(force=True)
 import argparse  # noqa: E402
 import json  # noqa: E402
 import time  # noqa: E402
+from dataclasses import replace  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from uavrel.baselines.asapp import AsappParams  # noqa: E402
@@ -105,6 +110,10 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=5.0, help="ASAPP virtual seconds")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-tight", action="store_true", help="skip the eta -> 0 DGS runs")
+    ap.add_argument("--dsor", nargs="*", type=float, default=[],
+                    help="also the over-relaxed variant DSOR with these relaxations, eta -> 0 (labelled dsorG)")
+    ap.add_argument("--only", nargs="*", default=[], help="only the runs whose label contains one of these "
+                    "(the centralized optimum always runs)")
     ap.add_argument("--json-out", type=Path)
     ap.add_argument("--scenarios", nargs="+", type=int, help="paper scenario sizes instead of g2o files")
     ap.add_argument("--seeds", nargs="+", type=int, default=[1, 2, 3, 4], help="with --scenarios")
@@ -126,6 +135,11 @@ def main() -> None:
             if not a.no_tight:
                 runs += [("dgs", "dgs unit eta1e-9", {"dgs": DgsParams(TIGHT, TIGHT, "unit")}),
                          ("dgs", "dgs information eta1e-9", {"dgs": DgsParams(TIGHT, TIGHT, "information")})]
+                for g in a.dsor:
+                    sor = replace(TIGHT, gamma=g)
+                    runs += [("dgs", f"dsor{g:g} {w} eta1e-9", {"dgs": DgsParams(sor, sor, w)}) for w in ("unit", "information")]
+            if a.only:
+                runs = [r for r in runs if r is not None and (r[0] == "centralized" or any(s in r[1] for s in a.only))]
             for run in filter(None, runs):
                 scheme, label, kw = run
                 w0 = time.perf_counter()
@@ -137,7 +151,7 @@ def main() -> None:
                 row = {"file": name, "robots": k, "run": label, **r.to_dict(), "f_star": f_star,
                        "f_star_source": "SE-Sync" if name in F_STAR else "ours", "wall_s": wall}
                 row.pop("file"); row["file"] = name
-                if "eta1e-9" in label:
+                if "eta1e-9" in label:    # DGS and DSOR with eta -> 0 against the estimate they approximate
                     w = "information" if "information" in label else "unit"
                     R2, t2 = two_stage(pg, w)
                     c2 = sesync_cost(pg, R2, t2)

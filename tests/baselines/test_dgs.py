@@ -85,3 +85,21 @@ def test_small_grid_split_is_near_the_optimum_with_information_weights():
     pg = _pg("smallGrid3D.g2o")
     res = run_dgs(pg, contiguous_split(pg.n, 5), DgsParams(weights="information"))
     assert sesync_cost(pg, res.R, res.t) < 1.05 * SMALL_GRID_F
+
+
+def test_over_relaxed_variant_has_the_same_fixed_point_in_fewer_sweeps():
+    """DSOR (relaxation 1.9, a labelled variant) converges to the same two-stage estimate as DGS,
+    and on this split in fewer sweeps; relaxation 1 is DGS itself."""
+    from uavrel.baselines.pgo import dgs_variant
+
+    pg = _pg("tinyGrid3D.g2o")
+    s = contiguous_split(pg.n, 3)
+    R2, t2 = two_stage(pg, "unit")
+    tight = GsParams(eta=1e-11, max_sweeps=20000)
+    sor = GsParams(eta=1e-11, max_sweeps=20000, gamma=1.9)
+    gs = run_dgs(pg, s, DgsParams(tight, tight))
+    dsor = run_dgs(pg, s, DgsParams(sor, sor))
+    assert dsor.rotation.converged and dsor.pose.converged
+    np.testing.assert_allclose(dsor.t, t2, atol=1e-6)
+    assert dsor.rotation.sweeps + dsor.pose.sweeps < gs.rotation.sweeps + gs.pose.sweeps
+    assert dgs_variant(DgsParams(tight, tight)) == "dgs" and dgs_variant(DgsParams(sor, sor)) == "dsor"

@@ -69,6 +69,16 @@ class _Tally:
     virtual_ms: float = 0.0
 
 
+def dgs_variant(params: DgsParams) -> str:
+    """The published algorithm's name for these settings (Choudhary et al. 2017, BASELINES.md 1.1):
+    Gauss--Seidel with relaxation 1 is DGS, with another relaxation SOR ("dsor"); Jacobi updates
+    are DJ or JOR ("djor")."""
+    g = params.rotation.gamma
+    if params.rotation.update == "jacobi":
+        return "dj" if g == 1.0 else "djor"
+    return "dgs" if g == 1.0 else "dsor"
+
+
 def _charge_stage(res: GsResult, split: Split, pg: PoseGraph, nbrs: dict[int, set[int]], colours: dict[int, int],
                   floats_per_pose: int, net: NetworkConfig, tally: _Tally) -> None:
     refs = {(a, b): len(split.referenced(pg, a, b)) for a in nbrs for b in nbrs[a]}
@@ -115,7 +125,8 @@ def run_pgo(pg: PoseGraph, robots: int, scheme: str, *, file: str = "", dgs: Dgs
                          detail={"rotation_sweeps": res.rotation.sweeps, "pose_sweeps": res.pose.sweeps,
                                  "rotation_converged": res.rotation.converged, "pose_converged": res.pose.converged,
                                  "colours": len(set(res.colours.values())), "weights": dgs.weights,
-                                 "eta_r": dgs.rotation.eta, "eta_p": dgs.pose.eta})
+                                 "eta_r": dgs.rotation.eta, "eta_p": dgs.pose.eta, "gamma": dgs.rotation.gamma,
+                                 "variant": dgs_variant(dgs)})
     if scheme == "asapp":
         init_params = DgsParams(ASAPP_INIT, ASAPP_INIT, dgs.weights)
         d, tally = _dgs(pg, split, init_params, net)

@@ -24,6 +24,8 @@ def pgo(
     eta_r: Annotated[float, typer.Option(help="DGS rotation-stage threshold")] = 0.1,
     eta_p: Annotated[float, typer.Option(help="DGS pose-stage threshold")] = 0.1,
     max_sweeps: Annotated[int, typer.Option(help="DGS sweeps per stage at most")] = 1000,
+    gamma: Annotated[float, typer.Option(help="DGS relaxation: 1 is DGS (published default); another value in (0, 2) is "
+                                         "the over-relaxed variant DSOR")] = 1.0,
     step: Annotated[float, typer.Option(help="ASAPP step size gamma")] = 5e-4,
     rate_hz: Annotated[float, typer.Option("--rate", help="ASAPP Poisson clock rate lambda (Hz)")] = 1000.0,
     duration_s: Annotated[float, typer.Option("--duration", help="ASAPP virtual time budget (s)")] = 5.0,
@@ -41,7 +43,8 @@ def pgo(
     if not file.is_file():
         raise UserError(f"{file}: no such file")
     try:
-        dgs = DgsParams(GsParams(eta=eta_r, max_sweeps=max_sweeps), GsParams(eta=eta_p, max_sweeps=max_sweeps), weights)
+        dgs = DgsParams(GsParams(eta=eta_r, max_sweeps=max_sweeps, gamma=gamma),
+                        GsParams(eta=eta_p, max_sweeps=max_sweeps, gamma=gamma), weights)
         asapp = AsappParams(step=step, rate_hz=rate_hz, duration_s=duration_s, loss=loss, seed=seed)
         pg = from_g2o(read_g2o(file))
         res = run_pgo(pg, robots, scheme, file=str(file), dgs=dgs, asapp=asapp)
