@@ -1,0 +1,140 @@
+"""How much virtual time ASAPP's step rule needs to come within 1 % of f*, in its zero-delay limit.
+
+The event emulation of ``uavrel pgo --scheme asapp`` (uavrel/baselines/asapp.py) costs about a
+minute of CPU per virtual second on the larger graphs, too slow to run to convergence. This tool
+runs the limit that emulation approaches when messages take no time: every pose takes the same
+Riemannian gradient step (step ``--step``, polar retraction, no preconditioner, rank 3) at the
+clock rate ``--rate``, all at once (each robot's Poisson clock ticks ``rate`` times a second on
+average; here exactly, in lockstep). It starts from the same DGS start (50 + 50 sweeps, unit
+weights, the split into ``--robots``), and every ``--check`` virtual seconds rounds the poses
+and scores them by the SE-Sync objective, until within ``--target`` of f* or ``--max-s``.
+
+Before the runs it prints, per file, the smallest nonzero eigenvalue lambda_2 of the
+translation-weighted graph Laplacian ``L_tau`` (the Hessian of dpgo's cost in the positions with
+the rotations held): under gradient flow at ``rate x step`` a translation mode of eigenvalue mu
+loses cost as ``exp(-2 rate step mu t)``, so ``1 / (2 rate step lambda_2)`` is the time constant of
+the slowest such mode, a scale for how slowly the far end of the gap closes.
+
+It is not ASAPP (no delay, no asynchrony, no packets); it shows how far the published step rule
+is from the optimum after a given virtual time. Its trace beside an event run's ``detail.history``
+(``uavrel pgo FILE --scheme asapp --json``) shows how close the limit is.
+
+    python tools/asapp_horizon.py --files parking-garage.g2o --robots 5 --max-s 120
+"""
+
+from __future__ import annotations
+
+from uavrel.blas import pin_blas_threads  # noqa: E402
+
+pin_blas_threads(force=True)
+
+import argparse  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+import scipy.sparse as sp  # noqa: E402
+import scipy.sparse.linalg as spla  # noqa: E402
+
+from uavrel.baselines.asapp import round_poses  # noqa: E402
+from uavrel.baselines.dgs import DgsParams, run_dgs  # noqa: E402
+from uavrel.baselines.pgo import ASAPP_INIT  # noqa: E402
+from uavrel.baselines.posegraph import PoseGraph, contiguous_split, from_g2o, sesync_cost  # noqa: E402
+from uavrel.graph.g2o import read_g2o  # noqa: E402
+
+DATA = Path("/work/shared/data/g2o")
+F_STAR = {"sphere2500.g2o": 1.687e3, "parking-garage.g2o": 1.263e0, "smallGrid3D.g2o": 1.02540e3}
+
+
+class Lockstep:
+    """Every pose's Riemannian gradient step at once: the step of uavrel/baselines/asapp.py
+    (``_Robot.step``: dpgo's cost, tangent projection on O(3), polar retraction) over the whole
+    graph, its per-edge terms summed by sparse incidence products instead of ``np.add.at``, the
+    polar factor by :func:`polar`."""
+
+    def __init__(self, pg: PoseGraph, R: np.ndarray, t: np.ndarray) -> None:
+        m, n = pg.m, pg.n
+        self.pg = pg
+        self.Si = sp.csr_matrix((np.ones(m), (pg.i, np.arange(m))), shape=(n, m))
+        self.Sj = sp.csr_matrix((np.ones(m), (pg.j, np.arange(m))), shape=(n, m))
+        self.Y, self.p = R.copy(), t.copy()
+
+    def gradient(self) -> tuple[np.ndarray, np.ndarray]:
+        pg, Y, p = self.pg, self.Y, self.p
+        Yi = Y[pg.i]
+        kE = pg.kappa[:, None, None] * (Y[pg.j] - Yi @ pg.R)
+        te = pg.tau[:, None] * (p[pg.j] - p[pg.i] - np.einsum("mab,mb->ma", Yi, pg.t))
+        at_i = -(kE @ pg.R.transpose(0, 2, 1)) - te[:, :, None] * pg.t[:, None, :]
+        gY = (self.Si @ at_i.reshape(-1, 9) + self.Sj @ kE.reshape(-1, 9)).reshape(-1, 3, 3)
+        gp = self.Sj @ te - self.Si @ te
+        return gY, gp
+
+    def step(self, gamma: float) -> None:
+        gY, gp = self.gradient()
+        S = np.einsum("nba,nbc->nac", self.Y, gY)
+        rY = gY - self.Y @ (0.5 * (S + S.transpose(0, 2, 1)))
+        self.Y = polar(self.Y - gamma * rY)
+        self.p = self.p - gamma * gp
+
+
+def polar(X: np.ndarray, iterations: int = 4) -> np.ndarray:
+    """The orthogonal polar factor of near-orthogonal 3x3 blocks by Newton--Schulz iterations
+    ``X <- X (3 I - X^T X) / 2`` (quadratic convergence; a step moves a block off O(3) by about
+    (step x gradient)^2, so four iterations reach rounding error). The same factor as
+    ``U V^T`` of the SVD (``_Robot.step``), at a fifth of its cost on 1661 blocks."""
+    for _ in range(iterations):
+        X = 1.5 * X - 0.5 * X @ (X.transpose(0, 2, 1) @ X)
+    return X
+
+
+def translation_lambda2(pg) -> float:
+    """lambda_2 of the tau-weighted graph Laplacian (shift-invert Lanczos near 0)."""
+    W = sp.coo_matrix((pg.tau, (pg.i, pg.j)), shape=(pg.n, pg.n))
+    W = (W + W.T).tocsr()
+    L = (sp.diags(np.asarray(W.sum(1)).ravel()) - W).tocsc()
+    vals = spla.eigsh(L + 1e-9 * sp.identity(pg.n), k=3, sigma=-1e-6, which="LM", return_eigenvectors=False)
+    return float(sorted(vals)[1])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--files", nargs="+", default=["parking-garage.g2o", "sphere2500.g2o"])
+    ap.add_argument("--robots", nargs="+", type=int, default=[5, 10])
+    ap.add_argument("--step", type=float, default=5e-4)
+    ap.add_argument("--rate", type=float, default=1000.0, help="steps per virtual second")
+    ap.add_argument("--target", type=float, default=0.01, help="relative gap to f* that counts as reached")
+    ap.add_argument("--check", type=float, default=0.5, help="virtual seconds between scorings")
+    ap.add_argument("--max-s", type=float, default=120.0, help="virtual seconds at most")
+    a = ap.parse_args()
+    for name in a.files:
+        pg = from_g2o(read_g2o(DATA / name))
+        f_star = F_STAR[name]
+        lam2 = translation_lambda2(pg)
+        print(f"{name}: lambda_2(L_tau) {lam2:.4g}; slowest translation mode's cost time constant "
+              f"1 / (2 x {a.rate:g} x {a.step:g} x lambda_2) = {1 / (2 * a.rate * a.step * lam2):.3g} s", flush=True)
+        for k in a.robots:
+            w0 = time.perf_counter()
+            d = run_dgs(pg, contiguous_split(pg.n, k), DgsParams(ASAPP_INIT, ASAPP_INIT, "unit"))
+            everyone = Lockstep(pg, d.R, d.t)
+            per_check = int(round(a.check * a.rate))
+            steps, trace = 0, []
+            gap = sesync_cost(pg, d.R, d.t) / f_star - 1
+            trace.append((0.0, gap))
+            while gap > a.target and steps < a.max_s * a.rate:
+                for _ in range(per_check):
+                    everyone.step(a.step)
+                steps += per_check
+                R, t = round_poses(everyone.Y, everyone.p)
+                gap = sesync_cost(pg, R, t) / f_star - 1
+                trace.append((steps / a.rate, gap))
+            reached = gap <= a.target
+            show = trace[:: max(1, len(trace) // 12)] + ([trace[-1]] if len(trace) % max(1, len(trace) // 12) else [])
+            print(f"{name} K {k} step {a.step:g} rate {a.rate:g}: start {trace[0][1]:+.2%}; "
+                  + ("reached" if reached else "NOT reached") + f" {a.target:.0%} of f* "
+                  + (f"after {steps / a.rate:g} s" if reached else f"in {a.max_s:g} s (gap {gap:+.2%})")
+                  + f" = {steps} steps per pose; wall {time.perf_counter() - w0:.0f} s", flush=True)
+            print("    gap after s: " + ", ".join(f"{s:g}: {g:+.2%}" for s, g in show), flush=True)
+
+
+if __name__ == "__main__":
+    main()
