@@ -7,6 +7,11 @@ number of trace records and the wall time. The trees run interleaved (tree A, tr
 so machine load hits both alike.
 
     python tools/bench_sim_memory.py --trees /work/main . --scenario scenarios/paper-20.yaml --scheme dgs
+
+``--replay TRACE.jsonl`` instead replays the records of a trace file (a real run's, e.g. one UAV's
+``trace/uav-005.jsonl``) through ``write`` into a list of dicts (how a trace held them before it
+kept their text) and into a :class:`~uavrel.runtime.tracing.MemoryTrace`, and prints the bytes
+each holds (tracemalloc), per record and in total.
 """
 
 from __future__ import annotations
@@ -63,6 +68,32 @@ def run(tree: Path, scenario: str, scheme: str, seed: int, over: list[str]) -> d
     return json.loads(p.stdout.strip().splitlines()[-1])
 
 
+def replay(path: Path) -> None:
+    import tracemalloc
+
+    from uavrel.runtime.tracing import MemoryTrace
+    from uavrel.trace import read_trace
+
+    recs = list(read_trace(path))
+    print(f"{path}: {len(recs)} records")
+    for label in ("list of dicts", "MemoryTrace"):
+        tracemalloc.start()
+        base = tracemalloc.get_traced_memory()[0]
+        if label == "MemoryTrace":
+            held = MemoryTrace(lambda: 0)
+            for r in recs:
+                held.write(r["ev"], **{k: v for k, v in r.items() if k not in ("ev", "w_ns")})
+        else:
+            held = []
+            for r in recs:      # a new dict per record, as ``write`` built them
+                held.append({"ev": r["ev"], "w_ns": int(r.get("w_ns", 0)),
+                             **{k: v for k, v in r.items() if k not in ("ev", "w_ns")}})
+        used = tracemalloc.get_traced_memory()[0] - base
+        tracemalloc.stop()
+        print(f"  {label:14} {used / 1e6:9.1f} MB  {used / len(recs):7.0f} B per record", flush=True)
+        del held
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--trees", nargs="+", type=Path, default=[Path(".")])
@@ -71,7 +102,11 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--set", nargs="*", default=[], help="scenario overrides, key=value")
+    ap.add_argument("--replay", type=Path, help="a trace file to replay instead of running a scenario")
     a = ap.parse_args()
+    if a.replay:
+        replay(a.replay)
+        return
     print(f"{a.scenario} --scheme {a.scheme} seed {a.seed}")
     print(f"{'tree':30} {'records':>9} {'sensors MB':>11} {'iterations MB':>14} {'peak MB':>9} {'wall s':>8}")
     for _ in range(a.repeat):
