@@ -38,6 +38,18 @@ ProgressFn = Callable[[dict], None]
 MEMORY_RUN_ID = "sim"
 
 
+#: Agent trace records :func:`~uavrel.runtime.record.run_record` reads nothing from.
+NOT_IN_RECORD = frozenset({"ctrl"})
+
+
+class _Lazy(dict):
+    """UAV -> its records, decoded when ``get`` asks for them (one UAV at a time)."""
+
+    def get(self, key, default=None):
+        f = super().get(key)
+        return default if f is None else f()
+
+
 class _ProgressTrace(MemoryTrace):
     """The scheduler's trace, also feeding the CLI's progress display once per phase."""
 
@@ -144,10 +156,12 @@ class InProcessExecutor:
         return self._record_now
 
     def _record(self) -> RunRecord:
-        # the UAVs' traces are decoded one UAV at a time (run_record keeps what it needs), and
-        # the run directory's files are written from their text
+        # the UAVs' traces are decoded one UAV at a time and without their control records, which
+        # the run record does not read (they are most of a long run's records: decoding them all
+        # left the decoded dicts' memory behind); the run directory's files are written from the text
         sched = self.sched_trace.read()
-        rec, _ = run_record(self.s, sched, self.traces, wall_time_s() - self._t0)
+        uavs = _Lazy({i: (lambda t=t: t.read_except(NOT_IN_RECORD)) for i, t in self.traces.items()})
+        rec, _ = run_record(self.s, sched, uavs, wall_time_s() - self._t0)
         rec.traces = {SCHEDULER: self.sched_trace, **{proc_name(i): t for i, t in self.traces.items()}}
         if self.sched_trace.last_ev != "sched_end":
             # between phases (no final records yet): what the nodes hold now

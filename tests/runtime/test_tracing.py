@@ -34,3 +34,14 @@ def test_records_come_back_as_a_file_gives_them(tmp_path):
 def test_an_empty_trace_reads_empty():
     tr = MemoryTrace(lambda: 0)
     assert len(tr) == 0 and tr.read() == [] and tr.last_ev is None
+
+
+def test_read_except_skips_the_kinds_but_keeps_the_last_record():
+    tr = MemoryTrace(iter(range(100)).__next__)
+    tr.write("ctrl", dir="rx", op="phase", bytes=1)
+    tr.write("sent", uav=1, type="x", seq=1, phase=1, slot=0, bytes=9, tv_ms=0.0)
+    tr.write("ctrl", dir="tx", op="report", bytes=2)
+    assert [r["ev"] for r in tr.read_except(frozenset({"ctrl"}))] == ["sent", "ctrl"]
+    tr.write("final", uav=1)
+    assert [r["ev"] for r in tr.read_except(frozenset({"ctrl"}))] == ["sent", "final"]
+    assert [r["ev"] for r in tr.read_except(frozenset())] == ["ctrl", "sent", "ctrl", "final"]

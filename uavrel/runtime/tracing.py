@@ -60,6 +60,18 @@ class MemoryTrace:
         """Every record as a trace file would give it back."""
         return list(self)
 
+    def read_except(self, kinds: frozenset[str]) -> list[dict]:
+        """The records but those of ``kinds``, which are not decoded, and the last record whatever
+        its kind (the run record takes a UAV's last clock stamp from it; the stamps grow)."""
+        heads = tuple(b'{"ev":' + dumps(k) + b"," for k in kinds)
+        buf, start, out = self._buf, 0, []
+        while (end := buf.find(b"\n", start)) >= 0:
+            line = bytes(buf[start:end])
+            start = end + 1
+            if not line.startswith(heads) or start >= len(buf):
+                out.append(loads(line))
+        return out
+
     @property
     def records(self) -> list[dict]:
         """Every record (decoded: for looking at a small run)."""
