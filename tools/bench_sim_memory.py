@@ -2,8 +2,10 @@
 
 Each run is a fresh subprocess (``PYTHONPATH`` = the tree) that builds the scenario's sensors,
 runs the scheme in the in-process executor and its run record, and prints the peak resident set
-(``VmHWM`` of /proc/self/status) after the sensors, after the iterations and at the end, with the
-number of trace records and the wall time. The trees run interleaved (tree A, tree B, tree A, ...)
+(``VmHWM`` of /proc/self/status) after the sensors, after the iterations and at the end, the
+resident set (``VmRSS``) after LTI and after the iterations (what the iterations' records added:
+the peak alone can hide it under the centralized solve's), the number of trace records and the
+wall time. The trees run interleaved (tree A, tree B, tree A, ...)
 so machine load hits both alike.
 
     python tools/bench_sim_memory.py --trees /work/main . --scenario scenarios/paper-20.yaml --scheme dgs
@@ -26,17 +28,22 @@ from pathlib import Path
 CHILD = r"""
 import json, sys, time
 from pathlib import Path
+import uavrel
+assert Path(uavrel.__file__).resolve().is_relative_to(Path.cwd().resolve()), uavrel.__file__
 from uavrel.blas import pin_blas_threads
 pin_blas_threads(force=True)
 from uavrel.scenario import load_scenario
 from uavrel.experiment import Experiment
 from uavrel.sim import InProcessExecutor
 
-def hwm_mb():
+def status_mb(key):
     for line in open("/proc/self/status"):
-        if line.startswith("VmHWM"):
+        if line.startswith(key):
             return int(line.split()[1]) / 1024
     return float("nan")   # no /proc (not Linux): the figure is missing, not wrong
+
+def hwm_mb():
+    return status_mb("VmHWM")
 
 scenario, scheme, seed, over = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4:]
 s = load_scenario(Path(scenario), [f"seed={seed}", *over])
@@ -46,11 +53,13 @@ out = {"after_sensors_mb": hwm_mb()}
 t0 = time.perf_counter()
 ex = InProcessExecutor(exp.s, exp.suite, scheme=scheme, model="pbm")
 ex.run_lti()
+out["rss_after_lti_mb"] = status_mb("VmRSS")
 ph = ex.pending
 while ph is not None:
     ex.step(ph)
     ph = ex.planner.next_phase()
 out["after_iterations_mb"] = hwm_mb()
+out["rss_after_iterations_mb"] = status_mb("VmRSS")
 out["records"] = sum(t.count if hasattr(t, "count") else len(t.records)   # a tree whose traces hold dicts
                      for t in [ex.sched_trace, *ex.traces.values()])
 rec = ex.finish()
@@ -63,8 +72,9 @@ print(json.dumps(out))
 
 def run(tree: Path, scenario: str, scheme: str, seed: int, over: list[str]) -> dict:
     env = {**os.environ, "PYTHONPATH": str(tree), "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
-    p = subprocess.run([sys.executable, "-c", CHILD, scenario, scheme, str(seed), *over], env=env,
-                       capture_output=True, text=True, check=True)
+    # run in the tree: ``python -c`` puts the working directory first on sys.path, ahead of PYTHONPATH
+    p = subprocess.run([sys.executable, "-c", CHILD, str(Path(scenario).resolve()), scheme, str(seed), *over],
+                       env=env, cwd=tree, capture_output=True, text=True, check=True)
     return json.loads(p.stdout.strip().splitlines()[-1])
 
 
@@ -108,12 +118,14 @@ def main() -> None:
         replay(a.replay)
         return
     print(f"{a.scenario} --scheme {a.scheme} seed {a.seed}")
-    print(f"{'tree':30} {'records':>9} {'sensors MB':>11} {'iterations MB':>14} {'peak MB':>9} {'wall s':>8}")
+    print(f"{'tree':30} {'records':>9} {'peak MB: sensors':>17} {'iterations':>11} {'end':>6} "
+          f"{'RSS MB: after LTI':>18} {'after iterations':>17} {'wall s':>8}")
     for _ in range(a.repeat):
         for tree in a.trees:
             r = run(tree.resolve(), a.scenario, a.scheme, a.seed, a.set)
-            print(f"{str(tree):30} {r['records']:>9} {r['after_sensors_mb']:>11.0f} {r['after_iterations_mb']:>14.0f} "
-                  f"{r['peak_mb']:>9.0f} {r['wall_s']:>8.1f}", flush=True)
+            print(f"{str(tree):30} {r['records']:>9} {r['after_sensors_mb']:>17.0f} {r['after_iterations_mb']:>11.0f} "
+                  f"{r['peak_mb']:>6.0f} {r['rss_after_lti_mb']:>18.0f} {r['rss_after_iterations_mb']:>17.0f} "
+                  f"{r['wall_s']:>8.1f}", flush=True)
 
 
 if __name__ == "__main__":
