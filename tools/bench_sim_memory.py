@@ -1,0 +1,132 @@
+"""Peak memory of one ``uavrel sim`` scheme run, for source trees side by side.
+
+Each run is a fresh subprocess (``PYTHONPATH`` = the tree) that builds the scenario's sensors,
+runs the scheme in the in-process executor and its run record, and prints the peak resident set
+(``VmHWM`` of /proc/self/status) after the sensors, after the iterations and at the end, the
+resident set (``VmRSS``) after LTI and after the iterations (what the iterations' records added:
+the peak alone can hide it under the centralized solve's), the number of trace records and the
+wall time. The trees run interleaved (tree A, tree B, tree A, ...)
+so machine load hits both alike.
+
+    python tools/bench_sim_memory.py --trees /work/main . --scenario scenarios/paper-20.yaml --scheme dgs
+
+``--replay TRACE.jsonl`` instead replays the records of a trace file (a real run's, e.g. one UAV's
+``trace/uav-005.jsonl``) through ``write`` into a list of dicts (how a trace held them before it
+kept their text) and into a :class:`~uavrel.runtime.tracing.MemoryTrace`, and prints the bytes
+each holds (tracemalloc), per record and in total.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+CHILD = r"""
+import json, sys, time
+from pathlib import Path
+import uavrel
+assert Path(uavrel.__file__).resolve().is_relative_to(Path.cwd().resolve()), uavrel.__file__
+from uavrel.blas import pin_blas_threads
+pin_blas_threads(force=True)
+from uavrel.scenario import load_scenario
+from uavrel.experiment import Experiment
+from uavrel.sim import InProcessExecutor
+
+def status_mb(key):
+    for line in open("/proc/self/status"):
+        if line.startswith(key):
+            return int(line.split()[1]) / 1024
+    return float("nan")   # no /proc (not Linux): the figure is missing, not wrong
+
+def hwm_mb():
+    return status_mb("VmHWM")
+
+scenario, scheme, seed, over = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4:]
+s = load_scenario(Path(scenario), [f"seed={seed}", *over])
+exp = Experiment(s)
+exp.centralized()
+out = {"after_sensors_mb": hwm_mb()}
+t0 = time.perf_counter()
+ex = InProcessExecutor(exp.s, exp.suite, scheme=scheme, model="pbm")
+ex.run_lti()
+out["rss_after_lti_mb"] = status_mb("VmRSS")
+ph = ex.pending
+while ph is not None:
+    ex.step(ph)
+    ph = ex.planner.next_phase()
+out["after_iterations_mb"] = hwm_mb()
+out["rss_after_iterations_mb"] = status_mb("VmRSS")
+out["records"] = sum(t.count if hasattr(t, "count") else len(t.records)   # a tree whose traces hold dicts
+                     for t in [ex.sched_trace, *ex.traces.values()])
+rec = ex.finish()
+out["peak_mb"] = hwm_mb()
+out["wall_s"] = time.perf_counter() - t0
+out["virtual_ms"] = rec.virtual_ms
+print(json.dumps(out))
+"""
+
+
+def run(tree: Path, scenario: str, scheme: str, seed: int, over: list[str]) -> dict:
+    env = {**os.environ, "PYTHONPATH": str(tree), "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
+    # run in the tree: ``python -c`` puts the working directory first on sys.path, ahead of PYTHONPATH
+    p = subprocess.run([sys.executable, "-c", CHILD, str(Path(scenario).resolve()), scheme, str(seed), *over],
+                       env=env, cwd=tree, capture_output=True, text=True, check=True)
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+def replay(path: Path) -> None:
+    import tracemalloc
+
+    from uavrel.runtime.tracing import MemoryTrace
+    from uavrel.trace import read_trace
+
+    recs = list(read_trace(path))
+    print(f"{path}: {len(recs)} records")
+    for label in ("list of dicts", "MemoryTrace"):
+        tracemalloc.start()
+        base = tracemalloc.get_traced_memory()[0]
+        if label == "MemoryTrace":
+            held = MemoryTrace(lambda: 0)
+            for r in recs:
+                held.write(r["ev"], **{k: v for k, v in r.items() if k not in ("ev", "w_ns")})
+        else:
+            held = []
+            for r in recs:      # a new dict per record, as ``write`` built them
+                held.append({"ev": r["ev"], "w_ns": int(r.get("w_ns", 0)),
+                             **{k: v for k, v in r.items() if k not in ("ev", "w_ns")}})
+        used = tracemalloc.get_traced_memory()[0] - base
+        tracemalloc.stop()
+        print(f"  {label:14} {used / 1e6:9.1f} MB  {used / len(recs):7.0f} B per record", flush=True)
+        del held
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--trees", nargs="+", type=Path, default=[Path(".")])
+    ap.add_argument("--scenario", default="scenarios/paper-20.yaml")
+    ap.add_argument("--scheme", default="dgs")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--repeat", type=int, default=1)
+    ap.add_argument("--set", nargs="*", default=[], help="scenario overrides, key=value")
+    ap.add_argument("--replay", type=Path, help="a trace file to replay instead of running a scenario")
+    a = ap.parse_args()
+    if a.replay:
+        replay(a.replay)
+        return
+    print(f"{a.scenario} --scheme {a.scheme} seed {a.seed}")
+    print(f"{'tree':30} {'records':>9} {'peak MB: sensors':>17} {'iterations':>11} {'end':>6} "
+          f"{'RSS MB: after LTI':>18} {'after iterations':>17} {'wall s':>8}")
+    for _ in range(a.repeat):
+        for tree in a.trees:
+            r = run(tree.resolve(), a.scenario, a.scheme, a.seed, a.set)
+            print(f"{str(tree):30} {r['records']:>9} {r['after_sensors_mb']:>17.0f} {r['after_iterations_mb']:>11.0f} "
+                  f"{r['peak_mb']:>6.0f} {r['rss_after_lti_mb']:>18.0f} {r['rss_after_iterations_mb']:>17.0f} "
+                  f"{r['wall_s']:>8.1f}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
