@@ -149,7 +149,7 @@ def _command(name: str, doc: str):
 
 _command("table1", "Table I: mean NBM and PBM local-graph edges per UAV by type and build time (sizes 10 20 100).")
 _command("table2", "Table II: RMSE over all UAVs, determined counts and iteration time under both accountings "
-                   "for centralized and PBM parallel / sequential / RIPPLE (sizes 5 10 20 100).")
+                   "for centralized, PBM parallel / sequential / RIPPLE, DGS and ASAPP (sizes 5 10 20 100).")
 _command("fig9", "Fig. 9: error against iteration virtual time per scheme (20 UAVs); PNG too.")
 _command("fig12", "Fig. 12: iteration packets per UAV per scheme against swarm size; PNG too.")
 _command("table3", "Table III: PBM + RIPPLE with UWB, detection or common view absent, as the sensor off and as "
