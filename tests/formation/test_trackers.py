@@ -146,3 +146,58 @@ def test_known_accelerations_improve_tracking_of_a_manoeuvring_formation(make):
         if use:
             assert tr.state.frame.Q is not None
     assert errs[True] < 0.8 * errs[False]
+
+
+def _dense_update(P: np.ndarray, x: np.ndarray, a, b, z, Qblocks) -> tuple[np.ndarray, np.ndarray]:
+    """Eqs. 17-20 written out in the observation space (3e x 3e S), the textbook form."""
+    e, n6 = len(a), len(x)
+    H = np.zeros((3 * e, n6))
+    Q = np.zeros((3 * e, 3 * e))
+    for k in range(e):
+        for c in range(3):
+            H[3 * k + c, 3 * a[k] + c] = 1.0
+            H[3 * k + c, 3 * b[k] + c] = -1.0
+        Q[3 * k:3 * k + 3, 3 * k:3 * k + 3] = Qblocks[k]
+    S = H @ P @ H.T + Q
+    K = P @ H.T @ np.linalg.inv(S)
+    IKH = np.eye(n6) - K @ H
+    return x + K @ (z.ravel() - H @ x), IKH @ P @ IKH.T + K @ Q @ K.T
+
+
+@pytest.mark.parametrize("aniso", [False, True])
+def test_update_in_position_space_equals_the_textbook_kalman_update(aniso):
+    """WCKF's update works in the 3n-dimensional position space (wckf._update doc); it must be
+    the same Kalman update as the explicit 3e x 3e one, including a state whose translation
+    variance is huge (the unobservable gauge) and nodes no edge touches."""
+    from uavrel.formation.wckf import EdgeObservations
+
+    rng = np.random.default_rng(5)
+    n = 7
+    tr = WCKFTracker(WckfConfig(adaptive_noise=False))
+    st = tr.state
+    for k in range(n):
+        st.add(k, rng.normal(size=3) * 10)
+    st.v = rng.normal(size=(n, 3))
+    A = rng.normal(size=(6 * n, 6 * n))
+    T = np.kron(np.ones((n, 1)), np.eye(3))                  # common translation of the positions
+    P = A @ A.T / n + 1e4 * np.vstack([T, np.zeros_like(T)]) @ np.vstack([T, np.zeros_like(T)]).T
+    st.P = P.copy()
+    a = np.array([0, 0, 1, 2, 3, 4, 1])
+    b = np.array([1, 2, 2, 3, 4, 5, 5])                       # node 6 is observed by no edge
+    z = rng.normal(size=(len(a), 3)) * 5
+    var = rng.uniform(0.5, 3.0, size=len(a))
+    if aniso:
+        u = rng.normal(size=(len(a), 3))
+        u /= np.linalg.norm(u, axis=1, keepdims=True)
+        va = rng.uniform(0.2, 1.0, size=len(a))
+        o = EdgeObservations(a, b, z, var, u, va)
+        Uo = u[:, :, None] * u[:, None, :]
+        Qb = va[:, None, None] * Uo + var[:, None, None] * (np.eye(3)[None] - Uo)
+    else:
+        o = EdgeObservations(a, b, z, var)
+        Qb = var[:, None, None] * np.eye(3)[None]
+    x0 = st.mean()
+    x_ref, P_ref = _dense_update(P, x0, a, b, z, Qb)
+    tr._update(o)
+    assert np.abs(st.mean() - x_ref).max() < 1e-10
+    assert np.abs(st.P - P_ref).max() < 1e-10 * np.abs(P_ref).max()

@@ -23,16 +23,21 @@ class RangeGraph:
     @staticmethod
     def from_pairs(n: int, pairs: list[tuple[int, int, float]]) -> "RangeGraph":
         """Build from (i, j, d) triples; duplicates of a pair are averaged."""
-        acc: dict[tuple[int, int], list[float]] = {}
-        for i, j, d in pairs:
-            if i == j:
-                continue
-            key = (min(i, j), max(i, j))
-            acc.setdefault(key, []).append(float(d))
-        keys = sorted(acc)
-        edges = np.array(keys, dtype=int).reshape(-1, 2)
-        d = np.array([float(np.mean(acc[k])) for k in keys], dtype=float)
-        return RangeGraph(n, edges, d)
+        arr = np.asarray(pairs, dtype=float).reshape(-1, 3)
+        i, j = arr[:, 0].astype(int), arr[:, 1].astype(int)
+        keep = i != j
+        lo, hi, d = np.minimum(i, j)[keep], np.maximum(i, j)[keep], arr[keep, 2]
+        if len(d) == 0:
+            return RangeGraph(n, np.zeros((0, 2), dtype=int), np.zeros(0))
+        keys, inv, count = np.unique(np.stack([lo, hi], axis=1), axis=0, return_inverse=True,
+                                     return_counts=True)
+        inv = inv.ravel()
+        if len(keys) == len(d):                      # no duplicates: the distances as given
+            out = np.empty(len(d))
+            out[inv] = d
+        else:
+            out = np.bincount(inv, weights=d, minlength=len(keys)) / count
+        return RangeGraph(n, keys.astype(int), out)
 
     @property
     def m(self) -> int:

@@ -322,63 +322,110 @@ class WCKFTracker:
                     self.maneuvers += 1
 
     def _update(self, o: EdgeObservations) -> None:
-        """Eqs. 17-20: z = H X + v with H rows [.. I .. -I ..] on positions, Q = diag(Sigma_ij)."""
+        """Eqs. 17-20: z = H X + v with H rows [.. I .. -I ..] on positions, Q = diag(Sigma_ij).
+
+        Computed in the 3n-dimensional space of the positions, not the 3e-dimensional space of
+        the observations (e edges, up to n(n-1)/2): H touches only the positions, so with
+        M = H^T Q^-1 H (3n x 3n, Q block-diagonal), S^-1 H = Q^-1 H (I + P_pp M)^-1 (push-through
+        identity), K = Y^T H^T Q^-1 with Y = (I + P_pp M)^-1 P_p., K H = [Y^T M, 0] and
+        K Q K^T = Y^T M Y. These are eqs. 18-20 exactly (Joseph form), with one 3n x 3n solve in
+        place of the 3e x 3e one; they differ from the explicit form only by round-off
+        (``tools/bench_jsac18_speed.py`` prints the largest difference of a whole run)."""
         st, cfg = self.state, self.cfg
         n = st.n
         e = len(o.a)
-        H = np.zeros((3 * e, 6 * n))
-        for c in range(3):
-            H[3 * np.arange(e) + c, 3 * o.a + c] = 1.0
-            H[3 * np.arange(e) + c, 3 * o.b + c] = -1.0
         x = st.mean()
-        innov = o.z.ravel() - H @ x
-        Qv = np.repeat(o.var, 3)
-        HPH = H @ st.P @ H.T
+        xp = x[:3 * n].reshape(n, 3)
+        innov = o.z - (xp[o.a] - xp[o.b])                          # (e, 3): z - H x
+        P = st.P
+        ia = 3 * o.a[:, None] + np.arange(3)[None]                 # (e, 3) position indices
+        ib = 3 * o.b[:, None] + np.arange(3)[None]
+        # diagonal 3x3 blocks of H P_bar H^T, one per edge
+        hph = P[ia[:, :, None], ia[:, None, :]] + P[ib[:, :, None], ib[:, None, :]] \
+            - P[ia[:, :, None], ib[:, None, :]] - P[ib[:, :, None], ia[:, None, :]]
+        tr_hph = float(np.trace(hph, axis1=1, axis2=2).sum())
+        nu2 = float(np.sum(innov * innov))
         if o.u is not None:
             Uo = o.u[:, :, None] * o.u[:, None, :]
             Qa = o.var_along[:, None, None] * Uo                     # along the range: its own variance
             Qp = o.var[:, None, None] * (np.eye(3)[None] - Uo)        # across: eq. 16
             c = 1.0
             if cfg.adaptive_noise:        # scale only the across part: the ranges' noise is known
-                c = (innov @ innov - np.trace(HPH) - float(np.trace(Qa, axis1=1, axis2=2).sum())) \
+                c = (nu2 - tr_hph - float(np.trace(Qa, axis1=1, axis2=2).sum())) \
                     / max(float(np.trace(Qp, axis1=1, axis2=2).sum()), 1e-12)
                 c = float(np.clip(c, cfg.noise_scale_min, cfg.noise_scale_max))
                 self.noise_scale = cfg.noise_ema * self.noise_scale + (1 - cfg.noise_ema) * c
                 c = self.noise_scale
-            Qm = np.zeros((3 * e, 3 * e))
-            blk = Qa + c * Qp
-            for r in range(3):
-                for q in range(3):
-                    Qm[3 * np.arange(e) + r, 3 * np.arange(e) + q] = blk[:, r, q]
-            S = HPH + Qm
-            K = np.linalg.solve(S, H @ st.P).T                  # eq. 18
-            st.set_mean(x + K @ innov)                          # eq. 19
-            IKH = np.eye(6 * n) - K @ H
-            st.P = IKH @ st.P @ IKH.T + K @ Qm @ K.T            # eq. 20 (Joseph form)
+            self._joseph(o.a, o.b, innov, np.linalg.inv(Qa + c * Qp))
             return
+        Qv = o.var.astype(float)
         if cfg.fading:                  # E[nu^T nu] = lam tr(H P_bar H^T) + tr(Q_t)
-            lam = (innov @ innov - float(Qv.sum())) / max(float(np.trace(HPH)), 1e-12)
+            lam = (nu2 - 3.0 * float(Qv.sum())) / max(tr_hph, 1e-12)
             lam = float(np.clip(lam, 1.0, cfg.fading_max))
             self.fading_factor = lam
             st.P = lam * st.P
-            HPH = lam * HPH
+            hph = lam * hph
         elif cfg.adaptive_noise:          # E[nu^T nu] = tr(H P_bar H^T) + c tr(Q_t)  (module doc)
-            c = (innov @ innov - np.trace(HPH)) / max(float(Qv.sum()), 1e-12)
+            c = (nu2 - tr_hph) / max(3.0 * float(Qv.sum()), 1e-12)
             c = float(np.clip(c, cfg.noise_scale_min, cfg.noise_scale_max))
             self.noise_scale = cfg.noise_ema * self.noise_scale + (1 - cfg.noise_ema) * c
             Qv = Qv * self.noise_scale
-        S = HPH + np.diag(Qv)
+        a, b = o.a, o.b
         if self.cfg.gate:
             keep = np.ones(e, dtype=bool)
             for k in range(e):
-                blk = slice(3 * k, 3 * k + 3)
-                nu = innov[blk]
-                keep[k] = nu @ np.linalg.solve(S[blk, blk], nu) <= CHI2_3_99
-            rows = np.repeat(keep, 3)
-            if not rows.any():
+                Sk = hph[k] + Qv[k] * np.eye(3)
+                keep[k] = innov[k] @ np.linalg.solve(Sk, innov[k]) <= CHI2_3_99
+            if not keep.any():
                 return
-            H, innov, Qv, S = H[rows], innov[rows], Qv[rows], S[np.ix_(rows, rows)]
-        K = np.linalg.solve(S, H @ st.P).T                  # eq. 18 (S symmetric)
-        st.set_mean(x + K @ innov)                          # eq. 19
-        IKH = np.eye(6 * n) - K @ H
-        st.P = IKH @ st.P @ IKH.T + (K * Qv) @ K.T          # eq. 20 (Joseph form of (I-KH) P_bar)
+            a, b, innov, Qv = a[keep], b[keep], innov[keep], Qv[keep]
+        self._joseph(a, b, innov, (1.0 / Qv)[:, None, None] * np.eye(3)[None])
+
+    def _joseph(self, a: np.ndarray, b: np.ndarray, innov: np.ndarray, Winv: np.ndarray) -> None:
+        """Eqs. 18-20 for edge observations z_k = p_a - p_b with noise blocks Q_k = Winv_k^-1
+        (``_update``'s doc: the 3n-dimensional form)."""
+        st = self.state
+        n = st.n
+        P = st.P
+        M4 = np.zeros((n, n, 3, 3))
+        np.add.at(M4, (a, a), Winv)
+        np.add.at(M4, (b, b), Winv)
+        np.add.at(M4, (a, b), -Winv)
+        np.add.at(M4, (b, a), -Winv)
+        M = M4.transpose(0, 2, 1, 3).reshape(3 * n, 3 * n)           # H^T Q^-1 H
+        w = np.einsum("kij,kj->ki", Winv, innov)                     # Q^-1 (z - H x), per edge
+        g = np.zeros((n, 3))
+        np.add.at(g, a, w)
+        np.add.at(g, b, -w)                                          # H^T Q^-1 (z - H x)
+        # H annihilates a common translation of each observed component (its unobservable
+        # gauge, whose variance grows without bound): H = H C with C removing each component's
+        # mean position, so P may be replaced by C P C^T in K. Centring first keeps that large
+        # variance out of the solve (it would otherwise come back as round-off times it).
+        lab = _component_labels(n, a, b)
+        Pr = _centre_rows(P[:3 * n], lab)                             # C P, position rows
+        Ppp = _centre_rows(Pr[:, :3 * n].T, lab).T                    # C P_pp C^T
+        Y = np.linalg.solve(np.eye(3 * n) + Ppp @ M, Pr)             # (3n, 6n)
+        st.set_mean(st.mean() + Y.T @ g.ravel())                     # eq. 19 (K = Y^T H^T Q^-1)
+        IKH = np.eye(6 * n)
+        IKH[:, :3 * n] -= Y.T @ M                                    # I - K H
+        st.P = IKH @ P @ IKH.T + Y.T @ M @ Y                         # eq. 20 (Joseph form)
+
+
+def _component_labels(n: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Connected component of every node in the graph of the observed edges (a, b)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    adj = coo_matrix((np.ones(len(a)), (a, b)), shape=(n, n))
+    return connected_components(adj, directed=False)[1]
+
+
+def _centre_rows(X: np.ndarray, lab: np.ndarray) -> np.ndarray:
+    """X (3n, m) with rows 3k + c (node k, axis c), minus each component's mean row per axis."""
+    n = len(lab)
+    Xn = X.reshape(n, 3, -1)
+    count = np.bincount(lab)
+    mean = np.zeros((len(count), 3, Xn.shape[2]))
+    np.add.at(mean, lab, Xn)
+    mean /= count[:, None, None]
+    return (Xn - mean[lab]).reshape(X.shape)

@@ -75,6 +75,7 @@ n = 50/100/200/400.
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -132,10 +133,32 @@ class WcsResult:
         return self.stitch.positions
 
 
+#: recent :func:`lmcc_sets` answers by (n, edges, drop_contained); see its doc
+_LMCC_MEMO: OrderedDict[tuple[int, bytes, bool], tuple[list[frozenset[int]], int]] = OrderedDict()
+_LMCC_MEMO_SIZE = 8
+
+
 def lmcc_sets(g: RangeGraph, drop_contained: bool = False) -> tuple[list[frozenset[int]], int]:
     """LMCC vertex sets (Algorithm 2 over the 2-4-stars of Algorithm 1), and the star count.
     With ``drop_contained``, stars inside another star are dropped before merging and LMCCs
-    inside another LMCC after it (module doc)."""
+    inside another LMCC after it (module doc).
+
+    They depend on the graph's topology alone (no distances), so the last few answers are
+    kept by (n, edge list): the trackers that run WCS on one period's graph (``wckf`` and
+    ``wckf+refined`` in the benchmarks) find the 2-4-stars once."""
+    key = (g.n, np.ascontiguousarray(g.edges, dtype=np.int64).tobytes(), bool(drop_contained))
+    hit = _LMCC_MEMO.get(key)
+    if hit is None:
+        hit = _lmcc_sets(g, drop_contained)
+        _LMCC_MEMO[key] = hit
+        while len(_LMCC_MEMO) > _LMCC_MEMO_SIZE:
+            _LMCC_MEMO.popitem(last=False)
+    else:
+        _LMCC_MEMO.move_to_end(key)
+    return list(hit[0]), hit[1]
+
+
+def _lmcc_sets(g: RangeGraph, drop_contained: bool) -> tuple[list[frozenset[int]], int]:
     stars = detect_stars(g)
     sets = [s.nodes for s in stars]
     if drop_contained:
