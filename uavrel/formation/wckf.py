@@ -328,9 +328,11 @@ class WCKFTracker:
         the observations (e edges, up to n(n-1)/2): H touches only the positions, so with
         M = H^T Q^-1 H (3n x 3n, Q block-diagonal), S^-1 H = Q^-1 H (I + P_pp M)^-1 (push-through
         identity), K = Y^T H^T Q^-1 with Y = (I + P_pp M)^-1 P_p., K H = [Y^T M, 0] and
-        K Q K^T = Y^T M Y. These are eqs. 18-20 exactly (Joseph form), with one 3n x 3n solve in
-        place of the 3e x 3e one; they differ from the explicit form only by round-off
-        (``tools/bench_jsac18_speed.py`` prints the largest difference of a whole run)."""
+        K Q K^T = Y^T M Y, where P is first centred per observed component (``_joseph``). These
+        are eqs. 18-20 exactly (Joseph form), with one 3n x 3n solve in place of the 3e x 3e one
+        (dense swarm: 90 against about 1300 rows); they differ from the explicit form only by
+        round-off (tests/formation/test_trackers.py; ``tools/bench_jsac18_speed.py`` prints the
+        largest difference over a whole run)."""
         st, cfg = self.state, self.cfg
         n = st.n
         e = len(o.a)
