@@ -1,6 +1,6 @@
 """What the 2018 tracking regime gives a filter to work with, and whether the paper's tables agree.
 
-Two measurements behind the closing note of ``uavrel paper jsac18-table3`` (docs/RESULTS.md),
+Measurements behind the closing note of ``uavrel paper jsac18-table3`` (docs/RESULTS.md),
 both without running any estimator:
 
 1. The regime (``--regime``, default the paper's expanding swarm) over ``--runs`` runs of the
@@ -15,7 +15,9 @@ both without running any estimator:
    ``--snapshot`` (R:sigma=m, e.g. the ARAP column of our Table III): the snapshot fused with
    the prediction from the true states, and the steady state of a Kalman filter of the
    measured per-slot steps fed by such snapshots (independent Gaussian errors; below).
-2. The paper's Tables III and IV (uavrel/formation/paper_values.py): Table III averages slots
+2. The per-slot step the paper's own margins need under that steady-state bound (how far its
+   UAVs may move per slot for its WCKF to gain what it reports over its best baseline).
+3. The paper's Tables III and IV (uavrel/formation/paper_values.py): Table III averages slots
    1-100 and Table IV slots 50-100 of the same runs, so the mean over slots 1-49 implied by the
    two is (100 T3 - 51 T4) / 49; a negative value means the two tables cannot come from the
    same runs. And the improvement recomputed from each table's own errors.
@@ -100,6 +102,47 @@ def print_regime(st: dict, regime: str, runs: int, snapshot: dict[tuple[float, f
                   f"{ss:.2f} | {100 * (s - ss) / s:.1f} % |")
 
 
+def steady_state_gain(s_axis: float, q_axis: float) -> float:
+    """Fractional gain over a snapshot of per-axis std ``s_axis`` of the steady-state Kalman
+    filter of a random walk with per-axis step std ``q_axis`` fed by those snapshots."""
+    r, q2 = s_axis ** 2, q_axis ** 2
+    x = (q2 + np.sqrt(q2 * q2 + 4 * q2 * r)) / 2
+    return 1.0 - np.sqrt(x / (x + r))
+
+
+def step_for_gain(s_axis: float, gain: float) -> float:
+    """The per-axis step std at which :func:`steady_state_gain` equals ``gain`` (bisection; the
+    gain falls monotonically as the step grows)."""
+    lo, hi = 1e-9, 1e4
+    for _ in range(200):
+        mid = np.sqrt(lo * hi)
+        if steady_state_gain(s_axis, mid) > gain:
+            lo = mid
+        else:
+            hi = mid
+    return float(np.sqrt(lo * hi))
+
+
+def print_paper_steps(st: dict) -> None:
+    """How little the paper's UAVs must move per slot for its margins to be within the bound."""
+    k = np.sqrt(8 / np.pi)
+    step = float(np.nanmean(st["step"]))
+    speed = step / st["dt"]
+    print(f"\nThe paper's own margins against the steady-state bound: the per-slot step (mean 3-D) at which "
+          f"the bound's gain over the paper's best baseline equals the paper's improvement (from its errors), "
+          f"and the slot length at which this regime's UAVs ({speed:.1f} m/s mean step speed) would step that "
+          f"far:\n")
+    print("| table | setting | paper best baseline (m) | paper % | step per slot (m) | slot length (s) |")
+    print("|---|---|---:|---:|---:|---:|")
+    for name, tab in (("III", TABLE3), ("IV", TABLE4)):
+        for key, row in tab.items():
+            best = min(row[b] for b in BASELINES)
+            gain = (best - row["wckf"]) / best
+            q = step_for_gain(best / k, gain) * k
+            print(f"| {name} | R = {key[0]} m, σ = {key[1]} m | {best:.2f} | {100 * gain:.1f} | {q:.2f} | "
+                  f"{q / speed:.3f} |")
+
+
 def print_paper_consistency() -> None:
     print("\nThe paper's Tables III (slots 1-100) and IV (slots 50-100): mean over slots 1-49 implied by "
           "both, (100 T3 - 51 T4) / 49 (m), and each table's improvement from its own errors:\n")
@@ -139,7 +182,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"jsac18_regime: {exc}", file=sys.stderr)
         return 2
     del regime
-    print_regime(regime_stats(a.regime, a.runs, a.seed), a.regime, a.runs, snap)
+    st = regime_stats(a.regime, a.runs, a.seed)
+    print_regime(st, a.regime, a.runs, snap)
+    print_paper_steps(st)
     print_paper_consistency()
     return 0
 
