@@ -17,6 +17,7 @@ import msgpack
 import numpy as np
 import pytest
 
+from fake_bus import FakeBus
 from uavrel.net import ctrl
 from uavrel.lie import Pose, R_from_ypr
 from uavrel.net.codec import CodecError, Envelope, decode, encode
@@ -32,21 +33,6 @@ from uavrel.vision.codec import _HDR
 
 RUN = "hostile-1-abcdef"
 INF = float("inf")
-
-
-class FakeBus:
-    """What the handlers use of a :class:`uavrel.net.bus.Bus`: puts are recorded."""
-
-    def __init__(self) -> None:
-        self.puts: list[tuple[str, bytes]] = []
-        self.overflow = 0
-
-    def put(self, key: str, payload: bytes, **_kw) -> None:
-        self.puts.append((key, payload))
-
-    def reply(self, ev: Event, key: str, payload: bytes) -> None:
-        with ev.query as q:
-            q.reply(key, payload)
 
 
 class FakeQuery:

@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from fake_bus import FakeBus
 from uavrel.lie import Pose
 from uavrel.net import ctrl
 from uavrel.net.bus import Event
@@ -18,15 +19,6 @@ from uavrel.schemes.schedule import Phase, PhaseReport
 from uavrel.trace import TraceWriter, read_trace
 
 RUN = "wait-1-abcdef"
-
-
-class FakeBus:
-    def __init__(self) -> None:
-        self.puts: list[tuple[str, bytes]] = []
-        self.overflow = 0
-
-    def put(self, key: str, payload: bytes, **_kw) -> None:
-        self.puts.append((key, payload))
 
 
 class FakeNode:
