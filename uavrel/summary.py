@@ -53,7 +53,7 @@ def drops_by_cause(events: Iterable[dict]) -> dict[str, int]:
     out: dict[str, int] = defaultdict(int)
     for e in events:
         if e["ev"] == "drop":
-            out[e["cause"]] += 1
+            out[e["cause"]] += e.get("count", 1)     # a run record's out-of-range drops come counted per phase
     return dict(out)
 
 

@@ -50,6 +50,25 @@ class RunRecord:
     period_ends: dict[int, dict[int, dict]] = field(default_factory=dict)
 
 
+#: The drop cause of a radio message heard from beyond the link model's range.
+OUT_OF_RANGE = "out_of_range"
+
+
+def out_of_range_counts(uav: int, evs: Iterable[dict]) -> list[dict]:
+    """``uav``'s out-of-range drops as one record per phase with their ``count``.
+
+    Every UAV hears every other's radio messages and drops those from beyond its range, so these
+    records grow with the square of the swarm (1.5 million at 500 UAVs, most of its trace); the
+    summary needs only their number by cause and phase (:func:`uavrel.summary.drops_by_cause`,
+    the periods' filter by phase), so the run record keeps that instead of each record."""
+    counts: dict[object, int] = {}
+    for e in evs:
+        if e["ev"] == "drop" and e.get("cause") == OUT_OF_RANGE:
+            ph = e.get("phase")
+            counts[ph] = counts.get(ph, 0) + 1
+    return [{"ev": "drop", "uav": uav, "phase": ph, "cause": OUT_OF_RANGE, "count": k} for ph, k in counts.items()]
+
+
 def run_record(scenario: Scenario, sched: list[dict], uavs: Mapping[int, Iterable[dict]], wall_s: float,
                alive_at_end: set[int] | frozenset[int] = frozenset()) -> tuple[RunRecord, dict]:
     """The run record from the scheduler's trace records ``sched`` and each UAV's ``uavs[i]``
@@ -70,7 +89,9 @@ def run_record(scenario: Scenario, sched: list[dict], uavs: Mapping[int, Iterabl
     finals = {}
     for i in range(1, scenario.n_uavs + 1):
         evs = list(uavs.get(i, ()))      # one pass of decoding (a MemoryTrace decodes as it is read)
-        rec.events += [e for e in evs if e["ev"] in ("sent", "recv", "drop", "state")]
+        rec.events += [e for e in evs if e["ev"] in ("sent", "recv", "state")
+                       or (e["ev"] == "drop" and e.get("cause") != OUT_OF_RANGE)]
+        rec.events += out_of_range_counts(i, evs)
         for e in evs:
             if e["ev"] in ("period_end", "final"):
                 rec.period_ends.setdefault(int(e.get("period", 0)), {})[i] = e
