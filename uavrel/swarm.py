@@ -414,8 +414,17 @@ def merge_traces(run_dir: Path, scenario: Scenario, wall_s: float,
     """The per-process trace files as the run record (:func:`uavrel.runtime.record.run_record`,
     the same function ``uavrel sim`` uses on its in-memory traces)."""
     sched = list(read_trace(trace_path(run_dir, SCHEDULER)))
-    uavs = {}
-    for i in range(1, scenario.n_uavs + 1):
-        p = trace_path(run_dir, i)
-        uavs[i] = list(read_trace(p)) if p.exists() else []
+    uavs = {i: _TraceFile(trace_path(run_dir, i)) for i in range(1, scenario.n_uavs + 1)}
     return run_record(scenario, sched, uavs, wall_s, alive_at_end)
+
+
+class _TraceFile:
+    """One agent's trace file, decoded each time it is iterated: run_record reads one UAV's
+    records at a time, so the launcher never holds every agent's records decoded at once (at 500
+    UAVs they are 233 MB of JSONL, gigabytes as dicts). A missing file has no records."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+
+    def __iter__(self):
+        return iter(read_trace(self.path)) if self.path.exists() else iter(())
