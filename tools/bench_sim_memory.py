@@ -14,6 +14,13 @@ so machine load hits both alike.
 ``trace/uav-005.jsonl``) through ``write`` into a list of dicts (how a trace held them before it
 kept their text) and into a :class:`~uavrel.runtime.tracing.MemoryTrace`, and prints the bytes
 each holds (tracemalloc), per record and in total.
+
+``--merge RUN_DIR`` builds the run record of a kept ``uavrel swarm up`` run directory from its
+trace files (``uavrel.swarm.merge_traces``, what the launcher does after its agents exit) under
+each tree in a fresh subprocess, and prints the peak resident set, the records the run record
+keeps, the drops by cause and the states (which must agree between the trees):
+
+    python tools/bench_sim_memory.py --trees /tmp/old . --merge /tmp/keep/synthetic-500-swarm-fork
 """
 
 from __future__ import annotations
@@ -78,6 +85,30 @@ def run(tree: Path, scenario: str, scheme: str, seed: int, over: list[str]) -> d
     return json.loads(p.stdout.strip().splitlines()[-1])
 
 
+MERGE_CHILD = r"""
+import json, sys, time
+from pathlib import Path
+import uavrel
+assert Path(uavrel.__file__).resolve().is_relative_to(Path.cwd().resolve()), uavrel.__file__
+from uavrel.scenario import load_scenario
+from uavrel.summary import drops_by_cause
+from uavrel.swarm import merge_traces
+run = Path(sys.argv[1])
+t0 = time.perf_counter()
+rec, _ = merge_traces(run, load_scenario(run / "scenario.yaml"), 0.0)
+hwm = next(int(x.split()[1]) / 1024 for x in open("/proc/self/status") if x.startswith("VmHWM:"))
+print(json.dumps({"peak_mb": hwm, "records": len(rec.events), "drops": drops_by_cause(rec.events),
+                  "states": len(rec.states), "wall_s": time.perf_counter() - t0}))
+"""
+
+
+def merge(tree: Path, run_dir: Path) -> dict:
+    env = {**os.environ, "PYTHONPATH": str(tree), "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
+    p = subprocess.run([sys.executable, "-c", MERGE_CHILD, str(run_dir.resolve())],
+                       env=env, cwd=tree, capture_output=True, text=True, check=True)
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
 def replay(path: Path) -> None:
     import tracemalloc
 
@@ -113,7 +144,17 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--set", nargs="*", default=[], help="scenario overrides, key=value")
     ap.add_argument("--replay", type=Path, help="a trace file to replay instead of running a scenario")
+    ap.add_argument("--merge", type=Path, help="a kept swarm run directory whose run record to build instead")
     a = ap.parse_args()
+    if a.merge:
+        print(f"{a.merge}: the swarm's run record from its trace files")
+        print(f"{'tree':30} {'peak MB':>8} {'records kept':>13} {'states':>7} {'wall s':>7}  drops")
+        for _ in range(a.repeat):
+            for tree in a.trees:
+                r = merge(tree.resolve(), a.merge)
+                print(f"{str(tree):30} {r['peak_mb']:>8.0f} {r['records']:>13} {r['states']:>7} {r['wall_s']:>7.1f}  "
+                      f"{r['drops']}", flush=True)
+        return
     if a.replay:
         replay(a.replay)
         return
