@@ -9,7 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from uavrel.paper.sweeps import FIG13_MOTION, fig14_ks
-from uavrel.paper.tables import DASH, Results, _get, fmt_paper, fmt_pm, markdown_table, mean_std
+from uavrel.paper.tables import DASH, Results, _get, fmt_paper, fmt_pm, markdown_table, mean_std, with_notes
 from uavrel.paper.values import FIG13_CLAIM, FIG14_CLAIM, TABLE3, TABLE3_LABELS
 
 RIPPLE = "ripple-pbm"
@@ -84,11 +84,8 @@ def table3(results: Results, sizes: list[int], seeds: list[int], png: Path | Non
         "only the UAVs it placed).",
         *verdicts,
     ]
-    if png is not None:
-        _table3_png(results, sizes[-1], seeds, png)
-        notes.append(f"Figure: `{png}` (written by the command).")
-    return (markdown_table(header, rows) + "\n\nCentralized on the same measurements (reference):\n\n"
-            + markdown_table(ch, crows) + "\n\n" + "\n".join(f"- {x}" for x in notes))
+    return with_notes(markdown_table(header, rows) + "\n\nCentralized on the same measurements (reference):\n\n"
+                      + markdown_table(ch, crows), notes, png, lambda f: _table3_png(results, sizes[-1], seeds, f))
 
 
 def _table3_png(results: Results, n: int, seeds: list[int], png: Path) -> None:
@@ -186,10 +183,7 @@ def fig14(results: Results, sizes: list[int], seeds: list[int], png: Path | None
         f"The paper gives Fig. 14 as a plot without values; its text: {FIG14_CLAIM}.",
         *verdicts,
     ]
-    if png is not None:
-        _fig14_png(results, sizes[-1], seeds, png)
-        notes.append(f"Figure: `{png}` (written by the command).")
-    return markdown_table(header, rows) + "\n\n" + "\n".join(f"- {x}" for x in notes)
+    return with_notes(markdown_table(header, rows), notes, png, lambda f: _fig14_png(results, sizes[-1], seeds, f))
 
 
 def _fig14_png(results: Results, n: int, seeds: list[int], png: Path) -> None:
@@ -350,10 +344,8 @@ def fig13(results: Results, sizes: list[int], seeds: list[int], png: Path | None
         f"The paper gives Fig. 13 as a plot without values; its text: {FIG13_CLAIM}.",
         *verdicts,
     ]
-    if png is not None:
-        _fig13_png(results, sizes[-1], seeds, png)
-        notes.append(f"Figure: `{png}` (written by the command).")
-    return markdown_table(header, rows, left=2) + "\n\n" + "\n".join(f"- {x}" for x in notes)
+    return with_notes(markdown_table(header, rows, left=2), notes, png,
+                      lambda f: _fig13_png(results, sizes[-1], seeds, f))
 
 
 def _fig13_png(results: Results, n: int, seeds: list[int], png: Path) -> None:

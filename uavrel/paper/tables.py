@@ -7,7 +7,7 @@ the paper's value beside each.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 from uavrel.paper.runs import EDGE_TYPES, GRAPHS
@@ -38,6 +38,17 @@ def fmt_pm(values: Iterable[float | None], nd: int = 3) -> str:
         return DASH
     m, sd, _ = ms
     return f"{m:.{nd}f}" if sd is None else f"{m:.{nd}f} ± {sd:.{nd}f}"
+
+
+def with_notes(tables: str, notes: list[str], png: Path | None = None,
+               draw: Callable[[Path], None] | None = None) -> str:
+    """An experiment's markdown: its tables, then its notes as a bullet list. With ``png``, ``draw``
+    writes the figure first and a last note names it, so every experiment says where its PNG is
+    in the same words."""
+    if png is not None and draw is not None:
+        draw(png)
+        notes = [*notes, f"Figure: `{png}` (written by the command)."]
+    return tables + "\n\n" + "\n".join(f"- {x}" for x in notes)
 
 
 def fmt_paper(x: float | None) -> str:
@@ -91,7 +102,7 @@ def table1(results: Results, sizes: list[int], seeds: list[int]) -> str:
         "common-view matching and verification of its own edges as Init_cmds arrive and, for PBM, of the "
         "edges among its neighbours, plus the edge selection (the paper does not say what its time covers).",
     ]
-    return markdown_table(header, rows) + "\n\n" + "\n".join(f"- {x}" for x in notes)
+    return with_notes(markdown_table(header, rows), notes)
 
 
 # ----------------------------------------------------------------------------- Table II
@@ -151,8 +162,7 @@ def table2(results: Results, sizes: list[int], seeds: list[int]) -> str:
         "ASAPP: its DGS initialisation (50 + 50 sweeps) then Poisson-clock gradient steps with the paper's "
         "step 5e-4 and rate 1000 Hz (BASELINES.md 2.7; uavrel/schemes/baseline_node.py).",
     ]
-    return (out + "\n\nIteration time ratios:\n\n" + markdown_table(rh, rr, left=1) + "\n\n"
-            + "\n".join(f"- {x}" for x in notes))
+    return with_notes(out + "\n\nIteration time ratios:\n\n" + markdown_table(rh, rr, left=1), notes)
 
 
 # ----------------------------------------------------------------------------- Fig. 9
@@ -190,10 +200,7 @@ def fig9(results: Results, sizes: list[int], seeds: list[int], png: Path | None)
         "The paper gives Fig. 9 as a plot only; its Table II row for the same swarm size is beside ours "
         "(its text: RIPPLE converges about as fast as parallel, sequential and centralized take longer).",
     ]
-    if png is not None:
-        _fig9_png(results, sizes, seeds, png)
-        notes.append(f"Figure: `{png}` (written by the command).")
-    return markdown_table(header, rows) + "\n\n" + "\n".join(f"- {x}" for x in notes)
+    return with_notes(markdown_table(header, rows), notes, png, lambda f: _fig9_png(results, sizes, seeds, f))
 
 
 def _fig9_png(results: Results, sizes: list[int], seeds: list[int], png: Path) -> None:
@@ -250,10 +257,7 @@ def fig12(results: Results, sizes: list[int], seeds: list[int], png: Path | None
         "packets than parallel (it converges in fewer iterations); the last column counts the seeds on "
         "which that holds here.",
     ]
-    if png is not None:
-        _fig12_png(results, sizes, seeds, png)
-        notes.append(f"Figure: `{png}` (written by the command).")
-    return markdown_table(header, rows, left=1) + "\n\n" + "\n".join(f"- {x}" for x in notes)
+    return with_notes(markdown_table(header, rows, left=1), notes, png, lambda f: _fig12_png(results, sizes, seeds, f))
 
 
 def _fig12_png(results: Results, sizes: list[int], seeds: list[int], png: Path) -> None:
