@@ -28,7 +28,7 @@ from uavrel.formation.bench import (PAPER_BASELINES, REFINED_BASELINES, VARIANTS
                                     TrackingSettings, filter_noise)
 from uavrel.formation.generate import ExpandingConfig
 from uavrel.formation.paper_values import TABLE3, TABLE4, improvement_from_errors
-from uavrel.formation.regime import load_regime, regime_name, regime_path
+from uavrel.formation.regime import load_regime
 from uavrel.paper.cache import ResultCache
 from uavrel.paper.jsac18_runs import EventFn, Trial, code_hash, execute, static_trials, tracking_trials
 

@@ -20,7 +20,6 @@ from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from functools import lru_cache
-from pathlib import Path
 
 from uavrel.formation.bench import (MethodConfigs, StaticSettings, TrackingSettings,
                                     settings_to_json, static_trial, tracking_trial)
