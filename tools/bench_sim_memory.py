@@ -32,16 +32,15 @@ import subprocess
 import sys
 from pathlib import Path
 
-CHILD = r"""
+#: What both children start with: the tree's own uavrel (checked), one BLAS thread, and the
+#: process's memory figures from /proc/self/status.
+PRELUDE = r"""
 import json, sys, time
 from pathlib import Path
 import uavrel
 assert Path(uavrel.__file__).resolve().is_relative_to(Path.cwd().resolve()), uavrel.__file__
 from uavrel.blas import pin_blas_threads
 pin_blas_threads(force=True)
-from uavrel.scenario import load_scenario
-from uavrel.experiment import Experiment
-from uavrel.sim import InProcessExecutor
 
 def status_mb(key):
     for line in open("/proc/self/status"):
@@ -51,6 +50,12 @@ def status_mb(key):
 
 def hwm_mb():
     return status_mb("VmHWM")
+"""
+
+CHILD = PRELUDE + r"""
+from uavrel.scenario import load_scenario
+from uavrel.experiment import Experiment
+from uavrel.sim import InProcessExecutor
 
 scenario, scheme, seed, over = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4:]
 s = load_scenario(Path(scenario), [f"seed={seed}", *over])
@@ -85,19 +90,14 @@ def run(tree: Path, scenario: str, scheme: str, seed: int, over: list[str]) -> d
     return json.loads(p.stdout.strip().splitlines()[-1])
 
 
-MERGE_CHILD = r"""
-import json, sys, time
-from pathlib import Path
-import uavrel
-assert Path(uavrel.__file__).resolve().is_relative_to(Path.cwd().resolve()), uavrel.__file__
+MERGE_CHILD = PRELUDE + r"""
 from uavrel.scenario import load_scenario
 from uavrel.summary import drops_by_cause
 from uavrel.swarm import merge_traces
 run = Path(sys.argv[1])
 t0 = time.perf_counter()
 rec, _ = merge_traces(run, load_scenario(run / "scenario.yaml"), 0.0)
-hwm = next(int(x.split()[1]) / 1024 for x in open("/proc/self/status") if x.startswith("VmHWM:"))
-print(json.dumps({"peak_mb": hwm, "records": len(rec.events), "drops": drops_by_cause(rec.events),
+print(json.dumps({"peak_mb": hwm_mb(), "records": len(rec.events), "drops": drops_by_cause(rec.events),
                   "states": len(rec.states), "wall_s": time.perf_counter() - t0}))
 """
 
