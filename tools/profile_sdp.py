@@ -5,12 +5,14 @@ Per solve, on the graphs the 2018 benchmark solves (static topologies of Fig. 7,
 component of each tracking slot of Tables III-IV), the tool times with ``time.process_time``
 (this process's CPU, every solver thread included, so other load on the machine does not count):
 
-- ``sdp()`` as the benchmarks call it (cvxpy + Clarabel, Clarabel's default thread count);
-- its parts: building the cvxpy problem, cvxpy's compile to conic form (``get_problem_data``),
-  Clarabel's interior-point solve of that conic form (``clarabel.solve``), the eigen read-out;
+- ``sdp()`` as the benchmarks call it (:mod:`uavrel.formation.sdp_ipm`, falling back on Clarabel);
+- the program through cvxpy and Clarabel, in parts: building the cvxpy problem, cvxpy's compile to
+  conic form (``get_problem_data``), Clarabel's interior-point solve of that conic form
+  (``clarabel.solve``), the eigen read-out;
 - the same L1 + spread program written straight into Clarabel's standard form (Gram matrix in
   svec form: upper triangle by columns, off-diagonal entries scaled by sqrt 2; the L1 term by
-  epigraph variables t >= |q - d^2|), with one solver thread and with Clarabel's default.
+  epigraph variables t >= |q - d^2|);
+- the structured solver alone (``structured``: rank-one constraints, facial reduction).
 
 Every variant solves one convex program; the tool prints how far their answers are apart: the
 objective at each returned Gram matrix relative to cvxpy's (an interior-point solver stops at a
@@ -20,6 +22,7 @@ is nearly flat (sparse static graphs: the objective changes by 1e-9 while nodes 
 two correct solvers stop at different points, and the distances differ by more than the objective does.
 
     python tools/profile_sdp.py                                    # static R = 40, 50, 75; tracking 45:5
+    python tools/profile_sdp.py --static 40,50,75 --topologies 5 --tracking 45:5,55:1
     python tools/profile_sdp.py --static 50 --topologies 3 --tracking 45:5,55:1 --every 2
 
 BLAS is pinned to one thread (as in the trial workers).
@@ -45,6 +48,7 @@ from cvxpy.reductions.solvers.conic_solvers.clarabel_conif import dims_to_solver
 from uavrel.formation.generate import ExpandingConfig, motion_controls, rng_for, static_topology  # noqa: E402
 from uavrel.formation.rangegraph import RangeGraph, measure_ranges  # noqa: E402
 from uavrel.formation.sdp import SdpConfig, _selection, sdp  # noqa: E402
+from uavrel.formation.sdp_ipm import solve_l1reg  # noqa: E402
 
 LAM = SdpConfig().lam
 SQRT2 = np.sqrt(2.0)
@@ -142,6 +146,22 @@ def direct(g: RangeGraph, threads: int | None) -> dict:
             "status": str(sol.status), "d2": d2}
 
 
+def structured(g: RangeGraph) -> dict:
+    """The program by :func:`uavrel.formation.sdp_ipm.solve_l1reg` (what ``sdp()`` runs first)."""
+    t0 = time.process_time()
+    scale = float(np.median(g.d_m))
+    d2 = (g.d_m / scale) ** 2
+    res = solve_l1reg(g.n, g.edges, d2, LAM / g.n)
+    t1 = time.process_time()
+    if res is None:                                     # not converged: sdp() would use Clarabel
+        return {"build": 0.0, "compile": 0.0, "solve": t1 - t0, "readout": 0.0, "G": None, "X": None,
+                "status": "not converged", "d2": d2}
+    X = readout(res.G, scale)
+    t2 = time.process_time()
+    return {"build": 0.0, "compile": 0.0, "solve": t1 - t0, "readout": t2 - t1, "G": res.G, "X": X,
+            "status": "Solved" if res.accurate else "AlmostSolved", "d2": d2}
+
+
 def dist_diff(X: np.ndarray, Y: np.ndarray) -> float:
     DX = np.linalg.norm(X[:, None] - X[None], axis=2)
     DY = np.linalg.norm(Y[:, None] - Y[None], axis=2)
@@ -168,7 +188,7 @@ def graphs(static: list[float], topologies: int, tracking: list[tuple[float, flo
     return out
 
 
-VARIANTS = ("cvxpy", "cvxpy 1 thread", "direct", "direct 1 thread")
+VARIANTS = ("cvxpy", "direct", "structured")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -194,8 +214,7 @@ def main(argv: list[str] | None = None) -> int:
         t_sdp0 = time.process_time()
         sdp(g)
         t_sdp = time.process_time() - t_sdp0
-        res = {"cvxpy": cvxpy_parts(g, None), "cvxpy 1 thread": cvxpy_parts(g, 1),
-               "direct": direct(g, None), "direct 1 thread": direct(g, 1)}
+        res = {"cvxpy": cvxpy_parts(g, None), "direct": direct(g, None), "structured": structured(g)}
         r["solves"] += 1
         r["n"] += g.n
         r["m"] += g.m
@@ -206,12 +225,14 @@ def main(argv: list[str] | None = None) -> int:
             for part in ("build", "compile", "solve", "readout"):
                 r["t"].setdefault((v, part), 0.0)
                 r["t"][(v, part)] += res[v][part]
+            r["inaccurate"][v] = r["inaccurate"].get(v, 0) + (res[v]["status"] != "Solved")
+            if res[v]["G"] is None:
+                continue
             f = objective(res[v]["G"], g, res[v]["d2"])
             r["rel_obj"][v] = max(r["rel_obj"].get(v, 0.0), abs(f - f0) / max(abs(f0), 1e-12))
             r["dD"][v] = max(r["dD"].get(v, 0.0), dist_diff(res[v]["X"], res["cvxpy"]["X"]))
-            r["inaccurate"][v] = r["inaccurate"].get(v, 0) + (res[v]["status"] != "Solved")
     print("CPU seconds (process_time, all solver threads) summed over the solves of each group; "
-          "differences against the first row (cvxpy + Clarabel, default threads)\n")
+          "differences against the first row (cvxpy + Clarabel)\n")
     for label, r in rows.items():
         k = r["solves"]
         print(f"{label}: {k} solves, mean n {r['n'] / k:.1f} nodes, mean {r['m'] / k:.0f} ranges; "

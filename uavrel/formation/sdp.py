@@ -12,13 +12,16 @@ the benchmarks' ``sdp``), optionally followed by SMACOF on the measured edges (B
 recommends it; ours, the benchmarks' labelled ``sdp+smacof``, ``SDP_REFINE_ITERS``). The edge
 quantities are one sparse selection matrix applied to vec(G), so cvxpy compiles in one go.
 
-Solver: Clarabel by default, because it was faster here at the same answers. Measured on
-2 shared cores (cvxpy + Clarabel vs SCS, L1 + reg, wall time per solve incl. compile):
-50-node static graph at R = 50 m: 3.3 s vs 4.3 s; same topology at R = 75 m: 2.7 s vs
-4.1 s; 29-node tracking graph (100 m cube, R = 45 m): 0.27 s vs 0.41 s. Errors after
-SMACOF agreed within 1 m. Clarabel sometimes reports "optimal_inaccurate" (as
-BASELINES.md 4.3 also saw); the answers still matched SCS. SCS stays selectable
-(``solver="SCS"``).
+Solver: by default the L1 + reg program goes to :mod:`uavrel.formation.sdp_ipm`, an interior-point
+method built on the program's structure (rank-one constraints, the centring constraint removed by
+facial reduction): the same program, 3-4 times cheaper than Clarabel on the 2018 paper's tracking
+graphs and 30-50 times on its static ones (``python tools/profile_sdp.py`` prints both side by
+side). Its objective agrees with Clarabel's to about 1e-7 relative; the read-out can differ where
+the program is nearly flat (sparse static graphs), as two correct solvers' answers do there. Should
+it not converge, the solve falls back on cvxpy + Clarabel (logged). ``solver="CLARABEL"`` (cvxpy +
+Clarabel for both forms; the MVU form always goes there) and ``solver="SCS"`` stay selectable.
+Clarabel sometimes reports "optimal_inaccurate" (as BASELINES.md 4.3 also saw); the structured
+solver reports it when its steps stall within a relative gap of 1e-6.
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ import scipy.sparse as sp
 
 from uavrel.formation.mds import mds_map
 from uavrel.formation.rangegraph import RangeGraph
+from uavrel.formation.sdp_ipm import solve_l1reg
 from uavrel.formation.stress import smacof
 
 log = logging.getLogger(__name__)
@@ -41,8 +45,9 @@ log = logging.getLogger(__name__)
 @dataclass(frozen=True)
 class SdpConfig:
     form: str = "l1reg"           # "l1reg" | "mvu"
-    lam: float = 0.1              # spread weight of l1reg (lambda >= 1 is unbounded)
-    solver: str = "CLARABEL"      # "CLARABEL" | "SCS"
+    lam: float = 0.1              # spread weight of l1reg (unbounded once lambda / n exceeds the
+    #                               graph's algebraic connectivity: the dual is then infeasible)
+    solver: str = "IPM"           # "IPM" (sdp_ipm, L1 + reg only) | "CLARABEL" | "SCS" (through cvxpy)
     refine_iters: int = 0         # SMACOF after the read-out (0 = off: the relaxation alone)
     refine_tol: float = 1e-9
 
@@ -70,32 +75,23 @@ def _selection(n: int, edges: np.ndarray) -> sp.csr_matrix:
 
 def sdp(g: RangeGraph, cfg: SdpConfig = SdpConfig()) -> SdpResult:
     """Positions (g.n, 3) of a connected range graph, up to a rigid motion and reflection."""
+    if cfg.form not in ("l1reg", "mvu"):
+        raise ValueError(f"unknown SDP form {cfg.form!r} (l1reg, mvu)")
     n = g.n
     if n < 4 or g.m == 0:
         X = mds_map(n, g.edges, g.d_m)
         return SdpResult(X, "trivial", X)
     scale = float(np.median(g.d_m))           # solve in units of the median range: better conditioning
     d2 = (g.d_m / scale) ** 2
-    G = cp.Variable((n, n), PSD=True)
-    q = _selection(n, g.edges) @ cp.vec(G, order="F")
-    cons = [cp.sum(G) == 0]
-    if cfg.form == "mvu":
-        prob = cp.Problem(cp.Maximize(cp.trace(G)), cons + [q <= d2])
-    elif cfg.form == "l1reg":
-        prob = cp.Problem(cp.Minimize(cp.norm1(q - d2) - cfg.lam / n * cp.trace(G)), cons)
-    else:
-        raise ValueError(f"unknown SDP form {cfg.form!r} (l1reg, mvu)")
-    try:
-        with warnings.catch_warnings():
-            # cvxpy warns "Solution may be inaccurate" for optimal_inaccurate; the status is
-            # returned instead (SdpResult.status) and the benchmarks count it per table
-            warnings.filterwarnings("ignore", message="Solution may be inaccurate", category=UserWarning)
-            prob.solve(solver=cfg.solver)
-        status = str(prob.status)
-        Gv = G.value
-    except cp.error.SolverError as exc:          # fall back rather than lose the run
-        log.warning("SDP solver failed (%s); using MDS-MAP", exc)
-        status, Gv = "solver_error", None
+    status, Gv = "", None
+    if cfg.solver == "IPM" and cfg.form == "l1reg":
+        res = solve_l1reg(n, g.edges, d2, cfg.lam / n)
+        if res is not None:
+            status, Gv = ("optimal" if res.accurate else "optimal_inaccurate"), res.G
+        else:
+            log.info("structured SDP solve did not converge (n %d, m %d); solving with Clarabel", n, g.m)
+    if Gv is None:
+        status, Gv = _cvxpy_solve(n, g, d2, cfg, "CLARABEL" if cfg.solver == "IPM" else cfg.solver)
     if Gv is None:
         X0 = mds_map(n, g.edges, g.d_m)
     else:
@@ -106,3 +102,24 @@ def sdp(g: RangeGraph, cfg: SdpConfig = SdpConfig()) -> SdpResult:
     if cfg.refine_iters > 0:
         X, _ = smacof(X0, g.edges, g.d_m, max_iter=cfg.refine_iters, rel_tol=cfg.refine_tol)
     return SdpResult(X, status, X0)
+
+
+def _cvxpy_solve(n: int, g: RangeGraph, d2: np.ndarray, cfg: SdpConfig, solver: str) -> tuple[str, np.ndarray | None]:
+    """The program through cvxpy and a general conic solver: (status, Gram matrix or None)."""
+    G = cp.Variable((n, n), PSD=True)
+    q = _selection(n, g.edges) @ cp.vec(G, order="F")
+    cons = [cp.sum(G) == 0]
+    if cfg.form == "mvu":
+        prob = cp.Problem(cp.Maximize(cp.trace(G)), cons + [q <= d2])
+    else:
+        prob = cp.Problem(cp.Minimize(cp.norm1(q - d2) - cfg.lam / n * cp.trace(G)), cons)
+    try:
+        with warnings.catch_warnings():
+            # cvxpy warns "Solution may be inaccurate" for optimal_inaccurate; the status is
+            # returned instead (SdpResult.status) and the benchmarks count it per table
+            warnings.filterwarnings("ignore", message="Solution may be inaccurate", category=UserWarning)
+            prob.solve(solver=solver)
+        return str(prob.status), G.value
+    except cp.error.SolverError as exc:          # fall back rather than lose the run
+        log.warning("SDP solver failed (%s); using MDS-MAP", exc)
+        return "solver_error", None

@@ -365,8 +365,8 @@ def fig7(results: dict[Trial, dict], s: StaticSettings, png: Path | None) -> str
     return (f"{s.n} nodes uniform in {' x '.join(f'{b:g}' for b in s.box_m)} m; ranges within R with "
             f"N(0, σ²) noise. Mean node error (m) over the largest connected component after the best "
             f"O(3) alignment (the paper's metric; most nodes at R ≤ 50 m are not uniquely localisable, "
-            f"so this measures how each method places them). SDP solves reported optimal_inaccurate by "
-            f"Clarabel: {inacc} of {len(results)}; failed, MDS-MAP's placement scored instead (sdp.py): {failed}."
+            f"so this measures how each method places them). SDP solves reported optimal_inaccurate "
+            f"(sdp.py): {inacc} of {len(results)}; failed, MDS-MAP's placement scored instead (sdp.py): {failed}."
             f"\n\n{summary}{_table(head, rows, 2)}\n\n{_legend(methods)}\n")
 
 
