@@ -40,3 +40,16 @@ def test_contiguous_split_sizes_and_separators():
 def test_split_rejects_bad_robot_counts(k):
     with pytest.raises(ValueError, match="robots"):
         contiguous_split(9, k)
+
+
+def test_a_bad_parameter_is_named_with_its_value():
+    """A user's bad setting gets a message naming that setting and its value, not every rule."""
+    import pytest
+
+    from uavrel.baselines.asapp import AsappParams
+    from uavrel.baselines.linear_gs import GsParams
+
+    with pytest.raises(ValueError, match=r"^eta -1.0 \(need >= 0\)$"):
+        GsParams(eta=-1.0)
+    with pytest.raises(ValueError, match=r"^loss 1.5 \(need 0 <= loss < 1\)$"):
+        AsappParams(loss=1.5)

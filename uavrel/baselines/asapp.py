@@ -78,10 +78,16 @@ class AsappParams:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if not (self.step > 0 and self.rate_hz > 0 and self.duration_s > 0 and 0 <= self.loss < 1):
-            raise ValueError("need step > 0, rate_hz > 0, duration_s > 0, 0 <= loss < 1")
-        if self.rank < 3 or self.check_s <= 0 or self.target_cost < 0:
-            raise ValueError("need rank >= 3, check_s > 0, target_cost >= 0")
+        bad = [f"{name} {val!r} ({rule})" for name, val, ok, rule in (
+            ("step", self.step, self.step > 0, "need > 0"),
+            ("rate_hz", self.rate_hz, self.rate_hz > 0, "need > 0"),
+            ("duration_s", self.duration_s, self.duration_s > 0, "need > 0"),
+            ("loss", self.loss, 0 <= self.loss < 1, "need 0 <= loss < 1"),
+            ("rank", self.rank, self.rank >= 3, "need >= 3"),
+            ("check_s", self.check_s, self.check_s > 0, "need > 0"),
+            ("target_cost", self.target_cost, self.target_cost >= 0, "need >= 0")) if not ok]
+        if bad:
+            raise ValueError("; ".join(bad))
 
     @property
     def variant(self) -> str:

@@ -40,8 +40,12 @@ class GsParams:
     def __post_init__(self) -> None:
         if self.update not in ("gs", "jacobi"):
             raise ValueError(f"unknown update {self.update!r}; expected gs or jacobi")
-        if self.eta < 0 or self.max_sweeps < 1 or not self.gamma > 0:
-            raise ValueError("need eta >= 0, max_sweeps >= 1, gamma > 0")
+        bad = [f"{name} {val!r} ({rule})" for name, val, ok, rule in (
+            ("eta", self.eta, self.eta >= 0, "need >= 0"),
+            ("max_sweeps", self.max_sweeps, self.max_sweeps >= 1, "need >= 1"),
+            ("gamma", self.gamma, self.gamma > 0, "need > 0")) if not ok]
+        if bad:
+            raise ValueError("; ".join(bad))
 
 
 @dataclass(frozen=True)
