@@ -101,6 +101,14 @@ def smacof_batch(X0s: list[np.ndarray], edges: list[np.ndarray], ds: list[np.nda
 
 
 def _smacof_bucket(idx: list[int], X0s, edges, ds, out, max_iter: int, rel_tol: float) -> None:
+    """One bucket of :func:`smacof_batch`: its components padded to the bucket's largest size.
+
+    Cost: the (components x k x k) arrays of a bucket are a few hundred kilobytes, so a
+    temporary per elementwise step is a fresh allocation (mmap and page faults) that costs
+    more than the arithmetic; the iteration therefore works in buffers allocated once, with
+    the same elementwise operations in the same order (the numbers are those of the plain
+    expressions: W d / ||x_i - x_j|| where the distance exceeds 1e-12, the Guttman transform
+    V^+ (B X), the stress over every k x k block)."""
     B_ = len(idx)
     k = max(len(X0s[c]) for c in idx)
     W = np.zeros((B_, k, k))
@@ -108,6 +116,7 @@ def _smacof_bucket(idx: list[int], X0s, edges, ds, out, max_iter: int, rel_tol: 
     Vp = np.zeros((B_, k, k))
     X = np.zeros((B_, k, 3))
     mask = np.zeros((B_, k))
+    by_size: dict[int, list[int]] = {}
     for r, c in enumerate(idx):
         kc = len(X0s[c])
         X[r, :kc] = X0s[c]
@@ -118,39 +127,65 @@ def _smacof_bucket(idx: list[int], X0s, edges, ds, out, max_iter: int, rel_tol: 
         a, b = e[:, 0], e[:, 1]
         W[r, a, b] = W[r, b, a] = 1.0
         WD[r, a, b] = WD[r, b, a] = ds[c]
-        V = -W[r, :kc, :kc].copy()
-        V[np.diag_indices(kc)] = W[r, :kc, :kc].sum(axis=1)
+        by_size.setdefault(kc, []).append(r)
+    # V^+ = pinv(V + J) - J per component (V the Laplacian of W, J = 11^T / k), stacked by size:
+    # the stacked pinv runs the same SVD and cut-off per matrix as one call each
+    for kc, rs in by_size.items():
+        V = -W[rs, :kc, :kc]
+        d = np.arange(kc)
+        V[:, d, d] = W[rs, :kc, :kc].sum(axis=2)
         J = np.ones((kc, kc)) / kc
-        Vp[r, :kc, :kc] = np.linalg.pinv(V + J) - J
+        Vp[rs, :kc, :kc] = np.linalg.pinv(V + J) - J
     count = mask.sum(axis=1)
     centroid = X.sum(axis=1) / np.maximum(count, 1)[:, None]
     active = np.array([len(edges[c]) > 0 and len(X0s[c]) >= 2 for c in idx])
     iu = np.arange(k)
+    G = np.empty((B_, k, k))         # Gram matrices, then scratch
+    T = np.empty((B_, k, k))         # scratch
+    Bm = np.empty((B_, k, k))
+    pos = np.empty((B_, k, k), dtype=bool)
+    Dx = np.empty((B_, k, k))
+    Dn = np.empty((B_, k, k))
+    BX = np.empty((B_, k, 3))
+    Xn = np.empty((B_, k, 3))
 
-    def dists(Y: np.ndarray) -> np.ndarray:
-        G = Y @ np.transpose(Y, (0, 2, 1))
+    def dists(Y: np.ndarray, D: np.ndarray) -> None:
+        """D <- sqrt(max(|y_i|^2 + |y_j|^2 - 2 y_i.y_j, 0)), in place."""
+        np.matmul(Y, np.transpose(Y, (0, 2, 1)), out=G)
         sq = G[:, iu, iu]
-        return np.sqrt(np.maximum(sq[:, :, None] + sq[:, None, :] - 2 * G, 0.0))
+        np.add(sq[:, :, None], sq[:, None, :], out=D)
+        np.multiply(G, 2, out=T)
+        np.subtract(D, T, out=D)
+        np.maximum(D, 0.0, out=D)
+        np.sqrt(D, out=D)
 
-    def sigma(Dx: np.ndarray) -> np.ndarray:
-        r = W * Dx - WD
-        return 0.5 * np.sum(r * r, axis=(1, 2))
+    def sigma(D: np.ndarray) -> np.ndarray:
+        """0.5 sum over the block of (W D - WD)^2: each measured pair once."""
+        np.multiply(W, D, out=T)
+        np.subtract(T, WD, out=T)
+        np.multiply(T, T, out=T)
+        return 0.5 * np.sum(T, axis=(1, 2))
 
-    Dx = dists(X)
+    dists(X, Dx)
     s_old = sigma(Dx)
+    act3 = active[:, None, None]
     for _ in range(max_iter):
         if not active.any():
             break
-        with np.errstate(divide="ignore", invalid="ignore"):
-            Bm = -np.where(Dx > 1e-12, WD / Dx, 0.0)
+        # B = -(WD / Dx where Dx > 1e-12, else 0); diagonal = minus the row sums
+        np.greater(Dx, 1e-12, out=pos)
+        Bm.fill(0.0)
+        np.divide(WD, Dx, out=Bm, where=pos)
+        np.negative(Bm, out=Bm)
         Bm[:, iu, iu] = -Bm.sum(axis=2)
-        Xn = Vp @ (Bm @ X)
+        np.matmul(Bm, X, out=BX)
+        np.matmul(Vp, BX, out=Xn)
         Xn += (centroid - Xn.sum(axis=1) / np.maximum(count, 1)[:, None])[:, None, :]
         Xn *= mask[:, :, None]
-        Dn = dists(Xn)
+        dists(Xn, Dn)
         s_new = sigma(Dn)
-        X = np.where(active[:, None, None], Xn, X)
-        Dx = np.where(active[:, None, None], Dn, Dx)
+        np.copyto(X, Xn, where=act3)
+        np.copyto(Dx, Dn, where=act3)
         done = (s_old <= 1e-18) | ((s_old - s_new) <= rel_tol * s_old)
         s_old = np.where(active, s_new, s_old)
         active &= ~done
