@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from uavrel.formation.mds import classical_mds, complete_local
+from uavrel.formation.mds import classical_mds_many, complete_local_many
 from uavrel.formation.rangegraph import RangeGraph
 from uavrel.formation.stress import smacof, smacof_batch
 
@@ -43,25 +43,48 @@ def local_coordinates(g: RangeGraph, nodes: np.ndarray, smacof_iters: int = 50,
 
 def mds_start(g: RangeGraph, nodes: np.ndarray) -> tuple[np.ndarray, RangeGraph]:
     """Classical MDS of the completed local distance matrix: (coords (k, 3), local graph)."""
-    sub = g.induced(nodes)
-    k = len(nodes)
-    D = np.zeros((k, k))
-    known = np.zeros((k, k), dtype=bool)
-    if sub.m:
-        a, b = sub.edges[:, 0], sub.edges[:, 1]
-        D[a, b] = D[b, a] = sub.d_m
-        known[a, b] = known[b, a] = True
-    return classical_mds(complete_local(D, known), 3), sub
+    (X, edges, d), = mds_starts(g, [np.asarray(nodes, dtype=int)])
+    return X, RangeGraph(len(nodes), edges, d)
+
+
+def mds_starts(g: RangeGraph, node_sets: list[np.ndarray]) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """:func:`mds_start` of many node sets: [(coords (k, 3), local edges (e, 2), ranges (e,))].
+
+    The local distance matrices are read out of one dense n x n matrix of the graph, and
+    the sets of one size are completed and embedded as one stack
+    (``mds.complete_local_many``, ``mds.classical_mds_many``). The local edges are those of
+    ``g.induced(nodes)``: pairs i < j in the order of ``nodes``, lexicographically sorted."""
+    n = g.n
+    Dg = np.zeros((n, n))
+    Kg = np.zeros((n, n), dtype=bool)
+    if g.m:
+        a, b = g.edges[:, 0], g.edges[:, 1]
+        Dg[a, b] = Dg[b, a] = g.d_m
+        Kg[a, b] = Kg[b, a] = True
+    out: list = [None] * len(node_sets)
+    by_size: dict[int, list[int]] = {}
+    for r, nodes in enumerate(node_sets):
+        by_size.setdefault(len(nodes), []).append(r)
+    for k, rs in by_size.items():
+        idx = np.array([np.asarray(node_sets[r], dtype=int) for r in rs]).reshape(len(rs), k)
+        D = Dg[idx[:, :, None], idx[:, None, :]]
+        known = Kg[idx[:, :, None], idx[:, None, :]]
+        X = classical_mds_many(complete_local_many(D, known), 3)
+        iu, ju = np.triu_indices(k, 1)
+        for q, r in enumerate(rs):
+            sel = known[q, iu, ju]
+            out[r] = (X[q], np.stack([iu[sel], ju[sel]], axis=1).reshape(-1, 2), D[q, iu[sel], ju[sel]])
+    return out
 
 
 def local_coordinates_many(g: RangeGraph, node_sets: list[np.ndarray], smacof_iters: int = 50,
                            smacof_tol: float = 1e-7) -> list[tuple[np.ndarray, np.ndarray]]:
     """:func:`local_coordinates` for many components, with one batched SMACOF
     (``stress.smacof_batch``): same starts, same iteration and stop rule."""
-    starts = [mds_start(g, np.asarray(nodes, dtype=int)) for nodes in node_sets]
-    X = smacof_batch([x for x, _ in starts], [s.edges for _, s in starts],
-                     [s.d_m for _, s in starts], smacof_iters, smacof_tol)
-    return [(x, s.edges) for x, (_, s) in zip(X, starts)]
+    starts = mds_starts(g, [np.asarray(nodes, dtype=int) for nodes in node_sets])
+    X = smacof_batch([x for x, _, _ in starts], [e for _, e, _ in starts],
+                     [d for _, _, d in starts], smacof_iters, smacof_tol)
+    return [(x, e) for x, (_, e, _) in zip(X, starts)]
 
 
 def patch_node_sets(g: RangeGraph, min_degree: int = 3) -> list[np.ndarray]:
