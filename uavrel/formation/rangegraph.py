@@ -46,15 +46,15 @@ class RangeGraph:
     @cached_property
     def adjacency(self) -> list[set[int]]:
         adj: list[set[int]] = [set() for _ in range(self.n)]
-        for i, j in self.edges:
-            adj[i].add(int(j))
-            adj[j].add(int(i))
+        for i, j in self.edges.tolist():        # Python ints: no numpy scalar per edge
+            adj[i].add(j)
+            adj[j].add(i)
         return adj
 
     @cached_property
     def dist(self) -> dict[tuple[int, int], float]:
         """Measured distance keyed by (min, max) pair."""
-        return {(int(i), int(j)): float(d) for (i, j), d in zip(self.edges, self.d_m)}
+        return {(i, j): d for (i, j), d in zip(self.edges.tolist(), self.d_m.tolist())}
 
     def d(self, i: int, j: int) -> float | None:
         return self.dist.get((i, j) if i < j else (j, i))
@@ -63,7 +63,7 @@ class RangeGraph:
     def nx_graph(self) -> nx.Graph:
         g = nx.Graph()
         g.add_nodes_from(range(self.n))
-        g.add_edges_from((int(i), int(j)) for i, j in self.edges)
+        g.add_edges_from(self.edges.tolist())
         return g
 
     def degree(self) -> np.ndarray:

@@ -71,12 +71,17 @@ def common_neighbour_blocks(adj: list[set[int]] | nx.Graph, i: int, j: int) -> l
     (This replaced integer bitsets with a BFS per removed vertex: 2-4-star detection on the
     runtime benchmark's n = 400 graph 0.29 -> 0.10 s under the same load.)
     """
-    nbr = adj.adj if isinstance(adj, nx.Graph) else adj
-    C = set(nbr[i]) & set(nbr[j])
-    k = len(C)
-    if k < 3:
-        return []
-    inner = {u: set(nbr[u]) & C for u in C}
+    if isinstance(adj, nx.Graph):
+        nx_adj = adj.adj
+        C = set(nx_adj[i]) & set(nx_adj[j])
+        if len(C) < 3:
+            return []
+        inner = {u: set(nx_adj[u]) & C for u in C}
+    else:                         # sets already: intersected without copies
+        C = adj[i] & adj[j]
+        if len(C) < 3:
+            return []
+        inner = {u: adj[u] & C for u in C}
     # Peel to the 2-core: a vertex of inner degree <= 1 lies on no cycle, so in no block of
     # >= 3 vertices, and removing it changes no such block (exact).
     weak = [u for u, x in inner.items() if len(x) <= 1]
