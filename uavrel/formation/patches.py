@@ -47,20 +47,35 @@ def mds_start(g: RangeGraph, nodes: np.ndarray) -> tuple[np.ndarray, RangeGraph]
     return X, RangeGraph(len(nodes), edges, d)
 
 
-def mds_starts(g: RangeGraph, node_sets: list[np.ndarray]) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    """:func:`mds_start` of many node sets: [(coords (k, 3), local edges (e, 2), ranges (e,))].
-
-    The local distance matrices are read out of one dense n x n matrix of the graph, and
-    the sets of one size are completed and embedded as one stack
-    (``mds.complete_local_many``, ``mds.classical_mds_many``). The local edges are those of
-    ``g.induced(nodes)``: pairs i < j in the order of ``nodes``, lexicographically sorted."""
-    n = g.n
-    Dg = np.zeros((n, n))
-    Kg = np.zeros((n, n), dtype=bool)
+def _dense(g: RangeGraph) -> tuple[np.ndarray, np.ndarray]:
+    """(n x n measured ranges, 0 elsewhere; n x n measured mask) of ``g``."""
+    D = np.zeros((g.n, g.n))
+    K = np.zeros((g.n, g.n), dtype=bool)
     if g.m:
         a, b = g.edges[:, 0], g.edges[:, 1]
-        Dg[a, b] = Dg[b, a] = g.d_m
-        Kg[a, b] = Kg[b, a] = True
+        D[a, b] = D[b, a] = g.d_m
+        K[a, b] = K[b, a] = True
+    return D, K
+
+
+def _local_edges(K: np.ndarray, nodes: np.ndarray) -> np.ndarray:
+    """The measured pairs of ``nodes`` as ``g.induced(nodes).edges``: local i < j in the
+    order of ``nodes``, lexicographically sorted."""
+    iu, ju = np.triu_indices(len(nodes), 1)
+    sel = K[nodes[iu], nodes[ju]]
+    return np.stack([iu[sel], ju[sel]], axis=1).reshape(-1, 2)
+
+
+def mds_starts(g: RangeGraph, node_sets: list[np.ndarray],
+               dense: tuple[np.ndarray, np.ndarray] | None = None
+               ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """:func:`mds_start` of many node sets: [(coords (k, 3), local edges (e, 2), ranges (e,))].
+
+    The local distance matrices are read out of one dense n x n matrix of the graph
+    (``dense``, from ``_dense(g)`` if not given), and the sets of one size are completed and
+    embedded as one stack (``mds.complete_local_many``, ``mds.classical_mds_many``). The
+    local edges are those of ``g.induced(nodes)``."""
+    Dg, Kg = _dense(g) if dense is None else dense
     out: list = [None] * len(node_sets)
     by_size: dict[int, list[int]] = {}
     for r, nodes in enumerate(node_sets):
@@ -70,21 +85,43 @@ def mds_starts(g: RangeGraph, node_sets: list[np.ndarray]) -> list[tuple[np.ndar
         D = Dg[idx[:, :, None], idx[:, None, :]]
         known = Kg[idx[:, :, None], idx[:, None, :]]
         X = classical_mds_many(complete_local_many(D, known), 3)
-        iu, ju = np.triu_indices(k, 1)
         for q, r in enumerate(rs):
-            sel = known[q, iu, ju]
-            out[r] = (X[q], np.stack([iu[sel], ju[sel]], axis=1).reshape(-1, 2), D[q, iu[sel], ju[sel]])
+            e = _local_edges(Kg, idx[q])
+            out[r] = (X[q], e, D[q, e[:, 0], e[:, 1]])
     return out
 
 
 def local_coordinates_many(g: RangeGraph, node_sets: list[np.ndarray], smacof_iters: int = 50,
                            smacof_tol: float = 1e-7) -> list[tuple[np.ndarray, np.ndarray]]:
     """:func:`local_coordinates` for many components, with one batched SMACOF
-    (``stress.smacof_batch``): same starts, same iteration and stop rule."""
-    starts = mds_starts(g, [np.asarray(nodes, dtype=int) for nodes in node_sets])
+    (``stress.smacof_batch``): same starts, same iteration and stop rule.
+
+    Components with the same vertex set (in a dense slot every patch {i} + N(i) is the
+    whole formation, and so is its LMCC) are one fitting problem listed in another node
+    order: the completed local distance matrix is the same matrix with its rows and columns
+    permuted, and classical MDS and SMACOF are equivariant under that permutation (up to the
+    local frame's O(3) gauge, which the stitching fits per component anyway). Each distinct
+    set is therefore fitted once, in the order of its first occurrence, and the others take
+    its rows in their own order; their local edges are their own (``g.induced`` order)."""
+    sets = [np.asarray(nodes, dtype=int) for nodes in node_sets]
+    dense = _dense(g)
+    first: dict[bytes, int] = {}
+    rep = [first.setdefault(np.sort(s).tobytes(), r) for r, s in enumerate(sets)]
+    uniq = [r for r in range(len(sets)) if rep[r] == r]
+    starts = mds_starts(g, [sets[r] for r in uniq], dense)
     X = smacof_batch([x for x, _, _ in starts], [e for _, e, _ in starts],
                      [d for _, _, d in starts], smacof_iters, smacof_tol)
-    return [(x, e) for x, (_, e, _) in zip(X, starts)]
+    fitted = {r: (x, e) for r, x, (_, e, _) in zip(uniq, X, starts)}
+    out = []
+    for r, s in enumerate(sets):
+        if rep[r] == r:
+            out.append(fitted[r])
+            continue
+        base_nodes = sets[rep[r]]
+        where = np.empty(dense[0].shape[0], dtype=int)
+        where[base_nodes] = np.arange(len(base_nodes))
+        out.append((fitted[rep[r]][0][where[s]], _local_edges(dense[1], s)))
+    return out
 
 
 def patch_node_sets(g: RangeGraph, min_degree: int = 3) -> list[np.ndarray]:
