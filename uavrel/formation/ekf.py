@@ -322,23 +322,27 @@ class EKFTracker:
             ok = h > 1e-6
             u = np.where(ok[:, None], diff / np.maximum(h, 1e-6)[:, None], 0.0)
             m = len(a)
-            H = np.zeros((m, 6 * n))
+            # H = [Hp, 0]: a range sees positions only, so the products skip the velocity
+            # columns of H, whose terms are exact zeros
+            Hp = np.zeros((m, 3 * n))
             rows = np.arange(m)
             for c in range(3):
-                H[rows, 3 * a + c] = u[:, c]
-                H[rows, 3 * b + c] = -u[:, c]
+                Hp[rows, 3 * a + c] = u[:, c]
+                Hp[rows, 3 * b + c] = -u[:, c]
             # IEKF: innovation relative to the prediction, linearised at x
-            innov = d - h - H @ (x_pred - x)
-            S = H @ st.P @ H.T + r2 * np.eye(m)
+            innov = d - h - Hp @ (x_pred - x)[:3 * n]
+            HP = Hp @ st.P[:3 * n]                                    # H P_bar
+            S = HP[:, :3 * n] @ Hp.T + r2 * np.eye(m)
             use = ok.copy()
             if cfg.gate:
                 use &= innov ** 2 <= CHI2_1_99 * np.diag(S)
             if not use.any():
                 return
-            Hu, Su, iu = H[use], S[np.ix_(use, use)], innov[use]
-            K = np.linalg.solve(Su, Hu @ st.P).T
+            Hu, Su, iu = Hp[use], S[np.ix_(use, use)], innov[use]
+            K = np.linalg.solve(Su, HP[use]).T
             x = x_pred + K @ iu
-        IKH = np.eye(6 * n) - K @ Hu
+        IKH = np.eye(6 * n)
+        IKH[:, :3 * n] -= K @ Hu
         st.P = IKH @ st.P @ IKH.T + r2 * K @ K.T
         st.set_mean(x)
 
