@@ -12,6 +12,7 @@ MDS, then SMACOF on the measured pairs only (BASELINES.md 3.1: 50 iterations, 1e
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -58,10 +59,18 @@ def _dense(g: RangeGraph) -> tuple[np.ndarray, np.ndarray]:
     return D, K
 
 
+@lru_cache(maxsize=64)
+def _triu(k: int) -> tuple[np.ndarray, np.ndarray]:
+    """Row and column indices i < j of a k x k matrix, row-major (read-only, shared)."""
+    iu, ju = np.triu_indices(k, 1)
+    iu.flags.writeable = ju.flags.writeable = False
+    return iu, ju
+
+
 def _local_edges(K: np.ndarray, nodes: np.ndarray) -> np.ndarray:
     """The measured pairs of ``nodes`` as ``g.induced(nodes).edges``: local i < j in the
     order of ``nodes``, lexicographically sorted."""
-    iu, ju = np.triu_indices(len(nodes), 1)
+    iu, ju = _triu(len(nodes))
     sel = K[nodes[iu], nodes[ju]]
     return np.stack([iu[sel], ju[sel]], axis=1).reshape(-1, 2)
 

@@ -79,8 +79,15 @@ def common_neighbour_blocks(adj: list[set[int]] | nx.Graph, i: int, j: int) -> l
         inner = {u: set(nx_adj[u]) & C for u in C}
     else:                         # sets already: intersected without copies
         C = adj[i] & adj[j]
-        if len(C) < 3:
+        k = len(C)
+        if k < 3:
             return []
+        # Dirac without G[C]: u in C has at most len(adj) - k neighbours outside C, so its
+        # degree inside C is at least deg(u) - (len(adj) - k). If that bound is >= k/2 for
+        # every u, G[C] is 2-connected (and nothing peels): the answer below, found without
+        # one intersection per common neighbour (the dense slots of the tracking regime).
+        if 2 * (min(len(adj[u]) for u in C) - (len(adj) - k)) >= k:
+            return [frozenset(C)]
         inner = {u: adj[u] & C for u in C}
     # Peel to the 2-core: a vertex of inner degree <= 1 lies on no cycle, so in no block of
     # >= 3 vertices, and removing it changes no such block (exact).

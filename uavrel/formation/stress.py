@@ -44,28 +44,42 @@ def smacof(X0: np.ndarray, edges: np.ndarray, d: np.ndarray, w: np.ndarray | Non
     J = np.ones((k, k)) / k
     Vp = np.linalg.pinv(V + J) - J
     centroid = X.mean(axis=0)
+    diag = np.diag_indices(k)
+    # buffers of the iteration (same operations as the plain expressions, no temporaries)
+    Dx = np.empty((k, k))
+    T = np.empty((k, k))
+    B = np.empty((k, k))
+    pos = np.empty((k, k), dtype=bool)
 
-    def dists(Y: np.ndarray) -> np.ndarray:
+    def dists(Y: np.ndarray) -> None:
+        """Dx <- sqrt(max(|y_i|^2 + |y_j|^2 - 2 y_i.y_j, 0))."""
         G = Y @ Y.T
         sq = np.diag(G)
-        return np.sqrt(np.maximum(sq[:, None] + sq[None, :] - 2 * G, 0.0))
+        np.add(sq[:, None], sq[None, :], out=Dx)
+        np.multiply(G, 2, out=T)
+        np.subtract(Dx, T, out=Dx)
+        np.maximum(Dx, 0.0, out=Dx)
+        np.sqrt(Dx, out=Dx)
 
-    def sigma(Dx: np.ndarray) -> float:
+    def sigma() -> float:
         r = Dx[a, b] - d
         return float(np.sum(w * r * r))
 
-    Dx = dists(X)
-    s_old = sigma(Dx)
+    dists(X)
+    s_old = sigma()
     it = 0
     for it in range(1, max_iter + 1):
-        with np.errstate(divide="ignore", invalid="ignore"):
-            B = -np.where(Dx > 1e-12, WD / Dx, 0.0)
-        B[np.diag_indices(k)] = 0.0
-        B[np.diag_indices(k)] = -B.sum(axis=1)
+        # B = -(WD / Dx where Dx > 1e-12, else 0), diagonal = minus the row sums
+        np.greater(Dx, 1e-12, out=pos)
+        B.fill(0.0)
+        np.divide(WD, Dx, out=B, where=pos)
+        np.negative(B, out=B)
+        B[diag] = 0.0
+        B[diag] = -B.sum(axis=1)
         X = Vp @ (B @ X)
         X += centroid - X.mean(axis=0)
-        Dx = dists(X)
-        s_new = sigma(Dx)
+        dists(X)
+        s_new = sigma()
         if s_old <= 1e-18 or (s_old - s_new) <= rel_tol * s_old:
             break
         s_old = s_new
