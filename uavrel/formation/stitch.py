@@ -156,10 +156,37 @@ def aaap(n: int, components: list[Component], t: _Terms) -> np.ndarray:
     return X[:n]
 
 
-def stitch(n: int, components: list[Component], cfg: StitchConfig = StitchConfig(),
-           graph: RangeGraph | None = None, init: np.ndarray | None = None) -> StitchResult:
-    """Solve eq. 9 by alternating least squares from AAAP, MDS-MAP or a given ``init``."""
+@dataclass(frozen=True)
+class StitchSystem:
+    """What the alternation of one component set needs whatever its start: the stitched
+    terms and the Cholesky factor of the global step's matrix. Built by :func:`prepare`;
+    a caller stitching the same components from two starts (the WCKF's warm start and
+    restart) builds it once."""
+    n: int
+    components: list[Component]
+    terms: _Terms
+    factor: tuple | None
+
+
+def prepare(n: int, components: list[Component]) -> StitchSystem:
+    """The :class:`StitchSystem` of ``components`` over ``n`` nodes."""
     t = _terms(components, n)
+    if not components or n == 0:
+        return StitchSystem(n, components, t, None)
+    L = _laplacian(n, t) + np.ones((n, n)) / n + 1e-9 * np.eye(n)
+    return StitchSystem(n, components, t, sla.cho_factor(L))
+
+
+def stitch(n: int, components: list[Component], cfg: StitchConfig = StitchConfig(),
+           graph: RangeGraph | None = None, init: np.ndarray | None = None,
+           system: StitchSystem | None = None) -> StitchResult:
+    """Solve eq. 9 by alternating least squares from AAAP, MDS-MAP or a given ``init``
+    (``system``: :func:`prepare` of these ``n`` and ``components``, if already built)."""
+    if system is None:
+        system = prepare(n, components)
+    elif system.n != n or system.components is not components:
+        raise ValueError("stitch: the prepared system is of another component set")
+    t = system.terms
     K = len(components)
     if K == 0 or n == 0:
         return StitchResult(np.zeros((n, 3)), np.zeros((0, 3, 3)), 0, 0.0, np.zeros(0))
@@ -171,8 +198,7 @@ def stitch(n: int, components: list[Component], cfg: StitchConfig = StitchConfig
         P = mds_map(n, graph.edges, graph.d_m)
     else:
         P = aaap(n, components, t)
-    L = _laplacian(n, t) + np.ones((n, n)) / n + 1e-9 * np.eye(n)
-    factor = sla.cho_factor(L)
+    factor = system.factor
     it = 0
     R = _rotations(P, t, K)
     F_old = _energy(P, R, t)[0] if cfg.energy_tol > 0 else 0.0

@@ -164,12 +164,12 @@ def _smacof_bucket(idx: list[int], X0s, edges, ds, out, max_iter: int, rel_tol: 
     Xn = np.empty((B_, k, 3))
 
     def dists(Y: np.ndarray, D: np.ndarray) -> None:
-        """D <- sqrt(max(|y_i|^2 + |y_j|^2 - 2 y_i.y_j, 0)), in place."""
-        np.matmul(Y, np.transpose(Y, (0, 2, 1)), out=G)
-        sq = G[:, iu, iu]
+        """D <- sqrt(max(|y_i|^2 + |y_j|^2 - 2 y_i.y_j, 0)), in place. 2 y_i.y_j is formed as
+        y_i.(2 y_j) and |y_i|^2 as half its diagonal: scaling by 2 is exact in floating point."""
+        np.matmul(Y, 2.0 * np.transpose(Y, (0, 2, 1)), out=G)
+        sq = 0.5 * G[:, iu, iu]
         np.add(sq[:, :, None], sq[:, None, :], out=D)
-        np.multiply(G, 2, out=T)
-        np.subtract(D, T, out=D)
+        np.subtract(D, G, out=D)
         np.maximum(D, 0.0, out=D)
         np.sqrt(D, out=D)
 
@@ -183,14 +183,15 @@ def _smacof_bucket(idx: list[int], X0s, edges, ds, out, max_iter: int, rel_tol: 
     dists(X, Dx)
     s_old = sigma(Dx)
     act3 = active[:, None, None]
+    mWD = -WD
     for _ in range(max_iter):
         if not active.any():
             break
-        # B = -(WD / Dx where Dx > 1e-12, else 0); diagonal = minus the row sums
+        # B = -(WD / Dx where Dx > 1e-12, else 0) = (-WD) / Dx, else -0.0; diagonal = minus
+        # the row sums
         np.greater(Dx, 1e-12, out=pos)
-        Bm.fill(0.0)
-        np.divide(WD, Dx, out=Bm, where=pos)
-        np.negative(Bm, out=Bm)
+        Bm.fill(-0.0)
+        np.divide(mWD, Dx, out=Bm, where=pos)
         Bm[:, iu, iu] = -Bm.sum(axis=2)
         np.matmul(Bm, X, out=BX)
         np.matmul(Vp, BX, out=Xn)
@@ -199,7 +200,10 @@ def _smacof_bucket(idx: list[int], X0s, edges, ds, out, max_iter: int, rel_tol: 
         dists(Xn, Dn)
         s_new = sigma(Dn)
         np.copyto(X, Xn, where=act3)
-        np.copyto(Dx, Dn, where=act3)
+        if active.all():
+            Dx, Dn = Dn, Dx
+        else:
+            np.copyto(Dx, Dn, where=act3)
         done = (s_old <= 1e-18) | ((s_old - s_new) <= rel_tol * s_old)
         s_old = np.where(active, s_new, s_old)
         active &= ~done

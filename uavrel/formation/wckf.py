@@ -102,7 +102,7 @@ from uavrel.formation.arap import refine
 from uavrel.formation.ekf import CVState, KfConfig, graph_from_ranges, init_new_nodes
 from uavrel.formation.rangegraph import RangeGraph
 from uavrel.formation.wcs import WcsConfig, wcs, wcs_components
-from uavrel.formation.stitch import StitchConfig, stitch
+from uavrel.formation.stitch import StitchConfig, prepare, stitch
 
 CHI2_3_99 = 11.345
 
@@ -238,9 +238,10 @@ class WCKFTracker:
         to_state = np.array([st.index[ids[k]] for k in comp])
         pred = st.p[to_state]
         comps, _, _ = wcs_components(sub, cfg.wcs)
-        res = stitch(sub.n, comps, cfg.wcs.stitch, sub, init=pred)
+        system = prepare(sub.n, comps)
+        res = stitch(sub.n, comps, cfg.wcs.stitch, sub, init=pred, system=system)
         if cfg.wcs_restart:
-            alt = stitch(sub.n, comps, cfg.wcs.stitch, sub)
+            alt = stitch(sub.n, comps, cfg.wcs.stitch, sub, system=system)
             if alt.energy < res.energy:
                 res = alt
         self.last_wcs_iterations = res.iterations
