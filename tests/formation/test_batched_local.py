@@ -73,3 +73,18 @@ def test_prepared_system_gives_the_same_stitch_and_must_match():
     assert np.array_equal(a.positions, b.positions) and a.energy == b.energy
     with pytest.raises(ValueError):
         stitch(sub.n, list(comps), cfg, sub, system=system)
+
+
+def test_a_shared_set_of_a_sparse_graph_is_fitted_as_listed():
+    # nodes 0 and 1 see exactly each other and 2, 3, 4: patches {0} + N(0) and {1} + N(1)
+    # are one vertex set, but the graph is not complete, so each is fitted in its own order
+    rng = np.random.default_rng(6)
+    P = rng.uniform(0, 20, size=(7, 3))
+    edges = [(0, 1), (0, 2), (0, 3), (0, 4), (1, 2), (1, 3), (1, 4), (2, 3), (3, 4), (4, 5),
+             (5, 6), (2, 6)]
+    g = RangeGraph.from_pairs(7, [(i, j, float(np.linalg.norm(P[i] - P[j]))) for i, j in edges])
+    s0, s1 = np.array([0, 1, 2, 3, 4]), np.array([1, 0, 2, 3, 4])
+    both = local_coordinates_many(g, [s0, s1])
+    for nodes, (X, e) in zip((s0, s1), both):
+        (alone, e1), = local_coordinates_many(g, [nodes])
+        assert np.array_equal(X, alone) and np.array_equal(e, e1)

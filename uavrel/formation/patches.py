@@ -105,17 +105,25 @@ def local_coordinates_many(g: RangeGraph, node_sets: list[np.ndarray], smacof_it
     """:func:`local_coordinates` for many components, with one batched SMACOF
     (``stress.smacof_batch``): same starts, same iteration and stop rule.
 
-    Components with the same vertex set (in a dense slot every patch {i} + N(i) is the
-    whole formation, and so is its LMCC) are one fitting problem listed in another node
-    order: the completed local distance matrix is the same matrix with its rows and columns
-    permuted, and classical MDS and SMACOF are equivariant under that permutation (up to the
-    local frame's O(3) gauge, which the stitching fits per component anyway). Each distinct
-    set is therefore fitted once, in the order of its first occurrence, and the others take
-    its rows in their own order; their local edges are their own (``g.induced`` order)."""
+    On a complete graph (every pair measured: the first slots of the expanding swarm) every
+    patch {i} + N(i) and every LMCC is the whole vertex set, listed in another node order:
+    one fitting problem, whose completed distance matrix is the same matrix with its rows
+    and columns permuted, and classical MDS and SMACOF are equivariant under that
+    permutation (up to the local frame's O(3) gauge, which the stitching fits per component
+    anyway). There the set is fitted once, in the order of its first occurrence, and the
+    other components take its rows in their own order (their local edges are their own);
+    the stitched result then differs from fitting each copy by round-off only (about 1e-12 m
+    on the tracking benchmark's complete slots). On other graphs every set is fitted as
+    listed, even where two components share a set: the stitching of a sparse graph
+    (ARAP's AAAP start and alternation on a floppy static topology) does not damp
+    round-off, and a copy fitted in another order moved its result by up to 93 m there."""
     sets = [np.asarray(nodes, dtype=int) for nodes in node_sets]
     dense = _dense(g)
-    first: dict[bytes, int] = {}
-    rep = [first.setdefault(np.sort(s).tobytes(), r) for r, s in enumerate(sets)]
+    if g.n >= 2 and g.m == g.n * (g.n - 1) // 2:
+        first: dict[bytes, int] = {}
+        rep = [first.setdefault(np.sort(s).tobytes(), r) for r, s in enumerate(sets)]
+    else:
+        rep = list(range(len(sets)))
     uniq = [r for r in range(len(sets)) if rep[r] == r]
     starts = mds_starts(g, [sets[r] for r in uniq], dense)
     X = smacof_batch([x for x, _, _ in starts], [e for _, e, _ in starts],
