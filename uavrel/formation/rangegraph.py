@@ -12,6 +12,8 @@ from functools import cached_property
 
 import networkx as nx
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
 
 @dataclass(frozen=True)
@@ -69,15 +71,26 @@ class RangeGraph:
     def degree(self) -> np.ndarray:
         return np.array([len(a) for a in self.adjacency], dtype=int)
 
+    def _component_lists(self) -> list[np.ndarray]:
+        """Connected components as sorted node arrays, in order of their smallest node
+        (scipy's labelling on the edge list: no graph object per call)."""
+        if self.n == 0:
+            return []
+        adj = coo_matrix((np.ones(self.m), (self.edges[:, 0], self.edges[:, 1])), shape=(self.n, self.n))
+        count, labels = connected_components(adj, directed=False)
+        order = np.argsort(labels, kind="stable")              # nodes ascending within a label
+        return [c.copy() for c in np.split(order, np.cumsum(np.bincount(labels, minlength=count))[:-1])]
+
     def largest_component(self) -> np.ndarray:
-        """Sorted node indices of the largest connected component."""
+        """Sorted node indices of the largest connected component (ties: smallest node)."""
         if self.n == 0:
             return np.zeros(0, dtype=int)
-        comp = max(nx.connected_components(self.nx_graph), key=lambda c: (len(c), -min(c)))
-        return np.array(sorted(comp), dtype=int)
+        return max(self._component_lists(), key=lambda c: (len(c), -c[0]))
 
     def components(self, min_size: int = 1) -> list[np.ndarray]:
-        out = [np.array(sorted(c), dtype=int) for c in nx.connected_components(self.nx_graph)]
+        """Connected components of at least ``min_size`` nodes, sorted node arrays, largest
+        first (ties: smallest node)."""
+        out = self._component_lists()
         return sorted((c for c in out if len(c) >= min_size), key=lambda c: (-len(c), c[0]))
 
     def induced(self, nodes: np.ndarray) -> "RangeGraph":
