@@ -206,11 +206,23 @@ class CVState:
             self.p_cv = self.p.copy()                          # A mu alone (WCKF aligns onto it)
             self.p = self.p + gp * uf                          # ... + B u
             self.v = self.v + gv * uf
-        I = np.eye(3 * n)
-        A = np.block([[I, dt * I], [np.zeros_like(I), I]])
+        # P <- A P A^T + Q with A = [[I, dt I], [0, I]] written out blockwise (O(n^2), not two
+        # dense (6n)^3 products), Q = q [[gp^2 I, gp gv I], [gp gv I, gv^2 I]] on the diagonals
+        m = 3 * n
+        P = self.P
+        top = P[:m] + dt * P[m:]                           # rows of A P: [I, dt I] P
+        new = np.empty_like(P)
+        new[:m, :m] = top[:, :m] + dt * top[:, m:]         # (A P) A^T, columns likewise
+        new[:m, m:] = top[:, m:]
+        new[m:, :m] = P[m:, :m] + dt * P[m:, m:]
+        new[m:, m:] = P[m:, m:]
         q = sigma_a ** 2
-        Q = np.block([[q * gp * gp * I, q * gp * gv * I], [q * gp * gv * I, q * gv * gv * I]])
-        self.P = A @ self.P @ A.T + Q
+        d = np.arange(m)
+        new[d, d] += q * gp * gp
+        new[d, m + d] += q * gp * gv
+        new[m + d, d] += q * gp * gv
+        new[m + d, m + d] += q * gv * gv
+        self.P = new
 
     def record_positions(self, idx: np.ndarray, pos: np.ndarray) -> None:
         """This period's measured positions of state nodes ``idx`` (filter frame; the WCKF's
