@@ -112,8 +112,8 @@ def local_coordinates_many(g: RangeGraph, node_sets: list[np.ndarray], smacof_it
     permutation (up to the local frame's O(3) gauge, which the stitching fits per component
     anyway). There the set is fitted once, in the order of its first occurrence, and the
     other components take its rows in their own order (their local edges are their own);
-    the stitched result then differs from fitting each copy by round-off only (about 1e-12 m
-    on the tracking benchmark's complete slots). On other graphs every set is fitted as
+    the stitched result then differs from fitting each copy by round-off only (per-slot errors
+    within 1e-11 m on the tracking benchmark). On other graphs every set is fitted as
     listed, even where two components share a set: the stitching of a sparse graph
     (ARAP's AAAP start and alternation on a floppy static topology) does not damp
     round-off, and a copy fitted in another order moved its result by up to 93 m there."""
