@@ -206,11 +206,23 @@ class CVState:
             self.p_cv = self.p.copy()                          # A mu alone (WCKF aligns onto it)
             self.p = self.p + gp * uf                          # ... + B u
             self.v = self.v + gv * uf
-        I = np.eye(3 * n)
-        A = np.block([[I, dt * I], [np.zeros_like(I), I]])
+        # P <- A P A^T + Q with A = [[I, dt I], [0, I]] written out blockwise (O(n^2), not two
+        # dense (6n)^3 products), Q = q [[gp^2 I, gp gv I], [gp gv I, gv^2 I]] on the diagonals
+        m = 3 * n
+        P = self.P
+        top = P[:m] + dt * P[m:]                           # rows of A P: [I, dt I] P
+        new = np.empty_like(P)
+        new[:m, :m] = top[:, :m] + dt * top[:, m:]         # (A P) A^T, columns likewise
+        new[:m, m:] = top[:, m:]
+        new[m:, :m] = P[m:, :m] + dt * P[m:, m:]
+        new[m:, m:] = P[m:, m:]
         q = sigma_a ** 2
-        Q = np.block([[q * gp * gp * I, q * gp * gv * I], [q * gp * gv * I, q * gv * gv * I]])
-        self.P = A @ self.P @ A.T + Q
+        d = np.arange(m)
+        new[d, d] += q * gp * gp
+        new[d, m + d] += q * gp * gv
+        new[m + d, d] += q * gp * gv
+        new[m + d, m + d] += q * gv * gv
+        self.P = new
 
     def record_positions(self, idx: np.ndarray, pos: np.ndarray) -> None:
         """This period's measured positions of state nodes ``idx`` (filter frame; the WCKF's
@@ -322,23 +334,27 @@ class EKFTracker:
             ok = h > 1e-6
             u = np.where(ok[:, None], diff / np.maximum(h, 1e-6)[:, None], 0.0)
             m = len(a)
-            H = np.zeros((m, 6 * n))
+            # H = [Hp, 0]: a range sees positions only, so the products skip the velocity
+            # columns of H, whose terms are exact zeros
+            Hp = np.zeros((m, 3 * n))
             rows = np.arange(m)
             for c in range(3):
-                H[rows, 3 * a + c] = u[:, c]
-                H[rows, 3 * b + c] = -u[:, c]
+                Hp[rows, 3 * a + c] = u[:, c]
+                Hp[rows, 3 * b + c] = -u[:, c]
             # IEKF: innovation relative to the prediction, linearised at x
-            innov = d - h - H @ (x_pred - x)
-            S = H @ st.P @ H.T + r2 * np.eye(m)
+            innov = d - h - Hp @ (x_pred - x)[:3 * n]
+            HP = Hp @ st.P[:3 * n]                                    # H P_bar
+            S = HP[:, :3 * n] @ Hp.T + r2 * np.eye(m)
             use = ok.copy()
             if cfg.gate:
                 use &= innov ** 2 <= CHI2_1_99 * np.diag(S)
             if not use.any():
                 return
-            Hu, Su, iu = H[use], S[np.ix_(use, use)], innov[use]
-            K = np.linalg.solve(Su, Hu @ st.P).T
+            Hu, Su, iu = Hp[use], S[np.ix_(use, use)], innov[use]
+            K = np.linalg.solve(Su, HP[use]).T
             x = x_pred + K @ iu
-        IKH = np.eye(6 * n) - K @ Hu
+        IKH = np.eye(6 * n)
+        IKH[:, :3 * n] -= K @ Hu
         st.P = IKH @ st.P @ IKH.T + r2 * K @ K.T
         st.set_mean(x)
 

@@ -12,6 +12,8 @@ from functools import cached_property
 
 import networkx as nx
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
 
 @dataclass(frozen=True)
@@ -46,15 +48,15 @@ class RangeGraph:
     @cached_property
     def adjacency(self) -> list[set[int]]:
         adj: list[set[int]] = [set() for _ in range(self.n)]
-        for i, j in self.edges:
-            adj[i].add(int(j))
-            adj[j].add(int(i))
+        for i, j in self.edges.tolist():        # Python ints: no numpy scalar per edge
+            adj[i].add(j)
+            adj[j].add(i)
         return adj
 
     @cached_property
     def dist(self) -> dict[tuple[int, int], float]:
         """Measured distance keyed by (min, max) pair."""
-        return {(int(i), int(j)): float(d) for (i, j), d in zip(self.edges, self.d_m)}
+        return {(i, j): d for (i, j), d in zip(self.edges.tolist(), self.d_m.tolist())}
 
     def d(self, i: int, j: int) -> float | None:
         return self.dist.get((i, j) if i < j else (j, i))
@@ -63,21 +65,32 @@ class RangeGraph:
     def nx_graph(self) -> nx.Graph:
         g = nx.Graph()
         g.add_nodes_from(range(self.n))
-        g.add_edges_from((int(i), int(j)) for i, j in self.edges)
+        g.add_edges_from(self.edges.tolist())
         return g
 
     def degree(self) -> np.ndarray:
         return np.array([len(a) for a in self.adjacency], dtype=int)
 
+    def _component_lists(self) -> list[np.ndarray]:
+        """Connected components as sorted node arrays, in order of their smallest node
+        (scipy's labelling on the edge list: no graph object per call)."""
+        if self.n == 0:
+            return []
+        adj = coo_matrix((np.ones(self.m), (self.edges[:, 0], self.edges[:, 1])), shape=(self.n, self.n))
+        count, labels = connected_components(adj, directed=False)
+        order = np.argsort(labels, kind="stable")              # nodes ascending within a label
+        return [c.copy() for c in np.split(order, np.cumsum(np.bincount(labels, minlength=count))[:-1])]
+
     def largest_component(self) -> np.ndarray:
-        """Sorted node indices of the largest connected component."""
+        """Sorted node indices of the largest connected component (ties: smallest node)."""
         if self.n == 0:
             return np.zeros(0, dtype=int)
-        comp = max(nx.connected_components(self.nx_graph), key=lambda c: (len(c), -min(c)))
-        return np.array(sorted(comp), dtype=int)
+        return max(self._component_lists(), key=lambda c: (len(c), -c[0]))
 
     def components(self, min_size: int = 1) -> list[np.ndarray]:
-        out = [np.array(sorted(c), dtype=int) for c in nx.connected_components(self.nx_graph)]
+        """Connected components of at least ``min_size`` nodes, sorted node arrays, largest
+        first (ties: smallest node)."""
+        out = self._component_lists()
         return sorted((c for c in out if len(c) >= min_size), key=lambda c: (-len(c), c[0]))
 
     def induced(self, nodes: np.ndarray) -> "RangeGraph":
