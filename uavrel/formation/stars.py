@@ -67,9 +67,8 @@ def common_neighbour_blocks(adj: list[set[int]] | nx.Graph, i: int, j: int) -> l
     fast paths avoid building a graph for the common case that the core is a single block:
     minimum degree >= k/2 (Dirac's theorem: Hamiltonian, hence 2-connected), and one
     lowpoint DFS finding no articulation point. Otherwise networkx (Hopcroft-Tarjan)
-    computes the blocks of the core.
-    (This replaced integer bitsets with a BFS per removed vertex: 2-4-star detection on the
-    runtime benchmark's n = 400 graph 0.29 -> 0.10 s under the same load.)
+    computes the blocks of the core. Set intersections rather than a graph search per candidate
+    pair, because this runs for every measured pair of every slot.
     """
     if isinstance(adj, nx.Graph):
         nx_adj = adj.adj
