@@ -17,6 +17,7 @@ import logging
 import queue
 import re
 from dataclasses import dataclass, field
+from collections.abc import Callable
 from typing import Any
 
 import zenoh
@@ -141,13 +142,14 @@ class ZenohBus:
 
     # ------------------------------------------------------------------ declarations
     def subscribe(self, keyexpr: str) -> None:
-        self._entities.append(self.session.declare_subscriber(keyexpr, self._on_sample))
+        self._entities.append(self.session.declare_subscriber(keyexpr, direct(self._on_sample)))
 
     def subscribe_liveliness(self, keyexpr: str, history: bool = True) -> None:
-        self._entities.append(self.session.liveliness().declare_subscriber(keyexpr, self._on_alive, history=history))
+        self._entities.append(self.session.liveliness().declare_subscriber(keyexpr, direct(self._on_alive),
+                                                                           history=history))
 
     def declare_queryable(self, keyexpr: str) -> None:
-        self._entities.append(self.session.declare_queryable(keyexpr, self._on_query))
+        self._entities.append(self.session.declare_queryable(keyexpr, direct(self._on_query)))
 
     def declare_token(self, key: str) -> None:
         self._entities.append(self.session.liveliness().declare_token(key))
@@ -236,6 +238,18 @@ class ZenohBus:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def direct(fn: Callable[[Any], None]) -> zenoh.handlers.Callback:
+    """``fn`` as a handler that runs on the session's own receive thread (ZENOH.md section 4, handler
+    table: ``indirect=False``), not on a Python thread of its own fed by a FIFO (the plain-callable
+    default). Why: an agent has one entity per in-range UAV's radio key (about 40 at paper-100), and
+    with the default each received message cost a wake-up of that entity's thread on top of the main
+    thread's (and each entity a thread to start, a thread to join at close); the handlers here do
+    nothing but check a tag and push onto :attr:`ZenohBus.inbox`, so holding the receive path while
+    they run costs it microseconds. It also leaves no non-daemon callback thread that could hang an
+    exit (ZENOH.md section 3)."""
+    return zenoh.handlers.Callback(fn, indirect=False)
 
 
 def open_bus(cfg: BusConfig, attempts: int = 50, retry_s: float = 0.1) -> ZenohBus:
