@@ -53,7 +53,8 @@ def serve(agent: UavAgent, bus: ZenohBus, stop: StopFlag, parent: ParentWatch, k
         if parent.orphaned():
             agent.rec.exit("parent gone")
             return EXIT_FAILURE
-        ev = bus.recv(IDLE_WAIT_S)
+        # radio messages wake the loop only while the agent waits for them (UavAgent.awaiting_radio)
+        ev = bus.recv(IDLE_WAIT_S, wake_all=agent.awaiting_radio())
         rc = agent.handle(ev) if ev is not None else agent.poll()
         if rc is not None:
             return rc

@@ -72,7 +72,7 @@ class Bus(Protocol):
 
     overflow: int
 
-    def subscribe(self, keyexpr: str) -> None: ...
+    def subscribe(self, keyexpr: str, wake: bool = True) -> None: ...
     def subscribe_liveliness(self, keyexpr: str, history: bool = True) -> None: ...
     def declare_queryable(self, keyexpr: str) -> None: ...
     def declare_token(self, key: str) -> None: ...
@@ -209,7 +209,9 @@ class MemoryBus:
         self.on_query = on_query
 
     # ------------------------------------------------------------ declarations
-    def subscribe(self, keyexpr: str) -> None:
+    def subscribe(self, keyexpr: str, wake: bool = True) -> None:
+        """``wake`` is a Zenoh session's matter (:meth:`uavrel.net.zenoh_bus.ZenohBus.subscribe`): the
+        hub delivers every event in one FIFO and wakes no thread."""
         self.subs.append(keyexpr)
         self.hub._fanout.clear()
 

@@ -101,16 +101,26 @@ class ZenohBus:
         #: whatever arrives without a valid one is dropped here and counted
         self.mac_key = mac_key
         self.unauthenticated = 0
+        self._wake_all = True          # does a quiet sample wake the current wait (recv)?
         self._entities: list[Any] = []
         self._publishers: dict[str, Any] = {}
         self._closed = False
 
     # --------------------------------------------------------------- feeding the inbox
-    def _push(self, ev: Event) -> None:
-        try:
-            self.inbox.put_nowait(ev)
-        except queue.Full:
-            self.overflow += 1
+    def _push(self, ev: Event, wake: bool = True) -> None:
+        """Append ``ev`` to the inbox, and wake a :meth:`recv` waiting on it unless ``wake`` is False
+        and that wait did not ask for every event (``recv(..., wake_all=False)``): the event then
+        waits, in its place in arrival order, until the next waking event or a wait that asks for
+        every event takes it. (``queue.Queue.put_nowait`` without its ``notify``.)"""
+        q = self.inbox
+        with q.mutex:
+            if 0 < q.maxsize <= q._qsize():
+                self.overflow += 1
+                return
+            q._put(ev)
+            q.unfinished_tasks += 1
+            if wake or self._wake_all:
+                q.not_empty.notify()
 
     def _authentic(self, key: str, payload: bytes, attachment: Any) -> bool:
         if self.mac_key is None:
@@ -123,11 +133,14 @@ class ZenohBus:
     def _tag(self, key: str, payload: bytes) -> bytes | None:
         return auth.tag(self.mac_key, key, payload) if self.mac_key is not None else None
 
-    def _on_sample(self, s: zenoh.Sample) -> None:
+    def _on_sample(self, s: zenoh.Sample, wake: bool = True) -> None:
         if s.kind == zenoh.SampleKind.PUT:
             key, payload = str(s.key_expr), s.payload.to_bytes()
             if self._authentic(key, payload, s.attachment):
-                self._push(Event("sample", key, payload, rx_wall_ns=wall_time_ns()))
+                self._push(Event("sample", key, payload, rx_wall_ns=wall_time_ns()), wake)
+
+    def _on_quiet_sample(self, s: zenoh.Sample) -> None:
+        self._on_sample(s, wake=False)
 
     def _on_alive(self, s: zenoh.Sample) -> None:
         self._push(Event("alive", str(s.key_expr), alive=s.kind == zenoh.SampleKind.PUT, rx_wall_ns=wall_time_ns()))
@@ -141,8 +154,14 @@ class ZenohBus:
             q.__exit__()       # finish it at once: no answer for an unauthenticated query
 
     # ------------------------------------------------------------------ declarations
-    def subscribe(self, keyexpr: str) -> None:
-        self._entities.append(self.session.declare_subscriber(keyexpr, direct(self._on_sample)))
+    def subscribe(self, keyexpr: str, wake: bool = True) -> None:
+        """Subscribe to ``keyexpr``. ``wake=False``: a sample on it does not wake a :meth:`recv` that
+        waits with ``wake_all=False``; it waits in the inbox, in arrival order, until the next
+        waking event does. For samples the process only stores until a later event needs them (an
+        agent's radio messages until the phase's ``close``): each would otherwise cost the process
+        a wake-up of its main thread, on a host where every core is busy."""
+        cb = self._on_sample if wake else self._on_quiet_sample
+        self._entities.append(self.session.declare_subscriber(keyexpr, direct(cb)))
 
     def subscribe_liveliness(self, keyexpr: str, history: bool = True) -> None:
         self._entities.append(self.session.liveliness().declare_subscriber(keyexpr, direct(self._on_alive),
@@ -188,7 +207,11 @@ class ZenohBus:
         with ev.query as q:
             q.reply(key, payload, attachment=tag)
 
-    def recv(self, timeout_s: float | None) -> Event | None:
+    def recv(self, timeout_s: float | None, wake_all: bool = True) -> Event | None:
+        """The oldest event of the inbox, waiting up to ``timeout_s`` for one (None: it timed out).
+        ``wake_all=False``: a sample of a ``wake=False`` subscription that arrives during the wait
+        does not end it (one already waiting in the inbox is returned at once, as any event)."""
+        self._wake_all = wake_all
         try:
             return self.inbox.get(timeout=timeout_s) if timeout_s is None or timeout_s > 0 else self.inbox.get_nowait()
         except queue.Empty:

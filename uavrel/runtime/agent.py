@@ -264,11 +264,19 @@ class UavAgent:
         """Subscribe to the radio keys of ``sources`` (None: the whole radio plane); a UAV in range
         of every other listens to the whole plane, one subscription instead of one per UAV."""
         if sources is None:
-            self.bus.subscribe(self.keys.radio_all)
+            self.bus.subscribe(self.keys.radio_all, wake=False)
         else:
             for j in sorted(sources):
-                self.bus.subscribe(self.keys.radio_from(j))
+                self.bus.subscribe(self.keys.radio_from(j), wake=False)
         self.sources = sources
+
+    def awaiting_radio(self) -> bool:
+        """Does the agent wait for radio messages now: has the phase's ``close`` come and the phase
+        not finished? Until the close, a radio message is only stored (:meth:`_store`), so the
+        process's loop need not wake for it (its subscriptions are ``wake=False``): it is handled,
+        in its place in arrival order, when the next control event wakes the loop, which leaves
+        every state, packet and drop as they were."""
+        return self.cur is not None and self.cur.close is not None
 
     def _hears(self, src: int) -> bool:
         """Does this agent receive ``src``'s radio messages (is it subscribed to its keys)?"""
@@ -570,7 +578,7 @@ class UavAgent:
             new = {j for j in self.suite.world.ids if j != self.me and j not in self.sources
                    and self.link.in_range(j, self.me)}
             for j in sorted(new):
-                self.bus.subscribe(self.keys.radio_from(j))
+                self.bus.subscribe(self.keys.radio_from(j), wake=False)
             self.sources |= new
 
     def _end_fields(self, n: Node) -> dict:
