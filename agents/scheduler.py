@@ -18,6 +18,7 @@ import os  # noqa: E402
 import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
+from uavrel.clock import sleep_s, wall_time_s  # noqa: E402
 from uavrel.net import auth  # noqa: E402
 from uavrel.net.keys import Keys  # noqa: E402
 from uavrel.net.zenoh_bus import BusConfig, BusError, open_bus  # noqa: E402
@@ -40,6 +41,19 @@ def checker(stop: StopFlag, parent: ParentWatch):
     return check
 
 
+def wait_for_file(path: Path, timeout_s: float, stop: StopFlag, parent: ParentWatch) -> bool:
+    """Wait until ``path`` exists (True), or ``timeout_s`` passes, a signal arrives or the launcher
+    is gone (False). Why: the launcher starts this process before it measures every UAV, so that
+    this interpreter's imports run on the other core meanwhile, and writes the scenario file once
+    it has measured (uavrel/swarm.py); a wait of 0 looks once."""
+    deadline = wall_time_s() + timeout_s
+    while not path.exists():
+        if stop or parent.orphaned() or wall_time_s() >= deadline:
+            return False
+        sleep_s(0.02)
+    return True
+
+
 def write_locators(path: Path, locators: list[str], run_id: str) -> None:
     """Atomically: the launcher polls for this file."""
     tmp = path.with_suffix(".tmp")
@@ -56,6 +70,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--lease-ms", type=int, default=None)
     p.add_argument("--register-timeout", type=float, default=120.0)
     p.add_argument("--phase-timeout", type=float, default=60.0)
+    p.add_argument("--wait-scenario", type=float, default=0.0, metavar="S",
+                   help="wait up to S seconds for the scenario file to appear (the launcher writes it "
+                        "after this process has started)")
     return p.parse_args(argv)
 
 
@@ -63,9 +80,13 @@ def main(argv: list[str] | None = None) -> int:
     a = parse_args(argv)
     stop = StopFlag().install()
     setup_logging(a.log_level, log_path(a.run_dir, "scheduler"))
+    parent = ParentWatch(not a.no_parent_watch)
+    path = a.scenario or a.run_dir / "scenario.yaml"
+    if not wait_for_file(path, a.wait_scenario, stop, parent) and (stop or parent.orphaned()):
+        return EXIT_INTERRUPTED
     try:
         keys = Keys(a.run_id)
-        scenario = load_scenario(a.scenario or a.run_dir / "scenario.yaml")
+        scenario = load_scenario(path)
         creds = auth.find(a.run_dir, auth.SCHED_USER, a.credentials, run_id=a.run_id)
         cfg = BusConfig("router", listen=tuple(a.listen or ["tcp/127.0.0.1:0"]), connect=tuple(a.connect),
                         lease_ms=a.lease_ms, adminspace=True, **auth.bus_fields(creds, "scheduler"))
@@ -81,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_FAILURE
     try:
         sched = Scheduler(scenario, keys, bus, trace, a.register_timeout, a.phase_timeout,
-                          check=checker(stop, ParentWatch(not a.no_parent_watch)))
+                          check=checker(stop, parent))
         sched.creds = creds
         sched.declare()
         locs = bus.locators()

@@ -2,11 +2,13 @@
 
 Order of events (docs/RUNTIME.md):
 
-1. the scenario is already validated by the caller; the run directory gets
-   ``scenario.yaml``, ``truth.json`` and ``measurements.json`` (as the reference executor
-   writes them);
-2. the scheduler starts first (a Zenoh router on ``tcp/127.0.0.1:0``); its real locator is
-   read back from ``sched.json``, which it writes once it listens;
+1. the scenario is already validated by the caller; the run directory gets the run's
+   credentials;
+2. the scheduler starts first (a Zenoh router on ``tcp/127.0.0.1:0``), and while its interpreter
+   imports on the other core the launcher measures every UAV and writes ``scenario.yaml``,
+   ``truth.json`` and ``measurements.json`` (as the reference executor writes them); the
+   scheduler waits for ``scenario.yaml``, and its real locator is read back from ``sched.json``,
+   which it writes once it listens;
 3. the N agents start as clients of that locator, each in its own process group: exec'd
    (``--spawn exec``, one ``python -m agents.uav`` each) or forked from the launcher
    (``--spawn fork``, the default: :mod:`uavrel.runtime.zygote`), each with its own session;
@@ -87,11 +89,14 @@ def child_env(extra: dict[str, str] | None = None) -> dict[str, str]:
     return env
 
 
-def scheduler_spec(o: SwarmOptions, run_id: str, n: int) -> ProcSpec:
+def scheduler_spec(o: SwarmOptions, run_id: str, n: int, wait_scenario_s: float = 0.0) -> ProcSpec:
+    """``wait_scenario_s``: how long the scheduler waits for the run's scenario.yaml to appear (it
+    is started before the launcher has measured every UAV and written it)."""
     argv = [o.python, "-m", "agents.scheduler", "--run-dir", str(o.run_dir), "--run-id", run_id,
             "--credentials", str(o.run_dir / auth.AUTH_DIR / auth.cred_name(auth.SCHED_USER)),
             "--phase-timeout", str(o.phase_timeout_s),
-            "--register-timeout", str(o.register_timeout_s or 60.0 + 1.0 * n)]
+            "--register-timeout", str(o.register_timeout_s or 60.0 + 1.0 * n),
+            "--wait-scenario", str(wait_scenario_s)]
     for ep in o.sched_listen:
         argv += ["--listen", ep]
     if o.lease_ms:
@@ -239,14 +244,12 @@ def _disk_note(run_dir: Path) -> str:
 def run_swarm(scenario: Scenario, o: SwarmOptions, progress: ProgressFn | None = None) -> tuple[int, dict | None, str]:
     """Run one swarm to the end. Returns (exit code, summary or None, message)."""
     from uavrel.experiment import Experiment
-    from uavrel.rundir import RunDirError, check_free_space, write_inputs
+    from uavrel.rundir import RunDirError, check_free_space
 
     run_id = o.run_id or new_run_id(scenario.name)
     exp = Experiment(scenario)
-    ms, _ = exp.suite.all_measurements(0)
     try:
         check_free_space(o.run_dir, scenario.n_uavs)
-        write_inputs(o.run_dir, scenario, exp.truth_periods(), ms, exp.suite.camera)
         # fresh credentials for every principal, owner-only, before any child exists (net/auth.py)
         auth.generate(o.run_dir, run_id, scenario.n_uavs)
     except (auth.AuthError, RunDirError) as exc:
@@ -274,10 +277,14 @@ def run_swarm(scenario: Scenario, o: SwarmOptions, progress: ProgressFn | None =
         try:
             signal.signal(signal.SIGINT, sigs.handler)
             signal.signal(signal.SIGTERM, sigs.handler)
+            # the scheduler first: its interpreter's imports run on the other core while this one
+            # measures every UAV (single-threaded); it waits for scenario.yaml, written below
+            with sigs.held():
+                sched = sup.start(scheduler_spec(o, run_id, scenario.n_uavs, wait_scenario_s=timeout_s))
+            _write_inputs(exp, scenario, o.run_dir)
+            t0 = wall_time_s()
             # the zygote: the agent's modules imported, its read-only data built, before any child exists
             zygote = Zygote.prepare(o.run_dir, scenario, exp.suite) if o.spawn == "fork" and ids else None
-            with sigs.held():
-                sched = sup.start(scheduler_spec(o, run_id, scenario.n_uavs))
             locs = wait_locators(o.run_dir / LOCATOR_FILE, sched)
             spawn_t0, spawn_ns = wall_time_s(), wall_time_ns()
             agents = _start_agents(sup, sigs, zygote, [agent_spec(o, run_id, i, loopback_locators(locs))
@@ -326,6 +333,20 @@ def run_swarm(scenario: Scenario, o: SwarmOptions, progress: ProgressFn | None =
                           alive_at_end=alive_at_end)
     except OSError as exc:
         return EXIT_FAILURE, None, f"cannot write the summary to {o.run_dir}: {exc.strerror or exc}"
+
+
+def _write_inputs(exp, scenario: Scenario, run_dir: Path) -> None:
+    """Measure every UAV and write scenario.yaml, truth.json and measurements.json (as ``uavrel
+    sim`` does); a failure to write them is a :class:`SwarmError` (one line)."""
+    from uavrel.rundir import RunDirError, write_inputs
+
+    ms, _ = exp.suite.all_measurements(0)
+    try:
+        write_inputs(run_dir, scenario, exp.truth_periods(), ms, exp.suite.camera)
+    except RunDirError as exc:
+        raise SwarmError(f"error: {exc}") from None
+    except OSError as exc:
+        raise SwarmError(f"error: cannot write the run directory {run_dir}: {exc.strerror or exc}") from None
 
 
 def _summarise(exp, scenario: Scenario, o: SwarmOptions, *, wall_s: float, spawn_s: float, spawn_ns: int, run_id: str,
