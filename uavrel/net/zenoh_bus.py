@@ -93,8 +93,14 @@ def make_config(cfg: BusConfig) -> zenoh.Config:
 class ZenohBus:
     """One Zenoh session and the declarations of one process, feeding one bounded inbox."""
 
-    def __init__(self, session: zenoh.Session, inbox_size: int = 100_000, mac_key: bytes | None = None) -> None:
+    def __init__(self, session: zenoh.Session, inbox_size: int = 100_000, mac_key: bytes | None = None,
+                 direct: bool = True) -> None:
+        """``direct``: the handlers run on the session's receive thread (:func:`direct`); a router's
+        session (the scheduler's) keeps a Python thread per entity, since its receive threads
+        forward every client's messages to the other clients, and a handler of its own waiting
+        there for this process's GIL would hold that forwarding up."""
         self.session = session
+        self._handler = direct_handler if direct else _indirect
         self.inbox: queue.Queue[Event] = queue.Queue(maxsize=inbox_size)
         self.overflow = 0
         #: with a run key, every put, query and reply carries auth.tag in its attachment and
@@ -161,14 +167,14 @@ class ZenohBus:
         agent's radio messages until the phase's ``close``): each would otherwise cost the process
         a wake-up of its main thread, on a host where every core is busy."""
         cb = self._on_sample if wake else self._on_quiet_sample
-        self._entities.append(self.session.declare_subscriber(keyexpr, direct(cb)))
+        self._entities.append(self.session.declare_subscriber(keyexpr, self._handler(cb)))
 
     def subscribe_liveliness(self, keyexpr: str, history: bool = True) -> None:
-        self._entities.append(self.session.liveliness().declare_subscriber(keyexpr, direct(self._on_alive),
+        self._entities.append(self.session.liveliness().declare_subscriber(keyexpr, self._handler(self._on_alive),
                                                                            history=history))
 
     def declare_queryable(self, keyexpr: str) -> None:
-        self._entities.append(self.session.declare_queryable(keyexpr, direct(self._on_query)))
+        self._entities.append(self.session.declare_queryable(keyexpr, self._handler(self._on_query)))
 
     def declare_token(self, key: str) -> None:
         self._entities.append(self.session.liveliness().declare_token(key))
@@ -263,7 +269,12 @@ class ZenohBus:
         self.close()
 
 
-def direct(fn: Callable[[Any], None]) -> zenoh.handlers.Callback:
+def _indirect(fn: Callable[[Any], None]) -> Callable[[Any], None]:
+    """A plain callable: Zenoh runs it on a Python thread of the entity's own, fed by a FIFO."""
+    return fn
+
+
+def direct_handler(fn: Callable[[Any], None]) -> zenoh.handlers.Callback:
     """``fn`` as a handler that runs on the session's own receive thread (ZENOH.md section 4, handler
     table: ``indirect=False``), not on a Python thread of its own fed by a FIFO (the plain-callable
     default). Why: an agent has one entity per in-range UAV's radio key (about 40 at paper-100), and
@@ -282,7 +293,7 @@ def open_bus(cfg: BusConfig, attempts: int = 50, retry_s: float = 0.1) -> ZenohB
     last: Exception | None = None
     for _ in range(max(1, attempts)):
         try:
-            return ZenohBus(zenoh.open(conf), mac_key=cfg.mac_key)
+            return ZenohBus(zenoh.open(conf), mac_key=cfg.mac_key, direct=cfg.mode != "router")
         except Exception as exc:  # zenoh.ZError; the router may not listen yet
             last = exc
             sleep_s(retry_s)
