@@ -43,3 +43,40 @@ def test_bad_config_rejected():
         BusConfig("mesh")
     with pytest.raises(BusError):
         BusConfig("client", connect=("127.0.0.1",))
+
+
+def test_quiet_subscription_waits_in_order_for_a_waking_event():
+    """A ``wake=False`` sample does not end a ``wake_all=False`` wait early: the wait returns it at
+    its timeout, or, before the waking sample that came after it, once that one arrives; a
+    ``wake_all=True`` wait returns it at once."""
+    import threading
+    import time
+
+    def later(s, fn):
+        t = threading.Timer(s, fn)
+        t.start()
+        return t
+
+    with open_bus(BusConfig("router", listen=("tcp/127.0.0.1:0",), adminspace=True)) as r:
+        locs = r.locators()
+        with open_bus(BusConfig("client", connect=tuple(locs))) as c:
+            c.subscribe("uavrel/t/radio/*", wake=False)
+            c.subscribe("uavrel/t/cmd")
+            time.sleep(0.3)                       # the declarations reach the router
+            r.put("uavrel/t/radio/1", b"r1")
+            time.sleep(0.3)
+            assert c.recv(0.0, wake_all=False).payload == b"r1"    # already here: returned at once
+            later(0.1, lambda: r.put("uavrel/t/radio/2", b"r2"))
+            t0 = time.monotonic()
+            assert c.recv(1.0, wake_all=False).payload == b"r2"    # at the timeout, not before
+            assert time.monotonic() - t0 >= 0.95
+            later(0.1, lambda: r.put("uavrel/t/radio/2", b"r3"))
+            later(0.4, lambda: r.put("uavrel/t/cmd", b"c1"))
+            t0 = time.monotonic()
+            assert c.recv(5.0, wake_all=False).payload == b"r3"    # woken by the command
+            assert 0.35 <= time.monotonic() - t0 < 4.0
+            assert c.recv(1.0, wake_all=False).payload == b"c1"
+            later(0.1, lambda: r.put("uavrel/t/radio/3", b"r4"))
+            t0 = time.monotonic()
+            assert c.recv(5.0, wake_all=True).payload == b"r4"     # a wait that asks for every event
+            assert time.monotonic() - t0 < 4.0
