@@ -15,7 +15,11 @@ heap, so their PSS holds most of it); virtual time, packets and RMSE
 against the reference; where the phases' wall time went (LTI and iteration phases, and the TDMA
 slot barrier: from a sender's ``sent`` record to the next slot's grant at its sender, from the
 agents' traces); and the CPU time of each command (every process it waited for) and, as sampled,
-of the agents summed, the scheduler and the launcher. The wall ratios are printed three ways: the
+of the agents summed, the scheduler and the launcher; the sampled CPU split by stage (start-up:
+the first agent's start to every agent ready; LTI phases; iteration phases; from the stop to the
+end) and by process role and thread (each process's main thread, and its other threads: Zenoh's
+runtime, and handler threads where handlers run on threads of their own), and the agents' CPU in
+the phases per radio message that reached an agent (delivered or dropped after arriving). The wall ratios are printed three ways: the
 launcher's wall time (start-up and phases) and the phases' wall time against ``uavrel sim``'s wall
 time (its phases), and the two commands end to end (both measure every UAV first). The PSS figures are what :mod:`uavrel.runtime.memguard` estimates a swarm's
 memory from. A forked agent's RSS counts every page of the launcher it maps, shared or not, so
@@ -111,6 +115,19 @@ def _cpu_s(pid: int) -> float | None:
     return (int(f[11]) + int(f[12])) / os.sysconf("SC_CLK_TCK")
 
 
+def _main_thread_cpu_s(pid: int) -> float | None:
+    """User + system CPU time (s) of ``pid``'s main thread (the one it started with), None once it
+    is gone; the process's other threads are Zenoh's runtime and, for handlers on Python threads,
+    one thread per subscription (two reads per process, however many threads it has, so sampling
+    costs every mode alike)."""
+    try:
+        stat = Path(f"/proc/{pid}/task/{pid}/stat").read_text()
+    except OSError:
+        return None
+    f = stat[stat.rindex(")") + 2:].split()
+    return (int(f[11]) + int(f[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def _rollup(pid: int) -> dict[str, float] | None:
     """RSS, PSS and USS of ``pid`` in MB (None once it is gone)."""
     try:
@@ -148,6 +165,10 @@ class Sampler(threading.Thread):
         self.total_pss_mb = 0.0
         self.max_procs = 0
         self.cpu: dict[int, float] = {}       # last CPU time seen per process (s)
+        #: last CPU time (s) seen per process by "role/thread" (agent/main, agent/other threads,
+        #: scheduler/..., launcher/...), and its sums by time: :meth:`cpu_between`
+        self.threads: dict[int, dict[str, float]] = {}
+        self.series: list[tuple[int, dict[str, float]]] = []
         #: the launcher's (agents alive, PSS, USS) in each sample: :meth:`launcher_split`
         self.launcher: list[tuple[int, float, float]] = []
         self.done = threading.Event()
@@ -168,6 +189,10 @@ class Sampler(threading.Thread):
                 cpu = _cpu_s(c)
                 if cpu is not None:
                     self.cpu[c] = cpu
+                main = _main_thread_cpu_s(c)
+                if cpu is not None and main is not None:
+                    role = "launcher" if c == self.pid else _role(cmd, comm)
+                    self.threads[c] = {f"{role}/main": main, f"{role}/other threads": max(cpu - main, 0.0)}
                 total, n = total + m["pss"], n + 1
                 self.role.setdefault(c, "launcher" if c == self.pid else _role(cmd, comm))
                 p = self.peak.setdefault(c, dict.fromkeys(m, 0.0))
@@ -175,9 +200,27 @@ class Sampler(threading.Thread):
                     p[k] = max(p[k], v)
             if mine is not None:
                 self.launcher.append((n_agents, mine["pss"], mine["uss"]))
+            sums: dict[str, float] = {}
+            for per in self.threads.values():
+                for kind, v in per.items():
+                    sums[kind] = sums.get(kind, 0.0) + v
+            self.series.append((time.time_ns(), sums))
             self.total_pss_mb = max(self.total_pss_mb, total)
             self.max_procs = max(self.max_procs, n)
             self.done.wait(self.period_s)
+
+    def cpu_between(self, t0_ns: int, t1_ns: int) -> dict[str, float]:
+        """CPU (s) by "role/kind" from the last sample before ``t0_ns`` to the last before ``t1_ns``
+        (wall clock, as the traces' ``w_ns``)."""
+        def at(t: int) -> dict[str, float]:
+            got: dict[str, float] = {}
+            for ts, v in self.series:
+                if ts > t:
+                    break
+                got = v
+            return got
+        a, b = at(t0_ns), at(t1_ns)
+        return {k: b.get(k, 0.0) - a.get(k, 0.0) for k in b}
 
     def launcher_split(self) -> dict[str, tuple[float, float]]:
         """The launcher's peak (PSS, USS) in MB over the samples with no agent alive (before the
@@ -231,7 +274,28 @@ def bench_swarm(scenario: Path, opts: list[str], spawn: str, out: Path, timeout_
     for role in ("launcher", "scheduler", "agent"):
         row[f"{role}_cpu_s"] = sum(v for c, v in mem.cpu.items() if mem.role.get(c) == role)
     row.update(_phase_breakdown(sw))
+    row["stage_cpu"] = _stage_cpu(mem, sched, started)
     return row
+
+
+#: The stages of a swarm run the CPU figures are split into, by the scheduler's trace.
+STAGES = ("start-up", "LTI", "iterations", "stop")
+
+
+def _stage_cpu(mem: "Sampler", sched: list[dict], started_ns: int | None) -> dict:
+    """CPU (s) by role and thread (main, other) in each stage: start-up (the first agent's start
+    to ``all_ready``), LTI phases, iteration phases, and from ``stop`` to the last sample (the
+    agents' exit, the launcher's summary); and each stage's wall time."""
+    ph = [e for e in sched if e["ev"] == "phase"]
+    ready = next((e["w_ns"] for e in sched if e["ev"] == "all_ready"), None)
+    stop = next((e["w_ns"] for e in sched if e["ev"] == "stop"), None)
+    lti = [e["w_ns"] for e in ph if e["kind"] in ("lti", "lti_graph")]
+    if not (started_ns and ready and stop and mem.series):
+        return {}
+    lti_end = max(lti) if lti else ready
+    cuts = [started_ns, ready, lti_end, stop, mem.series[-1][0]]
+    return {name: {"wall_s": (b - a) / 1e9, **mem.cpu_between(a, b)}
+            for name, a, b in zip(STAGES, cuts, cuts[1:])}
 
 
 def _phase_breakdown(run: Path) -> dict:
@@ -244,6 +308,9 @@ def _phase_breakdown(run: Path) -> dict:
     out = {"lti_wall_s": sum(e["wall_ms"] for e in ph if e["kind"] in ("lti", "lti_graph")) / 1e3,
            "iter_wall_s": sum(e["wall_ms"] for e in ph if e["kind"] not in ("lti", "lti_graph")) / 1e3,
            "slots": sum(e["slots"] for e in ph)}
+    #: radio messages that reached an agent: delivered (``recv``) or dropped after arriving (not
+    #: out of range, which are traced without being received, nor missing)
+    out["radio_rx"] = 0
     opened: dict[int, list[int]] = {}     # phase -> when each sender got the grant it sent on
     sent: dict[int, list[int]] = {}
     for f in sorted((run / "trace").glob("uav-*.jsonl")):
@@ -251,7 +318,10 @@ def _phase_breakdown(run: Path) -> dict:
         for e in _trace(f):
             if e["ev"] == "ctrl" and e.get("op") == "grant" and e.get("dir") == "rx":
                 last_grant[e["phase"]] = e["w_ns"]
-            elif e["ev"] == "sent":
+            elif e["ev"] == "recv" or (e["ev"] == "drop" and "src" in e and "bytes" in e
+                                       and e.get("cause") not in ("out_of_range", "transport")):
+                out["radio_rx"] += 1
+            if e["ev"] == "sent":
                 sent.setdefault(e["phase"], []).append(e["w_ns"])
                 if e["phase"] in last_grant:
                     opened.setdefault(e["phase"], []).append(last_grant[e["phase"]])
@@ -313,6 +383,19 @@ def _print(scenario: Path, ref: dict, rows: list[dict]) -> None:
         print(f"    CPU: command {r['cmd_cpu_s']:.1f} s (sim's {ref['cmd_cpu_s']:.1f} s); as sampled: agents "
               f"{r['agent_cpu_s']:.1f} s summed, scheduler {r['scheduler_cpu_s']:.1f} s, "
               f"launcher {r['launcher_cpu_s']:.1f} s")
+        st = r.get("stage_cpu") or {}
+        if st:
+            kinds = sorted({k for v in st.values() for k in v if k != "wall_s"},
+                           key=lambda k: -sum(v.get(k, 0.0) for v in st.values()))
+            kinds = [k for k in kinds if sum(v.get(k, 0.0) for v in st.values()) >= 0.05]
+            print(f"    CPU s by stage ({' / '.join(STAGES)}; wall "
+                  f"{' / '.join(format(st[n]['wall_s'], '.1f') for n in STAGES)} s), by process role and thread:")
+            for k in kinds:
+                print(f"      {k:<20} " + " / ".join(f"{st[n].get(k, 0.0):5.2f}" for n in STAGES))
+            ph_agents = sum(v for n in ("LTI", "iterations") for k, v in st[n].items() if k.startswith("agent/"))
+            if r.get("radio_rx"):
+                print(f"    agents' CPU in the phases {ph_agents:.2f} s for {r['radio_rx']} radio messages received: "
+                      f"{ph_agents / r['radio_rx'] * 1e3:.2f} ms per message received (all their work included)")
         for k in ("converged", "virtual_time_ms", "rounds"):
             print(f"    {k:<16} swarm {a.get(k)!s:>14}   sim {b.get(k)!s:>14}")
         pk = lambda s: (s["packets"]["init_total"] + s["packets"]["iteration_total"]) if s else None  # noqa: E731
