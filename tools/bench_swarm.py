@@ -71,7 +71,9 @@ def _timed(argv: list[str], timeout_s: float, sample: bool) -> tuple[int, float,
                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     sampler = Sampler(p.pid) if sample else None
     if sampler is not None:
+        sampler.cpu_sampler = CpuSampler(p.pid)
         sampler.start()
+        sampler.cpu_sampler.start()
     try:
         _, err = p.communicate(timeout=timeout_s)
     except BaseException:
@@ -80,8 +82,9 @@ def _timed(argv: list[str], timeout_s: float, sample: bool) -> tuple[int, float,
         raise
     finally:
         if sampler is not None:
-            sampler.done.set()
-            sampler.join()
+            for t in (sampler, sampler.cpu_sampler):
+                t.done.set()
+                t.join()
     wall = time.monotonic() - t0
     if p.returncode not in (0, 1):
         sys.stderr.write(err)
@@ -165,13 +168,10 @@ class Sampler(threading.Thread):
         self.total_pss_mb = 0.0
         self.max_procs = 0
         self.cpu: dict[int, float] = {}       # last CPU time seen per process (s)
-        #: last CPU time (s) seen per process by "role/thread" (agent/main, agent/other threads,
-        #: scheduler/..., launcher/...), and its sums by time: :meth:`cpu_between`
-        self.threads: dict[int, dict[str, float]] = {}
-        self.series: list[tuple[int, dict[str, float]]] = []
         #: the launcher's (agents alive, PSS, USS) in each sample: :meth:`launcher_split`
         self.launcher: list[tuple[int, float, float]] = []
         self.done = threading.Event()
+        self.cpu_sampler: CpuSampler | None = None     # started beside it by _timed
 
     def run(self) -> None:
         while not self.done.is_set():
@@ -189,10 +189,6 @@ class Sampler(threading.Thread):
                 cpu = _cpu_s(c)
                 if cpu is not None:
                     self.cpu[c] = cpu
-                main = _main_thread_cpu_s(c)
-                if cpu is not None and main is not None:
-                    role = "launcher" if c == self.pid else _role(cmd, comm)
-                    self.threads[c] = {f"{role}/main": main, f"{role}/other threads": max(cpu - main, 0.0)}
                 total, n = total + m["pss"], n + 1
                 self.role.setdefault(c, "launcher" if c == self.pid else _role(cmd, comm))
                 p = self.peak.setdefault(c, dict.fromkeys(m, 0.0))
@@ -200,13 +196,50 @@ class Sampler(threading.Thread):
                     p[k] = max(p[k], v)
             if mine is not None:
                 self.launcher.append((n_agents, mine["pss"], mine["uss"]))
+            self.total_pss_mb = max(self.total_pss_mb, total)
+            self.max_procs = max(self.max_procs, n)
+            self.done.wait(self.period_s)
+
+    def launcher_split(self) -> dict[str, tuple[float, float]]:
+        """The launcher's peak (PSS, USS) in MB over the samples with no agent alive (before the
+        first fork, after the last exit: it alone maps its heap) and over those with every agent
+        alive (the most seen in one sample: they share its heap)."""
+        most = max((k for k, _, _ in self.launcher), default=0)
+        out = {}
+        for name, want in (("alone", 0), ("all agents up", most)):
+            got = [(p, u) for k, p, u in self.launcher if k == want]
+            out[name] = (max(p for p, _ in got), max(u for _, u in got)) if got else (float("nan"),) * 2
+        return out
+
+
+class CpuSampler(threading.Thread):
+    """CPU time of ``pid`` and every child of it by role and thread (each process's main thread,
+    and its other threads), summed per sample, every ``period_s`` (two ``stat`` reads per process,
+    so it samples far more often than :class:`Sampler`'s ``smaps_rollup``, and costs every mode
+    alike however many threads a process has)."""
+
+    def __init__(self, pid: int, period_s: float = 0.25) -> None:
+        super().__init__(daemon=True)
+        self.pid, self.period_s = pid, period_s
+        #: last CPU time (s) seen per process by "role/thread" (agent/main, agent/other threads,
+        #: scheduler/..., launcher/...), and its sums by time: :meth:`cpu_between`
+        self.threads: dict[int, dict[str, float]] = {}
+        self.series: list[tuple[int, dict[str, float]]] = []
+        self.done = threading.Event()
+
+    def run(self) -> None:
+        while not self.done.is_set():
+            t = time.time_ns()
+            for c, (cmd, comm) in {self.pid: ("", "launcher"), **_children(self.pid)}.items():
+                cpu, main = _cpu_s(c), _main_thread_cpu_s(c)
+                if cpu is not None and main is not None:
+                    role = "launcher" if c == self.pid else _role(cmd, comm)
+                    self.threads[c] = {f"{role}/main": main, f"{role}/other threads": max(cpu - main, 0.0)}
             sums: dict[str, float] = {}
             for per in self.threads.values():
                 for kind, v in per.items():
                     sums[kind] = sums.get(kind, 0.0) + v
-            self.series.append((time.time_ns(), sums))
-            self.total_pss_mb = max(self.total_pss_mb, total)
-            self.max_procs = max(self.max_procs, n)
+            self.series.append((t, sums))
             self.done.wait(self.period_s)
 
     def cpu_between(self, t0_ns: int, t1_ns: int) -> dict[str, float]:
@@ -221,17 +254,6 @@ class Sampler(threading.Thread):
             return got
         a, b = at(t0_ns), at(t1_ns)
         return {k: b.get(k, 0.0) - a.get(k, 0.0) for k in b}
-
-    def launcher_split(self) -> dict[str, tuple[float, float]]:
-        """The launcher's peak (PSS, USS) in MB over the samples with no agent alive (before the
-        first fork, after the last exit: it alone maps its heap) and over those with every agent
-        alive (the most seen in one sample: they share its heap)."""
-        most = max((k for k, _, _ in self.launcher), default=0)
-        out = {}
-        for name, want in (("alone", 0), ("all agents up", most)):
-            got = [(p, u) for k, p, u in self.launcher if k == want]
-            out[name] = (max(p for p, _ in got), max(u for _, u in got)) if got else (float("nan"),) * 2
-        return out
 
 
 def _trace(path: Path) -> list[dict]:
@@ -274,7 +296,7 @@ def bench_swarm(scenario: Path, opts: list[str], spawn: str, out: Path, timeout_
     for role in ("launcher", "scheduler", "agent"):
         row[f"{role}_cpu_s"] = sum(v for c, v in mem.cpu.items() if mem.role.get(c) == role)
     row.update(_phase_breakdown(sw))
-    row["stage_cpu"] = _stage_cpu(mem, sched, started)
+    row["stage_cpu"] = _stage_cpu(mem.cpu_sampler, sched, started)
     return row
 
 
@@ -282,7 +304,7 @@ def bench_swarm(scenario: Path, opts: list[str], spawn: str, out: Path, timeout_
 STAGES = ("start-up", "LTI", "iterations", "stop")
 
 
-def _stage_cpu(mem: "Sampler", sched: list[dict], started_ns: int | None) -> dict:
+def _stage_cpu(mem: "CpuSampler", sched: list[dict], started_ns: int | None) -> dict:
     """CPU (s) by role and thread (main, other) in each stage: start-up (the first agent's start
     to ``all_ready``), LTI phases, iteration phases, and from ``stop`` to the last sample (the
     agents' exit, the launcher's summary); and each stage's wall time."""
