@@ -24,6 +24,7 @@ space prefix) and its own router port.
 from __future__ import annotations
 
 import faulthandler
+import gc
 import json
 import logging
 import os
@@ -31,6 +32,7 @@ import secrets
 import shutil
 import signal
 import sys
+import threading
 from collections.abc import Callable
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -273,6 +275,7 @@ def run_swarm(scenario: Scenario, o: SwarmOptions, progress: ProgressFn | None =
     sup = Supervisor()
     sigs = _Signals()
     spawn_s, spawn_ns = 0.0, 0
+    reference: _Reference | None = None
     try:
         try:
             signal.signal(signal.SIGINT, sigs.handler)
@@ -293,6 +296,9 @@ def run_swarm(scenario: Scenario, o: SwarmOptions, progress: ProgressFn | None =
                 with sigs.held():
                     sup.start(tracker_spec(o, run_id, loopback_locators(locs), scenario))
             spawn_s = wall_time_s() - spawn_t0
+            if o.compare_reference:
+                reference = _Reference(exp)     # after the last fork: a fork never copies its thread
+                reference.start()
             _monitor(sup, sched, agents, o.run_dir, t0 + timeout_s, progress)
             sup.wait(agents, 10.0)
         except (KeyboardInterrupt, _Interrupt):
@@ -327,12 +333,37 @@ def run_swarm(scenario: Scenario, o: SwarmOptions, progress: ProgressFn | None =
             f"cannot write {o.run_dir / 'processes.json'}: {exc.strerror or exc}"
     if code != EXIT_OK:
         return code, None, msg
+    if reference is not None:
+        reference.join()        # _summarise reads its result (or, had it failed, computes it again)
     try:
         alive_at_end = {u for c in sup.children if c.stop_signal and (u := uav_of(c.spec.name)) is not None}
         return _summarise(exp, scenario, o, wall_s=wall_s, spawn_s=spawn_s, spawn_ns=spawn_ns, run_id=run_id, rcs=rcs,
                           alive_at_end=alive_at_end)
     except OSError as exc:
         return EXIT_FAILURE, None, f"cannot write the summary to {o.run_dir}: {exc.strerror or exc}"
+
+
+class _Reference(threading.Thread):
+    """The centralized reference solution the summary compares the swarm with
+    (``Experiment.centralized``, the same computation ``uavrel sim`` makes), computed in the
+    launcher while the swarm runs rather than after it: the phases leave a core idle much of the
+    time (the TDMA slots are a chain of wake-ups across processes), and the launcher itself only
+    watches. It starts after the last agent is forked (a forked child gets only the forking thread,
+    and any lock this one held would stay locked in it) and freezes the launcher's heap first
+    (``gc.freeze``): a full collection would otherwise write to every object's header and copy the
+    pages the agents share with the launcher. A failure is not kept: the summary then computes the
+    reference again in the main thread, where it raises as it always did."""
+
+    def __init__(self, exp) -> None:
+        super().__init__(name="centralized-reference", daemon=True)   # an interrupted run does not wait
+        self.exp = exp
+
+    def run(self) -> None:
+        gc.freeze()
+        try:
+            self.exp.centralized()
+        except Exception:   # noqa: BLE001  (computed again, and raised, by the summary: see above)
+            log.debug("the centralized reference failed in the background", exc_info=True)
 
 
 def _write_inputs(exp, scenario: Scenario, run_dir: Path) -> None:
