@@ -15,7 +15,9 @@ Order of events (docs/RUNTIME.md):
 4. the launcher shows live progress from the scheduler's trace, watches the children and
    an overall deadline, and stops everything (SIGINT -> SIGTERM -> SIGKILL, within 5 s)
    on Ctrl-C, on a failure or on a hang;
-5. the traces are merged into ``summary.json`` by the same summary code as ``uavrel sim``.
+5. the traces are merged into ``summary.json`` by the same summary code as ``uavrel sim``, next
+   to the centralized reference solution, which a launcher thread computed while the swarm ran
+   (:class:`_Reference`).
 
 Two swarms at once on one host do not interfere: each has its own run id (the key
 space prefix) and its own router port.
