@@ -224,6 +224,7 @@ class CpuSampler(threading.Thread):
         #: last CPU time (s) seen per process by "role/thread" (agent/main, agent/other threads,
         #: scheduler/..., launcher/...), and its sums by time: :meth:`cpu_between`
         self.threads: dict[int, dict[str, float]] = {}
+        self.role: dict[int, str] = {}
         self.series: list[tuple[int, dict[str, float]]] = []
         self.done = threading.Event()
 
@@ -233,7 +234,9 @@ class CpuSampler(threading.Thread):
             for c, (cmd, comm) in {self.pid: ("", "launcher"), **_children(self.pid)}.items():
                 cpu, main = _cpu_s(c), _main_thread_cpu_s(c)
                 if cpu is not None and main is not None:
-                    role = "launcher" if c == self.pid else _role(cmd, comm)
+                    # a process keeps the role it had when first seen: an exiting one's command
+                    # line reads empty, which would move all its CPU to "other"
+                    role = self.role.setdefault(c, "launcher" if c == self.pid else _role(cmd, comm))
                     self.threads[c] = {f"{role}/main": main, f"{role}/other threads": max(cpu - main, 0.0)}
             sums: dict[str, float] = {}
             for per in self.threads.values():
