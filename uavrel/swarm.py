@@ -2,18 +2,22 @@
 
 Order of events (docs/RUNTIME.md):
 
-1. the scenario is already validated by the caller; the run directory gets
-   ``scenario.yaml``, ``truth.json`` and ``measurements.json`` (as the reference executor
-   writes them);
-2. the scheduler starts first (a Zenoh router on ``tcp/127.0.0.1:0``); its real locator is
-   read back from ``sched.json``, which it writes once it listens;
+1. the scenario is already validated by the caller; the run directory gets the run's
+   credentials;
+2. the scheduler starts first (a Zenoh router on ``tcp/127.0.0.1:0``), and while its interpreter
+   imports on the other core the launcher measures every UAV and writes ``scenario.yaml``,
+   ``truth.json`` and ``measurements.json`` (as the reference executor writes them); the
+   scheduler waits for ``scenario.yaml``, and its real locator is read back from ``sched.json``,
+   which it writes once it listens;
 3. the N agents start as clients of that locator, each in its own process group: exec'd
    (``--spawn exec``, one ``python -m agents.uav`` each) or forked from the launcher
    (``--spawn fork``, the default: :mod:`uavrel.runtime.zygote`), each with its own session;
 4. the launcher shows live progress from the scheduler's trace, watches the children and
    an overall deadline, and stops everything (SIGINT -> SIGTERM -> SIGKILL, within 5 s)
    on Ctrl-C, on a failure or on a hang;
-5. the traces are merged into ``summary.json`` by the same summary code as ``uavrel sim``.
+5. the traces are merged into ``summary.json`` by the same summary code as ``uavrel sim``, next
+   to the centralized reference solution, which a launcher thread computed while the swarm ran
+   (:class:`_Reference`).
 
 Two swarms at once on one host do not interfere: each has its own run id (the key
 space prefix) and its own router port.
@@ -22,6 +26,7 @@ space prefix) and its own router port.
 from __future__ import annotations
 
 import faulthandler
+import gc
 import json
 import logging
 import os
@@ -29,6 +34,7 @@ import secrets
 import shutil
 import signal
 import sys
+import threading
 from collections.abc import Callable
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -87,11 +93,14 @@ def child_env(extra: dict[str, str] | None = None) -> dict[str, str]:
     return env
 
 
-def scheduler_spec(o: SwarmOptions, run_id: str, n: int) -> ProcSpec:
+def scheduler_spec(o: SwarmOptions, run_id: str, n: int, wait_scenario_s: float = 0.0) -> ProcSpec:
+    """``wait_scenario_s``: how long the scheduler waits for the run's scenario.yaml to appear (it
+    is started before the launcher has measured every UAV and written it)."""
     argv = [o.python, "-m", "agents.scheduler", "--run-dir", str(o.run_dir), "--run-id", run_id,
             "--credentials", str(o.run_dir / auth.AUTH_DIR / auth.cred_name(auth.SCHED_USER)),
             "--phase-timeout", str(o.phase_timeout_s),
-            "--register-timeout", str(o.register_timeout_s or 60.0 + 1.0 * n)]
+            "--register-timeout", str(o.register_timeout_s or 60.0 + 1.0 * n),
+            "--wait-scenario", str(wait_scenario_s)]
     for ep in o.sched_listen:
         argv += ["--listen", ep]
     if o.lease_ms:
@@ -239,14 +248,12 @@ def _disk_note(run_dir: Path) -> str:
 def run_swarm(scenario: Scenario, o: SwarmOptions, progress: ProgressFn | None = None) -> tuple[int, dict | None, str]:
     """Run one swarm to the end. Returns (exit code, summary or None, message)."""
     from uavrel.experiment import Experiment
-    from uavrel.rundir import RunDirError, check_free_space, write_inputs
+    from uavrel.rundir import RunDirError, check_free_space
 
     run_id = o.run_id or new_run_id(scenario.name)
     exp = Experiment(scenario)
-    ms, _ = exp.suite.all_measurements(0)
     try:
         check_free_space(o.run_dir, scenario.n_uavs)
-        write_inputs(o.run_dir, scenario, exp.truth_periods(), ms, exp.suite.camera)
         # fresh credentials for every principal, owner-only, before any child exists (net/auth.py)
         auth.generate(o.run_dir, run_id, scenario.n_uavs)
     except (auth.AuthError, RunDirError) as exc:
@@ -270,14 +277,19 @@ def run_swarm(scenario: Scenario, o: SwarmOptions, progress: ProgressFn | None =
     sup = Supervisor()
     sigs = _Signals()
     spawn_s, spawn_ns = 0.0, 0
+    reference: _Reference | None = None
     try:
         try:
             signal.signal(signal.SIGINT, sigs.handler)
             signal.signal(signal.SIGTERM, sigs.handler)
+            # the scheduler first: its interpreter's imports run on the other core while this one
+            # measures every UAV (single-threaded); it waits for scenario.yaml, written below
+            with sigs.held():
+                sched = sup.start(scheduler_spec(o, run_id, scenario.n_uavs, wait_scenario_s=timeout_s))
+            _write_inputs(exp, scenario, o.run_dir)
+            t0 = wall_time_s()
             # the zygote: the agent's modules imported, its read-only data built, before any child exists
             zygote = Zygote.prepare(o.run_dir, scenario, exp.suite) if o.spawn == "fork" and ids else None
-            with sigs.held():
-                sched = sup.start(scheduler_spec(o, run_id, scenario.n_uavs))
             locs = wait_locators(o.run_dir / LOCATOR_FILE, sched)
             spawn_t0, spawn_ns = wall_time_s(), wall_time_ns()
             agents = _start_agents(sup, sigs, zygote, [agent_spec(o, run_id, i, loopback_locators(locs))
@@ -286,6 +298,9 @@ def run_swarm(scenario: Scenario, o: SwarmOptions, progress: ProgressFn | None =
                 with sigs.held():
                     sup.start(tracker_spec(o, run_id, loopback_locators(locs), scenario))
             spawn_s = wall_time_s() - spawn_t0
+            if o.compare_reference:
+                reference = _Reference(exp)     # after the last fork: a fork never copies its thread
+                reference.start()
             _monitor(sup, sched, agents, o.run_dir, t0 + timeout_s, progress)
             sup.wait(agents, 10.0)
         except (KeyboardInterrupt, _Interrupt):
@@ -320,12 +335,51 @@ def run_swarm(scenario: Scenario, o: SwarmOptions, progress: ProgressFn | None =
             f"cannot write {o.run_dir / 'processes.json'}: {exc.strerror or exc}"
     if code != EXIT_OK:
         return code, None, msg
+    if reference is not None:
+        reference.join()        # _summarise reads its result (or, had it failed, computes it again)
     try:
         alive_at_end = {u for c in sup.children if c.stop_signal and (u := uav_of(c.spec.name)) is not None}
         return _summarise(exp, scenario, o, wall_s=wall_s, spawn_s=spawn_s, spawn_ns=spawn_ns, run_id=run_id, rcs=rcs,
                           alive_at_end=alive_at_end)
     except OSError as exc:
         return EXIT_FAILURE, None, f"cannot write the summary to {o.run_dir}: {exc.strerror or exc}"
+
+
+class _Reference(threading.Thread):
+    """The centralized reference solution the summary compares the swarm with
+    (``Experiment.centralized``, the same computation ``uavrel sim`` makes), computed in the
+    launcher while the swarm runs rather than after it: the phases leave a core idle much of the
+    time (the TDMA slots are a chain of wake-ups across processes), and the launcher itself only
+    watches. It starts after the last agent is forked (a forked child gets only the forking thread,
+    and any lock this one held would stay locked in it) and freezes the launcher's heap first
+    (``gc.freeze``): a full collection would otherwise write to every object's header and copy the
+    pages the agents share with the launcher. A failure is not kept: the summary then computes the
+    reference again in the main thread, where it raises as it always did."""
+
+    def __init__(self, exp) -> None:
+        super().__init__(name="centralized-reference", daemon=True)   # an interrupted run does not wait
+        self.exp = exp
+
+    def run(self) -> None:
+        gc.freeze()
+        try:
+            self.exp.centralized()
+        except Exception:   # noqa: BLE001  (computed again, and raised, by the summary: see above)
+            log.debug("the centralized reference failed in the background", exc_info=True)
+
+
+def _write_inputs(exp, scenario: Scenario, run_dir: Path) -> None:
+    """Measure every UAV and write scenario.yaml, truth.json and measurements.json (as ``uavrel
+    sim`` does); a failure to write them is a :class:`SwarmError` (one line)."""
+    from uavrel.rundir import RunDirError, write_inputs
+
+    ms, _ = exp.suite.all_measurements(0)
+    try:
+        write_inputs(run_dir, scenario, exp.truth_periods(), ms, exp.suite.camera)
+    except RunDirError as exc:
+        raise SwarmError(f"error: {exc}") from None
+    except OSError as exc:
+        raise SwarmError(f"error: cannot write the run directory {run_dir}: {exc.strerror or exc}") from None
 
 
 def _summarise(exp, scenario: Scenario, o: SwarmOptions, *, wall_s: float, spawn_s: float, spawn_ns: int, run_id: str,

@@ -17,6 +17,7 @@ import logging
 import queue
 import re
 from dataclasses import dataclass, field
+from collections.abc import Callable
 from typing import Any
 
 import zenoh
@@ -92,24 +93,40 @@ def make_config(cfg: BusConfig) -> zenoh.Config:
 class ZenohBus:
     """One Zenoh session and the declarations of one process, feeding one bounded inbox."""
 
-    def __init__(self, session: zenoh.Session, inbox_size: int = 100_000, mac_key: bytes | None = None) -> None:
+    def __init__(self, session: zenoh.Session, inbox_size: int = 100_000, mac_key: bytes | None = None,
+                 direct: bool = True) -> None:
+        """``direct``: the handlers run on the session's receive thread (:func:`direct`); a router's
+        session (the scheduler's) keeps a Python thread per entity, since its receive threads
+        forward every client's messages to the other clients, and a handler of its own waiting
+        there for this process's GIL would hold that forwarding up."""
         self.session = session
+        self._handler = direct_handler if direct else _indirect
         self.inbox: queue.Queue[Event] = queue.Queue(maxsize=inbox_size)
         self.overflow = 0
         #: with a run key, every put, query and reply carries auth.tag in its attachment and
         #: whatever arrives without a valid one is dropped here and counted
         self.mac_key = mac_key
         self.unauthenticated = 0
+        self._wake_all = True          # does a quiet sample wake the current wait (recv)?
         self._entities: list[Any] = []
         self._publishers: dict[str, Any] = {}
         self._closed = False
 
     # --------------------------------------------------------------- feeding the inbox
-    def _push(self, ev: Event) -> None:
-        try:
-            self.inbox.put_nowait(ev)
-        except queue.Full:
-            self.overflow += 1
+    def _push(self, ev: Event, wake: bool = True) -> None:
+        """Append ``ev`` to the inbox, and wake a :meth:`recv` waiting on it unless ``wake`` is False
+        and that wait did not ask for every event (``recv(..., wake_all=False)``): the event then
+        waits, in its place in arrival order, until the next waking event or a wait that asks for
+        every event takes it. (``queue.Queue.put_nowait`` without its ``notify``.)"""
+        q = self.inbox
+        with q.mutex:
+            if 0 < q.maxsize <= q._qsize():
+                self.overflow += 1
+                return
+            q._put(ev)
+            q.unfinished_tasks += 1
+            if wake or self._wake_all:
+                q.not_empty.notify()
 
     def _authentic(self, key: str, payload: bytes, attachment: Any) -> bool:
         if self.mac_key is None:
@@ -122,11 +139,14 @@ class ZenohBus:
     def _tag(self, key: str, payload: bytes) -> bytes | None:
         return auth.tag(self.mac_key, key, payload) if self.mac_key is not None else None
 
-    def _on_sample(self, s: zenoh.Sample) -> None:
+    def _on_sample(self, s: zenoh.Sample, wake: bool = True) -> None:
         if s.kind == zenoh.SampleKind.PUT:
             key, payload = str(s.key_expr), s.payload.to_bytes()
             if self._authentic(key, payload, s.attachment):
-                self._push(Event("sample", key, payload, rx_wall_ns=wall_time_ns()))
+                self._push(Event("sample", key, payload, rx_wall_ns=wall_time_ns()), wake)
+
+    def _on_quiet_sample(self, s: zenoh.Sample) -> None:
+        self._on_sample(s, wake=False)
 
     def _on_alive(self, s: zenoh.Sample) -> None:
         self._push(Event("alive", str(s.key_expr), alive=s.kind == zenoh.SampleKind.PUT, rx_wall_ns=wall_time_ns()))
@@ -140,14 +160,21 @@ class ZenohBus:
             q.__exit__()       # finish it at once: no answer for an unauthenticated query
 
     # ------------------------------------------------------------------ declarations
-    def subscribe(self, keyexpr: str) -> None:
-        self._entities.append(self.session.declare_subscriber(keyexpr, self._on_sample))
+    def subscribe(self, keyexpr: str, wake: bool = True) -> None:
+        """Subscribe to ``keyexpr``. ``wake=False``: a sample on it does not wake a :meth:`recv` that
+        waits with ``wake_all=False``; it waits in the inbox, in arrival order, until the next
+        waking event does. For samples the process only stores until a later event needs them (an
+        agent's radio messages until the phase's ``close``): each would otherwise cost the process
+        a wake-up of its main thread, on a host where every core is busy."""
+        cb = self._on_sample if wake else self._on_quiet_sample
+        self._entities.append(self.session.declare_subscriber(keyexpr, self._handler(cb)))
 
     def subscribe_liveliness(self, keyexpr: str, history: bool = True) -> None:
-        self._entities.append(self.session.liveliness().declare_subscriber(keyexpr, self._on_alive, history=history))
+        self._entities.append(self.session.liveliness().declare_subscriber(keyexpr, self._handler(self._on_alive),
+                                                                           history=history))
 
     def declare_queryable(self, keyexpr: str) -> None:
-        self._entities.append(self.session.declare_queryable(keyexpr, self._on_query))
+        self._entities.append(self.session.declare_queryable(keyexpr, self._handler(self._on_query)))
 
     def declare_token(self, key: str) -> None:
         self._entities.append(self.session.liveliness().declare_token(key))
@@ -186,7 +213,11 @@ class ZenohBus:
         with ev.query as q:
             q.reply(key, payload, attachment=tag)
 
-    def recv(self, timeout_s: float | None) -> Event | None:
+    def recv(self, timeout_s: float | None, wake_all: bool = True) -> Event | None:
+        """The oldest event of the inbox, waiting up to ``timeout_s`` for one (None: it timed out).
+        ``wake_all=False``: a sample of a ``wake=False`` subscription that arrives during the wait
+        does not end it (one already waiting in the inbox is returned at once, as any event)."""
+        self._wake_all = wake_all
         try:
             return self.inbox.get(timeout=timeout_s) if timeout_s is None or timeout_s > 0 else self.inbox.get_nowait()
         except queue.Empty:
@@ -238,6 +269,23 @@ class ZenohBus:
         self.close()
 
 
+def _indirect(fn: Callable[[Any], None]) -> Callable[[Any], None]:
+    """A plain callable: Zenoh runs it on a Python thread of the entity's own, fed by a FIFO."""
+    return fn
+
+
+def direct_handler(fn: Callable[[Any], None]) -> zenoh.handlers.Callback:
+    """``fn`` as a handler that runs on the session's own receive thread (ZENOH.md section 4, handler
+    table: ``indirect=False``), not on a Python thread of its own fed by a FIFO (the plain-callable
+    default). Why: an agent has one entity per in-range UAV's radio key (about 40 at paper-100), and
+    with the default each received message cost a wake-up of that entity's thread on top of the main
+    thread's (and each entity a thread to start, a thread to join at close); the handlers here do
+    nothing but check a tag and push onto :attr:`ZenohBus.inbox`, so holding the receive path while
+    they run costs it microseconds. It also leaves no non-daemon callback thread that could hang an
+    exit (ZENOH.md section 3)."""
+    return zenoh.handlers.Callback(fn, indirect=False)
+
+
 def open_bus(cfg: BusConfig, attempts: int = 50, retry_s: float = 0.1) -> ZenohBus:
     """Open a session, retrying while the router is not up yet (a client fails at once)."""
     zenoh.init_log_from_env_or("error")
@@ -245,7 +293,7 @@ def open_bus(cfg: BusConfig, attempts: int = 50, retry_s: float = 0.1) -> ZenohB
     last: Exception | None = None
     for _ in range(max(1, attempts)):
         try:
-            return ZenohBus(zenoh.open(conf), mac_key=cfg.mac_key)
+            return ZenohBus(zenoh.open(conf), mac_key=cfg.mac_key, direct=cfg.mode != "router")
         except Exception as exc:  # zenoh.ZError; the router may not listen yet
             last = exc
             sleep_s(retry_s)
