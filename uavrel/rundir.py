@@ -80,17 +80,19 @@ def write_inputs(run: Path, s: Scenario, truth_periods: list[tuple[int, float, M
 
 
 def write_traces(run: Path, traces: Mapping[str, Iterable[dict]]) -> None:
-    """One JSONL trace per process (``traces``: records by process name), as a swarm writes them;
-    a record holder with ``write_to`` (a :class:`~uavrel.runtime.tracing.MemoryTrace`) writes its
-    JSONL text as it is."""
+    """One JSONL trace per process (``traces``: records by process name), as a swarm writes them.
+    A record holder with ``dump`` (a :mod:`uavrel.runtime.tracing` trace) puts its JSONL text
+    there as it is: a spooled trace's file is linked (or copied in blocks), so no trace is read
+    into memory."""
     tdir = run / "trace"
     tdir.mkdir(parents=True, exist_ok=True)
     for name, evs in traces.items():
-        with open(tdir / f"{name}.jsonl", "wb") as f:
-            if hasattr(evs, "write_to"):
-                evs.write_to(f)
-            else:
-                f.writelines(dumps(e) + b"\n" for e in evs)
+        path = tdir / f"{name}.jsonl"
+        if hasattr(evs, "dump"):
+            evs.dump(path)
+            continue
+        with open(path, "wb") as f:
+            f.writelines(dumps(e) + b"\n" for e in evs)
 
 
 def read_traces(run: Path) -> list[dict]:

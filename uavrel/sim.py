@@ -14,6 +14,7 @@ every measurement in one problem (:func:`uavrel.schemes.assembly.centralized_sol
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable
 
 from uavrel.clock import wall_time_s
@@ -23,7 +24,7 @@ from uavrel.net.keys import Keys
 from uavrel.runtime.agent import AgentOptions, UavAgent
 from uavrel.runtime.record import RunRecord, run_record
 from uavrel.runtime.scheduler import Scheduler
-from uavrel.runtime.tracing import MemoryTrace
+from uavrel.runtime.tracing import JsonlSpool, SpoolDir, SpooledTrace
 from uavrel.scenario import Scenario
 from uavrel.schemes.assembly import centralized_solve
 from uavrel.schemes.variants import with_estimation
@@ -42,19 +43,11 @@ MEMORY_RUN_ID = "sim"
 NOT_IN_RECORD = frozenset({"ctrl"})
 
 
-class _Lazy(dict):
-    """UAV -> its records, decoded when ``get`` asks for them (one UAV at a time)."""
-
-    def get(self, key, default=None):
-        f = super().get(key)
-        return default if f is None else f()
-
-
-class _ProgressTrace(MemoryTrace):
+class _ProgressTrace(SpooledTrace):
     """The scheduler's trace, also feeding the CLI's progress display once per phase."""
 
-    def __init__(self, clock_ns, n: int, progress: ProgressFn | None) -> None:
-        super().__init__(clock_ns)
+    def __init__(self, clock_ns, path, spool: SpoolDir, n: int, progress: ProgressFn | None) -> None:
+        super().__init__(clock_ns, path, spool)
         self.n = n
         self.progress = progress
 
@@ -70,7 +63,14 @@ class InProcessExecutor:
 
     :meth:`run` does everything; :meth:`run_lti`, :meth:`step` and :meth:`run_iterations` let a
     caller stop between phases and look at the nodes (:attr:`nodes`), as the scheduler's loop
-    would run them."""
+    would run them.
+
+    Every process's trace records are spooled to a file as they are written
+    (:class:`~uavrel.runtime.tracing.SpooledTrace`, in a temporary folder removed once nothing
+    refers to it), and the run record is built from those files one record at a time, its packet
+    and state records spooled again (:attr:`RunRecord.events`): the executor's memory does not
+    grow with the run's records. The run directory's trace files are these files
+    (:func:`uavrel.rundir.write_traces` links or copies them)."""
 
     def __init__(self, scenario: Scenario, suite: SensorSuite | None = None, scheme: str | None = None,
                  model: str | None = None, progress: ProgressFn | None = None) -> None:
@@ -82,7 +82,9 @@ class InProcessExecutor:
         self.hub = MemoryHub()
         clock = self.hub.clock
         keys = Keys(MEMORY_RUN_ID)
-        self.sched_trace = _ProgressTrace(clock.ns, len(self.ids), progress)
+        self.spool = SpoolDir()
+        self._n_records = itertools.count()
+        self.sched_trace = _ProgressTrace(clock.ns, self._trace_path(SCHEDULER), self.spool, len(self.ids), progress)
         sbus = self.hub.bus(SCHEDULER)
         self.sched = Scheduler(self.s, keys, sbus, self.sched_trace, clock=clock, world=self.suite.world,
                                lti_only=self.scheme == "centralized")
@@ -90,12 +92,12 @@ class InProcessExecutor:
         self.sched.declare()
         self.planner: Planner = self.sched.planner
         self.comm = self.sched.comm          # radio neighbours (the unit-disk graph)
-        self.traces: dict[int, MemoryTrace] = {}
+        self.traces: dict[int, SpooledTrace] = {}
         self.agents: dict[int, UavAgent] = {}
         known = (self.sched.scenario_yaml, self.s, self.suite)
         for i in self.ids:
             bus = self.hub.bus(proc_name(i))
-            tr = self.traces[i] = MemoryTrace(clock.ns)
+            tr = self.traces[i] = SpooledTrace(clock.ns, self._trace_path(proc_name(i)), self.spool)
             a = self.agents[i] = UavAgent(AgentOptions(i, MEMORY_RUN_ID), bus, tr, clock=clock, clock_ns=clock.ns)
             a.start()
             a.join(known)
@@ -107,6 +109,9 @@ class InProcessExecutor:
         self.pending: Phase | None = None
         self._record_now: RunRecord | None = RunRecord(self.scheme, self.model)
         self._t0 = wall_time_s()
+
+    def _trace_path(self, name: str):
+        return self.spool.path / "trace" / f"{name}.jsonl"
 
     @property
     def nodes(self) -> dict[int, Node]:
@@ -156,12 +161,13 @@ class InProcessExecutor:
         return self._record_now
 
     def _record(self) -> RunRecord:
-        # the UAVs' traces are decoded one UAV at a time and without their control records, which
-        # the run record does not read (they are most of a long run's records: decoding them all
-        # left the decoded dicts' memory behind); the run directory's files are written from the text
-        sched = self.sched_trace.read()
-        uavs = _Lazy({i: (lambda t=t: t.read_except(NOT_IN_RECORD)) for i, t in self.traces.items()})
-        rec, _ = run_record(self.s, sched, uavs, wall_time_s() - self._t0)
+        # the traces are read from their files one record at a time, the UAVs' without decoding
+        # their control records, which the run record does not read (most of a long run's
+        # records); the records the summary reads go to a file of their own
+        uavs = {i: t.iter_except(NOT_IN_RECORD) for i, t in self.traces.items()}     # generators: read when run
+        events = JsonlSpool(self.spool.path / f"events-{next(self._n_records)}.jsonl", self.spool, temporary=True)
+        rec, _ = run_record(self.s, self.sched_trace, uavs, wall_time_s() - self._t0, events=events)
+        events.flush()
         rec.traces = {SCHEDULER: self.sched_trace, **{proc_name(i): t for i, t in self.traces.items()}}
         if self.sched_trace.last_ev != "sched_end":
             # between phases (no final records yet): what the nodes hold now

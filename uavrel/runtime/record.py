@@ -8,8 +8,9 @@ from, so a drop, a state or a stop reason counts the same way in ``uavrel sim`` 
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
+from typing import Protocol
 
 from uavrel.graph.solver import LMResult
 from uavrel.lie import Pose
@@ -18,13 +19,25 @@ from uavrel.schemes.schedule import LTI_KINDS
 from uavrel.verdict import verdict
 
 
+class EventSink(Protocol):
+    """Where :func:`run_record` puts the records the summary reads: a list, or anything that
+    takes records one at a time and gives them back, in order, each time it is iterated."""
+
+    def append(self, rec: dict) -> None: ...
+    def extend(self, recs: Iterable[dict]) -> None: ...
+    def __iter__(self) -> Iterator[dict]: ...
+    def __len__(self) -> int: ...
+
+
 @dataclass
 class RunRecord:
     """Everything a run produced, for the summary and the run directory."""
 
     scheme: str
     model: str
-    events: list[dict] = field(default_factory=list)
+    # the records the summary reads (phases, packets sent, received and dropped, states), in the
+    # order run_record reads them: a list, or (uavrel sim) a spooled JSONL file iterated anew
+    events: EventSink = field(default_factory=list)
     states: dict[int, Pose] = field(default_factory=dict)
     lti_states: dict[int, Pose] = field(default_factory=dict)
     layers: dict[int, int] = field(default_factory=dict)
@@ -39,9 +52,8 @@ class RunRecord:
     stop_reasons: dict[int, str] = field(default_factory=dict)
     centralized: LMResult | None = None
     sync: list[dict] = field(default_factory=list)      # the root's sync-cycle decisions
-    # every trace record by process name, when the records are in memory (uavrel sim: its
-    # MemoryTraces, which its run directory's trace files are written from; a swarm's processes
-    # wrote theirs)
+    # every trace record by process name, when the executor holds them (uavrel sim: its spooled
+    # traces, which become its run directory's trace files; a swarm's processes wrote theirs)
     traces: dict[str, Iterable[dict]] = field(default_factory=dict)
     # online periods (motion.periods, schemes/online.py): the phase index each period starts at
     # (period 0 at phase 1), and how each UAV's estimator ended each period (its ``period_end``
@@ -69,51 +81,98 @@ def out_of_range_counts(uav: int, evs: Iterable[dict]) -> list[dict]:
     return [{"ev": "drop", "uav": uav, "phase": ph, "cause": OUT_OF_RANGE, "count": k} for ph, k in counts.items()]
 
 
-def run_record(scenario: Scenario, sched: list[dict], uavs: Mapping[int, Iterable[dict]], wall_s: float,
-               alive_at_end: set[int] | frozenset[int] = frozenset()) -> tuple[RunRecord, dict]:
+class _UavPass:
+    """What the run record needs of one UAV's records, gathered in one pass over them (its
+    records are decoded one at a time and only the packet and state records are passed on)."""
+
+    def __init__(self, uav: int, t_dead: int | None) -> None:
+        self.uav = uav
+        self.t_dead = t_dead
+        self.out_of_range: dict[object, int] = {}
+        self.period_ends: dict[int, dict] = {}
+        self.lti_state: dict | None = None
+        self.last_state: dict | None = None
+        self.final: dict | None = None
+        self.lived_on = False
+
+    def feed(self, evs: Iterable[dict], keep) -> None:
+        for e in evs:
+            ev = e["ev"]
+            if ev in ("sent", "recv", "state") or (ev == "drop" and e.get("cause") != OUT_OF_RANGE):
+                keep(e)
+            if ev == "drop" and e.get("cause") == OUT_OF_RANGE:
+                ph = e.get("phase")
+                self.out_of_range[ph] = self.out_of_range.get(ph, 0) + 1
+            elif ev in ("period_end", "final"):
+                self.period_ends[int(e.get("period", 0))] = e
+                if ev == "final":
+                    self.final = e
+            elif ev == "state":
+                self.last_state = e
+                if e["kind"] in LTI_KINDS:          # superseded by the final record's
+                    self.lti_state = e
+            if self.t_dead is not None and e.get("w_ns", 0) > self.t_dead:
+                self.lived_on = True
+
+    def counts(self) -> list[dict]:
+        """The out-of-range drops as :func:`out_of_range_counts` gives them."""
+        return [{"ev": "drop", "uav": self.uav, "phase": ph, "cause": OUT_OF_RANGE, "count": k}
+                for ph, k in self.out_of_range.items()]
+
+
+def run_record(scenario: Scenario, sched: Iterable[dict], uavs: Mapping[int, Iterable[dict]], wall_s: float,
+               alive_at_end: set[int] | frozenset[int] = frozenset(),
+               events: EventSink | None = None) -> tuple[RunRecord, dict]:
     """The run record from the scheduler's trace records ``sched`` and each UAV's ``uavs[i]``
     (plus the swarm's extras: dead UAVs, drops by cause, control counts); ``alive_at_end``: UAVs
-    whose process the launcher had to stop after the run (so not crashed)."""
+    whose process the launcher had to stop after the run (so not crashed).
+
+    Each of ``sched`` and ``uavs[i]`` is read once, in order, one record at a time, and only what
+    the record needs is kept (the states, the final and period-end records, drop counts), so a
+    reader that decodes its records as it goes (a trace file, a spooled trace) holds one at a
+    time. The records the summary counts (phases, packets, states) go to ``events`` (by default a
+    list; a :class:`EventSink` such as a spooled JSONL file keeps them out of memory), which
+    becomes :attr:`RunRecord.events`."""
     rec = RunRecord(scenario.estimation.scheme, scenario.estimation.model)
-    stop = next((e for e in sched if e["ev"] == "stop"), {})
-    dead = sorted({e["uav"] for e in sched if e["ev"] == "dead"})
+    kept: EventSink = [] if events is None else events
+    stop: dict = {}
     dead_cause: dict[int, tuple[str, int]] = {}
     for e in sched:
-        if e["ev"] == "dead":
+        ev = e["ev"]
+        if ev == "stop" and not stop:
+            stop = e
+        elif ev == "dead":
             dead_cause.setdefault(e["uav"], (str(e.get("cause")), int(e.get("w_ns", 0))))
-    rec.events = [e for e in sched if e["ev"] == "phase"]
-    rec.period_starts = [1] + [int(e["phase"]) for e in sched if e["ev"] == "period"]
+        elif ev == "phase":
+            kept.append(e)
+        elif ev == "period":
+            rec.period_starts.append(int(e["phase"]))
+    dead = sorted(dead_cause)
     edges_sum: dict[str, float] = {"distance": 0.0, "detection": 0.0, "common_view": 0.0}
     n_edges = 0
     drops: dict[str, int] = {}
-    finals = {}
     for i in range(1, scenario.n_uavs + 1):
-        evs = list(uavs.get(i, ()))      # one pass of decoding (a MemoryTrace decodes as it is read)
-        rec.events += [e for e in evs if e["ev"] in ("sent", "recv", "state")
-                       or (e["ev"] == "drop" and e.get("cause") != OUT_OF_RANGE)]
-        rec.events += out_of_range_counts(i, evs)
-        for e in evs:
-            if e["ev"] in ("period_end", "final"):
-                rec.period_ends.setdefault(int(e.get("period", 0)), {})[i] = e
-        for e in evs:
-            if e["ev"] == "state" and e["kind"] in LTI_KINDS:     # superseded by the final record's
-                rec.lti_states[i] = Pose.from_dict(e)
-        fin = next((e for e in reversed(evs) if e["ev"] == "final"), None)
-        if fin is None or i in dead:
+        u = _UavPass(i, dead_cause[i][1] if i in dead_cause else None)
+        u.feed(uavs.get(i, ()), kept.append)
+        kept.extend(u.counts())
+        for p, e in u.period_ends.items():
+            rec.period_ends.setdefault(p, {})[i] = e
+        if u.lti_state is not None:
+            rec.lti_states[i] = Pose.from_dict(u.lti_state)
+        fin = u.final
+        if fin is None or i in dead_cause:
             # removed from the schedule: "dropped" when the scheduler dropped it for silence, or the
             # process lived on after its drop (a UAV frozen past its lease that came back: it traced
             # on, was told, or the launcher had to stop it), else "died" (crashed)
-            if i in dead:
-                cause, t_dead = dead_cause[i]
-                lived_on = any(e.get("w_ns", 0) > t_dead for e in evs) or i in alive_at_end
+            if i in dead_cause:
+                cause = dead_cause[i][0]
+                lived_on = u.lived_on or i in alive_at_end
                 rec.stop_reasons[i] = "dropped" if cause != "died" or lived_on else "died"
             else:
                 rec.stop_reasons[i] = "no_final_record"
-            last = next((e for e in reversed(evs) if e["ev"] == "state"), None)
-            if last is not None:
-                rec.states[i] = Pose.from_dict(last)
+            if u.last_state is not None:
+                rec.states[i] = Pose.from_dict(u.last_state)
             continue
-        finals[i] = fin
         if fin.get("lti_pose") is not None:
             rec.lti_states[i] = Pose.from_dict(fin["lti_pose"])
         if fin["pose"] is not None:
@@ -132,6 +191,7 @@ def run_record(scenario: Scenario, sched: list[dict], uavs: Mapping[int, Iterabl
             n_edges += 1
         for k, v in fin["drops"].items():
             drops[k] = drops.get(k, 0) + v
+    rec.events = kept
     rec.edges = {k: v / max(n_edges, 1) for k, v in edges_sum.items()}
     rec.virtual_ms = float(stop.get("virtual_ms", 0.0))
     rec.lti_virtual_ms = float(stop.get("lti_virtual_ms", 0.0))
