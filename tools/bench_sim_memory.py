@@ -1,19 +1,25 @@
 """Peak memory of one ``uavrel sim`` scheme run, for source trees side by side.
 
-Each run is a fresh subprocess (``PYTHONPATH`` = the tree) that builds the scenario's sensors,
-runs the scheme in the in-process executor and its run record, and prints the peak resident set
-(``VmHWM`` of /proc/self/status) after the sensors, after the iterations and at the end, the
-resident set (``VmRSS``) after LTI and after the iterations (what the iterations' records added:
-the peak alone can hide it under the centralized solve's), the number of trace records and the
-wall time. The trees run interleaved (tree A, tree B, tree A, ...)
-so machine load hits both alike.
+Each run is a fresh subprocess (``PYTHONPATH`` = the tree) that does what ``uavrel sim`` does:
+builds the scenario's sensors (and the centralized baseline), runs the scheme in the in-process
+executor, builds its run record and summary and writes its run directory (into a temporary
+folder). It prints the peak resident set (``VmHWM`` of /proc/self/status) after the sensors,
+after the iterations, after the run record and at the end (summary and run directory written),
+the resident set (``VmRSS``) after LTI and after the iterations (what the iterations' records
+added: the peak alone can hide it under the centralized solve's), the number of trace records
+and their bytes in the run directory, the wall time from the executor's start to the written run
+directory, and digests of summary.json and of every trace record, each without the fields that
+differ from run to run (``w_ns``, ``pid`` and those named for wall or CPU time or a resident
+set): equal digests, equal outputs. The trees run interleaved (tree A, tree B, tree A, ...) so
+machine load hits both alike.
 
     python tools/bench_sim_memory.py --trees /work/main . --scenario scenarios/paper-20.yaml --scheme dgs
 
 ``--replay TRACE.jsonl`` instead replays the records of a trace file (a real run's, e.g. one UAV's
-``trace/uav-005.jsonl``) through ``write`` into a list of dicts (how a trace held them before it
-kept their text) and into a :class:`~uavrel.runtime.tracing.MemoryTrace`, and prints the bytes
-each holds (tracemalloc), per record and in total.
+``trace/uav-005.jsonl``) through ``write`` into a list of dicts, into a
+:class:`~uavrel.runtime.tracing.MemoryTrace` (their JSONL text in memory) and into a
+:class:`~uavrel.runtime.tracing.SpooledTrace` (``uavrel sim``'s: spooled to a file), and prints
+the bytes each holds in memory (tracemalloc), per record and in total.
 
 ``--merge RUN_DIR`` builds the run record of a kept ``uavrel swarm up`` run directory from its
 trace files (``uavrel.swarm.merge_traces``, what the launcher does after its agents exit) under
@@ -53,9 +59,28 @@ def hwm_mb():
 """
 
 CHILD = PRELUDE + r"""
+import hashlib, tempfile
 from uavrel.scenario import load_scenario
-from uavrel.experiment import Experiment
+from uavrel.experiment import Config, Experiment
 from uavrel.sim import InProcessExecutor
+from uavrel.trace import read_trace
+
+def measured(k):
+    # fields that differ from run to run of one tree (wall clock, process id, measured CPU time and memory)
+    return k in ("w_ns", "pid") or "wall" in k or "cpu" in k or "rss" in k
+
+def strip(o):
+    if isinstance(o, dict):
+        return {k: strip(v) for k, v in o.items() if not measured(k)}
+    if isinstance(o, list):
+        return [strip(v) for v in o]
+    return o
+
+def digest(recs):
+    h = hashlib.sha256()
+    for r in recs:
+        h.update(json.dumps(strip(r), sort_keys=True).encode())
+    return h.hexdigest()[:12]
 
 scenario, scheme, seed, over = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4:]
 s = load_scenario(Path(scenario), [f"seed={seed}", *over])
@@ -75,8 +100,16 @@ out["rss_after_iterations_mb"] = status_mb("VmRSS")
 out["records"] = sum(t.count if hasattr(t, "count") else len(t.records)   # a tree whose traces hold dicts
                      for t in [ex.sched_trace, *ex.traces.values()])
 rec = ex.finish()
-out["peak_mb"] = hwm_mb()
-out["wall_s"] = time.perf_counter() - t0
+out["after_record_mb"] = hwm_mb()
+# what ``uavrel sim`` does next: the summary, then the run directory (traces, summary.json)
+summ = exp.summarise(Config(scheme, "pbm"), rec, exp.centralized().states)
+with tempfile.TemporaryDirectory() as d:
+    exp.write(Path(d), rec, summ)
+    out["peak_mb"] = hwm_mb()
+    out["wall_s"] = time.perf_counter() - t0
+    out["summary"] = digest([json.loads(Path(d, "summary.json").read_text())])
+    out["traces"] = digest(r for p in sorted(Path(d, "trace").glob("*.jsonl")) for r in read_trace(p))
+    out["trace_mb"] = sum(p.stat().st_size for p in Path(d, "trace").glob("*.jsonl")) / 1e6
 out["virtual_ms"] = rec.virtual_ms
 print(json.dumps(out))
 """
@@ -112,16 +145,18 @@ def merge(tree: Path, run_dir: Path) -> dict:
 def replay(path: Path) -> None:
     import tracemalloc
 
-    from uavrel.runtime.tracing import MemoryTrace
+    from uavrel.runtime.tracing import MemoryTrace, SpoolDir, SpooledTrace
     from uavrel.trace import read_trace
 
     recs = list(read_trace(path))
     print(f"{path}: {len(recs)} records")
-    for label in ("list of dicts", "MemoryTrace"):
+    spool = SpoolDir()
+    for label in ("list of dicts", "MemoryTrace", "SpooledTrace"):
         tracemalloc.start()
         base = tracemalloc.get_traced_memory()[0]
-        if label == "MemoryTrace":
-            held = MemoryTrace(lambda: 0)
+        if label != "list of dicts":
+            held = (MemoryTrace(lambda: 0) if label == "MemoryTrace"
+                    else SpooledTrace(lambda: 0, spool.path / "replay.jsonl", spool))
             for r in recs:
                 held.write(r["ev"], **{k: v for k, v in r.items() if k not in ("ev", "w_ns")})
         else:
@@ -133,6 +168,7 @@ def replay(path: Path) -> None:
         tracemalloc.stop()
         print(f"  {label:14} {used / 1e6:9.1f} MB  {used / len(recs):7.0f} B per record", flush=True)
         del held
+    spool.cleanup()
 
 
 def main() -> None:
@@ -158,15 +194,17 @@ def main() -> None:
     if a.replay:
         replay(a.replay)
         return
-    print(f"{a.scenario} --scheme {a.scheme} seed {a.seed}")
-    print(f"{'tree':30} {'records':>9} {'peak MB: sensors':>17} {'iterations':>11} {'end':>6} "
-          f"{'RSS MB: after LTI':>18} {'after iterations':>17} {'wall s':>8}")
+    print(f"{a.scenario} --scheme {a.scheme} seed {a.seed} {' '.join(a.set)}")
+    print(f"{'tree':24} {'records':>9} {'trace MB':>9} {'peak MB: sensors':>17} {'iterations':>11} "
+          f"{'run record':>11} {'end':>6} {'RSS MB: after LTI':>18} {'after iterations':>17} {'wall s':>8}  "
+          f"{'summary':12} {'traces':12}")
     for _ in range(a.repeat):
         for tree in a.trees:
             r = run(tree.resolve(), a.scenario, a.scheme, a.seed, a.set)
-            print(f"{str(tree):30} {r['records']:>9} {r['after_sensors_mb']:>17.0f} {r['after_iterations_mb']:>11.0f} "
-                  f"{r['peak_mb']:>6.0f} {r['rss_after_lti_mb']:>18.0f} {r['rss_after_iterations_mb']:>17.0f} "
-                  f"{r['wall_s']:>8.1f}", flush=True)
+            print(f"{str(tree):24} {r['records']:>9} {r['trace_mb']:>9.1f} {r['after_sensors_mb']:>17.0f} "
+                  f"{r['after_iterations_mb']:>11.0f} {r['after_record_mb']:>11.0f} {r['peak_mb']:>6.0f} "
+                  f"{r['rss_after_lti_mb']:>18.0f} {r['rss_after_iterations_mb']:>17.0f} {r['wall_s']:>8.1f}  "
+                  f"{r['summary']:12} {r['traces']:12}", flush=True)
 
 
 if __name__ == "__main__":
