@@ -73,12 +73,9 @@ def out_of_range_counts(uav: int, evs: Iterable[dict]) -> list[dict]:
     records grow with the square of the swarm (1.5 million at 500 UAVs, most of its trace); the
     summary needs only their number by cause and phase (:func:`uavrel.summary.drops_by_cause`,
     the periods' filter by phase), so the run record keeps that instead of each record."""
-    counts: dict[object, int] = {}
-    for e in evs:
-        if e["ev"] == "drop" and e.get("cause") == OUT_OF_RANGE:
-            ph = e.get("phase")
-            counts[ph] = counts.get(ph, 0) + 1
-    return [{"ev": "drop", "uav": uav, "phase": ph, "cause": OUT_OF_RANGE, "count": k} for ph, k in counts.items()]
+    u = _UavPass(uav, None)
+    u.feed(evs, lambda e: None)
+    return u.counts()
 
 
 class _UavPass:
@@ -115,7 +112,8 @@ class _UavPass:
                 self.lived_on = True
 
     def counts(self) -> list[dict]:
-        """The out-of-range drops as :func:`out_of_range_counts` gives them."""
+        """The out-of-range drops counted per phase (:func:`out_of_range_counts`), in the order
+        of their phases' first drop."""
         return [{"ev": "drop", "uav": self.uav, "phase": ph, "cause": OUT_OF_RANGE, "count": k}
                 for ph, k in self.out_of_range.items()]
 
