@@ -90,6 +90,20 @@ def test_a_sim_run_prints_its_message_latency_from_the_trace(quick_run) -> None:
     assert "wall-clock latency" not in text        # an in-process run has none (its trace holds zeros)
 
 
+def test_the_printed_latencies_read_the_trace_one_reception_at_a_time(quick_run) -> None:
+    """print_summary's latencies come from the run directory's reception records, read lazily
+    (a long run's traces do not fit in memory decoded) and equal to every record's."""
+    from uavrel.cli.output import run_events
+
+    run, _ = quick_run
+    evs = run_events(run)
+    assert not isinstance(evs, (list, tuple)) and iter(evs) is evs
+    got = list(evs)
+    assert got and {e["ev"] for e in got} == {"recv"}
+    assert latencies(got) == latencies(_events(run))
+    assert run_events(None) is None
+
+
 def test_summary_numbers_are_the_summarys(quick_run) -> None:
     run, text = quick_run
     s = _summary(run)
