@@ -127,3 +127,25 @@ def test_cached_only_tabulates_what_is_there_and_says_so(table3_dir, monkeypatch
                                              cached_only=True), out)
     assert res.runs == 4
     assert "**Partial: 4 of the command's 6 trials**" in res.markdown
+
+
+def test_fig7_summary_counts_every_radius_and_names_who_wins_instead():
+    """At R = 40 and 50 m the summary says where WCS is lowest (the paper's CDF settings); over
+    every radius run it also counts them and names the method lowest where WCS is not."""
+    from uavrel.formation.bench import StaticSettings
+    from uavrel.paper.jsac18 import fig7
+    from uavrel.paper.jsac18_runs import Trial
+
+    s = StaticSettings()
+    methods = list(s.methods)
+
+    def rec(wcs: float, arap: float) -> dict:
+        errs = {m: [50.0] for m in methods}
+        errs["wcs"], errs["arap"] = [wcs], [arap]
+        return {"errors": errs, "mean_degree": 4.0, "sdp_status": "optimal"}
+
+    results = {Trial("static", 40.0, 1.0, 0, s): rec(10.0, 20.0),
+               Trial("static", 50.0, 1.0, 0, s): rec(10.0, 20.0),
+               Trial("static", 60.0, 1.0, 0, s): rec(30.0, 20.0)}
+    text = fig7(results, s, None)
+    assert "in 2 of 2 settings at R = 40 and 50 m; over every radius run, in 2 of 3 (lowest instead: ARAP in 1)" in text

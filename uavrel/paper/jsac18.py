@@ -19,6 +19,7 @@ regime and whether the filters were given the controls.
 from __future__ import annotations
 
 import math
+from collections import Counter
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -343,7 +344,7 @@ def fig7(results: dict[Trial, dict], s: StaticSettings, png: Path | None) -> str
     methods = [m for m in STATIC_PUBLISHED + STATIC_REFINED if m in s.methods]
     head = ["R (m)", "σ (m)", "topologies", "mean degree"] + [LABEL[m] for m in methods] + \
            ["WCS lowest (published)", "WCS lowest (refined too)"]
-    rows, lowest = [], []
+    rows, lowest, everywhere, winners = [], [], [], Counter()
     for (R, sg), recs in sorted(by.items()):
         per_topo = {m: [float(np.mean(r["errors"][m])) for r in recs] for m in methods}
         mean = {m: float(np.mean(v)) for m, v in per_topo.items()}
@@ -353,15 +354,22 @@ def fig7(results: dict[Trial, dict], s: StaticSettings, png: Path | None) -> str
         ok_ref = "wcs" in mean and all(mean["wcs"] < mean[m] for m in ref)
         if R in (40, 50):
             lowest.append(ok_pub)
+        everywhere.append(ok_pub)
+        if "wcs" in mean and not ok_pub:
+            winners[LABEL[min(pub, key=mean.get)]] += 1
         rows.append([f"{R:g}", f"{sg:g}", len(recs), f"{np.mean([r['mean_degree'] for r in recs]):.1f}"]
                     + [_pm(per_topo[m]) for m in methods] + ["yes" if ok_pub else "NO", "yes" if ok_ref else "no"])
     if png is not None and by:
         _fig7_png(by, s, methods, png)
     inacc = sum(r.get("sdp_status") == "optimal_inaccurate" for r in results.values())
     failed = sum(r.get("sdp_status") == "solver_error" for r in results.values())
+    others = ", ".join(f"{k} in {v}" for k, v in sorted(winners.items()))
     summary = (f"WCS below ARAP, SDP and EKF (as published) in {sum(lowest)} of {len(lowest)} settings at "
-               f"R = 40 and 50 m. The paper gives Fig. 7 as plots only (no values to set beside ours); it "
-               f"reports WCS best in every setting, from 200 topologies per setting.\n\n" if lowest else "")
+               f"R = 40 and 50 m" + (f"; over every radius run, in {sum(everywhere)} of {len(everywhere)}"
+                                    + (f" (lowest instead: {others})" if others else "")
+                                    if len(everywhere) > len(lowest) else "")
+               + ". The paper gives Fig. 7 as plots only (no values to set beside ours); it "
+               "reports WCS best in every setting, from 200 topologies per setting.\n\n" if lowest else "")
     return (f"{s.n} nodes uniform in {' x '.join(f'{b:g}' for b in s.box_m)} m; ranges within R with "
             f"N(0, σ²) noise. Mean node error (m) over the largest connected component after the best "
             f"O(3) alignment (the paper's metric; most nodes at R ≤ 50 m are not uniquely localisable, "
