@@ -57,6 +57,36 @@ def _skip_kinds(lines: Iterator[bytes], kinds: frozenset[str]) -> Iterator[dict]
         yield loads(prev)
 
 
+class _JsonlRecords:
+    """The readers of a JSONL text that ``lines()`` gives line by line (a spool file or a buffer):
+    records decoded one at a time, as a trace file's reader gets them."""
+
+    def lines(self) -> Iterator[bytes]:
+        raise NotImplementedError
+
+    def __iter__(self) -> Iterator[dict]:
+        """The records, decoded one at a time (a reader that keeps few of them keeps little)."""
+        for line in self.lines():
+            yield loads(line)
+
+    def read(self) -> list[dict]:
+        """Every record as a trace file would give it back."""
+        return list(self)
+
+    def iter_except(self, kinds: frozenset[str]) -> Iterator[dict]:
+        """The records but those of ``kinds``, which are not decoded, and the last record whatever
+        its kind (the run record takes a UAV's last clock stamp from it; the stamps grow)."""
+        return _skip_kinds(self.lines(), kinds)
+
+    def read_except(self, kinds: frozenset[str]) -> list[dict]:
+        return list(self.iter_except(kinds))
+
+    @property
+    def records(self) -> list[dict]:
+        """Every record (decoded: for looking at a small run)."""
+        return self.read()
+
+
 class SpoolDir:
     """A temporary folder for a run's spooled files, removed when nothing refers to it any more
     (every :class:`JsonlSpool` in it keeps it alive) or when the interpreter exits."""
@@ -70,7 +100,7 @@ class SpoolDir:
         self._remove()
 
 
-class JsonlSpool:
+class JsonlSpool(_JsonlRecords):
     """JSON records appended to a JSONL file, at most :data:`FLUSH_BYTES` of them held in memory;
     iterated, it decodes the file one record at a time (each iteration reads it again).
 
@@ -127,28 +157,6 @@ class JsonlSpool:
         with open(self.path, "rb") as f:
             yield from f
 
-    def __iter__(self) -> Iterator[dict]:
-        """The records, decoded one at a time (a reader that keeps few of them keeps little)."""
-        for line in self.lines():
-            yield loads(line)
-
-    def read(self) -> list[dict]:
-        """Every record as a trace file would give it back."""
-        return list(self)
-
-    def iter_except(self, kinds: frozenset[str]) -> Iterator[dict]:
-        """The records but those of ``kinds``, which are not decoded, and the last record whatever
-        its kind (the run record takes a UAV's last clock stamp from it; the stamps grow)."""
-        return _skip_kinds(self.lines(), kinds)
-
-    def read_except(self, kinds: frozenset[str]) -> list[dict]:
-        return list(self.iter_except(kinds))
-
-    @property
-    def records(self) -> list[dict]:
-        """Every record (decoded: for looking at a small run)."""
-        return self.read()
-
     def write_to(self, f: BinaryIO) -> None:
         """The JSONL text, as a trace file holds it (copied in blocks)."""
         self.flush()
@@ -192,7 +200,7 @@ class SpooledTrace(JsonlSpool):
         self.last_ev = ev
 
 
-class MemoryTrace:
+class MemoryTrace(_JsonlRecords):
     """Trace records kept in memory as the JSONL text a trace file would hold, stamped with
     ``clock_ns``: for short runs and replays (``uavrel sim`` spools its traces to files:
     :class:`SpooledTrace`).
@@ -224,28 +232,6 @@ class MemoryTrace:
         while (end := buf.find(b"\n", start)) >= 0:
             yield bytes(buf[start:end + 1])
             start = end + 1
-
-    def __iter__(self) -> Iterator[dict]:
-        """The records, decoded one at a time (a reader that keeps few of them keeps little)."""
-        for line in self.lines():
-            yield loads(line)
-
-    def read(self) -> list[dict]:
-        """Every record as a trace file would give it back."""
-        return list(self)
-
-    def iter_except(self, kinds: frozenset[str]) -> Iterator[dict]:
-        """The records but those of ``kinds``, which are not decoded, and the last record whatever
-        its kind (the run record takes a UAV's last clock stamp from it; the stamps grow)."""
-        return _skip_kinds(self.lines(), kinds)
-
-    def read_except(self, kinds: frozenset[str]) -> list[dict]:
-        return list(self.iter_except(kinds))
-
-    @property
-    def records(self) -> list[dict]:
-        """Every record (decoded: for looking at a small run)."""
-        return self.read()
 
     def write_to(self, f: BinaryIO) -> None:
         """The JSONL text, as a trace file holds it."""
