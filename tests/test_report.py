@@ -177,3 +177,18 @@ def test_an_online_run_gets_its_periods_plotted(tmp_path):
     assert [r["period"] for r in summary["periods"]] == [0, 1]
     rep = make_report(run)
     assert run / "report" / "periods.png" in rep.plots and (run / "report" / "periods.png").stat().st_size > 0
+
+
+def test_a_finished_runs_events_are_read_anew_per_pass_and_only_the_kinds_it_reports(tmp_path) -> None:
+    """A report reads a finished run's trace records lazily, once per table or plot, decoding only
+    the kinds it counts (a long run's records do not fit in memory as dicts); a cut line is skipped."""
+    from uavrel.report import REPORT_KINDS, RunEvents
+
+    (tmp_path / "trace").mkdir()
+    (tmp_path / "trace" / "uav-001.jsonl").write_bytes(
+        b'{"ev":"sent","uav":1,"type":"state","bytes":10}\n{"ev":"state","uav":1}\n{"ev":"recv","uav":1,"ty')
+    evs = RunEvents(tmp_path, REPORT_KINDS)
+    assert not isinstance(evs, list)
+    first, again = list(evs), list(evs)
+    assert first == again == [{"ev": "sent", "uav": 1, "type": "state", "bytes": 10, "_file": "uav-001"}]
+    assert [e["ev"] for e in RunEvents(tmp_path)] == ["sent", "state"]

@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from uavrel.summary import PHASE_OF_TYPE as _PHASE_OF_TYPE
+from uavrel.trace import loads
 
 log = logging.getLogger(__name__)
 
@@ -56,19 +57,47 @@ class Report:
     plots: list[Path]
 
 
+#: The trace records a finished run's report reads (packets, receptions and their latencies,
+#: drops, the control plane); the rest of a long run's records are not decoded.
+REPORT_KINDS = frozenset({"sent", "recv", "drop", "ctrl"})
+
+
+class RunEvents:
+    """A run directory's trace records, each tagged with its file (``_file``), decoded one at a
+    time every time they are iterated, so that a report keeps what it counts and never the records
+    themselves: a long run's traces hold tens of millions of records (DGS at 100 UAVs: 34 M,
+    3.7 GB), more than the machine's memory as dicts. With ``kinds`` only the records of those
+    kinds are decoded (a trace line starts with its kind); a line cut by a kill is skipped."""
+
+    def __init__(self, run: Path, kinds: frozenset[str] | None = None) -> None:
+        self.files = sorted((Path(run) / "trace").glob("*.jsonl"))
+        self.heads = None if kinds is None else tuple(f'{{"ev":"{k}",'.encode() for k in sorted(kinds))
+        #: :func:`latencies` of these records, kept after the first pass (the tables and the plot
+        #: of one report all read them, and a finished run's records do not change)
+        self.latencies: dict[tuple[str, str], list[float]] | None = None
+
+    def __iter__(self):
+        for p in self.files:
+            with open(p, "rb") as f:
+                for raw in f:
+                    if self.heads is not None and not raw.startswith(self.heads):
+                        continue
+                    try:
+                        rec = loads(raw)
+                    except ValueError:
+                        try:              # an integer beyond 64 bits, which orjson refuses
+                            rec = json.loads(raw)
+                        except ValueError:
+                            continue      # a line cut by a kill
+                    if isinstance(rec, dict):
+                        rec.setdefault("_file", p.stem)
+                        yield rec
+
+
 def _events(run: Path) -> list[dict]:
-    out: list[dict] = []
-    for p in sorted((run / "trace").glob("*.jsonl")):
-        with open(p, "rb") as f:
-            for raw in f:
-                try:
-                    rec = json.loads(raw)
-                except ValueError:
-                    continue          # a line cut by a kill
-                if isinstance(rec, dict):
-                    rec.setdefault("_file", p.stem)
-                    out.append(rec)
-    return out
+    """Every trace record of a run directory, as one list (an interrupted run's partial summary
+    reads them several ways)."""
+    return list(RunEvents(run))
 
 
 def _pct(v: list[float]) -> list[str]:
@@ -79,7 +108,7 @@ def _pct(v: list[float]) -> list[str]:
     return [str(len(a))] + [f"{np.percentile(a, q):.3f}" for q in (50, 95, 99)] + [f"{a.max():.3f}"]
 
 
-def load(run: Path) -> tuple[dict, dict, list[dict]]:
+def load(run: Path) -> tuple[dict, dict, RunEvents]:
     run = Path(run)
     if not (run / "summary.json").exists():
         raise ReportError(f"{run}: no summary.json and no trace/ (not a run directory)")
@@ -88,7 +117,7 @@ def load(run: Path) -> tuple[dict, dict, list[dict]]:
         truth = json.loads((run / "truth.json").read_text()) if (run / "truth.json").exists() else {}
     except ValueError as exc:
         raise ReportError(f"{run}: unreadable summary.json / truth.json ({exc})") from None
-    return summary, truth, _events(run)
+    return summary, truth, RunEvents(run, REPORT_KINDS)
 
 
 def _read_json(path: Path) -> dict:
@@ -182,6 +211,8 @@ def latencies(events: list[dict]) -> dict[tuple[str, str], list[float]]:
     """Per-message latencies (ms) by (clock, phase): ``virtual`` is the link model's latency plus
     air time (both executors); ``wall`` is receive minus send on the host clock (``lat_wall_ms``,
     measured by swarm agents; the in-process executor writes 0 and is left out by the callers)."""
+    if isinstance(events, RunEvents) and events.latencies is not None:
+        return events.latencies
     out: dict[tuple[str, str], list[float]] = defaultdict(list)
     for e in events:
         if e.get("ev") == "recv" and e.get("type") in _PHASE_OF_TYPE:
@@ -189,6 +220,8 @@ def latencies(events: list[dict]) -> dict[tuple[str, str], list[float]]:
             out[("virtual", k)].append(float(e.get("delay_ms", 0.0)))
             if "lat_wall_ms" in e:
                 out[("wall", k)].append(float(e["lat_wall_ms"]))
+    if isinstance(events, RunEvents):
+        events.latencies = out
     return out
 
 

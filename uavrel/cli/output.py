@@ -169,34 +169,16 @@ def print_tables(tables: list[ReportTable], fmt: str = "table") -> None:
     print(text, end="" if text.endswith("\n") else "\n")
 
 
-#: How a reception record's trace line starts (every trace writer encodes ``ev`` first).
-_RECV_HEAD = b'{"ev":"recv",'
-
-
 def run_events(run_dir: Path | None) -> Iterator[dict] | None:
     """The reception records of a run directory's traces (for the latencies, the only records the
     run table reads), decoded one at a time as the table reads them; None without one. A long
-    run's traces hold millions of records (11 M for DGS at 100 UAVs, 3.9 GB): decoded into one
+    run's traces hold millions of records (34 M for DGS at 100 UAVs, 3.7 GB): decoded into one
     list they exhausted the machine's memory after the run had written its summary."""
     if run_dir is None:
         return None
-    return _receptions(Path(run_dir))
+    from uavrel.report import RunEvents
 
-
-def _receptions(run: Path) -> Iterator[dict]:
-    from uavrel.trace import loads
-
-    for p in sorted((run / "trace").glob("*.jsonl")):
-        with open(p, "rb") as f:
-            for raw in f:
-                if not raw.startswith(_RECV_HEAD):
-                    continue
-                try:
-                    rec = loads(raw)
-                except ValueError:
-                    continue          # a line cut by a kill: skipped, as every trace reader does
-                if isinstance(rec, dict):
-                    yield rec
+    return iter(RunEvents(Path(run_dir), frozenset({"recv"})))
 
 
 def print_summary(s: dict, run_dir: Path | None = None, fmt: str = "table") -> None:
