@@ -74,7 +74,7 @@ class RunEvents:
         self.heads = None if kinds is None else tuple(f'{{"ev":"{k}",'.encode() for k in sorted(kinds))
         #: :func:`latencies` of these records, kept after the first pass (the tables and the plot
         #: of one report all read them, and a finished run's records do not change)
-        self.latencies: dict[tuple[str, str], list[float]] | None = None
+        self.latency_cache: dict[tuple[str, str], list[float]] | None = None
 
     def __iter__(self):
         for p in self.files:
@@ -211,8 +211,8 @@ def latencies(events: list[dict]) -> dict[tuple[str, str], list[float]]:
     """Per-message latencies (ms) by (clock, phase): ``virtual`` is the link model's latency plus
     air time (both executors); ``wall`` is receive minus send on the host clock (``lat_wall_ms``,
     measured by swarm agents; the in-process executor writes 0 and is left out by the callers)."""
-    if isinstance(events, RunEvents) and events.latencies is not None:
-        return events.latencies
+    if isinstance(events, RunEvents) and events.latency_cache is not None:
+        return events.latency_cache
     out: dict[tuple[str, str], list[float]] = defaultdict(list)
     for e in events:
         if e.get("ev") == "recv" and e.get("type") in _PHASE_OF_TYPE:
@@ -221,7 +221,7 @@ def latencies(events: list[dict]) -> dict[tuple[str, str], list[float]]:
             if "lat_wall_ms" in e:
                 out[("wall", k)].append(float(e["lat_wall_ms"]))
     if isinstance(events, RunEvents):
-        events.latencies = out
+        events.latency_cache = out
     return out
 
 

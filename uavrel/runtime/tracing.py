@@ -18,10 +18,12 @@ a replay of a trace file's records).
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import tempfile
 import weakref
+from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any, BinaryIO, Protocol
@@ -57,12 +59,13 @@ def _skip_kinds(lines: Iterator[bytes], kinds: frozenset[str]) -> Iterator[dict]
         yield loads(prev)
 
 
-class _JsonlRecords:
+class _JsonlRecords(ABC):
     """The readers of a JSONL text that ``lines()`` gives line by line (a spool file or a buffer):
     records decoded one at a time, as a trace file's reader gets them."""
 
+    @abstractmethod
     def lines(self) -> Iterator[bytes]:
-        raise NotImplementedError
+        """The JSONL lines, ``\n``-terminated, one at a time (each subclass holds them its own way)."""
 
     def __iter__(self) -> Iterator[dict]:
         """The records, decoded one at a time (a reader that keeps few of them keeps little)."""
@@ -177,10 +180,8 @@ class JsonlSpool(_JsonlRecords):
 
 
 def _unlink(path: Path) -> None:
-    try:
+    with contextlib.suppress(OSError):      # already gone with its spool folder: nothing to remove
         os.unlink(path)
-    except OSError:     # already gone with its spool folder: nothing left to remove
-        pass
 
 
 class SpooledTrace(JsonlSpool):
