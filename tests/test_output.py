@@ -5,6 +5,7 @@ words, every figure uncut at 80 columns, no two rows repeating, the full tables 
 from __future__ import annotations
 
 import csv
+from array import array
 import io
 import json
 import os
@@ -80,6 +81,8 @@ def test_drops_are_words_not_a_python_dict(quick_run) -> None:
 def test_a_sim_run_prints_its_message_latency_from_the_trace(quick_run) -> None:
     run, text = quick_run
     lat = latencies(_events(run))
+    # packed doubles, not lists of float objects (a large run receives millions of messages)
+    assert all(isinstance(v, array) and v.typecode == "d" for v in lat.values())
     it = np.asarray(lat[("virtual", "iteration")])
     init = np.asarray(lat[("virtual", "init")])
     assert len(it) and len(init)

@@ -11,7 +11,7 @@ Each function draws one figure from a run's summary (and trace events) and retur
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -144,9 +144,9 @@ def topology(out: Path, summary: Mapping, truth_poses: Mapping[str, Mapping]) ->
     return _save(fig, out / "topology.png")
 
 
-def _hist(a, by_phase: Mapping[str, list[float]], log: bool) -> None:
-    vals = [v for vs in by_phase.values() for v in vs]
-    lo, hi = min(vals), max(vals)
+def _hist(a, by_phase: Mapping[str, Sequence[float]], log: bool) -> None:
+    vals = np.concatenate([np.asarray(vs, dtype=float) for vs in by_phase.values()])
+    lo, hi = float(vals.min()), float(vals.max())
     if log and lo > 0 and hi / lo > 20:
         from matplotlib.ticker import LogLocator, NullFormatter, ScalarFormatter
 
@@ -158,14 +158,14 @@ def _hist(a, by_phase: Mapping[str, list[float]], log: bool) -> None:
     else:
         bins = np.linspace(lo, hi if hi > lo else lo + 1.0, 40)
     for k, vs in by_phase.items():
-        if vs:
-            a.hist(vs, bins=bins, alpha=0.8, label=f"{MESSAGE_WORDS.get(k, k).split(' (')[0]}s ({len(vs)})")
+        if len(vs):
+            a.hist(np.asarray(vs, dtype=float), bins=bins, alpha=0.8, label=f"{MESSAGE_WORDS.get(k, k).split(' (')[0]}s ({len(vs)})")
     a.set_ylabel("messages received")
     _integer_axis(a.yaxis)
     a.legend(fontsize=8, loc="best")
 
 
-def latency(out: Path, lat: Mapping[tuple[str, str], list[float]], wall_measured: bool) -> Path:
+def latency(out: Path, lat: Mapping[tuple[str, str], Sequence[float]], wall_measured: bool) -> Path:
     """Per-message latency histograms: virtual (link latency + air time, the emulated radio) and,
     for a swarm run, wall (receive minus send on the host clock); an in-process run has no wall
     latency, so its figure has the virtual panel alone."""
@@ -178,7 +178,7 @@ def latency(out: Path, lat: Mapping[tuple[str, str], list[float]], wall_measured
     fig, ax = plt.subplots(1, len(panels), figsize=(5.5 * len(panels), 4.2), squeeze=False)
     for a, (clock, xlabel, title) in zip(ax[0], panels):
         by_phase = {k: lat.get((clock, k), []) for k in ("init", "iteration")}
-        if any(by_phase.values()):
+        if any(len(v) for v in by_phase.values()):
             _hist(a, by_phase, log=clock == "virtual")
         else:
             a.text(0.5, 0.5, "no messages received", ha="center", va="center", transform=a.transAxes)

@@ -24,8 +24,10 @@ prints them. The words the tables keep from the papers are explained in docs/GLO
 from __future__ import annotations
 
 import json
+from array import array
 import logging
 from collections import Counter, defaultdict
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -74,7 +76,7 @@ class RunEvents:
         self.heads = None if kinds is None else tuple(f'{{"ev":"{k}",'.encode() for k in sorted(kinds))
         #: :func:`latencies` of these records, kept after the first pass (the tables and the plot
         #: of one report all read them, and a finished run's records do not change)
-        self.latency_cache: dict[tuple[str, str], list[float]] | None = None
+        self.latency_cache: dict[tuple[str, str], array] | None = None
 
     def __iter__(self):
         for p in self.files:
@@ -100,9 +102,9 @@ def _events(run: Path) -> list[dict]:
     return list(RunEvents(run))
 
 
-def _pct(v: list[float]) -> list[str]:
-    """count, p50, p95, p99, max of a list of latencies."""
-    if not v:
+def _pct(v: Sequence[float]) -> list[str]:
+    """count, p50, p95, p99, max of a sequence of latencies."""
+    if not len(v):
         return ["0", "-", "-", "-", "-"]
     a = np.asarray(v, dtype=float)
     return [str(len(a))] + [f"{np.percentile(a, q):.3f}" for q in (50, 95, 99)] + [f"{a.max():.3f}"]
@@ -207,13 +209,16 @@ def drop_words(cause: str) -> str:
     return DROP_CAUSES.get(cause, cause.replace("_", " "))
 
 
-def latencies(events: list[dict]) -> dict[tuple[str, str], list[float]]:
+def latencies(events: list[dict]) -> dict[tuple[str, str], array]:
     """Per-message latencies (ms) by (clock, phase): ``virtual`` is the link model's latency plus
     air time (both executors); ``wall`` is receive minus send on the host clock (``lat_wall_ms``,
-    measured by swarm agents; the in-process executor writes 0 and is left out by the callers)."""
+    measured by swarm agents; the in-process executor writes 0 and is left out by the callers).
+
+    Each is a packed array of doubles (8 bytes per message, a list of floats takes about 32):
+    a 500-UAV run receives millions of messages."""
     if isinstance(events, RunEvents) and events.latency_cache is not None:
         return events.latency_cache
-    out: dict[tuple[str, str], list[float]] = defaultdict(list)
+    out: dict[tuple[str, str], array] = defaultdict(lambda: array("d"))
     for e in events:
         if e.get("ev") == "recv" and e.get("type") in _PHASE_OF_TYPE:
             k = _PHASE_OF_TYPE[e["type"]]
@@ -231,7 +236,7 @@ def has_wall_clock(summary: dict) -> bool:
     return summary.get("executor") != "sim"
 
 
-def _p50_p95(v: list[float]) -> str:
+def _p50_p95(v: Sequence[float]) -> str:
     a = np.asarray(v, dtype=float)
     return f"{fmt3(float(np.percentile(a, 50)))} / {fmt3(float(np.percentile(a, 95)))} ms"
 

@@ -7,10 +7,13 @@ one function turns either run into its summary.
 
 from __future__ import annotations
 
+from array import array
 from collections import defaultdict
 from collections.abc import Iterable, Mapping
 
-from uavrel.lie import Pose
+import numpy as np
+
+from uavrel.lie import Pose, R_from_quat
 from uavrel.metrics import accuracy, distance_between
 from uavrel.schemes.paper_time import PAPER_SCHEMES, paper_clock
 
@@ -64,17 +67,19 @@ def per_round(events: list[dict], truth: Mapping[int, Pose], lti_states: Mapping
     states = dict(lti_states)
     vt: dict[int, float] = {e["phase"]: e["virtual_ms"] for e in events if e["ev"] == "phase"}
     vt.update(clock or {})
-    by_phase: dict[int, list[dict]] = defaultdict(list)
+    # Each iterate record packed as 9 doubles (uav, iteration, q, t) rather than kept as its dict:
+    # a long run (DGS on 100 UAVs) writes hundreds of thousands of them.
+    by_phase: dict[int, array] = defaultdict(lambda: array("d"))
     for e in events:
         if e["ev"] == "state" and e["kind"] == "iterate":
-            by_phase[e["phase"]].append(e)
+            by_phase[e["phase"]].extend((e["uav"], e["iteration"], *e["q"], *e["t"]))
     rows: dict[int, dict] = {}
     rnd = 0
     ids = list(ids) if ids is not None else None
     for ph in sorted(by_phase):
-        for e in by_phase[ph]:
-            states[e["uav"]] = Pose.from_dict(e)
-            rnd = max(rnd, e["iteration"])
+        for r in np.frombuffer(by_phase[ph]).reshape(-1, 9):
+            states[int(r[0])] = Pose(R_from_quat(r[2:6].copy()), r[6:9].copy())
+            rnd = max(rnd, int(r[1]))
         a = accuracy(states, truth, ids)
         rows[rnd] = {"round": rnd, "phase": ph, "rmse_t_m": a.rmse_t_m, "rmse_r_deg": a.rmse_r_deg,
                      "rmse_r_geodesic_deg": a.rmse_r_geodesic_deg, "virtual_time_ms": vt.get(ph, 0.0)}
