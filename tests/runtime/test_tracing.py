@@ -4,6 +4,7 @@ hold, and give them back as a file would; the spooled one keeps only a bounded t
 from __future__ import annotations
 
 import io
+import os
 
 import numpy as np
 import pytest
@@ -102,3 +103,28 @@ def test_a_spool_folder_goes_when_nothing_refers_to_it():
     del tr
     gc.collect()
     assert not path.exists()
+
+
+def test_spool_folders_of_exited_processes_are_removed_and_live_ones_kept(tmp_path):
+    import subprocess
+    import sys
+
+    from uavrel.runtime.tracing import remove_orphan_spools
+
+    child = subprocess.Popen([sys.executable, "-c", "pass"])
+    child.wait()                                     # its PID now names no process
+    dead = tmp_path / f"uavrel-sim-{child.pid}-abc"
+    live = tmp_path / f"uavrel-sim-{os.getppid()}-def"
+    other = tmp_path / "uavrel-sim-notapid"
+    for d in (dead, live, other):
+        (d / "trace").mkdir(parents=True)
+        (d / "trace" / "x.jsonl").write_bytes(b"{}\n")
+    assert remove_orphan_spools(root=tmp_path) == [dead]
+    assert not dead.exists() and live.exists() and other.exists()
+
+
+def test_a_spool_folder_is_named_by_its_process():
+    spool = SpoolDir()
+    assert spool.path.name.startswith(f"uavrel-sim-{os.getpid()}-")
+    spool.cleanup()
+    assert not spool.path.exists()

@@ -90,12 +90,49 @@ class _JsonlRecords(ABC):
         return self.read()
 
 
+def _running(pid: int) -> bool:
+    """Whether a process with this PID exists (one of another user's counts as running)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def remove_orphan_spools(prefix: str = "uavrel-sim-", root: Path | None = None) -> list[Path]:
+    """Remove spool folders ``<root>/<prefix><pid>-*`` of this user whose creator has exited;
+    returns those removed. A folder of a live process, of another user, or not named by a
+    PID is left alone (a PID reused since counts as live: the folder then waits for the next sweep)."""
+    root = Path(root or tempfile.gettempdir())
+    removed = []
+    for d in root.glob(f"{prefix}*"):
+        pid = d.name[len(prefix):].split("-", 1)[0]
+        if not pid.isdigit() or int(pid) == os.getpid():
+            continue
+        try:
+            if not d.is_dir() or d.is_symlink() or d.stat().st_uid != os.getuid():
+                continue
+        except OSError:   # gone meanwhile (another sweep, or its owner's cleanup)
+            continue
+        if not _running(int(pid)):
+            shutil.rmtree(d, ignore_errors=True)
+            removed.append(d)
+    return removed
+
+
 class SpoolDir:
     """A temporary folder for a run's spooled files, removed when nothing refers to it any more
-    (every :class:`JsonlSpool` in it keeps it alive) or when the interpreter exits."""
+    (every :class:`JsonlSpool` in it keeps it alive) or when the interpreter exits.
+
+    The folder's name carries the creating process's PID (``uavrel-sim-<pid>-...``). A process
+    killed outright (SIGKILL, out of memory) cannot remove its folder, so each new one first
+    removes the folders, of this user, whose creator is no longer running."""
 
     def __init__(self, prefix: str = "uavrel-sim-") -> None:
-        self.path = Path(tempfile.mkdtemp(prefix=prefix))
+        remove_orphan_spools(prefix)
+        self.path = Path(tempfile.mkdtemp(prefix=f"{prefix}{os.getpid()}-"))
         self._remove = weakref.finalize(self, shutil.rmtree, self.path, ignore_errors=True)
 
     def cleanup(self) -> None:
