@@ -58,6 +58,11 @@ def test_overrides_apply_and_are_validated() -> None:
         parse_scenario({}, overrides=["sensors.uwb.sigma_m"])
     with pytest.raises(ScenarioError, match="unknown field 'sensors.uwb.nope'"):
         parse_scenario({}, overrides=["sensors.uwb.nope=1"])
+    # an override that names a section that does not exist is blamed, not the file
+    with pytest.raises(ScenarioError, match=r"^--set nonsense\.key=1: unknown field 'nonsense'"):
+        parse_scenario({}, source="file.yaml", overrides=["nonsense.key=1"])
+    with pytest.raises(ScenarioError, match=r"^--set sensors\.uwb\.nope=1: unknown field 'sensors.uwb.nope'"):
+        parse_scenario({}, source="file.yaml", overrides=["sensors.uwb.nope=1"])
 
 
 def test_show_round_trips() -> None:

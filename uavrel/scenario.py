@@ -388,7 +388,8 @@ def _format_error(source: str, exc: ValidationError, raw: dict, blame: dict[str,
     err = exc.errors()[0]
     loc = ".".join(str(p) for p in err["loc"])
     for key, label in (blame or {}).items():
-        if loc == key or loc.startswith(key + "."):
+        # the field itself, inside it, or (an unknown name) the section the override created
+        if loc == key or loc.startswith(key + ".") or (err["type"] == "extra_forbidden" and key.startswith(loc + ".")):
             source = label
             break
     if err["type"] == "extra_forbidden":

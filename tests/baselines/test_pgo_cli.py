@@ -51,3 +51,17 @@ def test_bad_input_is_one_line_and_exit_2(args, msg):
     import sys
     p = subprocess.run([sys.executable, "-m", "uavrel.cli", "pgo", *args], capture_output=True, text=True)
     assert p.returncode == 2 and msg in p.stderr and len(p.stderr.strip().splitlines()) == 1
+
+
+def test_a_file_without_a_graph_is_named_in_its_error(tmp_path):
+    import subprocess
+    import sys
+    empty = tmp_path / "empty.g2o"
+    empty.write_text("VERTEX_SE3:QUAT 0 0 0 0 0 0 0 1\n")
+    p = subprocess.run([sys.executable, "-m", "uavrel.cli", "pgo", str(empty), "--robots", "1"],
+                       capture_output=True, text=True)
+    assert p.returncode == 2 and "Traceback" not in p.stderr
+    assert p.stderr.strip() == f"error: {empty}: the pose graph has no edges"
+    bad = subprocess.run([sys.executable, "-m", "uavrel.cli", "pgo", str(TINY), "--eta-r", "-1"],
+                         capture_output=True, text=True)
+    assert bad.returncode == 2 and str(TINY) not in bad.stderr and "-1" in bad.stderr

@@ -54,9 +54,17 @@ def pgo(
                         GsParams(eta=eta_p, max_sweeps=max_sweeps, gamma=gamma), weights)
         asapp = AsappParams(step=step, rate_hz=rate_hz, duration_s=duration_s, loss=loss, seed=seed, rank=rank,
                             precondition=precondition, target_cost=stop_at_cost, check_s=check)
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    try:
         pg = from_g2o(read_g2o(file))
-        res = run_pgo(pg, robots, scheme, file=str(file), dgs=dgs, asapp=asapp)
     except (ValueError, OSError) as exc:
+        # read_g2o names the file and line of a malformed line; the graph's own errors do not
+        msg = str(exc)
+        raise UserError(msg if msg.startswith(str(file)) else f"{file}: {msg}") from None
+    try:
+        res = run_pgo(pg, robots, scheme, file=str(file), dgs=dgs, asapp=asapp)
+    except ValueError as exc:
         raise UserError(str(exc)) from None
     if as_json:
         typer.echo(json.dumps(res.to_dict()))
