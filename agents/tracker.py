@@ -1,6 +1,6 @@
 """Range-only formation tracker as its own process: ``python -m agents.tracker --run-id R --connect tcp/...``.
 
-A read-only listener of a swarm run (issue 4 item 10; 2018 paper section V): it
+A read-only listener of a swarm run (2018 paper section V): it
 subscribes to the run's radio plane, keeps the UWB ranges that every Init_cmd carries
 (``InitCmd.ranges``: the sender's ranges to its neighbours), and once per phase runs
 :meth:`uavrel.formation.wckf.WCKFTracker.step` on them, writing the range-only formation
@@ -23,8 +23,9 @@ Records: ``start``; ``formation`` {phase, t_s, n_ranges, n_uavs, compute_s, posi
 {id: [x, y, z]} (tracker frame, anchor-free: align to truth by O(3) Procrustes)};
 ``drop`` {cause: malformed | spoofed | foreign_key}; ``exit`` {reason, steps}.
 
-Not done: the launcher (``uavrel swarm up``) does not start this process yet, and the
-run report does not show its estimate; both live in files owned by others.
+``uavrel swarm up`` starts it when the scenario sets ``tracker.enabled``
+(:func:`uavrel.swarm.tracker_spec`), and the run's summary and table carry its last
+estimate against the truth (:func:`uavrel.swarm.tracker_summary`).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Figures of issue 5: PBM+RIPPLE with and without the two-level correction, vs centralized.
+"""Figures of the two-level correction: PBM+RIPPLE with and without the two-level correction, vs centralized.
 
     OPENBLAS_NUM_THREADS=1 python tools/bench_coarse.py scenarios/paper-20.yaml --seeds 1 2 3 4
     OPENBLAS_NUM_THREADS=1 python tools/bench_coarse.py scenarios/paper-100.yaml --seeds 1 2 3 4

@@ -1,4 +1,4 @@
-"""The 2023 paper's orderings (issue 2), per seed and on the mean over seeds.
+"""The 2023 paper's orderings, per seed and on the mean over seeds.
 
     OPENBLAS_NUM_THREADS=1 python tools/bench_orderings.py scenarios/paper-20.yaml --seeds 1 2 3 4
     OPENBLAS_NUM_THREADS=1 python tools/bench_orderings.py scenarios/paper-100.yaml --seeds 1

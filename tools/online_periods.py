@@ -1,4 +1,5 @@
-"""An online run's periods against issue 17's targets, from its summary.json.
+"""An online run's periods against the online targets (packets and time per period against period 0's,
+error against that period's centralized solution), from its summary.json.
 
     python tools/online_periods.py [--breakdown] [--carry] [--against REF_RUN] RUN_DIR [RUN_DIR ...]
 

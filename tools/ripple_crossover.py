@@ -1,4 +1,4 @@
-"""Where on the radio/compute plane RIPPLE's time catches up with parallel's (issue 2).
+"""Where on the radio/compute plane RIPPLE's time catches up with parallel's.
 
     python tools/ripple_crossover.py scenarios/paper-20.yaml --seeds 1 2 3 4
     python tools/ripple_crossover.py scenarios/paper-100.yaml --seeds 1 2 3 4

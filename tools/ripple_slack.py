@@ -1,4 +1,4 @@
-"""How many of RIPPLE's phases a dependency-driven schedule could merge away (issue 2).
+"""How many of RIPPLE's phases a dependency-driven schedule could merge away.
 
     python tools/ripple_slack.py scenarios/paper-100.yaml --seeds 1 2 3 4
 

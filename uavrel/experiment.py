@@ -54,7 +54,7 @@ class Config:
 
 def compare_configs(variants: bool = False) -> list[Config]:
     """The paper's schemes and models and the two Table II baselines (DGS, ASAPP); with ``variants``
-    also the variants of issue 5 (PBM): every variant on RIPPLE,
+    also the variants beyond the paper (PBM; :mod:`uavrel.schemes.variants`): every variant on RIPPLE,
     :data:`~uavrel.schemes.variants.ALL_SCHEMES_VARIANTS` on every scheme, and each baseline's own."""
     out = [Config("centralized", "pbm")] + [Config(s, m) for s in SCHEMES[1:] for m in MODELS]
     out += [Config(b, "pbm") for b in BASELINES]

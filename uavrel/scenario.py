@@ -270,7 +270,7 @@ class EstimationConfig(_Strict):
                                 "pinned position and an ambiguous yaw (position; the centralized problem holds them)")
     robust: Literal["none", "huber", "cauchy"] = Field(
         "huber", description="robust loss on every factor (LTI guesses and stray edges cannot drag the rest)")
-    # beyond the paper (issue 5, uavrel/schemes/variants.py); the defaults are the paper's schemes
+    # beyond the paper (uavrel/schemes/variants.py); the defaults are the paper's schemes
     coarse: bool = Field(False, description="two-level correction: once per round a coarse step, a rigid "
                                             "correction per cell (convergecast + broadcast over the BFS tree)")
     coarse_cell_m: float = Field(0.0, ge=0.0, description="coarse cells: squares of this size (m) in UAV 1's "

@@ -3,8 +3,8 @@
 Why: the virtual clock charges each node step its compute time (DESIGN.md, "Time"). Measured
 CPU time of the same 3-5 ms local solve moved by -26% to +44% between identical runs on this
 2-core host (caches, frequency, the other processes), and a phase costs its *slowest* active
-node, so run-to-run noise decided whether a time ordering held (issue 2: RIPPLE/parallel on
-sparse-20 seed 1 read 1.10 in one run, 1.22 as the median of three). The standards ask that a scenario and its seed reproduce every
+node, so run-to-run noise could decide whether a time ordering (RIPPLE against parallel, say)
+held. The standards ask that a scenario and its seed reproduce every
 measurement, virtual times included. So by default (``time.compute: modelled``) a node step is
 charged the cost of the operations it performed -- LM evaluations, assemblies and factorisations
 with their sizes, LTI's yaw-search evaluations, feature matching and geometric verification --

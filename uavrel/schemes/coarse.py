@@ -22,7 +22,7 @@ The coarse normal equations are a sum over edges, so each UAV contributes the bl
 UAVs and the root is owned by max(i, j); every edge once) plus their cost, as a sparse
 :class:`System` keyed by cells. These sums travel up the BFS tree and are added at the root
 (:mod:`uavrel.schemes.sync`), which decides with :class:`CoarseController`. Two additions
-(issue 5, measured in docs/ARCHITECTURE.md): the grid may alternate by cycle with one staggered
+(measured in docs/ARCHITECTURE.md): the grid may alternate by cycle with one staggered
 by half a cell (``CellGrid.offset_m``), and a :data:`HIST` pseudo-cell may weight each UAV's last
 round increments (right factors, which commute with the cells' left corrections). Everything
 here is pure maths on poses and compiled problems.

@@ -47,7 +47,7 @@ class NodeConfig:
     pbm_gauge: str = "align"          # "align" | "priors" (see iterator.realign)
     detection_range_m: float = 0.0    # for LTI's negative evidence (0: off)
     miss_penalty: float = 6.0
-    # beyond the paper (issue 5; uavrel/schemes/variants.py): all off by default
+    # beyond the paper (uavrel/schemes/variants.py): all off by default
     coarse: bool = False              # two-level correction once per round (schemes/coarse.py)
     coarse_cell_m: float = 0.0        # ... its cells (m); 0: one cell, the formation as a whole
     coarse_shift: bool = False        # ... alternate cycles on a grid staggered by half a cell

@@ -280,7 +280,7 @@ class Planner:
                 self._round_done = self._round_done or (self.sync and boundary)
                 # A StateRefresh matters only to UAVs still iterating: a collision at a stopped UAV
                 # or at one that never iterates (LTI's guesses) loses nothing (net/tdma.py). Sync
-                # runs keep every UAV a receiver (conservative; issue 5's figures were measured so).
+                # runs keep every UAV a receiver (conservative; the coarse-correction figures of docs/ARCHITECTURE.md are measured so).
                 return self._make(PhaseKind.ITERATE, active, None if self.sync else set(running))
 
     def _sync_cycle(self) -> list[tuple[PhaseKind, list[int]]]:

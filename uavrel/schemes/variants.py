@@ -1,4 +1,4 @@
-"""Named variants of the iteration schemes beyond the paper (issue 5), and the local-step maths.
+"""Named variants of the iteration schemes beyond the paper, and the local-step maths.
 
 A variant is a set of ``estimation`` fields applied on top of a scenario, so a variant run is
 an ordinary run of that scenario (both executors, same measurements) and the CLI can compare
@@ -13,7 +13,7 @@ variant is ``<scheme>-<model>-<variant>`` (DESIGN.md "Run directory").
 * ``cells+hist+polish`` -- ``cells+polish`` whose coarse step also weights each UAV's last
   :data:`HISTORY` round increments (acceleration across rounds, in the same packets);
 * ``fine+hist+polish`` -- the same on cells of :data:`FINE_CELL_M` metres, cycles alternating
-  with the grid staggered by half a cell: the variant that meets issue 5 on every seed measured;
+  with the grid staggered by half a cell (docs/ARCHITECTURE.md measures it beside the others);
 * ``gstop``   -- the global stopping rule alone (same convergecast, the cost only);
 * ``polish`` -- PBM with every local step finished by an NBM solve of the own pose (NBM's fixed
   point, the centralized optimum; no extra packets), alone and on top of ``coarse``;
