@@ -1,4 +1,4 @@
-"""The memory guard refuses a swarm that does not fit, before anything exists (issue 23, item 3)."""
+"""The memory guard refuses a swarm that does not fit, before anything exists."""
 
 from __future__ import annotations
 
@@ -44,19 +44,45 @@ def test_available_memory_is_read_from_meminfo(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("spawn", ["exec", "fork"])
-def test_swarm_up_refuses_a_swarm_that_does_not_fit_before_creating_anything(tmp_path: Path, spawn: str) -> None:
-    """1000 rendered agents, exec'd or forked (the scenario's largest swarm), on a machine they do
-    not fit (24 GiB: they need about 118 GiB exec'd and 33 GiB forked)."""
+def test_swarm_up_refuses_a_swarm_that_does_not_fit_before_creating_anything(tmp_path: Path, spawn: str,
+                                                                             monkeypatch) -> None:
+    """1000 rendered agents, exec'd or forked (the scenario's largest swarm), on a machine with
+    8 GiB available (they need about 118 GiB exec'd and 17 GiB forked)."""
+    from typer.testing import CliRunner
+
+    from uavrel.cli import app
+    from uavrel.cli.common import UserError
+
+    n = 1000
+    monkeypatch.setattr(memguard, "available_mb", lambda: 8192.0)
+
+    def must_not_start(*_a, **_k):                 # were the guard to let it through
+        raise AssertionError("the swarm was started")
+
+    monkeypatch.setattr("uavrel.swarm.run_swarm", must_not_start)
+    out = tmp_path / "run"
+    r = CliRunner().invoke(app, ["swarm", "up", str(QUICKSTART), "--set", f"n_uavs={n}", "-q", "--out", str(out),
+                                 "--spawn", spawn])
+    # the user error that the console entry point prints as one line with exit code 2 (next test)
+    assert isinstance(r.exception, UserError), r.exception
+    err = str(r.exception)
+    assert "\n" not in err and f"{n} rendered agents need about" in err
+    assert f"per {spawn}ed agent" in err and "8.0 GiB available" in err
+    assert not out.exists()         # no run directory, so no process was started
+
+
+def test_a_machine_too_small_for_the_largest_swarm_refuses_it_from_the_command_line(tmp_path: Path) -> None:
+    """The same through a real process and this machine's own MemAvailable (1000 exec'd rendered
+    agents need about 118 GiB)."""
     n = 1000
     avail = memguard.available_mb()
     s = load_scenario(QUICKSTART, [f"n_uavs={n}"])
-    if avail is None or swarm_mb(s, n, spawn) <= memguard.USABLE * avail:
-        pytest.skip(f"this machine holds a {n}-UAV rendered swarm")
+    if avail is None or swarm_mb(s, n, "exec") <= memguard.USABLE * avail:
+        pytest.skip(f"this machine holds a {n}-UAV exec'd rendered swarm")
     out = tmp_path / "run"
     r = subprocess.run([sys.executable, "-m", "uavrel.cli", "swarm", "up", str(QUICKSTART), "--set", f"n_uavs={n}",
-                        "-q", "--out", str(out), "--spawn", spawn], capture_output=True, text=True, timeout=120,
+                        "-q", "--out", str(out), "--spawn", "exec"], capture_output=True, text=True, timeout=120,
                        cwd=ROOT)
     assert r.returncode == 2, r.stderr
     assert r.stderr.count("\n") == 1 and f"{n} rendered agents need about" in r.stderr
-    assert f"per {spawn}ed agent" in r.stderr
-    assert not out.exists()         # no run directory, so no process was started
+    assert not out.exists()

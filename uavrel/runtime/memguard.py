@@ -24,12 +24,14 @@ from uavrel.scenario import Scenario
 #: the estimate errs high for large swarms.
 AGENT_PSS_MB = {"rendered": 120.0, "synthetic": 76.0}
 #: The same for agents forked from the launcher (``--spawn fork``, uavrel/runtime/zygote.py), which
-#: share its libraries, scene and heap: ``python tools/bench_swarm.py scenarios/paper-100.yaml``
-#: (rendered: median 30-33 MB, USS 29-31 MB, in two runs) and the 500-UAV synthetic swarm
-#: (``uavrel swarm up scenarios/synthetic-500.yaml``, sampled from smaps_rollup during its
-#: iterations: PSS median 13.0 MB, max 13.2, USS 12.8). A forked agent's PSS includes its share of
-#: the launcher's pages, which grows as the swarm shrinks: the synthetic figure allows 3 MB for it.
-FORK_AGENT_PSS_MB = {"rendered": 33.0, "synthetic": 16.0}
+#: share its libraries, scene and heap. Rendered: ``OPENBLAS_NUM_THREADS=1 python tools/bench_swarm.py
+#: scenarios/paper-100.yaml --spawn fork`` prints per-agent peak PSS median 14.4 MB (USS 13.1; one
+#: agent of 100 at 77 MB; 14.4-14.9 MB over four such runs) and a swarm total of 1538 MB for 102
+#: processes, against this table's estimate of 320 + 100 x 17 = 2020 MB. Synthetic: the 500-UAV swarm (``uavrel swarm up
+#: scenarios/synthetic-500.yaml``, sampled from smaps_rollup during its iterations: PSS median
+#: 13.0 MB, max 13.2, USS 12.8). A forked agent's PSS includes its share of the launcher's pages,
+#: which grows as the swarm shrinks: both figures allow about 2-3 MB for it.
+FORK_AGENT_PSS_MB = {"rendered": 17.0, "synthetic": 16.0}
 #: The launcher's and the scheduler's peak PSS (MB): 207 and 101-119 MB at rendered paper-100, in
 #: either spawn mode (131 and 80-84 MB at 10 and 20 UAVs).
 BASE_MB = 320.0
