@@ -16,7 +16,7 @@ import pytest
 
 from swarm_helpers import finish, kill_run, start
 from uavrel.partial import partial_summary
-from uavrel.report import ReportError, _events, make_report
+from uavrel.report import ReportError, RunEvents, _events, make_report
 
 ROOT = Path(__file__).resolve().parents[1]
 SYNTH = ROOT / "scenarios" / "synthetic-quickstart.yaml"
@@ -38,6 +38,13 @@ def test_the_trace_of_a_finished_run_gives_its_summary_figures(finished: Path) -
     assert p["rmse_all"]["n"] == s["rmse_all"]["n"]
     for k in ("rmse_t_m", "rmse_r_deg"):
         assert p["rmse_all"][k] == pytest.approx(s["rmse_all"][k], rel=1e-9)
+
+
+def test_the_lazily_read_trace_gives_the_same_partial_summary_as_the_list(finished: Path) -> None:
+    """``uavrel report`` hands the partial summary a reader that re-reads the files on each pass
+    (a long run's records do not fit in memory): the figures equal those from the records' list."""
+    truth = json.loads((finished / "truth.json").read_text())
+    assert partial_summary(finished, truth, RunEvents(finished)) == partial_summary(finished, truth, _events(finished))
 
 
 def test_a_directory_whose_run_never_started_is_one_line(finished: Path, tmp_path: Path) -> None:

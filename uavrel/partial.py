@@ -14,6 +14,7 @@ over every UAV with an estimate), the verdict, the distance to the centralized s
 from __future__ import annotations
 
 import json
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 from uavrel.lie import Pose
@@ -42,47 +43,76 @@ def _truth(truth: dict) -> dict[int, Pose]:
     return {int(k): Pose.from_dict(v) for k, v in poses.items()}
 
 
-def partial_summary(run: Path, truth: dict, events: list[dict]) -> dict:
+class _Kinds:
+    """The records of ``events`` of the given kinds, filtered anew on each iteration, so a lazily
+    read trace is never held in memory; a :class:`uavrel.report.RunEvents` is asked for them
+    (``only``), so that the other kinds' lines are not even decoded."""
+
+    def __init__(self, events: Iterable[dict], kinds: frozenset[str]) -> None:
+        only = getattr(events, "only", None)
+        self.events, self.kinds = (only(kinds), None) if callable(only) else (events, kinds)
+
+    def __iter__(self) -> Iterator[dict]:
+        if self.kinds is None:
+            return iter(self.events)
+        return (e for e in self.events if e.get("ev") in self.kinds)
+
+
+def partial_summary(run: Path, truth: dict, events: Iterable[dict]) -> dict:
     """A summary-shaped dict of what the trace holds, with ``partial: True`` and ``reached``
-    (the last phase, its kind and round). Keys the trace cannot give are absent."""
+    (the last phase, its kind and round). Keys the trace cannot give are absent.
+
+    ``events`` is iterated a few times (a list, or :class:`uavrel.report.RunEvents`, which reads
+    the trace files again on each pass instead of holding a long run's records)."""
     sc = _scenario_fields(run)
-    if not any(e.get("ev") == "phase" for e in events):
-        raise PartialRunError(f"{run}: no summary.json, and the trace has no phase: the run stopped "
-                              "before its first phase (see logs/)")
     n = sc["n_uavs"]
     true = _truth(truth)
     states: dict[int, Pose] = {}
     lti_states: dict[int, Pose] = {}
     layers: dict[str, int] = {}
     stopped: set[int] = set()
-    for e in events:
-        if e.get("ev") != "state" or "t" not in e:
-            continue
-        u = int(e["uav"])
-        pose = Pose.from_dict(e)
-        if e.get("initialised", True):
-            states[u] = pose
-            if str(e.get("kind", "")).startswith("lti"):
-                lti_states[u] = pose
-        if e.get("layer") is not None:
-            layers[str(u)] = int(e["layer"])
-        if e.get("stopped"):
-            stopped.add(u)
-    phases = [e for e in events if e.get("ev") == "phase"]
+    phases: list[dict] = []
+    registered: set[int] = set()
+    errors: list[str] = []
+    rounds = 0
+    for e in _Kinds(events, frozenset({"state", "phase", "register", "sched_error"})):
+        ev = e["ev"]
+        if ev == "phase":
+            phases.append(e)
+        elif ev == "register":
+            if "uav" in e:
+                registered.add(e["uav"])
+        elif ev == "sched_error":
+            if e.get("error"):
+                errors.append(e["error"])
+        else:
+            rounds = max(rounds, e.get("iteration", 0))
+            if "t" not in e:
+                continue
+            u = int(e["uav"])
+            pose = Pose.from_dict(e)
+            if e.get("initialised", True):
+                states[u] = pose
+                if str(e.get("kind", "")).startswith("lti"):
+                    lti_states[u] = pose
+            if e.get("layer") is not None:
+                layers[str(u)] = int(e["layer"])
+            if e.get("stopped"):
+                stopped.add(u)
+    if not phases:
+        raise PartialRunError(f"{run}: no summary.json, and the trace has no phase: the run stopped "
+                              "before its first phase (see logs/)")
     last = max(phases, key=lambda e: e["phase"])
     # LTI's phases are "lti" and its closing "lti_graph" (local graphs built): the end of LTI
     lti_ms = max((e["virtual_ms"] for e in phases if str(e.get("kind", "")).startswith("lti")), default=0.0)
-    evs = [e for e in events if "ev" in e]
-    packets, nbytes = packet_counts(evs, n)
+    packets, nbytes = packet_counts(_Kinds(events, frozenset({"sent"})), n)
     acc = accuracy(states, true)
-    registered = {e["uav"] for e in events if e.get("ev") == "register" and "uav" in e}
     procs = {}
     if (run / "processes.json").exists():
         try:
             procs = json.loads((run / "processes.json").read_text())
         except ValueError:
             procs = {}
-    errors = [e.get("error") for e in events if e.get("ev") == "sched_error" and e.get("error")]
     return {
         "partial": True, "executor": "swarm", "scheme": sc["scheme"], "model": sc["model"], "variant": None,
         "name": sc["name"], "n_uavs": n, "seed": sc["seed"],
@@ -93,11 +123,11 @@ def partial_summary(run: Path, truth: dict, events: list[dict]) -> dict:
         "rmse_all": acc.to_dict(),
         "rmse_lti": accuracy(lti_states, true).to_dict() if lti_states else None,
         "rmse_determined": {"n": acc.n},        # the convergence plot's label: over these UAVs
-        "packets": packets, "bytes": nbytes, "drops": drops_by_cause(evs),
-        "per_round": per_round(evs, true, lti_states),
+        "packets": packets, "bytes": nbytes, "drops": drops_by_cause(_Kinds(events, frozenset({"drop"}))),
+        "per_round": per_round(_Kinds(events, frozenset({"state", "phase"})), true, lti_states),
         "virtual_time_ms": last["virtual_ms"], "lti_virtual_time_ms": lti_ms,
         "iteration_virtual_time_ms": last["virtual_ms"] - lti_ms,
-        "rounds": max((e.get("iteration", 0) for e in events if e.get("ev") == "state"), default=0),
+        "rounds": rounds,
         "layers": layers, "states": {str(k): v.to_dict() for k, v in sorted(states.items())},
         "returncodes": procs.get("returncodes", {}), "stopped_by_launcher": procs.get("stopped_by_launcher", {}),
     }

@@ -77,6 +77,11 @@ class RunEvents:
         #: :func:`latencies` of these records, kept after the first pass (the tables and the plot
         #: of one report all read them, and a finished run's records do not change)
         self.latency_cache: dict[tuple[str, str], array] | None = None
+        self.run, self.kinds = Path(run), kinds
+
+    def only(self, kinds: frozenset[str]) -> "RunEvents":
+        """The same run's records of ``kinds`` only (within this reader's own kinds, if it has any)."""
+        return RunEvents(self.run, kinds if self.kinds is None else kinds & self.kinds)
 
     def __iter__(self):
         for p in self.files:
@@ -97,8 +102,7 @@ class RunEvents:
 
 
 def _events(run: Path) -> list[dict]:
-    """Every trace record of a run directory, as one list (an interrupted run's partial summary
-    reads them several ways)."""
+    """Every trace record of a run directory, as one list (for looking at a small run)."""
     return list(RunEvents(run))
 
 
@@ -560,7 +564,7 @@ def make_report(run_dir: Path, plots: bool = True) -> Report:
         from uavrel.partial import PartialRunError, partial_summary
 
         truth = _read_json(run / "truth.json")
-        events = _events(run)
+        events = RunEvents(run)      # every kind: the partial summary reads states and phases too
         try:
             summary = partial_summary(run, truth, events)
         except PartialRunError as exc:
