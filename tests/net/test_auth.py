@@ -153,7 +153,7 @@ def test_router_refuses_outsiders_and_holds_uavs_to_their_keys(creds):
             u3.declare_token(k.alive(4))     # a fake token for another UAV
             u3.declare_token(k.alive(3))
             u3.declare_queryable(k.sched_register)
-            assert _wait(lambda: sum(1 for e in list(router.inbox.queue) if e.kind == "sample") >= 4)
+            assert _wait(lambda: sum(1 for e in router.inbox.pending() if e.kind == "sample") >= 4)
             assert _wait(lambda: u5.inbox.qsize() >= 2)
             time.sleep(0.3)
             at_sched = _drain(router)

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import json
 import logging
-import queue
 import re
 from dataclasses import dataclass, field
 from collections.abc import Callable
@@ -25,6 +24,7 @@ import zenoh
 from uavrel.clock import sleep_s, wall_time_ns
 from uavrel.net import auth
 from uavrel.net.bus import Event
+from uavrel.net.inbox import Inbox
 
 log = logging.getLogger(__name__)
 
@@ -101,7 +101,7 @@ class ZenohBus:
         there for this process's GIL would hold that forwarding up."""
         self.session = session
         self._handler = direct_handler if direct else _indirect
-        self.inbox: queue.Queue[Event] = queue.Queue(maxsize=inbox_size)
+        self.inbox: Inbox[Event] = Inbox(maxsize=inbox_size)
         self.overflow = 0
         #: with a run key, every put, query and reply carries auth.tag in its attachment and
         #: whatever arrives without a valid one is dropped here and counted
@@ -114,19 +114,12 @@ class ZenohBus:
 
     # --------------------------------------------------------------- feeding the inbox
     def _push(self, ev: Event, wake: bool = True) -> None:
-        """Append ``ev`` to the inbox, and wake a :meth:`recv` waiting on it unless ``wake`` is False
-        and that wait did not ask for every event (``recv(..., wake_all=False)``): the event then
-        waits, in its place in arrival order, until the next waking event or a wait that asks for
-        every event takes it. (``queue.Queue.put_nowait`` without its ``notify``.)"""
-        q = self.inbox
-        with q.mutex:
-            if 0 < q.maxsize <= q._qsize():
-                self.overflow += 1
-                return
-            q._put(ev)
-            q.unfinished_tasks += 1
-            if wake or self._wake_all:
-                q.not_empty.notify()
+        """Append ``ev`` to the inbox (counted in ``overflow`` and dropped when it is full), and wake
+        a :meth:`recv` waiting on it unless ``wake`` is False and that wait did not ask for every
+        event (``recv(..., wake_all=False)``): the event then waits, in its place in arrival order,
+        until the next waking event or a wait that asks for every event takes it."""
+        if not self.inbox.put(ev, wake or self._wake_all):
+            self.overflow += 1
 
     def _authentic(self, key: str, payload: bytes, attachment: Any) -> bool:
         if self.mac_key is None:
@@ -218,10 +211,7 @@ class ZenohBus:
         ``wake_all=False``: a sample of a ``wake=False`` subscription that arrives during the wait
         does not end it (one already waiting in the inbox is returned at once, as any event)."""
         self._wake_all = wake_all
-        try:
-            return self.inbox.get(timeout=timeout_s) if timeout_s is None or timeout_s > 0 else self.inbox.get_nowait()
-        except queue.Empty:
-            return None
+        return self.inbox.get(timeout_s)
 
     # ------------------------------------------------------------------------- admin
     def locators(self, timeout_s: float = 2.0) -> list[str]:
