@@ -142,3 +142,17 @@ def test_no_fork_after_a_zenoh_session_was_opened(tmp_path):
     assert r.returncode == 0, r.stderr
     assert "session seen: True" in r.stdout, r.stdout
     assert "refused: refusing to fork a process that holds a Zenoh session" in r.stdout
+
+
+def test_a_session_opened_through_the_bus_counts_whatever_its_threads_are_named(monkeypatch) -> None:
+    """The supervisor must refuse to fork after any session: open_bus's own count says so even if
+    zenoh's runtime threads were named otherwise."""
+    import types
+
+    fake = types.ModuleType("uavrel.net.zenoh_bus")
+    fake.sessions_opened = 0
+    monkeypatch.setitem(sys.modules, "uavrel.net.zenoh_bus", fake)
+    monkeypatch.setattr(procs.os, "listdir", lambda _p: [])       # no thread names to go by
+    assert not procs.zenoh_session_open()
+    fake.sessions_opened = 1
+    assert procs.zenoh_session_open()

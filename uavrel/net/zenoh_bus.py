@@ -276,14 +276,23 @@ def direct_handler(fn: Callable[[Any], None]) -> zenoh.handlers.Callback:
     return zenoh.handlers.Callback(fn, indirect=False)
 
 
+#: Sessions this process has opened through :func:`open_bus`. Zenoh's runtime threads outlive a
+#: closed session and a forked child would hang in its own open (ZENOH.md), so the supervisor asks
+#: (``uavrel.runtime.procs.zenoh_session_open``, beside zenoh's thread names) before it forks.
+sessions_opened = 0
+
+
 def open_bus(cfg: BusConfig, attempts: int = 50, retry_s: float = 0.1) -> ZenohBus:
     """Open a session, retrying while the router is not up yet (a client fails at once)."""
+    global sessions_opened
     zenoh.init_log_from_env_or("error")
     conf = make_config(cfg)
     last: Exception | None = None
     for _ in range(max(1, attempts)):
         try:
-            return ZenohBus(zenoh.open(conf), mac_key=cfg.mac_key, direct=cfg.mode != "router")
+            session = zenoh.open(conf)
+            sessions_opened += 1
+            return ZenohBus(session, mac_key=cfg.mac_key, direct=cfg.mode != "router")
         except Exception as exc:  # zenoh.ZError; the router may not listen yet
             last = exc
             sleep_s(retry_s)

@@ -98,8 +98,13 @@ FORK_UNCAUGHT = 1
 
 
 def zenoh_session_open() -> bool:
-    """Whether this process has (had) a Zenoh session: zenoh's Tokio runtime threads exist then
-    (``app``, ``acc``, ``net``, ``rx``, ``tx`` ...), and a fork would hang in the child's own open."""
+    """Whether this process has (had) a Zenoh session, and a fork would hang in the child's own
+    open: one opened through ``uavrel.net.zenoh_bus.open_bus`` (its count, read without importing
+    zenoh into a process that has not), or any other, told by zenoh's Tokio runtime threads
+    (``app``, ``acc``, ``net``, ``rx``, ``tx`` ...)."""
+    bus = sys.modules.get("uavrel.net.zenoh_bus")
+    if bus is not None and getattr(bus, "sessions_opened", 0):
+        return True
     try:
         tasks = os.listdir("/proc/self/task")
     except OSError:
