@@ -86,6 +86,15 @@ def sensor_use(s: Scenario, suite: SensorSuite) -> dict:
     return out
 
 
+def step_over_bound(ratios: dict[int, float], n_uavs: int) -> dict:
+    """ASAPP's constant step against the bound its convergence theorem needs (step < 1 / L, L the
+    UAV's Lipschitz bound): on how many UAVs it is exceeded, and by how much (one line for the run
+    rather than one per UAV)."""
+    r = sorted(ratios.values())
+    return {"uavs": len(r), "of": n_uavs, "min_ratio": r[0], "max_ratio": r[-1],
+            "uav_max": max(ratios, key=lambda i: (ratios[i], -i))}
+
+
 class Experiment:
     """Runs configurations of one scenario on identical measurements."""
 
@@ -153,6 +162,8 @@ class Experiment:
         )
         summary["radio"] = radio_cost(summary["bytes"], self.s.network.bitrate_bps)
         summary["sensors"] = sensor_use(self.s, self.suite)
+        if rec.step_ratios:
+            summary["asapp_step_over_bound"] = step_over_bound(rec.step_ratios, self.s.n_uavs)
         # every UAV outside the determined set, with the measurement it lacks (uavrel/coverage.py)
         ms, _ = self.suite.all_measurements(0)
         summary["undetermined"] = explain_undetermined(
@@ -180,6 +191,8 @@ class Experiment:
         summary["per_round"] = per_round(last.events, last.truth, last.lti_states, last.determined)
         summary["rounds"] = last.row["rounds"]
         summary["radio"] = radio_cost(summary["bytes"], self.s.network.bitrate_bps)
+        if rec.step_ratios:
+            summary["asapp_step_over_bound"] = step_over_bound(rec.step_ratios, self.s.n_uavs)
         ms, _ = self.suite.all_measurements(last.row["period"])
         summary["undetermined"] = explain_undetermined(
             ms, range(1, self.s.n_uavs + 1), last.determined, last.obs, init_methods=rec.init_methods,

@@ -194,6 +194,18 @@ def coverage_notes(s: dict, cap: int = MAX_UNDETERMINED_LINES) -> list[str]:
     return lines
 
 
+def step_notes(s: dict, name: str | None = None) -> list[str]:
+    """One line when ASAPP's constant step exceeded the bound its convergence theorem needs on some
+    UAVs (summary key ``asapp_step_over_bound``, uavrel/experiment.py): the run may have diverged."""
+    b = s.get("asapp_step_over_bound")
+    if not b:
+        return []
+    who = f"{name}: " if name else ""
+    return [f"warning: {who}ASAPP's step x Lipschitz bound is {b['min_ratio']:.3g}-{b['max_ratio']:.3g} > 1 on "
+            f"{b['uavs']} of {b['of']} UAVs (largest at UAV {b['uav_max']}): it may diverge; "
+            "estimation.asapp_step_rule=lipschitz caps the step at 1/L"]
+
+
 #: Drop causes in words (a receiver's ``drop`` record, net/link.py and runtime/agent.py).
 DROP_CAUSES = {
     "out_of_range": "heard from beyond radio range",
@@ -335,7 +347,10 @@ def run_table(s: dict, events: list[dict] | None = None) -> Table:
     rows.append(["wall-clock time of the run", f"{fmt(s['wall_time_s'], 2)} s"])
     if "edges" in s:
         e = s["edges"]
-        rows.append(["measurements per UAV: range / detect / view",
+        # the paper's schemes: each UAV's local graph (NBM/PBM, Table I); DGS and ASAPP keep none
+        # and count the measurements touching the UAV (schemes/assembly.node_edges)
+        where = "touching each UAV" if s.get("scheme") in ("dgs", "asapp") else "per UAV"
+        rows.append([f"measurements {where}: range / detect / view",
                      " / ".join(fmt(e.get(k), 2) for k in ("distance", "detection", "common_view"))])
     if "n_layers" in s:
         rows.append(["layers (LTI hops from UAV 1)", str(s["n_layers"])])
@@ -346,7 +361,7 @@ def run_table(s: dict, events: list[dict] | None = None) -> Table:
                      f"{tr['mean_error_m']:.3f} m / {tr['rmse_m']:.3f} m"])
         rows.append(["range-only tracker: UAVs / steps", f"{tr['n_uavs']} / {tr['steps']}"])
     return Table(run_title(s), ["figure", "value"], rows,
-                 notes=coverage_notes(s) + [GLOSSARY_NOTE])
+                 notes=coverage_notes(s) + step_notes(s) + [GLOSSARY_NOTE])
 
 
 def partial_table(s: dict, events: list[dict]) -> Table:
@@ -526,6 +541,7 @@ def compare_table(results: dict[str, dict]) -> Table:
         t.rows.append(row)
     # the measurements are the same for every configuration: the reference run's undetermined UAVs
     t.notes = (coverage_notes(c or first) if results else []) + [
+        line for name, s in results.items() for line in step_notes(s, name)] + [
         "×cent: RMSE over that of the centralized solve; to cent: RMSE distance to the centralized "
         "solution; pk, B: radio packets, bytes sent per UAV; init air: air time of LTI's Init_cmd", GLOSSARY_NOTE]
     return t

@@ -50,7 +50,7 @@ from uavrel.runtime.lifecycle import EXIT_DROPPED, EXIT_FAILURE, EXIT_OK
 from uavrel.runtime.record import OUT_OF_RANGE
 from uavrel.runtime.tracing import Trace
 from uavrel.scenario import Scenario, parse_scenario
-from uavrel.schemes.assembly import make_node, mean_edges, online_periods, stop_reason
+from uavrel.schemes.assembly import make_node, node_edges, online_periods, stop_reason
 from uavrel.schemes.node import Node
 from uavrel.schemes.schedule import LTI_KINDS, Phase, PhaseKind
 from uavrel.sensors.suite import SensorSuite
@@ -563,7 +563,7 @@ class UavAgent:
         n, s = self.node, self.scenario
         # its local graph's edges by type, as ``final`` has them: Fig. 13d counts them per period
         self.trace.write("period_end", uav=self.me, period=self.period, **self._end_fields(n),
-                         edges=mean_edges({self.me: n}) if n.graph is not None else None)
+                         edges=node_edges(n))
         own = self.suite.own(self.me, self.period + 1)
         carry = n.carry(self.heard, s.motion.predict, self.history, own.odometry, s.motion.carry)
         self.period += 1
@@ -585,16 +585,20 @@ class UavAgent:
         """How this UAV's estimator ended (a period, or the run): the fields of ``period_end`` and
         ``final`` records (``heard``: radio messages delivered to it in the period)."""
         max_rounds = self.scenario.estimation.max_rounds if self.scenario else 0
-        return {"pose": n.pose.to_dict() if n.pose is not None else None,
-                "lti_pose": self.lti_pose.to_dict() if self.lti_pose is not None else None,
-                "iteration": n.iteration, "layer": n.layer, "init_method": n.init_method,
-                "stop_reason": stop_reason(n, max_rounds), "heard": self.heard}
+        out = {"pose": n.pose.to_dict() if n.pose is not None else None,
+               "lti_pose": self.lti_pose.to_dict() if self.lti_pose is not None else None,
+               "iteration": n.iteration, "layer": n.layer, "init_method": n.init_method,
+               "stop_reason": stop_reason(n, max_rounds), "heard": self.heard}
+        ratio = n.baseline.step_ratio if n.baseline is not None else None
+        if ratio is not None:               # ASAPP's step above its bound here (summary: asapp_step_over_bound)
+            out["asapp_step_ratio"] = ratio
+        return out
 
     def _finish(self, reason: str | None) -> None:
         n = self.node
         assert n is not None
         n.close_lti()       # every local graph is built before the final states are read
-        edges = mean_edges({self.me: n}) if n.graph is not None else None
+        edges = node_edges(n)
         end = self._end_fields(n)
         reason = end["stop_reason"]
         self.trace.write("final", uav=self.me, **end, edges=edges, drops=dict(self.drops),

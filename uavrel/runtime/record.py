@@ -50,6 +50,8 @@ class RunRecord:
     converged: bool = False
     verdict: str = ""                                   # why not converged (sim.verdict), one line
     stop_reasons: dict[int, str] = field(default_factory=dict)
+    #: ASAPP's constant step times the UAV's Lipschitz bound, for the UAVs where it exceeds 1
+    step_ratios: dict[int, float] = field(default_factory=dict)
     centralized: LMResult | None = None
     sync: list[dict] = field(default_factory=list)      # the root's sync-cycle decisions
     # every trace record by process name, when the executor holds them (uavrel sim: its spooled
@@ -180,6 +182,8 @@ def run_record(scenario: Scenario, sched: Iterable[dict], uavs: Mapping[int, Ite
         if fin["init_method"]:
             rec.init_methods[i] = fin["init_method"]
         rec.stop_reasons[i] = fin["stop_reason"]
+        if fin.get("asapp_step_ratio") is not None:
+            rec.step_ratios[i] = float(fin["asapp_step_ratio"])
         if fin["stop_reason"] == "lti_guess":
             rec.guesses.add(i)
         rec.sync = fin.get("sync") or rec.sync      # the root's sync-cycle decisions (schemes/sync.py)

@@ -120,15 +120,28 @@ def stop_reason(n: Node, max_rounds: int) -> str:
     return "running"
 
 
+def node_edges(n: Node) -> dict[str, int] | None:
+    """One UAV's measurements by type: its local graph's edges (Table I), or for a baseline (DGS,
+    ASAPP: no local graph) the measurements touching it that it iterates on; None when it has
+    neither (a UAV that never iterated)."""
+    n.close_lti()
+    if n.graph is not None:
+        return n.graph.edge_counts()
+    if n.baseline is not None and n.baseline.edges is not None:
+        e = n.baseline.edges
+        return {"distance": len(e.range), "detection": len(e.bearing), "common_view": len(e.pose)}
+    return None
+
+
 def mean_edges(nodes: dict[int, Node]) -> dict[str, float]:
-    """Mean per-UAV local-graph edge counts by type (Table I)."""
+    """Mean per-UAV edge counts by type (:func:`node_edges`) over the UAVs that have any."""
     tot = {"distance": 0, "detection": 0, "common_view": 0}
     k = 0
     for n in nodes.values():
-        n.close_lti()
-        if n.graph is None:
+        counts = node_edges(n)
+        if counts is None:
             continue
-        for key, v in n.graph.edge_counts().items():
+        for key, v in counts.items():
             tot[key] += v
         k += 1
     return {key: v / max(k, 1) for key, v in tot.items()}

@@ -73,6 +73,9 @@ class BaselineIterator:
         self.edges: onepose.Edges | None = None
         self.nbrs: set[int] = set()
         self._first = True                        # no update yet in this stage
+        #: ASAPP's constant step times this UAV's Lipschitz bound, where that exceeds 1 (the step
+        #: the convergence theorem allows is below 1 / L); None otherwise
+        self.step_ratio: float | None = None
         self.M: np.ndarray | None = None
         self.Mn: dict[int, np.ndarray] = {}
         self.delta = np.zeros(6)
@@ -121,9 +124,11 @@ class BaselineIterator:
             L = onepose.asapp_lipschitz(self.uav, self.edges)
             if cfg.asapp_step_rule == "lipschitz":
                 self.gamma = min(cfg.asapp_step, 1.0 / L)
-            elif cfg.asapp_step * L > 1.0:
-                log.warning("UAV %d: ASAPP step %.3g x Lipschitz bound %.3g = %.3g > 1: may diverge",
-                            self.uav, cfg.asapp_step, L, cfg.asapp_step * L)
+            elif cfg.asapp_step * L > 1.0 and not self.est.stopped:    # the root never steps
+                # reported once for the run, over every UAV (the summary's asapp_step_over_bound)
+                self.step_ratio = cfg.asapp_step * L
+                log.debug("UAV %d: ASAPP step %.3g x Lipschitz bound %.3g = %.3g > 1: may diverge",
+                          self.uav, cfg.asapp_step, L, self.step_ratio)
 
     def _root_values(self) -> None:
         root = self.cfg.root
