@@ -110,6 +110,9 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=5.0, help="ASAPP virtual seconds")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-tight", action="store_true", help="skip the eta -> 0 DGS runs")
+    ap.add_argument("--tight-sweeps", type=int, default=TIGHT.max_sweeps,
+                    help="sweeps per stage at most in the eta -> 0 DGS runs (their check against the "
+                         "two-stage estimate; the stages converge slowly, BASELINES.md)")
     ap.add_argument("--dsor", nargs="*", type=float, default=[],
                     help="also the over-relaxed variant DSOR with these relaxations, eta -> 0 (labelled dsorG)")
     ap.add_argument("--only", nargs="*", default=[], help="only the runs whose label contains one of these "
@@ -133,10 +136,11 @@ def main() -> None:
                     ("dgs", "dgs information eta0.1", {"dgs": DgsParams(weights="information")}),
                     ("asapp", f"asapp unit-init {a.duration:g}s", {"asapp": AsappParams(duration_s=a.duration, seed=a.seed)})]
             if not a.no_tight:
-                runs += [("dgs", "dgs unit eta1e-9", {"dgs": DgsParams(TIGHT, TIGHT, "unit")}),
-                         ("dgs", "dgs information eta1e-9", {"dgs": DgsParams(TIGHT, TIGHT, "information")})]
+                tight = replace(TIGHT, max_sweeps=a.tight_sweeps)
+                runs += [("dgs", "dgs unit eta1e-9", {"dgs": DgsParams(tight, tight, "unit")}),
+                         ("dgs", "dgs information eta1e-9", {"dgs": DgsParams(tight, tight, "information")})]
                 for g in a.dsor:
-                    sor = replace(TIGHT, gamma=g)
+                    sor = replace(tight, gamma=g)
                     runs += [("dgs", f"dsor{g:g} {w} eta1e-9", {"dgs": DgsParams(sor, sor, w)}) for w in ("unit", "information")]
             if a.only:
                 runs = [r for r in runs if r is not None and (r[0] == "centralized" or any(s in r[1] for s in a.only))]
