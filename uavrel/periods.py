@@ -112,7 +112,8 @@ def period_result(s: Scenario, suite: SensorSuite, rec: RunRecord, p: int) -> Pe
     rounds = max((e["iteration"] for e in evs if e["ev"] == "state" and e["kind"] == "iterate"), default=0)
     acc_all = accuracy(states, truth)
     # Fig. 13d: the mean local-graph edges per UAV by type (over the UAVs that ended the period with a
-    # graph; a DGS / ASAPP UAV's are the measurements touching it, schemes/assembly.node_edges) and the mean distance between the UAVs (truth), which the period's edges are set against
+    # graph; a DGS / ASAPP UAV's are the measurements touching it, schemes/assembly.node_edges)
+    # and the mean distance between the UAVs (truth), which the period's edges are set against
     graphs = [end["edges"] for end in ends.values() if end.get("edges") is not None]
     edges = {t: sum(g.get(t, 0.0) for g in graphs) / len(graphs) for t in EDGE_TYPES} if graphs else None
     n = s.n_uavs
