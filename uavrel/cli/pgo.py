@@ -57,11 +57,15 @@ def pgo(
     except ValueError as exc:
         raise UserError(str(exc)) from None
     try:
-        pg = from_g2o(read_g2o(file))
-    except (ValueError, OSError) as exc:
-        # read_g2o names the file and line of a malformed line; the graph's own errors do not
-        msg = str(exc)
-        raise UserError(msg if msg.startswith(str(file)) else f"{file}: {msg}") from None
+        g = read_g2o(file)
+    except ValueError as exc:       # a malformed line: read_g2o names the file and the line
+        raise UserError(str(exc)) from None
+    except OSError as exc:
+        raise UserError(f"{file}: {exc.strerror or exc}") from None
+    try:
+        pg = from_g2o(g)
+    except ValueError as exc:       # the graph's own errors (no edges, an edge without its vertex)
+        raise UserError(f"{file}: {exc}") from None
     try:
         res = run_pgo(pg, robots, scheme, file=str(file), dgs=dgs, asapp=asapp)
     except ValueError as exc:
