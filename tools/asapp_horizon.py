@@ -40,7 +40,8 @@ import numpy as np  # noqa: E402
 import scipy.sparse as sp  # noqa: E402
 import scipy.sparse.linalg as spla  # noqa: E402
 
-from uavrel.baselines.asapp import PRECONDITIONER_SHIFT, lifting_matrix, round_poses  # noqa: E402
+from uavrel.baselines.asapp import (PRECONDITIONER_SHIFT, apply_gradient_operator, gradient_operator,  # noqa: E402
+                                    lifting_matrix, polar, round_poses, tangent)
 from uavrel.baselines.dgs import DgsParams, run_dgs  # noqa: E402
 from uavrel.baselines.pgo import ASAPP_INIT  # noqa: E402
 from uavrel.baselines.posegraph import PoseGraph, contiguous_split, from_g2o, sesync_cost  # noqa: E402
@@ -52,28 +53,17 @@ F_STAR = {"sphere2500.g2o": 1.687e3, "parking-garage.g2o": 1.263e0, "smallGrid3D
 
 class Lockstep:
     """Every pose's Riemannian gradient step at once: the step of uavrel/baselines/asapp.py
-    (``_Robot.step``: dpgo's cost, tangent projection on St(3, r), polar retraction) over the whole
-    graph, its per-edge terms summed by sparse incidence products instead of ``np.add.at``, the
-    polar factor by :func:`polar`."""
+    (``_Robot.step``: dpgo's cost by the same gradient operator, tangent projection on St(3, r),
+    polar retraction) over the whole graph."""
 
     def __init__(self, pg: PoseGraph, R: np.ndarray, t: np.ndarray) -> None:
-        m, n = pg.m, pg.n
         self.pg = pg
-        self.Si = sp.csr_matrix((np.ones(m), (pg.i, np.arange(m))), shape=(n, m))
-        self.Sj = sp.csr_matrix((np.ones(m), (pg.j, np.arange(m))), shape=(n, m))
+        self.G = gradient_operator(pg.i, pg.j, pg.n, pg.n, pg.kappa, pg.tau, pg.R, pg.t)
         self.Y, self.p = R.copy(), t.copy()     # (n, r, 3) and (n, r): lifted by the caller
         self.pre: spla.SuperLU | None = None
 
     def gradient(self) -> tuple[np.ndarray, np.ndarray]:
-        pg, Y, p = self.pg, self.Y, self.p
-        Yi = Y[pg.i]
-        kE = pg.kappa[:, None, None] * (Y[pg.j] - Yi @ pg.R)
-        te = pg.tau[:, None] * (p[pg.j] - p[pg.i] - np.einsum("mab,mb->ma", Yi, pg.t))
-        at_i = -(kE @ pg.R.transpose(0, 2, 1)) - te[:, :, None] * pg.t[:, None, :]
-        r = Y.shape[1]
-        gY = (self.Si @ at_i.reshape(-1, 3 * r) + self.Sj @ kE.reshape(-1, 3 * r)).reshape(-1, r, 3)
-        gp = self.Sj @ te - self.Si @ te
-        return gY, gp
+        return apply_gradient_operator(self.G, self.Y, self.p)
 
     def precondition(self, owner: np.ndarray, shift: float = PRECONDITIONER_SHIFT) -> None:
         """The variant's position preconditioner for every robot at once: the tau-weighted Laplacian
@@ -88,23 +78,11 @@ class Lockstep:
 
     def step(self, gamma: float, gamma_p: float = 0.0) -> None:
         gY, gp = self.gradient()
-        S = np.einsum("nba,nbc->nac", self.Y, gY)
-        rY = gY - self.Y @ (0.5 * (S + S.transpose(0, 2, 1)))
-        self.Y = polar(self.Y - gamma * rY)
+        self.Y = polar(self.Y - gamma * tangent(self.Y, gY))
         if self.pre is not None:
             self.p = self.p - gamma_p * self.pre.solve(gp)
         else:
             self.p = self.p - gamma * gp
-
-
-def polar(X: np.ndarray, iterations: int = 4) -> np.ndarray:
-    """The orthogonal polar factor of near-orthonormal r x 3 blocks by Newton--Schulz iterations
-    ``X <- X (3 I - X^T X) / 2`` (quadratic convergence; a step moves a block off O(3) by about
-    (step x gradient)^2, so four iterations reach rounding error). The same factor as
-    ``U V^T`` of the SVD (``_Robot.step``), at a fifth of its cost on 1661 blocks."""
-    for _ in range(iterations):
-        X = 1.5 * X - 0.5 * X @ (X.transpose(0, 2, 1) @ X)
-    return X
 
 
 def translation_lambda2(pg) -> float:

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 from g2o_data import g2o_path
 
-from uavrel.baselines.asapp import AsappParams, _Robot, dpgo_cost, lifting_matrix, round_poses, run_asapp
+from uavrel.baselines.asapp import (AsappParams, _Robot, apply_gradient_operator, dpgo_cost, gradient_operator,
+                                    lifting_matrix, polar, round_poses, run_asapp)
 from uavrel.baselines.dgs import DgsParams, run_dgs
 from uavrel.baselines.linear_gs import GsParams
 from uavrel.baselines.posegraph import contiguous_split, from_g2o, sesync_cost
@@ -124,3 +125,34 @@ def test_position_preconditioner_is_the_own_block_of_the_gradient_map():
     r.p[: r.no] += z - delta
     Lz = r.gradient()[1] - g0
     np.testing.assert_allclose(Lz + 0.1 * z, Ld, atol=1e-8 * np.abs(Ld).max())
+
+
+def test_polar_factor_is_the_svd_factor_near_and_far_from_the_manifold():
+    rng = np.random.default_rng(3)
+    Q, _ = np.linalg.qr(rng.standard_normal((40, 5, 3)))
+    near = Q + 1e-3 * rng.standard_normal(Q.shape)           # a gradient step's size: the iterations
+    far = rng.standard_normal((40, 5, 3))                     # beyond POLAR_NEAR: the eigendecomposition
+    for X in (near, far, np.concatenate([near, far])):
+        U, _, Vt = np.linalg.svd(X, full_matrices=False)
+        P = polar(X)
+        assert np.abs(P - U @ Vt).max() < 1e-13
+        assert np.abs(P.transpose(0, 2, 1) @ P - np.eye(3)).max() < 1e-14
+
+
+def test_gradient_operator_equals_the_per_edge_terms():
+    pg = _pg("smallGrid3D.g2o")
+    rng = np.random.default_rng(4)
+    Y = rng.standard_normal((pg.n, 5, 3)); p = rng.standard_normal((pg.n, 5))
+    G = gradient_operator(pg.i, pg.j, pg.n, pg.n, pg.kappa, pg.tau, pg.R, pg.t)
+    gY, gp = apply_gradient_operator(G, Y, p)
+    # the per-edge terms of dpgo's cost, summed onto the poses
+    ER = Y[pg.j] - Y[pg.i] @ pg.R
+    et = p[pg.j] - p[pg.i] - np.einsum("mab,mb->ma", Y[pg.i], pg.t)
+    kE, te = pg.kappa[:, None, None] * ER, pg.tau[:, None] * et
+    hY, hp = np.zeros_like(Y), np.zeros_like(p)
+    np.add.at(hY, pg.i, -(kE @ pg.R.transpose(0, 2, 1)) - te[:, :, None] * pg.t[:, None, :])
+    np.add.at(hY, pg.j, kE)
+    np.add.at(hp, pg.i, -te)
+    np.add.at(hp, pg.j, te)
+    assert np.abs(gY - hY).max() < 1e-9 * np.abs(hY).max()
+    assert np.abs(gp - hp).max() < 1e-9 * np.abs(hp).max()

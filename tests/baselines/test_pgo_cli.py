@@ -65,3 +65,15 @@ def test_a_file_without_a_graph_is_named_in_its_error(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "uavrel.cli", "pgo", str(TINY), "--eta-r", "-1"],
                          capture_output=True, text=True)
     assert bad.returncode == 2 and str(TINY) not in bad.stderr and "-1" in bad.stderr
+
+
+def test_progress_prints_each_scoring_to_stderr_and_json_stays_one_object(runner):
+    r = runner.invoke(app, ["pgo", str(TINY), "--robots", "3", "--scheme", "asapp", "--json", "--duration", "0.3",
+                            "--check", "0.1", "--progress"])
+    assert r.exit_code == 0, r.output
+    d = json.loads(r.stdout)
+    lines = r.stderr.splitlines()
+    assert [ln.split(" virtual s")[0] for ln in lines] == ["ASAPP 0.1", "ASAPP 0.2"]
+    # the lines are the monitor's scorings, which --progress turns on without a target
+    assert [float(ln.rsplit("= ", 1)[1]) for ln in lines] == pytest.approx([c[1] for c in d["detail"]["checks"]], rel=1e-8)
+    assert d["detail"]["stop"] == "duration"

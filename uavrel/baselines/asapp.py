@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import heapq
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -55,6 +56,10 @@ log = logging.getLogger(__name__)
 HEADER_BYTES = 24
 #: Diagonal shift of the variant's preconditioner ``(Q_aa + shift I)^-1`` (dpgo's value).
 PRECONDITIONER_SHIFT = 0.1
+#: :func:`polar`: largest entry of ``X^T X - I`` its iterations start from, the entry they stop at
+#: (a few units of rounding), and how many they may take before the eigendecomposition does it.
+POLAR_NEAR, POLAR_TOL, POLAR_ITERATIONS = 0.1, 1e-14, 8
+_I3 = np.eye(3)
 
 
 @dataclass(frozen=True)
@@ -134,10 +139,7 @@ class _Robot:
         self.loc = loc
         self.grad_norm = float("inf")
         self.pre: spla.SuperLU | None = None
-        own_i, own_j = np.flatnonzero(self.li < self.no), np.flatnonzero(self.lj < self.no)
-        m = len(self.e)
-        self.Si = sp.csr_matrix((np.ones(len(own_i)), (self.li[own_i], own_i)), shape=(self.no, m))
-        self.Sj = sp.csr_matrix((np.ones(len(own_j)), (self.lj[own_j], own_j)), shape=(self.no, m))
+        self.G = gradient_operator(self.li, self.lj, self.no, len(self.vars), self.k, self.tau, self.Rm, self.tm)
 
     def factor_preconditioner(self, shift: float = PRECONDITIONER_SHIFT) -> None:
         """Factor ``L_aa + shift I``: the position block of this robot's own poses in the connection
@@ -156,18 +158,9 @@ class _Robot:
         self.pre = spla.splu((L + shift * sp.identity(self.no, format="csc")).tocsc())
 
     def gradient(self) -> tuple[np.ndarray, np.ndarray]:
-        """Euclidean gradient of dpgo's cost over the own poses (BASELINES.md 2.1); the per-edge
-        terms are summed onto the poses by the incidence matrices ``Si``, ``Sj`` (own rows only)."""
-        Yi, Yj = self.Y[self.li], self.Y[self.lj]
-        ER = Yj - Yi @ self.Rm
-        et = self.p[self.lj] - self.p[self.li] - np.einsum("mab,mb->ma", Yi, self.tm)
-        kE = self.k[:, None, None] * ER
-        te = self.tau[:, None] * et
-        at_i = -(kE @ self.Rm.transpose(0, 2, 1)) - te[:, :, None] * self.tm[:, None, :]
-        m = len(self.e)
-        gY = (self.Si @ at_i.reshape(m, -1) + self.Sj @ kE.reshape(m, -1)).reshape((self.no,) + self.Y.shape[1:])
-        gp = self.Sj @ te - self.Si @ te
-        return gY, gp
+        """Euclidean gradient of dpgo's cost over the own poses (BASELINES.md 2.1): the cost is
+        quadratic, so the gradient is one product of :func:`gradient_operator` with the stacked poses."""
+        return apply_gradient_operator(self.G, self.Y, self.p)
 
     def step(self, gamma: float, gamma_p: float = 0.0) -> None:
         """One Riemannian gradient step on (St(3, r) x R^r)^own, polar retraction; with a factored
@@ -175,7 +168,7 @@ class _Robot:
         their gradient."""
         gY, gp = self.gradient()
         Y = self.Y[: self.no]
-        rY = _tangent(Y, gY)
+        rY = tangent(Y, gY)
         self.grad_norm = float(np.sqrt(np.sum(rY * rY) + np.sum(gp * gp)))
         self.Y[: self.no] = polar(Y - gamma * rY)
         if self.pre is not None:
@@ -202,16 +195,78 @@ class _Robot:
         return lam
 
 
+def gradient_operator(li: np.ndarray, lj: np.ndarray, n_rows: int, n_cols: int, kappa: np.ndarray,
+                      tau: np.ndarray, R: np.ndarray, t: np.ndarray) -> sp.csr_matrix:
+    """The gradient of dpgo's cost as one sparse matrix, for :func:`apply_gradient_operator`.
+
+    With ``X_k = [Y_k, p_k]`` (``r x 4``) an edge's terms are ``kappa ||X_j A - X_i B||^2`` and
+    ``tau ||X_j e - X_i c||^2`` (``A = [I; 0]``, ``B = [R; 0]``, ``e = [0; 1]``, ``c = [t; 1]``), so
+    the gradient over pose ``i`` is ``sum_k X_k Q_ki`` with the 4 x 4 blocks ``Q_ii += kappa BB^T +
+    tau cc^T``, ``Q_jj += kappa AA^T + tau ee^T``, ``Q_ji -= kappa AB^T + tau ec^T`` and its transpose
+    ``Q_ij``: the connection Laplacian. The matrix holds ``Q^T``'s block rows of the poses ``< n_rows``
+    (edge endpoints are local indices ``li``, ``lj`` into ``n_cols`` poses), acting on the stacked
+    ``X_k^T``. One product replaces the per-edge terms and their sums onto the poses."""
+    m = len(li)
+    c = np.concatenate([t, np.ones((m, 1))], axis=1)
+    Qii = tau[:, None, None] * c[:, :, None] * c[:, None, :]
+    Qii[:, :3, :3] += kappa[:, None, None] * _I3
+    Qjj = np.zeros((m, 4, 4))
+    Qjj[:, :3, :3] = kappa[:, None, None] * _I3
+    Qjj[:, 3, 3] = tau
+    Mji = np.zeros((m, 4, 4))                       # kappa AB^T + tau ec^T
+    Mji[:, :3, :3] = kappa[:, None, None] * R.transpose(0, 2, 1)
+    Mji[:, 3, :] = tau[:, None] * c
+    a, b = np.meshgrid(np.arange(4), np.arange(4), indexing="ij")
+    rows, cols, vals = [], [], []
+    for bi, bj, block, keep in ((li, li, Qii, li < n_rows), (li, lj, -Mji.transpose(0, 2, 1), li < n_rows),
+                                (lj, lj, Qjj, lj < n_rows), (lj, li, -Mji, lj < n_rows)):
+        rows.append((4 * bi[keep, None, None] + a).ravel())
+        cols.append((4 * bj[keep, None, None] + b).ravel())
+        vals.append(block[keep].ravel())
+    G = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                      shape=(4 * n_rows, 4 * n_cols))
+    G.sum_duplicates()
+    return G
+
+
+def apply_gradient_operator(G: sp.csr_matrix, Y: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(grad_Y, grad_p)`` of the first ``G.shape[0] / 4`` poses, from :func:`gradient_operator`
+    and all poses ``Y`` (``n x r x 3``), ``p`` (``n x r``)."""
+    XT = np.concatenate([Y.transpose(0, 2, 1), p[:, None, :]], axis=1).reshape(-1, Y.shape[1])
+    g = (G @ XT).reshape(G.shape[0] // 4, 4, -1)
+    return g[:, :3, :].transpose(0, 2, 1), g[:, 3, :]
+
+
 def polar(X: np.ndarray) -> np.ndarray:
     """The polar factor ``X (X^T X)^-1/2`` of each ``r x 3`` block (the closest matrix with
-    orthonormal columns, ``U V^T`` of its thin SVD), by a 3 x 3 eigendecomposition."""
+    orthonormal columns, ``U V^T`` of its thin SVD).
+
+    A gradient step moves a block off St(3, r) by about (step x gradient)^2, so the factor is
+    found by Newton--Schulz iterations ``X <- X - X (X^T X - I) / 2`` (quadratic convergence),
+    stopped once ``X^T X`` is the identity to rounding (usually after two or three), at a third
+    of the cost of a 3 x 3 eigendecomposition per block. Blocks further off (``X^T X`` more than
+    0.1 from the identity anywhere), or still off after :data:`POLAR_ITERATIONS`, take the
+    eigendecomposition."""
+    D = X.transpose(0, 2, 1) @ X - _I3
+    if np.abs(D).max() <= POLAR_NEAR:
+        Z = X
+        for _ in range(POLAR_ITERATIONS):
+            if np.abs(D).max() <= POLAR_TOL:
+                return Z
+            Z = Z - 0.5 * (Z @ D)
+            D = Z.transpose(0, 2, 1) @ Z - _I3
+    return _polar_eigh(X)
+
+
+def _polar_eigh(X: np.ndarray) -> np.ndarray:
+    """The polar factor by a 3 x 3 eigendecomposition of ``X^T X`` per block."""
     w, V = np.linalg.eigh(np.einsum("nab,nac->nbc", X, X))
     return X @ (V * (1.0 / np.sqrt(w))[:, None, :]) @ V.transpose(0, 2, 1)
 
 
-def _tangent(Y: np.ndarray, G: np.ndarray) -> np.ndarray:
+def tangent(Y: np.ndarray, G: np.ndarray) -> np.ndarray:
     """Projection onto the tangent space of St(3, r) at each ``Y``: ``G - Y sym(Y^T G)``."""
-    S = np.einsum("nba,nbc->nac", Y, G)
+    S = Y.transpose(0, 2, 1) @ G
     return G - Y @ (0.5 * (S + S.transpose(0, 2, 1)))
 
 
@@ -249,15 +304,20 @@ def round_poses(Y: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def run_asapp(pg: PoseGraph, split: Split, R0: np.ndarray, t0: np.ndarray,
-              params: AsappParams = AsappParams(), samples: int = 20) -> AsappResult:
+              params: AsappParams = AsappParams(), samples: int = 20,
+              on_check: Callable[[float, float], None] | None = None) -> AsappResult:
     """ASAPP from the start ``(R0, t0)`` (BASELINES.md 2.5: DGS's output), lifted to rank
-    ``params.rank``."""
+    ``params.rank``. ``on_check(virtual s, SE-Sync cost)`` is called at each of the monitor's
+    scorings, which it turns on (every ``check_s``) even without a target: a long run's progress."""
     K = split.robots
     L = lifting_matrix(params.rank, params.seed)
     Y0, p0 = np.einsum("ra,nab->nrb", L, R0), t0 @ L.T
     robots = [_Robot(pg, split, a, Y0, p0) for a in range(K)]
     nbrs = split.neighbours(pg)
     refs = {(a, b): split.referenced(pg, a, b) for a in range(K) for b in nbrs[a]}
+    # local indices of the poses a sends b: in a's variables, and where b keeps its copies
+    at_sender = {ab: np.array([robots[ab[0]].loc[int(v)] for v in poses], dtype=np.int64) for ab, poses in refs.items()}
+    at_receiver = {ab: np.array([robots[ab[1]].loc[int(v)] for v in poses], dtype=np.int64) for ab, poses in refs.items()}
     lip = max(r.lipschitz() for r in robots)
     if params.precondition:
         for r in robots:
@@ -280,7 +340,7 @@ def run_asapp(pg: PoseGraph, split: Split, R0: np.ndarray, t0: np.ndarray,
     history: list[tuple[float, float, float]] = []
     checks: list[tuple[float, float, float, int]] = []
     next_sample = 0.0
-    next_check = params.check_s if params.target_cost > 0 else float("inf")
+    next_check = params.check_s if params.target_cost > 0 or on_check else float("inf")
     while queue:
         now, _, kind, a, data = heapq.heappop(queue)
         if now > params.duration_s:
@@ -289,14 +349,16 @@ def run_asapp(pg: PoseGraph, split: Split, R0: np.ndarray, t0: np.ndarray,
         if now >= next_check:
             f = _scored(pg, robots)
             checks.append((next_check, f, float(np.mean(updates)), sum(sent)))
+            if on_check:
+                on_check(next_check, f)
             next_check += params.check_s
-            if f <= params.target_cost:
+            if params.target_cost > 0 and f <= params.target_cost:
                 now, stop = checks[-1][0], "target"
                 break
         r = robots[a]
         if kind == 1:
-            send_t, poses, Y, p = data
-            idx = np.array([r.loc[int(v)] for v in poses])
+            send_t, src, Y, p = data
+            idx = at_receiver[(src, a)]
             newer = r.stamp[idx] < send_t
             r.Y[idx[newer]], r.p[idx[newer]], r.stamp[idx[newer]] = Y[newer], p[newer], send_t
             continue
@@ -304,16 +366,15 @@ def run_asapp(pg: PoseGraph, split: Split, R0: np.ndarray, t0: np.ndarray,
         updates[a] += 1
         total += 1
         for b in sorted(nbrs[a]):
-            poses = refs[(a, b)]
-            li = np.array([r.loc[int(v)] for v in poses])
-            n_bytes = HEADER_BYTES + 8 * floats_per_pose * len(poses)
+            li = at_sender[(a, b)]
+            n_bytes = HEADER_BYTES + 8 * floats_per_pose * len(li)
             sent[a] += 1
             sent_bytes[a] += n_bytes
             if params.loss and loss_rng.random() < params.loss:
                 lost += 1
                 continue
             arrive = now + 1e-3 * (params.delay_ms + n_bytes * 8e3 / params.bitrate_bps)
-            heapq.heappush(queue, (arrive, seq, 1, b, (now, poses, r.Y[li].copy(), r.p[li].copy()))); seq += 1
+            heapq.heappush(queue, (arrive, seq, 1, b, (now, a, r.Y[li], r.p[li]))); seq += 1
         heapq.heappush(queue, (now + clocks[a].exponential(1.0 / params.rate_hz), seq, 0, a, None)); seq += 1
         if samples and now >= next_sample:
             Y, p = _gather(pg, robots)

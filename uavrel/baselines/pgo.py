@@ -25,6 +25,7 @@ graph (robots sharing a separator edge) as the radio graph:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -112,9 +113,10 @@ def _dgs(pg: PoseGraph, split: Split, params: DgsParams, net: NetworkConfig) -> 
 
 
 def run_pgo(pg: PoseGraph, robots: int, scheme: str, *, file: str = "", dgs: DgsParams = DgsParams(),
-            asapp: asapp_mod.AsappParams = asapp_mod.AsappParams(), net: NetworkConfig = NetworkConfig()) -> PgoResult:
+            asapp: asapp_mod.AsappParams = asapp_mod.AsappParams(), net: NetworkConfig = NetworkConfig(),
+            on_check: Callable[[float, float], None] | None = None) -> PgoResult:
     """Run ``scheme`` on ``pg`` split contiguously into ``robots`` robots (ValueError for a bad
-    scheme or robot count)."""
+    scheme or robot count); ``on_check`` goes to :func:`~uavrel.baselines.asapp.run_asapp`."""
     if scheme not in SCHEMES:
         raise ValueError(f"unknown scheme {scheme!r}; expected one of {', '.join(SCHEMES)}")
     split = contiguous_split(pg.n, robots)
@@ -134,7 +136,7 @@ def run_pgo(pg: PoseGraph, robots: int, scheme: str, *, file: str = "", dgs: Dgs
         init_params = DgsParams(ASAPP_INIT, ASAPP_INIT, dgs.weights)
         d, tally = _dgs(pg, split, init_params, net)
         init_cost = sesync_cost(pg, d.R, d.t)
-        a = asapp_mod.run_asapp(pg, split, d.R, d.t, asapp)
+        a = asapp_mod.run_asapp(pg, split, d.R, d.t, asapp, on_check=on_check)
         return PgoResult(**head, cost=sesync_cost(pg, a.R, a.t), iterations=int(round(np.mean(a.updates))),
                          packets_per_robot=(tally.packets + sum(a.sent)) / robots,
                          bytes_per_robot=(tally.bytes + sum(a.sent_bytes)) / robots,

@@ -38,6 +38,9 @@ def pgo(
     stop_at_cost: Annotated[float, typer.Option(help="ASAPP monitor: stop once the rounded SE-Sync cost is at most "
                                                 "this (0: off)")] = 0.0,
     check: Annotated[float, typer.Option(help="ASAPP monitor: virtual seconds between scorings")] = 0.1,
+    progress: Annotated[bool, typer.Option("--progress", metavar=FLAG,
+                                           help="ASAPP: print each of the monitor's scorings to stderr as the run "
+                                           "goes (every --check virtual s)")] = False,
 ) -> None:
     """Run DGS, ASAPP or the centralized solve on a split pose graph; print f (SE-Sync convention)."""
     from uavrel.baselines.asapp import AsappParams
@@ -67,7 +70,8 @@ def pgo(
     except ValueError as exc:       # the graph's own errors (no edges, an edge without its vertex)
         raise UserError(f"{file}: {exc}") from None
     try:
-        res = run_pgo(pg, robots, scheme, file=str(file), dgs=dgs, asapp=asapp)
+        res = run_pgo(pg, robots, scheme, file=str(file), dgs=dgs, asapp=asapp,
+                      on_check=_print_check if progress else None)
     except ValueError as exc:
         raise UserError(str(exc)) from None
     if as_json:
@@ -78,3 +82,8 @@ def pgo(
     typer.echo(f"  iterations         {res.iterations}")
     typer.echo(f"  packets per robot  {res.packets_per_robot:.1f} ({res.bytes_per_robot:.0f} bytes)")
     typer.echo(f"  virtual time       {res.virtual_time_ms:.1f} ms")
+
+
+def _print_check(virtual_s: float, cost: float) -> None:
+    """One line per monitor scoring of a long ASAPP run, on stderr so ``--json`` stays one object."""
+    typer.echo(f"ASAPP {virtual_s:.6g} virtual s: f = {cost:.9g}", err=True)
