@@ -32,6 +32,10 @@ seen with its camera (intrinsics and mounting; ``--fx``/``--pitch-down`` are the
 
     OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 python tools/bench_vision.py --pairs 200 \
         --scenario scenarios/paper-20.yaml --scenario-seeds 10
+
+``--shared-views`` (with ``--scenario``) prints instead, over every UAV of the formations, the
+fraction of its features that at least one radio neighbour sees (ground truth): the bound on a
+policy that would send a broadcast Init_cmd's features only where a neighbour could share them.
 """
 
 from __future__ import annotations
@@ -58,7 +62,7 @@ from uavrel.vision.codec import decode_features, encode_features, raw_size_bytes
 from uavrel.vision.config import RenderedConfig
 from uavrel.vision.orb import OrbExtractor
 from uavrel.vision.realviews import middlebury_set, relative_pose, strecha_set
-from uavrel.vision.rendered import RenderedFrontEnd, true_overlap
+from uavrel.vision.rendered import RenderedFrontEnd, seen_in, true_overlap
 from uavrel.vision.verify import RelPoseCam, VerifyDebug, VerifyParams, estimate_relative_pose
 
 REAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "real-views"
@@ -380,6 +384,33 @@ def _times(t_render: list, c_render: list, t_orb: list, c_orb: list, t_ver: list
     print(f"matching+verification:   {_ms(t_ver)}   [CPU median {np.median(c_ver) * 1e3:.1f} ms]")
 
 
+def bench_shared(args: argparse.Namespace) -> None:
+    """For every UAV of the scenario's formations, the fraction of its ORB features that at least one
+    of its radio neighbours sees (ground truth, occlusion-checked): the most a policy that sends a
+    broadcast Init_cmd's features only where some neighbour could share them could leave out."""
+    from uavrel.scenario import load_scenario
+    from uavrel.sensors.suite import camera_of
+    from uavrel.world.truth import World
+    fractions = []
+    for seed in range(1, args.scenario_seeds + 1):
+        s = load_scenario(args.scenario, [f"seed={seed}"])
+        cam, world, cv = camera_of(s), World(s), s.sensors.common_view
+        fe = RenderedFrontEnd(cam, cv.rendered, s.seed, n_features=cv.n_features)
+        poses, comm = world.poses(0), world.comm_neighbours(0)
+        views = {i: fe.render(i, poses[i], 0, with_depth=True) for i in sorted(poses)}
+        for i, (img, depth) in views.items():
+            uv = fe.extractor.extract(img).keypoints_px.astype(float)
+            shared = np.zeros(len(uv), dtype=bool)
+            for j in sorted(comm[i]):
+                shared |= seen_in(cam, poses[i], depth, uv, poses[j], views[j][1])
+            fractions.append(float(shared.mean()) if len(uv) else 1.0)
+        print(f"seed {seed}: {len(views)} UAVs, {np.mean([len(comm[i]) for i in views]):.1f} radio neighbours each", flush=True)
+    f = np.array(fractions)
+    print(f"== {args.scenario}, seeds 1-{args.scenario_seeds}: fraction of a UAV's features that some radio neighbour "
+          f"sees: median {np.median(f):.4f}, mean {f.mean():.4f}, min {f.min():.4f}; a broadcast Init_cmd that left the "
+          f"rest out would be {1 / f.mean():.3f}x smaller at most")
+
+
 def bench_real(args: argparse.Namespace) -> None:
     print(f"== real photographs ({REAL}), N_c {args.real_features}, adjacent views")
     ext = OrbExtractor(args.real_features, oversample=1.5, fast_threshold=12)
@@ -477,6 +508,9 @@ def main() -> None:
                     help="beside each lossy policy, a row 'NAME >': the pair's first UAV matches its own full "
                          "feature set (every feature, full keypoint precision, the sent descriptor tests) against "
                          "the second's sent set")
+    ap.add_argument("--shared-views", action="store_true",
+                    help="only (needs --scenario): the fraction of each UAV's features that some radio neighbour sees, "
+                         "ground truth; what sending only shareable features could save on a broadcast Init_cmd")
     ap.add_argument("-v", "--verbose", action="store_true")
     args = ap.parse_args()
     keys = {"budget": "feature_budget", "bits": "descriptor_bits", "step": "keypoint_step_px", "coder": "feature_coder",
@@ -494,6 +528,11 @@ def main() -> None:
     cv2.setNumThreads(args.cv_threads)
     if args.agent_memory:
         bench_agent(args)
+        return
+    if args.shared_views:
+        if not args.scenario:
+            ap.error("--shared-views needs --scenario")
+        bench_shared(args)
         return
     if not args.skip_rendered:
         bench_rendered(args)

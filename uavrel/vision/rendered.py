@@ -94,27 +94,38 @@ class RenderedFrontEnd:
 
 def true_overlap(camera: Camera, T_wb_i: Pose, depth_i: np.ndarray, T_wb_j: Pose, depth_j: np.ndarray,
                  step_px: int = 8, rel_tol: float = 0.03) -> float:
-    """Fraction of image i's scene pixels (not sky) that are visible, unoccluded, in image j.
-
-    Ground truth from the depth buffers: pixels of i on a grid are lifted to 3-D, projected
-    into j, and count when they land inside j in front of it with j's depth agreeing
-    within ``rel_tol`` (so a point hidden behind a building in j does not count)."""
+    """Fraction of image i's scene pixels (not sky) that are visible, unoccluded, in image j:
+    :func:`seen_in` on a grid of i's pixels."""
     H, W = depth_i.shape
     vv, uu = np.mgrid[step_px // 2 : H : step_px, step_px // 2 : W : step_px]
-    z = depth_i[vv, uu]
-    ok = np.isfinite(z)
-    if not ok.any():
+    scene = np.isfinite(depth_i[vv, uu])
+    if not scene.any():
         return 0.0
-    u, v, z = uu[ok].astype(float), vv[ok].astype(float), z[ok].astype(float)
+    uv = np.column_stack([uu[scene], vv[scene]]).astype(float)
+    return float(seen_in(camera, T_wb_i, depth_i, uv, T_wb_j, depth_j, rel_tol).mean())
+
+
+def seen_in(camera: Camera, T_wb_i: Pose, depth_i: np.ndarray, uv: np.ndarray, T_wb_j: Pose, depth_j: np.ndarray,
+            rel_tol: float = 0.03) -> np.ndarray:
+    """Which of image i's pixels ``uv`` (n, 2) show scene points that image j sees, unoccluded.
+
+    Ground truth from the depth buffers: the pixels are lifted to 3-D at their depth in i,
+    projected into j, and count when they land inside j in front of it with j's depth agreeing
+    within ``rel_tol`` (so a point hidden behind a building in j does not count); sky pixels of
+    i never count."""
+    H, W = depth_i.shape
+    z = depth_i[np.clip(np.round(uv[:, 1]).astype(int), 0, H - 1), np.clip(np.round(uv[:, 0]).astype(int), 0, W - 1)]
+    scene = np.isfinite(z)
+    z = np.where(scene, z, 1.0).astype(float)
+    u, v = uv[:, 0].astype(float), uv[:, 1].astype(float)
     p_c = np.column_stack([(u - camera.cx) / camera.fx * z, (v - camera.cy) / camera.fy * z, z])
     p_w = T_wb_i.compose(camera.T_bc).apply(p_c)
     q_c = camera.world_to_camera(T_wb_j, p_w)
     front = q_c[:, 2] > 1e-3
-    uv = np.full((len(q_c), 2), -1.0)
-    uv[front] = camera.project(q_c[front])
-    inside = front & camera.in_image(uv)
-    ui = np.clip(np.round(uv[:, 0]).astype(int), 0, W - 1)
-    vi = np.clip(np.round(uv[:, 1]).astype(int), 0, H - 1)
+    uvj = np.full((len(q_c), 2), -1.0)
+    uvj[front] = camera.project(q_c[front])
+    inside = scene & front & camera.in_image(uvj)
+    ui = np.clip(np.round(uvj[:, 0]).astype(int), 0, W - 1)
+    vi = np.clip(np.round(uvj[:, 1]).astype(int), 0, H - 1)
     dj = depth_j[vi, ui]
-    seen = inside & np.isfinite(dj) & (np.abs(dj - q_c[:, 2]) <= rel_tol * q_c[:, 2] + 0.5)
-    return float(seen.sum() / len(z))
+    return inside & np.isfinite(dj) & (np.abs(dj - q_c[:, 2]) <= rel_tol * q_c[:, 2] + 0.5)
