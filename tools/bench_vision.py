@@ -411,6 +411,52 @@ def bench_shared(args: argparse.Namespace) -> None:
           f"rest out would be {1 / f.mean():.3f}x smaller at most")
 
 
+def bench_descriptor_entropy(args: argparse.Namespace) -> None:
+    """How far any coding of ORB descriptors, conditioned on earlier ones, could shrink them.
+
+    Per image of the scenario's UAVs (seed 1..N): LZMA of the descriptor block; the sum of the 256
+    bits' marginal entropies (an ideal coder of independent bits with this image's statistics);
+    and an optimistic bound for coding each descriptor against the nearest one sent before it in
+    wire order (row-sorted, as the codecs send them): the index of that reference, the Hamming
+    distance d (8 bits), and 256 H(d / 256) bits for the residual, or 256 bits raw where that is
+    less. The bound leaves out what such a coder's model would cost, so a real coder does worse."""
+    import lzma
+    from uavrel.scenario import load_scenario
+    from uavrel.sensors.suite import camera_of
+    from uavrel.world.truth import World
+
+    def h2(q: np.ndarray) -> np.ndarray:
+        q = np.clip(q, 1e-12, 1 - 1e-12)
+        return -(q * np.log2(q) + (1 - q) * np.log2(1 - q))
+
+    raw, lz, marginal, nearest = [], [], [], []
+    for seed in range(1, args.scenario_seeds + 1):
+        s = load_scenario(args.scenario, [f"seed={seed}"])
+        cam, world, cv = camera_of(s), World(s), s.sensors.common_view
+        fe = RenderedFrontEnd(cam, cv.rendered, s.seed, n_features=cv.n_features)
+        for i, T in sorted(world.poses(0).items()):
+            f = fe.features(i, T, 0)
+            order = np.lexsort((f.keypoints_px[:, 0], f.keypoints_px[:, 1]))
+            d = np.ascontiguousarray(f.descriptors[order], dtype=np.uint8)
+            bits = np.unpackbits(d, axis=1).astype(np.float32)
+            n = len(d)
+            raw.append(32 * n)
+            lz.append(len(lzma.compress(d.tobytes(), preset=9 | lzma.PRESET_EXTREME)))
+            marginal.append(h2(bits.mean(axis=0)).sum() / 8 * n)
+            s_pm = 2 * bits - 1
+            dist = (256 - s_pm @ s_pm.T) / 2                     # Hamming distances, exact
+            cost = 256.0
+            for k in range(1, n):
+                dk = dist[k, :k].min()
+                cost += min(256.0, np.log2(k) + 8 + 256 * h2(np.array(dk / 256)))
+            nearest.append(cost / 8)
+    raw_b = np.sum(raw)
+    print(f"== {args.scenario}, seeds 1-{args.scenario_seeds}, {len(raw)} images, {raw_b / len(raw):.0f} descriptor bytes each:")
+    for name, b in (("lzma (preset 9e)", lz), ("marginal bit entropies", marginal),
+                    ("nearest earlier descriptor (optimistic bound)", nearest)):
+        print(f"  {name:46s} {np.sum(b) / len(b):8.0f} B  ({raw_b / np.sum(b):.3f}x smaller)")
+
+
 def bench_real(args: argparse.Namespace) -> None:
     print(f"== real photographs ({REAL}), N_c {args.real_features}, adjacent views")
     ext = OrbExtractor(args.real_features, oversample=1.5, fast_threshold=12)
@@ -511,6 +557,8 @@ def main() -> None:
     ap.add_argument("--shared-views", action="store_true",
                     help="only (needs --scenario): the fraction of each UAV's features that some radio neighbour sees, "
                          "ground truth; what sending only shareable features could save on a broadcast Init_cmd")
+    ap.add_argument("--descriptor-entropy", action="store_true",
+                    help="only (needs --scenario): how much coding descriptors against earlier ones could save at best")
     ap.add_argument("-v", "--verbose", action="store_true")
     args = ap.parse_args()
     keys = {"budget": "feature_budget", "bits": "descriptor_bits", "step": "keypoint_step_px", "coder": "feature_coder",
@@ -529,11 +577,12 @@ def main() -> None:
     if args.agent_memory:
         bench_agent(args)
         return
-    if args.shared_views:
-        if not args.scenario:
-            ap.error("--shared-views needs --scenario")
-        bench_shared(args)
-        return
+    for flag, bench in (("shared_views", bench_shared), ("descriptor_entropy", bench_descriptor_entropy)):
+        if getattr(args, flag):
+            if not args.scenario:
+                ap.error(f"--{flag.replace('_', '-')} needs --scenario")
+            bench(args)
+            return
     if not args.skip_rendered:
         bench_rendered(args)
     if not args.skip_real:
