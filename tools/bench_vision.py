@@ -457,6 +457,128 @@ def bench_descriptor_entropy(args: argparse.Namespace) -> None:
         print(f"  {name:46s} {np.sum(b) / len(b):8.0f} B  ({raw_b / np.sum(b):.3f}x smaller)")
 
 
+def _kmajority(S: np.ndarray, k: int, rng: np.random.Generator, iterations: int = 8) -> np.ndarray:
+    """k-majority clustering of ±1 descriptors (n, 256): centres (k, 256), each the bitwise majority
+    of its members (the binary k-means of vocabulary trees such as DBoW2's)."""
+    C = S[rng.choice(len(S), size=min(k, len(S)), replace=False)].copy()
+    for _ in range(iterations):
+        lab = np.argmax(S @ C.T, axis=1)
+        for c in range(len(C)):
+            if (lab == c).any():
+                C[c] = np.where(S[lab == c].sum(axis=0) >= 0, 1.0, -1.0)
+    return C
+
+
+class VocabularyTree:
+    """A hierarchical k-majority vocabulary of ORB descriptors; a word at level L is the path of
+    the L nearest centres from the root (L log2 k bits), a node with fewer than 2k training
+    descriptors being a leaf."""
+
+    def __init__(self, S: np.ndarray, k: int, depth: int, rng: np.random.Generator) -> None:
+        self.k, self.nodes = k, {}
+        stack = [((), S)]
+        while stack:
+            path, X = stack.pop()
+            if len(path) == depth or len(X) < 2 * k:
+                continue
+            C = self.nodes[path] = _kmajority(X, k, rng)
+            lab = np.argmax(X @ C.T, axis=1)
+            stack += [(path + (c,), X[lab == c]) for c in range(len(C))]
+
+    def words(self, S: np.ndarray, level: int) -> np.ndarray:
+        """Each descriptor's word at ``level`` (a leaf above it: the leaf's word)."""
+        word = np.zeros(len(S), dtype=np.int64)
+        groups = {(): np.arange(len(S))}
+        for _ in range(level):
+            nxt = {}
+            for path, idx in groups.items():
+                C = self.nodes.get(path)
+                if C is None:
+                    nxt[path + (-1,)] = idx
+                    continue
+                lab = np.argmax(S[idx] @ C.T, axis=1)
+                nxt.update({path + (int(c),): idx[lab == c] for c in np.unique(lab)})
+            groups = nxt
+        for path, idx in groups.items():
+            code = 0
+            for c in path:
+                code = code * (self.k + 1) + c + 1
+            word[idx] = code
+        return word
+
+
+def bench_vocabulary(args: argparse.Namespace) -> None:
+    """Could a binary vocabulary stand in for the descriptors on the wire? Sending a word id per
+    feature (L log2 k bits) instead of 256 bits, two UAVs could only pair features whose words are
+    equal. A vocabulary tree (k 16, up to 4 levels) is trained on the views of seeds 2..N+1; on 60
+    radio-neighbour pairs of seed 1 it counts, against ground-truth correspondences (i's feature
+    reprojected by its depth within 2 px of one of j's), how many of i's correspondable features
+    have a partner with the same word, and what pairing the features whose word is unique in both
+    images finds, beside today's matcher (every bit, Lowe's ratio)."""
+    from collections import Counter
+
+    from uavrel.scenario import load_scenario
+    from uavrel.sensors.suite import camera_of
+    from uavrel.vision.verify import _signs, match
+    from uavrel.world.truth import World
+
+    def views(seed: int):
+        s = load_scenario(args.scenario, [f"seed={seed}"])
+        cam, world, cv = camera_of(s), World(s), s.sensors.common_view
+        fe = RenderedFrontEnd(cam, cv.rendered, s.seed, n_features=cv.n_features)
+        poses = world.poses(0)
+        out = {}
+        for i in sorted(poses):
+            img, depth = fe.render(i, poses[i], 0, with_depth=True)
+            out[i] = (fe.extractor.extract(img), depth)
+        return cam, poses, world.comm_neighbours(0), out
+
+    rng = np.random.default_rng(args.seed)
+    train = np.concatenate([f.descriptors for seed in range(2, args.scenario_seeds + 2) for f, _ in views(seed)[3].values()])
+    tree = VocabularyTree(_signs(train), 16, 4, rng)
+    cam, poses, comm, v = views(1)
+
+    def correspondences(i: int, j: int) -> set[tuple[int, int]]:
+        (fi, di), (fj, dj) = v[i], v[j]
+        uv = fi.keypoints_px.astype(float)
+        z = di[np.round(uv[:, 1]).astype(int).clip(0, di.shape[0] - 1), np.round(uv[:, 0]).astype(int).clip(0, di.shape[1] - 1)]
+        z = np.where(np.isfinite(z), z, 1.0)
+        q = cam.world_to_camera(poses[j], poses[i].compose(cam.T_bc).apply(
+            np.column_stack([(uv[:, 0] - cam.cx) / cam.fx * z, (uv[:, 1] - cam.cy) / cam.fy * z, z])))
+        front = q[:, 2] > 1e-3
+        uvj = np.full((len(q), 2), 1e9)
+        uvj[front] = cam.project(q[front])
+        d2 = ((uvj[:, None, :] - fj.keypoints_px[None, :, :].astype(float)) ** 2).sum(-1)
+        a, b = np.nonzero((d2 <= 4.0) & seen_in(cam, poses[i], di, uv, poses[j], dj)[:, None])
+        return set(zip(a.tolist(), b.tolist()))
+
+    pool = [(i, j) for i in sorted(comm) for j in sorted(comm[i]) if i < j]
+    rows: dict[str, list] = {"today (256 bits)": [], **{f"words, level {L} ({4 * L} bits)": [] for L in range(1, 5)}}
+    for q in rng.choice(len(pool), size=min(60, len(pool)), replace=False):
+        i, j = pool[q]
+        truth = correspondences(i, j)
+        fi, fj = v[i][0], v[j][0]
+        matchable = {a for a, _ in truth}
+        found = {tuple(m) for m in match(fi, fj).tolist()}
+        rows["today (256 bits)"].append((len(matchable), len(found), len(found & truth), np.nan))
+        Si, Sj = _signs(fi.descriptors), _signs(fj.descriptors)
+        for L in range(1, 5):
+            wi, wj = tree.words(Si, L), tree.words(Sj, L)
+            ci, cj = Counter(wi.tolist()), Counter(wj.tolist())
+            at_j = {int(w): b for b, w in enumerate(wj) if cj[int(w)] == 1}
+            found = {(a, at_j[int(w)]) for a, w in enumerate(wi) if ci[int(w)] == 1 and int(w) in at_j}
+            same = len({a for a, b in truth if wi[a] == wj[b]})
+            rows[f"words, level {L} ({4 * L} bits)"].append((len(matchable), len(found), len(found & truth), same))
+    print(f"== {args.scenario}: vocabulary trained on seeds 2-{args.scenario_seeds + 1} ({len(train)} descriptors, "
+          f"{len(tree.nodes)} nodes); 60 radio-neighbour pairs of seed 1, medians per pair:")
+    print(f"  {'':26s} {'correspondable':>14s} {'same word':>10s} {'pairs':>6s} {'true':>6s} {'precision':>9s}")
+    for name, r in rows.items():
+        a = np.array(r, dtype=float)
+        same = "" if np.isnan(a[0, 3]) else f"{np.median(a[:, 3] / np.maximum(a[:, 0], 1)):.2f}"
+        print(f"  {name:26s} {np.median(a[:, 0]):14.0f} {same:>10s} {np.median(a[:, 1]):6.0f} {np.median(a[:, 2]):6.0f} "
+              f"{np.median(a[:, 2] / np.maximum(a[:, 1], 1)):9.2f}")
+
+
 def bench_real(args: argparse.Namespace) -> None:
     print(f"== real photographs ({REAL}), N_c {args.real_features}, adjacent views")
     ext = OrbExtractor(args.real_features, oversample=1.5, fast_threshold=12)
@@ -559,6 +681,9 @@ def main() -> None:
                          "ground truth; what sending only shareable features could save on a broadcast Init_cmd")
     ap.add_argument("--descriptor-entropy", action="store_true",
                     help="only (needs --scenario): how much coding descriptors against earlier ones could save at best")
+    ap.add_argument("--vocabulary", action="store_true",
+                    help="only (needs --scenario): could word ids of a vocabulary tree (trained on seeds "
+                         "2..N+1) stand in for descriptors? same-word correspondences on seed 1's pairs")
     ap.add_argument("-v", "--verbose", action="store_true")
     args = ap.parse_args()
     keys = {"budget": "feature_budget", "bits": "descriptor_bits", "step": "keypoint_step_px", "coder": "feature_coder",
@@ -577,7 +702,8 @@ def main() -> None:
     if args.agent_memory:
         bench_agent(args)
         return
-    for flag, bench in (("shared_views", bench_shared), ("descriptor_entropy", bench_descriptor_entropy)):
+    for flag, bench in (("shared_views", bench_shared), ("descriptor_entropy", bench_descriptor_entropy),
+                         ("vocabulary", bench_vocabulary)):
         if getattr(args, flag):
             if not args.scenario:
                 ap.error(f"--{flag.replace('_', '-')} needs --scenario")
