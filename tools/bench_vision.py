@@ -514,11 +514,13 @@ def bench_vocabulary(args: argparse.Namespace) -> None:
     radio-neighbour pairs of seed 1 it counts, against ground-truth correspondences (i's feature
     reprojected by its depth within 2 px of one of j's), how many of i's correspondable features
     have a partner with the same word, and what pairing the features whose word is unique in both
-    images finds, beside today's matcher (every bit, Lowe's ratio)."""
+    images finds, beside today's matcher (every bit, Lowe's ratio) and beside words made of as
+    many of the descriptor's own tests (the first of the learned order)."""
     from collections import Counter
 
     from uavrel.scenario import load_scenario
     from uavrel.sensors.suite import camera_of
+    from uavrel.vision.bitorder import LEARNED
     from uavrel.vision.verify import _signs, match
     from uavrel.world.truth import World
 
@@ -553,7 +555,7 @@ def bench_vocabulary(args: argparse.Namespace) -> None:
         return set(zip(a.tolist(), b.tolist()))
 
     pool = [(i, j) for i in sorted(comm) for j in sorted(comm[i]) if i < j]
-    rows: dict[str, list] = {"today (256 bits)": [], **{f"words, level {L} ({4 * L} bits)": [] for L in range(1, 5)}}
+    rows: dict[str, list] = {"today (256 bits)": []}
     for q in rng.choice(len(pool), size=min(60, len(pool)), replace=False):
         i, j = pool[q]
         truth = correspondences(i, j)
@@ -562,13 +564,17 @@ def bench_vocabulary(args: argparse.Namespace) -> None:
         found = {tuple(m) for m in match(fi, fj).tolist()}
         rows["today (256 bits)"].append((len(matchable), len(found), len(found & truth), np.nan))
         Si, Sj = _signs(fi.descriptors), _signs(fj.descriptors)
+        bits_i, bits_j = np.unpackbits(fi.descriptors, axis=1, bitorder="little"), np.unpackbits(fj.descriptors, axis=1, bitorder="little")
         for L in range(1, 5):
-            wi, wj = tree.words(Si, L), tree.words(Sj, L)
-            ci, cj = Counter(wi.tolist()), Counter(wj.tolist())
-            at_j = {int(w): b for b, w in enumerate(wj) if cj[int(w)] == 1}
-            found = {(a, at_j[int(w)]) for a, w in enumerate(wi) if ci[int(w)] == 1 and int(w) in at_j}
-            same = len({a for a, b in truth if wi[a] == wj[b]})
-            rows[f"words, level {L} ({4 * L} bits)"].append((len(matchable), len(found), len(found & truth), same))
+            tests = list(LEARNED[: 4 * L])
+            for name, (wi, wj) in ((f"words, level {L} ({4 * L} bits)", (tree.words(Si, L), tree.words(Sj, L))),
+                                   (f"first {4 * L} learned tests", (np.packbits(bits_i[:, tests], axis=1, bitorder="little") @ (256 ** np.arange((4 * L + 7) // 8)),
+                                                                     np.packbits(bits_j[:, tests], axis=1, bitorder="little") @ (256 ** np.arange((4 * L + 7) // 8))))):
+                ci, cj = Counter(wi.tolist()), Counter(wj.tolist())
+                at_j = {int(w): b for b, w in enumerate(wj) if cj[int(w)] == 1}
+                found = {(a, at_j[int(w)]) for a, w in enumerate(wi) if ci[int(w)] == 1 and int(w) in at_j}
+                same = len({a for a, b in truth if wi[a] == wj[b]})
+                rows.setdefault(name, []).append((len(matchable), len(found), len(found & truth), same))
     print(f"== {args.scenario}: vocabulary trained on seeds 2-{args.scenario_seeds + 1} ({len(train)} descriptors, "
           f"{len(tree.nodes)} nodes); 60 radio-neighbour pairs of seed 1, medians per pair:")
     print(f"  {'':26s} {'correspondable':>14s} {'same word':>10s} {'pairs':>6s} {'true':>6s} {'precision':>9s}")
