@@ -1,7 +1,8 @@
 """How much virtual time ASAPP's step rule needs to come within 1 % of f*, in its zero-delay limit.
 
-The event emulation of ``uavrel pgo --scheme asapp`` (uavrel/baselines/asapp.py) costs about a
-minute of CPU per virtual second on the larger graphs, too slow to run to convergence. This tool
+The event emulation of ``uavrel pgo --scheme asapp`` (uavrel/baselines/asapp.py) costs a few CPU
+seconds per virtual second on the larger graphs (docs/BASELINES.md), and parking-garage needs
+hundreds of virtual seconds. This tool
 runs the limit that emulation approaches when messages take no time: every pose takes the same
 Riemannian gradient step (step ``--step``, polar retraction, no preconditioner, rank ``--rank``,
 default 5 as in the ASAPP experiments, lifted by the same lifting matrix) at the clock rate ``--rate``, all at once (each robot's Poisson clock ticks ``rate`` times a second on

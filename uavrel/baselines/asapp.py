@@ -243,8 +243,8 @@ def polar(X: np.ndarray) -> np.ndarray:
 
     A gradient step moves a block off St(3, r) by about (step x gradient)^2, so the factor is
     found by Newton--Schulz iterations ``X <- X - X (X^T X - I) / 2`` (quadratic convergence),
-    stopped once ``X^T X`` is the identity to rounding (usually after two or three), at a third
-    of the cost of a 3 x 3 eigendecomposition per block. Blocks further off (``X^T X`` more than
+    stopped once ``X^T X`` is the identity to rounding (usually after two or three), at a half
+    to a third of the cost of a 3 x 3 eigendecomposition per block. Blocks further off (``X^T X`` more than
     0.1 from the identity anywhere), or still off after :data:`POLAR_ITERATIONS`, take the
     eigendecomposition."""
     D = X.transpose(0, 2, 1) @ X - _I3
