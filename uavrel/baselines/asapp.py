@@ -133,7 +133,6 @@ class _Robot:
         self.no = len(self.own)
         self.Y = Y[self.vars].copy()
         self.p = p[self.vars].copy()
-        self.stamp = np.full(len(self.vars), -1.0)               # send time of each copy
         self.Rm, self.tm = pg.R[self.e], pg.t[self.e]
         self.k, self.tau = pg.kappa[self.e], pg.tau[self.e]
         self.loc = loc
@@ -318,6 +317,10 @@ def run_asapp(pg: PoseGraph, split: Split, R0: np.ndarray, t0: np.ndarray,
     # local indices of the poses a sends b: in a's variables, and where b keeps its copies
     at_sender = {ab: np.array([robots[ab[0]].loc[int(v)] for v in poses], dtype=np.int64) for ab, poses in refs.items()}
     at_receiver = {ab: np.array([robots[ab[1]].loc[int(v)] for v in poses], dtype=np.int64) for ab, poses in refs.items()}
+    # send time of the copies b holds from a: a pose is sent only by its owner, always to the same
+    # robots, so the copies of one message's poses are always equally new (a stale message is dropped)
+    copied = {ab: -1.0 for ab in refs}
+    send_to = [sorted(nbrs[a]) for a in range(K)]
     lip = max(r.lipschitz() for r in robots)
     if params.precondition:
         for r in robots:
@@ -358,14 +361,15 @@ def run_asapp(pg: PoseGraph, split: Split, R0: np.ndarray, t0: np.ndarray,
         r = robots[a]
         if kind == 1:
             send_t, src, Y, p = data
-            idx = at_receiver[(src, a)]
-            newer = r.stamp[idx] < send_t
-            r.Y[idx[newer]], r.p[idx[newer]], r.stamp[idx[newer]] = Y[newer], p[newer], send_t
+            if send_t > copied[(src, a)]:
+                idx = at_receiver[(src, a)]
+                r.Y[idx], r.p[idx] = Y, p
+                copied[(src, a)] = send_t
             continue
         r.step(params.step, params.precondition_step)
         updates[a] += 1
         total += 1
-        for b in sorted(nbrs[a]):
+        for b in send_to[a]:
             li = at_sender[(a, b)]
             n_bytes = HEADER_BYTES + 8 * floats_per_pose * len(li)
             sent[a] += 1
