@@ -90,17 +90,19 @@ class _RobotSystem:
         sub = P.A[self.rows].tocsc()
         own = np.zeros(P.A.shape[1], dtype=bool)
         own[self.cols] = True
-        self.A_own = sub[:, self.cols]
-        self.A_oth = sub @ sp.diags((~own).astype(float))
-        N = (self.A_own.T @ self.A_own).tocsc()
+        A_own = sub[:, self.cols]
+        N = (A_own.T @ A_own).tocsc()
         self.nnz = int(N.nnz)
         self.lu = spla.splu((N + RIDGE * sp.identity(N.shape[0], format="csc")).tocsc())
-        self.B = P.B[self.rows]
+        # the normal equations' right-hand side A_own^T (B - A_oth x) = c - M x; M is nonzero only
+        # in the neighbours' separator columns, so a sweep's product is small
+        self.c = np.asarray(A_own.T @ P.B[self.rows])
+        self.M = (A_own.T @ (sub @ sp.diags((~own).astype(float)))).tocsr()
+        self.M.eliminate_zeros()
 
     def solve(self, x: np.ndarray) -> np.ndarray:
         """The minimiser over the robot's own columns with the rest of ``x`` fixed."""
-        rhs = self.A_own.T @ (self.B - self.A_oth @ x)
-        return self.lu.solve(np.asarray(rhs))
+        return self.lu.solve(self.c - self.M @ x)
 
 
 def neighbours(P: BlockProblem) -> dict[int, set[int]]:
