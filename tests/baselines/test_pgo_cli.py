@@ -41,6 +41,16 @@ def test_centralized_is_best_and_dgs_is_not_below_it(runner):
 def test_text_output(runner):
     r = runner.invoke(app, ["pgo", str(TINY), "--robots", "2"])
     assert r.exit_code == 0 and "cost f (SE-Sync)" in r.output and "virtual time" in r.output
+    assert "ASAPP stopped" not in r.output
+
+
+def test_text_output_says_why_asapp_stopped(runner):
+    r = runner.invoke(app, ["pgo", str(TINY), "--robots", "3", "--scheme", "asapp", "--duration", "0.2"])
+    assert r.exit_code == 0, r.output
+    assert "ASAPP stopped      after 0.2 virtual s: --duration 0.2 s of ASAPP's clock ran out" in r.output
+    far = runner.invoke(app, ["pgo", str(TINY), "--robots", "3", "--scheme", "asapp", "--duration", "5",
+                              "--stop-at-cost", "1e9", "--check", "0.05"])
+    assert "after 0.05 virtual s: the monitor's scoring reached --stop-at-cost 1e+09" in far.output
 
 
 @pytest.mark.parametrize("args,msg", [(["missing.g2o"], "no such file"),

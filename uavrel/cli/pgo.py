@@ -82,6 +82,11 @@ def pgo(
     typer.echo(f"  iterations         {res.iterations}")
     typer.echo(f"  packets per robot  {res.packets_per_robot:.1f} ({res.bytes_per_robot:.0f} bytes)")
     typer.echo(f"  virtual time       {res.virtual_time_ms:.1f} ms")
+    if scheme == "asapp":
+        d = res.detail
+        why = {"target": f"the monitor's scoring reached --stop-at-cost {stop_at_cost:g}",
+               "duration": f"--duration {duration_s:g} s of ASAPP's clock ran out"}.get(d["stop"], d["stop"])
+        typer.echo(f"  ASAPP stopped      after {d['asapp_virtual_time_s']:g} virtual s: {why}")
 
 
 def _print_check(virtual_s: float, cost: float) -> None:
