@@ -69,6 +69,15 @@ def test_same_seed_same_run_and_another_seed_differs():
     assert a.updates != c.updates
 
 
+def test_the_duration_bounds_a_run_unless_an_update_cap_is_set():
+    pg = _pg("tinyGrid3D.g2o")
+    s, d = _start(pg, 3)
+    free = run_asapp(pg, s, d.R, d.t, AsappParams(duration_s=0.2))
+    assert free.stop == "duration" and sum(free.updates) > 500      # 3 robots at 1000 Hz
+    capped = run_asapp(pg, s, d.R, d.t, AsappParams(duration_s=0.2, max_updates=50))
+    assert capped.stop == "max_updates" and sum(capped.updates) == 50 and capped.virtual_time_s < 0.05
+
+
 def test_small_grid_split_reaches_the_optimum():
     """Paper step and rate (5e-4, 1000 Hz), 1.5 s of virtual time: within 1 % of f*."""
     pg = _pg("smallGrid3D.g2o")

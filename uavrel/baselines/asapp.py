@@ -25,7 +25,7 @@ published step. Its cost per tick is one sparse solve with a factor computed onc
 
 The emulation is one global event queue (wakes and deliveries, BASELINES.md 2.4 option 1): given
 the seed it is exact and repeatable, and runs at any speed. It stops at ``duration_s`` of virtual
-time, after ``max_updates`` updates, or when a monitor (not part of ASAPP; it sends no packets)
+time, after ``max_updates`` updates if that is set, or when a monitor (not part of ASAPP; it sends no packets)
 sees every robot's last gradient norm at most ``grad_tol``, or, with ``target_cost`` set, every
 ``check_s`` of virtual time scores the rounded poses and stops once their SE-Sync cost is at most
 ``target_cost`` (a measuring device: it tells when a run first comes within a gap of f*).
@@ -75,7 +75,7 @@ class AsappParams:
     target_cost: float = 0.0           # monitor: stop once the rounded SE-Sync cost is at most this; 0: off
     check_s: float = 0.1               # monitor: virtual seconds between its scorings
     duration_s: float = 5.0            # virtual time budget
-    max_updates: int = 10**7           # all robots together
+    max_updates: int = 0               # all robots together; 0: no cap (duration_s bounds the run)
     grad_tol: float = 0.0              # monitor's stopping rule; 0: off
     delay_ms: float = 1.0              # constant one-way delay of a message
     loss: float = 0.0                  # probability that a message is lost
@@ -87,6 +87,7 @@ class AsappParams:
             ("step", self.step, self.step > 0, "need > 0"),
             ("rate_hz", self.rate_hz, self.rate_hz > 0, "need > 0"),
             ("duration_s", self.duration_s, self.duration_s > 0, "need > 0"),
+            ("max_updates", self.max_updates, self.max_updates >= 0, "need >= 0 (0: no cap)"),
             ("loss", self.loss, 0 <= self.loss < 1, "need 0 <= loss < 1"),
             ("rank", self.rank, self.rank >= 3, "need >= 3"),
             ("check_s", self.check_s, self.check_s > 0, "need > 0"),
@@ -384,7 +385,7 @@ def run_asapp(pg: PoseGraph, split: Split, R0: np.ndarray, t0: np.ndarray,
             Y, p = _gather(pg, robots)
             history.append((now, dpgo_cost(pg, Y, p), sesync_cost(pg, *round_poses(Y, p))))
             next_sample += params.duration_s / samples
-        if total >= params.max_updates:
+        if params.max_updates and total >= params.max_updates:
             stop = "max_updates"
             break
         if params.grad_tol > 0 and all(x.grad_norm <= params.grad_tol for x in robots):
