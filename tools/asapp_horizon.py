@@ -2,7 +2,7 @@
 
 The event emulation of ``uavrel pgo --scheme asapp`` (uavrel/baselines/asapp.py) costs a few CPU
 seconds per virtual second on the larger graphs (docs/BASELINES.md), and parking-garage needs
-hundreds of virtual seconds. This tool
+460 virtual seconds with 5 robots and well over 1000 with 10. This tool
 runs the limit that emulation approaches when messages take no time: every pose takes the same
 Riemannian gradient step (step ``--step``, polar retraction, no preconditioner, rank ``--rank``,
 default 5 as in the ASAPP experiments, lifted by the same lifting matrix) at the clock rate ``--rate``, all at once (each robot's Poisson clock ticks ``rate`` times a second on
