@@ -384,27 +384,43 @@ def _times(t_render: list, c_render: list, t_orb: list, c_orb: list, t_ver: list
     print(f"matching+verification:   {_ms(t_ver)}   [CPU median {np.median(c_ver) * 1e3:.1f} ms]")
 
 
+class FormationViews:
+    """One seed of a scenario's formation as its UAVs see it: camera, true poses, radio neighbours,
+    and each UAV's ORB features with its depth buffer (ground truth for the modes below)."""
+
+    def __init__(self, path: str, seed: int) -> None:
+        from uavrel.scenario import load_scenario
+        from uavrel.sensors.suite import camera_of
+        from uavrel.world.truth import World
+        s = load_scenario(path, [f"seed={seed}"])
+        self.cam, world, cv = camera_of(s), World(s), s.sensors.common_view
+        fe = RenderedFrontEnd(self.cam, cv.rendered, s.seed, n_features=cv.n_features)
+        self.poses, self.comm = world.poses(0), world.comm_neighbours(0)
+        self.features, self.depth = {}, {}
+        for i in sorted(self.poses):
+            img, self.depth[i] = fe.render(i, self.poses[i], 0, with_depth=True)
+            self.features[i] = fe.extractor.extract(img)
+
+    def seen_by(self, i: int, j: int, uv: np.ndarray) -> np.ndarray:
+        """Which of i's pixels ``uv`` j sees (:func:`seen_in`)."""
+        return seen_in(self.cam, self.poses[i], self.depth[i], uv, self.poses[j], self.depth[j])
+
+
 def bench_shared(args: argparse.Namespace) -> None:
     """For every UAV of the scenario's formations, the fraction of its ORB features that at least one
     of its radio neighbours sees (ground truth, occlusion-checked): the most a policy that sends a
     broadcast Init_cmd's features only where some neighbour could share them could leave out."""
-    from uavrel.scenario import load_scenario
-    from uavrel.sensors.suite import camera_of
-    from uavrel.world.truth import World
     fractions = []
     for seed in range(1, args.scenario_seeds + 1):
-        s = load_scenario(args.scenario, [f"seed={seed}"])
-        cam, world, cv = camera_of(s), World(s), s.sensors.common_view
-        fe = RenderedFrontEnd(cam, cv.rendered, s.seed, n_features=cv.n_features)
-        poses, comm = world.poses(0), world.comm_neighbours(0)
-        views = {i: fe.render(i, poses[i], 0, with_depth=True) for i in sorted(poses)}
-        for i, (img, depth) in views.items():
-            uv = fe.extractor.extract(img).keypoints_px.astype(float)
+        v = FormationViews(args.scenario, seed)
+        for i, f in v.features.items():
+            uv = f.keypoints_px.astype(float)
             shared = np.zeros(len(uv), dtype=bool)
-            for j in sorted(comm[i]):
-                shared |= seen_in(cam, poses[i], depth, uv, poses[j], views[j][1])
+            for j in sorted(v.comm[i]):
+                shared |= v.seen_by(i, j, uv)
             fractions.append(float(shared.mean()) if len(uv) else 1.0)
-        print(f"seed {seed}: {len(views)} UAVs, {np.mean([len(comm[i]) for i in views]):.1f} radio neighbours each", flush=True)
+        print(f"seed {seed}: {len(v.poses)} UAVs, {np.mean([len(v.comm[i]) for i in v.poses]):.1f} radio neighbours each",
+              flush=True)
     f = np.array(fractions)
     print(f"== {args.scenario}, seeds 1-{args.scenario_seeds}: fraction of a UAV's features that some radio neighbour "
           f"sees: median {np.median(f):.4f}, mean {f.mean():.4f}, min {f.min():.4f}; a broadcast Init_cmd that left the "
@@ -421,9 +437,6 @@ def bench_descriptor_entropy(args: argparse.Namespace) -> None:
     distance d (8 bits), and 256 H(d / 256) bits for the residual, or 256 bits raw where that is
     less. The bound leaves out what such a coder's model would cost, so a real coder does worse."""
     import lzma
-    from uavrel.scenario import load_scenario
-    from uavrel.sensors.suite import camera_of
-    from uavrel.world.truth import World
 
     def h2(q: np.ndarray) -> np.ndarray:
         q = np.clip(q, 1e-12, 1 - 1e-12)
@@ -431,11 +444,7 @@ def bench_descriptor_entropy(args: argparse.Namespace) -> None:
 
     raw, lz, marginal, nearest = [], [], [], []
     for seed in range(1, args.scenario_seeds + 1):
-        s = load_scenario(args.scenario, [f"seed={seed}"])
-        cam, world, cv = camera_of(s), World(s), s.sensors.common_view
-        fe = RenderedFrontEnd(cam, cv.rendered, s.seed, n_features=cv.n_features)
-        for i, T in sorted(world.poses(0).items()):
-            f = fe.features(i, T, 0)
+        for f in FormationViews(args.scenario, seed).features.values():
             order = np.lexsort((f.keypoints_px[:, 0], f.keypoints_px[:, 1]))
             d = np.ascontiguousarray(f.descriptors[order], dtype=np.uint8)
             bits = np.unpackbits(d, axis=1).astype(np.float32)
@@ -518,30 +527,18 @@ def bench_vocabulary(args: argparse.Namespace) -> None:
     many of the descriptor's own tests (the first of the learned order)."""
     from collections import Counter
 
-    from uavrel.scenario import load_scenario
-    from uavrel.sensors.suite import camera_of
     from uavrel.vision.bitorder import LEARNED
     from uavrel.vision.verify import _signs, match
-    from uavrel.world.truth import World
-
-    def views(seed: int):
-        s = load_scenario(args.scenario, [f"seed={seed}"])
-        cam, world, cv = camera_of(s), World(s), s.sensors.common_view
-        fe = RenderedFrontEnd(cam, cv.rendered, s.seed, n_features=cv.n_features)
-        poses = world.poses(0)
-        out = {}
-        for i in sorted(poses):
-            img, depth = fe.render(i, poses[i], 0, with_depth=True)
-            out[i] = (fe.extractor.extract(img), depth)
-        return cam, poses, world.comm_neighbours(0), out
 
     rng = np.random.default_rng(args.seed)
-    train = np.concatenate([f.descriptors for seed in range(2, args.scenario_seeds + 2) for f, _ in views(seed)[3].values()])
+    train = np.concatenate([f.descriptors for seed in range(2, args.scenario_seeds + 2)
+                            for f in FormationViews(args.scenario, seed).features.values()])
     tree = VocabularyTree(_signs(train), 16, 4, rng)
-    cam, poses, comm, v = views(1)
+    v = FormationViews(args.scenario, 1)
+    cam, poses = v.cam, v.poses
 
     def correspondences(i: int, j: int) -> set[tuple[int, int]]:
-        (fi, di), (fj, dj) = v[i], v[j]
+        fi, fj, di = v.features[i], v.features[j], v.depth[i]
         uv = fi.keypoints_px.astype(float)
         z = di[np.round(uv[:, 1]).astype(int).clip(0, di.shape[0] - 1), np.round(uv[:, 0]).astype(int).clip(0, di.shape[1] - 1)]
         z = np.where(np.isfinite(z), z, 1.0)
@@ -551,15 +548,15 @@ def bench_vocabulary(args: argparse.Namespace) -> None:
         uvj = np.full((len(q), 2), 1e9)
         uvj[front] = cam.project(q[front])
         d2 = ((uvj[:, None, :] - fj.keypoints_px[None, :, :].astype(float)) ** 2).sum(-1)
-        a, b = np.nonzero((d2 <= 4.0) & seen_in(cam, poses[i], di, uv, poses[j], dj)[:, None])
+        a, b = np.nonzero((d2 <= 4.0) & v.seen_by(i, j, uv)[:, None])
         return set(zip(a.tolist(), b.tolist()))
 
-    pool = [(i, j) for i in sorted(comm) for j in sorted(comm[i]) if i < j]
+    pool = [(i, j) for i in sorted(v.comm) for j in sorted(v.comm[i]) if i < j]
     rows: dict[str, list] = {"today (256 bits)": []}
     for q in rng.choice(len(pool), size=min(60, len(pool)), replace=False):
         i, j = pool[q]
         truth = correspondences(i, j)
-        fi, fj = v[i][0], v[j][0]
+        fi, fj = v.features[i], v.features[j]
         matchable = {a for a, _ in truth}
         found = {tuple(m) for m in match(fi, fj).tolist()}
         rows["today (256 bits)"].append((len(matchable), len(found), len(found & truth), np.nan))
