@@ -17,8 +17,8 @@ graph (robots sharing a separator edge) as the radio graph:
   monitor, as in the reference code (no packets).
 * ASAPP: its own virtual clock (Poisson ticks; delay = latency + air time, no TDMA). ``detail``
   keeps its cost trace (``history``: virtual s of ASAPP, relaxed and rounded SE-Sync cost) and,
-  with a target cost, the monitor's scorings (``checks``: virtual s, rounded cost, mean updates
-  per robot, packets per robot including the DGS start).
+  with a target cost or an ``on_check`` callback, the monitor's scorings (``checks``: virtual s,
+  rounded cost, mean updates per robot, packets per robot including the DGS start).
 * centralized: every robot but robot 0 sends its poses and edges once (one packet); the time is
   the modelled compute of the solve plus the air time of what was gathered.
 """
