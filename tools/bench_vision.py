@@ -62,7 +62,7 @@ from uavrel.vision.codec import decode_features, encode_features, raw_size_bytes
 from uavrel.vision.config import RenderedConfig
 from uavrel.vision.orb import OrbExtractor
 from uavrel.vision.realviews import middlebury_set, relative_pose, strecha_set
-from uavrel.vision.rendered import RenderedFrontEnd, seen_in, true_overlap
+from uavrel.vision.rendered import RenderedFrontEnd, reproject, seen_in, true_overlap
 from uavrel.vision.verify import RelPoseCam, VerifyDebug, VerifyParams, estimate_relative_pose
 
 REAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "real-views"
@@ -538,16 +538,9 @@ def bench_vocabulary(args: argparse.Namespace) -> None:
     cam, poses = v.cam, v.poses
 
     def correspondences(i: int, j: int) -> set[tuple[int, int]]:
-        fi, fj, di = v.features[i], v.features[j], v.depth[i]
-        uv = fi.keypoints_px.astype(float)
-        z = di[np.round(uv[:, 1]).astype(int).clip(0, di.shape[0] - 1), np.round(uv[:, 0]).astype(int).clip(0, di.shape[1] - 1)]
-        z = np.where(np.isfinite(z), z, 1.0)
-        q = cam.world_to_camera(poses[j], poses[i].compose(cam.T_bc).apply(
-            np.column_stack([(uv[:, 0] - cam.cx) / cam.fx * z, (uv[:, 1] - cam.cy) / cam.fy * z, z])))
-        front = q[:, 2] > 1e-3
-        uvj = np.full((len(q), 2), 1e9)
-        uvj[front] = cam.project(q[front])
-        d2 = ((uvj[:, None, :] - fj.keypoints_px[None, :, :].astype(float)) ** 2).sum(-1)
+        uv = v.features[i].keypoints_px.astype(float)
+        uvj = reproject(cam, poses[i], v.depth[i], uv, poses[j])[0]
+        d2 = ((uvj[:, None, :] - v.features[j].keypoints_px[None, :, :].astype(float)) ** 2).sum(-1)
         a, b = np.nonzero((d2 <= 4.0) & v.seen_by(i, j, uv)[:, None])
         return set(zip(a.tolist(), b.tolist()))
 

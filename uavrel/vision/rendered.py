@@ -109,23 +109,31 @@ def seen_in(camera: Camera, T_wb_i: Pose, depth_i: np.ndarray, uv: np.ndarray, T
             rel_tol: float = 0.03) -> np.ndarray:
     """Which of image i's pixels ``uv`` (n, 2) show scene points that image j sees, unoccluded.
 
-    Ground truth from the depth buffers: the pixels are lifted to 3-D at their depth in i,
-    projected into j, and count when they land inside j in front of it with j's depth agreeing
-    within ``rel_tol`` (so a point hidden behind a building in j does not count); sky pixels of
-    i never count."""
+    Ground truth from the depth buffers (:func:`reproject`): a pixel counts when its scene point
+    lands inside j in front of it with j's depth agreeing within ``rel_tol`` (so a point hidden
+    behind a building in j does not count); sky pixels of i never count."""
+    uvj, zj, ok = reproject(camera, T_wb_i, depth_i, uv, T_wb_j)
+    H, W = depth_j.shape
+    inside = ok & camera.in_image(uvj)
+    ui = np.clip(np.round(uvj[:, 0]).astype(int), 0, W - 1)
+    vi = np.clip(np.round(uvj[:, 1]).astype(int), 0, H - 1)
+    dj = depth_j[vi, ui]
+    return inside & np.isfinite(dj) & (np.abs(dj - zj) <= rel_tol * zj + 0.5)
+
+
+def reproject(camera: Camera, T_wb_i: Pose, depth_i: np.ndarray, uv: np.ndarray,
+              T_wb_j: Pose) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Image i's pixels ``uv`` (n, 2), lifted to 3-D at their depth in i and projected into camera
+    j: their pixels in j (n, 2), their depths in j (n,), and which are scene points (not sky) in
+    front of j; the other rows' pixels are meaningless (-1)."""
     H, W = depth_i.shape
     z = depth_i[np.clip(np.round(uv[:, 1]).astype(int), 0, H - 1), np.clip(np.round(uv[:, 0]).astype(int), 0, W - 1)]
     scene = np.isfinite(z)
     z = np.where(scene, z, 1.0).astype(float)
     u, v = uv[:, 0].astype(float), uv[:, 1].astype(float)
     p_c = np.column_stack([(u - camera.cx) / camera.fx * z, (v - camera.cy) / camera.fy * z, z])
-    p_w = T_wb_i.compose(camera.T_bc).apply(p_c)
-    q_c = camera.world_to_camera(T_wb_j, p_w)
+    q_c = camera.world_to_camera(T_wb_j, T_wb_i.compose(camera.T_bc).apply(p_c))
     front = q_c[:, 2] > 1e-3
     uvj = np.full((len(q_c), 2), -1.0)
     uvj[front] = camera.project(q_c[front])
-    inside = scene & front & camera.in_image(uvj)
-    ui = np.clip(np.round(uvj[:, 0]).astype(int), 0, W - 1)
-    vi = np.clip(np.round(uvj[:, 1]).astype(int), 0, H - 1)
-    dj = depth_j[vi, ui]
-    return inside & np.isfinite(dj) & (np.abs(dj - q_c[:, 2]) <= rel_tol * q_c[:, 2] + 0.5)
+    return uvj, q_c[:, 2], scene & front
