@@ -93,11 +93,11 @@ class _JsonlRecords(ABC):
 def _running(pid: int) -> bool:
     """Whether a process with this PID exists (one of another user's counts as running)."""
     try:
-        os.kill(pid, 0)      # signal 0: only the existence check (PermissionError: it exists)
+        os.kill(pid, 0)      # signal 0: only the existence check
     except ProcessLookupError:
         return False
-    except PermissionError:
-        pass
+    except PermissionError:  # it exists, but is not ours to signal
+        return True
     return True
 
 
