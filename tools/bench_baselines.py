@@ -14,6 +14,11 @@ virtual time. Every figure repeats from the file and ``--seed``.
 not the published default, which is G = 1) with eta -> 0, for both weights, against the same
 two-stage estimate; ``--only dsor`` keeps just those runs (and the centralized optimum).
 
+``--fast-forward`` computes the eta -> 0 runs' stationary sweeps (once no robot's kept rows change)
+by powers of the sweep's affine map on the separator values (``linear_gs.StationaryMap``): the
+same algorithm, sweep counts, packets and states up to rounding, in minutes where the explicit
+sweeps of parking-garage would take days. The stop is still decided by explicit sweeps.
+
 ``--scenarios N ...`` instead runs ``scenarios/paper-N.yaml`` for each seed (``uavrel sim`` on one set
 of measurements per seed): PBM+RIPPLE, DGS, ASAPP (paper step), ASAPP with the Lipschitz-capped
 step, and ASAPP, DGS and RIPPLE again with 10 % packet loss (``network.loss=0.1``, which also
@@ -113,6 +118,11 @@ def main() -> None:
     ap.add_argument("--tight-sweeps", type=int, default=TIGHT.max_sweeps,
                     help="sweeps per stage at most in the eta -> 0 DGS runs (their check against the "
                          "two-stage estimate; the stages converge slowly, BASELINES.md)")
+    ap.add_argument("--tight-eta", type=float, default=TIGHT.eta,
+                    help="the eta -> 0 DGS runs' threshold (labelled eta<value>)")
+    ap.add_argument("--fast-forward", action="store_true",
+                    help="in the eta -> 0 DGS runs, compute the stationary sweeps by powers of their map "
+                         "(linear_gs.StationaryMap; the same sweeps, states and packets up to rounding)")
     ap.add_argument("--dsor", nargs="*", type=float, default=[],
                     help="also the over-relaxed variant DSOR with these relaxations, eta -> 0 (labelled dsorG)")
     ap.add_argument("--only", nargs="*", default=[], help="only the runs whose label contains one of these "
@@ -122,6 +132,7 @@ def main() -> None:
     ap.add_argument("--seeds", nargs="+", type=int, default=[1, 2, 3, 4], help="with --scenarios")
     ap.add_argument("--lossless-only", action="store_true", help="with --scenarios: skip the 10 %% loss runs")
     a = ap.parse_args()
+    tag = "eta" + f"{a.tight_eta:.0e}".replace("e-0", "e-")      # eta1e-9, the runs' label
     if a.scenarios:
         scenarios_mode(a.scenarios, a.seeds, a.json_out, (0.0,) if a.lossless_only else (0.0, 0.1))
         return
@@ -136,12 +147,12 @@ def main() -> None:
                     ("dgs", "dgs information eta0.1", {"dgs": DgsParams(weights="information")}),
                     ("asapp", f"asapp unit-init {a.duration:g}s", {"asapp": AsappParams(duration_s=a.duration, seed=a.seed)})]
             if not a.no_tight:
-                tight = replace(TIGHT, max_sweeps=a.tight_sweeps)
-                runs += [("dgs", "dgs unit eta1e-9", {"dgs": DgsParams(tight, tight, "unit")}),
-                         ("dgs", "dgs information eta1e-9", {"dgs": DgsParams(tight, tight, "information")})]
+                tight = replace(TIGHT, eta=a.tight_eta, max_sweeps=a.tight_sweeps, fast_forward=a.fast_forward)
+                runs += [("dgs", f"dgs unit {tag}", {"dgs": DgsParams(tight, tight, "unit")}),
+                         ("dgs", f"dgs information {tag}", {"dgs": DgsParams(tight, tight, "information")})]
                 for g in a.dsor:
-                    sor = replace(tight, gamma=g)
-                    runs += [("dgs", f"dsor{g:g} {w} eta1e-9", {"dgs": DgsParams(sor, sor, w)}) for w in ("unit", "information")]
+                    sor = replace(tight, gamma=g, fast_forward=False)
+                    runs += [("dgs", f"dsor{g:g} {w} {tag}", {"dgs": DgsParams(sor, sor, w)}) for w in ("unit", "information")]
             if a.only:
                 runs = [r for r in runs if r is not None and (r[0] == "centralized" or any(s in r[1] for s in a.only))]
             for run in filter(None, runs):
@@ -155,7 +166,7 @@ def main() -> None:
                 row = {"file": name, "robots": k, "run": label, **r.to_dict(), "f_star": f_star,
                        "f_star_source": "SE-Sync" if name in F_STAR else "ours", "wall_s": wall}
                 row.pop("file"); row["file"] = name
-                if "eta1e-9" in label:    # DGS and DSOR with eta -> 0 against the estimate they approximate
+                if label.endswith(tag):   # DGS and DSOR with eta -> 0 against the estimate they approximate
                     w = "information" if "information" in label else "unit"
                     R2, t2 = two_stage(pg, w)
                     c2 = sesync_cost(pg, R2, t2)

@@ -87,3 +87,16 @@ def test_progress_prints_each_scoring_to_stderr_and_json_stays_one_object(runner
     # the lines are the monitor's scorings, which --progress turns on without a target
     assert [float(ln.rsplit("= ", 1)[1]) for ln in lines] == pytest.approx([c[1] for c in d["detail"]["checks"]], rel=1e-8)
     assert d["detail"]["stop"] == "duration"
+
+
+def test_fast_forward_gives_the_explicit_run(runner):
+    args = ["pgo", str(TINY), "--robots", "3", "--eta-r", "1e-10", "--eta-p", "1e-10", "--max-sweeps", "20000", "--json"]
+    slow = json.loads(runner.invoke(app, args).stdout)
+    fast = json.loads(runner.invoke(app, [*args, "--fast-forward"]).stdout)
+    assert fast["iterations"] == slow["iterations"] and fast["packets_per_robot"] == slow["packets_per_robot"]
+    assert fast["detail"]["pose_converged"] and fast["cost"] == pytest.approx(slow["cost"], rel=1e-12)
+    import subprocess
+    import sys
+    bad = subprocess.run([sys.executable, "-m", "uavrel.cli", *args, "--fast-forward", "--gamma", "1.5"],
+                         capture_output=True, text=True)
+    assert bad.returncode == 2 and bad.stderr.strip() == "error: fast_forward True (needs Gauss-Seidel with relaxation 1)"

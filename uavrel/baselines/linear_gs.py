@@ -36,6 +36,7 @@ class GsParams:
     gamma: float = 1.0                 # relaxation: 1 is Gauss--Seidel, otherwise SOR / JOR
     update: str = "gs"                 # "gs" (commit at once, incUpdate) | "jacobi" (postUpdate)
     flagged_init: bool = True
+    fast_forward: bool = False         # the stationary sweeps by powers of their map (GS, gamma 1)
 
     def __post_init__(self) -> None:
         if self.update not in ("gs", "jacobi"):
@@ -43,7 +44,9 @@ class GsParams:
         bad = [f"{name} {val!r} ({rule})" for name, val, ok, rule in (
             ("eta", self.eta, self.eta >= 0, "need >= 0"),
             ("max_sweeps", self.max_sweeps, self.max_sweeps >= 1, "need >= 1"),
-            ("gamma", self.gamma, self.gamma > 0, "need > 0")) if not ok]
+            ("gamma", self.gamma, self.gamma > 0, "need > 0"),
+            ("fast_forward", self.fast_forward, not self.fast_forward or (self.update == "gs" and self.gamma == 1.0),
+             "needs Gauss-Seidel with relaxation 1")) if not ok]
         if bad:
             raise ValueError("; ".join(bad))
 
@@ -61,12 +64,14 @@ class BlockProblem:
 
 @dataclass
 class SweepRecord:
-    """One sweep: who updated, the change of each robot (inf if it skipped), their normal matrices'
-    nonzeros (what a robot's solve costs)."""
+    """One sweep, or ``repeat`` sweeps alike: who updated, the change of each robot (inf if it
+    skipped, nan in fast-forwarded sweeps), their normal matrices' nonzeros (what a robot's solve
+    costs)."""
 
     updated: list[int]
     change: dict[int, float]
     nnz: dict[int, int]
+    repeat: int = 1                    # sweeps alike (fast-forwarded ones; their change is not kept)
 
 
 @dataclass
@@ -117,19 +122,25 @@ def neighbours(P: BlockProblem) -> dict[int, set[int]]:
 def block_gauss_seidel(P: BlockProblem, x0: np.ndarray, order: Sequence[int], params: GsParams,
                        has_prior: frozenset[int]) -> GsResult:
     """Sweeps over ``order`` until the stopping rule holds. ``has_prior``: robots with a prior row,
-    which may update before any neighbour has."""
+    which may update before any neighbour has. With ``params.fast_forward`` the stationary sweeps
+    are computed by powers of their map (:class:`StationaryMap`) and end in the same state."""
     x = np.array(x0, dtype=float)
     nbrs = neighbours(P)
     cache: dict[tuple[int, frozenset[int]], _RobotSystem] = {}
     initialised: set[int] = set()
     records: list[SweepRecord] = []
-    for sweep in range(1, params.max_sweeps + 1):
+    forward = params.fast_forward
+    sweep = 0
+    while sweep < params.max_sweeps:
+        sweep += 1
+        before = set(initialised)
+        prev = x.copy() if forward else x
         base = x.copy() if params.update == "jacobi" else x
         commits: list[tuple[np.ndarray, np.ndarray]] = []
         rec = SweepRecord([], {a: float("inf") for a in order}, {})
-        start_init = set(initialised)
+        systems: list[_RobotSystem] = []
         for a in order:
-            seen = start_init if params.update == "jacobi" else initialised
+            seen = before if params.update == "jacobi" else initialised
             usable = frozenset(nbrs[a] & seen) if params.flagged_init else frozenset(nbrs[a])
             if params.flagged_init and not usable and a not in has_prior:
                 continue
@@ -137,6 +148,7 @@ def block_gauss_seidel(P: BlockProblem, x0: np.ndarray, order: Sequence[int], pa
             if key not in cache:
                 cache[key] = _RobotSystem(P, a, usable)
             sysa = cache[key]
+            systems.append(sysa)
             old = x[sysa.cols]
             new = (1.0 - params.gamma) * old + params.gamma * sysa.solve(base)
             rec.change[a] = float(np.linalg.norm(new - old))
@@ -152,7 +164,107 @@ def block_gauss_seidel(P: BlockProblem, x0: np.ndarray, order: Sequence[int], pa
         records.append(rec)
         if sweep > 1 and all(c <= params.eta for c in rec.change.values()):
             return GsResult(x, sweep, True, records)
+        if forward and sweep > 1 and initialised == before:
+            # every later sweep repeats this one's systems: jump to the last sweep before the stop
+            forward = False                          # once: the rest are explicit sweeps
+            jump, x = StationaryMap(P, systems).jump(x, prev, rec, params.eta,
+                                                      params.max_sweeps - sweep)
+            if jump:
+                sweep += jump
+                records.append(SweepRecord(list(rec.updated), {a: float("nan") for a in order},
+                                           dict(rec.nnz), repeat=jump))
     return GsResult(x, params.max_sweeps, False, records)
+
+
+class StationaryMap:
+    """The Gauss--Seidel sweep, once no robot's kept rows change, as an affine map of the
+    separator values it reads, and its powers: ``k`` sweeps in ``log2 k`` matrix squarings.
+
+    In one sweep robot ``a`` reads the columns of robots before it in the order at their values of
+    this sweep and those of robots after it at the last sweep's; only the latter (``S``) carry
+    state from sweep to sweep. So ``x_next = F x_S + g`` and ``x_S' = F_S x_S + g_S``, with ``F``
+    one sweep applied to the identity on ``S`` (no right-hand side) and ``g`` one sweep from zero.
+    The augmented ``T = [[F_S, g_S], [0, I]]`` advances ``(x_S, 1)`` and the change
+    ``d_S = x_S - x_S_prev`` (as ``(d_S, 0)``) together; robot ``a``'s change in the next sweep is
+    ``|(F d_S)_a|``, the quantity the stopping rule tests.
+
+    :meth:`jump` finds the last sweep before the stop by doubling then bisection over the powers.
+    That assumes the stopping test, once met, stays met: true of the geometric tail these long
+    runs are in, not a theorem. The sweeps after the jump are explicit, so the stop itself is
+    decided by real sweeps. The iterates are those of the explicit sweeps up to rounding (the
+    squarings' error grows like ``log2 k`` products of a contraction).
+    """
+
+    def __init__(self, P: BlockProblem, systems: list[_RobotSystem]) -> None:
+        self.systems = systems
+        cols = P.A.shape[1]
+        pos = np.full(cols, -1)                      # position in the sweep of each column's robot
+        for p, s in enumerate(systems):
+            pos[s.cols] = p
+        later: list[np.ndarray] = []
+        for p, s in enumerate(systems):
+            read = np.unique(s.M.indices)
+            later.append(read[pos[read] > p])
+        self.S = np.unique(np.concatenate(later)) if later else np.zeros(0, dtype=np.int64)
+        self.updated = np.concatenate([s.cols for s in systems])
+        k = P.B.shape[1]
+        E = np.zeros((cols, len(self.S)))
+        E[self.S, np.arange(len(self.S))] = 1.0
+        self.F = self._sweep(E, homogeneous=True)[self.updated]
+        self.g = self._sweep(np.zeros((cols, k)), homogeneous=False)[self.updated]
+        row_of = np.full(cols, -1)
+        row_of[self.updated] = np.arange(len(self.updated))
+        self.rows_S = row_of[self.S]                 # S's rows in F and g
+        s = len(self.S)
+        self.T = np.zeros((s + k, s + k))
+        self.T[:s, :s] = self.F[self.rows_S]
+        self.T[:s, s:] = self.g[self.rows_S]
+        self.T[s:, s:] = np.eye(k)
+        self.blocks = [row_of[sy.cols] for sy in systems]
+        self.k = k
+
+    def _sweep(self, X: np.ndarray, homogeneous: bool) -> np.ndarray:
+        for s in self.systems:
+            r = -(s.M @ X) if homogeneous else s.c - s.M @ X
+            X[s.cols] = s.lu.solve(np.asarray(r))
+        return X
+
+    def stops(self, d_S: np.ndarray, eta: float, never: bool = False) -> bool:
+        """Whether the sweep after a change ``d_S`` of the separator values meets ``eta``."""
+        if never:
+            return False
+        d = self.F @ d_S
+        return all(float(np.linalg.norm(d[b])) <= eta for b in self.blocks)
+
+    def jump(self, x: np.ndarray, prev: np.ndarray, rec: SweepRecord, eta: float,
+             budget: int) -> tuple[int, np.ndarray]:
+        """From ``x`` (after a stationary sweep) and ``prev`` (before it): how many sweeps, at most
+        ``budget - 1``, to advance so that the next sweep still does not stop, and the state then."""
+        # a robot that skips every sweep (inf) keeps the rule from ever holding
+        never = any(c == float("inf") for c in rec.change.values())
+        s, k = len(self.S), self.k
+        W = np.zeros((s + k, 2 * k))
+        W[:s, :k] = x[self.S]
+        W[s:, :k] = np.eye(k)
+        W[:s, k:] = x[self.S] - prev[self.S]
+        if self.stops(W[:s, k:], eta, never) or budget <= 1:
+            return 0, x
+        powers = [self.T]                            # T^(2^j)
+        while 2 ** len(powers) < budget and not self.stops((powers[-1] @ W)[:s, k:], eta, never):
+            powers.append(powers[-1] @ powers[-1])
+        done = 0
+        for j in range(len(powers) - 1, -1, -1):
+            if done + 2 ** j > budget - 1:
+                continue
+            nxt = powers[j] @ W
+            if not self.stops(nxt[:s, k:], eta, never):
+                W, done = nxt, done + 2 ** j
+        if not done:
+            return 0, x
+        out = x.copy()
+        x_S_prev = W[:s, :k] - W[:s, k:]             # the separators one sweep before
+        out[self.updated] = self.F @ x_S_prev + self.g
+        return done, out
 
 
 def direct_solve(P: BlockProblem) -> np.ndarray:

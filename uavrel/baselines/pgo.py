@@ -98,9 +98,9 @@ def _charge_stage(res: GsResult, split: Split, pg: PoseGraph, nbrs: dict[int, se
             slots = assign_slots(active, nbrs)
             n_sent = sum(1 for a in active if nbrs[a])
             n_slots = (max(slots.values()) + 1) if slots else 0
-            tally.virtual_ms += compute_ms + phase_air_ms(n_slots, max(sizes.values()), n_sent, net)
-            tally.packets += sum(len(nbrs[a]) for a in active)
-            tally.bytes += sum(sizes.values())
+            tally.virtual_ms += rec.repeat * (compute_ms + phase_air_ms(n_slots, max(sizes.values()), n_sent, net))
+            tally.packets += rec.repeat * sum(len(nbrs[a]) for a in active)
+            tally.bytes += rec.repeat * sum(sizes.values())
 
 
 def _dgs(pg: PoseGraph, split: Split, params: DgsParams, net: NetworkConfig) -> tuple[DgsResult, _Tally]:

@@ -26,6 +26,10 @@ def pgo(
     max_sweeps: Annotated[int, typer.Option(help="DGS sweeps per stage at most")] = 1000,
     gamma: Annotated[float, typer.Option(help="DGS relaxation: 1 is DGS (published default); another value in (0, 2) is "
                                          "the over-relaxed variant DSOR")] = 1.0,
+    fast_forward: Annotated[bool, typer.Option("--fast-forward", metavar=FLAG,
+                                               help="DGS: compute the sweeps after the last flagged update by "
+                                               "powers of their map (same sweeps, packets and states up to "
+                                               "rounding; for small eta on large graphs)")] = False,
     step: Annotated[float, typer.Option(help="ASAPP step size gamma")] = 5e-4,
     rate_hz: Annotated[float, typer.Option("--rate", help="ASAPP Poisson clock rate lambda (Hz)")] = 1000.0,
     duration_s: Annotated[float, typer.Option("--duration", help="ASAPP virtual time budget (s)")] = 5.0,
@@ -53,8 +57,8 @@ def pgo(
     if not file.is_file():
         raise UserError(f"{file}: no such file")
     try:
-        dgs = DgsParams(GsParams(eta=eta_r, max_sweeps=max_sweeps, gamma=gamma),
-                        GsParams(eta=eta_p, max_sweeps=max_sweeps, gamma=gamma), weights)
+        dgs = DgsParams(GsParams(eta=eta_r, max_sweeps=max_sweeps, gamma=gamma, fast_forward=fast_forward),
+                        GsParams(eta=eta_p, max_sweeps=max_sweeps, gamma=gamma, fast_forward=fast_forward), weights)
         asapp = AsappParams(step=step, rate_hz=rate_hz, duration_s=duration_s, loss=loss, seed=seed, rank=rank,
                             precondition=precondition, target_cost=stop_at_cost, check_s=check)
     except ValueError as exc:
