@@ -132,7 +132,7 @@ def main() -> None:
     ap.add_argument("--seeds", nargs="+", type=int, default=[1, 2, 3, 4], help="with --scenarios")
     ap.add_argument("--lossless-only", action="store_true", help="with --scenarios: skip the 10 %% loss runs")
     a = ap.parse_args()
-    tag = "eta" + f"{a.tight_eta:.0e}".replace("e-0", "e-")      # eta1e-9, the runs' label
+    tag = "eta" + (f"{a.tight_eta:.0e}".replace("e-0", "e-") if a.tight_eta else "0")   # eta1e-9: the runs' label
     if a.scenarios:
         scenarios_mode(a.scenarios, a.seeds, a.json_out, (0.0,) if a.lossless_only else (0.0, 0.1))
         return
@@ -178,6 +178,8 @@ def main() -> None:
                     extra = f"  init f {r.detail['init_cost']:.6g}, stop {r.detail['stop']}"
                 if scheme == "dgs":
                     extra += f"  sweeps {r.detail['rotation_sweeps']}+{r.detail['pose_sweeps']}"
+                    floor = [s for s in ("rotation", "pose") if r.detail[f"{s}_at_floor"]]
+                    extra += f"  (to the cap: {' and '.join(floor)} change at rounding above eta)" if floor else ""
                 print(f"{name:20} {k:>3} {label:24} {r.cost:12.6g} {r.cost / f_star - 1:+9.2%} {r.iterations:>6} "
                       f"{r.packets_per_robot:>10.1f} {r.virtual_time_ms:>10.1f} {wall:>7.1f}{extra}", flush=True)
     if a.json_out:

@@ -12,7 +12,11 @@ For each file, robot count and weighting it prints:
   initialisation) and after ``--sweeps`` more, the asymptotic rate per sweep from those two, and
   the sweeps that rate needs per factor 1e-6 of error, and the sweeps after which the error would be
   1e-6 at that rate (the projection for a stage that does not get there in the run). With ``--gamma G ...`` the same for the
-  over-relaxed variant DSOR (relaxation G).
+  over-relaxed variant DSOR (relaxation G);
+* with ``--spectrum``, the largest eigenvalues of the Gauss--Seidel sweep's map once every robot
+  uses all its rows (``linear_gs.StationaryMap``'s ``F_S``): the asymptotic rate per sweep
+  exactly, where the 300-sweep rate is that of the modes still alive at that point, and the
+  sweeps per 1e-6 of the slowest mode.
 
 Stage 2 is built at the centralized stage-1 rotations, so its rate is that of the system the
 two-stage estimate solves.
@@ -36,7 +40,8 @@ import scipy.sparse as sp  # noqa: E402
 import scipy.sparse.linalg as spla  # noqa: E402
 
 from uavrel.baselines import dgs  # noqa: E402
-from uavrel.baselines.linear_gs import BlockProblem, GsParams, block_gauss_seidel, direct_solve  # noqa: E402
+from uavrel.baselines.linear_gs import (BlockProblem, GsParams, StationaryMap, _RobotSystem,  # noqa: E402
+                                        block_gauss_seidel, direct_solve, neighbours)
 from uavrel.baselines.posegraph import Split, contiguous_split, from_g2o  # noqa: E402
 from uavrel.graph.g2o import read_g2o  # noqa: E402
 
@@ -66,6 +71,14 @@ def gs_rate(P: BlockProblem, x0: np.ndarray, xs: np.ndarray, order: list[int], g
     return e0, e1, (e1 / e0) ** (1.0 / sweeps) if e0 > 0 and e1 > 0 else 0.0
 
 
+def sweep_spectrum(P: BlockProblem, order: list[int], top: int = 3) -> np.ndarray:
+    """The ``top`` largest eigenvalues (by modulus) of the stationary sweep's map on the separators."""
+    nbrs = neighbours(P)
+    m = StationaryMap(P, [_RobotSystem(P, a, frozenset(nbrs[a])) for a in order])
+    ev = np.linalg.eigvals(m.T[:len(m.S), :len(m.S)])
+    return ev[np.argsort(-np.abs(ev))[:top]]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--files", nargs="+", default=["smallGrid3D.g2o", "parking-garage.g2o", "sphere2500.g2o"])
@@ -73,6 +86,7 @@ def main() -> None:
     ap.add_argument("--weights", nargs="+", default=["unit", "information"])
     ap.add_argument("--sweeps", type=int, default=300)
     ap.add_argument("--gamma", nargs="*", type=float, default=[], help="also DSOR with these relaxations")
+    ap.add_argument("--spectrum", action="store_true", help="also the sweep map's largest eigenvalues")
     a = ap.parse_args()
     for name in a.files:
         pg = from_g2o(read_g2o(DATA / name))
@@ -107,6 +121,13 @@ def main() -> None:
                               f"{20 + a.sweeps}; rate {rho:.6f} per sweep = {need:.3g} sweeps per 1e-6; "
                               + (f"error 1e-6 after {to_1e6:.3g} sweeps at that rate" if e1 > 1e-6
                                  else "error below 1e-6 already"), flush=True)
+                    if a.spectrum:
+                        ev = sweep_spectrum(P, order)
+                        lam = float(abs(ev[0]))
+                        print(f"    {label:8} sweep map's largest |eigenvalues| "
+                              + ", ".join(f"1 - {1 - abs(e):.3g}" + ("" if abs(e.imag) < 1e-12 else " (complex)")
+                                          for e in ev)
+                              + f": {math.log(1e-6) / math.log(lam):.3g} sweeps per 1e-6 of the slowest mode", flush=True)
                 print(f"    ({time.perf_counter() - t0:.0f} s)", flush=True)
 
 

@@ -9,14 +9,15 @@ import scipy.sparse as sp
 from g2o_data import g2o_path
 
 from uavrel.baselines.dgs import DgsParams, run_dgs
-from uavrel.baselines.linear_gs import BlockProblem, GsParams, StationaryMap, block_gauss_seidel
+from uavrel.baselines.linear_gs import RIDGE, BlockProblem, GsParams, StationaryMap, _RobotSystem, block_gauss_seidel
 from uavrel.baselines.pgo import run_pgo
 from uavrel.baselines.posegraph import contiguous_split, from_g2o
 from uavrel.graph.g2o import read_g2o
 
 
 def _chain(robots: int = 4, per: int = 5, isolated: bool = False, seed: int = 2) -> BlockProblem:
-    """Robots in a chain, each with ``per`` columns: rows inside a robot and between neighbours,
+    """Robots in a chain, each with ``per`` columns: weak rows inside a robot and strong ones
+    between neighbours (so Gauss--Seidel converges slowly: eta 1e-10 after about 5600 sweeps),
     then one prior row on robot 0; with ``isolated``, one more robot whose rows touch only itself
     (it never has an updated neighbour, so flagged initialisation never lets it update)."""
     rng = np.random.default_rng(seed)
@@ -25,7 +26,7 @@ def _chain(robots: int = 4, per: int = 5, isolated: bool = False, seed: int = 2)
     for a in range(n):
         for _ in range(2 * per):
             r = np.zeros(n * per)
-            r[a * per:(a + 1) * per] = rng.normal(size=per)
+            r[a * per:(a + 1) * per] = 0.05 * rng.normal(size=per)     # weak: a slow sweep
             rows.append(r); ends.append((a, a))
     for a in range(robots - 1):
         for _ in range(per):
@@ -56,7 +57,7 @@ def test_fast_forward_stops_where_the_sweeps_stop():
     np.testing.assert_allclose(fast.x, slow.x, rtol=0, atol=1e-10)
 
 
-@pytest.mark.parametrize("cap", [7, 64, 1000])
+@pytest.mark.parametrize("cap", [7, 64, 1000, 4097])
 def test_fast_forward_at_the_cap_is_the_capped_state(cap):
     """eta 0 never holds: both run to the cap and end in the same state."""
     slow, fast = _both(_chain(), eta=0.0, cap=cap)
@@ -74,20 +75,24 @@ def test_a_robot_that_never_updates_keeps_both_from_stopping():
 
 
 def test_the_map_is_one_sweep():
-    """F x_S + g is what an explicit sweep gives from any state on the separators."""
+    """A sweep leaves x* as it is and takes any state to x* + F (x_S - x*_S)."""
     P = _chain()
-    slow = block_gauss_seidel(P, np.zeros((P.A.shape[1], 2)), list(range(P.robots)),
-                              GsParams(eta=0.0, max_sweeps=5), frozenset({0}))
-    assert slow.records[-1].updated == list(range(P.robots))
-    from uavrel.baselines.linear_gs import _RobotSystem
     systems = [_RobotSystem(P, a, frozenset({a - 1, a + 1} & set(range(P.robots)))) for a in range(P.robots)]
     m = StationaryMap(P, systems)
     x = np.random.default_rng(0).normal(size=(P.A.shape[1], 2))
-    want = x.copy()
-    for s in systems:
-        want[s.cols] = s.solve(want)
-    np.testing.assert_allclose(m.F @ x[m.S] + m.g, want[m.updated], atol=1e-12)
-    # only the robots after robot 0 are read before they update: robot 0's columns are not in S
+    star = m.fixed_point(x)
+
+    def sweep(v: np.ndarray) -> np.ndarray:
+        v = v.copy()
+        for sy in systems:
+            v[sy.cols] = sy.solve(v)
+        return v
+
+    at_star = x.copy()
+    at_star[m.updated] = star
+    np.testing.assert_allclose(sweep(at_star)[m.updated], star, atol=1e-9)
+    np.testing.assert_allclose(sweep(x)[m.updated], star + m.F @ (x[m.S] - star[m.rows_S]), atol=1e-9)
+    # only what robots after the first read before they update carries over: not robot 0's columns
     assert not np.isin(m.S, systems[0].cols).any()
 
 
@@ -106,3 +111,31 @@ def test_dgs_on_small_grid_with_and_without_fast_forward():
     r_fast = run_dgs(pg, contiguous_split(pg.n, 5), DgsParams(q, q, "unit"))
     assert r_fast.pose.sweeps == r_slow.pose.sweeps and r_fast.pose.converged
     np.testing.assert_allclose(r_fast.t, r_slow.t, atol=1e-9)
+
+
+def test_a_block_that_does_not_factor_gets_the_ridge_and_the_others_do_not():
+    P = _chain()
+    A = P.A.tolil()
+    A[:, 7] = 0.0                                    # robot 1's third column: no row reaches it
+    P = BlockProblem(A.tocsr(), P.B, P.col_owner, P.row_ends, P.robots)
+    systems = [_RobotSystem(P, a, frozenset({a - 1, a + 1} & set(range(P.robots)))) for a in range(P.robots)]
+    assert [float(sy.N.diagonal().min()) for sy in systems][1] == pytest.approx(RIDGE)
+    assert min(float(abs(systems[a].N.diagonal()).min()) for a in (0, 2, 3)) > 1e-3
+    slow, fast = _both(P, eta=1e-10, cap=100000)
+    assert fast.sweeps == slow.sweeps and fast.converged
+    np.testing.assert_allclose(fast.x, slow.x, rtol=0, atol=1e-9)
+
+
+def test_a_threshold_under_the_rounding_of_a_sweep_takes_the_fast_forward_to_the_cap():
+    """The exact change falls without end, the explicit sweeps' change only to the rounding of a
+    sweep. Under it (eta 1e-40) the explicit sweeps stop only if they hit a bitwise fixed point
+    (change exactly 0), which the fast-forward cannot foresee: it goes to the cap and says why,
+    in the same state to rounding."""
+    slow, fast = _both(_chain(), eta=1e-40, cap=40000)
+    assert slow.converged and all(c == 0.0 for c in slow.records[-1].change.values())
+    assert not fast.converged and fast.at_floor and fast.sweeps == 40000
+    assert sum(r.repeat for r in fast.records) == 40000
+    assert [r.repeat > 1 for r in fast.records].count(True) == 2        # the jump, then to the cap
+    np.testing.assert_allclose(fast.x, slow.x, rtol=0, atol=1e-10)
+    above = _both(_chain(), eta=1e-10, cap=40000)[1]
+    assert above.converged and not above.at_floor

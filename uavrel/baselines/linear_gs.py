@@ -22,8 +22,10 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-#: Added to the diagonal of a robot's normal matrix so that a block with a direction no kept row
-#: reaches (possible only with flagged initialisation) still factors; relative effect ~1e-12.
+#: Added to the diagonal of a robot's normal matrix only if it does not factor: a block with a
+#: direction no kept row reaches (possible only with flagged initialisation). Not added to every
+#: block, because on an ill-conditioned stage it moves the fixed point by RIDGE / (smallest
+#: eigenvalue): 1e-5 relative on parking-garage's pose stage, whose eigenvalues go down to ~1e-7.
 RIDGE = 1e-12
 
 
@@ -80,6 +82,16 @@ class GsResult:
     sweeps: int
     converged: bool
     records: list[SweepRecord] = field(default_factory=list)
+    #: fast-forward only: the explicit sweeps' change stayed above eta at the rounding level of a
+    #: sweep (:data:`FLOOR_MISSES` sweeps in a row after the exact change fell below it), so the
+    #: rest of the run went to the cap. The explicit sweeps there stop, if ever, only where
+    #: rounding lets them (a bitwise fixed point, change 0), which no fast-forward can foresee.
+    at_floor: bool = False
+
+
+#: Explicit sweeps in a row that do not stop where the fast-forward's exact change says they would
+#: before the rest of the run is taken to stop only at the cap (the change is rounding there).
+FLOOR_MISSES = 3
 
 
 class _RobotSystem:
@@ -98,7 +110,12 @@ class _RobotSystem:
         A_own = sub[:, self.cols]
         N = (A_own.T @ A_own).tocsc()
         self.nnz = int(N.nnz)
-        self.lu = spla.splu((N + RIDGE * sp.identity(N.shape[0], format="csc")).tocsc())
+        try:
+            self.lu = spla.splu(N)
+            self.N = N
+        except RuntimeError:                   # exactly singular
+            self.N = (N + RIDGE * sp.identity(N.shape[0], format="csc")).tocsc()
+            self.lu = spla.splu(self.N)
         # the normal equations' right-hand side A_own^T (B - A_oth x) = c - M x; M is nonzero only
         # in the neighbours' separator columns, so a sweep's product is small
         self.c = np.asarray(A_own.T @ P.B[self.rows])
@@ -130,6 +147,8 @@ def block_gauss_seidel(P: BlockProblem, x0: np.ndarray, order: Sequence[int], pa
     initialised: set[int] = set()
     records: list[SweepRecord] = []
     forward = params.fast_forward
+    ff: StationaryMap | None = None
+    stop_at, floored = 0, False                      # the sweep the fast-forward expects to stop
     sweep = 0
     while sweep < params.max_sweeps:
         sweep += 1
@@ -165,69 +184,76 @@ def block_gauss_seidel(P: BlockProblem, x0: np.ndarray, order: Sequence[int], pa
         if sweep > 1 and all(c <= params.eta for c in rec.change.values()):
             return GsResult(x, sweep, True, records)
         if forward and sweep > 1 and initialised == before:
-            # every later sweep repeats this one's systems: jump to the last sweep before the stop
-            forward = False                          # once: the rest are explicit sweeps
-            jump, x = StationaryMap(P, systems).jump(x, prev, rec, params.eta,
-                                                      params.max_sweeps - sweep)
-            if jump:
+            # every later sweep repeats this one's systems: jump to the last sweep before the stop,
+            # or, once the explicit sweeps have missed the expected stop FLOOR_MISSES times, to the cap
+            floored = floored or (bool(stop_at) and sweep >= stop_at + FLOOR_MISSES - 1)
+            if ff is None or floored:
+                ff = ff or StationaryMap(P, systems)
+                jump, x, ahead = ff.jump(x, prev, rec, params.eta, params.max_sweeps - sweep, floor=floored)
+                if jump:
+                    records.append(SweepRecord(list(rec.updated), {a: float("nan") for a in order},
+                                               dict(rec.nnz), repeat=jump))
                 sweep += jump
-                records.append(SweepRecord(list(rec.updated), {a: float("nan") for a in order},
-                                           dict(rec.nnz), repeat=jump))
-    return GsResult(x, params.max_sweeps, False, records)
+                stop_at = sweep + ahead if ahead and not floored else 0
+    return GsResult(x, params.max_sweeps, False, records, at_floor=floored)
 
 
 class StationaryMap:
-    """The Gauss--Seidel sweep, once no robot's kept rows change, as an affine map of the
-    separator values it reads, and its powers: ``k`` sweeps in ``log2 k`` matrix squarings.
+    """The Gauss--Seidel sweep, once no robot's kept rows change, as a linear map of the separator
+    values' error, and its powers: ``k`` sweeps in ``log2 k`` matrix squarings.
 
     In one sweep robot ``a`` reads the columns of robots before it in the order at their values of
     this sweep and those of robots after it at the last sweep's; only the latter (``S``) carry
-    state from sweep to sweep. So ``x_next = F x_S + g`` and ``x_S' = F_S x_S + g_S``, with ``F``
-    one sweep applied to the identity on ``S`` (no right-hand side) and ``g`` one sweep from zero.
-    The augmented ``T = [[F_S, g_S], [0, I]]`` advances ``(x_S, 1)`` and the change
-    ``d_S = x_S - x_S_prev`` (as ``(d_S, 0)``) together; robot ``a``'s change in the next sweep is
-    ``|(F d_S)_a|``, the quantity the stopping rule tests.
+    state from sweep to sweep. So with ``x*`` the sweep's fixed point (every robot's normal
+    equations at once, one sparse factorisation) the error after a sweep is ``F e_S``, ``F`` being
+    one sweep without right-hand side applied to the identity on ``S``; on ``S`` it is
+    ``F_S e_S``, and so is the change ``d_S = x_S - x_S_prev``. Robot ``a``'s change in the next
+    sweep is ``|(F d_S)_a|``, the quantity the stopping rule tests. Carrying the error, not the
+    state, keeps the powers' rounding off the fixed point, which a slow sweep (``F_S``'s largest
+    eigenvalue within 1e-9 of 1 on parking-garage's pose stage) would amplify.
 
     :meth:`jump` finds the last sweep before the stop by doubling then bisection over the powers.
     That assumes the stopping test, once met, stays met: true of the geometric tail these long
     runs are in, not a theorem. The sweeps after the jump are explicit, so the stop itself is
-    decided by real sweeps. The iterates are those of the explicit sweeps up to rounding (the
-    squarings' error grows like ``log2 k`` products of a contraction).
+    decided by real sweeps. Memory: ``F`` (columns x ``|S|``) and one ``|S| x |S|`` matrix per
+    doubling (about 160 MB each on parking-garage's pose stage, ``|S|`` = 4488).
     """
 
     def __init__(self, P: BlockProblem, systems: list[_RobotSystem]) -> None:
         self.systems = systems
         cols = P.A.shape[1]
         pos = np.full(cols, -1)                      # position in the sweep of each column's robot
-        for p, s in enumerate(systems):
-            pos[s.cols] = p
-        later: list[np.ndarray] = []
-        for p, s in enumerate(systems):
-            read = np.unique(s.M.indices)
-            later.append(read[pos[read] > p])
+        for p, sy in enumerate(systems):
+            pos[sy.cols] = p
+        later = [np.unique(sy.M.indices) for sy in systems]
+        later = [r[pos[r] > p] for p, r in enumerate(later)]
         self.S = np.unique(np.concatenate(later)) if later else np.zeros(0, dtype=np.int64)
-        self.updated = np.concatenate([s.cols for s in systems])
-        k = P.B.shape[1]
+        self.updated = np.concatenate([sy.cols for sy in systems])
+        self.row_of = np.full(cols, -1)
+        self.row_of[self.updated] = np.arange(len(self.updated))
+        self.rows_S = self.row_of[self.S]            # S's rows in F and x*
         E = np.zeros((cols, len(self.S)))
         E[self.S, np.arange(len(self.S))] = 1.0
-        self.F = self._sweep(E, homogeneous=True)[self.updated]
-        self.g = self._sweep(np.zeros((cols, k)), homogeneous=False)[self.updated]
-        row_of = np.full(cols, -1)
-        row_of[self.updated] = np.arange(len(self.updated))
-        self.rows_S = row_of[self.S]                 # S's rows in F and g
-        s = len(self.S)
-        self.T = np.zeros((s + k, s + k))
-        self.T[:s, :s] = self.F[self.rows_S]
-        self.T[:s, s:] = self.g[self.rows_S]
-        self.T[s:, s:] = np.eye(k)
-        self.blocks = [row_of[sy.cols] for sy in systems]
-        self.k = k
+        for sy in systems:                           # one sweep, no right-hand side
+            E[sy.cols] = sy.lu.solve(np.asarray(-(sy.M @ E)))
+        self.F = E[self.updated]
+        self.F_S = self.F[self.rows_S]
+        self.blocks = [self.row_of[sy.cols] for sy in systems]
+        self.k = P.B.shape[1]
 
-    def _sweep(self, X: np.ndarray, homogeneous: bool) -> np.ndarray:
-        for s in self.systems:
-            r = -(s.M @ X) if homogeneous else s.c - s.M @ X
-            X[s.cols] = s.lu.solve(np.asarray(r))
-        return X
+    def fixed_point(self, x: np.ndarray) -> np.ndarray:
+        """The updated columns' values that a sweep leaves unchanged (the others held at ``x``):
+        ``(N_aa + ridge) x_a + M_a x = c_a`` for every robot at once, one sparse factorisation."""
+        U = self.updated
+        held = np.ones(len(x), dtype=bool)
+        held[U] = False
+        rows = []
+        for sy, b in zip(self.systems, self.blocks):          # a robot's rows: its own block, then M_a
+            own = sy.N.tocoo()
+            rows.append(sp.csr_matrix((own.data, (own.row, own.col + b[0])), shape=(len(b), len(U)))
+                        + sy.M[:, U])
+        rhs = np.vstack([np.asarray(sy.c - sy.M[:, held] @ x[held]) for sy in self.systems])
+        return np.asarray(spla.splu(sp.vstack(rows).tocsc()).solve(rhs))
 
     def stops(self, d_S: np.ndarray, eta: float, never: bool = False) -> bool:
         """Whether the sweep after a change ``d_S`` of the separator values meets ``eta``."""
@@ -236,35 +262,38 @@ class StationaryMap:
         d = self.F @ d_S
         return all(float(np.linalg.norm(d[b])) <= eta for b in self.blocks)
 
-    def jump(self, x: np.ndarray, prev: np.ndarray, rec: SweepRecord, eta: float,
-             budget: int) -> tuple[int, np.ndarray]:
+    def jump(self, x: np.ndarray, prev: np.ndarray, rec: SweepRecord, eta: float, budget: int,
+             floor: bool = False) -> tuple[int, np.ndarray, int]:
         """From ``x`` (after a stationary sweep) and ``prev`` (before it): how many sweeps, at most
-        ``budget - 1``, to advance so that the next sweep still does not stop, and the state then."""
+        ``budget - 1``, to advance so that the next sweep still does not stop, the state then, and
+        after how many more sweeps the stop is due (0: never). ``floor``: take the rule never to
+        hold (the explicit sweeps' change is rounding above eta) and go to the cap."""
         # a robot that skips every sweep (inf) keeps the rule from ever holding
-        never = any(c == float("inf") for c in rec.change.values())
-        s, k = len(self.S), self.k
-        W = np.zeros((s + k, 2 * k))
-        W[:s, :k] = x[self.S]
-        W[s:, :k] = np.eye(k)
-        W[:s, k:] = x[self.S] - prev[self.S]
-        if self.stops(W[:s, k:], eta, never) or budget <= 1:
-            return 0, x
-        powers = [self.T]                            # T^(2^j)
-        while 2 ** len(powers) < budget and not self.stops((powers[-1] @ W)[:s, k:], eta, never):
+        never = floor or any(c == float("inf") for c in rec.change.values())
+        k = self.k
+        d_S = x[self.S] - prev[self.S]
+        if budget <= 1:
+            return 0, x, 0
+        if self.stops(d_S, eta, never):
+            return 0, x, 1
+        star = self.fixed_point(x)
+        W = np.hstack([x[self.S] - star[self.rows_S], d_S])     # error and change on S
+        powers = [self.F_S]                          # F_S^(2^j)
+        while 2 ** len(powers) < budget and not self.stops(powers[-1] @ W[:, k:], eta, never):
             powers.append(powers[-1] @ powers[-1])
         done = 0
         for j in range(len(powers) - 1, -1, -1):
             if done + 2 ** j > budget - 1:
                 continue
             nxt = powers[j] @ W
-            if not self.stops(nxt[:s, k:], eta, never):
+            if not self.stops(nxt[:, k:], eta, never):
                 W, done = nxt, done + 2 ** j
         if not done:
-            return 0, x
+            return 0, x, 0 if never else 2
         out = x.copy()
-        x_S_prev = W[:s, :k] - W[:s, k:]             # the separators one sweep before
-        out[self.updated] = self.F @ x_S_prev + self.g
-        return done, out
+        # the state is x* + F e_prev, e_prev = e - d being the separators' error one sweep before
+        out[self.updated] = star + self.F @ (W[:, :k] - W[:, k:])
+        return done, out, 0 if never else 2
 
 
 def direct_solve(P: BlockProblem) -> np.ndarray:

@@ -129,6 +129,7 @@ def run_pgo(pg: PoseGraph, robots: int, scheme: str, *, file: str = "", dgs: Dgs
                          virtual_time_ms=tally.virtual_ms,
                          detail={"rotation_sweeps": res.rotation.sweeps, "pose_sweeps": res.pose.sweeps,
                                  "rotation_converged": res.rotation.converged, "pose_converged": res.pose.converged,
+                                 "rotation_at_floor": res.rotation.at_floor, "pose_at_floor": res.pose.at_floor,
                                  "colours": len(set(res.colours.values())), "weights": dgs.weights,
                                  "eta_r": dgs.rotation.eta, "eta_p": dgs.pose.eta, "gamma": dgs.rotation.gamma,
                                  "variant": dgs_variant(dgs)})
