@@ -75,7 +75,7 @@ def sweep_spectrum(P: BlockProblem, order: list[int], top: int = 3) -> np.ndarra
     """The ``top`` largest eigenvalues (by modulus) of the stationary sweep's map on the separators."""
     nbrs = neighbours(P)
     m = StationaryMap(P, [_RobotSystem(P, a, frozenset(nbrs[a])) for a in order])
-    ev = np.linalg.eigvals(m.T[:len(m.S), :len(m.S)])
+    ev = np.linalg.eigvals(m.F_S)
     return ev[np.argsort(-np.abs(ev))[:top]]
 
 

@@ -84,14 +84,18 @@ class GsResult:
     records: list[SweepRecord] = field(default_factory=list)
     #: fast-forward only: the explicit sweeps' change stayed above eta at the rounding level of a
     #: sweep (:data:`FLOOR_MISSES` sweeps in a row after the exact change fell below it), so the
-    #: rest of the run went to the cap. The explicit sweeps there stop, if ever, only where
-    #: rounding lets them (a bitwise fixed point, change 0), which no fast-forward can foresee.
+    #: rest of the run went to the cap (and its last, explicit sweep decides ``converged``). The
+    #: explicit sweeps there stop, if ever, only where rounding lets them (a bitwise fixed point,
+    #: change 0), which no fast-forward can foresee.
     at_floor: bool = False
 
 
 #: Explicit sweeps in a row that do not stop where the fast-forward's exact change says they would
 #: before the rest of the run is taken to stop only at the cap (the change is rounding there).
-FLOOR_MISSES = 3
+#: Not a handful: where the change falls by 1e-4 of itself per sweep and the rounding of
+#: ``new - old`` is as large (sphere2500's pose stage at eta 1e-9), the explicit stop comes a few
+#: sweeps after the exact one.
+FLOOR_MISSES = 50
 
 
 class _RobotSystem:
@@ -182,7 +186,7 @@ def block_gauss_seidel(P: BlockProblem, x0: np.ndarray, order: Sequence[int], pa
             x[cols] = new
         records.append(rec)
         if sweep > 1 and all(c <= params.eta for c in rec.change.values()):
-            return GsResult(x, sweep, True, records)
+            return GsResult(x, sweep, True, records, at_floor=floored)
         if forward and sweep > 1 and initialised == before:
             # every later sweep repeats this one's systems: jump to the last sweep before the stop,
             # or, once the explicit sweeps have missed the expected stop FLOOR_MISSES times, to the cap
