@@ -42,6 +42,9 @@ def test_text_output(runner):
     r = runner.invoke(app, ["pgo", str(TINY), "--robots", "2"])
     assert r.exit_code == 0 and "cost f (SE-Sync)" in r.output and "virtual time" in r.output
     assert "ASAPP stopped" not in r.output
+    assert "DGS stopped        rotation after " in r.output and "(threshold)" in r.output
+    capped = runner.invoke(app, ["pgo", str(TINY), "--robots", "2", "--max-sweeps", "3"])
+    assert "rotation after 3 sweeps (--max-sweeps), pose after 3 sweeps (--max-sweeps)" in capped.output
 
 
 def test_text_output_says_why_asapp_stopped(runner):

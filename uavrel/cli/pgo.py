@@ -86,6 +86,14 @@ def pgo(
     typer.echo(f"  iterations         {res.iterations}")
     typer.echo(f"  packets per robot  {res.packets_per_robot:.1f} ({res.bytes_per_robot:.0f} bytes)")
     typer.echo(f"  virtual time       {res.virtual_time_ms:.1f} ms")
+    if scheme == "dgs":
+        d = res.detail
+
+        def how(stage: str) -> str:
+            end = "threshold" if d[f"{stage}_converged"] else "--max-sweeps"
+            floor = ", its change at rounding above the threshold" if d[f"{stage}_at_floor"] else ""
+            return f"{stage} after {d[f'{stage}_sweeps']} sweeps ({end}{floor})"
+        typer.echo(f"  DGS stopped        {how('rotation')}, {how('pose')}")
     if scheme == "asapp":
         d = res.detail
         why = {"target": f"the monitor's scoring reached --stop-at-cost {stop_at_cost:g}",
