@@ -139,3 +139,11 @@ def test_a_threshold_under_the_rounding_of_a_sweep_takes_the_fast_forward_to_the
     np.testing.assert_allclose(fast.x, slow.x, rtol=0, atol=1e-10)
     above = _both(_chain(), eta=1e-10, cap=40000)[1]
     assert above.converged and not above.at_floor
+
+
+def test_no_robot_that_may_start_leaves_both_at_x0():
+    """Flagged initialisation without a prior robot: nobody ever updates, fast-forward or not."""
+    P = _chain()
+    slow, fast = _both(P, eta=1e-6, cap=50, prior=frozenset())
+    assert slow.sweeps == fast.sweeps == 50 and not fast.converged
+    assert not fast.x.any() and not slow.x.any()

@@ -187,7 +187,7 @@ def block_gauss_seidel(P: BlockProblem, x0: np.ndarray, order: Sequence[int], pa
         records.append(rec)
         if sweep > 1 and all(c <= params.eta for c in rec.change.values()):
             return GsResult(x, sweep, True, records, at_floor=floored)
-        if forward and sweep > 1 and initialised == before:
+        if forward and sweep > 1 and initialised == before and systems:
             # every later sweep repeats this one's systems: jump to the last sweep before the stop,
             # or, once the explicit sweeps have missed the expected stop FLOOR_MISSES times, to the cap
             floored = floored or (bool(stop_at) and sweep >= stop_at + FLOOR_MISSES - 1)
@@ -247,7 +247,8 @@ class StationaryMap:
 
     def fixed_point(self, x: np.ndarray) -> np.ndarray:
         """The updated columns' values that a sweep leaves unchanged (the others held at ``x``):
-        ``(N_aa + ridge) x_a + M_a x = c_a`` for every robot at once, one sparse factorisation."""
+        ``N_aa x_a + M_a x = c_a`` (``N_aa`` as the robot factored it) for every robot at once, one
+        sparse factorisation."""
         U = self.updated
         held = np.ones(len(x), dtype=bool)
         held[U] = False
