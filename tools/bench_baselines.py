@@ -18,6 +18,9 @@ two-stage estimate; ``--only dsor`` keeps just those runs (and the centralized o
 by powers of the sweep's affine map on the separator values (``linear_gs.StationaryMap``): the
 same algorithm, sweep counts, packets and states up to rounding, in minutes where the explicit
 sweeps of parking-garage would take days. The stop is still decided by explicit sweeps.
+``--tight-eta E`` sets those runs' threshold (default 1e-9; 0 leaves only the cap, DGS as eta -> 0).
+
+    python tools/bench_baselines.py --only eta1e-9 --tight-sweeps 100000000000 --fast-forward
 
 ``--scenarios N ...`` instead runs ``scenarios/paper-N.yaml`` for each seed (``uavrel sim`` on one set
 of measurements per seed): PBM+RIPPLE, DGS, ASAPP (paper step), ASAPP with the Lipschitz-capped
