@@ -8,19 +8,13 @@ import sys
 import time
 from pathlib import Path
 
+from swarm_helpers import pid_alive
+
 from uavrel.runtime import procs
 from uavrel.runtime.procs import ProcSpec, Supervisor
 
 STUBBORN = "import signal, time; signal.signal(signal.SIGINT, signal.SIG_IGN); signal.signal(signal.SIGTERM, signal.SIG_IGN); print('up', flush=True); time.sleep(60)"
 POLITE = "import time; print('up', flush=True); time.sleep(60)"
-
-
-def _alive(pid):
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().split(") ", 1)[1][0] != "Z"
-    except FileNotFoundError:
-        return False
 
 
 def test_stop_all_escalates_and_bounds_time(tmp_path):
@@ -36,7 +30,7 @@ def test_stop_all_escalates_and_bounds_time(tmp_path):
     rcs = sup.stop_all(total_s=2.0)
     assert time.monotonic() - t0 < 2.5
     assert rcs["polite"] != 0 and rcs["stubborn"] == -9
-    assert not _alive(a.pid) and not _alive(b.pid)
+    assert not pid_alive(a.pid) and not pid_alive(b.pid)
     assert sup.stop_all() == rcs                # idempotent
 
 
@@ -100,7 +94,7 @@ def test_a_forked_child_is_supervised_as_an_execd_one(tmp_path, request):
     rcs = sup.stop_all(total_s=2.0)
     assert time.monotonic() - t0 < 2.5
     assert rcs["polite"] == -2 and rcs["stubborn"] == -9    # SIGINT's default; SIGKILL for the stubborn one
-    assert not _alive(a.pid) and not _alive(b.pid)
+    assert not pid_alive(a.pid) and not pid_alive(b.pid)
 
 
 def test_a_forked_childs_return_value_exception_and_exit_are_its_exit_code(tmp_path, request):
