@@ -15,7 +15,7 @@ not the published default, which is G = 1) with eta -> 0, for both weights, agai
 two-stage estimate; ``--only dsor`` keeps just those runs (and the centralized optimum).
 
 ``--fast-forward`` computes the eta -> 0 runs' stationary sweeps (once no robot's kept rows change)
-by powers of the sweep's affine map on the separator values (``linear_gs.StationaryMap``): the
+by powers of the sweep's map of the separator values' error (``linear_gs.StationaryMap``): the
 same algorithm, sweep counts, packets and states up to rounding, in minutes where the explicit
 sweeps of parking-garage would take days. The stop is still decided by explicit sweeps.
 ``--tight-eta E`` sets those runs' threshold (default 1e-9; 0 leaves only the cap, DGS as eta -> 0).

@@ -40,8 +40,7 @@ import scipy.sparse as sp  # noqa: E402
 import scipy.sparse.linalg as spla  # noqa: E402
 
 from uavrel.baselines import dgs  # noqa: E402
-from uavrel.baselines.linear_gs import (BlockProblem, GsParams, StationaryMap, _RobotSystem,  # noqa: E402
-                                        block_gauss_seidel, direct_solve, neighbours)
+from uavrel.baselines.linear_gs import BlockProblem, GsParams, StationaryMap, block_gauss_seidel, direct_solve  # noqa: E402
 from uavrel.baselines.posegraph import Split, contiguous_split, from_g2o  # noqa: E402
 from uavrel.graph.g2o import read_g2o  # noqa: E402
 
@@ -73,9 +72,7 @@ def gs_rate(P: BlockProblem, x0: np.ndarray, xs: np.ndarray, order: list[int], g
 
 def sweep_spectrum(P: BlockProblem, order: list[int], top: int = 3) -> np.ndarray:
     """The ``top`` largest eigenvalues (by modulus) of the stationary sweep's map on the separators."""
-    nbrs = neighbours(P)
-    m = StationaryMap(P, [_RobotSystem(P, a, frozenset(nbrs[a])) for a in order])
-    ev = np.linalg.eigvals(m.F_S)
+    ev = np.linalg.eigvals(StationaryMap.every_row(P, order).F_S)
     return ev[np.argsort(-np.abs(ev))[:top]]
 
 

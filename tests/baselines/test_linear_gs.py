@@ -9,7 +9,7 @@ import scipy.sparse as sp
 from g2o_data import g2o_path
 
 from uavrel.baselines.dgs import DgsParams, run_dgs
-from uavrel.baselines.linear_gs import RIDGE, BlockProblem, GsParams, StationaryMap, _RobotSystem, block_gauss_seidel
+from uavrel.baselines.linear_gs import RIDGE, BlockProblem, GsParams, StationaryMap, block_gauss_seidel
 from uavrel.baselines.pgo import run_pgo
 from uavrel.baselines.posegraph import contiguous_split, from_g2o
 from uavrel.graph.g2o import read_g2o
@@ -77,8 +77,8 @@ def test_a_robot_that_never_updates_keeps_both_from_stopping():
 def test_the_map_is_one_sweep():
     """A sweep leaves x* as it is and takes any state to x* + F (x_S - x*_S)."""
     P = _chain()
-    systems = [_RobotSystem(P, a, frozenset({a - 1, a + 1} & set(range(P.robots)))) for a in range(P.robots)]
-    m = StationaryMap(P, systems)
+    m = StationaryMap.every_row(P, range(P.robots))
+    systems = m.systems
     x = np.random.default_rng(0).normal(size=(P.A.shape[1], 2))
     star = m.fixed_point(x)
 
@@ -118,7 +118,7 @@ def test_a_block_that_does_not_factor_gets_the_ridge_and_the_others_do_not():
     A = P.A.tolil()
     A[:, 7] = 0.0                                    # robot 1's third column: no row reaches it
     P = BlockProblem(A.tocsr(), P.B, P.col_owner, P.row_ends, P.robots)
-    systems = [_RobotSystem(P, a, frozenset({a - 1, a + 1} & set(range(P.robots)))) for a in range(P.robots)]
+    systems = StationaryMap.every_row(P, range(P.robots)).systems
     assert [float(sy.N.diagonal().min()) for sy in systems][1] == pytest.approx(RIDGE)
     assert min(float(abs(systems[a].N.diagonal()).min()) for a in (0, 2, 3)) > 1e-3
     slow, fast = _both(P, eta=1e-10, cap=100000)

@@ -245,6 +245,13 @@ class StationaryMap:
         self.blocks = [self.row_of[sy.cols] for sy in systems]
         self.k = P.B.shape[1]
 
+    @classmethod
+    def every_row(cls, P: BlockProblem, order: Sequence[int]) -> "StationaryMap":
+        """The map of the sweep in which every robot of ``order`` uses all its rows (where a run
+        ends up once every robot has updated)."""
+        nbrs = neighbours(P)
+        return cls(P, [_RobotSystem(P, a, frozenset(nbrs[a])) for a in order])
+
     def fixed_point(self, x: np.ndarray) -> np.ndarray:
         """The updated columns' values that a sweep leaves unchanged (the others held at ``x``):
         ``N_aa x_a + M_a x = c_a`` (``N_aa`` as the robot factored it) for every robot at once, one
